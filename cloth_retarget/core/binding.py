@@ -1,0 +1,162 @@
+"""Step 1, registration: bind each cloth vertex to its nearest body triangles (Singh & Kokkevis).
+
+For a cloth vertex ``p`` and a control triangle ``v0 v1 v2`` with unit normal ``n`` the local
+coordinates ``(a, b, h)`` satisfy ``p = v0 + a (v1 - v0) + b (v2 - v0) + h n`` exactly, and the
+triangle's weight is inversely proportional to ``|h|``, the distance from ``p`` to its plane.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mesh import closest_points_on_triangles, edge_lengths, triangle_frames, unique_edges
+
+#: Points per chunk in the brute-force nearest search: bounds its memory to chunk x triangles.
+_CHUNK_BYTES = 64 * 2**20
+
+
+@dataclass(frozen=True)
+class Binding:
+    """Cloth vertices bound to body triangles.
+
+    ``control_faces`` (U,) are the body triangle indices used by any vertex, so a frame's triangle
+    frames are computed once each; ``slots`` (N, k) index into them. ``coords`` (N, k, 3) hold
+    ``(a, b, h)`` (``h`` in scene units), ``weights`` (N, k) sum to 1 per vertex (padding slots,
+    where fewer than ``k`` triangles were in reach, have weight 0).
+    """
+
+    control_faces: np.ndarray
+    slots: np.ndarray
+    coords: np.ndarray
+    weights: np.ndarray
+
+    @property
+    def faces(self) -> np.ndarray:
+        """Body triangle index (N, k) of each control slot."""
+        return self.control_faces[self.slots]
+
+    @property
+    def num_vertices(self) -> int:
+        return len(self.slots)
+
+
+def nearest_triangles(
+    points: np.ndarray,
+    positions: np.ndarray,
+    triangles: np.ndarray,
+    k: int,
+    max_distance: float,
+    candidates: np.ndarray | None = None,
+) -> np.ndarray:
+    """The ``k`` triangles nearest to each point within ``max_distance``, nearest first.
+
+    points (N, 3); positions (M, 3) and triangles (T, 3) the body. ``candidates`` (N, C), padded
+    with -1, restricts the search (a BVH range query gives them); without it every triangle is
+    tried. Returns (N, k) triangle indices, -1 where fewer than ``k`` are in reach; a point with
+    none in reach keeps its single nearest triangle, so every vertex is bound.
+    """
+    if candidates is None:
+        return _nearest_triangles_exhaustive(points, positions, triangles, k, max_distance)
+    candidates = np.asarray(candidates, dtype=np.int64)
+    valid = candidates >= 0
+    safe = np.where(valid, candidates, 0)
+    tri = triangles[safe]
+    closest, _ = closest_points_on_triangles(
+        points[:, None, :], positions[tri[..., 0]], positions[tri[..., 1]], positions[tri[..., 2]]
+    )
+    distance = np.linalg.norm(closest - points[:, None, :], axis=2)
+    distance[~valid] = np.inf
+    return _pick_nearest(safe, distance, k, max_distance)
+
+
+def _nearest_triangles_exhaustive(
+    points: np.ndarray, positions: np.ndarray, triangles: np.ndarray, k: int, max_distance: float
+) -> np.ndarray:
+    a, b, c = (positions[triangles[:, i]] for i in range(3))
+    chunk = max(1, _CHUNK_BYTES // (len(triangles) * 8 * 3 * 8))
+    result = []
+    all_faces = np.arange(len(triangles))
+    for start in range(0, len(points), chunk):
+        block = points[start : start + chunk, None, :]
+        closest, _ = closest_points_on_triangles(block, a, b, c)
+        distance = np.linalg.norm(closest - block, axis=2)
+        result.append(_pick_nearest(np.broadcast_to(all_faces, distance.shape), distance, k, max_distance))
+    return np.concatenate(result) if result else np.empty((0, k), dtype=np.int64)
+
+
+def _pick_nearest(faces: np.ndarray, distance: np.ndarray, k: int, max_distance: float) -> np.ndarray:
+    k_avail = min(k, distance.shape[1])
+    order = np.argsort(distance, axis=1, kind="stable")[:, :k_avail]
+    picked = np.take_along_axis(faces, order, axis=1)
+    picked_distance = np.take_along_axis(distance, order, axis=1)
+    out_of_reach = ~(picked_distance <= max_distance)
+    out_of_reach[:, 0] &= ~np.isfinite(picked_distance[:, 0])  # always keep the nearest one
+    picked = np.where(out_of_reach, -1, picked)
+    if k_avail < k:
+        picked = np.pad(picked, ((0, 0), (0, k - k_avail)), constant_values=-1)
+    return picked
+
+
+def local_coordinates(
+    points: np.ndarray, positions: np.ndarray, triangles: np.ndarray, faces: np.ndarray
+) -> np.ndarray:
+    """``(a, b, h)`` (N, k, 3) of each point in the frame of each of its triangles ``faces`` (N, k)."""
+    v0, e1, e2, normal = triangle_frames(positions, triangles[faces.ravel()])
+    offset = np.repeat(points, faces.shape[1], axis=0) - v0
+    h = np.einsum("ij,ij->i", offset, normal)
+    in_plane = offset - h[:, None] * normal
+    # Solve a e1 + b e2 = in_plane through the 2x2 Gram system (the triangle's own metric).
+    g11 = np.einsum("ij,ij->i", e1, e1)
+    g12 = np.einsum("ij,ij->i", e1, e2)
+    g22 = np.einsum("ij,ij->i", e2, e2)
+    r1 = np.einsum("ij,ij->i", e1, in_plane)
+    r2 = np.einsum("ij,ij->i", e2, in_plane)
+    det = g11 * g22 - g12 * g12
+    det = np.where(np.abs(det) > 0, det, 1.0)  # degenerate triangle: a = b = 0, h carries it
+    a = (g22 * r1 - g12 * r2) / det
+    b = (g11 * r2 - g12 * r1) / det
+    return np.stack([a, b, h], axis=1).reshape(*faces.shape, 3)
+
+
+def plane_distance_weights(h: np.ndarray, valid: np.ndarray, floor: float) -> np.ndarray:
+    """Weights (N, k) inversely proportional to ``max(|h|, floor)``, normalised per row.
+
+    ``floor`` guards the zero distance: a vertex lying on a triangle's plane would otherwise give
+    that triangle an infinite weight.
+    """
+    raw = np.where(valid, 1.0 / np.maximum(np.abs(h), floor), 0.0)
+    return raw / raw.sum(axis=1, keepdims=True)
+
+
+def default_plane_distance_floor(positions: np.ndarray, triangles: np.ndarray) -> float:
+    """A tenth of the body's mean edge length: small against the cloth's offsets, scale-free."""
+    return 0.1 * float(np.mean(edge_lengths(positions, unique_edges(triangles))))
+
+
+def bind(
+    points: np.ndarray,
+    positions: np.ndarray,
+    triangles: np.ndarray,
+    k: int = 6,
+    max_distance: float = 0.1,
+    candidates: np.ndarray | None = None,
+    plane_distance_floor: float | None = None,
+) -> Binding:
+    """Bind cloth ``points`` (N, 3) to the body (``positions`` (M, 3), ``triangles`` (T, 3)).
+
+    Both at the rest frame, in the same (world) space. See :func:`nearest_triangles` for ``k``,
+    ``max_distance`` and ``candidates``; :func:`plane_distance_weights` for the floor.
+    """
+    if plane_distance_floor is None:
+        plane_distance_floor = default_plane_distance_floor(positions, triangles)
+    faces = nearest_triangles(points, positions, triangles, k, max_distance, candidates)
+    valid = faces >= 0
+    if not valid[:, 0].all():
+        raise ValueError(f"{int((~valid[:, 0]).sum())} cloth vertices have no candidate triangle")
+    faces = np.where(valid, faces, faces[:, :1])  # padding repeats the nearest, with weight 0
+    coords = local_coordinates(points, positions, triangles, faces)
+    weights = plane_distance_weights(coords[..., 2], valid, plane_distance_floor)
+    control_faces, slots = np.unique(faces, return_inverse=True)
+    return Binding(control_faces, slots.reshape(faces.shape), coords, weights)

@@ -1,0 +1,26 @@
+"""Steps 2-3, the body-oriented cloth: the bound cloth carried along by its body's triangles.
+
+``BO(p, t) = sum_j w_j (v0' + a (v1' - v0') + b (v2' - v0') + h n')`` with the corners of each
+control triangle at frame ``t``. At the rest frame it gives the bound cloth back exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .binding import Binding
+from .mesh import triangle_frames
+
+
+def body_oriented_cloth(binding: Binding, positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Cloth positions (N, 3) that keep the binding's relation to the body at ``positions`` (M, 3)."""
+    v0, e1, e2, normal = triangle_frames(positions, triangles[binding.control_faces])
+    slots = binding.slots
+    a, b, h = binding.coords[..., 0], binding.coords[..., 1], binding.coords[..., 2]
+    per_face = (
+        v0[slots]
+        + a[..., None] * e1[slots]
+        + b[..., None] * e2[slots]
+        + h[..., None] * normal[slots]
+    )
+    return np.einsum("nk,nki->ni", binding.weights, per_face)

@@ -1,0 +1,151 @@
+"""Step 6: resolve the collisions that adding details to the body-oriented cloth can cause.
+
+Each frame on its own: nothing propagates between frames.
+
+- cloth-body: a vertex whose signed distance to the body is below its clearance moves out to
+  ``q + clearance n`` (``q`` its nearest body point, ``n`` the body normal there);
+- self: a detail vector that would pierce the body-oriented target cloth is shortened.
+
+Nearest-point and ray queries come from outside (Blender's BVH trees in the add-on, the exact
+brute-force :class:`BruteForceSurface` for tests), behind the small protocols below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from .mesh import closest_points_on_triangles, normalized, vertex_normals
+
+
+class NearestTriangles(Protocol):
+    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest body triangle (N,) int and barycentric weights (N, 3) of the nearest point."""
+
+
+class FirstHits(Protocol):
+    def __call__(self, origins: np.ndarray, vectors: np.ndarray, skip: np.ndarray) -> np.ndarray:
+        """Fraction (N,) of each segment ``origin + s vector``, s in (0, 1], at its first hit.
+
+        1.0 where there is none; hits on triangles ``skip`` (N, j) (-1 padded) are ignored.
+        """
+
+
+@dataclass
+class BodySurface:
+    """A body at one frame: positions (M, 3), triangles (T, 3), and its nearest-point query."""
+
+    positions: np.ndarray
+    triangles: np.ndarray
+    nearest_triangles: NearestTriangles
+    _vertex_normals: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def vertex_normals(self) -> np.ndarray:
+        if self._vertex_normals is None:
+            self._vertex_normals = vertex_normals(self.positions, self.triangles)
+        return self._vertex_normals
+
+    def sample(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest body points (N, 3), body normals there (N, 3), signed distances (N,).
+
+        The normal interpolates the vertex normals, so it turns smoothly over edges; the sign
+        says on which side of it the point lies (negative: inside the body).
+        """
+        triangle, barycentric = self.nearest_triangles(points)
+        corners = self.triangles[triangle]
+        nearest = np.einsum("nc,nci->ni", barycentric, self.positions[corners])
+        normal = normalized(np.einsum("nc,nci->ni", barycentric, self.vertex_normals[corners]))
+        offset = points - nearest
+        distance = np.linalg.norm(offset, axis=1)
+        sign = np.where(np.einsum("ij,ij->i", offset, normal) < 0, -1.0, 1.0)
+        return nearest, normal, sign * distance
+
+
+class BruteForceSurface:
+    """Exact nearest triangles by trying all of them: O(N T), for tests and small meshes."""
+
+    def __init__(self, positions: np.ndarray, triangles: np.ndarray):
+        self._corners = [positions[triangles[:, i]] for i in range(3)]
+
+    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, b, c = self._corners
+        triangle = np.empty(len(points), dtype=np.int64)
+        barycentric = np.empty((len(points), 3))
+        chunk = max(1, 2**22 // max(len(a), 1))
+        for start in range(0, len(points), chunk):
+            block = points[start : start + chunk, None, :]
+            closest, weights = closest_points_on_triangles(block, a, b, c)
+            best = np.argmin(np.sum((closest - block) ** 2, axis=2), axis=1)
+            rows = np.arange(len(best))
+            triangle[start : start + chunk] = best
+            barycentric[start : start + chunk] = weights[rows, best]
+        return triangle, barycentric
+
+
+def push_out_of_body(
+    points: np.ndarray, body: BodySurface, clearance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's cloth-body step: vertices closer than ``clearance`` (N,) move out along the normal.
+
+    Returns the new points (N, 3) and their signed distances (N,) after the move (re-measured:
+    on a curved body a pushed vertex need not land exactly at its clearance).
+    """
+    nearest, normal, signed = body.sample(points)
+    inside = signed < clearance
+    if not inside.any():
+        return points, signed
+    moved = points.copy()
+    moved[inside] = nearest[inside] + clearance[inside, None] * normal[inside]
+    signed = signed.copy()
+    signed[inside] = body.sample(moved[inside])[2]
+    return moved, signed
+
+
+def shorten_piercing_details(
+    body_oriented: np.ndarray, details: np.ndarray, first_hits: FirstHits, skip: np.ndarray,
+    margin: float,
+) -> np.ndarray:
+    """The paper's self-collision step: cut each detail vector short of the body-oriented cloth.
+
+    ``body_oriented`` (N, 3) is the target's body-oriented cloth the vectors start from,
+    ``details`` (N, 3) the transferred detail vectors, ``skip`` (N, j) the cloth triangles around
+    each vertex (its own surface, which every vector starts on). A pierced vector keeps the part
+    up to ``margin`` (scene units) before the hit.
+    """
+    length = np.linalg.norm(details, axis=1)
+    fraction = first_hits(body_oriented, details, skip)
+    pierced = fraction < 1.0
+    if not pierced.any():
+        return details
+    kept = np.clip(fraction * length - margin, 0.0, None) / np.maximum(length, 1e-12)
+    return np.where(pierced[:, None], details * np.minimum(kept, 1.0)[:, None], details)
+
+
+class BruteForceHits:
+    """Exact first hits of segments on a triangle mesh by trying every triangle (Moller-Trumbore)."""
+
+    def __init__(self, positions: np.ndarray, triangles: np.ndarray):
+        self._v0 = positions[triangles[:, 0]]
+        self._e1 = positions[triangles[:, 1]] - self._v0
+        self._e2 = positions[triangles[:, 2]] - self._v0
+
+    def __call__(self, origins: np.ndarray, vectors: np.ndarray, skip: np.ndarray) -> np.ndarray:
+        fraction = np.ones(len(origins))
+        for i, (origin, vector) in enumerate(zip(origins, vectors)):
+            p = np.cross(vector, self._e2)
+            det = np.einsum("ij,ij->i", self._e1, p)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = 1.0 / det
+                s = origin - self._v0
+                u = np.einsum("ij,ij->i", s, p) * inv
+                q = np.cross(s, self._e1)
+                v = (q @ vector) * inv
+                t = np.einsum("ij,ij->i", self._e2, q) * inv
+                hit = (np.abs(det) > 1e-18) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t <= 1)
+            hit[skip[i][skip[i] >= 0]] = False
+            if hit.any():
+                fraction[i] = t[hit].min()
+        return fraction

@@ -1,0 +1,136 @@
+"""Geometry shared by the steps: triangle frames, normals, edges, per-vertex local frames."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Guards a division by a length that may be zero (degenerate triangle or edge), in scene units.
+TINY = 1e-12
+
+
+def normalized(vectors: np.ndarray) -> np.ndarray:
+    """Unit vectors along ``vectors`` (..., 3); zero vectors stay zero."""
+    length = np.sqrt(np.einsum("...i,...i->...", vectors, vectors))
+    return vectors / np.maximum(length, TINY)[..., None]
+
+
+def triangle_frames(
+    positions: np.ndarray, triangles: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Corner ``v0``, edges ``e1 = v1 - v0``, ``e2 = v2 - v0`` and unit normal of each triangle.
+
+    positions (M, 3), triangles (T, 3) int -> four (T, 3) arrays.
+    """
+    v0 = positions[triangles[:, 0]]
+    e1 = positions[triangles[:, 1]] - v0
+    e2 = positions[triangles[:, 2]] - v0
+    return v0, e1, e2, normalized(np.cross(e1, e2))
+
+
+def vertex_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (M, 3) of a triangle mesh."""
+    v0 = positions[triangles[:, 0]]
+    face_normals = np.cross(positions[triangles[:, 1]] - v0, positions[triangles[:, 2]] - v0)
+    corners = triangles.ravel()
+    count = len(positions)
+    summed = np.stack(
+        [np.bincount(corners, np.repeat(face_normals[:, axis], 3), count) for axis in range(3)],
+        axis=1,
+    )
+    return normalized(summed)
+
+
+def unique_edges(triangles: np.ndarray) -> np.ndarray:
+    """The undirected edges (E, 2) of a triangle mesh, each once, lower index first, sorted."""
+    pairs = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    return np.unique(np.sort(pairs, axis=1), axis=0)
+
+
+def edge_lengths(positions: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Length (E,) of each edge."""
+    return np.linalg.norm(positions[edges[:, 1]] - positions[edges[:, 0]], axis=1)
+
+
+def tangent_neighbors(num_vertices: int, edges: np.ndarray) -> np.ndarray:
+    """For each vertex, one fixed neighbour (N,) used to orient its tangent; -1 for isolated ones."""
+    neighbor = np.full(num_vertices, -1, dtype=np.int64)
+    # Later writes win, so each vertex ends with one of its neighbours: which one does not matter,
+    # only that the same topology gives the same choice on source and target.
+    neighbor[edges[::-1, 0]] = edges[::-1, 1]
+    neighbor[edges[::-1, 1]] = edges[::-1, 0]
+    return neighbor
+
+
+def local_frames(
+    positions: np.ndarray, triangles: np.ndarray, neighbor: np.ndarray
+) -> np.ndarray:
+    """Orthonormal frame (N, 3, 3) per vertex of a surface: rows tangent, bitangent, normal.
+
+    The normal is the area-weighted vertex normal, the tangent points towards the vertex's fixed
+    ``neighbor`` (projected onto the tangent plane). Same mesh topology gives corresponding frames
+    on two differently shaped copies of a cloth.
+    """
+    normal = vertex_normals(positions, triangles)
+    towards = positions[np.maximum(neighbor, 0)] - positions
+    tangent = normalized(towards - np.einsum("ij,ij->i", towards, normal)[:, None] * normal)
+    bitangent = np.cross(normal, tangent)
+    return np.stack([tangent, bitangent, normal], axis=1)
+
+
+def closest_points_on_triangles(
+    points: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point on triangles ``abc`` to ``points`` (all broadcastable to (..., 3)).
+
+    Returns the closest points (..., 3) and their barycentric weights (..., 3) for ``a, b, c``.
+    Ericson, Real-Time Collision Detection, 5.1.5, vectorised over the leading axes.
+    """
+    ab, ac = b - a, c - a
+    ap, bp, cp = points - a, points - b, points - c
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        # Ericson tests vertex A, B, edge AB, vertex C, edges AC, BC in that order and returns at the
+        # first match: assigning in the reverse order, later assignments win the same way.
+        on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        t_ab = np.where(on_ab, d1 / np.where(on_ab, d1 - d3, 1.0), 0.0)
+        on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        t_ac = np.where(on_ac, d2 / np.where(on_ac, d2 - d6, 1.0), 0.0)
+        on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+        t_bc = np.where(on_bc, (d4 - d3) / np.where(on_bc, (d4 - d3) + (d5 - d6), 1.0), 0.0)
+    v = np.where(on_bc, 1.0 - t_bc, v)
+    w = np.where(on_bc, t_bc, w)
+    v = np.where(on_ac, 0.0, v)
+    w = np.where(on_ac, t_ac, w)
+    at_c = (d6 >= 0) & (d5 <= d6)
+    v, w = np.where(at_c, 0.0, v), np.where(at_c, 1.0, w)
+    v = np.where(on_ab, t_ab, v)
+    w = np.where(on_ab, 0.0, w)
+    at_b = (d3 >= 0) & (d4 <= d3)
+    v, w = np.where(at_b, 1.0, v), np.where(at_b, 0.0, w)
+    at_a = (d1 <= 0) & (d2 <= 0)
+    v, w = np.where(at_a, 0.0, v), np.where(at_a, 0.0, w)
+    closest = a + ab * v[..., None] + ac * w[..., None]
+    return closest, np.stack([1.0 - v - w, v, w], axis=-1)
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", x, y)
+
+
+def vertex_triangles(triangles: np.ndarray, num_vertices: int) -> np.ndarray:
+    """The triangles around each vertex (N, max valence), padded with -1."""
+    corners = triangles.ravel()
+    owner = np.repeat(np.arange(len(triangles)), 3)
+    order = np.argsort(corners, kind="stable")
+    corners, owner = corners[order], owner[order]
+    degree = np.bincount(corners, minlength=num_vertices)
+    table = np.full((num_vertices, max(int(degree.max(initial=0)), 1)), -1, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(degree)[:-1]])
+    table[corners, np.arange(len(corners)) - starts[corners]] = owner
+    return table

@@ -1,0 +1,89 @@
+"""PC2 point caches, in exactly the layout Blender's Mesh Cache modifier reads.
+
+Little-endian header ``char[12] "POINTCACHE2\\0", int32 version = 1, int32 points,
+float32 start frame, float32 sampling (frames per sample), int32 samples``, then float32 xyz
+per point, sample after sample. :class:`PC2Writer` streams samples to a temporary file beside the
+target and renames it into place on success, so a crash never leaves half a file behind.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+HEADER = struct.Struct("<12siiffi")
+SIGNATURE = b"POINTCACHE2\0"
+
+
+class PC2Writer:
+    """Write samples (N, 3) one at a time; ``with`` commits on success, discards on error."""
+
+    def __init__(self, path: str | os.PathLike, num_points: int, start_frame: float,
+                 sampling: float = 1.0):
+        self.path = Path(path)
+        self.num_points = num_points
+        self.samples = 0
+        self._start, self._sampling = float(start_frame), float(sampling)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        self._tmp = Path(tmp)
+        self._file = os.fdopen(fd, "wb")
+        self._file.write(self._header())
+
+    def _header(self) -> bytes:
+        return HEADER.pack(SIGNATURE, 1, self.num_points, self._start, self._sampling, self.samples)
+
+    def write(self, positions: np.ndarray) -> None:
+        positions = np.ascontiguousarray(positions, dtype="<f4")
+        if positions.shape != (self.num_points, 3):
+            raise ValueError(f"expected ({self.num_points}, 3) positions, got {positions.shape}")
+        self._file.write(positions.tobytes())
+        self.samples += 1
+
+    def commit(self) -> Path:
+        self._file.seek(0)
+        self._file.write(self._header())
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        os.replace(self._tmp, self.path)
+        return self.path
+
+    def discard(self) -> None:
+        self._file.close()
+        self._tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> PC2Writer:
+        return self
+
+    def __exit__(self, exc_type: type | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
+
+
+def write_pc2(path: str | os.PathLike, samples: np.ndarray, start_frame: float,
+              sampling: float = 1.0) -> Path:
+    """Write all ``samples`` (F, N, 3) at once."""
+    with PC2Writer(path, samples.shape[1], start_frame, sampling) as writer:
+        for sample in samples:
+            writer.write(sample)
+    return writer.path
+
+
+def read_pc2(path: str | os.PathLike) -> tuple[np.ndarray, float, float]:
+    """Samples (F, N, 3) float32, start frame and sampling of a PC2 file."""
+    data = Path(path).read_bytes()
+    signature, _version, points, start, sampling, count = HEADER.unpack_from(data)
+    if signature != SIGNATURE:
+        raise ValueError(f"{path} is not a PC2 file")
+    expected = HEADER.size + count * points * 12
+    if len(data) != expected:
+        raise ValueError(f"{path}: {len(data)} bytes, the header promises {expected}")
+    samples = np.frombuffer(data, dtype="<f4", offset=HEADER.size).reshape(count, points, 3)
+    return samples, start, sampling

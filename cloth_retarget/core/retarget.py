@@ -1,0 +1,110 @@
+"""One frame of the method, steps 2-6 together: what the add-on runs for every frame.
+
+:class:`Retargeter` holds what the rest frame fixes (both bindings, topology, rest shapes) and
+turns one frame of source body, source cloth and target body into the target cloth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .binding import Binding
+from .body_oriented import body_oriented_cloth
+from .collision import BodySurface, FirstHits, push_out_of_body, shorten_piercing_details
+from .detail import DetailMode, detail_vectors, size_ratio, transfer_details
+from .mesh import local_frames, tangent_neighbors, vertex_triangles
+
+
+@dataclass(frozen=True)
+class RetargetOptions:
+    """What the user chooses; the defaults are the measured best (see README, Quality)."""
+
+    detail_mode: DetailMode = DetailMode.WORLD
+    scale_details: bool = False
+    collision_offset: float = 0.004  #: scene units kept between cloth and target body
+    self_collision: bool = True
+
+
+@dataclass(frozen=True)
+class RestState:
+    """Everything fixed at the rest frame (world space, scene units).
+
+    Cloth arrays have N rows, one per cloth vertex, the same mesh for source and target.
+    ``target_rest_distance`` (N,) is the signed distance of the target cloth to the target body
+    at rest: no vertex is pushed further out than it was dressed, so the rest frame reproduces
+    the target cloth exactly.
+    """
+
+    source_binding: Binding
+    target_binding: Binding
+    source_body_triangles: np.ndarray
+    target_body_triangles: np.ndarray
+    cloth_triangles: np.ndarray
+    cloth_edges: np.ndarray
+    source_cloth_rest: np.ndarray
+    target_cloth_rest: np.ndarray
+    target_rest_distance: np.ndarray
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    cloth: np.ndarray  #: (N, 3) the retargeted target cloth
+    signed_distance: np.ndarray  #: (N,) its signed distance to the target body
+    body_oriented_source: np.ndarray  #: (N, 3)
+    body_oriented_target: np.ndarray  #: (N, 3)
+
+
+class Retargeter:
+    """Retarget frames of a cloth animation from one body to another.
+
+    ``make_hits(positions, triangles)`` builds the segment query for the self-collision step on
+    the body-oriented target cloth of a frame.
+    """
+
+    def __init__(self, rest: RestState, options: RetargetOptions,
+                 make_hits: Callable[[np.ndarray, np.ndarray], FirstHits] | None = None):
+        if options.self_collision and make_hits is None:
+            raise ValueError("self-collision needs a segment query (make_hits)")
+        self.rest = rest
+        self.options = options
+        self._make_hits = make_hits
+        num_vertices = len(rest.target_cloth_rest)
+        self._neighbors = tangent_neighbors(num_vertices, rest.cloth_edges)
+        self._own_triangles = vertex_triangles(rest.cloth_triangles, num_vertices)
+        self._scale = (
+            size_ratio(rest.source_cloth_rest, rest.target_cloth_rest, rest.cloth_edges)
+            if options.scale_details else None
+        )
+        self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)
+
+    def body_oriented_source(self, source_body: np.ndarray) -> np.ndarray:
+        return body_oriented_cloth(self.rest.source_binding, source_body, self.rest.source_body_triangles)
+
+    def body_oriented_target(self, target_body: np.ndarray) -> np.ndarray:
+        return body_oriented_cloth(self.rest.target_binding, target_body, self.rest.target_body_triangles)
+
+    def frame(self, source_body: np.ndarray, source_cloth: np.ndarray,
+              target_body: BodySurface) -> FrameResult:
+        """Source body (M_s, 3), source cloth (N, 3) and the target body of one frame."""
+        options = self.options
+        bo_source = self.body_oriented_source(source_body)
+        bo_target = self.body_oriented_target(target_body.positions)
+        details = detail_vectors(source_cloth, bo_source)
+        frames = {}
+        if options.detail_mode is DetailMode.LOCAL:
+            triangles = self.rest.cloth_triangles
+            frames = {
+                "source_frames": local_frames(bo_source, triangles, self._neighbors),
+                "target_frames": local_frames(bo_target, triangles, self._neighbors),
+            }
+        details = transfer_details(details, options.detail_mode, scale=self._scale, **frames)
+        if options.self_collision:
+            hits = self._make_hits(bo_target, self.rest.cloth_triangles)
+            details = shorten_piercing_details(
+                bo_target, details, hits, self._own_triangles, options.collision_offset
+            )
+        cloth, signed = push_out_of_body(bo_target + details, target_body, self.clearance)
+        return FrameResult(cloth, signed, bo_source, bo_target)

@@ -1,0 +1,90 @@
+"""Steps 1-3: binding and the body-oriented cloth, on numpy meshes."""
+
+import numpy as np
+import pytest
+
+from cloth_retarget.core.binding import bind, default_plane_distance_floor, nearest_triangles
+from cloth_retarget.core.body_oriented import body_oriented_cloth
+from shapes import cylinder_sleeve, rotation, uv_sphere
+
+
+@pytest.fixture
+def body_and_cloth():
+    body, triangles = uv_sphere(0.3, rings=16, segments=32)
+    rng = np.random.default_rng(1)
+    directions = rng.normal(size=(200, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    cloth = directions * rng.uniform(0.31, 0.36, size=(200, 1))
+    return body, triangles, cloth
+
+
+def test_rest_frame_reproduces_the_cloth_exactly(body_and_cloth):
+    body, triangles, cloth = body_and_cloth
+    binding = bind(cloth, body, triangles, k=6, max_distance=0.1)
+    assert np.abs(body_oriented_cloth(binding, body, triangles) - cloth).max() < 1e-12
+
+
+def test_weights_are_inversely_proportional_to_the_plane_distance(body_and_cloth):
+    body, triangles, cloth = body_and_cloth
+    binding = bind(cloth, body, triangles, k=6, max_distance=0.1)
+    floor = default_plane_distance_floor(body, triangles)
+    assert np.allclose(binding.weights.sum(axis=1), 1.0)
+    product = binding.weights * np.maximum(np.abs(binding.coords[..., 2]), floor)
+    assert np.allclose(product, product[:, :1], rtol=1e-9)
+
+
+def test_a_rigid_motion_of_the_body_moves_the_cloth_rigidly(body_and_cloth):
+    body, triangles, cloth = body_and_cloth
+    binding = bind(cloth, body, triangles, k=6, max_distance=0.1)
+    turn = rotation([1, 2, 3], 0.7)
+    shift = np.array([0.5, -1.0, 2.0])
+    moved = body_oriented_cloth(binding, body @ turn.T + shift, triangles)
+    assert np.abs(moved - (cloth @ turn.T + shift)).max() < 1e-12
+
+
+def test_a_uniformly_scaled_body_keeps_the_cloth_offset_in_scene_units(body_and_cloth):
+    body, triangles, cloth = body_and_cloth
+    binding = bind(cloth, body, triangles, k=1, max_distance=0.1)
+    grown = body_oriented_cloth(binding, body * 2.0, triangles)
+    # the offset h along the normal is kept in metres, the position on the face scales
+    radial_before = np.linalg.norm(cloth, axis=1)
+    radial_after = np.linalg.norm(grown, axis=1)
+    assert np.allclose(radial_after - 2 * radial_before, -(radial_before - 0.3), atol=0.01)
+
+
+def test_control_faces_are_the_k_nearest_within_reach():
+    body, triangles = uv_sphere(1.0, rings=8, segments=16)
+    point = np.array([[0.0, 0.0, 1.05]])
+    faces = nearest_triangles(point, body, triangles, k=4, max_distance=0.2)
+    # the north cap: 16 triangles share the pole, the nearest four of them touch it
+    assert (faces >= 0).all() and set(faces[0]) <= set(np.flatnonzero((triangles == 0).any(1)))
+    far = nearest_triangles(np.array([[0.0, 0.0, 3.0]]), body, triangles, k=4, max_distance=0.2)
+    assert far[0, 0] >= 0 and (far[0, 1:] == -1).all(), "out of reach: only the nearest is kept"
+
+
+def test_candidates_restrict_the_search_to_the_same_answer():
+    body, triangles = uv_sphere(1.0, rings=8, segments=16)
+    points = np.array([[0.1, 0.05, 1.05], [1.02, 0.1, 0.03]])  # no ties between triangles
+    everything = nearest_triangles(points, body, triangles, k=3, max_distance=0.5)
+    candidates = np.full((2, len(triangles)), -1)
+    candidates[:, : len(triangles)] = np.arange(len(triangles))[::-1]
+    assert np.array_equal(
+        np.sort(nearest_triangles(points, body, triangles, 3, 0.5, candidates), axis=1),
+        np.sort(everything, axis=1),
+    )
+
+
+def test_a_sleeve_follows_a_bending_arm():
+    arm, arm_triangles = cylinder_sleeve(0.05, 0.6, rings=13, segments=16)
+    sleeve, _ = cylinder_sleeve(0.06, 0.6, rings=13, segments=16)
+    binding = bind(sleeve, arm, arm_triangles, k=4, max_distance=0.05)
+    # bend the lower half of the arm by 90 degrees about the elbow at z = 0.3
+    bend = rotation([1, 0, 0], np.pi / 2)
+    elbow = np.array([0, 0, 0.3])
+    bent = arm.copy()
+    lower = arm[:, 2] > 0.3 + 1e-9
+    bent[lower] = (arm[lower] - elbow) @ bend.T + elbow
+    follows = body_oriented_cloth(binding, bent, arm_triangles)
+    far_end = sleeve[:, 2] > 0.5
+    expected = (sleeve[far_end] - elbow) @ bend.T + elbow
+    assert np.abs(follows[far_end] - expected).max() < 1e-9

@@ -1,0 +1,57 @@
+"""PC2 files byte for byte, and the quality measures on cases with known answers."""
+
+import struct
+
+import numpy as np
+import pytest
+
+from cloth_retarget.core.pc2 import PC2Writer, read_pc2, write_pc2
+from cloth_retarget.core.quality import QualityAccumulator, penetration
+
+
+def test_pc2_round_trip(tmp_path):
+    samples = np.random.default_rng(0).normal(size=(5, 7, 3)).astype(np.float32)
+    path = write_pc2(tmp_path / "cloth.pc2", samples, start_frame=11)
+    read, start, sampling = read_pc2(path)
+    assert np.array_equal(read, samples) and start == 11.0 and sampling == 1.0
+
+
+def test_pc2_byte_layout(tmp_path):
+    samples = np.arange(2 * 3 * 3, dtype=np.float32).reshape(2, 3, 3)
+    data = write_pc2(tmp_path / "a.pc2", samples, start_frame=1, sampling=0.5).read_bytes()
+    assert data[:12] == b"POINTCACHE2\0"
+    assert struct.unpack("<iiffi", data[12:32]) == (1, 3, 1.0, 0.5, 2)
+    assert len(data) == 32 + 2 * 3 * 12
+    assert struct.unpack("<3f", data[32 + 12 : 32 + 24]) == (3.0, 4.0, 5.0)  # sample 0, point 1
+
+
+def test_a_failed_write_leaves_no_file_and_keeps_the_old_one(tmp_path):
+    path = tmp_path / "cloth.pc2"
+    write_pc2(path, np.zeros((1, 2, 3), np.float32), start_frame=1)
+    before = path.read_bytes()
+    with pytest.raises(RuntimeError):
+        with PC2Writer(path, 2, start_frame=1) as writer:
+            writer.write(np.ones((2, 3)))
+            raise RuntimeError("cancelled")
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["cloth.pc2"]
+
+
+def test_penetration_counts_only_deeper_than_a_millimetre():
+    assert penetration(np.array([0.01, -0.0009, -0.002, -0.05])) == (2, 0.05)
+
+
+def test_measures_of_a_known_motion():
+    rest = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
+    edges = np.array([[0, 1], [1, 2], [0, 2]])
+    quality = QualityAccumulator(edges, rest, rest, target_body_height=2.0, source_body_height=1.0)
+    for t in range(4):
+        stretched = rest * (1 + 0.1 * (t % 2))  # every other frame 10 % larger
+        quality.add_frame(stretched, np.full(3, 0.01), rest, rest, rest)
+    summary = quality.summary()
+    assert summary["stretch"] == pytest.approx(0.05)
+    assert summary["source_stretch"] == 0.0
+    # second difference of the flicker: |(+/-)2 * 0.1 * x| averaged over the vertices, / height 2
+    mean_norm = np.linalg.norm(rest, axis=1).mean()
+    assert summary["jitter"] == pytest.approx(0.2 * mean_norm / 2.0)
+    assert summary["penetration_rate"] == 0.0

@@ -1,0 +1,105 @@
+"""Steps 4-6 and the whole frame: detail transfer, collisions, the retargeter."""
+
+import numpy as np
+import pytest
+
+from cloth_retarget.core.binding import bind
+from cloth_retarget.core.collision import (BodySurface, BruteForceHits, BruteForceSurface,
+                                           push_out_of_body, shorten_piercing_details)
+from cloth_retarget.core.detail import DetailMode, size_ratio, transfer_details
+from cloth_retarget.core.mesh import local_frames, tangent_neighbors, unique_edges, vertex_triangles
+from cloth_retarget.core.retarget import RestState, Retargeter, RetargetOptions
+from shapes import cylinder_sleeve, rotation, uv_sphere
+
+
+def surface(positions, triangles):
+    return BodySurface(positions, triangles, BruteForceSurface(positions, triangles))
+
+
+def test_a_vertex_inside_a_sphere_ends_at_the_offset_outside():
+    body, triangles = uv_sphere(1.0, rings=24, segments=48)
+    points = np.array([[0.0, 0.0, 0.8], [0.5, 0.5, 0.0], [0.0, 1.2, 0.0]])
+    moved, signed = push_out_of_body(points, surface(body, triangles), np.full(3, 0.01))
+    radius = np.linalg.norm(moved, axis=1)
+    # the first two come out to 1 cm outside the faceted sphere (facets sag up to 5 mm inside
+    # the round one), the outside one stays
+    assert np.allclose(radius[:2], 1.01, atol=5e-3)
+    assert np.allclose(signed[:2], 0.01, atol=5e-5)  # moved along the smooth normal, not the facet's
+    assert np.array_equal(moved[2], points[2])
+
+
+def test_signed_distance_is_negative_inside_and_exact_outside():
+    body, triangles = uv_sphere(1.0, rings=24, segments=48)
+    _, normal, signed = surface(body, triangles).sample(np.array([[0, 0, 0.5], [0, 0, 1.5]]))
+    # inside, the nearest facet lies a little closer than the pole; outside, the pole is nearest
+    assert -0.5 < signed[0] < -0.49 and signed[1] == pytest.approx(0.5, abs=1e-12)
+    assert np.allclose(normal[1], [0, 0, 1]) and normal[0] @ [0, 0, 1] > 0.99
+
+
+def test_local_mode_turns_details_with_the_cloth():
+    cloth, triangles = cylinder_sleeve(0.1, 0.3, rings=4, segments=12)
+    neighbors = tangent_neighbors(len(cloth), unique_edges(triangles))
+    turn = rotation([0, 1, 0], 0.9)
+    source_frames = local_frames(cloth, triangles, neighbors)
+    target_frames = local_frames(cloth @ turn.T, triangles, neighbors)
+    details = np.random.default_rng(0).normal(size=(len(cloth), 3))
+    moved = transfer_details(details, DetailMode.LOCAL, source_frames, target_frames)
+    assert np.allclose(moved, details @ turn.T)
+    assert np.array_equal(transfer_details(details, DetailMode.WORLD), details)
+
+
+def test_size_ratio_of_a_half_size_garment_is_one_half():
+    cloth, triangles = cylinder_sleeve(0.1, 0.3, rings=4, segments=12)
+    assert np.allclose(size_ratio(cloth, cloth * 0.5, unique_edges(triangles)), 0.5)
+
+
+def test_a_detail_vector_piercing_the_cloth_is_cut_short():
+    sheet = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0], [0, 0, 1.0]])
+    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    hits = BruteForceHits(sheet, triangles)
+    origins = np.array([[0.2, 0.1, 0.5], [0.2, 0.1, 0.5]])
+    details = np.array([[0, 0, -1.0], [0, 0, 0.4]])
+    skip = vertex_triangles(triangles, 5)[[4, 4]]
+    cut = shorten_piercing_details(origins, details, hits, skip, margin=0.1)
+    assert np.allclose(cut[0], [0, 0, -0.4])  # hits the sheet after 0.5, keeps 0.5 - 0.1
+    assert np.array_equal(cut[1], details[1])
+
+
+def skirt_case(target_scale=1.0, offset=0.004):
+    """A sphere body in a loose shell; the target is a scaled copy of body and shell."""
+    body, body_triangles = uv_sphere(0.3, rings=16, segments=32)
+    cloth, cloth_triangles = uv_sphere(0.34, rings=10, segments=20)
+    target_body, target_cloth = body * target_scale, cloth * target_scale
+    source_binding = bind(cloth, body, body_triangles, k=4, max_distance=0.1)
+    target_binding = bind(target_cloth, target_body, body_triangles, k=4, max_distance=0.1)
+    rest_distance = surface(target_body, body_triangles).sample(target_cloth)[2]
+    rest = RestState(source_binding, target_binding, body_triangles, body_triangles,
+                     cloth_triangles, unique_edges(cloth_triangles), cloth, target_cloth,
+                     rest_distance)
+    retargeter = Retargeter(rest, RetargetOptions(collision_offset=offset), BruteForceHits)
+    return body, cloth, target_body, target_cloth, body_triangles, retargeter
+
+
+def test_the_rest_frame_gives_the_target_cloth_back():
+    body, cloth, target_body, target_cloth, triangles, retargeter = skirt_case(0.5)
+    result = retargeter.frame(body, cloth, surface(target_body, triangles))
+    assert np.abs(result.cloth - target_cloth).max() < 1e-12
+
+
+def test_source_equal_to_target_gives_back_the_source_cloth():
+    body, cloth, _, _, triangles, retargeter = skirt_case(1.0)
+    turn = rotation([0, 0, 1], 0.4)
+    moved_body = body @ turn.T + [0.1, 0, 0]
+    rng = np.random.default_rng(3)
+    swinging = cloth @ turn.T + [0.1, 0, 0] + rng.normal(scale=0.004, size=cloth.shape)
+    result = retargeter.frame(moved_body, swinging, surface(moved_body, triangles))
+    assert np.abs(result.cloth - swinging).max() < 1e-12
+
+
+def test_a_detail_pushing_into_the_smaller_target_is_resolved():
+    body, cloth, target_body, _, triangles, retargeter = skirt_case(0.5)
+    sagging = cloth.copy()
+    sagging[np.argmax(cloth[:, 2])] -= [0, 0, 0.1]  # the top vertex dips 10 cm into the body
+    result = retargeter.frame(body, sagging, surface(target_body, triangles))
+    assert result.signed_distance.min() >= -1e-9
+    assert (result.signed_distance >= np.minimum(retargeter.clearance, 0.004) - 1e-3).all()
