@@ -6,6 +6,8 @@ turns one frame of source body, source cloth and target body into the target clo
 
 from __future__ import annotations
 
+import time
+from collections import defaultdict
 from dataclasses import dataclass
 from typing import Callable
 
@@ -61,7 +63,7 @@ class Retargeter:
     """Retarget frames of a cloth animation from one body to another.
 
     ``make_hits(positions, triangles)`` builds the segment query for the self-collision step on
-    the body-oriented target cloth of a frame.
+    the body-oriented target cloth of a frame. ``timings`` adds up seconds per step.
     """
 
     def __init__(self, rest: RestState, options: RetargetOptions,
@@ -79,6 +81,7 @@ class Retargeter:
             if options.scale_details else None
         )
         self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)
+        self.timings: defaultdict[str, float] = defaultdict(float)
 
     def body_oriented_source(self, source_body: np.ndarray) -> np.ndarray:
         return body_oriented_cloth(self.rest.source_binding, source_body, self.rest.source_body_triangles)
@@ -90,8 +93,10 @@ class Retargeter:
               target_body: BodySurface) -> FrameResult:
         """Source body (M_s, 3), source cloth (N, 3) and the target body of one frame."""
         options = self.options
+        clock = _Clock(self.timings)
         bo_source = self.body_oriented_source(source_body)
         bo_target = self.body_oriented_target(target_body.positions)
+        clock.lap("body_oriented")
         details = detail_vectors(source_cloth, bo_source)
         frames = {}
         if options.detail_mode is DetailMode.LOCAL:
@@ -101,10 +106,26 @@ class Retargeter:
                 "target_frames": local_frames(bo_target, triangles, self._neighbors),
             }
         details = transfer_details(details, options.detail_mode, scale=self._scale, **frames)
+        clock.lap("detail")
         if options.self_collision:
             hits = self._make_hits(bo_target, self.rest.cloth_triangles)
             details = shorten_piercing_details(
                 bo_target, details, hits, self._own_triangles, options.collision_offset
             )
+            clock.lap("self_collision")
         cloth, signed = push_out_of_body(bo_target + details, target_body, self.clearance)
+        clock.lap("body_collision")
         return FrameResult(cloth, signed, bo_source, bo_target)
+
+
+class _Clock:
+    """Adds the seconds since the previous lap to ``timings[name]``."""
+
+    def __init__(self, timings: defaultdict[str, float]):
+        self._timings = timings
+        self._last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self._timings[name] += now - self._last
+        self._last = now

@@ -1,0 +1,1 @@
+"""The Blender layer: reads evaluated meshes, runs the core, writes shape keys, PC2 and modifiers."""

@@ -1,0 +1,61 @@
+"""Plays the retargeted PC2 on the target cloth through one Mesh Cache modifier."""
+
+from __future__ import annotations
+
+import os
+
+import bpy
+
+MODIFIER_NAME = "Cloth Retarget"
+
+
+def find_modifier(obj: bpy.types.Object) -> bpy.types.Modifier | None:
+    """Our Mesh Cache modifier on ``obj`` (found by name, never a user's own Mesh Cache)."""
+    modifier = obj.modifiers.get(MODIFIER_NAME)
+    return modifier if modifier is not None and modifier.type == "MESH_CACHE" else None
+
+
+def cache_path_for_blend(filepath: str, blend_path: str) -> str:
+    """``filepath`` as Blender should store it: ``//``-relative when the .blend has a home."""
+    if not blend_path:
+        return os.path.abspath(filepath)
+    try:
+        return bpy.path.relpath(os.path.abspath(filepath), start=os.path.dirname(blend_path))
+    except ValueError:  # another drive on Windows
+        return os.path.abspath(filepath)
+
+
+def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
+                     blend_path: str | None = None) -> bpy.types.Modifier:
+    """Add, or update, the Mesh Cache modifier that plays ``filepath`` on ``obj``.
+
+    Last in the stack, so it overwrites whatever the stack made of the cloth (the PC2 holds the
+    evaluated cloth); scene frame ``start_frame`` plays the file's first sample.
+    """
+    modifier = find_modifier(obj) or obj.modifiers.new(MODIFIER_NAME, "MESH_CACHE")
+    modifier.cache_format = "PC2"
+    modifier.filepath = cache_path_for_blend(
+        filepath, bpy.data.filepath if blend_path is None else blend_path
+    )
+    modifier.play_mode = "SCENE"
+    modifier.time_mode = "FRAME"
+    modifier.frame_start = float(start_frame)
+    modifier.frame_scale = 1.0
+    modifier.deform_mode = "OVERWRITE"
+    modifier.interpolation = "LINEAR"
+    modifier.forward_axis = "POS_Y"
+    modifier.up_axis = "POS_Z"
+    modifier.flip_axis = (False, False, False)
+    modifier.factor = 1.0
+    modifier.vertex_group = ""
+    modifier.use_pin_to_last = True  # stays last whatever the user adds later
+    modifier.show_viewport = modifier.show_render = True
+    return modifier
+
+
+def remove_mesh_cache(obj: bpy.types.Object) -> bool:
+    modifier = find_modifier(obj)
+    if modifier is None:
+        return False
+    obj.modifiers.remove(modifier)
+    return True

@@ -1,0 +1,159 @@
+"""Small generated Blender scenes for the add-on tests: rigged bodies and a skirt.
+
+A capsule "body" with a two-bone armature that bends and turns, a target body of another shape
+and resolution with the same motion, and a tube "skirt" around the hips, simulated with Blender's
+cloth solver or played from a PC2 cache.
+"""
+
+from __future__ import annotations
+
+import math
+
+import bmesh
+import bpy
+import numpy as np
+
+from cloth_retarget.core.pc2 import write_pc2
+
+FRAMES = (1, 12)
+
+
+def empty_scene() -> bpy.types.Scene:
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = FRAMES
+    scene.render.fps = 24
+    return scene
+
+
+def _link(obj: bpy.types.Object) -> bpy.types.Object:
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def capsule(name: str, radius: float, height: float, segments: int, rings: int) -> bpy.types.Object:
+    """A closed ellipsoid standing on z = 0, ``height`` tall."""
+    mesh = bpy.data.meshes.new(name)
+    bm = bmesh.new()
+    bmesh.ops.create_uvsphere(bm, u_segments=segments, v_segments=rings, radius=1.0)
+    for vert in bm.verts:
+        vert.co.x *= radius
+        vert.co.y *= radius
+        vert.co.z = (vert.co.z + 1.0) * height / 2
+    bm.to_mesh(mesh)
+    bm.free()
+    return _link(bpy.data.objects.new(name, mesh))
+
+
+def rig(body: bpy.types.Object, height: float, turn: float = 0.6) -> bpy.types.Object:
+    """Two bones (hips, chest) split at mid height; the chest bends forward and the hips turn."""
+    armature = bpy.data.armatures.new(f"{body.name} rig")
+    rig_object = _link(bpy.data.objects.new(f"{body.name} rig", armature))
+    bpy.context.view_layer.objects.active = rig_object
+    bpy.ops.object.mode_set(mode="EDIT")
+    hips = armature.edit_bones.new("hips")
+    hips.head, hips.tail = (0, 0, 0), (0, 0, height / 2)
+    chest = armature.edit_bones.new("chest")
+    chest.head, chest.tail = (0, 0, height / 2), (0, 0, height)
+    chest.parent = hips
+    bpy.ops.object.mode_set(mode="OBJECT")
+    z = np.array([v.co.z for v in body.data.vertices])
+    upper = np.clip((z - 0.4 * height) / (0.2 * height), 0.0, 1.0)
+    for name, weights in (("hips", 1.0 - upper), ("chest", upper)):
+        group = body.vertex_groups.new(name=name)
+        for index, weight in enumerate(weights):
+            if weight > 0:
+                group.add([index], float(weight), "REPLACE")
+    modifier = body.modifiers.new("Armature", "ARMATURE")
+    modifier.object = rig_object
+    for frame in range(FRAMES[0], FRAMES[1] + 1):
+        phase = (frame - FRAMES[0]) / (FRAMES[1] - FRAMES[0])
+        for bone, axis, angle in (("hips", 2, turn * math.sin(math.pi * phase)),
+                                  ("chest", 0, 0.5 * turn * phase)):
+            pose_bone = rig_object.pose.bones[bone]
+            pose_bone.rotation_mode = "XYZ"
+            rotation = [0.0, 0.0, 0.0]
+            rotation[axis] = angle
+            pose_bone.rotation_euler = rotation
+            pose_bone.keyframe_insert("rotation_euler", frame=frame)
+    return rig_object
+
+
+def tube(name: str, radius: float, z_low: float, z_high: float, segments: int, rings: int
+         ) -> bpy.types.Object:
+    """An open tube (the skirt) with quads, rings from top to bottom."""
+    verts = [
+        (radius * math.cos(2 * math.pi * s / segments), radius * math.sin(2 * math.pi * s / segments),
+         z_high - (z_high - z_low) * r / (rings - 1))
+        for r in range(rings) for s in range(segments)
+    ]
+    faces = [
+        (r * segments + s, r * segments + (s + 1) % segments,
+         (r + 1) * segments + (s + 1) % segments, (r + 1) * segments + s)
+        for r in range(rings - 1) for s in range(segments)
+    ]
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(verts, [], faces)
+    mesh.update()
+    obj = _link(bpy.data.objects.new(name, mesh))
+    obj["ring_size"] = segments
+    return obj
+
+
+def simulate_cloth(cloth: bpy.types.Object, body: bpy.types.Object) -> None:
+    """Blender's cloth solver on ``cloth``, pinned at its top ring, colliding with ``body``."""
+    segments = cloth["ring_size"]
+    pin = cloth.vertex_groups.new(name="pin")
+    pin.add(list(range(segments)), 1.0, "REPLACE")
+    modifier = cloth.modifiers.new("Cloth", "CLOTH")
+    modifier.settings.quality = 4
+    modifier.settings.vertex_group_mass = "pin"
+    modifier.point_cache.frame_start, modifier.point_cache.frame_end = FRAMES
+    if not any(m.type == "COLLISION" for m in body.modifiers):
+        body.modifiers.new("Collision", "COLLISION")
+
+
+def play_from_pc2(obj: bpy.types.Object, samples: np.ndarray, path: str) -> None:
+    """Play ``samples`` (F, N, 3, object space) on ``obj`` with a Mesh Cache modifier."""
+    write_pc2(path, samples, start_frame=FRAMES[0])
+    modifier = obj.modifiers.new("Captured", "MESH_CACHE")
+    modifier.cache_format = "PC2"
+    modifier.filepath = path
+    modifier.frame_start = FRAMES[0]
+
+
+def build(simulated: bool = True, cache_dir: str | None = None) -> dict[str, bpy.types.Object]:
+    """The four objects (and rigs) of a small retarget: returns them by role.
+
+    ``simulated``: the source skirt is simulated; otherwise it is "captured": a PC2 cache of the
+    skirt swinging around the body, played by a Mesh Cache modifier (``cache_dir`` holds it).
+    """
+    empty_scene()
+    source_body = capsule("Woman", radius=0.16, height=1.6, segments=32, rings=24)
+    target_body = capsule("Child", radius=0.11, height=1.0, segments=24, rings=16)
+    rig(source_body, 1.6)
+    rig(target_body, 1.0)
+    source_cloth = tube("Skirt", radius=0.19, z_low=0.45, z_high=0.8, segments=24, rings=8)
+    target_cloth = tube("Skirt.child", radius=0.135, z_low=0.28, z_high=0.5, segments=24, rings=8)
+    if simulated:
+        simulate_cloth(source_cloth, source_body)
+    else:
+        rest = np.array([v.co for v in source_cloth.data.vertices])
+        frames = np.arange(FRAMES[0], FRAMES[1] + 1)
+        swing = 0.02 * np.sin(frames / 2.0)[:, None, None] * (0.8 - rest[None, :, 2:3]) / 0.35
+        samples = rest[None] + swing * np.array([1.0, 0.3, 0.0])
+        play_from_pc2(source_cloth, samples.astype(np.float32), f"{cache_dir}/captured_skirt.pc2")
+    return {"source_body": source_body, "source_cloth": source_cloth,
+            "target_body": target_body, "target_cloth": target_cloth}
+
+
+def configure(objects: dict[str, bpy.types.Object], output: str, **settings) -> None:
+    """Point the scene's Cloth Retarget settings at ``objects``, frames FRAMES, rest frame 1."""
+    config = bpy.context.scene.cloth_retarget
+    for role, obj in objects.items():
+        setattr(config, role, obj)
+    config.frame_start, config.frame_end = FRAMES
+    config.rest_frame = FRAMES[0]
+    config.output_path = output
+    for name, value in settings.items():
+        setattr(config, name, value)
