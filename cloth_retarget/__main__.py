@@ -14,11 +14,14 @@ def main(argv: list[str]) -> int:
         return 2
     import bpy
 
-    from . import cli, register
+    from . import cli, register, unregister
 
     bpy.ops.wm.open_mainfile(filepath=os.path.abspath(argv[0]))
     register()
-    return cli.main(argv[1:])
+    try:
+        return cli.main(argv[1:])
+    finally:
+        unregister()  # bpy 4.2 as a module crashes at exit with a CLI command still registered
 
 
 if __name__ == "__main__":

@@ -123,8 +123,9 @@ class CLOTHRETARGET_OT_bake(_FrameByFrame):
     bl_label = "Bake Body-Oriented Cloth"
 
     def make_task(self, context: bpy.types.Context) -> Task:
-        return Task(pipeline.run(pipeline.job_from_scene(context.scene), write_cloth=False,
-                                 bake_caches=True))
+        job = pipeline.job_from_scene(context.scene)
+        pipeline.prepare(job, write_cloth=False)
+        return Task(pipeline.run(job, write_cloth=False, bake_caches=True))
 
     def done_message(self, report: pipeline.RetargetReport) -> str:
         first, last = report.frames
@@ -139,10 +140,7 @@ class CLOTHRETARGET_OT_retarget(_FrameByFrame):
 
     def make_task(self, context: bpy.types.Context) -> Task:
         job = pipeline.job_from_scene(context.scene)
-        try:
-            pipeline.stored_binding(job)
-        except RetargetError:  # not bound yet, or bound to other objects: bind first
-            pipeline.bind(job)
+        pipeline.prepare(job, write_cloth=True)
         return Task(pipeline.run(job))
 
     def done_message(self, report: pipeline.RetargetReport) -> str:

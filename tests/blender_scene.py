@@ -46,7 +46,10 @@ def capsule(name: str, radius: float, height: float, segments: int, rings: int) 
 
 
 def rig(body: bpy.types.Object, height: float, turn: float = 0.6) -> bpy.types.Object:
-    """Two bones (hips, chest) split at mid height; the chest bends forward and the hips turn."""
+    """Two bones (hips, chest) split at mid height: the hips twist and lean, the chest bends.
+
+    Frames 1 and 2 hold the rest pose, so either can be the rest frame.
+    """
     armature = bpy.data.armatures.new(f"{body.name} rig")
     rig_object = _link(bpy.data.objects.new(f"{body.name} rig", armature))
     bpy.context.view_layer.objects.active = rig_object
@@ -67,13 +70,13 @@ def rig(body: bpy.types.Object, height: float, turn: float = 0.6) -> bpy.types.O
     modifier = body.modifiers.new("Armature", "ARMATURE")
     modifier.object = rig_object
     for frame in range(FRAMES[0], FRAMES[1] + 1):
-        phase = (frame - FRAMES[0]) / (FRAMES[1] - FRAMES[0])
-        for bone, axis, angle in (("hips", 2, turn * math.sin(math.pi * phase)),
-                                  ("chest", 0, 0.5 * turn * phase)):
+        phase = max(0.0, (frame - FRAMES[0] - 1) / (FRAMES[1] - FRAMES[0] - 1))
+        # bone-local axes: y runs along the bone (a twist), x and z bend it
+        poses = {"hips": (0.0, turn * math.sin(math.pi * phase), 0.25 * turn * phase),
+                 "chest": (0.5 * turn * phase, 0.0, 0.0)}
+        for bone, rotation in poses.items():
             pose_bone = rig_object.pose.bones[bone]
             pose_bone.rotation_mode = "XYZ"
-            rotation = [0.0, 0.0, 0.0]
-            rotation[axis] = angle
             pose_bone.rotation_euler = rotation
             pose_bone.keyframe_insert("rotation_euler", frame=frame)
     return rig_object

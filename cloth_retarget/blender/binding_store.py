@@ -43,13 +43,18 @@ def _pack(binding: Binding) -> dict:
     }
 
 
+def _array(prop, dtype) -> np.ndarray:
+    """A copy of an ID property array: a view would point into memory Blender frees on reload."""
+    return np.array(prop, dtype=dtype, copy=True)
+
+
 def _unpack(group) -> Binding:
     n, k = group["shape"]
     return Binding(
-        control_faces=np.asarray(group["control_faces"], dtype=np.int64),
-        slots=np.asarray(group["slots"], dtype=np.int64).reshape(n, k),
-        coords=np.asarray(group["coords"], dtype=np.float64).reshape(n, k, 3),
-        weights=np.asarray(group["weights"], dtype=np.float64).reshape(n, k),
+        control_faces=_array(group["control_faces"], np.int64),
+        slots=_array(group["slots"], np.int64).reshape(n, k),
+        coords=_array(group["coords"], np.float64).reshape(n, k, 3),
+        weights=_array(group["weights"], np.float64).reshape(n, k),
     )
 
 
@@ -79,7 +84,7 @@ def load(scene: bpy.types.Scene) -> StoredBinding | None:
         vertex_counts={role: int(group["vertex_counts"][role]) for role in ROLES},
         source=_unpack(group["source"]),
         target=_unpack(group["target"]),
-        target_rest_distance=np.asarray(group["target_rest_distance"], dtype=np.float64),
+        target_rest_distance=_array(group["target_rest_distance"], np.float64),
         k=int(group["k"]),
         max_distance=float(group["max_distance"]),
     )

@@ -45,7 +45,8 @@ def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
     modifier.interpolation = "LINEAR"
     modifier.forward_axis = "POS_Y"
     modifier.up_axis = "POS_Z"
-    modifier.flip_axis = (False, False, False)
+    # an enum set up to 4.x, three booleans from 5.0
+    modifier.flip_axis = set() if isinstance(modifier.flip_axis, set) else (False, False, False)
     modifier.factor = 1.0
     modifier.vertex_group = ""
     modifier.use_pin_to_last = True  # stays last whatever the user adds later

@@ -318,6 +318,17 @@ def stored_binding(job: Job) -> binding_store.StoredBinding:
     return stored
 
 
+def prepare(job: Job, write_cloth: bool) -> None:
+    """Check the whole job, then bind if nothing is bound yet for these objects.
+
+    A binding for changed meshes is not silently replaced: :func:`run` refuses it.
+    """
+    validate(job, need_output=write_cloth)
+    stored = binding_store.load(job.scene)
+    if stored is None or any(stored.objects[role] != obj for role, obj in job.objects.items()):
+        bind(job)
+
+
 # --- steps 2-7: bake and retarget ------------------------------------------------------------
 
 

@@ -1,0 +1,36 @@
+# Cloth Retarget: every command a developer or CI needs. Needs python3 (3.11, as bpy's wheels)
+# and the package registries; everything else is installed here on first use.
+PYTHON ?= python3
+VENV := .venv
+BPY5 := $(VENV)/bpy-5.0.1
+BPY42 := $(VENV)/bpy-4.2
+TRIMESH_WHEEL := wheels/trimesh-5.2.4-py3-none-any.whl
+TRIMESH_SHA256 := 7df0c41da5733bc55b701d2ad5a22f2100733c006d6a2a83177c39264d0d1b03
+
+.PHONY: test test-5 test-4.2 demo bench e2e wheels clean
+
+# The unmodified PyPI wheel the extension bundles, checked against its known hash.
+$(TRIMESH_WHEEL):
+	mkdir -p wheels
+	$(PYTHON) -m pip download -q --no-deps --only-binary=:all: trimesh==5.2.4 -d wheels
+	echo "$(TRIMESH_SHA256)  $@" | sha256sum -c --quiet -
+wheels: $(TRIMESH_WHEEL)
+
+# Blender as a Python module, 5.0 and the 4.2 LTS, each with the bundled trimesh wheel.
+$(BPY5)/.installed: $(TRIMESH_WHEEL)
+	$(PYTHON) -m venv $(BPY5)
+	$(BPY5)/bin/pip install -q bpy==5.0.1 pytest $(TRIMESH_WHEEL)
+	touch $@
+$(BPY42)/.installed: $(TRIMESH_WHEEL)
+	$(PYTHON) -m venv $(BPY42)
+	$(BPY42)/bin/pip install -q bpy==4.2.23 "numpy<2" pytest $(TRIMESH_WHEEL)
+	touch $@
+
+test-5: $(BPY5)/.installed
+	$(BPY5)/bin/python -m pytest -q
+test-4.2: $(BPY42)/.installed
+	$(BPY42)/bin/python -m pytest -q
+test: test-5 test-4.2
+
+clean:
+	rm -rf $(VENV) wheels out

@@ -1,0 +1,101 @@
+"""The headless command, run as a new process: ``python -m cloth_retarget SCENE.blend ...``."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+
+import blender_scene
+from blender_scene import FRAMES
+from cloth_retarget.core.pc2 import read_pc2
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def scene_file(addon, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("cli")
+    blender_scene.build(simulated=True)
+    blender_scene.tube("Scarf", 0.1, 1.2, 1.4, segments=16, rings=4)  # another garment
+    path = folder / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+def command(scene, out, *extra, frames=FRAMES, rest=FRAMES[0], **overrides):
+    flags = {"source-body": "Woman", "source-cloth": "Skirt", "target-body": "Child",
+             "target-cloth": "Skirt.child", **overrides}
+    args = [sys.executable, "-m", "cloth_retarget", str(scene)]
+    for flag, value in flags.items():
+        args += [f"--{flag}", value]
+    args += ["--frames", str(frames[0]), str(frames[1]), "--rest-frame", str(rest),
+             "--output", str(out / "skirt.pc2"), "--report", str(out / "report.json"), *extra]
+    return subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
+
+
+def test_a_retarget_writes_pc2_report_and_blend(scene_file, tmp_path):
+    done = command(scene_file, tmp_path, "--save", str(tmp_path / "result.blend"),
+                   "--bake-body-oriented", frames=(2, 11), rest=2)
+    assert done.returncode == 0, done.stderr
+    samples, start, _ = read_pc2(tmp_path / "skirt.pc2")
+    assert samples.shape[0] == 10 and start == 2.0, "--frames is inclusive, first sample is START"
+    report = json.loads((tmp_path / "report.json").read_text())
+    for measure in ("penetration_rate", "worst_depth", "detail_ratio", "stretch", "source_stretch",
+                    "jitter", "source_jitter"):
+        assert isinstance(report["quality"][measure], float), measure
+    assert report["quality"]["penetration_rate"] == 0.0
+    assert {"evaluate", "body_oriented", "body_collision", "total"} <= set(report["seconds"])
+    # the saved scene plays the PC2 on the target cloth through its Mesh Cache modifier
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "result.blend"))
+    target = bpy.data.objects["Skirt.child"]
+    modifier = target.modifiers["Cloth Retarget"]
+    assert modifier.filepath == "//skirt.pc2"
+    scene = bpy.context.scene
+    for index, frame in enumerate(range(2, 12)):
+        scene.frame_set(frame)
+        mesh = target.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        played = np.array([v.co for v in mesh.vertices])
+        assert np.abs(played - samples[index]).max() < 1e-6
+    assert scene.cloth_retarget.target_body.name == "Child"
+    assert len([o for o in bpy.data.objects if o.get("cloth_retarget_role")]) == 2
+
+
+BAD = {
+    "missing object": ({"target-body": "Nobody"}, "no object named 'Nobody'"),
+    "not a mesh": ({"target-body": "Child rig"}, "'Child rig' is not a mesh (it is a armature)"),
+    "other cloth mesh": ({"target-cloth": "Scarf"}, "must be the same mesh"),
+    "same object twice": ({"target-cloth": "Child"}, "'Child' is both the target body and the target cloth"),
+    "empty range": ({"frames": (8, 4)}, "frame range 8..4 is empty"),
+    "outside the scene": ({"frames": (1, 99)}, "outside the scene's 1..12"),
+    "rest outside range": ({"rest": 20}, "rest frame 20 is outside the frame range"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_exits_non_zero_with_one_line_and_writes_nothing(scene_file, tmp_path, case):
+    overrides, message = BAD[case]
+    overrides = dict(overrides)
+    frames = overrides.pop("frames", FRAMES)
+    rest = overrides.pop("rest", FRAMES[0])
+    done = command(scene_file, tmp_path, frames=frames, rest=rest, **overrides)
+    errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
+    assert done.returncode == 2
+    assert len(errors) == 1 and message in errors[0], done.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unwritable_output_is_refused(scene_file, tmp_path):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    done = command(scene_file, locked / "missing")
+    assert done.returncode == 2 and "does not exist" in done.stderr
+    assert list(locked.iterdir()) == []
+
+
+def test_a_missing_scene_file_is_refused(tmp_path):
+    done = command(tmp_path / "nothing.blend", tmp_path)
+    assert done.returncode == 2 and "no .blend file at" in done.stderr

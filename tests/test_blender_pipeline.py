@@ -1,0 +1,129 @@
+"""The add-on inside Blender (bpy as a module): operators on small generated scenes."""
+
+import bpy
+import numpy as np
+import pytest
+
+import blender_scene
+from blender_scene import FRAMES
+from cloth_retarget.blender import binding_store, mesh_cache, pipeline
+from cloth_retarget.blender.mesh_io import local_positions, world_positions
+from cloth_retarget.blender.shape_key_cache import cache_objects
+from cloth_retarget.core.pc2 import read_pc2
+
+
+@pytest.fixture(params=["simulated", "captured"])
+def scene_objects(request, addon, tmp_path):
+    objects = blender_scene.build(simulated=request.param == "simulated", cache_dir=str(tmp_path))
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
+    return objects
+
+
+def evaluated_local(obj, frame):
+    bpy.context.scene.frame_set(frame)
+    return local_positions(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data)
+
+
+def test_operators_bind_bake_retarget_and_clear(scene_objects, tmp_path):
+    target = scene_objects["target_cloth"]
+    before = {obj.name for obj in bpy.data.objects}
+    assert bpy.ops.cloth_retarget.bind() == {"FINISHED"}
+    assert bpy.ops.cloth_retarget.bake() == {"FINISHED"}
+    assert bpy.ops.cloth_retarget.retarget() == {"FINISHED"}
+
+    modifier = mesh_cache.find_modifier(target)
+    assert modifier.cache_format == "PC2" and modifier.frame_start == FRAMES[0]
+    assert modifier == target.modifiers[-1]
+    samples, start, _ = read_pc2(tmp_path / "skirt.pc2")
+    assert samples.shape == (FRAMES[1] - FRAMES[0] + 1, len(target.data.vertices), 3)
+    assert start == FRAMES[0]
+    caches = {obj.get("cloth_retarget_role"): obj for obj in cache_objects()}
+    assert set(caches) == {"body_oriented_source", "body_oriented_target"}
+    for cache in caches.values():
+        assert len(cache.data.shape_keys.key_blocks) == 1 + FRAMES[1] - FRAMES[0] + 1
+    assert bpy.context.scene.frame_current == FRAMES[0], "the current frame is put back"
+
+    assert bpy.ops.cloth_retarget.clear() == {"FINISHED"}
+    assert mesh_cache.find_modifier(target) is None and not cache_objects()
+    assert binding_store.load(bpy.context.scene) is None
+    assert {obj.name for obj in bpy.data.objects} == before
+    assert (tmp_path / "skirt.pc2").exists(), "Clear leaves files alone"
+
+
+def test_mesh_cache_playback_equals_the_pc2_written(scene_objects, tmp_path):
+    bpy.ops.cloth_retarget.retarget()
+    samples, _, _ = read_pc2(tmp_path / "skirt.pc2")
+    for index, frame in enumerate(range(FRAMES[0], FRAMES[1] + 1)):
+        played = evaluated_local(scene_objects["target_cloth"], frame)
+        assert np.abs(played - samples[index]).max() < 1e-6, f"frame {frame}"
+
+
+def test_the_rest_frame_reproduces_the_target_cloth(scene_objects, tmp_path):
+    target = scene_objects["target_cloth"]
+    rest = np.array([v.co for v in target.data.vertices])
+    bpy.ops.cloth_retarget.retarget()
+    samples, _, _ = read_pc2(tmp_path / "skirt.pc2")
+    assert np.abs(samples[0] - rest).max() < 1e-6
+
+
+def test_shape_key_caches_play_the_body_oriented_cloth(scene_objects, tmp_path):
+    bpy.ops.cloth_retarget.bake()
+    cache = next(o for o in cache_objects() if o["cloth_retarget_role"] == "body_oriented_target")
+    rest = world_positions(scene_objects["target_cloth"], bpy.context.evaluated_depsgraph_get())
+    for frame in (FRAMES[0], 6, FRAMES[1]):
+        keyed = evaluated_local(cache, frame)
+        expected = np.array([v.co for v in cache.data.shape_keys.key_blocks[f"frame {frame}"].data])
+        assert np.abs(keyed - expected).max() < 1e-6, f"frame {frame} plays its own shape key"
+    assert np.abs(evaluated_local(cache, FRAMES[0]) - rest).max() < 1e-5
+    moved = evaluated_local(cache, FRAMES[1])
+    assert np.abs(moved - rest).max() > 0.01, "the body-oriented cloth follows the body"
+
+
+def test_retargeted_cloth_stays_out_of_the_target_body(scene_objects, tmp_path):
+    bpy.ops.cloth_retarget.retarget()
+    report = pipeline.Task(pipeline.run(pipeline.job_from_scene(bpy.context.scene))).run()
+    assert report.quality["penetration_rate"] == 0.0
+    assert report.quality["frames"] == FRAMES[1] - FRAMES[0] + 1
+
+
+def test_rerunning_replaces_and_never_duplicates(scene_objects):
+    for _ in range(2):
+        bpy.ops.cloth_retarget.bake()
+        bpy.ops.cloth_retarget.retarget()
+    target = scene_objects["target_cloth"]
+    assert [m.type for m in target.modifiers].count("MESH_CACHE") == 1
+    assert len(cache_objects()) == 2
+    assert len([a for a in bpy.data.actions if a.users == 0]) == 0
+
+
+def test_a_moved_and_scaled_target_still_lines_up(scene_objects, tmp_path):
+    for role in ("target_body", "target_cloth"):
+        obj = scene_objects[role]
+        if obj.parent is None:
+            obj.location = (2.0, 1.0, 0.0)
+            obj.scale = (1.5, 1.5, 1.5)
+    rig = bpy.data.objects["Child rig"]
+    rig.location, rig.scale = (2.0, 1.0, 0.0), (1.5, 1.5, 1.5)
+    bpy.context.view_layer.update()
+    rest = np.array([v.co for v in scene_objects["target_cloth"].data.vertices])
+    bpy.ops.cloth_retarget.retarget()
+    samples, _, _ = read_pc2(tmp_path / "skirt.pc2")
+    assert np.abs(samples[0] - rest).max() < 1e-5, "object-local coordinates of the target cloth"
+    report = pipeline.Task(pipeline.run(pipeline.job_from_scene(bpy.context.scene))).run()
+    assert report.quality["penetration_rate"] == 0.0
+
+
+def test_cancelling_leaves_nothing_behind(scene_objects, tmp_path):
+    job = pipeline.job_from_scene(bpy.context.scene)
+    pipeline.bind(job)
+    objects_before = {obj.name for obj in bpy.data.objects}
+    meshes_before = {mesh.name for mesh in bpy.data.meshes}
+    task = pipeline.Task(pipeline.run(job, bake_caches=True))
+    for _ in range(3):
+        assert task.step()
+    task.cancel()
+    assert not (tmp_path / "skirt.pc2").exists() and list(tmp_path.glob("*.tmp")) == []
+    assert {obj.name for obj in bpy.data.objects} == objects_before
+    assert {mesh.name for mesh in bpy.data.meshes} == meshes_before
+    assert mesh_cache.find_modifier(scene_objects["target_cloth"]) is None
+    assert bpy.context.scene.frame_current == FRAMES[0]
