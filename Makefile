@@ -32,5 +32,10 @@ test-4.2: $(BPY42)/.installed
 	$(BPY42)/bin/python -m pytest -q
 test: test-5 test-4.2
 
+# Real Blender (5.2 LTS from Debian, provisioned and cached by tests/e2e/provision_blender.sh
+# unless $$BLENDER is set): validate, build, install, and drive the extension headless and in its GUI.
+e2e: $(TRIMESH_WHEEL) $(BPY5)/.installed
+	PYTHON=$(abspath $(BPY5))/bin/python tests/e2e/run.sh
+
 clean:
 	rm -rf $(VENV) wheels out

@@ -52,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
                         default=_DEFAULTS.scale_details)
     parser.add_argument("--self-collision", action=argparse.BooleanOptionalAction,
                         default=_DEFAULTS.self_collision)
+    parser.add_argument("--smoothing-passes", type=int, default=_DEFAULTS.smoothing_passes, metavar="N")
+    parser.add_argument("--strain-passes", type=int, default=_DEFAULTS.strain_passes, metavar="N")
+    parser.add_argument("--pin-group", default="", metavar="GROUP",
+                        help="vertex group of the source cloth kept where the binding puts it")
     parser.add_argument("--bake-body-oriented", action="store_true",
                         help="also bake the body-oriented shape-key caches (for --save)")
     return parser
@@ -80,6 +84,9 @@ def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job:
     settings.detail_mode = args.detail_mode.upper()
     settings.scale_details = args.scale_details
     settings.self_collision = args.self_collision
+    settings.smoothing_passes = args.smoothing_passes
+    settings.strain_passes = args.strain_passes
+    settings.pin_group = args.pin_group
     settings.output_path = os.path.abspath(args.output)
     return pipeline.job_from_scene(scene)
 

@@ -70,6 +70,12 @@ class CLOTHRETARGET_PT_options(bpy.types.Panel):
         collision = layout.column(align=True)
         collision.prop(settings, "collision_offset")
         collision.prop(settings, "self_collision")
+        collision.prop(settings, "smoothing_passes")
+        collision.prop(settings, "strain_passes")
+        if settings.source_cloth is not None:
+            layout.prop_search(settings, "pin_group", settings.source_cloth, "vertex_groups")
+        else:
+            layout.prop(settings, "pin_group")
 
 
 CLASSES = (CLOTHRETARGET_PT_main, CLOTHRETARGET_PT_options)

@@ -55,6 +55,18 @@ class CLOTHRETARGET_PG_settings(bpy.types.PropertyGroup):
     self_collision: BoolProperty(
         name="Self Collision", default=_DEFAULTS.self_collision,
         description="Shorten detail vectors that would pierce the body-oriented target cloth")
+    smoothing_passes: IntProperty(
+        name="Smoothing Passes", default=_DEFAULTS.smoothing_passes, min=0, max=50,
+        description="Rounds that smooth the collision correction over the cloth (no dents or "
+        "spikes), each followed by pushing the cloth out again; 0 is the paper's method")
+    strain_passes: IntProperty(
+        name="Strain Passes", default=_DEFAULTS.strain_passes, min=0, max=50,
+        description="Rounds that restore edge lengths towards the target cloth's rest lengths "
+        "(no rubber stretch), each followed by pushing the cloth out again")
+    pin_group: StringProperty(
+        name="Pin Group", default="",
+        description="Vertex group of the source cloth whose vertices stay where the binding "
+        "puts them (e.g. the waistband pinned in the simulation)")
     output_path: StringProperty(
         name="Output", default="//cloth_retarget.pc2", subtype="FILE_PATH",
         description="PC2 file the retargeted cloth is written to")

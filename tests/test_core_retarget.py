@@ -5,7 +5,7 @@ import pytest
 
 from cloth_retarget.core.binding import bind
 from cloth_retarget.core.collision import (BodySurface, BruteForceHits, BruteForceSurface,
-                                           push_out_of_body, shorten_piercing_details)
+                                           Proximity, push_out_of_body, shorten_piercing_details)
 from cloth_retarget.core.detail import DetailMode, size_ratio, transfer_details
 from cloth_retarget.core.mesh import local_frames, tangent_neighbors, unique_edges, vertex_triangles
 from cloth_retarget.core.retarget import RestState, Retargeter, RetargetOptions
@@ -19,7 +19,9 @@ def surface(positions, triangles):
 def test_a_vertex_inside_a_sphere_ends_at_the_offset_outside():
     body, triangles = uv_sphere(1.0, rings=24, segments=48)
     points = np.array([[0.0, 0.0, 0.8], [0.5, 0.5, 0.0], [0.0, 1.2, 0.0]])
-    moved, signed = push_out_of_body(points, surface(body, triangles), np.full(3, 0.01))
+    proximity = Proximity(surface(body, triangles), points)
+    moved = push_out_of_body(points, proximity, np.full(3, 0.01))
+    signed = proximity.signed
     radius = np.linalg.norm(moved, axis=1)
     # the first two come out to 1 cm outside the faceted sphere (facets sag up to 5 mm inside
     # the round one), the outside one stays
@@ -103,3 +105,57 @@ def test_a_detail_pushing_into_the_smaller_target_is_resolved():
     result = retargeter.frame(body, sagging, surface(target_body, triangles))
     assert result.signed_distance.min() >= -1e-9
     assert (result.signed_distance >= np.minimum(retargeter.clearance, 0.004) - 1e-3).all()
+
+
+def test_proximity_is_exact_below_the_threshold_and_a_lower_bound_above():
+    body, triangles = uv_sphere(1.0, rings=16, segments=32)
+    body_surface = surface(body, triangles)
+    rng = np.random.default_rng(5)
+    start = rng.normal(size=(300, 3))
+    start *= rng.uniform(0.8, 1.6, size=(300, 1)) / np.linalg.norm(start, axis=1, keepdims=True)
+    proximity = Proximity(body_surface, start)
+    moved = start + rng.normal(scale=0.05, size=start.shape)
+    lower = proximity.update(moved, 0.1)
+    exact = body_surface.sample(moved)[2]
+    near = exact < 0.1
+    assert np.allclose(lower[near], exact[near]) and (lower <= exact + 1e-12).all()
+    assert proximity.queries < 2 * len(start), "far vertices were not queried again"
+
+
+def test_edge_projection_restores_rest_lengths_and_keeps_fixed_vertices():
+    from cloth_retarget.core.strain import EdgeLengths
+
+    rest = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0.0]])
+    edges = np.array([[0, 1], [1, 2], [2, 3]])
+    stretched = rest * [1.5, 1, 1]
+    fixed = np.array([True, False, False, False])
+    projection = EdgeLengths(edges, np.ones(3), 4)
+    restored = projection.project(stretched, passes=200, fixed=fixed)
+    assert np.allclose(np.linalg.norm(np.diff(restored, axis=0), axis=1), 1.0, atol=1e-3)
+    assert np.array_equal(restored[0], stretched[0])
+
+
+@pytest.mark.parametrize("passes", [(0, 0), (3, 0), (0, 3), (3, 3)])
+def test_every_round_of_smoothing_and_strain_keeps_the_cloth_out(passes):
+    body, cloth, target_body, target_cloth, triangles, paper = skirt_case(0.5)
+    options = RetargetOptions(collision_offset=0.004, smoothing_passes=passes[0], strain_passes=passes[1])
+    retargeter = Retargeter(paper.rest, options, BruteForceHits)
+    sagging = cloth.copy()
+    top = np.argsort(cloth[:, 2])[-25:]
+    sagging[top] -= [0, 0, 0.06]  # the top cap dips into the body
+    target_surface = surface(target_body, triangles)
+    result = retargeter.frame(body, sagging, target_surface)
+    exact = target_surface.sample(result.cloth)[2]
+    assert exact.min() > -1e-3
+    assert np.abs(retargeter.frame(body, cloth, target_surface).cloth - target_cloth).max() < 1e-12
+
+
+def test_pinned_vertices_stay_where_the_binding_puts_them():
+    body, cloth, target_body, _, triangles, paper = skirt_case(0.5)
+    pinned = cloth[:, 2] > 0.3
+    rest = RestState(**{**paper.rest.__dict__, "pinned": pinned})
+    retargeter = Retargeter(rest, RetargetOptions(strain_passes=3, smoothing_passes=2), BruteForceHits)
+    swinging = cloth + np.random.default_rng(2).normal(scale=0.01, size=cloth.shape)
+    result = retargeter.frame(body, swinging, surface(target_body, triangles))
+    assert np.abs(result.cloth[pinned] - result.body_oriented_target[pinned]).max() < 1e-12
+    assert np.abs(result.cloth[~pinned] - result.body_oriented_target[~pinned]).max() > 1e-3

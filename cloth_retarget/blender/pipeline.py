@@ -68,6 +68,7 @@ class Job:
     k: int
     max_distance: float
     options: RetargetOptions
+    pin_group: str
     output_path: str
 
     @property
@@ -98,7 +99,10 @@ def job_from_scene(scene: bpy.types.Scene) -> Job:
             scale_details=settings.scale_details,
             collision_offset=settings.collision_offset,
             self_collision=settings.self_collision,
+            smoothing_passes=settings.smoothing_passes,
+            strain_passes=settings.strain_passes,
         ),
+        pin_group=settings.pin_group,
         output_path=bpy.path.abspath(settings.output_path),
     )
 
@@ -150,6 +154,8 @@ def validate(job: Job, need_output: bool = True) -> None:
         )
     if source.num_vertices == 0:
         raise RetargetError(f"source cloth '{job.source_cloth.name}' has no vertices")
+    if job.pin_group and job.pin_group not in job.source_cloth.vertex_groups:
+        raise RetargetError(f"source cloth '{job.source_cloth.name}' has no vertex group '{job.pin_group}'")
     if need_output:
         check_writable(job.output_path, "output")
 
@@ -240,6 +246,22 @@ def body_surface(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, topology
                  sample: MeshSample) -> BodySurface:
     query = BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix)
     return BodySurface(sample.world, topology.triangles, query)
+
+
+def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
+    """Vertices (N,) bool with more than half weight in the cloth's vertex group ``group_name``."""
+    if not group_name:
+        return None
+    if len(cloth.data.vertices) != count:
+        raise RetargetError(f"pin group '{group_name}' is on the mesh before modifiers, which has "
+                            f"{len(cloth.data.vertices)} vertices, not {count}")
+    group = cloth.vertex_groups[group_name].index
+    weights = np.zeros(count)
+    for vertex in cloth.data.vertices:  # once per retarget; there is no bulk read of weights
+        for element in vertex.groups:
+            if element.group == group:
+                weights[vertex.index] = element.weight
+    return weights > 0.5
 
 
 def _check_count(job: Job, role: str, count: int, expected: int, frame: int) -> None:
@@ -387,6 +409,7 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
                 source_cloth_rest=rest["source_cloth"].world,
                 target_cloth_rest=rest["target_cloth"].world,
                 target_rest_distance=stored.target_rest_distance,
+                pinned=pinned_vertices(job.source_cloth, job.pin_group, stored.source.num_vertices),
             ),
             job.options,
             make_hits=lambda positions, triangles: BVHFirstHits(

@@ -85,23 +85,51 @@ class BruteForceSurface:
         return triangle, barycentric
 
 
-def push_out_of_body(
-    points: np.ndarray, body: BodySurface, clearance: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The paper's cloth-body step: vertices closer than ``clearance`` (N,) move out along the normal.
+class Proximity:
+    """Signed distances (N,) of a moving cloth to one frame's body, queried only where needed.
 
-    Returns the new points (N, 3) and their signed distances (N,) after the move (re-measured:
-    on a curved body a pushed vertex need not land exactly at its clearance).
+    The distance to a fixed surface changes no faster than the point moves (it is 1-Lipschitz),
+    so a vertex whose last exact distance, less how far it has moved since, still clears a
+    threshold needs no new query: :meth:`update` gives exact values wherever they could be below
+    the threshold and certified lower bounds elsewhere.
     """
-    nearest, normal, signed = body.sample(points)
-    inside = signed < clearance
-    if not inside.any():
-        return points, signed
+
+    def __init__(self, body: BodySurface, points: np.ndarray):
+        self.body = body
+        self._reference = points.copy()
+        self.nearest, self.normal, self._exact = body.sample(points)
+        self.signed = self._exact.copy()
+        self.queries = len(points)
+
+    def update(self, points: np.ndarray, threshold: np.ndarray | float) -> np.ndarray:
+        """Distances of ``points`` (N, 3): exact where below ``threshold``, else lower bounds."""
+        bound = self._exact - np.linalg.norm(points - self._reference, axis=1)
+        stale = np.flatnonzero(bound < threshold)
+        if len(stale):
+            nearest, normal, exact = self.body.sample(points[stale])
+            self._reference[stale] = points[stale]
+            self.nearest[stale], self.normal[stale], self._exact[stale] = nearest, normal, exact
+            bound[stale] = exact
+            self.queries += len(stale)
+        self.signed = bound
+        return bound
+
+
+def push_out_of_body(points: np.ndarray, proximity: Proximity, clearance: np.ndarray) -> np.ndarray:
+    """The paper's cloth-body step: vertices closer than ``clearance`` (N,) move out to
+    ``q + clearance n`` along the body normal at their nearest point ``q``.
+
+    ``proximity.signed`` holds the distances after the move (re-measured: on a curved body a
+    pushed vertex need not land exactly at its clearance).
+    """
+    signed = proximity.update(points, clearance)
+    inside = np.flatnonzero(signed < clearance)
+    if not len(inside):
+        return points
     moved = points.copy()
-    moved[inside] = nearest[inside] + clearance[inside, None] * normal[inside]
-    signed = signed.copy()
-    signed[inside] = body.sample(moved[inside])[2]
-    return moved, signed
+    moved[inside] = proximity.nearest[inside] + clearance[inside, None] * proximity.normal[inside]
+    proximity.update(moved, clearance)
+    return moved
 
 
 def shorten_piercing_details(

@@ -15,9 +15,10 @@ import numpy as np
 
 from .binding import Binding
 from .body_oriented import body_oriented_cloth
-from .collision import BodySurface, FirstHits, push_out_of_body, shorten_piercing_details
+from .collision import BodySurface, FirstHits, Proximity, push_out_of_body, shorten_piercing_details
 from .detail import DetailMode, detail_vectors, size_ratio, transfer_details
-from .mesh import local_frames, tangent_neighbors, vertex_triangles
+from .mesh import edge_lengths, local_frames, tangent_neighbors, vertex_triangles
+from .strain import EdgeLengths, neighbor_mean
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,10 @@ class RetargetOptions:
     scale_details: bool = False
     collision_offset: float = 0.004  #: scene units kept between cloth and target body
     self_collision: bool = True
+    #: rounds of {smooth the collision correction over the cloth, push out again}; 0: the paper
+    smoothing_passes: int = 0
+    #: rounds of {restore edge lengths towards the target's rest lengths, push out again}
+    strain_passes: int = 0
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,7 @@ class RestState:
     source_cloth_rest: np.ndarray
     target_cloth_rest: np.ndarray
     target_rest_distance: np.ndarray
+    pinned: np.ndarray | None = None  #: (N,) bool: vertices kept where the binding puts them
 
 
 @dataclass(frozen=True)
@@ -81,7 +87,12 @@ class Retargeter:
             if options.scale_details else None
         )
         self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)
+        self._edges = EdgeLengths(rest.cloth_edges, edge_lengths(rest.target_cloth_rest, rest.cloth_edges),
+                                  num_vertices)
+        self._degree = np.bincount(rest.cloth_edges.ravel(), minlength=num_vertices)
+        self._pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
         self.timings: defaultdict[str, float] = defaultdict(float)
+        self.nearest_queries = 0  #: nearest-point queries made, all frames
 
     def body_oriented_source(self, source_body: np.ndarray) -> np.ndarray:
         return body_oriented_cloth(self.rest.source_binding, source_body, self.rest.source_body_triangles)
@@ -113,9 +124,32 @@ class Retargeter:
                 bo_target, details, hits, self._own_triangles, options.collision_offset
             )
             clock.lap("self_collision")
-        cloth, signed = push_out_of_body(bo_target + details, target_body, self.clearance)
+        if self._pinned is not None:
+            details[self._pinned] = 0.0
+        cloth, signed = self.resolve(bo_target + details, target_body)
         clock.lap("body_collision")
         return FrameResult(cloth, signed, bo_source, bo_target)
+
+    def resolve(self, transferred: np.ndarray, body: BodySurface) -> tuple[np.ndarray, np.ndarray]:
+        """Step 6 for the transferred cloth (N, 3): the cloth and its signed distances (N,).
+
+        The paper's push-out, then the optional rounds that smooth its correction over the cloth
+        and restore edge lengths, each followed by a push-out, so none leaves a vertex inside.
+        """
+        clearance, fixed = self.clearance, self._pinned
+        proximity = Proximity(body, transferred)
+        cloth = push_out_of_body(transferred, proximity, clearance)
+        for _ in range(self.options.smoothing_passes):
+            correction = cloth - transferred
+            correction = 0.5 * (correction + neighbor_mean(correction, self.rest.cloth_edges, self._degree))
+            if fixed is not None:
+                correction[fixed] = 0.0
+            cloth = push_out_of_body(transferred + correction, proximity, clearance)
+        for _ in range(self.options.strain_passes):
+            cloth = self._edges.project(cloth, 1, fixed)
+            cloth = push_out_of_body(cloth, proximity, clearance)
+        self.nearest_queries += proximity.queries
+        return cloth, proximity.signed
 
 
 class _Clock:
