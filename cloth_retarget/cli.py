@@ -12,13 +12,13 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 
 import bpy
 
 from .blender import pipeline
 from .blender.pipeline import RetargetError, Task
 from .core.detail import DetailMode
+from .core.files import write_atomically
 from .core.retarget import RetargetOptions
 
 PROG = "cloth_retarget"
@@ -91,14 +91,6 @@ def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job:
     return pipeline.job_from_scene(scene)
 
 
-def _write_json(path: str, data: dict) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".report.", suffix=".tmp", dir=folder)
-    with os.fdopen(fd, "w") as file:
-        json.dump(data, file, indent=2)
-    os.replace(tmp, path)
-
-
 def main(argv: list[str]) -> int:
     """Run the command; returns the exit code."""
     try:
@@ -122,7 +114,7 @@ def main(argv: list[str]) -> int:
     data["blender_version"] = bpy.app.version_string
     data["scene"] = bpy.data.filepath
     data["objects"] = {role: obj.name for role, obj in job.objects.items()}
-    _write_json(args.report, data)
+    write_atomically(args.report, json.dumps(data, indent=2).encode())
     if args.save:
         bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.save), relative_remap=True)
     quality = report.quality

@@ -55,3 +55,14 @@ def test_measures_of_a_known_motion():
     mean_norm = np.linalg.norm(rest, axis=1).mean()
     assert summary["jitter"] == pytest.approx(0.2 * mean_norm / 2.0)
     assert summary["penetration_rate"] == 0.0
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        path = write_pc2(tmp_path / "shared.pc2", np.zeros((1, 1, 3), np.float32), start_frame=1)
+    finally:
+        os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o644, "a render node running as another user can read it"

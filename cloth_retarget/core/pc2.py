@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import os
 import struct
-import tempfile
 from pathlib import Path
 from types import TracebackType
 
 import numpy as np
+
+from .files import commit, temporary_beside
 
 HEADER = struct.Struct("<12siiffi")
 SIGNATURE = b"POINTCACHE2\0"
@@ -29,9 +30,7 @@ class PC2Writer:
         self.num_points = num_points
         self.samples = 0
         self._start, self._sampling = float(start_frame), float(sampling)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
-        self._tmp = Path(tmp)
-        self._file = os.fdopen(fd, "wb")
+        self._file, self._tmp = temporary_beside(self.path)
         self._file.write(self._header())
 
     def _header(self) -> bytes:
@@ -47,11 +46,7 @@ class PC2Writer:
     def commit(self) -> Path:
         self._file.seek(0)
         self._file.write(self._header())
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
-        os.replace(self._tmp, self.path)
-        return self.path
+        return commit(self._file, self._tmp, self.path)
 
     def discard(self) -> None:
         self._file.close()

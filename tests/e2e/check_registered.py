@@ -1,0 +1,74 @@
+"""Inside the real Blender: the installed extension is enabled and registered.
+
+    blender -b [--factory-startup --addons MODULE] --python-exit-code 1 \
+        --python check_registered.py -- MODULE [--in-prefs]
+
+--in-prefs: also require MODULE among the user preferences' enabled add-ons (installed and
+enabled by `extension install-file -e`; --factory-startup ignores the preferences).
+--toggle: then disable it (everything unregistered, no error) and enable it again (all back).
+Prints "E2E-REGISTERED: ok ..." or raises (exit code 1).
+"""
+
+import sys
+
+import addon_utils
+import bpy
+
+args = sys.argv[sys.argv.index("--") + 1:]
+module = args[0]
+problems = []
+
+
+def check_registered(problems: list[str]) -> None:
+    default, loaded = addon_utils.check(module)
+    if not loaded:
+        problems.append(f"{module} is not loaded (addon_utils.check -> default={default}, loaded={loaded})")
+    for cls in ("CLOTHRETARGET_PT_main", "CLOTHRETARGET_PT_options"):
+        if not hasattr(bpy.types, cls):
+            problems.append(f"bpy.types.{cls} is not registered")
+    for op in ("bind", "bake", "retarget", "clear"):
+        try:
+            getattr(bpy.ops.cloth_retarget, op).get_rna_type()
+        except (KeyError, AttributeError) as error:
+            problems.append(f"bpy.ops.cloth_retarget.{op} is not registered ({error})")
+    if not hasattr(bpy.types.Scene, "cloth_retarget"):
+        problems.append("bpy.types.Scene.cloth_retarget does not exist")
+    else:
+        group = bpy.types.Scene.bl_rna.properties["cloth_retarget"].fixed_type.identifier
+        if group != "CLOTHRETARGET_PG_settings":
+            problems.append(f"Scene.cloth_retarget points to a {group}")
+        bpy.context.scene.cloth_retarget.frame_end  # readable on the current scene
+
+
+check_registered(problems)
+if "--in-prefs" in args and module not in bpy.context.preferences.addons:
+    problems.append(f"{module} is not enabled in the preferences: {sorted(bpy.context.preferences.addons.keys())}")
+try:
+    import trimesh  # the bundled wheel, installed into the extensions' site-packages on enable
+
+    trimesh_version = trimesh.__version__
+    if trimesh_version != "5.2.4":
+        problems.append(f"trimesh {trimesh_version} imported, not the bundled 5.2.4 ({trimesh.__file__})")
+except ImportError as error:
+    problems.append(f"the bundled trimesh wheel does not import: {error}")
+    trimesh_version = None
+
+toggled = ""
+if "--toggle" in args and not problems:
+    addon_utils.disable(module, default_set=False)
+    left = [name for name in ("CLOTHRETARGET_PT_main", "CLOTHRETARGET_PT_options") if hasattr(bpy.types, name)]
+    if hasattr(bpy.types.Scene, "cloth_retarget"):
+        left.append("Scene.cloth_retarget")
+    if addon_utils.check(module)[1] or left:
+        problems.append(f"disabling {module} left it loaded or registered: {left}")
+    addon_utils.enable(module, default_set=False)
+    check_registered(problems)
+    toggled = ", disabled (all unregistered) and enabled again"
+if problems:
+    raise SystemExit("E2E-REGISTERED: FAIL: " + "; ".join(problems))
+import numpy
+
+package = sys.modules[module]
+print(f"E2E-REGISTERED: ok {module} loaded from {package.__file__}, operators + panels + "
+      f"Scene.cloth_retarget registered, trimesh {trimesh_version}, numpy {numpy.__version__}, "
+      f"Blender {bpy.app.version_string}, Python {sys.version.split()[0]}{toggled}", flush=True)

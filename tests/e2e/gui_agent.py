@@ -1,0 +1,208 @@
+"""Runs inside the real Blender GUI (``blender GUI.blend --python gui_agent.py -- DIR``).
+
+A timer that (1) writes DIR/state.json every tick: the sidebar's active tab, running modal
+operators, the last finished operator, whether the target cloth has its Mesh Cache modifier, and
+(2) answers the driver's requests: the driver writes DIR/cmd.json {"seq": N, "op": NAME}, the agent
+runs op NAME and writes DIR/resp.json {"seq": N, "ok": ..., ...}. The driver (gui_driver.py)
+does the clicks and key presses with xdotool: this script never presses a button itself.
+"""
+
+import json
+import os
+import sys
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+DIR = sys.argv[sys.argv.index("--") + 1]
+CATEGORY = "Cloth Retarget"
+MODIFIER = "Cloth Retarget"
+AFTER_FRAME = 8
+_last_seq = None
+_started = time.time()
+
+
+def _write(name: str, data: dict) -> None:
+    path = os.path.join(DIR, name)
+    with open(path + ".tmp", "w") as file:
+        json.dump(data, file, indent=1, default=str)
+    os.replace(path + ".tmp", path)
+
+
+def _window():
+    return bpy.context.window_manager.windows[0]
+
+
+def _view3d():
+    """The largest 3D viewport of the first window, with its UI (sidebar) and WINDOW regions."""
+    window = _window()
+    areas = [a for a in window.screen.areas if a.type == "VIEW_3D"]
+    if not areas:
+        raise RuntimeError(f"no 3D viewport in screen {window.screen.name}")
+    area = max(areas, key=lambda a: a.width * a.height)
+    regions = {r.type: r for r in area.regions}
+    return window, area, regions["UI"], regions["WINDOW"]
+
+
+def _rect(window, region) -> dict:
+    """Region rectangle in window pixels with a top-left origin (as X11 and screenshots use)."""
+    return {"left": region.x, "top": window.height - (region.y + region.height),
+            "width": region.width, "height": region.height}
+
+
+def _settings():
+    return bpy.context.scene.cloth_retarget
+
+
+def _target_modifier():
+    target = _settings().target_cloth
+    if target is None:
+        return None
+    modifier = target.modifiers.get(MODIFIER)
+    return modifier if modifier is not None and modifier.type == "MESH_CACHE" else None
+
+
+def _panel_operators() -> list[str]:
+    """The operators CLOTHRETARGET_PT_main draws, in order: draw() run on a recording layout."""
+    log: list[str] = []
+
+    class Recorder:
+        def __setattr__(self, name, value):  # use_property_split etc.
+            pass
+
+        def __getattr__(self, name):
+            def call(*args, **kwargs):
+                if name == "operator":
+                    log.append(args[0] if args else kwargs["operator"])
+                return Recorder()
+            return call
+
+    class FakePanel:
+        layout = Recorder()
+
+    bpy.types.CLOTHRETARGET_PT_main.draw(FakePanel(), bpy.context)
+    return log
+
+
+def op_setup() -> dict:
+    """Show the sidebar and frame the whole scene; report where things are."""
+    window, area, ui, main = _view3d()
+    space = area.spaces.active
+    space.show_region_ui = True
+    with bpy.context.temp_override(window=window, area=area, region=main):
+        bpy.ops.view3d.view_all(center=False)
+    area.tag_redraw()
+    prefs = bpy.context.preferences
+    tool = prefs.themes[0].user_interface.wcol_tool
+    return {
+        "window": {"x": window.x, "y": window.y, "width": window.width, "height": window.height},
+        "ui_scale": prefs.system.ui_scale, "pixel_size": prefs.system.pixel_size,
+        "button_color": [round(255 * c) for c in tool.inner[:3]],
+        "button_hover_color": [round(255 * c) for c in tool.inner_sel[:3]],
+        "operators": _panel_operators(),
+        "addon": bpy.types.CLOTHRETARGET_PT_main.__module__,
+    }
+
+
+def op_geometry() -> dict:
+    """Where the 3D viewport and its sidebar are now (the sidebar has its size once shown)."""
+    window, area, ui, main = _view3d()
+    return {"ui": _rect(window, ui), "view3d": _rect(window, main), "category": ui.active_panel_category,
+            "window": {"width": window.width, "height": window.height}}
+
+
+def op_verify() -> dict:
+    """After the Retarget click: what the add-on did, checked in the live session."""
+    settings = _settings()
+    target = settings.target_cloth
+    modifier = _target_modifier()
+    out = {
+        "target": target.name if target else None,
+        "modifiers": [(m.name, m.type) for m in target.modifiers] if target else [],
+        "has_modifier": modifier is not None,
+        "output_path": bpy.path.abspath(settings.output_path),
+        "last_operator": _last_operator(),
+    }
+    if modifier is None:
+        return out
+    cache = os.path.abspath(bpy.path.abspath(modifier.filepath))
+    out.update(modifier_filepath=modifier.filepath, cache_file=cache, cache_exists=os.path.isfile(cache),
+               modifier_last=target.modifiers[-1] == modifier)
+    if not out["cache_exists"]:
+        return out
+    data = open(cache, "rb").read()
+    points, start, count = np.frombuffer(data[16:20], "<i4")[0], np.frombuffer(data[20:24], "<f4")[0], \
+        np.frombuffer(data[28:32], "<i4")[0]
+    samples = np.frombuffer(data, "<f4", offset=32, count=count * points * 3).reshape(count, points, 3)
+    errors = {}
+    scene = bpy.context.scene
+    for frame in (1, AFTER_FRAME, 12):
+        scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        mesh = target.evaluated_get(depsgraph).to_mesh()
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        target.evaluated_get(depsgraph).to_mesh_clear()
+        errors[frame] = float(np.abs(co.reshape(-1, 3) - samples[int(frame - start)]).max())
+    out.update(pc2_points=int(points), pc2_samples=int(count), pc2_start=float(start), playback_error=errors)
+    return out
+
+
+def op_targets() -> dict:
+    """Select the target cloth (active) and body, isolate and frame them (local view), frame 8."""
+    window, area, ui, main = _view3d()
+    settings = _settings()
+    view_layer = bpy.context.view_layer
+    for obj in view_layer.objects:
+        obj.select_set(False)
+    for obj in (settings.target_body, settings.target_cloth):
+        obj.select_set(True)
+    view_layer.objects.active = settings.target_cloth
+    with bpy.context.temp_override(window=window, area=area, region=main):
+        bpy.ops.view3d.localview(frame_selected=True)
+    bpy.context.scene.frame_set(AFTER_FRAME)
+    area.tag_redraw()
+    return {"selected": [o.name for o in bpy.context.selected_objects],
+            "active": view_layer.objects.active.name, "frame": bpy.context.scene.frame_current}
+
+
+def _last_operator():
+    operators = bpy.context.window_manager.operators
+    return operators[-1].bl_idname if len(operators) else None
+
+
+OPS = {"setup": op_setup, "geometry": op_geometry, "verify": op_verify, "targets": op_targets}
+
+
+def tick():
+    global _last_seq
+    state = {"t": round(time.time() - _started, 2)}
+    try:
+        window, area, ui, main = _view3d()
+        state["category"] = ui.active_panel_category
+        state["modal"] = [op.bl_idname for op in getattr(window, "modal_operators", [])]
+        state["last_operator"] = _last_operator()
+        state["has_modifier"] = _target_modifier() is not None
+        state["frame"] = bpy.context.scene.frame_current
+        cmd_path = os.path.join(DIR, "cmd.json")
+        if os.path.exists(cmd_path):
+            with open(cmd_path) as file:
+                cmd = json.load(file)
+            if cmd["seq"] != _last_seq:
+                _last_seq = cmd["seq"]
+                try:
+                    response = {"seq": cmd["seq"], "ok": True, **OPS[cmd["op"]]()}
+                except Exception:  # noqa: BLE001 - the driver reports it
+                    response = {"seq": cmd["seq"], "ok": False, "error": traceback.format_exc()}
+                _write("resp.json", response)
+    except Exception:  # noqa: BLE001
+        state["error"] = traceback.format_exc()
+    _write("state.json", state)
+    return 0.1
+
+
+os.makedirs(DIR, exist_ok=True)
+bpy.app.timers.register(tick, first_interval=0.5, persistent=True)
+print(f"gui_agent: watching {DIR}", flush=True)

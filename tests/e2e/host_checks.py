@@ -1,0 +1,139 @@
+"""Host-side checks for tests/e2e/run.sh (any Python 3.9+ with numpy; run.sh uses $PYTHON).
+
+    host_checks.py zip ZIP                       the built extension holds exactly what users need
+    host_checks.py report REPORT.json SCENE PC2  the CLI's report names the scene it ran on, has quality
+    host_checks.py pc2 PC2 POINTS SAMPLES START  a PC2 file's header and size
+
+Each prints one "ok: ..." line, or one "FAIL: ..." line and exits 1.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import struct
+import sys
+import zipfile
+
+# What users need, nothing else. README.md is optional (allowed, not required).
+ALLOWED = [
+    r"blender_manifest\.toml",
+    r"__init__\.py",
+    r"LICENSE",
+    r"README\.md",
+    r"wheels/trimesh-5\.2\.4-py3-none-any\.whl",
+    r"cloth_retarget/(?:[A-Za-z0-9_]+/)*[A-Za-z0-9_]+\.py",
+]
+REQUIRED = [
+    "blender_manifest.toml",
+    "__init__.py",
+    "LICENSE",
+    "wheels/trimesh-5.2.4-py3-none-any.whl",
+    "cloth_retarget/__init__.py",
+    "cloth_retarget/addon.py",
+    "cloth_retarget/cli.py",
+    "cloth_retarget/panel.py",
+    "cloth_retarget/operators.py",
+    "cloth_retarget/properties.py",
+    "cloth_retarget/core/pc2.py",
+    "cloth_retarget/blender/pipeline.py",
+]
+QUALITY_KEYS = ["penetration_rate", "worst_depth", "detail_ratio", "stretch", "source_stretch",
+                "jitter", "source_jitter"]
+HEADER = struct.Struct("<12siiffi")
+
+
+def fail(message: str) -> None:
+    print(f"FAIL: {message}")
+    sys.exit(1)
+
+
+def check_zip(path: str) -> None:
+    with zipfile.ZipFile(path) as archive:
+        names = [info.filename for info in archive.infolist()]
+        bad_crc = archive.testzip()
+    if bad_crc is not None:
+        fail(f"{path}: corrupt member {bad_crc}")
+    allowed = re.compile("|".join(f"(?:{p})" for p in ALLOWED))
+    files = [n for n in names if not n.endswith("/")]
+    unexpected = [n for n in files if not allowed.fullmatch(n)]
+    missing = [n for n in REQUIRED if n not in files]
+    duplicates = sorted({n for n in files if files.count(n) > 1})
+    problems = []
+    if unexpected:
+        tops = sorted({n.split("/")[0] + ("/" if "/" in n else "") for n in unexpected})
+        problems.append(f"{len(unexpected)} file(s) outside the allow-list, under {tops}: "
+                        + ", ".join(unexpected[:12]) + (" ..." if len(unexpected) > 12 else ""))
+    if missing:
+        problems.append("missing: " + ", ".join(missing))
+    if duplicates:
+        problems.append("duplicated: " + ", ".join(duplicates))
+    if problems:
+        fail(f"{os.path.basename(path)}: " + "; ".join(problems))
+    readme = "with" if "README.md" in files else "without"
+    print(f"ok: {os.path.basename(path)} holds exactly the allow-list: {len(files)} files, "
+          f"{sum(n.startswith('cloth_retarget/') for n in files)} under cloth_retarget/, {readme} README.md")
+
+
+def check_report(path: str, scene: str, pc2: str) -> None:
+    with open(path) as file:
+        report = json.load(file)
+    quality = report.get("quality") or {}
+    missing = [k for k in QUALITY_KEYS if not isinstance(quality.get(k), (int, float))]
+    if missing:
+        fail(f"{path}: quality lacks numbers for {missing} (has {sorted(quality)})")
+    if quality["penetration_rate"] > 0.01:
+        fail(f"{path}: penetration_rate {quality['penetration_rate']} > 1 %")
+    if os.path.abspath(report.get("scene", "")) != os.path.abspath(scene):
+        fail(f"{path}: the command ran on scene {report.get('scene')!r}, not {scene!r}: "
+             "Blender did not load the .blend before running -c")
+    if os.path.abspath(report.get("output", "")) != os.path.abspath(pc2):
+        fail(f"{path}: output {report.get('output')!r}, expected {pc2!r}")
+    for key in ("frames", "seconds", "bind", "blender_version", "objects"):
+        if key not in report:
+            fail(f"{path}: no '{key}'")
+    if report["frames"] != [1, 12]:
+        fail(f"{path}: frames {report['frames']}, expected [1, 12]")
+    print(f"ok: report ran on {report['scene']} with {report['blender_version']}, "
+          f"{report['vertices']} vertices, penetration_rate {quality['penetration_rate']}, "
+          f"stretch {quality['stretch']:.4f}, total {report['seconds']['total']:.2f} s")
+
+
+def check_pc2(path: str, points: int, samples: int, start: float) -> None:
+    with open(path, "rb") as file:
+        data = file.read()
+    if len(data) < HEADER.size:
+        fail(f"{path}: {len(data)} bytes, shorter than a PC2 header")
+    signature, version, n_points, start_frame, sampling, n_samples = HEADER.unpack_from(data)
+    if signature != b"POINTCACHE2\0" or version != 1:
+        fail(f"{path}: not a PC2 file (signature {signature!r}, version {version})")
+    expected = HEADER.size + n_points * n_samples * 12
+    if len(data) != expected:
+        fail(f"{path}: {len(data)} bytes, the header promises {expected}")
+    if (n_points, n_samples, start_frame, sampling) != (points, samples, start, 1.0):
+        fail(f"{path}: {n_points} points x {n_samples} samples from frame {start_frame} "
+             f"every {sampling}, expected {points} x {samples} from {start} every 1.0")
+    try:
+        import numpy as np
+        values = np.frombuffer(data, "<f4", offset=HEADER.size)
+        if not np.isfinite(values).all():
+            fail(f"{path}: non-finite coordinates")
+    except ImportError:
+        pass
+    print(f"ok: {os.path.basename(path)}: {n_points} points x {n_samples} samples from frame {start_frame:g}")
+
+
+def main(argv: list[str]) -> None:
+    if argv[:1] == ["zip"] and len(argv) == 2:
+        check_zip(argv[1])
+    elif argv[:1] == ["report"] and len(argv) == 4:
+        check_report(*argv[1:])
+    elif argv[:1] == ["pc2"] and len(argv) == 5:
+        check_pc2(argv[1], int(argv[2]), int(argv[3]), float(argv[4]))
+    else:
+        fail(f"usage: {__doc__}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

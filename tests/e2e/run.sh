@@ -1,0 +1,304 @@
+#!/usr/bin/env bash
+# End-to-end test of the Cloth Retarget extension in a real Blender (5.2 LTS, see NOTES.md):
+#
+#   1. validate + build the extension; the zip holds exactly what users need
+#   2. install it in an isolated HOME; it is enabled and registered (prefs and --factory-startup --addons)
+#   3. headless: the `-c cloth_retarget` command on a generated scene (PC2, report, saved .blend),
+#      a bad input, and the saved .blend playing the PC2 through its Mesh Cache modifier
+#   4. GUI under Xvfb: the sidebar tab, a real click on Retarget, the result; screenshots
+#
+#   PYTHON=/abs/python-with-bpy-5.0.1 tests/e2e/run.sh        (make e2e sets PYTHON)
+#
+# Outputs in out/e2e/ (cleaned first): logs/, build/*.zip, home/ (the isolated HOME), scene.blend,
+# skirt.pc2, report.json, result.blend, gui.blend, gui.pc2, panel.png, panel_click.png, after.png,
+# progress.png (best effort), gui_result.json.
+# Exit 0 only if every check passed; otherwise "e2e: FAIL: ..." and exit 1.
+#
+# Environment:
+#   BLENDER          a Blender to use instead of provisioning one (tests/e2e/provision_blender.sh)
+#   CHROOT_RUN       how to run the GUI tools (default: chroot-run beside $BLENDER, else the host)
+#   E2E_KEEP_GOING=1 record failures of step 1 and go on (if the repo's manifest is refused, build
+#                    from a copy in out/e2e/staged/ whose too-long manifest strings are cut to 64
+#                    characters), to see every problem in one run; still exits 1.
+set -euo pipefail
+
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd -P)"
+E2E="$REPO/tests/e2e"
+OUT="$REPO/out/e2e"
+LOGS="$OUT/logs"
+E2E_HOME="$OUT/home"
+MODULE=bl_ext.user_default.cloth_retarget
+KEEP_GOING="${E2E_KEEP_GOING:-0}"
+PYTHON="${PYTHON:-$REPO/.venv/bpy-5.0.1/bin/python}"
+
+FAILURES=()
+WARNINGS=()
+STEP_NAMES=()
+STEP_SECONDS=()
+CURRENT=""
+STARTED=$(date +%s.%N)
+STEP_STARTED=$STARTED
+
+say() { printf 'e2e: %s\n' "$*"; }
+now() { date +%s.%N; }
+elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
+
+end_step() {
+    if [[ -n "$CURRENT" ]]; then
+        STEP_NAMES+=("$CURRENT")
+        STEP_SECONDS+=("$(elapsed "$STEP_STARTED" "$(now)")")
+    fi
+    CURRENT=""
+}
+step() {
+    end_step
+    CURRENT="$1"
+    STEP_STARTED=$(now)
+    printf '\n=== %s\n' "$1"
+}
+
+summary() {
+    local rc=$?
+    end_step
+    printf '\n=== timing summary\n'
+    local i
+    for i in "${!STEP_NAMES[@]}"; do
+        printf '  %6s s  %s\n' "${STEP_SECONDS[$i]}" "${STEP_NAMES[$i]}"
+    done
+    printf '  %6s s  total\n' "$(elapsed "$STARTED" "$(now)")"
+    for i in "${WARNINGS[@]}"; do printf 'e2e: warning: %s\n' "$i"; done
+    if [[ ${#FAILURES[@]} -gt 0 ]]; then
+        printf '\n'
+        for i in "${FAILURES[@]}"; do printf 'e2e: FAIL: %s\n' "$i" >&2; done
+        rc=1
+    fi
+    if [[ $rc -eq 0 ]]; then
+        say "PASSED: all checks (outputs in $OUT)"
+    else
+        say "FAILED (exit $rc); logs in $LOGS" >&2
+    fi
+    exit "$rc"
+}
+trap summary EXIT
+
+die() {  # fatal: stop here
+    FAILURES+=("[$CURRENT] $*")
+    exit 1
+}
+check_failed() {  # fatal unless E2E_KEEP_GOING=1
+    if [[ "$KEEP_GOING" == 1 ]]; then
+        FAILURES+=("[$CURRENT] $*")
+        say "FAIL (going on, E2E_KEEP_GOING=1): $*" >&2
+    else
+        die "$@"
+    fi
+}
+ok() { say "ok: $*"; }
+warn() { WARNINGS+=("$*"); say "warning: $*"; }
+
+# Files the add-on writes should get the usual mode (0666 minus the umask), like Blender's own.
+check_mode() {
+    local file=$1 mode want
+    mode=$(stat -c %a "$file")
+    want=$(printf '%o' $(( 0666 & ~$(umask) )))
+    [[ "$mode" == "$want" ]] || warn "$(basename "$file") was written with mode $mode, not $want (umask $(umask))"
+}
+
+# Blender's (or a script's) output must show no error. Case-sensitive on purpose: "Error" and
+# "error:" (Python exceptions, argparse, Blender's "Error: ..." reports), "ERROR"/"FATAL"/
+# "CRITICAL" (Blender's log levels), "Traceback".
+assert_clean() {  # assert_clean NAME: $LOGS/NAME.log
+    local log="$LOGS/$1.log" hits
+    hits=$(grep -nE 'Traceback|Error|error:|ERROR|FATAL|CRITICAL|Segmentation fault' "$log" || true)
+    if [[ -n "$hits" ]]; then
+        printf '%s\n' "--- $log" "$hits" >&2
+        check_failed "errors in the output of '$1' (see $log)"
+    fi
+}
+
+# run_logged NAME CMD...: stdout+stderr to $LOGS/NAME.log (also stdout/stderr apart), echo rc.
+run_logged() {
+    local name=$1 rc=0
+    shift
+    "$@" >"$LOGS/$name.out" 2>"$LOGS/$name.err" || rc=$?
+    cat "$LOGS/$name.out" "$LOGS/$name.err" >"$LOGS/$name.log"
+    return "$rc"
+}
+show_log() { sed 's/^/    | /' "$LOGS/$1.log" >&2; }
+
+# Headless Blender runs in the isolated HOME, each stopped after E2E_TIMEOUT seconds (default 300).
+blender_home() { HOME="$E2E_HOME" timeout -k 10 "${E2E_TIMEOUT:-300}" "$BLENDER" "$@"; }
+
+# --------------------------------------------------------------------------------------------
+rm -rf --one-file-system "$OUT"
+mkdir -p "$OUT" "$LOGS" "$OUT/build" "$E2E_HOME"
+cd "$REPO"
+[[ -x "$PYTHON" ]] || { say "FAIL: PYTHON=$PYTHON is not an executable Python with bpy (run make e2e)" >&2; exit 1; }
+
+step "0. provision Blender"
+BLENDER=$("$E2E/provision_blender.sh" | tail -n1)
+[[ -x "$BLENDER" ]] || die "provision_blender.sh gave '$BLENDER', not an executable"
+CHROOT_RUN="${CHROOT_RUN:-$(dirname "$BLENDER")/chroot-run}"
+if [[ ! -x "$CHROOT_RUN" ]]; then
+    CHROOT_RUN=env  # a host Blender: the GUI tools must be on the host
+fi
+VERSION=$("$BLENDER" -b --factory-startup --version 2>/dev/null | head -n1)
+[[ "$VERSION" == Blender* ]] || die "$BLENDER does not start: '$VERSION'"
+ok "$VERSION at $BLENDER; GUI tools via $CHROOT_RUN; bpy module: $PYTHON"
+
+# --------------------------------------------------------------------------------------------
+step "1. validate and build the extension"
+SOURCE="$REPO"
+if run_logged validate blender_home -b --factory-startup -c extension validate "$REPO" \
+        && grep -q 'Success parsing TOML' "$LOGS/validate.log"; then
+    ok "extension validate $REPO"
+else
+    show_log validate
+    check_failed "'extension validate $REPO' refused the manifest (see above)"
+    # E2E_KEEP_GOING: a copy of the working tree with the refused strings cut to 64 characters.
+    SOURCE="$OUT/staged/src"
+    mkdir -p "$SOURCE"
+    tar -C "$REPO" --exclude=./.git --exclude=./.venv --exclude=./out -cf - . | tar -C "$SOURCE" -xf -
+    "$PYTHON" - "$SOURCE/blender_manifest.toml" <<'EOF'
+import re, sys
+path = sys.argv[1]
+text = open(path).read()
+def cut(match):
+    key, value = match.group(1), match.group(2)
+    return f'{key}"{value[:64].rstrip()}"' if len(value) > 64 else match.group(0)
+open(path, "w").write(re.sub(r'^(\w+ = )"([^"\n]*)"', cut, text, flags=re.M))
+EOF
+    run_logged validate-staged blender_home -b --factory-startup -c extension validate "$SOURCE" \
+        || { show_log validate-staged; die "even the staged manifest is refused"; }
+    say "building from the staged copy $SOURCE instead (manifest strings cut to 64 characters)"
+fi
+run_logged build blender_home -b --factory-startup -c extension build --source-dir "$SOURCE" \
+    --output-dir "$OUT/build" || { show_log build; die "'extension build' failed (see above)"; }
+assert_clean build
+shopt -s nullglob
+zips=("$OUT"/build/*.zip)
+shopt -u nullglob
+[[ ${#zips[@]} -eq 1 ]] || { show_log build; die "expected one zip in $OUT/build, found ${#zips[@]}"; }
+ZIP="${zips[0]}"
+ok "built $(basename "$ZIP") ($(stat -c %s "$ZIP") bytes)"
+run_logged validate-zip blender_home -b --factory-startup -c extension validate "$ZIP" \
+    || { show_log validate-zip; check_failed "the built zip does not validate"; }
+if "$PYTHON" "$E2E/host_checks.py" zip "$ZIP" >"$LOGS/zip.log"; then
+    say "$(cat "$LOGS/zip.log")"
+else
+    zip_problem=$(cat "$LOGS/zip.log")
+    check_failed "the zip's contents are wrong (allow-list in tests/e2e/host_checks.py): ${zip_problem#FAIL: }"
+fi
+
+# --------------------------------------------------------------------------------------------
+step "2. install in an isolated HOME; enabled and registered"
+run_logged install blender_home -b -c extension install-file -r user_default -e "$ZIP" \
+    || { show_log install; die "extension install-file failed"; }
+grep -q 'Installed "cloth_retarget"' "$LOGS/install.log" || { show_log install; die "install-file did not say Installed"; }
+assert_clean install
+installed=$(find "$E2E_HOME/.config/blender" -path '*/extensions/user_default/cloth_retarget/blender_manifest.toml' \
+    2>/dev/null | head -n1)
+[[ -n "$installed" ]] || die "install-file said Installed but nothing is in $E2E_HOME/.config/blender/*/extensions/user_default/"
+ok "installed into $(dirname "$installed")"
+
+run_logged registered blender_home -b --python-exit-code 1 --python "$E2E/check_registered.py" \
+    -- "$MODULE" --in-prefs --toggle || { show_log registered; die "not enabled/registered in a fresh 'blender -b'"; }
+assert_clean registered
+say "$(grep -h 'E2E-REGISTERED' "$LOGS/registered.log")"
+
+run_logged commands blender_home -b -c help || { show_log commands; die "'blender -b -c help' failed"; }
+grep -qx $'\tcloth_retarget' "$LOGS/commands.log" || { show_log commands; die "'-c help' does not list the cloth_retarget command"; }
+assert_clean commands
+ok "'blender -b -c help' lists the cloth_retarget command"
+
+run_logged registered-factory blender_home -b --factory-startup --addons "$MODULE" --python-exit-code 1 \
+    --python "$E2E/check_registered.py" -- "$MODULE" \
+    || { show_log registered-factory; die "not registered with --factory-startup --addons $MODULE"; }
+assert_clean registered-factory
+run_logged cli-help-factory blender_home -b --factory-startup --addons "$MODULE" -c cloth_retarget --help \
+    || { show_log cli-help-factory; die "'-c cloth_retarget --help' failed with --factory-startup --addons"; }
+grep -q 'usage: cloth_retarget' "$LOGS/cli-help-factory.log" || { show_log cli-help-factory; die "no usage from -c cloth_retarget --help"; }
+assert_clean cli-help-factory
+ok "--factory-startup --addons $MODULE: registered, and '-c cloth_retarget --help' prints its usage"
+
+# --------------------------------------------------------------------------------------------
+step "3. headless: -c cloth_retarget on a generated scene"
+run_logged make-scenes "$PYTHON" "$E2E/make_scenes.py" "$OUT" || { show_log make-scenes; die "make_scenes.py failed"; }
+assert_clean make-scenes
+ok "$(grep -h 'make_scenes:' "$LOGS/make-scenes.log")"
+
+SCENE="$OUT/scene.blend"
+CLI=(--source-body Woman --source-cloth Skirt --target-body Child --target-cloth Skirt.child
+     --frames 1 12 --rest-frame 1)
+run_logged cli blender_home -b "$SCENE" -c cloth_retarget "${CLI[@]}" --output "$OUT/skirt.pc2" \
+    --report "$OUT/report.json" --save "$OUT/result.blend" \
+    || { show_log cli; die "blender -b SCENE -c cloth_retarget ... exited non-zero"; }
+assert_clean cli
+for f in skirt.pc2 report.json result.blend; do
+    [[ -s "$OUT/$f" ]] || { show_log cli; die "the command exited 0 but did not write $OUT/$f"; }
+done
+grep -h 'cloth_retarget: wrote' "$LOGS/cli.log" | sed 's/^/e2e:   /'
+# report.scene is bpy.data.filepath when the command ran: SCENE if Blender loaded it before -c.
+"$PYTHON" "$E2E/host_checks.py" report "$OUT/report.json" "$SCENE" "$OUT/skirt.pc2" >"$LOGS/report-check.log" \
+    || { cat "$LOGS/report-check.log" >&2; die "report.json: $(cat "$LOGS/report-check.log")"; }
+say "$(cat "$LOGS/report-check.log")"
+ok "Blender loaded $SCENE before running the -c command (the report's scene is that file)"
+"$PYTHON" "$E2E/host_checks.py" pc2 "$OUT/skirt.pc2" 192 12 1 >"$LOGS/pc2-check.log" \
+    || die "skirt.pc2: $(cat "$LOGS/pc2-check.log")"
+say "$(cat "$LOGS/pc2-check.log")"
+check_mode "$OUT/skirt.pc2"
+check_mode "$OUT/report.json"
+
+# A bad input: non-zero exit, one line naming the problem, nothing written.
+mkdir -p "$OUT/bad"
+rc=0
+run_logged cli-bad blender_home -b "$SCENE" -c cloth_retarget --source-body Woman --source-cloth Skirt \
+    --target-body Nobody --target-cloth Skirt.child --frames 1 12 --rest-frame 1 \
+    --output "$OUT/bad/skirt.pc2" --report "$OUT/bad/report.json" --save "$OUT/bad/result.blend" || rc=$?
+[[ $rc -ne 0 ]] || { show_log cli-bad; die "--target-body Nobody exited 0"; }
+mapfile -t err_lines < <(grep -v '^[[:space:]]*$' "$LOGS/cli-bad.err" || true)
+mapfile -t out_lines < <(grep -v -e '^[[:space:]]*$' -e '^Blender [0-9]' "$LOGS/cli-bad.out" || true)
+if [[ ${#err_lines[@]} -ne 1 || ${#out_lines[@]} -ne 0 || "${err_lines[0]:-}" != *"'Nobody'"* ]]; then
+    show_log cli-bad
+    die "--target-body Nobody: expected exactly one line naming 'Nobody' (exit $rc)"
+fi
+written=$(find "$OUT/bad" -mindepth 1 | head -n 5)
+[[ -z "$written" ]] || die "--target-body Nobody still wrote: $written"
+ok "--target-body Nobody: exit $rc, one line: ${err_lines[0]}"
+
+run_logged playback blender_home -b "$OUT/result.blend" --python-exit-code 1 \
+    --python "$E2E/check_playback.py" -- Skirt.child "$OUT/skirt.pc2" 1 2 6 12 \
+    || { show_log playback; die "result.blend does not play skirt.pc2 (see above)"; }
+assert_clean playback
+say "$(grep -h 'E2E-PLAYBACK' "$LOGS/playback.log")"
+
+# --------------------------------------------------------------------------------------------
+step "4. GUI under Xvfb: sidebar tab, a real click on Retarget, screenshots"
+rc=0
+HOME="$E2E_HOME" "$CHROOT_RUN" env LIBGL_ALWAYS_SOFTWARE=1 \
+    xvfb-run -a -s '-screen 0 1280x800x24 -nolisten tcp' \
+    python3 "$E2E/gui_driver.py" "$OUT/gui.blend" "$OUT" 2>&1 | tee "$LOGS/gui-driver.log" || rc=$?
+[[ -f "$OUT/gui.log" ]] && cp "$OUT/gui.log" "$LOGS/gui.log"
+[[ $rc -eq 0 ]] || { [[ -f "$LOGS/gui.log" ]] && show_log gui; die "the GUI run failed (exit $rc; $OUT/failure.png shows the screen)"; }
+assert_clean gui
+assert_clean gui-driver
+"$PYTHON" "$E2E/host_checks.py" pc2 "$OUT/gui.pc2" 192 12 1 >"$LOGS/gui-pc2-check.log" \
+    || die "gui.pc2: $(cat "$LOGS/gui-pc2-check.log")"
+say "$(cat "$LOGS/gui-pc2-check.log")"
+check_mode "$OUT/gui.pc2"
+for png in panel.png panel_click.png after.png; do
+    [[ "$(head -c 8 "$OUT/$png" | od -An -tx1 | tr -d ' \n')" == 89504e470d0a1a0a ]] \
+        || die "$OUT/$png is not a PNG"
+done
+"$PYTHON" - "$OUT/gui_result.json" <<'EOF'
+import json, sys
+r = json.load(open(sys.argv[1]))
+v = r["verify"]
+print(f"e2e: ok: clicked Retarget at {r['click']} (tabs via ctrl+Tab: {' > '.join(r['tabs_seen'])}); "
+      f"modal seen running: {r['seen_running']}, progress.png: {r['progress_shot']}; "
+      f"'{v['target']}' plays {v['modifier_filepath']} "
+      f"(matches within {max(v['playback_error'].values()):.1e}); "
+      f"GUI timings {', '.join(f'{k} {s:.1f} s' for k, s in r['timings'].items())}")
+EOF
+ok "screenshots: $OUT/panel.png, $OUT/panel_click.png (the button found), $OUT/after.png$(
+    [[ -f "$OUT/progress.png" ]] && printf ', %s (status bar while running)' "$OUT/progress.png")"
