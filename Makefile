@@ -26,6 +26,14 @@ $(BPY42)/.installed: $(TRIMESH_WHEEL)
 	$(BPY42)/bin/pip install -q bpy==4.2.23 "numpy<2" pytest $(TRIMESH_WHEEL)
 	touch $@
 
+# The demo's pictures use matplotlib: a tool of the demo only, never bundled with the extension.
+$(BPY5)/.demo-tools: $(BPY5)/.installed
+	$(BPY5)/bin/pip install -q matplotlib==3.9.2
+	touch $@
+
+demo: $(BPY5)/.demo-tools
+	$(BPY5)/bin/python -m demo
+
 test-5: $(BPY5)/.installed
 	$(BPY5)/bin/python -m pytest -q
 test-4.2: $(BPY42)/.installed

@@ -129,8 +129,8 @@ def test_edge_projection_restores_rest_lengths_and_keeps_fixed_vertices():
     edges = np.array([[0, 1], [1, 2], [2, 3]])
     stretched = rest * [1.5, 1, 1]
     fixed = np.array([True, False, False, False])
-    projection = EdgeLengths(edges, np.ones(3), 4)
-    restored = projection.project(stretched, passes=200, fixed=fixed)
+    projection = EdgeLengths(edges, 4)
+    restored = projection.project(stretched, np.ones(3), passes=200, fixed=fixed)
     assert np.allclose(np.linalg.norm(np.diff(restored, axis=0), axis=1), 1.0, atol=1e-3)
     assert np.array_equal(restored[0], stretched[0])
 

@@ -91,28 +91,52 @@ class Proximity:
     The distance to a fixed surface changes no faster than the point moves (it is 1-Lipschitz),
     so a vertex whose last exact distance, less how far it has moved since, still clears a
     threshold needs no new query: :meth:`update` gives exact values wherever they could be below
-    the threshold and certified lower bounds elsewhere.
+    the threshold and certified lower bounds elsewhere. ``nearest``, ``normal`` and
+    ``exact_distance`` (N,) hold each vertex's last exact query.
     """
 
     def __init__(self, body: BodySurface, points: np.ndarray):
         self.body = body
         self._reference = points.copy()
-        self.nearest, self.normal, self._exact = body.sample(points)
-        self.signed = self._exact.copy()
+        self.nearest, self.normal, self.exact_distance = body.sample(points)
+        self.signed = self.exact_distance.copy()
         self.queries = len(points)
 
     def update(self, points: np.ndarray, threshold: np.ndarray | float) -> np.ndarray:
         """Distances of ``points`` (N, 3): exact where below ``threshold``, else lower bounds."""
-        bound = self._exact - np.linalg.norm(points - self._reference, axis=1)
+        bound = self.exact_distance - np.linalg.norm(points - self._reference, axis=1)
         stale = np.flatnonzero(bound < threshold)
         if len(stale):
             nearest, normal, exact = self.body.sample(points[stale])
             self._reference[stale] = points[stale]
-            self.nearest[stale], self.normal[stale], self._exact[stale] = nearest, normal, exact
+            self.nearest[stale], self.normal[stale], self.exact_distance[stale] = nearest, normal, exact
             bound[stale] = exact
             self.queries += len(stale)
         self.signed = bound
         return bound
+
+
+def push_onto_contact_planes(points: np.ndarray, proximity: Proximity, clearance: np.ndarray,
+                             margin: float) -> np.ndarray:
+    """Cheap push-out between exact ones: keep vertices on the outer side of their contact plane.
+
+    A vertex whose last exact distance was below ``clearance + margin`` has a contact plane
+    through its nearest body point ``q`` with the body normal ``n`` there; it is moved along
+    ``n`` until ``n . (x - q) >= clearance``. Exact on flat parts of the body; a final
+    :func:`push_out_of_body` settles the rest.
+    """
+    contact = np.flatnonzero(proximity.exact_distance < clearance + margin)
+    if not len(contact):
+        return points
+    normal = proximity.normal[contact]
+    height = np.einsum("ij,ij->i", points[contact] - proximity.nearest[contact], normal)
+    lift = clearance[contact] - height
+    below = lift > 0
+    if not below.any():
+        return points
+    points = points.copy()
+    points[contact[below]] += lift[below, None] * normal[below]
+    return points
 
 
 def push_out_of_body(points: np.ndarray, proximity: Proximity, clearance: np.ndarray) -> np.ndarray:

@@ -134,3 +134,29 @@ def vertex_triangles(triangles: np.ndarray, num_vertices: int) -> np.ndarray:
     starts = np.concatenate([[0], np.cumsum(degree)[:-1]])
     table[corners, np.arange(len(corners)) - starts[corners]] = owner
     return table
+
+
+def ring_triangles(triangles: np.ndarray, edges: np.ndarray, num_vertices: int, rings: int) -> np.ndarray:
+    """The triangles touching each vertex's ``rings``-ring neighbourhood (N, J), -1 padded.
+
+    ``rings=0``: the vertex's own triangles; 1: also those of its neighbours; and so on. A
+    vertex's surroundings: what a ray starting on the surface there meets first and must not
+    count as piercing another part of the cloth.
+    """
+    links = np.concatenate([edges, edges[:, ::-1]])
+    links = links[np.argsort(links[:, 0], kind="stable")]
+    near = np.stack([np.arange(num_vertices)] * 2, axis=1)  # (vertex, vertex within the rings)
+    for _ in range(rings):  # (a, b) and the link (b, c) give (a, c)
+        starts = np.searchsorted(links[:, 0], near[:, 1], side="left")
+        counts = np.searchsorted(links[:, 0], near[:, 1], side="right") - starts
+        picks = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+        grown = np.stack([np.repeat(near[:, 0], counts), links[picks, 1]], axis=1)
+        near = np.unique(np.concatenate([near, grown]), axis=0)
+    around = vertex_triangles(triangles, num_vertices)[near[:, 1]]
+    owner = np.repeat(near[:, 0], around.shape[1])
+    found = np.unique(np.stack([owner, around.ravel()], axis=1)[around.ravel() >= 0], axis=0)
+    degree = np.bincount(found[:, 0], minlength=num_vertices)
+    table = np.full((num_vertices, max(int(degree.max(initial=0)), 1)), -1, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(degree)[:-1]])
+    table[found[:, 0], np.arange(len(found)) - starts[found[:, 0]]] = found[:, 1]
+    return table

@@ -15,24 +15,33 @@ import numpy as np
 
 from .binding import Binding
 from .body_oriented import body_oriented_cloth
-from .collision import BodySurface, FirstHits, Proximity, push_out_of_body, shorten_piercing_details
+from .collision import (BodySurface, FirstHits, Proximity, push_onto_contact_planes, push_out_of_body,
+                        shorten_piercing_details)
 from .detail import DetailMode, detail_vectors, size_ratio, transfer_details
-from .mesh import edge_lengths, local_frames, tangent_neighbors, vertex_triangles
+from .mesh import edge_lengths, local_frames, ring_triangles, tangent_neighbors
 from .strain import EdgeLengths, neighbor_mean
+
+
+#: A detail vector's hits on the cloth this many edge rings around its vertex are its own surface
+#: (a ray from a curved sheet grazes its neighbours), not a piercing of another part.
+SELF_COLLISION_RINGS = 2
+#: Vertices within this many collision offsets of the body get a contact plane (see resolve).
+CONTACT_MARGIN = 2.0
 
 
 @dataclass(frozen=True)
 class RetargetOptions:
-    """What the user chooses; the defaults are the measured best (see README, Quality)."""
+    """What the user chooses. The defaults are the measured best on the demo scenes (README,
+    Quality); the paper's method is ``WORLD``, no scaling, self-collision on, no passes."""
 
     detail_mode: DetailMode = DetailMode.WORLD
-    scale_details: bool = False
+    scale_details: bool = True
     collision_offset: float = 0.004  #: scene units kept between cloth and target body
-    self_collision: bool = True
+    self_collision: bool = False
     #: rounds of {smooth the collision correction over the cloth, push out again}; 0: the paper
-    smoothing_passes: int = 0
-    #: rounds of {restore edge lengths towards the target's rest lengths, push out again}
-    strain_passes: int = 0
+    smoothing_passes: int = 4
+    #: rounds of {restore edge lengths (the source's at that frame, scaled to the target), push out}
+    strain_passes: int = 50
 
 
 @dataclass(frozen=True)
@@ -81,14 +90,17 @@ class Retargeter:
         self._make_hits = make_hits
         num_vertices = len(rest.target_cloth_rest)
         self._neighbors = tangent_neighbors(num_vertices, rest.cloth_edges)
-        self._own_triangles = vertex_triangles(rest.cloth_triangles, num_vertices)
+        self._own_triangles = ring_triangles(rest.cloth_triangles, rest.cloth_edges, num_vertices,
+                                             SELF_COLLISION_RINGS)
         self._scale = (
             size_ratio(rest.source_cloth_rest, rest.target_cloth_rest, rest.cloth_edges)
             if options.scale_details else None
         )
         self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)
-        self._edges = EdgeLengths(rest.cloth_edges, edge_lengths(rest.target_cloth_rest, rest.cloth_edges),
-                                  num_vertices)
+        self._edges = EdgeLengths(rest.cloth_edges, num_vertices)
+        # target rest length per source rest length, edge by edge
+        self._length_scale = edge_lengths(rest.target_cloth_rest, rest.cloth_edges) / np.maximum(
+            edge_lengths(rest.source_cloth_rest, rest.cloth_edges), 1e-12)
         self._degree = np.bincount(rest.cloth_edges.ravel(), minlength=num_vertices)
         self._pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
         self.timings: defaultdict[str, float] = defaultdict(float)
@@ -126,27 +138,35 @@ class Retargeter:
             clock.lap("self_collision")
         if self._pinned is not None:
             details[self._pinned] = 0.0
-        cloth, signed = self.resolve(bo_target + details, target_body)
+        lengths = edge_lengths(source_cloth, self.rest.cloth_edges) * self._length_scale
+        cloth, signed = self.resolve(bo_target + details, target_body, lengths)
         clock.lap("body_collision")
         return FrameResult(cloth, signed, bo_source, bo_target)
 
-    def resolve(self, transferred: np.ndarray, body: BodySurface) -> tuple[np.ndarray, np.ndarray]:
+    def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
         """Step 6 for the transferred cloth (N, 3): the cloth and its signed distances (N,).
 
+        ``lengths`` (E,) are the edge lengths the strain passes restore.
         The paper's push-out, then the optional rounds that smooth its correction over the cloth
-        and restore edge lengths, each followed by a push-out, so none leaves a vertex inside.
+        and restore edge lengths, each followed by a push onto the contact planes found by the
+        exact query; a last exact push-out makes sure none of them leaves a vertex inside.
         """
         clearance, fixed = self.clearance, self._pinned
+        options = self.options
+        margin = CONTACT_MARGIN * options.collision_offset
         proximity = Proximity(body, transferred)
         cloth = push_out_of_body(transferred, proximity, clearance)
-        for _ in range(self.options.smoothing_passes):
+        for _ in range(options.smoothing_passes):
             correction = cloth - transferred
             correction = 0.5 * (correction + neighbor_mean(correction, self.rest.cloth_edges, self._degree))
             if fixed is not None:
                 correction[fixed] = 0.0
-            cloth = push_out_of_body(transferred + correction, proximity, clearance)
-        for _ in range(self.options.strain_passes):
-            cloth = self._edges.project(cloth, 1, fixed)
+            cloth = push_onto_contact_planes(transferred + correction, proximity, clearance, margin)
+        for _ in range(options.strain_passes):
+            cloth = self._edges.project(cloth, lengths, 1, fixed)
+            cloth = push_onto_contact_planes(cloth, proximity, clearance, margin)
+        if options.smoothing_passes or options.strain_passes:
             cloth = push_out_of_body(cloth, proximity, clearance)
         self.nearest_queries += proximity.queries
         return cloth, proximity.signed

@@ -1,8 +1,10 @@
 """Restoring edge lengths: keeps the retargeted cloth from stretching like rubber.
 
 Position-based projection (Jacobi): every edge moves its two ends half of its length error
-towards its rest length, and each vertex takes the mean of its edges' moves. A few passes per
+towards its wanted length, and each vertex takes the mean of its edges' moves. A few passes per
 frame, on that frame alone (no dynamics, no velocities: a frame can be recomputed by itself).
+The wanted length of an edge is the source cloth's at that frame, scaled to the target garment:
+the target stretches where and as much as the source does, no more.
 """
 
 from __future__ import annotations
@@ -10,29 +12,34 @@ from __future__ import annotations
 import numpy as np
 
 
-class EdgeLengths:
-    """Projection onto the rest lengths (E,) of the cloth's ``edges`` (E, 2)."""
+#: Over-relaxation of the Jacobi passes: converges about twice as fast as 1.0, stable below 2.
+RELAXATION = 1.8
 
-    def __init__(self, edges: np.ndarray, rest_lengths: np.ndarray, num_vertices: int):
+
+class EdgeLengths:
+    """Projection of a cloth with ``edges`` (E, 2) onto given edge lengths (E,)."""
+
+    def __init__(self, edges: np.ndarray, num_vertices: int):
         self.edges = edges
-        self.rest_lengths = rest_lengths
         self.num_vertices = num_vertices
         self._degree = np.maximum(np.bincount(edges.ravel(), minlength=num_vertices), 1)
 
-    def project(self, points: np.ndarray, passes: int, fixed: np.ndarray | None = None) -> np.ndarray:
-        """``passes`` Jacobi passes on ``points`` (N, 3); ``fixed`` (N,) bool vertices stay put."""
+    def project(self, points: np.ndarray, lengths: np.ndarray, passes: int,
+                fixed: np.ndarray | None = None) -> np.ndarray:
+        """``passes`` Jacobi passes moving ``points`` (N, 3) towards edge ``lengths`` (E,);
+        ``fixed`` (N,) bool vertices stay put."""
         i, j = self.edges[:, 0], self.edges[:, 1]
         for _ in range(passes):
             along = points[j] - points[i]
             length = np.sqrt(np.einsum("ij,ij->i", along, along))
-            half_error = 0.5 * (length - self.rest_lengths) / np.maximum(length, 1e-12)
+            half_error = 0.5 * (length - lengths) / np.maximum(length, 1e-12)
             move = along * half_error[:, None]  # i moves +move, j moves -move
             total = np.stack(
                 [np.bincount(i, move[:, axis], self.num_vertices)
                  - np.bincount(j, move[:, axis], self.num_vertices) for axis in range(3)],
                 axis=1,
             )
-            step = total / self._degree[:, None]
+            step = (RELAXATION / self._degree)[:, None] * total
             if fixed is not None:
                 step[fixed] = 0.0
             points = points + step

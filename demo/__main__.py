@@ -1,0 +1,154 @@
+"""``python -m demo``: the main job on the built-in demo scene (what ``make demo`` runs).
+
+Builds (or reuses from the cache) MakeHuman characters dancing in a simulated skirt, retargets
+the skirt from the woman to every target with each method, and writes into ``out/demo/``:
+``demo.blend``, the PC2 files, ``report.json``, ``report.md``, ``preview.png``, ``per_frame.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shutil
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def scene_cache_key(**parameters) -> str:
+    """Changes whenever the scene builder's code or parameters do."""
+    digest = hashlib.sha256(json.dumps(parameters, sort_keys=True).encode())
+    for name in ("scene.py", "makehuman.py"):
+        digest.update((REPO / "demo" / name).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def cached_scene(cache: Path, progress, **parameters) -> tuple[Path, dict]:
+    """The demo scene .blend and its facts, built once per builder version and parameters."""
+    from demo import makehuman, scene
+
+    folder = cache / "demo" / scene_cache_key(**parameters)
+    blend, facts = folder / "scene.blend", folder / "scene.json"
+    if blend.exists() and facts.exists():
+        progress(f"demo: reusing the scene built earlier ({blend})")
+        return blend, json.loads(facts.read_text())
+    makehuman.fetch_assets()
+    folder.mkdir(parents=True, exist_ok=True)
+    built = scene.build_demo_scene(blend, progress=progress, **parameters)
+    data = asdict(built)
+    data["path"] = str(data["path"])
+    facts.write_text(json.dumps(data, indent=2))
+    return blend, data
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="python -m demo", description=__doc__)
+    parser.add_argument("--out", type=Path, default=REPO / "out" / "demo")
+    parser.add_argument("--frames", type=int, default=97, help="scene length (frame 1 is the rest pose)")
+    parser.add_argument("--subdivisions", type=int, default=1, help="garment subdivision level")
+    parser.add_argument("--quality", type=int, default=10, help="cloth solver quality steps")
+    parser.add_argument("--targets", nargs="+", default=["Man", "Child"])
+    parser.add_argument("--preview-frames", type=int, nargs="+")
+    parser.add_argument("--tile", type=int, nargs=2, default=(1120, 630), help="preview tile size")
+    args = parser.parse_args(argv)
+
+    import bpy
+
+    import cloth_retarget
+    from demo import evaluate, preview, report
+    from demo.makehuman import default_cache_dir
+
+    started = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[{time.perf_counter() - started:6.1f} s] {message}", flush=True)
+
+    out = args.out.resolve()
+    if out.exists():
+        shutil.rmtree(out)
+    (out / "pc2").mkdir(parents=True)
+    blend, facts = cached_scene(default_cache_dir().parent, progress, frames=args.frames,
+                                subdivisions=args.subdivisions, targets=tuple(args.targets),
+                                quality=args.quality)
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))  # PC2 paths relative to out/
+    cloth_retarget.register()
+    scene = bpy.context.scene
+    source = facts["characters"][facts["source"]]
+    frames = (facts["frame_start"], facts["frame_end"])
+    rest = frames[0]
+    garments: dict[str, dict] = {"skirt": {}}
+    for target in facts["targets"]:
+        info = facts["characters"][target]
+        names = {"source_body": source["body"], "source_cloth": source["skirt"],
+                 "target_body": info["body"], "target_cloth": info["skirt"]}
+        methods = evaluate.ablation_methods(pin_group="pin")
+        progress(f"demo: retargeting the skirt from {facts['source']} to {target} ({len(methods)} methods)")
+        results = evaluate.evaluate_target(
+            scene, names, info["skirt_simulated"], frames, rest, methods, out / "pc2" / target,
+            facts["sim_seconds_per_frame"].get(info["skirt_simulated"]), progress)
+        bind = results.pop("_bind")
+        surface_deform = evaluate.surface_deform_seconds_per_frame(scene, info["skirt"], info["body"],
+                                                                   frames, rest)
+        ours = results["ours (default)"]
+        garments["skirt"][target] = {
+            "methods": {name: asdict(result) for name, result in results.items()},
+            "timing": {
+                "surface_deform": surface_deform,
+                "body_oriented": ours.stage_seconds.get("body_oriented", float("nan")),
+                "retarget": ours.seconds_per_frame,
+                "resimulation": results["re-simulation"].seconds_per_frame,
+            },
+            "bind": asdict(bind),
+        }
+        progress(f"demo: {target}: ours {100 * ours.quality['penetration_rate']:.4f} % inside, stretch "
+                 f"{ours.quality['stretch']:.4f} (source {ours.quality['source_stretch']:.4f}), "
+                 f"{1000 * ours.seconds_per_frame:.1f} ms/frame; Surface Deform {1000 * surface_deform:.2f} ms/frame")
+        # the body-oriented shape-key caches of the default, for the artist to scrub
+        default = next(m for m in methods if m.name == "ours (default)")
+        job = evaluate.job_for(scene, names, frames, rest, default, out / "unused.pc2")
+        cloth_retarget.blender.pipeline.Task(
+            cloth_retarget.blender.pipeline.run(job, write_cloth=False, bake_caches=True)).run()
+
+    progress("demo: rendering the preview")
+    preview_frames = args.preview_frames or [frames[0], *range(frames[0] + 24, frames[1] + 1, 24)]
+    hidden_caches = {o.name for o in bpy.data.objects if o.get("cloth_retarget_role")}
+    targets = [facts["characters"][t] for t in facts["targets"]]
+    ours_shown = {t["skirt"] for t in targets}
+    resim_shown = {t["skirt_simulated"] for t in targets}
+    columns = {"retargeted (ours)": (ours_shown, resim_shown | hidden_caches),
+               "simulated on each body": (resim_shown, ours_shown | hidden_caches)}
+    tiles = {(frame, label): preview.render_frame(scene, frame, show, hide, tuple(args.tile))
+             for frame in preview_frames for label, (show, hide) in columns.items()}
+    preview.contact_sheet(out / "preview.png", tiles, preview_frames, list(columns),
+                          f"{facts['source']} (red, simulated) and the targets: retargeted vs simulated")
+    preview.plot_per_frame(out / "per_frame.png", {
+        target: {name: m["per_frame"] for name, m in data["methods"].items()}
+        for target, data in garments["skirt"].items()}, list(range(frames[0], frames[1] + 1)))
+
+    for name in hidden_caches:  # in the saved scene: the retargeted cloth plays, the rest is tidy
+        bpy.data.objects[name].hide_set(True)
+    for target in targets:
+        bpy.data.objects[target["skirt_simulated"]].hide_set(True)
+    scene.frame_set(frames[0])
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))
+    data = {"blender_version": bpy.app.version_string, "cloth_retarget": cloth_retarget.__version__,
+            "scene": {"source": facts["source"], "targets": facts["targets"], "frames": list(frames),
+                      "rest_frame": rest, "garment_vertices": facts["garment_vertices"],
+                      "build_seconds": facts["build_seconds"],
+                      "simulation_seconds_per_frame": facts["sim_seconds_per_frame"]},
+            "garments": garments, "seconds": time.perf_counter() - started}
+    (out / "report.json").write_text(json.dumps(data, indent=2, default=float))
+    (out / "report.md").write_text(report.write_markdown(data))
+    progress(f"demo: wrote {out} in {time.perf_counter() - started:.0f} s")
+    print((out / "report.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,93 @@
+"""report.md: the demo's tables, from the same numbers as report.json."""
+
+from __future__ import annotations
+
+import math
+
+GOALS = {  # issue 4's bar for our default, checked and printed with the tables
+    "penetration_rate": 0.0001,
+    "worst_depth": 0.002,
+    "stretch_ratio": 3.0,
+    "jitter_vs_resim": 1.2,
+}
+
+
+def _number(value: float, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return f"{value:.{digits}g}"
+
+
+def method_table(target: str, results: dict) -> list[str]:
+    resim = results.get("re-simulation")
+    resim_jitter = resim["quality"]["jitter"] if resim else float("nan")
+    lines = [
+        f"### {target}",
+        "",
+        "| method | inside > 1 mm (% vertex-frames) | worst depth (mm) | detail ratio | stretch | "
+        "stretch / source's | jitter / source's | jitter / re-sim's | distance to re-sim (cm) | ms per frame |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for name, result in results.items():
+        quality = result["quality"]
+        lines.append(
+            f"| {name} | {_number(100 * quality['penetration_rate'])} "
+            f"| {_number(1000 * quality['worst_depth'])} | {_number(quality['detail_ratio'])} "
+            f"| {_number(quality['stretch'])} "
+            f"| {_number(quality['stretch'] / max(quality['source_stretch'], 1e-12))} "
+            f"| {_number(quality['jitter'] / max(quality['source_jitter'], 1e-12))} "
+            f"| {_number(quality['jitter'] / resim_jitter if resim_jitter else float('nan'))} "
+            f"| {_number(100 * result['distance_to_resim'])} "
+            f"| {_number(1000 * result['seconds_per_frame'])} |"
+        )
+    return lines
+
+
+def goal_check(results: dict, default: str = "ours (default)") -> list[str]:
+    """Issue 4's goals for our default on one target, each with its number and a verdict."""
+    ours, paper, resim = results[default]["quality"], results["paper"], results.get("re-simulation")
+    rows = [
+        ("penetration <= 0.01 %", 100 * ours["penetration_rate"], ours["penetration_rate"] <= GOALS["penetration_rate"]),
+        ("worst depth <= 2 mm", 1000 * ours["worst_depth"], ours["worst_depth"] <= GOALS["worst_depth"]),
+        ("stretch <= 3x source's", ours["stretch"] / ours["source_stretch"],
+         ours["stretch"] <= GOALS["stretch_ratio"] * ours["source_stretch"]),
+    ]
+    if resim is not None:
+        jitter_ratio = ours["jitter"] / resim["quality"]["jitter"]
+        closer = 1 - results[default]["distance_to_resim"] / paper["distance_to_resim"]
+        rows += [
+            ("jitter <= 1.2x re-sim's", jitter_ratio, jitter_ratio <= GOALS["jitter_vs_resim"]),
+            ("closer to re-sim than the paper (fraction)", closer, closer > 0),
+        ]
+    return [f"- {label}: {_number(value)} {'(met)' if met else '(NOT met)'}" for label, value, met in rows]
+
+
+def write_markdown(report: dict) -> str:
+    lines = ["# Cloth Retarget demo report", ""]
+    scene = report["scene"]
+    lines += [
+        f"Source: {scene['source']} with a simulated skirt of {scene['garment_vertices']} vertices, "
+        f"frames {scene['frames'][0]}-{scene['frames'][1]} at 24 fps, rest frame {scene['rest_frame']}. "
+        f"Blender {report['blender_version']}. Measures as defined in METHOD.md: distances in scene "
+        "units (m); stretch is the mean |len/len0 - 1| over edges and frames; jitter the mean second "
+        "difference over body height; ms per frame is the marginal cost per frame of each method "
+        "(retargets: the product's whole path, evaluation of the scene included; re-simulation: "
+        "Blender's cloth solver on the target).",
+        "",
+    ]
+    for garment, targets in report["garments"].items():
+        lines += [f"## {garment}", ""]
+        for target, data in targets.items():
+            lines += method_table(target, data["methods"])
+            lines += ["", "Goals for our default:"] + goal_check(data["methods"]) + [""]
+            timing = data["timing"]
+            lines += [
+                f"Per frame: Blender's Surface Deform modifier {_number(1000 * timing['surface_deform'])} ms, "
+                f"our body-oriented step {_number(1000 * timing['body_oriented'])} ms, "
+                f"our whole retarget {_number(1000 * timing['retarget'])} ms, "
+                f"cloth re-simulation {_number(1000 * timing['resimulation'])} ms "
+                f"({_number(timing['resimulation'] / timing['retarget'])}x the retarget).",
+                "",
+            ]
+    lines += ["Pictures: `preview.png` (contact sheet), `per_frame.png` (penetration and stretch per frame).", ""]
+    return "\n".join(lines)

@@ -1,0 +1,744 @@
+"""The demo scene: MakeHuman characters dancing in a flared skirt, built with Blender as a module.
+
+A source woman wears a knee-length flared skirt simulated with Blender's cloth solver and baked into
+the .blend. Each target (a heavier man, a child) gets the same garment, vertex for vertex, fitted
+to its own body at rest ("Man Skirt", no modifiers: what the retarget writes onto), and the same
+garment simulated directly on its body with identical settings ("Man Skirt (simulated)", hidden
+in renders: the reference a retarget is compared with). All rigs are the MakeHuman default
+skeleton and play the same pose-bone rotations; root translations scale with body height.
+
+    cd /work/main && .venv/bpy-5.0.1/bin/python -c "from pathlib import Path; \\
+        from demo.scene import build_demo_scene; build_demo_scene(Path('out/demo.blend'))"
+
+Garment (:func:`garment_topology`, :func:`fit_garment`): MakeHuman's ``helper-skirt`` is a
+20 x 36 quad tube. Its rings are found by topology on the source (top boundary loop, then one
+ring per edge step down), cut at the first ring at or below the source's knee joint (14 rings),
+flared (radial push from the waist axis growing linearly from the hips down, the hem's mean
+radius ``FLARE`` x the hips' half-width, nearly round), then subdivided with
+Catmull-Clark (on this regular periodic grid it is exactly tensor-product cubic B-spline
+subdivision, so it is two small matrices), then pushed out of the body where closer than
+``REST_CLEARANCE``. Counts: subdivisions 0 / 1 / 2 give 504 / 1944 / 7632 vertices.
+
+Frame 1 is the rest pose (and the cloth's rest state); the dance eases in from frame 2.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator, Mapping
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Quaternion, Vector
+from mathutils.bvhtree import BVHTree
+
+from demo import makehuman as mh
+
+__all__ = [
+    "CharacterSpec",
+    "CHARACTERS",
+    "SOURCE",
+    "GarmentTopology",
+    "Garment",
+    "BodySurface",
+    "CharacterInfo",
+    "DemoScene",
+    "garment_topology",
+    "subdivision_matrix",
+    "fit_garment",
+    "dance_keys",
+    "build_demo_scene",
+]
+
+
+@dataclass(frozen=True)
+class CharacterSpec:
+    """MakeHuman macro sliders (0..1) of one character."""
+
+    gender: float
+    age: float
+    muscle: float
+    weight: float
+    height: float = 0.5
+
+
+#: Source first; the targets are shaped with macro targets only.
+CHARACTERS: dict[str, CharacterSpec] = {
+    "Woman": CharacterSpec(gender=0.0, age=0.5, muscle=0.5, weight=0.5, height=0.55),
+    "Man": CharacterSpec(gender=1.0, age=0.5, muscle=0.6, weight=0.85),
+    "Child": CharacterSpec(gender=0.5, age=0.1, muscle=0.5, weight=0.5),
+}
+SOURCE = "Woman"
+
+FPS = 24
+#: Hem mean radius / hip half-width.
+FLARE = 1.4
+#: Minimum rest distance garment -> body after fitting (m); above the collision distance below.
+REST_CLEARANCE = 0.006
+#: Cloth "distance" and body collision "outer thickness" (m); Blender adds the two.
+CLOTH_DISTANCE = 0.004
+BODY_THICKNESS = 0.001
+#: Gap between neighbouring characters' bounding boxes (m).
+GAP = 0.3
+#: Original skirt rings (from the waist) in the pinned waistband: rings 0 and 1.
+PIN_RINGS = 1.0
+
+Progress = Callable[[str], object]
+
+
+# --------------------------------------------------------------------------------------------
+# Garment: topology, flare, subdivision, fit (numpy)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GarmentTopology:
+    """The garment's rows of helper-skirt vertices, decided once on the source.
+
+    rings: (R, M) indices into ``Character.skirt.vertices``, waist first; each row runs
+    counter-clockwise seen from above, starting at the front (-Y).
+    """
+
+    rings: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.rings.shape[0], self.rings.shape[1]
+
+
+@dataclass
+class Garment:
+    """A fitted garment: vertices (N,3) on a (rows, cols) periodic grid, quads (F,4), the skin
+    weights (bone -> (indices, weights)) and the pin weights (N,)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    grid_shape: tuple[int, int]
+    weights: dict[str, tuple[np.ndarray, np.ndarray]]
+    pin: np.ndarray
+    clearance: np.ndarray
+
+
+def _unique_edges(faces: np.ndarray) -> np.ndarray:
+    e = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
+    return np.unique(np.sort(e, axis=1), axis=0)
+
+
+def garment_topology(skirt: mh.Mesh, hem_z: float) -> GarmentTopology:
+    """Rows of the skirt helper from the waist down to the first ring at or below ``hem_z``."""
+    loops = mh.boundary_loops(skirt.faces)
+    top = max(loops, key=lambda loop: skirt.vertices[loop, 2].mean())
+    xy = skirt.vertices[top, :2] - skirt.vertices[top, :2].mean(axis=0)
+    area = np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1])
+    if area < 0:
+        top = top[::-1]
+        xy = xy[::-1]
+    angle = np.arctan2(xy[:, 1], xy[:, 0])
+    top = np.roll(top, -int(np.argmin(np.abs(np.angle(np.exp(1j * (angle + np.pi / 2)))))))
+    edges = _unique_edges(skirt.faces)
+    edges = np.concatenate([edges, edges[:, ::-1]])
+    depth = np.full(skirt.n_verts, -1)
+    depth[top] = 0
+    rings = [top]
+    while True:
+        r = len(rings) - 1
+        step = edges[(depth[edges[:, 0]] == r) & (depth[edges[:, 1]] < 0)]
+        if not len(step):
+            break
+        down = np.full(skirt.n_verts, -1)
+        down[step[:, 0]] = step[:, 1]
+        nxt = down[rings[-1]]
+        if (nxt < 0).any() or len(np.unique(nxt)) != len(nxt):
+            raise ValueError("the skirt helper is not a regular quad tube")
+        depth[nxt] = r + 1
+        rings.append(nxt)
+    grid = np.array(rings)
+    if (depth < 0).any():
+        raise ValueError("the skirt helper has vertices outside its ring grid")
+    mean_z = skirt.vertices[grid, 2].mean(axis=1)
+    below = np.flatnonzero(mean_z <= hem_z)
+    last = int(below[0]) if len(below) else len(grid) - 1
+    return GarmentTopology(rings=grid[: last + 1])
+
+
+def subdivision_matrix(n: int, periodic: bool) -> np.ndarray:
+    """One step of cubic B-spline curve subdivision, (2n or 2n-1, n).
+
+    Periodic: vertices (1,6,1)/8, edges (1,1)/2. Open: the same, with the end points kept
+    (Catmull-Clark's boundary rule)."""
+    rows = 2 * n if periodic else 2 * n - 1
+    s = np.zeros((rows, n))
+    i = np.arange(n)
+    s[2 * i, i] = 0.75
+    s[2 * i, (i - 1) % n] += 0.125
+    s[2 * i, (i + 1) % n] += 0.125
+    j = np.arange(n if periodic else n - 1)
+    s[2 * j + 1, j] = 0.5
+    s[2 * j + 1, (j + 1) % n] = 0.5
+    if not periodic:
+        s[0] = 0.0
+        s[0, 0] = 1.0
+        s[-1] = 0.0
+        s[-1, -1] = 1.0
+    return s
+
+
+def _subdivide(grid: np.ndarray, levels: int) -> np.ndarray:
+    """Catmull-Clark of an (R, M, C) grid, periodic along M, open along R (any channels)."""
+    for _ in range(levels):
+        sv = subdivision_matrix(grid.shape[0], periodic=False)
+        su = subdivision_matrix(grid.shape[1], periodic=True)
+        grid = np.einsum("ar,rmc,bm->abc", sv, grid, su)
+    return grid
+
+
+def grid_faces(rows: int, cols: int) -> np.ndarray:
+    """Quads (F,4) of a grid periodic along cols; outward normals for counter-clockwise rows."""
+    r, m = np.meshgrid(np.arange(rows - 1), np.arange(cols), indexing="ij")
+    r, m = r.ravel(), m.ravel()
+    m1 = (m + 1) % cols
+    return np.stack([r * cols + m, (r + 1) * cols + m, (r + 1) * cols + m1, r * cols + m1], axis=1)
+
+
+def _flare(grid: np.ndarray, factor: float) -> np.ndarray:
+    """Flare an (R, M, 3) tube: rows pushed radially out of the waist's vertical axis, linearly
+    more from the hips (the widest of the upper rows) to the hem, whose mean radius becomes
+    ``factor`` x the hip half-width, in a shape nearly round (the legs' ellipse to the 1/4)."""
+    axis = grid[0, :, :2].mean(axis=0)
+    rel = grid[..., :2] - axis
+    radius = np.linalg.norm(rel, axis=-1)
+    rows = grid.shape[0]
+    t = np.arange(rows) / (rows - 1)
+    upper = np.flatnonzero(t <= 0.6)
+    hip_row = upper[np.argmax(radius[upper].max(axis=1))]
+    hem = radius[-1]
+    shape = (hem / hem.mean()) ** 0.25
+    target = factor * radius[hip_row].max() * shape / shape.mean()
+    w = np.clip((t - t[hip_row]) / (1.0 - t[hip_row]), 0.0, 1.0)
+    scale = 1.0 + w[:, None] * (np.maximum(target / hem, 1.0) - 1.0)[None, :]
+    out = grid.copy()
+    out[..., :2] = axis + rel * scale[..., None]
+    return out
+
+
+def _smooth_grid(field: np.ndarray, passes: int) -> np.ndarray:
+    """(1,2,1)/4 smoothing along both grid directions (periodic along columns)."""
+    for _ in range(passes):
+        field = 0.5 * field + 0.25 * (np.roll(field, 1, axis=1) + np.roll(field, -1, axis=1))
+        up = np.concatenate([field[:1], field[:-1]])
+        down = np.concatenate([field[1:], field[-1:]])
+        field = 0.5 * field + 0.25 * (up + down)
+    return field
+
+
+class BodySurface:
+    """Signed distance to a closed body mesh (positive outside) with Blender's BVH tree."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        self.tree = BVHTree.FromPolygons(vertices.tolist(), faces.tolist(), all_triangles=False)
+
+    def signed_distance(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) signed distances and (N,3) outward normals at the nearest surface points."""
+        near = np.empty((len(points), 3))
+        normal = np.empty((len(points), 3))
+        find = self.tree.find_nearest
+        for i, p in enumerate(points.tolist()):  # one BVH query per point; there is no bulk call
+            hit = find(p)
+            near[i] = hit[0]
+            normal[i] = hit[1]
+        offset = points - near
+        dist = np.linalg.norm(offset, axis=1)
+        sign = np.where(np.einsum("ij,ij->i", offset, normal) < 0.0, -1.0, 1.0)
+        return sign * dist, normal
+
+
+def fit_garment(
+    character: mh.Character,
+    topology: GarmentTopology,
+    subdivisions: int,
+    surface: BodySurface | None = None,
+    *,
+    flare: float = FLARE,
+    clearance: float = REST_CLEARANCE,
+) -> Garment:
+    """The garment on ``character`` at rest: cut, flared, subdivided, pushed out of its body."""
+    rows, cols = topology.shape
+    grid = _flare(character.skirt.vertices[topology.rings], flare)
+    bones = [b for b, (idx, _) in character.skirt_weights.items() if len(idx)]
+    dense = np.zeros((character.skirt.n_verts, len(bones)))
+    for k, bone in enumerate(bones):
+        idx, w = character.skirt_weights[bone]
+        dense[idx, k] = w
+    # positions, skin weights and the pin ring parameter all follow the same subdivision
+    pin_row = np.broadcast_to((np.arange(rows, dtype=float))[:, None, None], (rows, cols, 1))
+    fine = _subdivide(np.concatenate([grid, dense[topology.rings], pin_row], axis=-1), subdivisions)
+    shape = fine.shape[:2]
+    verts = fine[..., :3].reshape(-1, 3)
+    weights = fine[..., 3:-1].reshape(len(verts), -1)
+    pin = (fine[..., -1].ravel() <= PIN_RINGS + 1e-9).astype(float)
+
+    if surface is None:
+        surface = BodySurface(character.body.vertices, character.body.faces)
+    dist, normal = surface.signed_distance(verts)
+    for _ in range(50):
+        need = clearance + 5e-4 - dist
+        if (dist >= clearance).all():
+            break
+        push = np.maximum(need, 0.0)[:, None] * normal
+        smooth = _smooth_grid(push.reshape(*shape, 3), 2).reshape(-1, 3)
+        verts = verts + np.where((need > 0)[:, None], push, smooth)  # smooth push around, exact where needed
+        dist, normal = surface.signed_distance(verts)
+    if dist.min() < clearance - 1e-4:
+        raise RuntimeError(f"could not push the garment out of the body (min clearance {dist.min():.4f} m)")
+
+    weights = np.where(weights > 1e-4, weights, 0.0)
+    weights /= weights.sum(axis=1, keepdims=True)
+    skin = {}
+    for k, bone in enumerate(bones):
+        idx = np.flatnonzero(weights[:, k] > 0)
+        if len(idx):
+            skin[bone] = (idx, weights[idx, k])
+    return Garment(verts, grid_faces(*shape), shape, skin, pin, dist)
+
+
+# --------------------------------------------------------------------------------------------
+# Blender data
+# --------------------------------------------------------------------------------------------
+
+
+def _new_mesh(name: str, vertices: np.ndarray, faces: np.ndarray) -> bpy.types.Mesh:
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(vertices))
+    mesh.vertices.foreach_set("co", np.ascontiguousarray(vertices, dtype=np.float32).ravel())
+    mesh.loops.add(faces.size)
+    mesh.loops.foreach_set("vertex_index", np.ascontiguousarray(faces, dtype=np.int32).ravel())
+    mesh.polygons.add(len(faces))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, faces.shape[1], dtype=np.int32))
+    mesh.update(calc_edges=True)
+    if mesh.validate(verbose=False):
+        raise RuntimeError(f"mesh {name} was invalid")
+    mesh.shade_smooth()
+    return mesh
+
+
+def _new_object(name: str, data: bpy.types.ID | None, collection: bpy.types.Collection) -> bpy.types.Object:
+    obj = bpy.data.objects.new(name, data)
+    collection.objects.link(obj)
+    return obj
+
+
+def _add_vertex_groups(obj: bpy.types.Object, weights: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> None:
+    """One ``VertexGroup.add`` per distinct weight of each group (there is no bulk setter)."""
+    for name, (idx, w) in weights.items():
+        if not len(idx):
+            continue
+        group = obj.vertex_groups.new(name=name)
+        order = np.argsort(w, kind="stable")
+        ws = w[order]
+        breaks = np.flatnonzero(np.diff(ws)) + 1
+        for chunk, value in zip(np.split(idx[order], breaks), ws[np.r_[0, breaks]]):
+            group.add(chunk.tolist(), float(value), "REPLACE")
+
+
+def _armature(name: str, skeleton: mh.Skeleton, collection: bpy.types.Collection) -> bpy.types.Object:
+    rig = _new_object(name, bpy.data.armatures.new(name), collection)
+    rig.data.display_type = "STICK"
+    rig.show_in_front = True
+    view_layer = bpy.context.view_layer
+    view_layer.objects.active = rig
+    bpy.ops.object.mode_set(mode="EDIT")
+    bones = []
+    for i, bone_name in enumerate(skeleton.names):
+        bone = rig.data.edit_bones.new(bone_name)
+        bone.head = skeleton.heads[i].tolist()
+        bone.tail = skeleton.tails[i].tolist()
+        bone.roll = float(skeleton.rolls[i])
+        bones.append(bone)
+    for i, bone in enumerate(bones):
+        if skeleton.parents[i] >= 0:
+            bone.parent = bones[skeleton.parents[i]]
+            bone.use_connect = bool(skeleton.use_connect[i])
+    bpy.ops.object.mode_set(mode="OBJECT")
+    return rig
+
+
+def _skinned(obj: bpy.types.Object, rig: bpy.types.Object, weights) -> None:
+    obj.parent = rig
+    _add_vertex_groups(obj, weights)
+    modifier = obj.modifiers.new("Armature", "ARMATURE")
+    modifier.object = rig
+
+
+def _add_pin_group(obj: bpy.types.Object, pin: np.ndarray) -> None:
+    obj.vertex_groups.new(name="pin").add(np.flatnonzero(pin > 0).tolist(), 1.0, "REPLACE")
+
+
+def _add_cloth(obj: bpy.types.Object, colliders: bpy.types.Collection, frames: int, quality: int) -> None:
+    """Cotton-like cloth, pinned by "pin", colliding with the ``colliders`` collection only."""
+    cloth = obj.modifiers.new("Cloth", "CLOTH")
+    s = cloth.settings
+    s.quality = quality
+    s.mass = 0.3
+    s.air_damping = 1.0
+    s.tension_stiffness = s.compression_stiffness = s.shear_stiffness = 15.0
+    s.bending_stiffness = 0.5
+    s.vertex_group_mass = "pin"
+    c = cloth.collision_settings
+    c.use_collision = True
+    c.distance_min = CLOTH_DISTANCE
+    c.use_self_collision = False
+    c.collection = colliders
+    cloth.point_cache.frame_start = 1
+    cloth.point_cache.frame_end = frames
+
+
+def _add_collision(body: bpy.types.Object) -> None:
+    body.modifiers.new("Collision", "COLLISION")
+    body.collision.thickness_outer = BODY_THICKNESS
+    body.collision.cloth_friction = 5.0
+
+
+@contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence Blender's C-level stdout (the bake prints a line per frame)."""
+    sys.stdout.flush()
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # a captured stdout: nothing to silence
+        yield
+        return
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
+def _bake(scene: bpy.types.Scene, obj: bpy.types.Object) -> float:
+    """Bake the cloth cache of ``obj`` alone (other modifiers as they are); wall seconds."""
+    cache = obj.modifiers["Cloth"].point_cache
+    t0 = time.perf_counter()
+    override = dict(scene=scene, active_object=obj, object=obj, point_cache=cache)
+    with _quiet_stdout(), bpy.context.temp_override(**override):
+        bpy.ops.ptcache.bake(bake=True)
+    seconds = time.perf_counter() - t0
+    if not cache.is_baked:
+        raise RuntimeError(f"baking {obj.name} failed: {cache.info}")
+    return seconds
+
+
+# --------------------------------------------------------------------------------------------
+# The dance
+# --------------------------------------------------------------------------------------------
+
+
+def _q(axis: str, degrees: float) -> Quaternion:
+    return Quaternion({"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1)}[axis], math.radians(degrees))
+
+
+def _pose(side: int, dip: float, e: float, leg: float) -> tuple[dict[str, tuple[str, Quaternion]], list[str]]:
+    """Targets of one key pose in armature rest axes: bone -> ("abs" | "rel", rotation), and the
+    feet that stay planted.
+
+    "abs" is the bone's armature-space rotation delta; "rel" a delta applied in its parent's
+    posed frame. ``side`` +1: weight on the left leg (+X), right knee lifted, hips swayed 3 cm
+    left (legs ``leg`` long, hip to ankle); -1 the mirror; 0 a knee bend (``dip``) on both feet.
+    Legs move in their own sagittal planes (plus the same small lean), so they never cross."""
+    sway = 0.03 * e * side
+    knee = 18.0 * dip * e
+    twist, roll = 8.0 * e * side, 3.0 * e * side
+    hips = _q("z", twist) @ _q("y", -roll)
+    tilt = _q("y", math.degrees(math.asin(sway / leg)))  # both legs lean under the swayed hips
+    spec: dict[str, tuple[str, Quaternion]] = {"root": ("abs", hips)}
+    planted = []
+    for s, sign in (("L", 1), ("R", -1)):
+        if side == 0:
+            thigh, shin, foot = _q("x", -knee), _q("x", knee), Quaternion()
+            planted.append(f"foot.{s}")
+        elif side == sign:  # stance leg, nearly straight
+            thigh, shin, foot = tilt @ _q("x", -3 * e), tilt @ _q("x", 3 * e), Quaternion()
+            planted.append(f"foot.{s}")
+        else:  # free leg: knee forward, foot lifted back
+            thigh, shin, foot = tilt @ _q("x", -22 * e), tilt @ _q("x", 28 * e), tilt @ _q("x", 8 * e)
+        spec[f"upperleg01.{s}"] = ("abs", thigh)
+        spec[f"lowerleg01.{s}"] = ("abs", shin)
+        spec[f"foot.{s}"] = ("abs", foot)
+        # arms: the one opposite the lifted knee swings forward, mostly about X, a little out
+        swing = e * (10.0 * dip if side == 0 else (30.0 if side == sign else -20.0))
+        spec[f"upperarm01.{s}"] = ("rel", _q("y", -sign * 8.0 * e) @ _q("x", -swing))
+        spec[f"lowerarm01.{s}"] = ("rel", _q("x", -e * (10.0 + 15.0 * max(swing, 0.0) / 30.0)))
+    chest = _q("z", -0.5 * twist) @ _q("y", 0.5 * roll) @ _q("x", 4.0 * dip * e)
+    share = Quaternion().slerp(hips.inverted() @ chest, 0.2)
+    for bone in ("spine05", "spine04", "spine03", "spine02", "spine01"):
+        spec[bone] = ("rel", share)
+    spec["neck01"] = ("abs", _q("x", -3.0 * dip * e))
+    return spec, planted
+
+
+def _local_rotations(
+    skeleton: mh.Skeleton, rest: Mapping[str, Quaternion], spec: Mapping[str, tuple[str, Quaternion]]
+) -> tuple[dict[str, Quaternion], np.ndarray]:
+    """Pose-bone quaternions (bone-local) realising ``spec`` down the chain, and the posed bone
+    heads (B,3) with the root in place (forward kinematics)."""
+    accumulated: list[Quaternion] = []
+    heads = np.empty_like(skeleton.heads)
+    out: dict[str, Quaternion] = {}
+    for i, name in enumerate(skeleton.names):
+        p = skeleton.parents[i]
+        parent = accumulated[p] if p >= 0 else Quaternion()
+        kind, q = spec.get(name, ("rel", Quaternion()))
+        delta = parent.inverted() @ q if kind == "abs" else q
+        accumulated.append(parent @ delta)
+        heads[i] = skeleton.heads[i] if p < 0 else heads[p] + np.array(
+            parent @ Vector(skeleton.heads[i] - skeleton.heads[p]))
+        if name in spec:
+            local = rest[name].inverted() @ delta @ rest[name]
+            local.normalize()
+            out[name] = local if local.w >= 0 else -local
+    return out, heads
+
+
+def dance_keys(
+    skeleton: mh.Skeleton, rest: Mapping[str, Quaternion], frames: int
+) -> list[tuple[int, dict[str, Quaternion], Vector]]:
+    """(frame, pose-bone quaternions, hips translation in armature axes) per key.
+
+    Frames 1 and 2 hold the rest pose; then a key every ``step`` frames (8, a third of a second,
+    unless ``frames`` is too short for four keys; at least 2): step-touch left, knee bend,
+    step-touch right, knee bend, ..., the first key at half amplitude. The last key is at or
+    after ``frames``. The hips translation keeps the planted feet where they were at rest."""
+    leg = float(
+        np.linalg.norm(skeleton.head("lowerleg01.L") - skeleton.head("upperleg01.L"))
+        + np.linalg.norm(skeleton.head("foot.L") - skeleton.head("lowerleg01.L"))
+    )
+    step = int(np.clip((frames - 2) // 4, 2, 8))
+    rest_pose = _local_rotations(skeleton, rest, _pose(0, 0.0, 0.0, leg)[0])[0]
+    keys = [(1, rest_pose, Vector()), (2, rest_pose, Vector())]
+    k = 0
+    while keys[-1][0] < frames:
+        k += 1
+        side = (0, 1, 0, -1)[k % 4]
+        spec, planted = _pose(side, 1.0 if side == 0 else 0.0, min(1.0, k / 2), leg)
+        rotations, heads = _local_rotations(skeleton, rest, spec)
+        feet = [skeleton.index(f) for f in planted]
+        offset = Vector((skeleton.heads[feet] - heads[feet]).mean(axis=0))
+        keys.append((2 + k * step, rotations, offset))
+    return keys
+
+
+def _animate(rig: bpy.types.Object, keys, scale: float, to_local: Matrix) -> None:
+    """Key the rig: the same quaternions on every rig, the same hips location times ``scale``
+    (``to_local``: the source root bone's armature -> bone axes, so pose values stay identical)."""
+    root = rig.pose.bones["root"]
+    for frame, rotations, offset in keys:
+        for name, q in rotations.items():
+            bone = rig.pose.bones[name]
+            bone.rotation_mode = "QUATERNION"
+            bone.rotation_quaternion = q
+            bone.keyframe_insert("rotation_quaternion", frame=frame, group=name)
+        root.location = (to_local @ offset) * scale
+        root.keyframe_insert("location", frame=frame, group="root")
+
+
+# --------------------------------------------------------------------------------------------
+# The scene
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class CharacterInfo:
+    """Object names and facts of one character (metres)."""
+
+    name: str
+    collection: str
+    body: str
+    rig: str
+    skirt: str
+    skirt_simulated: str | None
+    height: float
+    body_vertices: int
+    location_x: float
+    rest_clearance: float
+
+
+@dataclass
+class DemoScene:
+    """What :func:`build_demo_scene` made. ``sim_seconds_per_frame``: cloth object -> wall seconds
+    per simulated frame (bake time / frames, the scene evaluation included)."""
+
+    path: Path | None
+    source: str
+    targets: tuple[str, ...]
+    characters: dict[str, CharacterInfo]
+    frame_start: int
+    frame_end: int
+    fps: int
+    garment_vertices: int
+    garment_faces: int
+    sim_seconds_per_frame: dict[str, float] = field(default_factory=dict)
+    build_seconds: float = 0.0
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+
+
+def _camera_and_light(scene: bpy.types.Scene, xmin: float, xmax: float, top: float) -> None:
+    cam = _new_object("Camera", bpy.data.cameras.new("Camera"), scene.collection)
+    cam.data.lens = 50.0
+    half_w = math.atan(cam.data.sensor_width / 2 / cam.data.lens)
+    half_h = math.atan(cam.data.sensor_width * 9 / 16 / 2 / cam.data.lens)
+    centre = Vector(((xmin + xmax) / 2, 0.0, top / 2))
+    dist = 1.1 * max((xmax - xmin) / 2 / math.tan(half_w), top / 2 / math.tan(half_h)) + 0.3
+    pitch = math.radians(8.0)
+    cam.location = centre + Vector((0.0, -dist * math.cos(pitch), dist * math.sin(pitch)))
+    cam.rotation_euler = (centre - cam.location).to_track_quat("-Z", "Y").to_euler()
+    scene.camera = cam
+    sun = _new_object("Sun", bpy.data.lights.new("Sun", "SUN"), scene.collection)
+    sun.data.energy = 3.0
+    sun.rotation_euler = (math.radians(50), 0.0, math.radians(-30))
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.render.resolution_x, scene.render.resolution_y = 960, 540
+    scene.display.shading.color_type = "OBJECT"
+
+
+def build_demo_scene(
+    path: Path | None = None,
+    *,
+    frames: int = 97,
+    subdivisions: int = 1,
+    targets: tuple[str, ...] = ("Man", "Child"),
+    simulate_targets: bool = True,
+    quality: int = 10,
+    progress: Progress = print,
+) -> DemoScene:
+    """Reset the file, build the source and ``targets``, bake the cloth, save to ``path`` if given."""
+    t_start = time.perf_counter()
+    stages: dict[str, float] = {}
+    names = (SOURCE, *[t for t in targets if t != SOURCE])
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, frames
+    scene.render.fps, scene.render.fps_base = FPS, 1.0
+    scene.frame_set(1)
+
+    t0 = time.perf_counter()
+    chars = {n: mh.build_character(**vars(CHARACTERS[n])) for n in names}
+    src = chars[SOURCE]
+    knee = float(np.mean([src.skeleton.head(f"lowerleg01.{s}")[2] for s in "LR"]))
+    topology = garment_topology(src.skirt, knee)
+    half = {n: float(np.abs(c.body.vertices[:, 0]).max()) for n, c in chars.items()}
+    xs, x = {}, 0.0
+    for i, n in enumerate(names):
+        x += 0.0 if i == 0 else half[names[i - 1]] + GAP + half[n]
+        xs[n] = x
+    shift = (xs[names[0]] - half[names[0]] + xs[names[-1]] + half[names[-1]]) / 2
+    xs = {n: v - shift for n, v in xs.items()}
+    stages["characters (numpy)"] = time.perf_counter() - t0
+    progress(f"demo: {len(names)} MakeHuman characters, garment {topology.shape[0]} helper rings "
+             f"x {topology.shape[1]} ({time.perf_counter() - t0:.1f} s)")
+
+    infos: dict[str, CharacterInfo] = {}
+    bodies: dict[str, bpy.types.Object] = {}
+    cloths: list[bpy.types.Object] = []
+    garment_counts: set[tuple[int, int]] = set()
+    keys = None
+    colours = {"body": (0.80, 0.62, 0.52, 1.0), "source": (0.75, 0.12, 0.15, 1.0),
+               "target": (0.15, 0.35, 0.75, 1.0), "simulated": (0.20, 0.60, 0.30, 1.0)}
+    for n in names:
+        t0 = time.perf_counter()
+        c = chars[n]
+        coll = bpy.data.collections.new(n)
+        scene.collection.children.link(coll)
+        rig = _armature(f"{n} Rig", c.skeleton, coll)
+        rig.location = (xs[n], 0.0, 0.0)
+        body = _new_object(n, _new_mesh(n, c.body.vertices, c.body.faces), coll)
+        body.color = colours["body"]
+        _skinned(body, rig, c.body_weights)
+        _add_collision(body)
+        surface = BodySurface(c.body.vertices, c.body.faces)
+        garment = fit_garment(c, topology, subdivisions, surface)
+        garment_counts.add((len(garment.vertices), len(garment.faces)))
+        if keys is None:  # the dance is made on the source rig and played on every rig
+            rest = {b.name: b.matrix_local.to_quaternion() for b in rig.data.bones}
+            keys = dance_keys(c.skeleton, rest, frames)
+            to_local = rig.data.bones["root"].matrix_local.to_3x3().inverted()
+        _animate(rig, keys, c.height_m / src.height_m, to_local)
+        skirt_name = f"{n} Skirt"
+        skirt = _new_object(skirt_name, _new_mesh(skirt_name, garment.vertices, garment.faces), coll)
+        skirt.parent = rig
+        _add_pin_group(skirt, garment.pin)
+        simulated = None
+        if n == SOURCE:
+            skirt.color = colours["source"]
+            _skinned(skirt, rig, garment.weights)
+            _add_cloth(skirt, coll, frames, quality)
+            cloths.append(skirt)
+        else:
+            skirt.color = colours["target"]
+            if simulate_targets:
+                sim_name = f"{n} Skirt (simulated)"
+                sim = _new_object(sim_name, _new_mesh(sim_name, garment.vertices, garment.faces), coll)
+                sim.color = colours["simulated"]
+                sim.hide_render = True
+                _add_pin_group(sim, garment.pin)
+                _skinned(sim, rig, garment.weights)
+                _add_cloth(sim, coll, frames, quality)
+                cloths.append(sim)
+                simulated = sim.name
+        bodies[n] = body
+        infos[n] = CharacterInfo(
+            name=n, collection=coll.name, body=body.name, rig=rig.name, skirt=skirt.name,
+            skirt_simulated=simulated, height=c.height_m, body_vertices=c.body.n_verts,
+            location_x=xs[n], rest_clearance=float(garment.clearance.min()),
+        )
+        stages[f"build {n}"] = time.perf_counter() - t0
+        progress(f"demo: {n}: height {c.height_m:.3f} m, body {c.body.n_verts} verts, garment "
+                 f"{len(garment.vertices)} verts, rest clearance >= {garment.clearance.min() * 1000:.1f} mm "
+                 f"({time.perf_counter() - t0:.1f} s)")
+    if len(garment_counts) != 1:
+        raise RuntimeError(f"garments differ between characters: {garment_counts}")
+    (n_verts, n_faces), = garment_counts
+
+    xmin = min(xs[n] - half[n] for n in names)
+    xmax = max(xs[n] + half[n] for n in names)
+    _camera_and_light(scene, xmin, xmax, max(c.height_m for c in chars.values()))
+
+    # bake each cloth alone (the others' cloth and the other bodies' collisions switched off)
+    sim_spf: dict[str, float] = {}
+    switchable = [m for o in cloths for m in o.modifiers if m.type == "CLOTH"]
+    switchable += [m for o in bodies.values() for m in o.modifiers if m.type == "COLLISION"]
+    for obj in cloths:
+        owner = next(n for n, i in infos.items() if obj.name in (i.skirt, i.skirt_simulated))
+        mine = {obj.modifiers["Cloth"].name: obj, "Collision": bodies[owner]}
+        for m in switchable:
+            on = mine.get(m.name) is m.id_data
+            m.show_viewport = m.show_render = on
+        t = _bake(scene, obj)
+        sim_spf[obj.name] = t / frames
+        stages[f"simulate {obj.name}"] = t
+        progress(f"demo: simulated {obj.name}: {frames} frames in {t:.1f} s ({t / frames:.3f} s/frame)")
+    for m in switchable:
+        m.show_viewport = m.show_render = True
+    scene.frame_set(1)
+
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        bpy.ops.wm.save_as_mainfile(filepath=str(path))
+        stages["save"] = time.perf_counter() - t0
+    total = time.perf_counter() - t_start
+    progress(f"demo: built in {total:.1f} s" + (f", saved {path}" if path else ""))
+    return DemoScene(
+        path=path, source=SOURCE, targets=names[1:], characters=infos, frame_start=1, frame_end=frames,
+        fps=FPS, garment_vertices=n_verts, garment_faces=n_faces, sim_seconds_per_frame=sim_spf,
+        build_seconds=total, stage_seconds=stages,
+    )

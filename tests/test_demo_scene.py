@@ -1,0 +1,224 @@
+"""The demo scene builder (demo/scene.py) on a reduced scene: 8 frames, the coarse garment, low
+cloth quality, both targets. Needs bpy and the MakeHuman assets (fetch_assets' cache)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+
+from demo import makehuman as mh
+from demo import scene as demo
+
+FRAMES = 8
+MID = 5
+TARGETS = ("Man", "Child")
+CHARACTER_NAMES = ("Woman", *TARGETS)
+
+
+def _world(obj: bpy.types.Object, evaluated: bool = True) -> np.ndarray:
+    """World positions of ``obj``'s evaluated (or original) mesh at the current frame."""
+    if evaluated:
+        obj = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = obj.data
+    co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    matrix = np.array(obj.matrix_world)
+    return co.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def _faces(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:
+    starts = np.empty(len(mesh.polygons), dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", starts)
+    loops = np.empty(len(mesh.loops), dtype=np.int32)
+    mesh.loops.foreach_get("vertex_index", loops)
+    return starts, loops
+
+
+def _surface(obj: bpy.types.Object) -> demo.BodySurface:
+    """The body's evaluated surface in world space at the current frame."""
+    starts, loops = _faces(obj.data)
+    assert np.all(np.diff(starts) == 4) and len(loops) == 4 * len(starts)
+    return demo.BodySurface(_world(obj), loops.reshape(-1, 4))
+
+
+def _cloths() -> list[str]:
+    return ["Woman Skirt", *[f"{n} Skirt (simulated)" for n in TARGETS]]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """Build and save the reduced scene once; remember what the reload must give back."""
+    path = tmp_path_factory.mktemp("demo") / "demo.blend"
+    lines: list[str] = []
+    result = demo.build_demo_scene(path, frames=FRAMES, subdivisions=0, targets=TARGETS, quality=4,
+                                   progress=lines.append)
+    scene = bpy.context.scene
+    scene.frame_set(MID)
+    mid = {name: _world(bpy.data.objects[name]) for name in _cloths()}
+    scene.frame_set(1)
+    return {"result": result, "path": path, "lines": lines, "mid": mid}
+
+
+def test_report_and_names(built: dict) -> None:
+    result: demo.DemoScene = built["result"]
+    assert result.frame_start == 1 and result.frame_end == FRAMES and result.fps == 24
+    assert bpy.context.scene.frame_end == FRAMES
+    assert result.garment_vertices == 504 and result.garment_faces == 468
+    assert set(result.sim_seconds_per_frame) == set(_cloths())
+    assert all(s > 0 for s in result.sim_seconds_per_frame.values())
+    assert result.build_seconds > 0 and built["path"].is_file()
+    assert len(built["lines"]) >= len(CHARACTER_NAMES) + len(_cloths())
+    for name in CHARACTER_NAMES:
+        info = result.characters[name]
+        coll = bpy.data.collections[name]
+        expected = {name, f"{name} Rig", f"{name} Skirt"}
+        if name != "Woman":
+            expected.add(f"{name} Skirt (simulated)")
+        assert {o.name for o in coll.objects} == expected
+        assert (info.body, info.rig, info.skirt) == (name, f"{name} Rig", f"{name} Skirt")
+        assert bpy.data.objects[info.rig].type == "ARMATURE"
+        assert [m.type for m in bpy.data.objects[name].modifiers] == ["ARMATURE", "COLLISION"]
+    assert [m.type for m in bpy.data.objects["Woman Skirt"].modifiers] == ["ARMATURE", "CLOTH"]
+    for name in TARGETS:
+        assert len(bpy.data.objects[f"{name} Skirt"].modifiers) == 0
+        simulated = bpy.data.objects[f"{name} Skirt (simulated)"]
+        assert [m.type for m in simulated.modifiers] == ["ARMATURE", "CLOTH"]
+    # characters side by side along X, the child clearly smaller
+    xs = [result.characters[n].location_x for n in CHARACTER_NAMES]
+    assert np.all(np.diff(xs) > 0.8)
+    assert result.characters["Child"].height < 1.1 < result.characters["Woman"].height
+    assert bpy.context.scene.camera is not None
+
+
+def test_bodies_closed(built: dict) -> None:
+    for name in CHARACTER_NAMES:
+        mesh = bpy.data.objects[name].data
+        edges = np.empty(len(mesh.loops), dtype=np.int32)
+        mesh.loops.foreach_get("edge_index", edges)
+        assert np.all(np.bincount(edges, minlength=len(mesh.edges)) == 2), name
+
+
+def test_target_garments_are_the_source_mesh(built: dict) -> None:
+    source = bpy.data.objects["Woman Skirt"].data
+    faces = _faces(source)
+    for name in [f"{n} Skirt" for n in TARGETS] + _cloths()[1:]:
+        mesh = bpy.data.objects[name].data
+        assert len(mesh.vertices) == len(source.vertices)
+        got = _faces(mesh)
+        assert np.array_equal(got[0], faces[0]) and np.array_equal(got[1], faces[1]), name
+
+
+def test_garments_outside_their_bodies_at_rest(built: dict) -> None:
+    bpy.context.scene.frame_set(1)
+    for name in CHARACTER_NAMES:
+        surface = _surface(bpy.data.objects[name])
+        for cloth in (f"{name} Skirt", f"{name} Skirt (simulated)"):
+            if cloth in bpy.data.objects:
+                dist, _ = surface.signed_distance(_world(bpy.data.objects[cloth], evaluated=False))
+                assert dist.min() > 0.003, (cloth, dist.min())
+        pinned = bpy.data.objects[f"{name} Skirt"].vertex_groups["pin"]
+        obj = bpy.data.objects[f"{name} Skirt"]
+        z = _world(obj, evaluated=False)[:, 2]
+        pin = np.array([any(g.group == pinned.index for g in v.groups) for v in obj.data.vertices])
+        assert 0 < pin.sum() < len(pin) / 4 and z[pin].min() > np.median(z), name  # the waistband
+
+
+def test_rest_pose_at_frame_1(built: dict) -> None:
+    bpy.context.scene.frame_set(1)
+    for name in CHARACTER_NAMES:
+        obj = bpy.data.objects[name]
+        assert np.abs(_world(obj) - _world(obj, evaluated=False)).max() < 1e-5, name
+    skirt = bpy.data.objects["Woman Skirt"]
+    assert np.abs(_world(skirt) - _world(skirt, evaluated=False)).max() < 1e-5
+
+
+def test_dance_moves_every_body_the_same_way(built: dict) -> None:
+    scene = bpy.context.scene
+    rigs = [bpy.data.objects[f"{n} Rig"] for n in CHARACTER_NAMES]
+    ends = ("foot.L", "foot.R", "wrist.L", "wrist.R")
+    scene.frame_set(1)
+    rest = {r.name: {b: np.array(r.pose.bones[b].head) for b in ends} for r in rigs}
+    rest_bodies = {n: _world(bpy.data.objects[n]) for n in CHARACTER_NAMES}
+    moved_feet = 0.0
+    for frame in range(2, FRAMES + 1):
+        scene.frame_set(frame)
+        ref = rigs[0].pose.bones
+        for rig in rigs[1:]:
+            for bone in rig.pose.bones:
+                assert np.allclose(bone.rotation_quaternion, ref[bone.name].rotation_quaternion, atol=1e-6)
+        woman = rigs[0]
+        feet = [np.linalg.norm(np.array(woman.pose.bones[b].head) - rest[woman.name][b]) for b in ends[:2]]
+        moved_feet = max(moved_feet, *feet)
+        # the hips translation (pose space) scales with height
+        heights = [built["result"].characters[n].height for n in CHARACTER_NAMES]
+        for rig, h in zip(rigs[1:], heights[1:]):
+            assert np.allclose(np.array(rig.pose.bones["root"].location) / h,
+                               np.array(woman.pose.bones["root"].location) / heights[0], atol=1e-6)
+    assert moved_feet > 0.02
+    scene.frame_set(MID)
+    for rig, h in zip(rigs, heights):
+        hands = max(np.linalg.norm(np.array(rig.pose.bones[b].head) - rest[rig.name][b]) for b in ends[2:])
+        assert hands > 0.02 * h / heights[0], rig.name
+    for name in CHARACTER_NAMES:
+        assert np.linalg.norm(_world(bpy.data.objects[name]) - rest_bodies[name], axis=1).max() > 0.03
+    # the rest pose is held at frames 1 and 2
+    scene.frame_set(2)
+    for name in CHARACTER_NAMES:
+        assert np.abs(_world(bpy.data.objects[name]) - rest_bodies[name]).max() < 1e-5
+
+
+def test_source_sim_moves_and_stays_outside(built: dict) -> None:
+    scene = bpy.context.scene
+    skirt, body = bpy.data.objects["Woman Skirt"], bpy.data.objects["Woman"]
+    scene.frame_set(1)
+    rest = _world(skirt)
+    for frame in range(2, FRAMES + 1):
+        scene.frame_set(frame)
+        cloth = _world(skirt)
+        dist, _ = _surface(body).signed_distance(cloth)
+        assert np.mean(dist < -0.001) < 0.02, (frame, np.mean(dist < -0.001))
+        assert dist.min() > -0.02, frame
+    assert np.linalg.norm(cloth - rest, axis=1).max() > 0.01
+    assert np.linalg.norm(cloth - rest, axis=1).min() > 0.0  # everything moves, the waistband too
+
+
+def test_garment_resolutions() -> None:
+    char = mh.build_character(**vars(demo.CHARACTERS["Woman"]))
+    knee = char.skeleton.head("lowerleg01.L")[2]
+    topology = demo.garment_topology(char.skirt, knee)
+    assert topology.shape == (14, 36)
+    counts = {s: demo.fit_garment(char, topology, s) for s in (0, 1)}
+    assert [len(counts[s].vertices) for s in (0, 1)] == [504, 1944]
+    g = counts[1]
+    assert g.faces.shape == (1872, 4) and g.faces.max() == len(g.vertices) - 1
+    # skin weights sum to one; the hem flares out to about FLARE x the hips' half-width
+    total = np.zeros(len(g.vertices))
+    for idx, w in g.weights.values():
+        np.add.at(total, idx, w)
+    assert np.allclose(total, 1.0)
+    rows, cols = g.grid_shape
+    grid = g.vertices.reshape(rows, cols, 3)
+    axis = grid[0, :, :2].mean(axis=0)
+    hem = np.linalg.norm(grid[-1, :, :2] - axis, axis=1).mean()
+    hips = np.linalg.norm(grid[: rows // 2, :, :2] - axis, axis=-1).max()
+    assert 1.2 < hem / hips < 1.5
+    # outward normals: the first quad corner's normal points away from the axis
+    v = g.vertices[g.faces]
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 3] - v[:, 0])
+    radial = v[:, 0, :2] - axis
+    assert np.mean(np.einsum("ij,ij->i", n[:, :2], radial) > 0) > 0.99
+
+
+def test_saved_file_plays_the_baked_cloth(built: dict) -> None:
+    """Last: reopens the file."""
+    bpy.ops.wm.open_mainfile(filepath=str(built["path"]))
+    scene = bpy.context.scene
+    assert (scene.frame_start, scene.frame_end) == (1, FRAMES)
+    scene.frame_set(MID)
+    for name, before in built["mid"].items():
+        cache = bpy.data.objects[name].modifiers["Cloth"].point_cache
+        assert cache.is_baked, name
+        assert np.abs(_world(bpy.data.objects[name]) - before).max() < 1e-6, name
