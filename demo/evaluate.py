@@ -16,7 +16,8 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from cloth_retarget.blender import binding_store, mesh_cache, pipeline
+from cloth_retarget.blender import binding_store, pipeline
+from cloth_retarget.blender.evaluation import Evaluation
 from cloth_retarget.blender.mesh_io import body_height, evaluated_mesh, read_topology, to_world
 from cloth_retarget.core.body_oriented import body_oriented_cloth
 from cloth_retarget.core.detail import DetailMode
@@ -118,11 +119,12 @@ def measure(job: pipeline.Job, methods: list[Method], outputs: dict[str, Path],
     stored = binding_store.load(scene)
     samples = {name: read_pc2(path)[0] for name, path in outputs.items()}
     resim = bpy.data.objects[resim_name] if resim_name else None
-    with pipeline.restored_frame(scene), pipeline.own_cache_muted(job.target_cloth):
-        stepper = pipeline.FrameStepper(scene, [*job.objects.values(), *([resim] if resim else [])])
-        depsgraph = stepper.go(job.rest_frame)
-        topology = {role: read_topology(evaluated_mesh(obj, depsgraph)) for role, obj in job.objects.items()}
-        rest = {role: pipeline.MeshSample.read(obj, depsgraph) for role, obj in job.objects.items()}
+    objects = {**job.objects, **({"resim": resim} if resim is not None else {})}
+    with pipeline.own_cache_muted(job.target_cloth), Evaluation(scene, objects) as evaluation:
+        read = evaluation.object
+        depsgraph = evaluation.go(job.rest_frame)
+        topology = {role: read_topology(evaluated_mesh(read(role), depsgraph)) for role in job.objects}
+        rest = {role: pipeline.MeshSample.read(read(role), depsgraph) for role in job.objects}
         edges = topology["source_cloth"].edges
         accumulators = {
             m.name: QualityAccumulator(edges, rest["target_cloth"].world, rest["source_cloth"].world,
@@ -132,12 +134,12 @@ def measure(job: pipeline.Job, methods: list[Method], outputs: dict[str, Path],
         }
         distance = {name: 0.0 for name in accumulators}
         for index, frame in enumerate(job.frames):
-            depsgraph = stepper.go(frame)
-            source_body = pipeline.MeshSample.read(job.source_body, depsgraph).world
-            source_cloth = pipeline.MeshSample.read(job.source_cloth, depsgraph).world
-            target_body = pipeline.MeshSample.read(job.target_body, depsgraph)
-            target_matrix = pipeline.MeshSample.read(job.target_cloth, depsgraph).matrix
-            surface = pipeline.body_surface(job.target_body, depsgraph, topology["target_body"], target_body)
+            depsgraph = evaluation.go(frame)
+            source_body = pipeline.MeshSample.read(read("source_body"), depsgraph).world
+            source_cloth = pipeline.MeshSample.read(read("source_cloth"), depsgraph).world
+            target_body = pipeline.MeshSample.read(read("target_body"), depsgraph)
+            target_matrix = pipeline.MeshSample.read(read("target_cloth"), depsgraph).matrix
+            surface = pipeline.body_surface(read("target_body"), depsgraph, topology["target_body"], target_body)
             bo_source = body_oriented_cloth(stored.source, source_body, topology["source_body"].triangles)
             bo_target = body_oriented_cloth(stored.target, target_body.world, topology["target_body"].triangles)
             clock = time.perf_counter()
@@ -146,7 +148,7 @@ def measure(job: pipeline.Job, methods: list[Method], outputs: dict[str, Path],
             clothes["body-oriented only"] = bo_target
             for name, frames_of in samples.items():
                 clothes[name] = to_world(frames_of[index].astype(np.float64), target_matrix)
-            reference = pipeline.MeshSample.read(resim, depsgraph).world if resim is not None else None
+            reference = pipeline.MeshSample.read(read("resim"), depsgraph).world if resim is not None else None
             if reference is not None:
                 clothes["re-simulation"] = reference
             for name, cloth in clothes.items():
@@ -172,7 +174,8 @@ def surface_deform_seconds_per_frame(scene: bpy.types.Scene, cloth_name: str, bo
     try:
         modifier = copy.modifiers.new("Surface Deform", "SURFACE_DEFORM")
         modifier.target = bpy.data.objects[body_name]
-        with pipeline.restored_frame(scene):
+        frame_before = scene.frame_current
+        try:
             scene.frame_set(rest)
             with bpy.context.temp_override(object=copy, active_object=copy):
                 bpy.ops.object.surfacedeform_bind(modifier=modifier.name)
@@ -181,6 +184,8 @@ def surface_deform_seconds_per_frame(scene: bpy.types.Scene, cloth_name: str, bo
                 scene.frame_set(frame)
                 evaluated = copy.evaluated_get(bpy.context.evaluated_depsgraph_get())
                 total += evaluated.modifiers[modifier.name].execution_time
+        finally:
+            scene.frame_set(frame_before)
         return total / (frames[1] - frames[0] + 1)
     finally:
         mesh = copy.data

@@ -32,7 +32,7 @@ def test_a_vertex_inside_a_sphere_ends_at_the_offset_outside():
 
 def test_signed_distance_is_negative_inside_and_exact_outside():
     body, triangles = uv_sphere(1.0, rings=24, segments=48)
-    _, normal, signed = surface(body, triangles).sample(np.array([[0, 0, 0.5], [0, 0, 1.5]]))
+    _, normal, signed, _ = surface(body, triangles).sample(np.array([[0, 0, 0.5], [0, 0, 1.5]]))
     # inside, the nearest facet lies a little closer than the pole; outside, the pole is nearest
     assert -0.5 < signed[0] < -0.49 and signed[1] == pytest.approx(0.5, abs=1e-12)
     assert np.allclose(normal[1], [0, 0, 1]) and normal[0] @ [0, 0, 1] > 0.99
@@ -129,8 +129,8 @@ def test_edge_projection_restores_rest_lengths_and_keeps_fixed_vertices():
     edges = np.array([[0, 1], [1, 2], [2, 3]])
     stretched = rest * [1.5, 1, 1]
     fixed = np.array([True, False, False, False])
-    projection = EdgeLengths(edges, 4)
-    restored = projection.project(stretched, np.ones(3), passes=200, fixed=fixed)
+    projection = EdgeLengths(edges, 4, fixed)
+    restored = projection.project(stretched, np.ones(3), passes=200)
     assert np.allclose(np.linalg.norm(np.diff(restored, axis=0), axis=1), 1.0, atol=1e-3)
     assert np.array_equal(restored[0], stretched[0])
 

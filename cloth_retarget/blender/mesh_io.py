@@ -60,6 +60,14 @@ def local_positions(mesh: bpy.types.Mesh) -> np.ndarray:
     return buffer.reshape(-1, 3).astype(np.float64)
 
 
+def world_normals(mesh: bpy.types.Mesh, matrix: np.ndarray) -> np.ndarray:
+    """Blender's own vertex normals (V, 3) of ``mesh``, turned into world space (unit length)."""
+    buffer = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertex_normals.foreach_get("vector", buffer)
+    normals = buffer.reshape(-1, 3).astype(np.float64) @ np.linalg.inv(matrix[:3, :3])
+    return normals / np.maximum(np.linalg.norm(normals, axis=1), 1e-12)[:, None]
+
+
 def to_world(local: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     return local @ matrix[:3, :3].T + matrix[:3, 3]
 

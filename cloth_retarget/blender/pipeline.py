@@ -25,8 +25,9 @@ from ..core.pc2 import PC2Writer
 from ..core.quality import QualityAccumulator
 from ..core.retarget import RestState, Retargeter, RetargetOptions
 from . import binding_store, mesh_cache
+from .evaluation import Evaluation
 from .mesh_io import (Topology, body_height, evaluated_mesh, local_positions, read_topology,
-                      to_local, to_world, world_matrix)
+                      to_local, to_world, world_matrix, world_normals)
 from .proximity import BVHFirstHits, BVHNearestTriangles
 from .shape_key_cache import ShapeKeyCache
 
@@ -177,16 +178,6 @@ def check_writable(path: str, what: str) -> None:
 
 
 @contextlib.contextmanager
-def restored_frame(scene: bpy.types.Scene) -> Iterator[None]:
-    """Put the scene back on the frame it was on, whatever happens inside."""
-    frame, subframe = scene.frame_current, scene.frame_subframe
-    try:
-        yield
-    finally:
-        scene.frame_set(frame, subframe=subframe)
-
-
-@contextlib.contextmanager
 def own_cache_muted(obj: bpy.types.Object) -> Iterator[None]:
     """Evaluate ``obj`` without our own Mesh Cache modifier: the cloth as the user made it."""
     modifier = mesh_cache.find_modifier(obj)
@@ -198,33 +189,6 @@ def own_cache_muted(obj: bpy.types.Object) -> Iterator[None]:
         yield
     finally:
         modifier.show_viewport = True
-
-
-class FrameStepper:
-    """Goes to frames so that unbaked simulations (cloth, soft body) see every frame in order."""
-
-    SIMULATIONS = {"CLOTH", "SOFT_BODY"}
-
-    def __init__(self, scene: bpy.types.Scene, objects: list[bpy.types.Object]):
-        self.scene = scene
-        starts = [
-            modifier.point_cache.frame_start
-            for obj in objects for modifier in obj.modifiers
-            if modifier.type in self.SIMULATIONS and modifier.show_viewport
-            and not modifier.point_cache.is_baked
-        ]
-        self._simulation_start = min(starts) if starts else None
-        self._last: int | None = None
-
-    def go(self, frame: int) -> bpy.types.Depsgraph:
-        start = self._simulation_start
-        if start is not None and frame > start:
-            resume = start if self._last is None or self._last >= frame else self._last + 1
-            for previous in range(max(resume, start), frame):
-                self.scene.frame_set(previous)
-        self.scene.frame_set(frame)
-        self._last = frame
-        return bpy.context.evaluated_depsgraph_get()
 
 
 @dataclass
@@ -244,8 +208,10 @@ class MeshSample:
 
 def body_surface(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, topology: Topology,
                  sample: MeshSample) -> BodySurface:
+    """The body at this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
     query = BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix)
-    return BodySurface(sample.world, topology.triangles, query)
+    normals = world_normals(evaluated_mesh(obj, depsgraph), sample.matrix)
+    return BodySurface(sample.world, topology.triangles, query, normals)
 
 
 def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
@@ -290,12 +256,12 @@ def bind(job: Job) -> BindSummary:
     started = time.perf_counter()
     validate(job, need_output=False)
     scene = job.scene
-    with restored_frame(scene), own_cache_muted(job.target_cloth):
-        depsgraph = FrameStepper(scene, list(job.objects.values())).go(job.rest_frame)
-        samples = {role: MeshSample.read(obj, depsgraph) for role, obj in job.objects.items()}
+    with own_cache_muted(job.target_cloth), Evaluation(scene, job.objects) as evaluation:
+        depsgraph = evaluation.go(job.rest_frame)
+        samples = {role: MeshSample.read(evaluation.object(role), depsgraph) for role in job.objects}
         bindings, out_of_reach, open_edges = {}, {}, {}
         for side in ("source", "target"):
-            body = getattr(job, f"{side}_body")
+            body = evaluation.object(f"{side}_body")
             topology = read_topology(evaluated_mesh(body, depsgraph))
             body_sample = samples[f"{side}_body"]
             cloth = samples[f"{side}_cloth"].world
@@ -391,12 +357,12 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
                  "k": stored.k, "max_distance": stored.max_distance},
     )
     with contextlib.ExitStack() as stack:
-        stack.enter_context(restored_frame(scene))
         stack.enter_context(own_cache_muted(job.target_cloth))
-        stepper = FrameStepper(scene, list(job.objects.values()))
-        depsgraph = stepper.go(stored.rest_frame)
-        topology = {role: read_topology(evaluated_mesh(obj, depsgraph)) for role, obj in job.objects.items()}
-        rest = {role: MeshSample.read(obj, depsgraph) for role, obj in job.objects.items()}
+        evaluation = stack.enter_context(Evaluation(scene, job.objects))
+        read = evaluation.object
+        depsgraph = evaluation.go(stored.rest_frame)
+        topology = {role: read_topology(evaluated_mesh(read(role), depsgraph)) for role in job.objects}
+        rest = {role: MeshSample.read(read(role), depsgraph) for role in job.objects}
         for role, sample in rest.items():
             _check_count(job, role, len(sample.world), stored.vertex_counts[role], stored.rest_frame)
         retargeter = Retargeter(
@@ -425,7 +391,7 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
                 cloth = getattr(job, f"{side}_cloth")
                 cache = ShapeKeyCache(
                     scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
-                    bpy.data.meshes.new_from_object(cloth.evaluated_get(depsgraph)),
+                    bpy.data.meshes.new_from_object(read(f"{side}_cloth").evaluated_get(depsgraph)),
                     rest[f"{side}_cloth"].world,
                 )
                 stack.callback(cache.discard_unless_finished)
@@ -437,17 +403,17 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
         timings["setup"] = time.perf_counter() - started
         for done, frame in enumerate(job.frames, start=1):
             clock = time.perf_counter()
-            depsgraph = stepper.go(frame)
-            source_body = MeshSample.read(job.source_body, depsgraph).world
-            target_body = MeshSample.read(job.target_body, depsgraph)
+            depsgraph = evaluation.go(frame)
+            source_body = MeshSample.read(read("source_body"), depsgraph).world
+            target_body = MeshSample.read(read("target_body"), depsgraph)
             _check_count(job, "source_body", len(source_body), stored.vertex_counts["source_body"], frame)
             _check_count(job, "target_body", len(target_body.world), stored.vertex_counts["target_body"], frame)
             timings["evaluate"] += time.perf_counter() - clock
             if write_cloth:
                 clock = time.perf_counter()
-                source_cloth = MeshSample.read(job.source_cloth, depsgraph).world
+                source_cloth = MeshSample.read(read("source_cloth"), depsgraph).world
                 _check_count(job, "source_cloth", len(source_cloth), stored.vertex_counts["source_cloth"], frame)
-                surface = body_surface(job.target_body, depsgraph, topology["target_body"], target_body)
+                surface = body_surface(read("target_body"), depsgraph, topology["target_body"], target_body)
                 timings["evaluate"] += time.perf_counter() - clock
                 result = retargeter.frame(source_body, source_cloth, surface)
                 clock = time.perf_counter()
@@ -455,7 +421,7 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
                                   source_cloth, result.body_oriented_source)
                 timings["quality"] += time.perf_counter() - clock
                 clock = time.perf_counter()
-                writer.write(to_local(result.cloth, world_matrix(job.target_cloth, depsgraph)))
+                writer.write(to_local(result.cloth, world_matrix(read("target_cloth"), depsgraph)))
                 timings["write"] += time.perf_counter() - clock
                 bo_source, bo_target = result.body_oriented_source, result.body_oriented_target
             else:
@@ -473,7 +439,7 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
         for cache in caches:
             cache.finish()
         timings["finish"] = time.perf_counter() - clock
-    # Leaving the stack committed the PC2 (renamed into place) and put the frame back.
+    # Leaving the stack committed the PC2 (renamed into place) and ended the evaluation.
     if write_cloth:
         mesh_cache.apply_mesh_cache(job.target_cloth, job.output_path, job.frame_start)
         report.quality = quality.summary()

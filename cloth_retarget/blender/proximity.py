@@ -7,7 +7,7 @@ import numpy as np
 from mathutils.bvhtree import BVHTree
 
 from ..core.mesh import closest_points_on_triangles
-from .mesh_io import Topology, to_local
+from .mesh_io import Topology
 
 
 class BVHNearestTriangles:
@@ -22,17 +22,35 @@ class BVHNearestTriangles:
         self._tree = BVHTree.FromObject(obj, depsgraph)
         self._topology = topology
         self._local = local_positions
-        self._matrix = matrix
+        self._rotation_inverse = np.linalg.inv(matrix[:3, :3]).T
+        self._translation = matrix[:3, 3]
+        self._scale = float(np.min(np.linalg.norm(matrix[:3, :3], axis=0)))
 
-    def polygons(self, local_points: np.ndarray) -> np.ndarray:
-        """The nearest polygon (N,) to each object-space point."""
+    def _to_local(self, points: np.ndarray) -> np.ndarray:
+        return (points - self._translation) @ self._rotation_inverse
+
+    def polygons(self, local_points: np.ndarray, bounds: np.ndarray | None = None) -> np.ndarray:
+        """The nearest polygon (N,) to each object-space point, searched within ``bounds`` (N,)
+        where given (each must be at least the true distance: then the answer is the same,
+        found about three times faster)."""
         find = self._tree.find_nearest
-        return np.fromiter((find(p)[2] for p in local_points.tolist()), dtype=np.int64,
+        if bounds is None:
+            return np.fromiter((find(p)[2] for p in local_points.tolist()), dtype=np.int64,
+                               count=len(local_points))
+        found = [find(p, b) for p, b in zip(local_points.tolist(), bounds.tolist())]
+        return np.fromiter((hit[2] if hit[0] is not None else find(p)[2]
+                            for hit, p in zip(found, local_points.tolist())), dtype=np.int64,
                            count=len(local_points))
 
-    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        local = to_local(points, self._matrix)
-        candidates = self._topology.polygon_triangles[self.polygons(local)]
+    def __call__(self, points: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        local = self._to_local(points)
+        bounds = None
+        if hint is not None:  # the hinted triangle is on the surface: its distance bounds the search
+            corners = self._topology.triangles.take(hint, axis=0)
+            closest, _ = closest_points_on_triangles(
+                local, *(self._local.take(corners[:, i], axis=0) for i in range(3)))
+            bounds = np.linalg.norm(closest - local, axis=1) * (1 + 1e-6) + 1e-9
+        candidates = self._topology.polygon_triangles.take(self.polygons(local, bounds), axis=0)
         return nearest_of_candidates(local, self._local, self._topology.triangles, candidates)
 
     def range_candidates(self, points: np.ndarray, radius: float, limit: int
@@ -43,9 +61,8 @@ class BVHNearestTriangles:
         can be bound; ``in_reach`` (N,) says which had some. ``radius`` is in world units
         (converted with the object's smallest scale).
         """
-        local = to_local(points, self._matrix)
-        scale = float(np.min(np.linalg.norm(self._matrix[:3, :3], axis=0)))
-        local_radius = radius / max(scale, 1e-12)
+        local = self._to_local(points)
+        local_radius = radius / max(self._scale, 1e-12)
         rows = []
         in_reach = np.ones(len(local), dtype=bool)
         for i, point in enumerate(local.tolist()):
@@ -69,10 +86,9 @@ def nearest_of_candidates(points: np.ndarray, positions: np.ndarray, triangles: 
                           candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The nearest of each point's candidate triangles (N, C) (-1 padded): index and barycentrics."""
     valid = candidates >= 0
-    corners = triangles[np.where(valid, candidates, 0)]
+    corners = triangles.take(np.where(valid, candidates, 0), axis=0)
     closest, barycentric = closest_points_on_triangles(
-        points[:, None, :], positions[corners[..., 0]], positions[corners[..., 1]],
-        positions[corners[..., 2]],
+        points[:, None, :], *(positions.take(corners[..., i], axis=0) for i in range(3))
     )
     distance = np.sum((closest - points[:, None, :]) ** 2, axis=2)
     distance[~valid] = np.inf

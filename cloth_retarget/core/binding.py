@@ -8,6 +8,7 @@ triangle's weight is inversely proportional to ``|h|``, the distance from ``p`` 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -31,6 +32,11 @@ class Binding:
     slots: np.ndarray
     coords: np.ndarray
     weights: np.ndarray
+
+    @cached_property
+    def coefficients(self) -> np.ndarray:
+        """(N, k, 4): ``w, w a, w b, w h`` per slot, the factors of ``v0, e1, e2, n`` in step 2."""
+        return np.concatenate([self.weights[..., None], self.weights[..., None] * self.coords], axis=2)
 
     @property
     def faces(self) -> np.ndarray:

@@ -15,12 +15,6 @@ from .mesh import triangle_frames
 def body_oriented_cloth(binding: Binding, positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Cloth positions (N, 3) that keep the binding's relation to the body at ``positions`` (M, 3)."""
     v0, e1, e2, normal = triangle_frames(positions, triangles[binding.control_faces])
-    slots = binding.slots
-    a, b, h = binding.coords[..., 0], binding.coords[..., 1], binding.coords[..., 2]
-    per_face = (
-        v0[slots]
-        + a[..., None] * e1[slots]
-        + b[..., None] * e2[slots]
-        + h[..., None] * normal[slots]
-    )
-    return np.einsum("nk,nki->ni", binding.weights, per_face)
+    frames = np.stack([v0, e1, e2, normal], axis=1)  # (U, 4, 3): each control triangle once
+    # take() gathers rows several times faster than fancy indexing
+    return np.einsum("nkc,nkci->ni", binding.coefficients, frames.take(binding.slots, axis=0))

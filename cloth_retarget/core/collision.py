@@ -21,8 +21,12 @@ from .mesh import closest_points_on_triangles, normalized, vertex_normals
 
 
 class NearestTriangles(Protocol):
-    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest body triangle (N,) int and barycentric weights (N, 3) of the nearest point."""
+    def __call__(self, points: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest body triangle (N,) int and barycentric weights (N, 3) of the nearest point.
+
+        ``hint`` (N,), a triangle near each point (last frame's nearest, say), only speeds the
+        search up (its distance bounds it); the answer is the same without it.
+        """
 
 
 class FirstHits(Protocol):
@@ -35,33 +39,34 @@ class FirstHits(Protocol):
 
 @dataclass
 class BodySurface:
-    """A body at one frame: positions (M, 3), triangles (T, 3), and its nearest-point query."""
+    """A body at one frame: positions (M, 3), triangles (T, 3), its nearest-point query, and unit
+    vertex normals (M, 3) (area-weighted ones are computed when none are given)."""
 
     positions: np.ndarray
     triangles: np.ndarray
     nearest_triangles: NearestTriangles
-    _vertex_normals: np.ndarray | None = field(default=None, repr=False)
+    vertex_normals: np.ndarray | None = field(default=None, repr=False)
 
-    @property
-    def vertex_normals(self) -> np.ndarray:
-        if self._vertex_normals is None:
-            self._vertex_normals = vertex_normals(self.positions, self.triangles)
-        return self._vertex_normals
+    def __post_init__(self) -> None:
+        if self.vertex_normals is None:
+            self.vertex_normals = vertex_normals(self.positions, self.triangles)
 
-    def sample(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Nearest body points (N, 3), body normals there (N, 3), signed distances (N,).
+    def sample(self, points: np.ndarray, hint: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest body points (N, 3), body normals there (N, 3), signed distances (N,), and the
+        nearest triangles (N,) (good hints for nearby points, see :class:`NearestTriangles`).
 
         The normal interpolates the vertex normals, so it turns smoothly over edges; the sign
         says on which side of it the point lies (negative: inside the body).
         """
-        triangle, barycentric = self.nearest_triangles(points)
-        corners = self.triangles[triangle]
-        nearest = np.einsum("nc,nci->ni", barycentric, self.positions[corners])
-        normal = normalized(np.einsum("nc,nci->ni", barycentric, self.vertex_normals[corners]))
+        triangle, barycentric = self.nearest_triangles(points, hint)
+        corners = self.triangles.take(triangle, axis=0)
+        nearest = np.einsum("nc,nci->ni", barycentric, self.positions.take(corners, axis=0))
+        normal = normalized(np.einsum("nc,nci->ni", barycentric, self.vertex_normals.take(corners, axis=0)))
         offset = points - nearest
         distance = np.linalg.norm(offset, axis=1)
         sign = np.where(np.einsum("ij,ij->i", offset, normal) < 0, -1.0, 1.0)
-        return nearest, normal, sign * distance
+        return nearest, normal, sign * distance, triangle
 
 
 class BruteForceSurface:
@@ -70,7 +75,7 @@ class BruteForceSurface:
     def __init__(self, positions: np.ndarray, triangles: np.ndarray):
         self._corners = [positions[triangles[:, i]] for i in range(3)]
 
-    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, points: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         a, b, c = self._corners
         triangle = np.empty(len(points), dtype=np.int64)
         barycentric = np.empty((len(points), 3))
@@ -95,10 +100,10 @@ class Proximity:
     ``exact_distance`` (N,) hold each vertex's last exact query.
     """
 
-    def __init__(self, body: BodySurface, points: np.ndarray):
+    def __init__(self, body: BodySurface, points: np.ndarray, hint: np.ndarray | None = None):
         self.body = body
         self._reference = points.copy()
-        self.nearest, self.normal, self.exact_distance = body.sample(points)
+        self.nearest, self.normal, self.exact_distance, self.triangle = body.sample(points, hint)
         self.signed = self.exact_distance.copy()
         self.queries = len(points)
 
@@ -107,9 +112,10 @@ class Proximity:
         bound = self.exact_distance - np.linalg.norm(points - self._reference, axis=1)
         stale = np.flatnonzero(bound < threshold)
         if len(stale):
-            nearest, normal, exact = self.body.sample(points[stale])
+            nearest, normal, exact, triangle = self.body.sample(points[stale], self.triangle[stale])
             self._reference[stale] = points[stale]
             self.nearest[stale], self.normal[stale], self.exact_distance[stale] = nearest, normal, exact
+            self.triangle[stale] = triangle
             bound[stale] = exact
             self.queries += len(stale)
         self.signed = bound
@@ -128,8 +134,9 @@ def push_onto_contact_planes(points: np.ndarray, proximity: Proximity, clearance
     contact = np.flatnonzero(proximity.exact_distance < clearance + margin)
     if not len(contact):
         return points
-    normal = proximity.normal[contact]
-    height = np.einsum("ij,ij->i", points[contact] - proximity.nearest[contact], normal)
+    normal = proximity.normal.take(contact, axis=0)
+    height = np.einsum("ij,ij->i", points.take(contact, axis=0) - proximity.nearest.take(contact, axis=0),
+                       normal)
     lift = clearance[contact] - height
     below = lift > 0
     if not below.any():

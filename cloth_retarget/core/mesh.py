@@ -21,9 +21,9 @@ def triangle_frames(
 
     positions (M, 3), triangles (T, 3) int -> four (T, 3) arrays.
     """
-    v0 = positions[triangles[:, 0]]
-    e1 = positions[triangles[:, 1]] - v0
-    e2 = positions[triangles[:, 2]] - v0
+    v0 = positions.take(triangles[:, 0], axis=0)
+    e1 = positions.take(triangles[:, 1], axis=0) - v0
+    e2 = positions.take(triangles[:, 2], axis=0) - v0
     return v0, e1, e2, normalized(np.cross(e1, e2))
 
 
@@ -48,7 +48,8 @@ def unique_edges(triangles: np.ndarray) -> np.ndarray:
 
 def edge_lengths(positions: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """Length (E,) of each edge."""
-    return np.linalg.norm(positions[edges[:, 1]] - positions[edges[:, 0]], axis=1)
+    along = positions.take(edges[:, 1], axis=0) - positions.take(edges[:, 0], axis=0)
+    return np.sqrt(np.einsum("ij,ij->i", along, along))
 
 
 def tangent_neighbors(num_vertices: int, edges: np.ndarray) -> np.ndarray:

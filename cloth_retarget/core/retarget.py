@@ -97,14 +97,15 @@ class Retargeter:
             if options.scale_details else None
         )
         self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)
-        self._edges = EdgeLengths(rest.cloth_edges, num_vertices)
+        self._pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
+        self._edges = EdgeLengths(rest.cloth_edges, num_vertices, self._pinned)
         # target rest length per source rest length, edge by edge
         self._length_scale = edge_lengths(rest.target_cloth_rest, rest.cloth_edges) / np.maximum(
             edge_lengths(rest.source_cloth_rest, rest.cloth_edges), 1e-12)
         self._degree = np.bincount(rest.cloth_edges.ravel(), minlength=num_vertices)
-        self._pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
         self.timings: defaultdict[str, float] = defaultdict(float)
         self.nearest_queries = 0  #: nearest-point queries made, all frames
+        self._hint: np.ndarray | None = None  # last frame's nearest triangles: speed only
 
     def body_oriented_source(self, source_body: np.ndarray) -> np.ndarray:
         return body_oriented_cloth(self.rest.source_binding, source_body, self.rest.source_body_triangles)
@@ -155,7 +156,7 @@ class Retargeter:
         clearance, fixed = self.clearance, self._pinned
         options = self.options
         margin = CONTACT_MARGIN * options.collision_offset
-        proximity = Proximity(body, transferred)
+        proximity = Proximity(body, transferred, self._hint)
         cloth = push_out_of_body(transferred, proximity, clearance)
         for _ in range(options.smoothing_passes):
             correction = cloth - transferred
@@ -164,11 +165,12 @@ class Retargeter:
                 correction[fixed] = 0.0
             cloth = push_onto_contact_planes(transferred + correction, proximity, clearance, margin)
         for _ in range(options.strain_passes):
-            cloth = self._edges.project(cloth, lengths, 1, fixed)
+            cloth = self._edges.project(cloth, lengths)
             cloth = push_onto_contact_planes(cloth, proximity, clearance, margin)
         if options.smoothing_passes or options.strain_passes:
             cloth = push_out_of_body(cloth, proximity, clearance)
         self.nearest_queries += proximity.queries
+        self._hint = proximity.triangle
         return cloth, proximity.signed
 
 

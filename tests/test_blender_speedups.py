@@ -1,0 +1,54 @@
+"""The fast paths give the same results as the plain ones (issue: speed)."""
+
+import bpy
+import numpy as np
+import pytest
+
+import blender_scene
+from cloth_retarget.blender import evaluation, pipeline
+from cloth_retarget.blender.mesh_io import evaluated_mesh, local_positions, read_topology, world_matrix
+from cloth_retarget.blender.proximity import BVHNearestTriangles
+from cloth_retarget.core.pc2 import read_pc2
+
+
+@pytest.fixture
+def scene_objects(addon, tmp_path):
+    objects = blender_scene.build(simulated=True)
+    bpy.ops.ptcache.bake_all(bake=True)  # baked: the lean evaluation applies
+    blender_scene.configure(objects, str(tmp_path / "lean.pc2"))
+    return objects
+
+
+def test_lean_evaluation_matches_the_users_scene(scene_objects, tmp_path, monkeypatch):
+    job = pipeline.job_from_scene(bpy.context.scene)
+    pipeline.bind(job)
+    with evaluation.Evaluation(job.scene, job.objects) as lean:
+        assert lean.lean
+    pipeline.Task(pipeline.run(job)).run()
+    scenes_after = {scene.name for scene in bpy.data.scenes}
+    assert scenes_after == {bpy.context.scene.name}, "the evaluation scene is gone"
+    cloth_modifier = scene_objects["source_cloth"].modifiers["Cloth"]
+    assert cloth_modifier.collision_settings.use_collision and cloth_modifier.point_cache.is_baked
+    assert [m.type for m in scene_objects["source_body"].modifiers] == ["ARMATURE", "COLLISION"]
+
+    monkeypatch.setattr(evaluation, "unbaked_simulation_start", lambda objects: 1)  # as if unbaked
+    plain_job = pipeline.Job(**{**job.__dict__, "output_path": str(tmp_path / "plain.pc2")})
+    pipeline.Task(pipeline.run(plain_job)).run()
+    lean_samples, plain_samples = read_pc2(tmp_path / "lean.pc2")[0], read_pc2(tmp_path / "plain.pc2")[0]
+    assert np.abs(lean_samples - plain_samples).max() < 1e-6
+
+
+def test_hinted_nearest_queries_give_the_unhinted_answer(scene_objects):
+    body = scene_objects["target_body"]
+    scene = bpy.context.scene
+    scene.frame_set(8)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    mesh = evaluated_mesh(body, depsgraph)
+    topology = read_topology(mesh)
+    query = BVHNearestTriangles(body, depsgraph, topology, local_positions(mesh), world_matrix(body, depsgraph))
+    rng = np.random.default_rng(4)
+    points = rng.uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 1.1], size=(500, 3))
+    hints = rng.integers(0, len(topology.triangles), size=500)  # even poor hints only bound the search
+    plain = query(points)
+    hinted = query(points, hints)
+    assert np.array_equal(plain[0], hinted[0]) and np.allclose(plain[1], hinted[1])
