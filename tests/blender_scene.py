@@ -150,6 +150,50 @@ def build(simulated: bool = True, cache_dir: str | None = None) -> dict[str, bpy
             "target_body": target_body, "target_cloth": target_cloth}
 
 
+def captured(objects: dict[str, bpy.types.Object], cache_dir: str) -> dict[str, bpy.types.Object]:
+    """The same motion in a new scene of plain meshes played by Mesh Cache modifiers (bodies and
+    source cloth as point caches, no rigs, no simulation): how a scene from elsewhere arrives."""
+    scene = bpy.context.scene
+    samples: dict[str, list[np.ndarray]] = {role: [] for role in objects}
+    for frame in range(FRAMES[0], FRAMES[1] + 1):
+        scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        for role, obj in objects.items():
+            mesh = obj.evaluated_get(depsgraph).data
+            samples[role].append(np.array([v.co[:] for v in mesh.vertices], dtype=np.float32))
+    shapes = {}
+    for role, obj in objects.items():
+        mesh = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        shapes[role] = ([v.co[:] for v in mesh.vertices], [tuple(p.vertices) for p in mesh.polygons])
+    empty_scene()
+    copies = {}
+    for role, (verts, faces) in shapes.items():  # the test scene's objects have no transforms
+        mesh = bpy.data.meshes.new(role)
+        mesh.from_pydata(verts, [], faces)
+        copies[role] = _link(bpy.data.objects.new(role.replace("_", " ").title(), mesh))
+        if role != "target_cloth":  # the target cloth is the garment dressed at rest, not animated
+            play_from_pc2(copies[role], np.array(samples[role]), f"{cache_dir}/{role}.pc2")
+    for role, copy in copies.items():
+        copy.data.vertices.foreach_set("co", samples[role][0].ravel())
+        copy.data.update()
+    return copies
+
+
+def from_alembic(objects: dict[str, bpy.types.Object], cache_dir: str) -> dict[str, bpy.types.Object]:
+    """The source cloth exported to Alembic and played back by a Mesh Sequence Cache modifier."""
+    cloth = objects["source_cloth"]
+    for obj in bpy.context.scene.objects:
+        obj.select_set(obj == cloth)
+    bpy.context.view_layer.objects.active = cloth
+    path = f"{cache_dir}/skirt.abc"
+    bpy.ops.wm.alembic_export(filepath=path, start=FRAMES[0], end=FRAMES[1], selected=True, flatten=True)
+    before = set(bpy.data.objects)
+    bpy.ops.wm.alembic_import(filepath=path)
+    (imported,) = set(bpy.data.objects) - before
+    cloth.hide_viewport = True  # the original is no longer part of the scene's story
+    return {**objects, "source_cloth": imported}
+
+
 def configure(objects: dict[str, bpy.types.Object], output: str, **settings) -> None:
     """Point the scene's Cloth Retarget settings at ``objects``, frames FRAMES, rest frame 1."""
     config = bpy.context.scene.cloth_retarget

@@ -12,9 +12,13 @@ from cloth_retarget.blender.shape_key_cache import cache_objects
 from cloth_retarget.core.pc2 import read_pc2
 
 
-@pytest.fixture(params=["simulated", "captured"])
+@pytest.fixture(params=["simulated", "captured cloth", "all captured", "alembic cloth"])
 def scene_objects(request, addon, tmp_path):
     objects = blender_scene.build(simulated=request.param == "simulated", cache_dir=str(tmp_path))
+    if request.param == "all captured":  # bodies and cloth as point caches: no rigs, no solver
+        objects = blender_scene.captured(objects, str(tmp_path))
+    if request.param == "alembic cloth":
+        objects = blender_scene.from_alembic(objects, str(tmp_path))
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
     return objects
 
@@ -99,11 +103,11 @@ def test_rerunning_replaces_and_never_duplicates(scene_objects):
 def test_a_moved_and_scaled_target_still_lines_up(scene_objects, tmp_path):
     for role in ("target_body", "target_cloth"):
         obj = scene_objects[role]
-        if obj.parent is None:
-            obj.location = (2.0, 1.0, 0.0)
-            obj.scale = (1.5, 1.5, 1.5)
-    rig = bpy.data.objects["Child rig"]
-    rig.location, rig.scale = (2.0, 1.0, 0.0), (1.5, 1.5, 1.5)
+        obj.location = (2.0, 1.0, 0.0)
+        obj.scale = (1.5, 1.5, 1.5)
+    rig = bpy.data.objects.get("Child rig")
+    if rig is not None:
+        rig.location, rig.scale = (2.0, 1.0, 0.0), (1.5, 1.5, 1.5)
     bpy.context.view_layer.update()
     rest = np.array([v.co for v in scene_objects["target_cloth"].data.vertices])
     bpy.ops.cloth_retarget.retarget()
