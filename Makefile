@@ -34,6 +34,10 @@ $(BPY5)/.demo-tools: $(BPY5)/.installed
 demo: $(BPY5)/.demo-tools
 	$(BPY5)/bin/python -m demo
 
+# Speed, side by side in one run (see bench/__main__.py); prints its table. Not part of CI.
+bench: $(BPY5)/.demo-tools
+	$(BPY5)/bin/python -m bench
+
 test-5: $(BPY5)/.installed
 	$(BPY5)/bin/python -m pytest -q
 test-4.2: $(BPY42)/.installed

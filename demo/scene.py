@@ -1,4 +1,5 @@
-"""The demo scene: MakeHuman characters dancing in a flared skirt, built with Blender as a module.
+"""The demo scene: MakeHuman characters dancing in a flared skirt (or a loose top), built with Blender
+as a module.
 
 A source woman wears a knee-length flared skirt simulated with Blender's cloth solver and baked into
 the .blend. Each target (a heavier man, a child) gets the same garment, vertex for vertex, fitted
@@ -18,6 +19,17 @@ radius ``FLARE`` x the hips' half-width, nearly round), then subdivided with
 Catmull-Clark (on this regular periodic grid it is exactly tensor-product cubic B-spline
 subdivision, so it is two small matrices), then pushed out of the body where closer than
 ``REST_CLEARANCE``. Counts: subdivisions 0 / 1 / 2 give 504 / 1944 / 7632 vertices.
+
+Top (``garment="top"``: :func:`top_topology`, :func:`fit_top`; objects "Woman Top", "Man Top",
+"Man Top (simulated)", ...): MakeHuman's ``helper-tights`` (a body suit open at neck and wrists,
+2674 vertices) cut on the source, by topology, below its 4th neck ring (a crew neck), above the
+torso edge loop nearest ``HEM`` x the height (the hip crest) and at the arm ring nearest the elbow
+(``SLEEVE``): 1049 vertices, reused by index on every character. Each character's cut is moved out
+along its body's normals by ``TOP_OFFSET`` (1.5 cm at the shoulders to 2.5 cm at the hem, the
+move smoothed over the mesh; the same centimetres on every body), subdivided with general
+Catmull-Clark (:func:`catmull_clark`, the skirt's scheme on a grid), pushed out of the body like
+the skirt. Pinned: the two neckline rings and the shoulder tops; sleeves and hem are free.
+Counts: subdivisions 0 / 1 give 1049 / 4116 vertices; rest distance to the body ~1.5-2.8 cm.
 
 Frame 1 is the rest pose (and the cloth's rest state); the dance eases in from frame 2.
 """
@@ -52,6 +64,11 @@ __all__ = [
     "garment_topology",
     "subdivision_matrix",
     "fit_garment",
+    "GARMENTS",
+    "TopTopology",
+    "top_topology",
+    "catmull_clark",
+    "fit_top",
     "dance_keys",
     "build_demo_scene",
 ]
@@ -88,6 +105,17 @@ BODY_THICKNESS = 0.001
 GAP = 0.3
 #: Original skirt rings (from the waist) in the pinned waistband: rings 0 and 1.
 PIN_RINGS = 1.0
+#: The garments :func:`build_demo_scene` makes -> the object name's word.
+GARMENTS = {"skirt": "Skirt", "top": "Top"}
+#: The top's sleeves end this fraction of the forearm's length above the wrist joint.
+SLEEVE = 1.0
+#: The top's neckline: this many rings of the tights helper's neck cut off (its ring spacing is ~1 cm).
+COLLAR = 4
+#: The top's hem: the torso edge loop of the tights helper nearest this fraction of the height
+#: (about the hip crest).
+HEM = 0.57
+#: The top's offset out of the tights helper along the body normals (m): shoulders, hem.
+TOP_OFFSET = (0.015, 0.025)
 
 Progress = Callable[[str], object]
 
@@ -114,12 +142,13 @@ class GarmentTopology:
 
 @dataclass
 class Garment:
-    """A fitted garment: vertices (N,3) on a (rows, cols) periodic grid, quads (F,4), the skin
-    weights (bone -> (indices, weights)) and the pin weights (N,)."""
+    """A fitted garment: vertices (N,3) on a (rows, cols) periodic grid (the skirt; None for the
+    top), quads (F,4), the skin weights (bone -> (indices, weights)), the pin weights (N,) and
+    the rest distances to the body (N,)."""
 
     vertices: np.ndarray
     faces: np.ndarray
-    grid_shape: tuple[int, int]
+    grid_shape: tuple[int, int] | None
     weights: dict[str, tuple[np.ndarray, np.ndarray]]
     pin: np.ndarray
     clearance: np.ndarray
@@ -305,6 +334,274 @@ def fit_garment(
         if len(idx):
             skin[bone] = (idx, weights[idx, k])
     return Garment(verts, grid_faces(*shape), shape, skin, pin, dist)
+
+
+# --------------------------------------------------------------------------------------------
+# The top: MakeHuman's tights helper cut to a long-sleeved top, loosened (numpy)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TopTopology:
+    """The top's part of the tights helper, decided once on the source.
+
+    vertices: (N,) indices into ``Character.tights.vertices``; faces: (F,4) quads into
+    ``vertices`` (the helper's orientation, normals out); pin: (N,) 1 at the neckline and the
+    shoulder tops; looseness: (N,) 0 at the shoulders to 1 at the hem (how far out it is fitted).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    pin: np.ndarray
+    looseness: np.ndarray
+
+
+def _neighbours(faces: np.ndarray, n: int) -> list[set[int]]:
+    nbr: list[set[int]] = [set() for _ in range(n)]
+    for a, b in _unique_edges(faces).tolist():
+        nbr[a].add(b)
+        nbr[b].add(a)
+    return nbr
+
+
+def _edge_loop(faces: np.ndarray, nbr: list[set[int]], a: int, b: int) -> np.ndarray | None:
+    """The edge loop through edge (a, b) of a quad mesh, straight on through valence-4 vertices;
+    None unless it closes without meeting another kind of vertex."""
+    corners = [set(f) for f in faces.tolist()]
+    by_vertex: dict[int, list[int]] = {}
+    for fi, f in enumerate(faces.tolist()):
+        for v in f:
+            by_vertex.setdefault(v, []).append(fi)
+    loop = [a, b]
+    while len(loop) <= len(nbr):
+        prev, cur = loop[-2], loop[-1]
+        if len(nbr[cur]) != 4:
+            return None
+        beside = set().union(*(corners[fi] for fi in by_vertex[cur] if prev in corners[fi]))
+        ahead = [v for v in nbr[cur] if v not in beside]
+        if len(ahead) != 1:
+            return None
+        if ahead[0] == loop[0]:
+            return np.array(loop)
+        loop.append(ahead[0])
+    return None
+
+
+def _rings_from(loop: np.ndarray, nbr: list[set[int]], n: int, count: int) -> list[np.ndarray]:
+    """``loop`` and the ``count`` rings of vertices one more edge step away each."""
+    depth = np.full(n, -1)
+    depth[loop] = 0
+    rings = [np.asarray(loop)]
+    for d in range(1, count + 1):
+        nxt = np.array(sorted({v for u in rings[-1].tolist() for v in nbr[u] if depth[v] < 0}), dtype=np.int64)
+        depth[nxt] = d
+        rings.append(nxt)
+    return rings
+
+
+def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    v = vertices[faces]
+    fn = np.cross(v[:, 2] - v[:, 0], v[:, 3] - v[:, 1])
+    vn = np.zeros_like(vertices)
+    np.add.at(vn, faces.ravel(), np.repeat(fn, faces.shape[1], axis=0))
+    return vn / np.linalg.norm(vn, axis=1, keepdims=True)
+
+
+def top_topology(
+    character: mh.Character, *, sleeve: float = SLEEVE, collar: int = COLLAR, hem: float = HEM
+) -> TopTopology:
+    """The source's top: the tights helper below its ``collar``-th ring from the neck opening
+    (a crew neck), above the torso edge loop whose mean height is nearest ``hem`` x the body's,
+    with sleeves cut at the arm ring nearest ``sleeve`` x the forearm's length above the wrist
+    joint (1: at the elbow). Pinned: the two neckline rings and the shoulder tops (facing up,
+    above the clavicles, inside the shoulder joints)."""
+    tights, sk = character.tights, character.skeleton
+    verts, faces, n = tights.vertices, tights.faces, tights.n_verts
+    nbr = _neighbours(faces, n)
+    loops = mh.boundary_loops(faces)
+    opening = max(loops, key=lambda loop: verts[loop, 2].mean())
+    wrists = [loop for loop in loops if loop is not opening]
+    if len(wrists) != 2:
+        raise ValueError(f"the tights helper has {len(loops)} openings, not neck and two wrists")
+
+    # hem: horizontal edge loops through the front midline; the one whose mean height is nearest
+    hem_z = hem * character.height_m
+    front = np.flatnonzero((np.abs(verts[:, 0]) < 0.025) & (verts[:, 1] < 0) & (np.abs(verts[:, 2] - hem_z) < 0.1))
+    candidates = []
+    for a in front.tolist():
+        b = max(nbr[a], key=lambda v: abs(verts[v, 0] - verts[a, 0]) - abs(verts[v, 2] - verts[a, 2]))
+        loop = _edge_loop(faces, nbr, a, b)
+        if loop is not None and np.ptp(verts[loop, 2]) < 0.1:
+            candidates.append(loop)
+    if not candidates:
+        raise ValueError("no horizontal torso edge loop in the tights helper")
+    hem_loop = min(candidates, key=lambda loop: abs(verts[loop, 2].mean() - hem_z))
+
+    # neckline: a ring down the neck from its opening
+    neck_rings = _rings_from(opening, nbr, n, collar + 1)
+    if any(len(r) != len(opening) for r in neck_rings):
+        raise ValueError("the tights helper's neck is not a regular tube")
+    neck = neck_rings[collar]
+    cuts = [neck, hem_loop]
+    # cuffs: rings up each arm from the wrist opening
+    for wrist in wrists:
+        side = "L" if verts[wrist, 0].mean() > 0 else "R"
+        joint, elbow = sk.head(f"wrist.{side}"), sk.head(f"lowerarm01.{side}")
+        reach = sleeve * float(np.linalg.norm(joint - elbow))
+        rings = _rings_from(wrist, nbr, n, 12)
+        k = int(np.argmin([abs(np.linalg.norm(verts[r].mean(axis=0) - joint) - reach) for r in rings]))
+        if any(len(r) != len(wrist) for r in rings[: k + 1]) or k == len(rings) - 1:
+            raise ValueError("the tights helper's sleeve is not a regular tube")
+        cuts.append(rings[k])
+
+    # keep what the ring below the neckline reaches without crossing a cut
+    blocked = np.zeros(n, dtype=bool)
+    blocked[np.concatenate(cuts)] = True
+    kept = np.zeros(n, dtype=bool)
+    kept[neck_rings[collar + 1]] = True
+    stack = list(neck_rings[collar + 1].tolist())
+    while stack:
+        u = stack.pop()
+        if blocked[u]:
+            continue
+        for v in nbr[u]:
+            if not kept[v]:
+                kept[v] = True
+                stack.append(v)
+    if kept[np.concatenate([opening, *wrists])].any() or kept.sum() > n * 0.8:
+        raise ValueError("the hem and cuffs do not cut the tights helper apart")
+    keep = np.flatnonzero(kept)
+    remap = np.full(n, -1)
+    remap[keep] = np.arange(len(keep))
+    top_faces = remap[faces[kept[faces].all(axis=1)]]
+    if len(mh.boundary_loops(top_faces)) != 4:
+        raise ValueError("the top is not a tube open at neck, hem and cuffs")
+
+    # pin: neckline rings and shoulder tops; looseness: down from the clavicles to the hem
+    normal = _vertex_normals(verts, faces)
+    collar_z = float(np.mean([sk.head(f"clavicle.{s}")[2] for s in "LR"]))
+    joint_x = float(np.mean([abs(sk.head(f"upperarm01.{s}")[0]) for s in "LR"]))
+    pin = np.zeros(n)
+    pin[np.concatenate(_rings_from(neck, nbr, n, 1))] = 1.0
+    pin[(normal[:, 2] > 0.5) & (verts[:, 2] > collar_z - 0.03) & (np.abs(verts[:, 0]) < joint_x + 0.01)] = 1.0
+    z = verts[keep, 2]
+    looseness = np.clip((collar_z - z) / (collar_z - verts[hem_loop, 2].mean()), 0.0, 1.0)
+    return TopTopology(vertices=keep, faces=top_faces, pin=pin[keep], looseness=looseness)
+
+
+def catmull_clark(values: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One Catmull-Clark step of a quad mesh with boundary loops, applied to per-vertex
+    ``values`` (N,C) of any channels (positions, weights, ...): the new values (N+E+F, C),
+    vertices first, then one per edge, then one per face, and the new quads (4F,4), same
+    orientation. Boundary: edges split at the middle, vertices (1,6,1)/8 along the boundary.
+    On a regular periodic grid this is exactly :func:`_subdivide`."""
+    n, nf = len(values), len(faces)
+    half = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
+    edges, inv = np.unique(np.sort(half, axis=1), axis=0, return_inverse=True)
+    inv = inv.reshape(nf, 4)
+    ne = len(edges)
+    face_pt = values[faces].mean(axis=1)
+    shared = np.bincount(inv.ravel(), minlength=ne)
+    if shared.max() > 2:
+        raise ValueError("non-manifold edge")
+    boundary = shared == 1
+    mid = 0.5 * (values[edges[:, 0]] + values[edges[:, 1]])
+    around = np.zeros((ne, values.shape[1]))
+    np.add.at(around, inv.ravel(), np.repeat(face_pt, 4, axis=0))
+    edge_pt = np.where(boundary[:, None], mid, 0.5 * mid + 0.25 * around)
+
+    valence = np.bincount(edges.ravel(), minlength=n).astype(float)
+    n_faces = np.bincount(faces.ravel(), minlength=n).astype(float)
+    q = np.zeros_like(values, dtype=float)
+    np.add.at(q, faces.ravel(), np.repeat(face_pt, 4, axis=0))
+    q /= n_faces[:, None]
+    r = np.zeros_like(values, dtype=float)
+    np.add.at(r, edges[:, 0], mid)
+    np.add.at(r, edges[:, 1], mid)
+    r /= valence[:, None]
+    vert_pt = (q + 2.0 * r + (valence - 3.0)[:, None] * values) / valence[:, None]
+    on_boundary = np.zeros(n, dtype=bool)
+    on_boundary[edges[boundary].ravel()] = True
+    ends = np.zeros_like(values, dtype=float)
+    np.add.at(ends, edges[boundary, 0], values[edges[boundary, 1]])
+    np.add.at(ends, edges[boundary, 1], values[edges[boundary, 0]])
+    if (np.bincount(edges[boundary].ravel(), minlength=n)[on_boundary] != 2).any():
+        raise ValueError("boundary vertex without exactly two boundary edges")
+    vert_pt[on_boundary] = 0.75 * values[on_boundary] + 0.125 * ends[on_boundary]
+
+    e = n + inv
+    f = (n + ne + np.arange(nf))[:, None].repeat(4, axis=1)
+    quads = np.stack([faces, e, f, np.roll(e, 1, axis=1)], axis=-1).reshape(-1, 4)
+    return np.concatenate([vert_pt, edge_pt, face_pt]), quads
+
+
+def _smooth_mesh(field: np.ndarray, edges: np.ndarray, passes: int) -> np.ndarray:
+    """Umbrella smoothing (half the value, half the neighbours' mean) along mesh edges."""
+    degree = np.bincount(edges.ravel(), minlength=len(field)).astype(float)[:, None]
+    for _ in range(passes):
+        acc = np.zeros_like(field)
+        np.add.at(acc, edges[:, 0], field[edges[:, 1]])
+        np.add.at(acc, edges[:, 1], field[edges[:, 0]])
+        field = 0.5 * field + 0.5 * acc / degree
+    return field
+
+
+def fit_top(
+    character: mh.Character,
+    topology: TopTopology,
+    subdivisions: int,
+    surface: BodySurface | None = None,
+    *,
+    scale: float = 1.0,
+    offset: tuple[float, float] = TOP_OFFSET,
+    clearance: float = REST_CLEARANCE,
+) -> Garment:
+    """The top on ``character`` at rest: its tights vertices moved out along the body normals by
+    ``offset`` (shoulders, hem) x ``scale``, interpolated by looseness, the move smoothed over
+    the mesh; subdivided; pushed out of the body where closer than ``clearance``."""
+    if surface is None:
+        surface = BodySurface(character.body.vertices, character.body.faces)
+    verts = character.tights.vertices[topology.vertices]
+    faces = topology.faces
+    edges = _unique_edges(faces)
+    _, normal = surface.signed_distance(verts)
+    amount = scale * (offset[0] + (offset[1] - offset[0]) * topology.looseness)
+    verts = verts + _smooth_mesh(amount[:, None] * normal, edges, 8)
+
+    weights = character.tights_weights
+    bones = [b for b, (idx, _) in weights.items() if len(idx)]
+    dense = np.zeros((character.tights.n_verts, len(bones)))
+    for k, bone in enumerate(bones):
+        idx, w = weights[bone]
+        dense[idx, k] = w
+    values = np.concatenate([verts, dense[topology.vertices], topology.pin[:, None]], axis=1)
+    for _ in range(subdivisions):
+        values, faces = catmull_clark(values, faces)
+    verts = values[:, :3]
+    weights_fine = values[:, 3:-1]
+    pin = (values[:, -1] >= 0.5).astype(float)
+    edges = _unique_edges(faces)
+
+    dist, normal = surface.signed_distance(verts)
+    for _ in range(50):
+        need = clearance + 5e-4 - dist
+        if (dist >= clearance).all():
+            break
+        push = np.maximum(need, 0.0)[:, None] * normal
+        smooth = _smooth_mesh(push, edges, 2)
+        verts = verts + np.where((need > 0)[:, None], push, smooth)
+        dist, normal = surface.signed_distance(verts)
+    if dist.min() < clearance - 1e-4:
+        raise RuntimeError(f"could not push the top out of the body (min clearance {dist.min():.4f} m)")
+
+    weights_fine = np.where(weights_fine > 1e-4, weights_fine, 0.0)
+    weights_fine /= weights_fine.sum(axis=1, keepdims=True)
+    skin = {}
+    for k, bone in enumerate(bones):
+        idx = np.flatnonzero(weights_fine[:, k] > 0)
+        if len(idx):
+            skin[bone] = (idx, weights_fine[idx, k])
+    return Garment(verts, faces, None, skin, pin, dist)
 
 
 # --------------------------------------------------------------------------------------------
@@ -557,7 +854,8 @@ def _animate(rig: bpy.types.Object, keys, scale: float, to_local: Matrix) -> Non
 
 @dataclass
 class CharacterInfo:
-    """Object names and facts of one character (metres)."""
+    """Object names and facts of one character (metres). ``skirt`` / ``skirt_simulated`` name the
+    garment whichever it is (the top too); ``garment`` / ``garment_simulated`` are aliases."""
 
     name: str
     collection: str
@@ -569,6 +867,14 @@ class CharacterInfo:
     body_vertices: int
     location_x: float
     rest_clearance: float
+
+    @property
+    def garment(self) -> str:
+        return self.skirt
+
+    @property
+    def garment_simulated(self) -> str | None:
+        return self.skirt_simulated
 
 
 @dataclass
@@ -612,6 +918,7 @@ def _camera_and_light(scene: bpy.types.Scene, xmin: float, xmax: float, top: flo
 def build_demo_scene(
     path: Path | None = None,
     *,
+    garment: str = "skirt",
     frames: int = 97,
     subdivisions: int = 1,
     targets: tuple[str, ...] = ("Man", "Child"),
@@ -619,7 +926,11 @@ def build_demo_scene(
     quality: int = 10,
     progress: Progress = print,
 ) -> DemoScene:
-    """Reset the file, build the source and ``targets``, bake the cloth, save to ``path`` if given."""
+    """Reset the file, build the source and ``targets`` wearing ``garment`` ("skirt" or "top",
+    see :data:`GARMENTS`), bake the cloth, save to ``path`` if given."""
+    if garment not in GARMENTS:
+        raise ValueError(f"unknown garment {garment!r}; one of {sorted(GARMENTS)}")
+    label = GARMENTS[garment]
     t_start = time.perf_counter()
     stages: dict[str, float] = {}
     names = (SOURCE, *[t for t in targets if t != SOURCE])
@@ -633,7 +944,10 @@ def build_demo_scene(
     chars = {n: mh.build_character(**vars(CHARACTERS[n])) for n in names}
     src = chars[SOURCE]
     knee = float(np.mean([src.skeleton.head(f"lowerleg01.{s}")[2] for s in "LR"]))
-    topology = garment_topology(src.skirt, knee)
+    if garment == "skirt":
+        topology = garment_topology(src.skirt, knee)
+    else:
+        top = top_topology(src)
     half = {n: float(np.abs(c.body.vertices[:, 0]).max()) for n, c in chars.items()}
     xs, x = {}, 0.0
     for i, n in enumerate(names):
@@ -642,8 +956,12 @@ def build_demo_scene(
     shift = (xs[names[0]] - half[names[0]] + xs[names[-1]] + half[names[-1]]) / 2
     xs = {n: v - shift for n, v in xs.items()}
     stages["characters (numpy)"] = time.perf_counter() - t0
-    progress(f"demo: {len(names)} MakeHuman characters, garment {topology.shape[0]} helper rings "
-             f"x {topology.shape[1]} ({time.perf_counter() - t0:.1f} s)")
+    if garment == "skirt":
+        progress(f"demo: {len(names)} MakeHuman characters, garment {topology.shape[0]} helper rings "
+                 f"x {topology.shape[1]} ({time.perf_counter() - t0:.1f} s)")
+    else:
+        progress(f"demo: {len(names)} MakeHuman characters, top of {len(top.vertices)} tights helper "
+                 f"vertices ({time.perf_counter() - t0:.1f} s)")
 
     infos: dict[str, CharacterInfo] = {}
     bodies: dict[str, bpy.types.Object] = {}
@@ -664,32 +982,35 @@ def build_demo_scene(
         _skinned(body, rig, c.body_weights)
         _add_collision(body)
         surface = BodySurface(c.body.vertices, c.body.faces)
-        garment = fit_garment(c, topology, subdivisions, surface)
-        garment_counts.add((len(garment.vertices), len(garment.faces)))
+        if garment == "skirt":
+            fitted = fit_garment(c, topology, subdivisions, surface)
+        else:
+            fitted = fit_top(c, top, subdivisions, surface)  # the same ease (cm) on every body
+        garment_counts.add((len(fitted.vertices), len(fitted.faces)))
         if keys is None:  # the dance is made on the source rig and played on every rig
             rest = {b.name: b.matrix_local.to_quaternion() for b in rig.data.bones}
             keys = dance_keys(c.skeleton, rest, frames)
             to_local = rig.data.bones["root"].matrix_local.to_3x3().inverted()
         _animate(rig, keys, c.height_m / src.height_m, to_local)
-        skirt_name = f"{n} Skirt"
-        skirt = _new_object(skirt_name, _new_mesh(skirt_name, garment.vertices, garment.faces), coll)
+        skirt_name = f"{n} {label}"
+        skirt = _new_object(skirt_name, _new_mesh(skirt_name, fitted.vertices, fitted.faces), coll)
         skirt.parent = rig
-        _add_pin_group(skirt, garment.pin)
+        _add_pin_group(skirt, fitted.pin)
         simulated = None
         if n == SOURCE:
             skirt.color = colours["source"]
-            _skinned(skirt, rig, garment.weights)
+            _skinned(skirt, rig, fitted.weights)
             _add_cloth(skirt, coll, frames, quality)
             cloths.append(skirt)
         else:
             skirt.color = colours["target"]
             if simulate_targets:
-                sim_name = f"{n} Skirt (simulated)"
-                sim = _new_object(sim_name, _new_mesh(sim_name, garment.vertices, garment.faces), coll)
+                sim_name = f"{n} {label} (simulated)"
+                sim = _new_object(sim_name, _new_mesh(sim_name, fitted.vertices, fitted.faces), coll)
                 sim.color = colours["simulated"]
                 sim.hide_render = True
-                _add_pin_group(sim, garment.pin)
-                _skinned(sim, rig, garment.weights)
+                _add_pin_group(sim, fitted.pin)
+                _skinned(sim, rig, fitted.weights)
                 _add_cloth(sim, coll, frames, quality)
                 cloths.append(sim)
                 simulated = sim.name
@@ -697,11 +1018,11 @@ def build_demo_scene(
         infos[n] = CharacterInfo(
             name=n, collection=coll.name, body=body.name, rig=rig.name, skirt=skirt.name,
             skirt_simulated=simulated, height=c.height_m, body_vertices=c.body.n_verts,
-            location_x=xs[n], rest_clearance=float(garment.clearance.min()),
+            location_x=xs[n], rest_clearance=float(fitted.clearance.min()),
         )
         stages[f"build {n}"] = time.perf_counter() - t0
         progress(f"demo: {n}: height {c.height_m:.3f} m, body {c.body.n_verts} verts, garment "
-                 f"{len(garment.vertices)} verts, rest clearance >= {garment.clearance.min() * 1000:.1f} mm "
+                 f"{len(fitted.vertices)} verts, rest clearance >= {fitted.clearance.min() * 1000:.1f} mm "
                  f"({time.perf_counter() - t0:.1f} s)")
     if len(garment_counts) != 1:
         raise RuntimeError(f"garments differ between characters: {garment_counts}")

@@ -1,5 +1,7 @@
-"""The demo scene builder (demo/scene.py) on a reduced scene: 8 frames, the coarse garment, low
-cloth quality, both targets. Needs bpy and the MakeHuman assets (fetch_assets' cache)."""
+"""The demo scene builder (demo/scene.py) on reduced scenes: 8 frames, the coarse garment, low
+cloth quality, both targets; the skirt, then the top. Needs bpy and the MakeHuman assets
+(fetch_assets' cache). Each scene is built once and saved; a test of a scene reopens its file
+when another scene is loaded."""
 
 from __future__ import annotations
 
@@ -44,22 +46,39 @@ def _surface(obj: bpy.types.Object) -> demo.BodySurface:
     return demo.BodySurface(_world(obj), loops.reshape(-1, 4))
 
 
-def _cloths() -> list[str]:
-    return ["Woman Skirt", *[f"{n} Skirt (simulated)" for n in TARGETS]]
+def _cloths(label: str = "Skirt") -> list[str]:
+    return [f"Woman {label}", *[f"{n} {label} (simulated)" for n in TARGETS]]
+
+
+def _build(tmp_path_factory: pytest.TempPathFactory, garment: str, quality: int) -> dict:
+    """Build and save a reduced scene; remember what the reload must give back."""
+    path = tmp_path_factory.mktemp("demo") / f"demo-{garment}.blend"
+    lines: list[str] = []
+    result = demo.build_demo_scene(path, garment=garment, frames=FRAMES, subdivisions=0, targets=TARGETS,
+                                   quality=quality, progress=lines.append)
+    scene = bpy.context.scene
+    scene.frame_set(MID)
+    mid = {name: _world(bpy.data.objects[name]) for name in _cloths(demo.GARMENTS[garment])}
+    scene.frame_set(1)
+    return {"result": result, "path": path, "lines": lines, "mid": mid}
+
+
+def _loaded(scene: dict) -> dict:
+    if Path(bpy.data.filepath) != scene["path"]:
+        bpy.ops.wm.open_mainfile(filepath=str(scene["path"]))
+    bpy.context.scene.frame_set(1)
+    return scene
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """Build and save the reduced scene once; remember what the reload must give back."""
-    path = tmp_path_factory.mktemp("demo") / "demo.blend"
-    lines: list[str] = []
-    result = demo.build_demo_scene(path, frames=FRAMES, subdivisions=0, targets=TARGETS, quality=4,
-                                   progress=lines.append)
-    scene = bpy.context.scene
-    scene.frame_set(MID)
-    mid = {name: _world(bpy.data.objects[name]) for name in _cloths()}
-    scene.frame_set(1)
-    return {"result": result, "path": path, "lines": lines, "mid": mid}
+def skirt_scene(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    return _build(tmp_path_factory, "skirt", 4)
+
+
+@pytest.fixture
+def built(skirt_scene: dict) -> dict:
+    """The reduced skirt scene, loaded."""
+    return _loaded(skirt_scene)
 
 
 def test_report_and_names(built: dict) -> None:
@@ -221,4 +240,152 @@ def test_saved_file_plays_the_baked_cloth(built: dict) -> None:
     for name, before in built["mid"].items():
         cache = bpy.data.objects[name].modifiers["Cloth"].point_cache
         assert cache.is_baked, name
+        assert np.abs(_world(bpy.data.objects[name]) - before).max() < 1e-6, name
+
+
+# --------------------------------------------------------------------------------------------
+# The top (garment="top"): the same reduced scene, coarse (1049 vertices), cloth quality 6
+# --------------------------------------------------------------------------------------------
+
+TOPS = ["Woman Top", *[f"{n} Top" for n in TARGETS], *_cloths("Top")[1:]]
+
+
+@pytest.fixture(scope="module")
+def top_scene(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    # quality 6: at 4 the elbow cuff is pushed into the forearm by this squeezed, fast dance
+    return _build(tmp_path_factory, "top", 6)
+
+
+@pytest.fixture
+def top(top_scene: dict) -> dict:
+    """The reduced top scene, loaded."""
+    return _loaded(top_scene)
+
+
+def _pinned(obj: bpy.types.Object) -> np.ndarray:
+    group = obj.vertex_groups["pin"].index
+    return np.array([any(g.group == group for g in v.groups) for v in obj.data.vertices])
+
+
+def test_top_report_and_names(top: dict) -> None:
+    result: demo.DemoScene = top["result"]
+    assert result.frame_end == FRAMES and bpy.context.scene.frame_end == FRAMES
+    assert result.garment_vertices == 1049 and result.garment_faces == 1008
+    assert set(result.sim_seconds_per_frame) == set(_cloths("Top"))
+    assert top["path"].is_file()
+    for name in CHARACTER_NAMES:
+        info = result.characters[name]
+        expected = {name, f"{name} Rig", f"{name} Top"} | ({f"{name} Top (simulated)"} if name != "Woman" else set())
+        assert {o.name for o in bpy.data.collections[name].objects} == expected
+        assert info.skirt == info.garment == f"{name} Top"
+        assert info.skirt_simulated == info.garment_simulated == (None if name == "Woman" else f"{name} Top (simulated)")
+        assert 0.006 <= info.rest_clearance < 0.012, (name, info.rest_clearance)
+    assert [m.type for m in bpy.data.objects["Woman Top"].modifiers] == ["ARMATURE", "CLOTH"]
+    for name in TARGETS:
+        assert len(bpy.data.objects[f"{name} Top"].modifiers) == 0
+        assert [m.type for m in bpy.data.objects[f"{name} Top (simulated)"].modifiers] == ["ARMATURE", "CLOTH"]
+    assert not any(name.endswith("Skirt") for name in bpy.data.objects.keys())
+    with pytest.raises(ValueError):
+        demo.build_demo_scene(garment="dress")
+
+
+def test_top_is_the_same_mesh_everywhere(top: dict) -> None:
+    source = bpy.data.objects["Woman Top"].data
+    faces = _faces(source)
+    assert len(mh.boundary_loops(faces[1].reshape(-1, 4))) == 4  # neck, hem, two cuffs
+    pin = _pinned(bpy.data.objects["Woman Top"])
+    for name in TOPS[1:]:
+        obj = bpy.data.objects[name]
+        got = _faces(obj.data)
+        assert len(obj.data.vertices) == len(source.vertices), name
+        assert np.array_equal(got[0], faces[0]) and np.array_equal(got[1], faces[1]), name
+        assert np.array_equal(_pinned(obj), pin), name
+
+
+def test_top_loose_and_outside_at_rest_pinned_at_the_shoulders(top: dict) -> None:
+    for name in CHARACTER_NAMES:
+        body = bpy.data.objects[name]
+        surface = _surface(body)
+        obj = bpy.data.objects[f"{name} Top"]
+        rest = _world(obj, evaluated=False)
+        dist, _ = surface.signed_distance(rest)
+        assert dist.min() > 0.005, (name, dist.min())
+        assert 0.015 < np.median(dist) < 0.03, (name, np.median(dist))  # loose
+        sim = bpy.data.objects.get(f"{name} Top (simulated)")
+        if sim is not None:
+            assert np.abs(_world(sim, evaluated=False) - rest).max() < 1e-6
+        # pinned: the neckline and shoulder tops, above the chest; hem and cuffs free
+        pin = _pinned(obj)
+        z = rest[:, 2]
+        assert 0.05 < pin.mean() < 0.25, (name, pin.mean())
+        ground = _world(body, evaluated=False)[:, 2].min()
+        height = top["result"].characters[name].height
+        assert np.quantile(z[pin] - ground, 0.05) > 0.75 * height, name
+        assert z[pin].min() > np.quantile(z, 0.7), name
+        starts, loops = _faces(obj.data)
+        for loop in mh.boundary_loops(loops.reshape(-1, 4)):
+            if z[loop].mean() < z[pin].min():  # the hem and the cuffs
+                assert not pin[loop].any(), name
+            else:  # the neckline
+                assert pin[loop].all(), name
+
+
+def test_top_sims_move_stay_outside_and_follow_at_the_pins(top: dict) -> None:
+    scene = bpy.context.scene
+    pin = _pinned(bpy.data.objects["Woman Top"])
+    rest = {c: _world(bpy.data.objects[c]) for c in _cloths("Top")}
+    for frame in range(2, FRAMES + 1):
+        scene.frame_set(frame)
+        for cloth, name in zip(_cloths("Top"), CHARACTER_NAMES):
+            obj = bpy.data.objects[cloth]
+            co = _world(obj)
+            dist, _ = _surface(bpy.data.objects[name]).signed_distance(co)
+            assert np.mean(dist < -0.001) < 0.02 and dist.min() > -0.02, (cloth, frame, dist.min())
+            if frame == FRAMES:
+                moved = np.linalg.norm(co - rest[cloth], axis=1)
+                assert moved.max() > 0.01 and moved[pin].min() > 0.0, cloth
+                assert np.median(dist[pin]) > 0.01, cloth  # the pinned part rides on the body
+                # the pinned part is where the armature alone puts it
+                modifier = obj.modifiers["Cloth"]
+                modifier.show_viewport = False
+                skinned = _world(obj)
+                modifier.show_viewport = True
+                assert np.abs(co[pin] - skinned[pin]).max() < 1e-4, cloth
+                assert np.linalg.norm(co[~pin] - skinned[~pin], axis=1).max() > 0.005, cloth
+
+
+def test_top_resolutions_and_subdivision() -> None:
+    char = mh.build_character(**vars(demo.CHARACTERS["Woman"]))
+    topology = demo.top_topology(char)
+    assert len(topology.vertices) == 1049 and topology.faces.shape == (1008, 4)
+    assert np.all(np.diff(topology.vertices) > 0) and topology.vertices.max() < char.tights.n_verts
+    g = demo.fit_top(char, topology, 1)
+    assert len(g.vertices) == 4116 and g.faces.shape == (4032, 4) and g.grid_shape is None
+    assert g.clearance.min() >= demo.REST_CLEARANCE - 1e-4
+    total = np.zeros(len(g.vertices))
+    for idx, w in g.weights.values():
+        np.add.at(total, idx, w)
+    assert np.allclose(total, 1.0)
+    assert 0.05 < g.pin.mean() < 0.25
+    # outward faces: the normal points away from the body
+    _, normal = demo.BodySurface(char.body.vertices, char.body.faces).signed_distance(g.vertices[g.faces[:, 0]])
+    v = g.vertices[g.faces]
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 3] - v[:, 0])
+    assert np.mean(np.einsum("ij,ij->i", n, normal) > 0) > 0.97  # (the nearest body point is on
+    # the other side of the armpit for a few)
+    # the general Catmull-Clark step is the skirt's tensor-product one on the skirt's grid
+    rings = demo.garment_topology(char.skirt, char.skeleton.head("lowerleg01.L")[2]).rings
+    grid = char.skirt.vertices[rings]
+    fine, quads = demo.catmull_clark(grid.reshape(-1, 3), demo.grid_faces(*rings.shape))
+    expected = demo._subdivide(grid, 1).reshape(-1, 3)
+    order = np.lexsort(np.round(fine, 9).T)
+    assert np.allclose(fine[order], expected[np.lexsort(np.round(expected, 9).T)], atol=1e-12)
+    assert quads.shape == (4 * 468, 4) and quads.max() == len(fine) - 1
+
+
+def test_top_saved_file_plays_the_baked_cloth(top: dict) -> None:
+    bpy.ops.wm.open_mainfile(filepath=str(top["path"]))
+    bpy.context.scene.frame_set(MID)
+    for name, before in top["mid"].items():
+        assert bpy.data.objects[name].modifiers["Cloth"].point_cache.is_baked, name
         assert np.abs(_world(bpy.data.objects[name]) - before).max() < 1e-6, name
