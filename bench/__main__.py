@@ -129,7 +129,7 @@ def dense_case(scene, facts: dict, level: int, rows: int | None, source_motion: 
     Returns the names and the simulation's seconds per frame."""
     import bpy
 
-    from cloth_retarget.core.pc2 import write_pc2
+    from cloth_retarget.core.pc2 import PC2Writer
     from demo.scene import _add_cloth
 
     target = facts["characters"][TARGET]
@@ -140,7 +140,9 @@ def dense_case(scene, facts: dict, level: int, rows: int | None, source_motion: 
     flat = motion.reshape(len(motion), -1, 3)
     source_cloth = new_mesh_object(scene, f"{SOURCE} Skirt {tag}", flat[0], faces)
     pc2 = out / f"source_{tag}.pc2"
-    write_pc2(pc2, np.tile(flat, (int(np.ceil(frames / len(flat))), 1, 1))[:frames].astype(np.float32), 1)
+    with PC2Writer(pc2, flat.shape[1], 1) as writer:  # the dance repeats; streamed, not tiled in memory
+        for frame in range(frames):
+            writer.write(flat[frame % len(flat)])
     modifier = source_cloth.modifiers.new("Captured", "MESH_CACHE")
     modifier.cache_format, modifier.filepath, modifier.frame_start = "PC2", str(pc2), 1
     target_skirt = bpy.data.objects[target["skirt"]]
@@ -232,6 +234,15 @@ def body_oriented_and_surface_deform(scene, names: dict, frames: int) -> tuple[f
     return ours, theirs
 
 
+def peak_resident_mib() -> float:
+    """This process's peak resident memory (VmHWM: unlike ru_maxrss, not inherited from the
+    parent that started it)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def memory_child(blend: str, names: str, frames: int, out: str) -> None:
     """In a process of its own: one retarget; prints the peak resident memory as JSON."""
     import bpy
@@ -240,10 +251,9 @@ def memory_child(blend: str, names: str, frames: int, out: str) -> None:
 
     bpy.ops.wm.open_mainfile(filepath=blend)
     cloth_retarget.register()
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    before = peak_resident_mib()
     seconds, report = retarget_seconds(bpy.context.scene, json.loads(names), frames, Path(out))
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
-    print(json.dumps({"peak_mib": peak / 1024, "after_load_mib": before / 1024, "seconds": seconds,
+    print(json.dumps({"peak_mib": peak_resident_mib(), "after_load_mib": before, "seconds": seconds,
                       "frames": report.quality["frames"], "vertices": report.vertices}))
     cloth_retarget.unregister()
 
@@ -271,7 +281,7 @@ def main(argv: list[str]) -> int:
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
-                                targets=("Man", "Child"), quality=10)
+                                targets=("Man", "Child"), quality=10, garment="skirt")
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     cloth_retarget.register()
     scene = bpy.context.scene

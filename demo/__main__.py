@@ -2,7 +2,8 @@
 
 Builds (or reuses from the cache) MakeHuman characters dancing in a simulated skirt, retargets
 the skirt from the woman to every target with each method, and writes into ``out/demo/``:
-``demo.blend``, the PC2 files, ``report.json``, ``report.md``, ``preview.png``, ``per_frame.png``.
+``demo.blend`` (the skirt) and ``demo_top.blend`` (a loose top), the PC2 files, ``report.json``,
+``report.md``, ``preview.png``/``preview_top.png`` (contact sheets) and ``per_frame*.png`` (plots).
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--subdivisions", type=int, default=1, help="garment subdivision level")
     parser.add_argument("--quality", type=int, default=10, help="cloth solver quality steps")
     parser.add_argument("--targets", nargs="+", default=["Man", "Child"])
+    parser.add_argument("--garments", nargs="+", default=["skirt", "top"], choices=["skirt", "top"])
     parser.add_argument("--preview-frames", type=int, nargs="+")
     parser.add_argument("--tile", type=int, nargs=2, default=(1120, 630), help="preview tile size")
     args = parser.parse_args(argv)
@@ -60,8 +62,7 @@ def main(argv: list[str]) -> int:
     import bpy
 
     import cloth_retarget
-    from demo import evaluate, preview, report
-    from demo.makehuman import default_cache_dir
+    from demo import report
 
     started = time.perf_counter()
 
@@ -71,36 +72,59 @@ def main(argv: list[str]) -> int:
     out = args.out.resolve()
     if out.exists():
         shutil.rmtree(out)
-    (out / "pc2").mkdir(parents=True)
+    out.mkdir(parents=True)
+    cloth_retarget.register()
+    garments, scenes = {}, {}
+    for garment in args.garments:
+        garments[garment], scenes[garment] = run_garment(garment, out, args, progress)
+    first = scenes[args.garments[0]]
+    data = {"blender_version": bpy.app.version_string, "cloth_retarget": cloth_retarget.__version__,
+            "scene": first, "scenes": scenes, "garments": garments, "seconds": time.perf_counter() - started}
+    (out / "report.json").write_text(json.dumps(data, indent=2, default=float))
+    (out / "report.md").write_text(report.write_markdown(data))
+    progress(f"demo: wrote {out} in {time.perf_counter() - started:.0f} s")
+    print((out / "report.md").read_text())
+    return 0
+
+
+def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> tuple[dict, dict]:
+    """Build or reuse the scene of one garment, retarget it to every target with every method,
+    render its preview and plot, save its .blend (the skirt's is demo.blend)."""
+    import bpy
+
+    import cloth_retarget.blender.pipeline as pipeline
+    from demo import evaluate, preview
+    from demo.makehuman import default_cache_dir
+
+    suffix = "" if garment == "skirt" else f"_{garment}"
     blend, facts = cached_scene(default_cache_dir().parent, progress, frames=args.frames,
                                 subdivisions=args.subdivisions, targets=tuple(args.targets),
-                                quality=args.quality)
+                                quality=args.quality, garment=garment)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
-    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))  # PC2 paths relative to out/
-    cloth_retarget.register()
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / f"demo{suffix}.blend"))  # PC2 paths relative to out/
     scene = bpy.context.scene
     source = facts["characters"][facts["source"]]
     frames = (facts["frame_start"], facts["frame_end"])
     rest = frames[0]
-    garments: dict[str, dict] = {"skirt": {}}
+    results_by_target = {}
     for target in facts["targets"]:
         info = facts["characters"][target]
         names = {"source_body": source["body"], "source_cloth": source["skirt"],
                  "target_body": info["body"], "target_cloth": info["skirt"]}
         methods = evaluate.ablation_methods(pin_group="pin")
-        progress(f"demo: retargeting the skirt from {facts['source']} to {target} ({len(methods)} methods)")
+        progress(f"demo: retargeting the {garment} from {facts['source']} to {target} ({len(methods)} methods)")
         results = evaluate.evaluate_target(
-            scene, names, info["skirt_simulated"], frames, rest, methods, out / "pc2" / target,
+            scene, names, info["skirt_simulated"], frames, rest, methods, out / f"pc2{suffix}" / target,
             facts["sim_seconds_per_frame"].get(info["skirt_simulated"]), progress)
         bind = results.pop("_bind")
         surface_deform = evaluate.surface_deform_seconds_per_frame(scene, info["skirt"], info["body"],
                                                                    frames, rest)
         ours = results["ours (default)"]
-        garments["skirt"][target] = {
+        results_by_target[target] = {
             "methods": {name: asdict(result) for name, result in results.items()},
             "timing": {
                 "surface_deform": surface_deform,
-                "body_oriented": ours.stage_seconds.get("body_oriented", float("nan")),
+                "body_oriented": ours.stage_seconds.get("body_oriented", float("nan")) / 2,
                 "retarget": ours.seconds_per_frame,
                 "resimulation": results["re-simulation"].seconds_per_frame,
             },
@@ -109,13 +133,12 @@ def main(argv: list[str]) -> int:
         progress(f"demo: {target}: ours {100 * ours.quality['penetration_rate']:.4f} % inside, stretch "
                  f"{ours.quality['stretch']:.4f} (source {ours.quality['source_stretch']:.4f}), "
                  f"{1000 * ours.seconds_per_frame:.1f} ms/frame; Surface Deform {1000 * surface_deform:.2f} ms/frame")
-        # the body-oriented shape-key caches of the default, for the artist to scrub
+        # the body-oriented shape-key caches, for the artist to scrub
         default = next(m for m in methods if m.name == "ours (default)")
         job = evaluate.job_for(scene, names, frames, rest, default, out / "unused.pc2")
-        cloth_retarget.blender.pipeline.Task(
-            cloth_retarget.blender.pipeline.run(job, write_cloth=False, bake_caches=True)).run()
+        pipeline.Task(pipeline.run(job, write_cloth=False, bake_caches=True)).run()
 
-    progress("demo: rendering the preview")
+    progress(f"demo: rendering the {garment}'s preview")
     preview_frames = args.preview_frames or [frames[0], *range(frames[0] + 24, frames[1] + 1, 24)]
     hidden_caches = {o.name for o in bpy.data.objects if o.get("cloth_retarget_role")}
     targets = [facts["characters"][t] for t in facts["targets"]]
@@ -125,29 +148,24 @@ def main(argv: list[str]) -> int:
                "simulated on each body": (resim_shown, ours_shown | hidden_caches)}
     tiles = {(frame, label): preview.render_frame(scene, frame, show, hide, tuple(args.tile))
              for frame in preview_frames for label, (show, hide) in columns.items()}
-    preview.contact_sheet(out / "preview.png", tiles, preview_frames, list(columns),
-                          f"{facts['source']} (red, simulated) and the targets: retargeted vs simulated")
-    preview.plot_per_frame(out / "per_frame.png", {
+    preview.contact_sheet(out / f"preview{suffix}.png", tiles, preview_frames, list(columns),
+                          f"The {garment}: {facts['source']} (simulated, left) and its targets; "
+                          "retargeted by Cloth Retarget vs simulated on each body")
+    preview.plot_per_frame(out / f"per_frame{suffix}.png", {
         target: {name: m["per_frame"] for name, m in data["methods"].items()}
-        for target, data in garments["skirt"].items()}, list(range(frames[0], frames[1] + 1)))
+        for target, data in results_by_target.items()}, list(range(frames[0], frames[1] + 1)))
 
     for name in hidden_caches:  # in the saved scene: the retargeted cloth plays, the rest is tidy
         bpy.data.objects[name].hide_set(True)
     for target in targets:
         bpy.data.objects[target["skirt_simulated"]].hide_set(True)
     scene.frame_set(frames[0])
-    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))
-    data = {"blender_version": bpy.app.version_string, "cloth_retarget": cloth_retarget.__version__,
-            "scene": {"source": facts["source"], "targets": facts["targets"], "frames": list(frames),
-                      "rest_frame": rest, "garment_vertices": facts["garment_vertices"],
-                      "build_seconds": facts["build_seconds"],
-                      "simulation_seconds_per_frame": facts["sim_seconds_per_frame"]},
-            "garments": garments, "seconds": time.perf_counter() - started}
-    (out / "report.json").write_text(json.dumps(data, indent=2, default=float))
-    (out / "report.md").write_text(report.write_markdown(data))
-    progress(f"demo: wrote {out} in {time.perf_counter() - started:.0f} s")
-    print((out / "report.md").read_text())
-    return 0
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / f"demo{suffix}.blend"))
+    scene_facts = {"source": facts["source"], "targets": facts["targets"], "frames": list(frames),
+                   "rest_frame": rest, "garment_vertices": facts["garment_vertices"],
+                   "build_seconds": facts["build_seconds"],
+                   "simulation_seconds_per_frame": facts["sim_seconds_per_frame"]}
+    return results_by_target, scene_facts
 
 
 if __name__ == "__main__":

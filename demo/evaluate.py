@@ -53,7 +53,7 @@ def ablation_methods(pin_group: str) -> list[Method]:
                Method("paper", "pipeline", PAPER)]
     methods += [Method(name, "pipeline", replace(PAPER, **change)) for name, change in changes.items()]
     if pin_group:
-        methods.append(Method("paper + pinned waist", "pipeline", PAPER, pin_group))
+        methods.append(Method("paper + pinned vertices", "pipeline", PAPER, pin_group))
     methods += [Method("ours (default)", "pipeline", DEFAULT), Method("re-simulation", "resim")]
     return methods
 

@@ -64,19 +64,24 @@ def goal_check(results: dict, default: str = "ours (default)") -> list[str]:
 
 def write_markdown(report: dict) -> str:
     lines = ["# Cloth Retarget demo report", ""]
-    scene = report["scene"]
     lines += [
-        f"Source: {scene['source']} with a simulated skirt of {scene['garment_vertices']} vertices, "
-        f"frames {scene['frames'][0]}-{scene['frames'][1]} at 24 fps, rest frame {scene['rest_frame']}. "
-        f"Blender {report['blender_version']}. Measures as defined in METHOD.md: distances in scene "
-        "units (m); stretch is the mean |len/len0 - 1| over edges and frames; jitter the mean second "
-        "difference over body height; ms per frame is the marginal cost per frame of each method "
-        "(retargets: the product's whole path, evaluation of the scene included; re-simulation: "
-        "Blender's cloth solver on the target).",
+        f"Blender {report['blender_version']}, Cloth Retarget {report['cloth_retarget']}. Each garment is "
+        "simulated on the source (Blender's cloth solver, quality 10), retargeted to every target, and "
+        "simulated directly on every target as the reference. Measures as defined in METHOD.md: "
+        "distances in scene units (m); stretch is the mean |len/len0 - 1| over edges and frames; jitter "
+        "the mean second difference over body height; distance to re-sim the mean vertex distance to the "
+        "garment simulated on that target. ms per frame is the marginal cost per frame of each method "
+        "(retargets: the product's whole path, scene evaluation included; re-simulation: Blender's cloth "
+        "solver on the target, in the scene build). Our default: scaled details, smoothed collision "
+        "correction, strain passes, no self-collision cut (README, Quality).",
         "",
     ]
     for garment, targets in report["garments"].items():
-        lines += [f"## {garment}", ""]
+        scene = report["scenes"][garment]
+        lines += [f"## The {garment}", "",
+                  f"{scene['garment_vertices']} vertices, {scene['source']} to {', '.join(scene['targets'])}, "
+                  f"frames {scene['frames'][0]}-{scene['frames'][1]} at 24 fps, rest frame {scene['rest_frame']}.",
+                  ""]
         for target, data in targets.items():
             lines += method_table(target, data["methods"])
             lines += ["", "Goals for our default:"] + goal_check(data["methods"]) + [""]
@@ -89,5 +94,6 @@ def write_markdown(report: dict) -> str:
                 f"({_number(timing['resimulation'] / timing['retarget'])}x the retarget).",
                 "",
             ]
-    lines += ["Pictures: `preview.png` (contact sheet), `per_frame.png` (penetration and stretch per frame).", ""]
+    lines += ["Pictures: `preview.png`, `preview_top.png` (contact sheets), `per_frame.png`, "
+              "`per_frame_top.png` (penetration and stretch per frame).", ""]
     return "\n".join(lines)

@@ -27,6 +27,8 @@ from .strain import EdgeLengths, neighbor_mean
 SELF_COLLISION_RINGS = 2
 #: Vertices within this many collision offsets of the body get a contact plane (see resolve).
 CONTACT_MARGIN = 2.0
+#: Strain passes between two pushes onto the contact planes (measured: as good as every pass).
+STRAIN_PASSES_PER_CONTACT = 5
 
 
 @dataclass(frozen=True)
@@ -164,8 +166,8 @@ class Retargeter:
             if fixed is not None:
                 correction[fixed] = 0.0
             cloth = push_onto_contact_planes(transferred + correction, proximity, clearance, margin)
-        for _ in range(options.strain_passes):
-            cloth = self._edges.project(cloth, lengths)
+        for done in range(0, options.strain_passes, STRAIN_PASSES_PER_CONTACT):
+            cloth = self._edges.project(cloth, lengths, min(STRAIN_PASSES_PER_CONTACT, options.strain_passes - done))
             cloth = push_onto_contact_planes(cloth, proximity, clearance, margin)
         if options.smoothing_passes or options.strain_passes:
             cloth = push_out_of_body(cloth, proximity, clearance)
