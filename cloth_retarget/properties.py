@@ -51,7 +51,8 @@ class CLOTHRETARGET_PG_settings(bpy.types.PropertyGroup):
     )
     scale_details: BoolProperty(
         name="Scale Details", default=_DEFAULTS.scale_details,
-        description="Scale details by how much smaller or larger the target garment is")
+        description="Scale details by how much smaller or larger the target garment is around "
+        "each vertex (at most by the bodies' height ratio)")
     self_collision: BoolProperty(
         name="Self Collision", default=_DEFAULTS.self_collision,
         description="Shorten detail vectors that would pierce the body-oriented target cloth")

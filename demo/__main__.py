@@ -52,7 +52,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--out", type=Path, default=REPO / "out" / "demo")
     parser.add_argument("--frames", type=int, default=97, help="scene length (frame 1 is the rest pose)")
     parser.add_argument("--subdivisions", type=int, default=1, help="garment subdivision level")
-    parser.add_argument("--quality", type=int, default=10, help="cloth solver quality steps")
+    parser.add_argument("--quality", type=int, nargs=2, default=(10, 6), metavar=("SKIRT", "TOP"),
+                        help="cloth solver quality steps of each garment's simulations")
     parser.add_argument("--targets", nargs="+", default=["Man", "Child"])
     parser.add_argument("--garments", nargs="+", default=["skirt", "top"], choices=["skirt", "top"])
     parser.add_argument("--preview-frames", type=int, nargs="+")
@@ -99,7 +100,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
     suffix = "" if garment == "skirt" else f"_{garment}"
     blend, facts = cached_scene(default_cache_dir().parent, progress, frames=args.frames,
                                 subdivisions=args.subdivisions, targets=tuple(args.targets),
-                                quality=args.quality, garment=garment)
+                                quality=args.quality[0 if garment == "skirt" else 1], garment=garment)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     bpy.ops.wm.save_as_mainfile(filepath=str(out / f"demo{suffix}.blend"))  # PC2 paths relative to out/
     scene = bpy.context.scene
@@ -111,7 +112,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
         info = facts["characters"][target]
         names = {"source_body": source["body"], "source_cloth": source["skirt"],
                  "target_body": info["body"], "target_cloth": info["skirt"]}
-        methods = evaluate.ablation_methods(pin_group="pin")
+        methods = evaluate.ablation_methods()
         progress(f"demo: retargeting the {garment} from {facts['source']} to {target} ({len(methods)} methods)")
         results = evaluate.evaluate_target(
             scene, names, info["skirt_simulated"], frames, rest, methods, out / f"pc2{suffix}" / target,
@@ -139,7 +140,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
         pipeline.Task(pipeline.run(job, write_cloth=False, bake_caches=True)).run()
 
     progress(f"demo: rendering the {garment}'s preview")
-    preview_frames = args.preview_frames or [frames[0], *range(frames[0] + 24, frames[1] + 1, 24)]
+    preview_frames = args.preview_frames or [frames[0], *range(frames[0] + 32, frames[1] + 1, 32)]
     hidden_caches = {o.name for o in bpy.data.objects if o.get("cloth_retarget_role")}
     targets = [facts["characters"][t] for t in facts["targets"]]
     ours_shown = {t["skirt"] for t in targets}

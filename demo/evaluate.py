@@ -37,10 +37,9 @@ class Method:
     name: str
     kind: str
     options: RetargetOptions | None = None
-    pin_group: str = ""
 
 
-def ablation_methods(pin_group: str) -> list[Method]:
+def ablation_methods() -> list[Method]:
     """Baselines, the paper's method, each change on its own, our default, re-simulation."""
     changes = {
         "paper - self-collision step": {"self_collision": False},
@@ -52,8 +51,6 @@ def ablation_methods(pin_group: str) -> list[Method]:
     methods = [Method("naive displacement", "naive"), Method("body-oriented only", "body_oriented"),
                Method("paper", "pipeline", PAPER)]
     methods += [Method(name, "pipeline", replace(PAPER, **change)) for name, change in changes.items()]
-    if pin_group:
-        methods.append(Method("paper + pinned vertices", "pipeline", PAPER, pin_group))
     methods += [Method("ours (default)", "pipeline", DEFAULT), Method("re-simulation", "resim")]
     return methods
 
@@ -72,7 +69,7 @@ def job_for(scene: bpy.types.Scene, names: dict[str, str], frames: tuple[int, in
     return pipeline.Job(
         scene=scene, **{role: bpy.data.objects[name] for role, name in names.items()},
         frame_start=frames[0], frame_end=frames[1], rest_frame=rest, k=6, max_distance=0.1,
-        options=method.options or DEFAULT, pin_group=method.pin_group, output_path=str(output),
+        options=method.options or DEFAULT, pin_group="", output_path=str(output),
     )
 
 
@@ -133,6 +130,7 @@ def measure(job: pipeline.Job, methods: list[Method], outputs: dict[str, Path],
             for m in methods if m.kind != "resim" or resim is not None
         }
         distance = {name: 0.0 for name in accumulators}
+        hints: dict[str, np.ndarray] = {}  # each method's last nearest triangles: faster queries
         for index, frame in enumerate(job.frames):
             depsgraph = evaluation.go(frame)
             source_body = pipeline.MeshSample.read(read("source_body"), depsgraph).world
@@ -152,7 +150,7 @@ def measure(job: pipeline.Job, methods: list[Method], outputs: dict[str, Path],
             if reference is not None:
                 clothes["re-simulation"] = reference
             for name, cloth in clothes.items():
-                signed = surface.sample(cloth)[2]
+                _, _, signed, hints[name] = surface.sample(cloth, hints.get(name))
                 accumulators[name].add_frame(cloth, signed, bo_target, source_cloth, bo_source)
                 if reference is not None:
                     distance[name] += float(np.linalg.norm(cloth - reference, axis=1).mean())

@@ -365,6 +365,7 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
         rest = {role: MeshSample.read(read(role), depsgraph) for role in job.objects}
         for role, sample in rest.items():
             _check_count(job, role, len(sample.world), stored.vertex_counts[role], stored.rest_frame)
+        cloth_triangles = topology["source_cloth"].triangles.tolist()  # once, for the self-collision trees
         retargeter = Retargeter(
             RestState(
                 source_binding=stored.source, target_binding=stored.target,
@@ -376,10 +377,10 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
                 target_cloth_rest=rest["target_cloth"].world,
                 target_rest_distance=stored.target_rest_distance,
                 pinned=pinned_vertices(job.source_cloth, job.pin_group, stored.source.num_vertices),
+                body_height_ratio=body_height(rest["target_body"].world) / body_height(rest["source_body"].world),
             ),
             job.options,
-            make_hits=lambda positions, triangles: BVHFirstHits(
-                positions, triangles, SELF_COLLISION_MIN_DETAIL),
+            make_hits=lambda positions, _: BVHFirstHits(positions, cloth_triangles, SELF_COLLISION_MIN_DETAIL),
         )
         quality = QualityAccumulator(
             topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,

@@ -98,31 +98,41 @@ def nearest_of_candidates(points: np.ndarray, positions: np.ndarray, triangles: 
 
 
 class BVHFirstHits:
-    """First hits of segments on a triangle mesh given as arrays (the core's FirstHits)."""
+    """First hits of segments on a triangle mesh given as arrays (the core's FirstHits).
 
-    def __init__(self, positions: np.ndarray, triangles: np.ndarray, min_length: float = 0.0):
-        self._tree = BVHTree.FromPolygons(positions.tolist(), triangles.tolist(), all_triangles=True)
+    ``triangles`` may be given as a list (converted once by the caller: building the tree
+    from lists is what costs, not the tree).
+    """
+
+    def __init__(self, positions: np.ndarray, triangles: np.ndarray | list, min_length: float = 0.0):
+        if isinstance(triangles, np.ndarray):
+            triangles = triangles.tolist()
+        self._tree = BVHTree.FromPolygons(positions.tolist(), triangles, all_triangles=True)
         self._min_length = min_length
 
     def __call__(self, origins: np.ndarray, vectors: np.ndarray, skip: np.ndarray) -> np.ndarray:
         fraction = np.ones(len(origins))
         length = np.linalg.norm(vectors, axis=1)
         cast = self._tree.ray_cast
-        for i in np.flatnonzero(length > self._min_length).tolist():
-            own = set(skip[i].tolist())
-            direction = vectors[i] / length[i]
-            travelled = 0.0
-            origin = origins[i]
-            # A ray from the cloth surface first meets the cloth's own triangles at the start:
+        rows = np.flatnonzero(length > self._min_length)
+        directions = vectors[rows] / length[rows, None]
+        for row, origin, direction, reach in zip(rows.tolist(), origins[rows].tolist(),
+                                                 directions.tolist(), length[rows].tolist()):
+            hit = cast(origin, direction, reach)
+            if hit[0] is None:
+                continue
+            # A ray from the cloth surface first meets the cloth's own triangles around its start:
             # step past those hits and look again.
+            own = set(skip[row].tolist())
+            travelled = 0.0
             for _ in range(4):
-                hit = cast(origin.tolist(), direction.tolist(), length[i] - travelled)
                 if hit[0] is None:
                     break
                 if hit[2] not in own:
-                    fraction[i] = (travelled + hit[3]) / length[i]
+                    fraction[row] = (travelled + hit[3]) / reach
                     break
                 step = hit[3] + 1e-6
                 travelled += step
-                origin = origin + step * direction
+                origin = [o + step * d for o, d in zip(origin, direction)]
+                hit = cast(origin, direction, reach - travelled)
         return fraction

@@ -66,6 +66,8 @@ class RestState:
     target_cloth_rest: np.ndarray
     target_rest_distance: np.ndarray
     pinned: np.ndarray | None = None  #: (N,) bool: vertices kept where the binding puts them
+    #: target body height over source body height: caps the detail scale (see Retargeter)
+    body_height_ratio: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -94,8 +96,12 @@ class Retargeter:
         self._neighbors = tangent_neighbors(num_vertices, rest.cloth_edges)
         self._own_triangles = ring_triangles(rest.cloth_triangles, rest.cloth_edges, num_vertices,
                                              SELF_COLLISION_RINGS)
+        # Details shrink with the garment around each vertex, but a wider (heavier) body does not
+        # swing its clothes wider than its size does: the local ratio is capped by the bodies'
+        # height ratio (measured on the demo: closer to re-simulation on every target).
         self._scale = (
-            size_ratio(rest.source_cloth_rest, rest.target_cloth_rest, rest.cloth_edges)
+            np.minimum(size_ratio(rest.source_cloth_rest, rest.target_cloth_rest, rest.cloth_edges),
+                       rest.body_height_ratio)
             if options.scale_details else None
         )
         self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)

@@ -124,11 +124,37 @@ def check_pc2(path: str, points: int, samples: int, start: float) -> None:
     print(f"ok: {os.path.basename(path)}: {n_points} points x {n_samples} samples from frame {start_frame:g}")
 
 
+def check_foreign(report_path: str, pc2: str, blend: str, target_cloth: str) -> None:
+    """The paper's own quality on a scene made elsewhere: at most 0.05 % of vertex-frames more
+    than 1 mm inside the target body, and at the rest frame the target cloth as it was dressed."""
+    import bpy
+    import numpy as np
+
+    with open(report_path) as file:
+        quality = json.load(file)["quality"]
+    if quality["penetration_rate"] > 0.0005:
+        fail(f"{report_path}: penetration_rate {quality['penetration_rate']:.6f} > 0.05 %")
+    bpy.ops.wm.open_mainfile(filepath=blend)
+    dressed = np.array([v.co[:] for v in bpy.data.objects[target_cloth].data.vertices])
+    with open(pc2, "rb") as file:
+        data = file.read()
+    _, _, points, _, _, _ = HEADER.unpack_from(data)
+    rest = np.frombuffer(data, "<f4", count=points * 3, offset=HEADER.size).reshape(points, 3)
+    error = float(np.abs(rest - dressed).max())
+    if error > 1e-5:
+        fail(f"{pc2}: the rest frame differs from '{target_cloth}' by {error:.2e}")
+    print(f"ok: scene made elsewhere: penetration_rate {quality['penetration_rate']:.6f} (<= 0.0005), "
+          f"worst depth {1000 * quality['worst_depth']:.2f} mm, stretch {quality['stretch']:.4f} "
+          f"(source {quality['source_stretch']:.4f}); rest frame = '{target_cloth}' within {error:.1e}")
+
+
 def main(argv: list[str]) -> None:
     if argv[:1] == ["zip"] and len(argv) == 2:
         check_zip(argv[1])
     elif argv[:1] == ["report"] and len(argv) == 4:
         check_report(*argv[1:])
+    elif argv[:1] == ["foreign"] and len(argv) == 5:
+        check_foreign(*argv[1:])
     elif argv[:1] == ["pc2"] and len(argv) == 5:
         check_pc2(argv[1], int(argv[2]), int(argv[3]), float(argv[4]))
     else:

@@ -5,6 +5,8 @@
 #   2. install it in an isolated HOME; it is enabled and registered (prefs and --factory-startup --addons)
 #   3. headless: the `-c cloth_retarget` command on a generated scene (PC2, report, saved .blend),
 #      a bad input, and the saved .blend playing the PC2 through its Mesh Cache modifier
+#   3b. headless on a scene made elsewhere (MakeHuman bodies and cloth as point caches): the
+#      paper's quality (<= 0.05 % of vertex-frames more than 1 mm inside), rest frame exact
 #   4. GUI under Xvfb: the sidebar tab, a real click on Retarget, the result; screenshots
 #
 #   PYTHON=/abs/python-with-bpy-5.0.1 tests/e2e/run.sh        (make e2e sets PYTHON)
@@ -273,6 +275,20 @@ assert_clean playback
 say "$(grep -h 'E2E-PLAYBACK' "$LOGS/playback.log")"
 
 # --------------------------------------------------------------------------------------------
+step "3b. headless on a scene made elsewhere: MakeHuman characters as point caches"
+FOREIGN="$OUT/foreign"
+run_logged make-foreign "$PYTHON" "$E2E/make_foreign_scene.py" "$FOREIGN" \
+    || { show_log make-foreign; die "make_foreign_scene.py failed"; }
+run_logged cli-foreign blender_home -b "$FOREIGN/foreign.blend" -c cloth_retarget --source-body Dancer \
+    --source-cloth "Dancer Dress" --target-body Kid --target-cloth "Kid Dress" --frames 1 25 --rest-frame 1 \
+    --output "$FOREIGN/kid.pc2" --report "$FOREIGN/report.json" \
+    || { show_log cli-foreign; die "the command failed on the scene made elsewhere"; }
+assert_clean cli-foreign
+"$PYTHON" "$E2E/host_checks.py" foreign "$FOREIGN/report.json" "$FOREIGN/kid.pc2" "$FOREIGN/foreign.blend" \
+    "Kid Dress" >"$LOGS/foreign-check.log" 2>&1 \
+    || { cat "$LOGS/foreign-check.log" >&2; die "scene made elsewhere: $(grep -h 'FAIL' "$LOGS/foreign-check.log")"; }
+say "$(grep -h '^ok:' "$LOGS/foreign-check.log")"
+
 step "4. GUI under Xvfb: sidebar tab, a real click on Retarget, screenshots"
 rc=0
 HOME="$E2E_HOME" "$CHROOT_RUN" env LIBGL_ALWAYS_SOFTWARE=1 \
