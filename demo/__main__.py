@@ -93,7 +93,6 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
     render its preview and plot, save its .blend (the skirt's is demo.blend)."""
     import bpy
 
-    import cloth_retarget.blender.pipeline as pipeline
     from demo import evaluate, preview
     from demo.makehuman import default_cache_dir
 
@@ -103,6 +102,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
                                 quality=args.quality[0 if garment == "skirt" else 1], garment=garment)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     bpy.ops.wm.save_as_mainfile(filepath=str(out / f"demo{suffix}.blend"))  # PC2 paths relative to out/
+    (out / f"pc2{suffix}").mkdir()
     scene = bpy.context.scene
     source = facts["characters"][facts["source"]]
     frames = (facts["frame_start"], facts["frame_end"])
@@ -114,30 +114,27 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
                  "target_body": info["body"], "target_cloth": info["skirt"]}
         methods = evaluate.ablation_methods()
         progress(f"demo: retargeting the {garment} from {facts['source']} to {target} ({len(methods)} methods)")
-        results = evaluate.evaluate_target(
-            scene, names, info["skirt_simulated"], frames, rest, methods, out / f"pc2{suffix}" / target,
+        result = evaluate.evaluate_target(
+            scene, names, info["skirt_simulated"], frames, rest, methods,
+            out / f"pc2{suffix}" / f"{target}.pc2",
             facts["sim_seconds_per_frame"].get(info["skirt_simulated"]), progress)
-        bind = results.pop("_bind")
         surface_deform = evaluate.surface_deform_seconds_per_frame(scene, info["skirt"], info["body"],
                                                                    frames, rest)
-        ours = results["ours (default)"]
+        ours = result.methods["ours (default)"]
         results_by_target[target] = {
-            "methods": {name: asdict(result) for name, result in results.items()},
+            "methods": {name: asdict(method) for name, method in result.methods.items()},
             "timing": {
                 "surface_deform": surface_deform,
                 "body_oriented": ours.stage_seconds.get("body_oriented", float("nan")) / 2,
-                "retarget": ours.seconds_per_frame,
-                "resimulation": results["re-simulation"].seconds_per_frame,
+                "retarget": result.product_seconds_per_frame,
+                "evaluation": result.evaluation_seconds_per_frame,
+                "resimulation": result.resimulation_seconds_per_frame,
             },
-            "bind": asdict(bind),
+            "bind": asdict(result.bind),
         }
         progress(f"demo: {target}: ours {100 * ours.quality['penetration_rate']:.4f} % inside, stretch "
-                 f"{ours.quality['stretch']:.4f} (source {ours.quality['source_stretch']:.4f}), "
-                 f"{1000 * ours.seconds_per_frame:.1f} ms/frame; Surface Deform {1000 * surface_deform:.2f} ms/frame")
-        # the body-oriented shape-key caches, for the artist to scrub
-        default = next(m for m in methods if m.name == "ours (default)")
-        job = evaluate.job_for(scene, names, frames, rest, default, out / "unused.pc2")
-        pipeline.Task(pipeline.run(job, write_cloth=False, bake_caches=True)).run()
+                 f"{ours.quality['stretch']:.4f} (source {ours.quality['source_stretch']:.4f}); "
+                 f"Surface Deform {1000 * surface_deform:.2f} ms/frame")
 
     progress(f"demo: rendering the {garment}'s preview")
     preview_frames = args.preview_frames or [frames[0], *range(frames[0] + 32, frames[1] + 1, 32)]

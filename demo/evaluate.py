@@ -1,10 +1,13 @@
 """Measures every method the demo compares, with the same code and on the same frames.
 
-The retargeting variants run through the product's own path (``pipeline.run``, PC2 written);
-the baselines are computed here: the naive displacement transfer (the paper's "obvious method"),
-the body-oriented cloth alone, and the garment simulated directly on the target (the reference).
-One measuring pass then reads every method's cloth per frame and applies METHOD.md's measures,
-plus the mean distance to the re-simulation.
+Our default runs through the product's own path (``pipeline.run``: PC2 written, Mesh Cache
+modifier left on the target cloth, body-oriented shape-key caches baked), timed as a user would
+see it. Then one pass over the frames evaluates the scene once per frame and, on the same
+evaluated meshes and the same BVH tree, runs the core's retargeter with each variant's options
+(the paper's method and each change on its own), computes the baselines (the naive displacement
+transfer, the paper's "obvious method", and the body-oriented cloth alone) and reads the garment
+simulated directly on the target (the reference); every method's cloth is measured the same way
+(METHOD.md's measures, plus the mean distance to the re-simulation).
 """
 
 from __future__ import annotations
@@ -19,7 +22,6 @@ import numpy as np
 from cloth_retarget.blender import binding_store, pipeline
 from cloth_retarget.blender.evaluation import Evaluation
 from cloth_retarget.blender.mesh_io import body_height, evaluated_mesh, read_topology, to_world
-from cloth_retarget.core.body_oriented import body_oriented_cloth
 from cloth_retarget.core.detail import DetailMode
 from cloth_retarget.core.pc2 import read_pc2
 from cloth_retarget.core.quality import QualityAccumulator
@@ -32,7 +34,8 @@ DEFAULT = RetargetOptions()
 
 @dataclass(frozen=True)
 class Method:
-    """One way of getting the target cloth: ``kind`` is pipeline, naive, body_oriented or resim."""
+    """One way of getting the target cloth: ``kind`` is product (our default through the add-on's
+    pipeline), variant (the core with other options), naive, body_oriented or resim."""
 
     name: str
     kind: str
@@ -49,9 +52,9 @@ def ablation_methods() -> list[Method]:
         "paper + local details": {"detail_mode": DetailMode.LOCAL},
     }
     methods = [Method("naive displacement", "naive"), Method("body-oriented only", "body_oriented"),
-               Method("paper", "pipeline", PAPER)]
-    methods += [Method(name, "pipeline", replace(PAPER, **change)) for name, change in changes.items()]
-    methods += [Method("ours (default)", "pipeline", DEFAULT), Method("re-simulation", "resim")]
+               Method("paper", "variant", PAPER)]
+    methods += [Method(name, "variant", replace(PAPER, **change)) for name, change in changes.items()]
+    methods += [Method("ours (default)", "product", DEFAULT), Method("re-simulation", "resim")]
     return methods
 
 
@@ -59,62 +62,67 @@ def ablation_methods() -> list[Method]:
 class MethodResult:
     quality: dict
     distance_to_resim: float  #: mean over vertices and frames, scene units
-    seconds_per_frame: float  #: marginal cost, see notes in the report
+    #: seconds per frame of the method's own steps, the scene's evaluation excluded (shared)
+    compute_seconds_per_frame: float
     stage_seconds: dict = field(default_factory=dict)
     per_frame: dict = field(default_factory=dict)
 
 
+@dataclass
+class TargetResult:
+    methods: dict[str, MethodResult]
+    product_seconds_per_frame: float  #: our default through pipeline.run, everything included
+    evaluation_seconds_per_frame: float  #: evaluating and reading the scene, BVH tree included
+    resimulation_seconds_per_frame: float
+    bind: pipeline.BindSummary
+
+
 def job_for(scene: bpy.types.Scene, names: dict[str, str], frames: tuple[int, int], rest: int,
-            method: Method, output: Path) -> pipeline.Job:
+            options: RetargetOptions, output: Path) -> pipeline.Job:
     return pipeline.Job(
         scene=scene, **{role: bpy.data.objects[name] for role, name in names.items()},
         frame_start=frames[0], frame_end=frames[1], rest_frame=rest, k=6, max_distance=0.1,
-        options=method.options or DEFAULT, pin_group="", output_path=str(output),
+        options=options, pin_group="", output_path=str(output),
     )
 
 
 def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: str | None,
-                    frames: tuple[int, int], rest: int, methods: list[Method], out_dir: Path,
-                    resim_seconds_per_frame: float | None, progress=print) -> dict[str, MethodResult]:
-    """Run and measure ``methods`` for one target; the default method's PC2 is left playing."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    first = next(m for m in methods if m.kind == "pipeline")
-    job = job_for(scene, names, frames, rest, first, out_dir / "unused.pc2")
-    bind_summary = pipeline.bind(job)
-    reports, outputs = {}, {}
-    # the default runs last, so its Mesh Cache modifier is the one left on the target cloth
-    ordered = sorted((m for m in methods if m.kind == "pipeline"), key=lambda m: m.options == DEFAULT)
-    for method in ordered:
-        outputs[method.name] = out_dir / f"{method.name.replace(' ', '_').replace('+', 'plus')}.pc2"
-        method_job = job_for(scene, names, frames, rest, method, outputs[method.name])
-        reports[method.name] = pipeline.Task(pipeline.run(method_job)).run()
-        progress(f"demo: {names['target_body']}: {method.name}: "
-                 f"{1000 * reports[method.name].seconds['total'] / len(method_job.frames):.1f} ms/frame")
-    baseline_seconds: dict[str, float] = {}
-    measured = measure(job, methods, outputs, resim_name, baseline_seconds)
+                    frames: tuple[int, int], rest: int, methods: list[Method], output: Path,
+                    resim_seconds_per_frame: float | None, progress=print) -> TargetResult:
+    """Run and measure ``methods`` for one target; our default's PC2 is left playing."""
+    job = job_for(scene, names, frames, rest, DEFAULT, output)
+    bind = pipeline.bind(job)
+    report = pipeline.Task(pipeline.run(job, bake_caches=True)).run()
+    count = len(job.frames)
+    product = (report.seconds["total"] - report.seconds.get("setup", 0.0)
+               - report.seconds.get("shape_keys", 0.0) - report.seconds.get("finish", 0.0)) / count
+    progress(f"demo: {names['target_body']}: ours through the add-on: {1000 * product:.1f} ms/frame")
+    measured, evaluation_seconds = measure(job, methods, output, resim_name)
     results = {}
-    count = frames[1] - frames[0] + 1
     for method in methods:
-        quality, distance, per_frame = measured[method.name]
-        if method.kind == "pipeline":
-            seconds = reports[method.name].seconds
-            per_frame_cost = (seconds["total"] - seconds.get("setup", 0.0)) / count
-            stages = {k: v / count for k, v in seconds.items() if k not in ("total", "setup", "finish")}
+        quality, distance, per_frame, seconds = measured[method.name]
+        stages = {}
+        if method.kind == "product":
+            stages = {k: v / count for k, v in report.seconds.items()
+                      if k not in ("total", "setup", "finish", "shape_keys")}
+            seconds = sum(stages.get(k, 0.0) for k in ("body_oriented", "detail", "self_collision",
+                                                       "body_collision"))
         elif method.kind == "resim":
-            per_frame_cost, stages = resim_seconds_per_frame or float("nan"), {}
-        else:
-            per_frame_cost, stages = baseline_seconds[method.name] / count, {}
-        results[method.name] = MethodResult(quality, distance, per_frame_cost, stages, per_frame)
-    results["_bind"] = bind_summary
-    return results
+            seconds = resim_seconds_per_frame or float("nan")
+        results[method.name] = MethodResult(quality, distance, seconds, stages, per_frame)
+    return TargetResult(results, product, evaluation_seconds, resim_seconds_per_frame or float("nan"), bind)
 
 
-def measure(job: pipeline.Job, methods: list[Method], outputs: dict[str, Path],
-            resim_name: str | None, baseline_seconds: dict[str, float]) -> dict:
-    """One pass over the frames: every method's cloth, measured the same way."""
+def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resim_name: str | None
+            ) -> tuple[dict, float]:
+    """One pass over the frames: every method's cloth, computed and measured the same way.
+
+    Returns per method (quality summary, mean distance to the re-simulation, per-frame measures,
+    compute seconds per frame) and the shared evaluation's seconds per frame.
+    """
     scene = job.scene
     stored = binding_store.load(scene)
-    samples = {name: read_pc2(path)[0] for name, path in outputs.items()}
+    product_samples = read_pc2(product_output)[0]
     resim = bpy.data.objects[resim_name] if resim_name else None
     objects = {**job.objects, **({"resim": resim} if resim is not None else {})}
     with pipeline.own_cache_muted(job.target_cloth), Evaluation(scene, objects) as evaluation:
@@ -122,31 +130,43 @@ def measure(job: pipeline.Job, methods: list[Method], outputs: dict[str, Path],
         depsgraph = evaluation.go(job.rest_frame)
         topology = {role: read_topology(evaluated_mesh(read(role), depsgraph)) for role in job.objects}
         rest = {role: pipeline.MeshSample.read(read(role), depsgraph) for role in job.objects}
-        edges = topology["source_cloth"].edges
+        variants = {m.name: pipeline.make_retargeter(job, stored, topology, rest, m.options)
+                    for m in methods if m.kind == "variant"}
+        base = pipeline.make_retargeter(job, stored, topology, rest, PAPER)  # for body-oriented cloth
         accumulators = {
-            m.name: QualityAccumulator(edges, rest["target_cloth"].world, rest["source_cloth"].world,
-                                       body_height(rest["target_body"].world),
+            m.name: QualityAccumulator(topology["source_cloth"].edges, rest["target_cloth"].world,
+                                       rest["source_cloth"].world, body_height(rest["target_body"].world),
                                        body_height(rest["source_body"].world))
             for m in methods if m.kind != "resim" or resim is not None
         }
         distance = {name: 0.0 for name in accumulators}
+        compute = {name: 0.0 for name in accumulators}
         hints: dict[str, np.ndarray] = {}  # each method's last nearest triangles: faster queries
+        evaluation_seconds = 0.0
         for index, frame in enumerate(job.frames):
+            clock = time.perf_counter()
             depsgraph = evaluation.go(frame)
             source_body = pipeline.MeshSample.read(read("source_body"), depsgraph).world
             source_cloth = pipeline.MeshSample.read(read("source_cloth"), depsgraph).world
             target_body = pipeline.MeshSample.read(read("target_body"), depsgraph)
             target_matrix = pipeline.MeshSample.read(read("target_cloth"), depsgraph).matrix
             surface = pipeline.body_surface(read("target_body"), depsgraph, topology["target_body"], target_body)
-            bo_source = body_oriented_cloth(stored.source, source_body, topology["source_body"].triangles)
-            bo_target = body_oriented_cloth(stored.target, target_body.world, topology["target_body"].triangles)
+            reference = pipeline.MeshSample.read(read("resim"), depsgraph).world if resim is not None else None
+            evaluation_seconds += time.perf_counter() - clock
+            clock = time.perf_counter()
+            bo_source = base.body_oriented_source(source_body)
+            bo_target = base.body_oriented_target(target_body.world)
+            body_oriented_seconds = time.perf_counter() - clock
             clock = time.perf_counter()
             clothes = {"naive displacement": rest["target_cloth"].world + source_cloth - rest["source_cloth"].world}
-            baseline_seconds["naive displacement"] = baseline_seconds.get("naive displacement", 0.0) + time.perf_counter() - clock
+            compute["naive displacement"] += time.perf_counter() - clock
             clothes["body-oriented only"] = bo_target
-            for name, frames_of in samples.items():
-                clothes[name] = to_world(frames_of[index].astype(np.float64), target_matrix)
-            reference = pipeline.MeshSample.read(read("resim"), depsgraph).world if resim is not None else None
+            compute["body-oriented only"] += body_oriented_seconds
+            for name, retargeter in variants.items():
+                clock = time.perf_counter()
+                clothes[name] = retargeter.frame(source_body, source_cloth, surface).cloth
+                compute[name] += time.perf_counter() - clock
+            clothes["ours (default)"] = to_world(product_samples[index].astype(np.float64), target_matrix)
             if reference is not None:
                 clothes["re-simulation"] = reference
             for name, cloth in clothes.items():
@@ -154,10 +174,10 @@ def measure(job: pipeline.Job, methods: list[Method], outputs: dict[str, Path],
                 accumulators[name].add_frame(cloth, signed, bo_target, source_cloth, bo_source)
                 if reference is not None:
                     distance[name] += float(np.linalg.norm(cloth - reference, axis=1).mean())
-    baseline_seconds.setdefault("body-oriented only", 0.0)
     count = len(job.frames)
-    return {name: (acc.summary(), distance[name] / count if resim is not None else float("nan"),
-                   acc.per_frame) for name, acc in accumulators.items()}
+    return ({name: (acc.summary(), distance[name] / count if resim is not None else float("nan"),
+                    acc.per_frame, compute[name] / count) for name, acc in accumulators.items()},
+            evaluation_seconds / count)
 
 
 def surface_deform_seconds_per_frame(scene: bpy.types.Scene, cloth_name: str, body_name: str,

@@ -25,7 +25,7 @@ def method_table(target: str, results: dict) -> list[str]:
         f"### {target}",
         "",
         "| method | inside > 1 mm (% vertex-frames) | worst depth (mm) | detail ratio | stretch | "
-        "stretch / source's | jitter / source's | jitter / re-sim's | distance to re-sim (cm) | ms per frame |",
+        "stretch / source's | jitter / source's | jitter / re-sim's | distance to re-sim (cm) | compute ms per frame |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for name, result in results.items():
@@ -38,7 +38,7 @@ def method_table(target: str, results: dict) -> list[str]:
             f"| {_number(quality['jitter'] / max(quality['source_jitter'], 1e-12))} "
             f"| {_number(quality['jitter'] / resim_jitter if resim_jitter else float('nan'))} "
             f"| {_number(100 * result['distance_to_resim'])} "
-            f"| {_number(1000 * result['seconds_per_frame'])} |"
+            f"| {_number(1000 * result['compute_seconds_per_frame'])} |"
         )
     return lines
 
@@ -66,14 +66,15 @@ def write_markdown(report: dict) -> str:
     lines = ["# Cloth Retarget demo report", ""]
     lines += [
         f"Blender {report['blender_version']}, Cloth Retarget {report['cloth_retarget']}. Each garment is "
-        "simulated on the source (Blender's cloth solver, quality 10), retargeted to every target, and "
-        "simulated directly on every target as the reference. Measures as defined in METHOD.md: "
-        "distances in scene units (m); stretch is the mean |len/len0 - 1| over edges and frames; jitter "
-        "the mean second difference over body height; distance to re-sim the mean vertex distance to the "
-        "garment simulated on that target. ms per frame is the marginal cost per frame of each method "
-        "(retargets: the product's whole path, scene evaluation included; re-simulation: Blender's cloth "
-        "solver on the target, in the scene build). Our default: scaled details, smoothed collision "
-        "correction, strain passes, no self-collision cut (README, Quality).",
+        "simulated on the source (Blender's cloth solver), retargeted to every target, and simulated "
+        "directly on every target as the reference. Measures as defined in METHOD.md: distances in scene "
+        "units (m); stretch is the mean |len/len0 - 1| over edges and frames; jitter the mean second "
+        "difference over body height; distance to re-sim the mean vertex distance to the garment "
+        "simulated on that target. Compute ms per frame: each method's own steps on the evaluated "
+        "meshes (all methods share one evaluation of the scene per frame); re-simulation: Blender's "
+        "cloth solver on the target, its body's evaluation included. Our default, through the add-on "
+        "with everything included, is timed under each table. Our default: scaled details, smoothed "
+        "collision correction, strain passes, no self-collision cut (README, Quality).",
         "",
     ]
     for garment, targets in report["garments"].items():
@@ -88,8 +89,10 @@ def write_markdown(report: dict) -> str:
             timing = data["timing"]
             lines += [
                 f"Per frame: Blender's Surface Deform modifier {_number(1000 * timing['surface_deform'])} ms, "
-                f"our body-oriented step {_number(1000 * timing['body_oriented'])} ms, "
-                f"our whole retarget {_number(1000 * timing['retarget'])} ms, "
+                f"our body-oriented step {_number(1000 * timing['body_oriented'])} ms; "
+                f"our default through the add-on, everything included, {_number(1000 * timing['retarget'])} ms "
+                f"(of which evaluating the scene and building the BVH tree about "
+                f"{_number(1000 * timing['evaluation'])} ms); "
                 f"cloth re-simulation {_number(1000 * timing['resimulation'])} ms "
                 f"({_number(timing['resimulation'] / timing['retarget'])}x the retarget).",
                 "",

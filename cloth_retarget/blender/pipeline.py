@@ -365,23 +365,7 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
         rest = {role: MeshSample.read(read(role), depsgraph) for role in job.objects}
         for role, sample in rest.items():
             _check_count(job, role, len(sample.world), stored.vertex_counts[role], stored.rest_frame)
-        cloth_triangles = topology["source_cloth"].triangles.tolist()  # once, for the self-collision trees
-        retargeter = Retargeter(
-            RestState(
-                source_binding=stored.source, target_binding=stored.target,
-                source_body_triangles=topology["source_body"].triangles,
-                target_body_triangles=topology["target_body"].triangles,
-                cloth_triangles=topology["source_cloth"].triangles,
-                cloth_edges=topology["source_cloth"].edges,
-                source_cloth_rest=rest["source_cloth"].world,
-                target_cloth_rest=rest["target_cloth"].world,
-                target_rest_distance=stored.target_rest_distance,
-                pinned=pinned_vertices(job.source_cloth, job.pin_group, stored.source.num_vertices),
-                body_height_ratio=body_height(rest["target_body"].world) / body_height(rest["source_body"].world),
-            ),
-            job.options,
-            make_hits=lambda positions, _: BVHFirstHits(positions, cloth_triangles, SELF_COLLISION_MIN_DETAIL),
-        )
+        retargeter = make_retargeter(job, stored, topology, rest)
         quality = QualityAccumulator(
             topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
             body_height(rest["target_body"].world), body_height(rest["source_body"].world),
@@ -450,6 +434,30 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
     timings["total"] = time.perf_counter() - started
     report.seconds = dict(timings)
     return report
+
+
+def make_retargeter(job: Job, stored: binding_store.StoredBinding, topology: dict[str, Topology],
+                    rest: dict[str, MeshSample], options: RetargetOptions | None = None) -> Retargeter:
+    """The core's retargeter for ``job`` (or other ``options``), from the rest frame's meshes."""
+    cloth_triangles = topology["source_cloth"].triangles.tolist()  # once, for the self-collision trees
+    own_triangles: dict[int, set[int]] = {}  # filled as rays need them, for all frames
+    return Retargeter(
+        RestState(
+            source_binding=stored.source, target_binding=stored.target,
+            source_body_triangles=topology["source_body"].triangles,
+            target_body_triangles=topology["target_body"].triangles,
+            cloth_triangles=topology["source_cloth"].triangles,
+            cloth_edges=topology["source_cloth"].edges,
+            source_cloth_rest=rest["source_cloth"].world,
+            target_cloth_rest=rest["target_cloth"].world,
+            target_rest_distance=stored.target_rest_distance,
+            pinned=pinned_vertices(job.source_cloth, job.pin_group, stored.source.num_vertices),
+            body_height_ratio=body_height(rest["target_body"].world) / body_height(rest["source_body"].world),
+        ),
+        options or job.options,
+        make_hits=lambda positions, _: BVHFirstHits(positions, cloth_triangles, SELF_COLLISION_MIN_DETAIL,
+                                                    own_triangles),
+    )
 
 
 class Task:

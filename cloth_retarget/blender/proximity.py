@@ -34,13 +34,13 @@ class BVHNearestTriangles:
         where given (each must be at least the true distance: then the answer is the same,
         found about three times faster)."""
         find = self._tree.find_nearest
+        points = local_points.tolist()
         if bounds is None:
-            return np.fromiter((find(p)[2] for p in local_points.tolist()), dtype=np.int64,
-                               count=len(local_points))
-        found = [find(p, b) for p, b in zip(local_points.tolist(), bounds.tolist())]
-        return np.fromiter((hit[2] if hit[0] is not None else find(p)[2]
-                            for hit, p in zip(found, local_points.tolist())), dtype=np.int64,
-                           count=len(local_points))
+            return np.array([find(p)[2] for p in points], dtype=np.int64)
+        found = [find(p, b)[2] for p, b in zip(points, bounds.tolist())]
+        if None in found:  # a bound a rounding error too tight: search without it
+            found = [index if index is not None else find(p)[2] for index, p in zip(found, points)]
+        return np.array(found, dtype=np.int64)
 
     def __call__(self, points: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         local = self._to_local(points)
@@ -101,14 +101,18 @@ class BVHFirstHits:
     """First hits of segments on a triangle mesh given as arrays (the core's FirstHits).
 
     ``triangles`` may be given as a list (converted once by the caller: building the tree
-    from lists is what costs, not the tree).
+    from lists is what costs, not the tree); ``own`` caches, per vertex, the set of triangles
+    its rays must not count (they depend on the topology only, so the cache can be shared
+    by all frames).
     """
 
-    def __init__(self, positions: np.ndarray, triangles: np.ndarray | list, min_length: float = 0.0):
+    def __init__(self, positions: np.ndarray, triangles: np.ndarray | list, min_length: float = 0.0,
+                 own: dict[int, set[int]] | None = None):
         if isinstance(triangles, np.ndarray):
             triangles = triangles.tolist()
         self._tree = BVHTree.FromPolygons(positions.tolist(), triangles, all_triangles=True)
         self._min_length = min_length
+        self._own = {} if own is None else own
 
     def __call__(self, origins: np.ndarray, vectors: np.ndarray, skip: np.ndarray) -> np.ndarray:
         fraction = np.ones(len(origins))
@@ -123,7 +127,9 @@ class BVHFirstHits:
                 continue
             # A ray from the cloth surface first meets the cloth's own triangles around its start:
             # step past those hits and look again.
-            own = set(skip[row].tolist())
+            own = self._own.get(row)
+            if own is None:
+                own = self._own[row] = set(skip[row].tolist())
             travelled = 0.0
             for _ in range(4):
                 if hit[0] is None:
