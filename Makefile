@@ -16,26 +16,23 @@ $(TRIMESH_WHEEL):
 	echo "$(TRIMESH_SHA256)  $@" | sha256sum -c --quiet -
 wheels: $(TRIMESH_WHEEL)
 
-# Blender as a Python module, 5.0 and the 4.2 LTS, each with the bundled trimesh wheel.
+# Blender as a Python module, 5.0 and the 4.2 LTS, each with the bundled trimesh wheel, and
+# matplotlib for the demo's pictures (a tool of the demo only, never bundled with the extension).
+DEMO_TOOLS := matplotlib==3.9.2
 $(BPY5)/.installed: $(TRIMESH_WHEEL)
 	$(PYTHON) -m venv $(BPY5)
-	$(BPY5)/bin/pip install -q bpy==5.0.1 pytest $(TRIMESH_WHEEL)
+	$(BPY5)/bin/pip install -q bpy==5.0.1 pytest $(DEMO_TOOLS) $(TRIMESH_WHEEL)
 	touch $@
 $(BPY42)/.installed: $(TRIMESH_WHEEL)
 	$(PYTHON) -m venv $(BPY42)
-	$(BPY42)/bin/pip install -q bpy==4.2.23 "numpy<2" pytest $(TRIMESH_WHEEL)
+	$(BPY42)/bin/pip install -q bpy==4.2.23 "numpy<2" pytest $(DEMO_TOOLS) $(TRIMESH_WHEEL)
 	touch $@
 
-# The demo's pictures use matplotlib: a tool of the demo only, never bundled with the extension.
-$(BPY5)/.demo-tools: $(BPY5)/.installed
-	$(BPY5)/bin/pip install -q matplotlib==3.9.2
-	touch $@
-
-demo: $(BPY5)/.demo-tools
+demo: $(BPY5)/.installed
 	$(BPY5)/bin/python -m demo
 
 # Speed, side by side in one run (see bench/__main__.py); prints its table. Not part of CI.
-bench: $(BPY5)/.demo-tools
+bench: $(BPY5)/.installed
 	$(BPY5)/bin/python -m bench
 
 test-5: $(BPY5)/.installed

@@ -322,6 +322,7 @@ def main(argv: list[str]) -> int:
     memory = json.loads(done.stdout.strip().splitlines()[-1])
     (out / "bench.json").write_text(json.dumps({"rows": rows, "memory": memory}, indent=2))
     print_table(rows, memory)
+    cloth_retarget.unregister()
     return 0
 
 

@@ -22,8 +22,11 @@ sys.path.insert(0, str(REPO))
 
 
 def scene_cache_key(**parameters) -> str:
-    """Changes whenever the scene builder's code or parameters do."""
-    digest = hashlib.sha256(json.dumps(parameters, sort_keys=True).encode())
+    """Changes whenever the scene builder's code or parameters, or Blender's version, do (an
+    older Blender cannot read a newer one's file, and the cloth solver's results differ)."""
+    import bpy
+
+    digest = hashlib.sha256(json.dumps({**parameters, "blender": bpy.app.version_string}, sort_keys=True).encode())
     for name in ("scene.py", "makehuman.py"):
         digest.update((REPO / "demo" / name).read_bytes())
     return digest.hexdigest()[:16]
@@ -76,8 +79,11 @@ def main(argv: list[str]) -> int:
     out.mkdir(parents=True)
     cloth_retarget.register()
     garments, scenes = {}, {}
-    for garment in args.garments:
-        garments[garment], scenes[garment] = run_garment(garment, out, args, progress)
+    try:
+        for garment in args.garments:
+            garments[garment], scenes[garment] = run_garment(garment, out, args, progress)
+    finally:
+        cloth_retarget.unregister()  # bpy 4.2 crashes at exit with the add-on still registered
     first = scenes[args.garments[0]]
     data = {"blender_version": bpy.app.version_string, "cloth_retarget": cloth_retarget.__version__,
             "scene": first, "scenes": scenes, "garments": garments, "seconds": time.perf_counter() - started}
@@ -123,6 +129,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
         ours = result.methods["ours (default)"]
         results_by_target[target] = {
             "methods": {name: asdict(method) for name, method in result.methods.items()},
+            "height_ratio": info["height"] / source["height"],
             "timing": {
                 "surface_deform": surface_deform,
                 "body_oriented": ours.stage_seconds.get("body_oriented", float("nan")) / 2,
@@ -144,7 +151,8 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
     resim_shown = {t["skirt_simulated"] for t in targets}
     columns = {"retargeted (ours)": (ours_shown, resim_shown | hidden_caches),
                "simulated on each body": (resim_shown, ours_shown | hidden_caches)}
-    tiles = {(frame, label): preview.render_frame(scene, frame, show, hide, tuple(args.tile))
+    garments = ours_shown | resim_shown | {facts["characters"][facts["source"]]["skirt"]}
+    tiles = {(frame, label): preview.render_frame(scene, frame, show, hide, tuple(args.tile), garments)
              for frame in preview_frames for label, (show, hide) in columns.items()}
     preview.contact_sheet(out / f"preview{suffix}.png", tiles, preview_frames, list(columns),
                           f"The {garment}: {facts['source']} (simulated, left) and its targets; "

@@ -13,11 +13,21 @@ import bpy
 import numpy as np
 
 
+#: Workbench object colours (linear RGBA): garments stand out from the bodies, wrinkles shade.
+GARMENT_COLOR = (0.55, 0.12, 0.08, 1.0)
+BODY_COLOR = (0.62, 0.5, 0.42, 1.0)
+BACKGROUND = (0.8, 0.8, 0.8)
+
+
 def render_frame(scene: bpy.types.Scene, frame: int, show: set[str], hide: set[str],
-                 size: tuple[int, int]) -> np.ndarray:
-    """Render ``frame`` with objects ``hide`` hidden and ``show`` shown; RGBA (H, W, 4) floats."""
+                 size: tuple[int, int], garments: set[str]) -> np.ndarray:
+    """Render ``frame`` with objects ``hide`` hidden and ``show`` shown, ``garments`` in the
+    garment colour and every other mesh in the body colour; RGBA (H, W, 4) floats."""
     states = {name: bpy.data.objects[name].hide_render for name in show | hide}
+    colors = {obj.name: tuple(obj.color) for obj in bpy.data.objects if obj.type == "MESH"}
     try:
+        for name in colors:
+            bpy.data.objects[name].color = GARMENT_COLOR if name in garments else BODY_COLOR
         for name in show:
             bpy.data.objects[name].hide_render = False
         for name in hide:
@@ -27,10 +37,10 @@ def render_frame(scene: bpy.types.Scene, frame: int, show: set[str], hide: set[s
         render.engine = "BLENDER_WORKBENCH"
         render.resolution_x, render.resolution_y = size
         render.resolution_percentage = 100
-        render.film_transparent = False
+        render.film_transparent = True  # composited over BACKGROUND below
         shading = scene.display.shading
         shading.light = "STUDIO"
-        shading.color_type = "MATERIAL"
+        shading.color_type = "OBJECT"
         shading.show_cavity = True
         shading.cavity_type = "BOTH"
         shading.show_shadows = True
@@ -43,10 +53,16 @@ def render_frame(scene: bpy.types.Scene, frame: int, show: set[str], hide: set[s
             pixels = np.empty(size[0] * size[1] * 4, dtype=np.float32)
             image.pixels.foreach_get(pixels)
             bpy.data.images.remove(image)
-        return pixels.reshape(size[1], size[0], 4)[::-1]
+        rgba = pixels.reshape(size[1], size[0], 4)[::-1]
+        alpha = rgba[..., 3:]
+        rgba[..., :3] = rgba[..., :3] * alpha + np.asarray(BACKGROUND, dtype=np.float32) * (1 - alpha)
+        rgba[..., 3] = 1.0
+        return rgba
     finally:
         for name, hidden in states.items():
             bpy.data.objects[name].hide_render = hidden
+        for name, color in colors.items():
+            bpy.data.objects[name].color = color
 
 
 def contact_sheet(path: Path, tiles: dict[tuple[int, str], np.ndarray], frames: list[int],
@@ -70,7 +86,7 @@ def contact_sheet(path: Path, tiles: dict[tuple[int, str], np.ndarray], frames: 
             axis.set_yticks([])
             axis.set_title(f"{label}, frame {frame}", fontsize=14)
     figure.suptitle(title, fontsize=16)
-    figure.tight_layout()
+    figure.tight_layout(rect=(0, 0, 1, 1 - 0.5 / figure.get_figheight()))  # room for the title
     figure.savefig(path)
     plt.close(figure)
 

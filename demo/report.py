@@ -9,7 +9,11 @@ GOALS = {  # issue 4's bar for our default, checked and printed with the tables
     "worst_depth": 0.002,
     "stretch_ratio": 3.0,
     "jitter_vs_resim": 1.2,
+    "closer_than_paper": 0.0,  #: fraction nearer the re-simulation than the paper's method, ...
+    "closer_than_paper_much_resized": 0.4,  #: ... and where the target is much smaller or larger
 }
+#: Target height over source height outside this range: "much smaller or larger" (issue 4).
+SIMILAR_SIZE = (0.8, 1.25)
 
 
 def _number(value: float, digits: int = 3) -> str:
@@ -43,7 +47,7 @@ def method_table(target: str, results: dict) -> list[str]:
     return lines
 
 
-def goal_check(results: dict, default: str = "ours (default)") -> list[str]:
+def goal_check(results: dict, height_ratio: float, default: str = "ours (default)") -> list[str]:
     """Issue 4's goals for our default on one target, each with its number and a verdict."""
     ours, paper, resim = results[default]["quality"], results["paper"], results.get("re-simulation")
     rows = [
@@ -55,9 +59,12 @@ def goal_check(results: dict, default: str = "ours (default)") -> list[str]:
     if resim is not None:
         jitter_ratio = ours["jitter"] / resim["quality"]["jitter"]
         closer = 1 - results[default]["distance_to_resim"] / paper["distance_to_resim"]
+        resized = not SIMILAR_SIZE[0] <= height_ratio <= SIMILAR_SIZE[1]
+        wanted = GOALS["closer_than_paper_much_resized" if resized else "closer_than_paper"]
         rows += [
             ("jitter <= 1.2x re-sim's", jitter_ratio, jitter_ratio <= GOALS["jitter_vs_resim"]),
-            ("closer to re-sim than the paper (fraction)", closer, closer > 0),
+            (f"closer to re-sim than the paper (fraction; goal > {wanted:g}, target height "
+             f"{height_ratio:.2f}x the source's)", closer, closer > wanted),
         ]
     return [f"- {label}: {_number(value)} {'(met)' if met else '(NOT met)'}" for label, value, met in rows]
 
@@ -85,7 +92,7 @@ def write_markdown(report: dict) -> str:
                   ""]
         for target, data in targets.items():
             lines += method_table(target, data["methods"])
-            lines += ["", "Goals for our default:"] + goal_check(data["methods"]) + [""]
+            lines += ["", "Goals for our default:"] + goal_check(data["methods"], data["height_ratio"]) + [""]
             timing = data["timing"]
             lines += [
                 f"Per frame: Blender's Surface Deform modifier {_number(1000 * timing['surface_deform'])} ms, "

@@ -1,0 +1,64 @@
+"""``python -m demo`` on a reduced scene (9 frames, coarse skirt, one target): the demo's whole
+path, from building the MakeHuman scene to the report, the pictures and a .blend that plays."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+
+from cloth_retarget.core.pc2 import read_pc2
+
+REPO = Path(__file__).resolve().parents[1]
+FRAMES = 9
+
+
+@pytest.fixture(scope="module")
+def demo_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("demo_run") / "demo"
+    done = subprocess.run(
+        [sys.executable, "-m", "demo", "--out", str(out), "--frames", str(FRAMES), "--subdivisions", "0",
+         "--targets", "Child", "--garments", "skirt", "--quality", "4", "4", "--preview-frames", "1", "9",
+         "--tile", "240", "135"],
+        cwd=REPO, capture_output=True, text=True, timeout=900,
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return out
+
+
+def test_report_has_every_method_and_its_goals(demo_out: Path) -> None:
+    report = json.loads((demo_out / "report.json").read_text())
+    methods = report["garments"]["skirt"]["Child"]["methods"]
+    assert {"naive displacement", "body-oriented only", "paper", "ours (default)", "re-simulation"} <= set(methods)
+    for name, result in methods.items():
+        assert result["quality"]["frames"] == FRAMES, name
+        assert np.isfinite(result["distance_to_resim"]), name
+    assert methods["re-simulation"]["distance_to_resim"] == 0.0
+    markdown = (demo_out / "report.md").read_text()
+    assert "### Child" in markdown and "Goals for our default:" in markdown and "Surface Deform" in markdown
+
+
+def test_pictures_are_written(demo_out: Path) -> None:
+    for name in ("preview.png", "per_frame.png"):
+        assert (demo_out / name).stat().st_size > 10_000, name
+
+
+def test_saved_blend_plays_the_pc2_through_the_mesh_cache(demo_out: Path) -> None:
+    bpy.ops.wm.open_mainfile(filepath=str(demo_out / "demo.blend"))
+    cloth = bpy.data.objects["Child Skirt"]
+    modifier = cloth.modifiers["Cloth Retarget"]
+    assert modifier.type == "MESH_CACHE" and modifier.filepath == "//pc2/Child.pc2"
+    samples, start, _ = read_pc2(demo_out / "pc2" / "Child.pc2")
+    assert start == 1.0 and len(samples) == FRAMES
+    scene = bpy.context.scene
+    for frame in (1, 5, FRAMES):
+        scene.frame_set(frame)
+        mesh = cloth.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        played = np.empty(3 * len(mesh.vertices), dtype=np.float32)
+        mesh.vertices.foreach_get("co", played)
+        np.testing.assert_allclose(played.reshape(-1, 3), samples[frame - 1], atol=1e-6)
