@@ -110,7 +110,8 @@ def main(argv: list[str]) -> int:
         return 2
     data = report.as_dict()
     data["bind"] = {"seconds": summary.seconds, "out_of_reach": summary.out_of_reach,
-                    "open_body_edges": summary.open_body_edges}
+                    "open_body_edges": summary.open_body_edges,
+                    "corresponding_faces": summary.corresponding_faces}
     data["blender_version"] = bpy.app.version_string
     data["scene"] = bpy.data.filepath
     data["objects"] = {role: obj.name for role, obj in job.objects.items()}

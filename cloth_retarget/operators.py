@@ -37,6 +37,8 @@ class CLOTHRETARGET_OT_bind(bpy.types.Operator):
             return _report_failure(self, error)
         far = sum(summary.out_of_reach.values())
         note = f", {far} vertices beyond max distance use their nearest face" if far else ""
+        if summary.corresponding_faces:
+            note += "; the bodies share their mesh: the target follows the source's triangles"
         self.report({"INFO"}, f"Bound {summary.vertices} cloth vertices at frame "
                               f"{summary.rest_frame} in {summary.seconds:.2f} s{note}")
         return {"FINISHED"}

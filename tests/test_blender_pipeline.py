@@ -131,3 +131,28 @@ def test_cancelling_leaves_nothing_behind(scene_objects, tmp_path):
     assert {mesh.name for mesh in bpy.data.meshes} == meshes_before
     assert mesh_cache.find_modifier(scene_objects["target_cloth"]) is None
     assert bpy.context.scene.frame_current == FRAMES[0]
+
+
+def test_a_target_body_with_the_source_mesh_is_bound_to_the_same_triangles(addon, tmp_path):
+    objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path))
+    source_body = objects["source_body"]
+    twin = source_body.copy()  # the same mesh and rig, reshaped: the child's size
+    twin.data = source_body.data.copy()
+    twin.name = "Woman reshaped"
+    twin.scale = (0.72, 0.72, 0.625)
+    bpy.context.scene.collection.objects.link(twin)
+    objects["target_body"] = twin
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
+    job = pipeline.job_from_scene(bpy.context.scene)
+    assert pipeline.bind(job).corresponding_faces
+    stored = binding_store.load(bpy.context.scene)
+    assert np.array_equal(stored.target.faces, stored.source.faces)
+    report = pipeline.Task(pipeline.run(job)).run()
+    played, _, _ = read_pc2(tmp_path / "skirt.pc2")
+    rest = local_positions(objects["target_cloth"].data)
+    assert np.abs(played[0] - rest).max() < 1e-5, "the rest frame is still the target cloth"
+    assert report.quality["penetration_rate"] == 0.0
+
+
+def test_bodies_with_different_meshes_are_bound_each_to_its_nearest(scene_objects):
+    assert not pipeline.bind(pipeline.job_from_scene(bpy.context.scene)).corresponding_faces

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cloth_retarget.core.binding import bind, default_plane_distance_floor, nearest_triangles
+from cloth_retarget.core.binding import bind, bind_like, default_plane_distance_floor, nearest_triangles
 from cloth_retarget.core.body_oriented import body_oriented_cloth
 from shapes import cylinder_sleeve, rotation, uv_sphere
 
@@ -88,3 +88,16 @@ def test_a_sleeve_follows_a_bending_arm():
     far_end = sleeve[:, 2] > 0.5
     expected = (sleeve[far_end] - elbow) @ bend.T + elbow
     assert np.abs(follows[far_end] - expected).max() < 1e-9
+
+
+def test_a_reshaped_body_binds_to_the_same_faces_and_reproduces_its_own_rest(body_and_cloth):
+    body, triangles, cloth = body_and_cloth
+    source = bind(cloth, body, triangles, k=6, max_distance=0.1)
+    wide = body * np.array([1.4, 1.0, 0.8])  # another shape of the same mesh
+    wide_cloth = cloth * np.array([1.4, 1.0, 0.8])
+    target = bind_like(source, wide_cloth, wide, triangles)
+    assert np.array_equal(target.faces, source.faces)
+    assert np.array_equal(target.weights, source.weights)
+    assert np.abs(body_oriented_cloth(target, wide, triangles) - wide_cloth).max() < 1e-12
+    # bound on its own, the reshaped body picks other triangles for some vertices
+    assert not np.array_equal(bind(wide_cloth, wide, triangles, k=6, max_distance=0.1).faces, source.faces)

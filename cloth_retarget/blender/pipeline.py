@@ -18,7 +18,7 @@ from typing import Generator, Iterator
 import bpy
 import numpy as np
 
-from ..core.binding import bind as bind_cloth
+from ..core.binding import bind as bind_cloth, bind_like
 from ..core.collision import BodySurface
 from ..core.detail import DetailMode
 from ..core.pc2 import PC2Writer
@@ -249,6 +249,8 @@ class BindSummary:
     out_of_reach: dict[str, int]  #: cloth vertices with no body triangle within max distance
     open_body_edges: dict[str, int]  #: edges of each body used by one face only (0: closed)
     seconds: float
+    #: the bodies share their mesh, so the target cloth is bound to the source's triangles
+    corresponding_faces: bool = False
 
 
 def bind(job: Job) -> BindSummary:
@@ -260,6 +262,7 @@ def bind(job: Job) -> BindSummary:
         depsgraph = evaluation.go(job.rest_frame)
         samples = {role: MeshSample.read(evaluation.object(role), depsgraph) for role in job.objects}
         bindings, out_of_reach, open_edges = {}, {}, {}
+        source_triangles = None
         for side in ("source", "target"):
             body = evaluation.object(f"{side}_body")
             topology = read_topology(evaluated_mesh(body, depsgraph))
@@ -267,8 +270,16 @@ def bind(job: Job) -> BindSummary:
             cloth = samples[f"{side}_cloth"].world
             query = BVHNearestTriangles(body, depsgraph, topology, body_sample.local, body_sample.matrix)
             candidates, in_reach = query.range_candidates(cloth, job.max_distance, CANDIDATE_POLYGONS)
-            bindings[side] = bind_cloth(cloth, body_sample.world, topology.triangles, job.k,
-                                        job.max_distance, candidates)
+            # Bodies with one mesh (one character reshaped): the target follows the same body
+            # parts as the source, whichever triangles are nearest on each (measured on the demo:
+            # less stretch, closer to re-simulation).
+            corresponding = side == "target" and np.array_equal(topology.triangles, source_triangles)
+            if corresponding:
+                bindings[side] = bind_like(bindings["source"], cloth, body_sample.world, topology.triangles)
+            else:
+                bindings[side] = bind_cloth(cloth, body_sample.world, topology.triangles, job.k,
+                                            job.max_distance, candidates)
+            source_triangles = topology.triangles
             out_of_reach[side] = int(np.count_nonzero(~in_reach))
             open_edges[side] = open_edge_count(topology)
             if side == "target":
@@ -280,7 +291,7 @@ def bind(job: Job) -> BindSummary:
             bindings["source"], bindings["target"], rest_distance, job.k, job.max_distance,
         )
     return BindSummary(job.rest_frame, len(samples["source_cloth"].world), out_of_reach,
-                       open_edges, time.perf_counter() - started)
+                       open_edges, time.perf_counter() - started, corresponding)
 
 
 def open_edge_count(topology: Topology) -> int:

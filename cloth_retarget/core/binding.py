@@ -164,5 +164,19 @@ def bind(
     faces = np.where(valid, faces, faces[:, :1])  # padding repeats the nearest, with weight 0
     coords = local_coordinates(points, positions, triangles, faces)
     weights = plane_distance_weights(coords[..., 2], valid, plane_distance_floor)
+    return _binding(faces, coords, weights)
+
+
+def bind_like(reference: Binding, points: np.ndarray, positions: np.ndarray, triangles: np.ndarray
+              ) -> Binding:
+    """Bind ``points`` (N, 3) to ``reference``'s control triangles, with its weights, on a body
+    with the same mesh (another shape of it): corresponding cloth vertices then follow
+    corresponding body parts, whichever triangles are nearest on each body. The local
+    coordinates are this body's, so its rest frame is still reproduced exactly."""
+    faces = reference.faces
+    return _binding(faces, local_coordinates(points, positions, triangles, faces), reference.weights.copy())
+
+
+def _binding(faces: np.ndarray, coords: np.ndarray, weights: np.ndarray) -> Binding:
     control_faces, slots = np.unique(faces, return_inverse=True)
     return Binding(control_faces, slots.reshape(faces.shape), coords, weights)
