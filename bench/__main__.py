@@ -295,8 +295,9 @@ def main(argv: list[str]) -> int:
         simulate = {0: 24, 1: 8}.get(level, 3)
         case = dense_case(scene, facts, level, None, source_motion, LONG_FRAMES, out, simulate)
         names = {**bodies, "source_cloth": case["source_cloth"], "target_cloth": case["target_cloth"]}
-        short, _ = retarget_seconds(scene, names, 25, out / "short.pc2")
-        long, report = retarget_seconds(scene, names, 97, out / "long.pc2")
+        # files per garment: each garment's Mesh Cache keeps a file of its own vertex count
+        short, _ = retarget_seconds(scene, names, 25, out / f"short_L{level}.pc2")
+        long, report = retarget_seconds(scene, names, 97, out / f"long_L{level}.pc2")
         marginal = (long - short) / (97 - 25)
         ours, surface_deform = body_oriented_and_surface_deform(scene, names, 25)
         row = {"garment": ["demo", "4x", "16x"][level] if level < 3 else f"{4 ** level}x",

@@ -101,3 +101,20 @@ def test_a_reshaped_body_binds_to_the_same_faces_and_reproduces_its_own_rest(bod
     assert np.abs(body_oriented_cloth(target, wide, triangles) - wide_cloth).max() < 1e-12
     # bound on its own, the reshaped body picks other triangles for some vertices
     assert not np.array_equal(bind(wide_cloth, wide, triangles, k=6, max_distance=0.1).faces, source.faces)
+
+
+def test_body_oriented_cloth_is_the_weighted_sum_of_its_faces_over_several_blocks():
+    from cloth_retarget.core import body_oriented
+    from cloth_retarget.core.mesh import triangle_frames
+
+    body, triangles = uv_sphere(0.3, rings=16, segments=32)
+    rng = np.random.default_rng(4)
+    cloth = rng.normal(size=(2 * body_oriented.BLOCK_ROWS + 17, 3))
+    cloth *= rng.uniform(0.31, 0.4, size=(len(cloth), 1)) / np.linalg.norm(cloth, axis=1, keepdims=True)
+    binding = bind(cloth, body, triangles, k=4, max_distance=0.2)
+    moved = body * np.array([1.2, 0.9, 1.1]) + rng.normal(scale=0.01, size=body.shape)
+    v0, e1, e2, normal = triangle_frames(moved, triangles[binding.faces.ravel()])
+    a, b, h = (binding.coords[..., i].reshape(-1, 1) for i in range(3))
+    per_face = (v0 + a * e1 + b * e2 + h * normal).reshape(*binding.faces.shape, 3)
+    expected = np.einsum("nk,nki->ni", binding.weights, per_face)
+    assert np.abs(body_oriented_cloth(binding, moved, triangles) - expected).max() < 1e-12
