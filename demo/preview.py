@@ -111,6 +111,7 @@ def plot_per_frame(path: Path, per_target: dict[str, dict[str, dict[str, list[fl
         axes[1][column].set_title(f"{target}: mean edge strain |len/len0 - 1|")
         axes[1][column].set_xlabel("frame")
         axes[1][column].set_yscale("log")
+        axes[1][column].set_ylim(bottom=1e-4)  # the rest frame's zero strain would squash the rest
     axes[0][-1].legend(fontsize=8)
     axes[1][-1].legend(fontsize=8)
     figure.tight_layout()
