@@ -52,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
                         default=_DEFAULTS.scale_details)
     parser.add_argument("--self-collision", action=argparse.BooleanOptionalAction,
                         default=_DEFAULTS.self_collision)
+    parser.add_argument("--body-oriented-smoothing", type=int, default=_DEFAULTS.body_oriented_smoothing,
+                        metavar="N")
     parser.add_argument("--smoothing-passes", type=int, default=_DEFAULTS.smoothing_passes, metavar="N")
     parser.add_argument("--strain-passes", type=int, default=_DEFAULTS.strain_passes, metavar="N")
     parser.add_argument("--pin-group", default="", metavar="GROUP",
@@ -84,6 +86,7 @@ def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job:
     settings.detail_mode = args.detail_mode.upper()
     settings.scale_details = args.scale_details
     settings.self_collision = args.self_collision
+    settings.body_oriented_smoothing = args.body_oriented_smoothing
     settings.smoothing_passes = args.smoothing_passes
     settings.strain_passes = args.strain_passes
     settings.pin_group = args.pin_group

@@ -67,6 +67,7 @@ class CLOTHRETARGET_PT_options(bpy.types.Panel):
         transfer = layout.column(align=True)
         transfer.prop(settings, "detail_mode")
         transfer.prop(settings, "scale_details")
+        transfer.prop(settings, "body_oriented_smoothing")
         collision = layout.column(align=True)
         collision.prop(settings, "collision_offset")
         collision.prop(settings, "self_collision")

@@ -56,6 +56,11 @@ class CLOTHRETARGET_PG_settings(bpy.types.PropertyGroup):
     self_collision: BoolProperty(
         name="Self Collision", default=_DEFAULTS.self_collision,
         description="Shorten detail vectors that would pierce the body-oriented target cloth")
+    body_oriented_smoothing: IntProperty(
+        name="Body-Oriented Smoothing", default=_DEFAULTS.body_oriented_smoothing, min=0, max=200,
+        description="Passes smoothing the body-oriented cloths' motion over the cloth, source and "
+        "target alike (a loose skirt does not follow each thigh into the gap between the legs); "
+        "0 is the paper's method")
     smoothing_passes: IntProperty(
         name="Smoothing Passes", default=_DEFAULTS.smoothing_passes, min=0, max=50,
         description="Rounds that smooth the collision correction over the cloth (no dents or "

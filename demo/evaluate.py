@@ -28,7 +28,7 @@ from cloth_retarget.core.quality import QualityAccumulator
 from cloth_retarget.core.retarget import RetargetOptions
 
 PAPER = RetargetOptions(detail_mode=DetailMode.WORLD, scale_details=False, self_collision=True,
-                        smoothing_passes=0, strain_passes=0)
+                        smoothing_passes=0, strain_passes=0, body_oriented_smoothing=0)
 DEFAULT = RetargetOptions()
 
 
@@ -47,6 +47,7 @@ def ablation_methods() -> list[Method]:
     changes = {
         "paper - self-collision step": {"self_collision": False},
         "paper + scaled details": {"scale_details": True},
+        "paper + smoothed body-oriented": {"body_oriented_smoothing": DEFAULT.body_oriented_smoothing},
         "paper + smoothing": {"smoothing_passes": DEFAULT.smoothing_passes},
         "paper + strain passes": {"strain_passes": DEFAULT.strain_passes},
         "paper + local details": {"detail_mode": DetailMode.LOCAL},
@@ -154,8 +155,7 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
             reference = pipeline.MeshSample.read(read("resim"), depsgraph).world if resim is not None else None
             evaluation_seconds += time.perf_counter() - clock
             clock = time.perf_counter()
-            bo_source = base.body_oriented_source(source_body)
-            bo_target = base.body_oriented_target(target_body.world)
+            bo_source, bo_target = base.body_oriented(source_body, target_body.world)
             body_oriented_seconds = time.perf_counter() - clock
             clock = time.perf_counter()
             clothes = {"naive displacement": rest["target_cloth"].world + source_cloth - rest["source_cloth"].world}

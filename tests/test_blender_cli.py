@@ -99,3 +99,14 @@ def test_an_unwritable_output_is_refused(scene_file, tmp_path):
 def test_a_missing_scene_file_is_refused(tmp_path):
     done = command(tmp_path / "nothing.blend", tmp_path)
     assert done.returncode == 2 and "no .blend file at" in done.stderr
+
+
+def test_every_option_flag_reaches_the_retarget(scene_file, tmp_path):
+    done = command(scene_file, tmp_path, "--body-oriented-smoothing", "7", "--smoothing-passes", "2",
+                   "--strain-passes", "3", "--no-scale-details", "--self-collision", "--offset", "0.006",
+                   "--detail-mode", "local")
+    assert done.returncode == 0, done.stderr
+    options = json.loads((tmp_path / "report.json").read_text())["options"]
+    assert options["collision_offset"] == pytest.approx(0.006)  # a float property: single precision
+    assert options == {**options, "body_oriented_smoothing": 7, "smoothing_passes": 2, "strain_passes": 3,
+                       "scale_details": False, "self_collision": True, "detail_mode": "LOCAL"}

@@ -98,6 +98,27 @@ def test_source_equal_to_target_gives_back_the_source_cloth():
     assert np.abs(result.cloth - swinging).max() < 1e-12
 
 
+def test_smoothed_body_oriented_cloth_still_moves_rigidly_with_a_rigid_body():
+    body, cloth, target_body, target_cloth, _, retargeter = skirt_case(0.5)
+    assert retargeter.options.body_oriented_smoothing > 0
+    turn, shift = rotation([1, 2, 3], 2.5), np.array([0.3, -0.2, 1.0])
+    source, target = retargeter.body_oriented(body @ turn.T + shift, target_body @ turn.T + shift)
+    assert np.abs(source - (cloth @ turn.T + shift)).max() < 1e-12
+    assert np.abs(target - (target_cloth @ turn.T + shift)).max() < 1e-12
+
+
+def test_body_oriented_smoothing_spreads_a_local_bump_of_the_body():
+    body, cloth, target_body, _, _, smoothed = skirt_case(0.5)
+    plain = Retargeter(smoothed.rest, RetargetOptions(body_oriented_smoothing=0), BruteForceHits)
+    bumped = target_body.copy()
+    bumped[np.argmax(target_body[:, 2])] += [0, 0, 0.05]  # the pole of the body rises 5 cm
+    raw = plain.body_oriented(body, bumped)[1] - smoothed.rest.target_cloth_rest
+    spread = smoothed.body_oriented(body, bumped)[1] - smoothed.rest.target_cloth_rest
+    assert np.abs(spread).max() < 0.5 * np.abs(raw).max()  # the peak is lower ...
+    assert np.count_nonzero(np.linalg.norm(spread, axis=1) > 1e-6) > np.count_nonzero(
+        np.linalg.norm(raw, axis=1) > 1e-6)  # ... and wider
+
+
 def test_a_detail_pushing_into_the_smaller_target_is_resolved():
     body, cloth, target_body, _, triangles, retargeter = skirt_case(0.5)
     sagging = cloth.copy()

@@ -101,6 +101,7 @@ def job_from_scene(scene: bpy.types.Scene) -> Job:
             collision_offset=settings.collision_offset,
             self_collision=settings.self_collision,
             smoothing_passes=settings.smoothing_passes,
+            body_oriented_smoothing=settings.body_oriented_smoothing,
             strain_passes=settings.strain_passes,
         ),
         pin_group=settings.pin_group,
@@ -422,8 +423,7 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
                 bo_source, bo_target = result.body_oriented_source, result.body_oriented_target
             else:
                 clock = time.perf_counter()
-                bo_source = retargeter.body_oriented_source(source_body)
-                bo_target = retargeter.body_oriented_target(target_body.world)
+                bo_source, bo_target = retargeter.body_oriented(source_body, target_body.world)
                 timings["body_oriented"] += time.perf_counter() - clock
             if caches:
                 clock = time.perf_counter()

@@ -19,7 +19,7 @@ from .collision import (BodySurface, FirstHits, Proximity, push_onto_contact_pla
                         shorten_piercing_details)
 from .detail import DetailMode, detail_vectors, size_ratio, transfer_details
 from .mesh import edge_lengths, local_frames, ring_triangles, tangent_neighbors
-from .strain import EdgeLengths, neighbor_mean
+from .strain import EdgeLengths, NeighborMean
 
 
 #: A detail vector's hits on the cloth this many edge rings around its vertex are its own surface
@@ -44,6 +44,8 @@ class RetargetOptions:
     smoothing_passes: int = 4
     #: rounds of {restore edge lengths (the source's at that frame, scaled to the target), push out}
     strain_passes: int = 50
+    #: passes smoothing the body-oriented cloths' motion over the cloth (both alike); 0: the paper
+    body_oriented_smoothing: int = 30
 
 
 @dataclass(frozen=True)
@@ -110,24 +112,43 @@ class Retargeter:
         # target rest length per source rest length, edge by edge
         self._length_scale = edge_lengths(rest.target_cloth_rest, rest.cloth_edges) / np.maximum(
             edge_lengths(rest.source_cloth_rest, rest.cloth_edges), 1e-12)
-        self._degree = np.bincount(rest.cloth_edges.ravel(), minlength=num_vertices)
+        self._neighbor_mean = NeighborMean(rest.cloth_edges, num_vertices)
         self.timings: defaultdict[str, float] = defaultdict(float)
         self.nearest_queries = 0  #: nearest-point queries made, all frames
         self._hint: np.ndarray | None = None  # last frame's nearest triangles: speed only
 
-    def body_oriented_source(self, source_body: np.ndarray) -> np.ndarray:
-        return body_oriented_cloth(self.rest.source_binding, source_body, self.rest.source_body_triangles)
+    def body_oriented(self, source_body: np.ndarray, target_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Steps 2-3: the body-oriented source and target cloth (N, 3) on bodies (M_s, 3), (M_t, 3).
 
-    def body_oriented_target(self, target_body: np.ndarray) -> np.ndarray:
-        return body_oriented_cloth(self.rest.target_binding, target_body, self.rest.target_body_triangles)
+        With ``body_oriented_smoothing``, what each cloth does beyond a rigid motion is smoothed
+        over the cloth, source and target alike: a skirt vertex bound to one thigh no longer
+        follows it alone into the gap between the legs (measured on the demo: closer to
+        re-simulation, less stretch). A rigid motion of the body still moves the cloth rigidly,
+        pinned vertices keep their own motion, and the details, measured against the smoothed
+        source, still mean the same thing.
+        """
+        rest = self.rest
+        source = body_oriented_cloth(rest.source_binding, source_body, rest.source_body_triangles)
+        target = body_oriented_cloth(rest.target_binding, target_body, rest.target_body_triangles)
+        passes = self.options.body_oriented_smoothing
+        if not passes:
+            return source, target
+        rigid_source = rigid_fit(rest.source_cloth_rest, source)
+        rigid_target = rigid_fit(rest.target_cloth_rest, target)
+        bent = np.concatenate([source - rigid_source, target - rigid_target], axis=1)  # (N, 6)
+        smoothed = bent
+        for _ in range(passes):
+            smoothed = 0.5 * (smoothed + self._neighbor_mean(smoothed))
+            if self._pinned is not None:
+                smoothed[self._pinned] = bent[self._pinned]
+        return rigid_source + smoothed[:, :3], rigid_target + smoothed[:, 3:]
 
     def frame(self, source_body: np.ndarray, source_cloth: np.ndarray,
               target_body: BodySurface) -> FrameResult:
         """Source body (M_s, 3), source cloth (N, 3) and the target body of one frame."""
         options = self.options
         clock = _Clock(self.timings)
-        bo_source = self.body_oriented_source(source_body)
-        bo_target = self.body_oriented_target(target_body.positions)
+        bo_source, bo_target = self.body_oriented(source_body, target_body.positions)
         clock.lap("body_oriented")
         details = detail_vectors(source_cloth, bo_source)
         frames = {}
@@ -168,7 +189,7 @@ class Retargeter:
         cloth = push_out_of_body(transferred, proximity, clearance)
         for _ in range(options.smoothing_passes):
             correction = cloth - transferred
-            correction = 0.5 * (correction + neighbor_mean(correction, self.rest.cloth_edges, self._degree))
+            correction = 0.5 * (correction + self._neighbor_mean(correction))
             if fixed is not None:
                 correction[fixed] = 0.0
             cloth = push_onto_contact_planes(transferred + correction, proximity, clearance, margin)
@@ -180,6 +201,16 @@ class Retargeter:
         self.nearest_queries += proximity.queries
         self._hint = proximity.triangle
         return cloth, proximity.signed
+
+
+def rigid_fit(rest: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    """The rigid motion of ``rest`` (N, 3) nearest to ``moved`` (N, 3) in least squares
+    (Kabsch), applied to ``rest``."""
+    rest_centre, moved_centre = rest.mean(axis=0), moved.mean(axis=0)
+    u, _, vt = np.linalg.svd((rest - rest_centre).T @ (moved - moved_centre))
+    flip = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])  # a rotation, not a mirror
+    rotation = vt.T @ flip @ u.T
+    return (rest - rest_centre) @ rotation.T + moved_centre
 
 
 class _Clock:

@@ -42,13 +42,23 @@ class EdgeLengths:
         return points
 
 
-def neighbor_mean(values: np.ndarray, edges: np.ndarray, degree: np.ndarray) -> np.ndarray:
-    """Mean (N, 3) of each vertex's neighbours' ``values`` (N, 3) over the mesh ``edges``."""
-    i, j = edges[:, 0], edges[:, 1]
-    count = len(values)
-    summed = np.stack(
-        [np.bincount(i, values[j, axis], count) + np.bincount(j, values[i, axis], count)
-         for axis in range(3)],
-        axis=1,
-    )
-    return summed / np.maximum(degree, 1)[:, None]
+class NeighborMean:
+    """Mean (N, C) of each vertex's neighbours' values (N, C) over the mesh ``edges`` (E, 2):
+    one gather and one bincount for all columns (a pass of Laplacian smoothing is
+    ``0.5 * (values + mean(values))``)."""
+
+    def __init__(self, edges: np.ndarray, num_vertices: int):
+        self._gather = np.concatenate([edges[:, 1], edges[:, 0]])  # each edge feeds both its ends
+        self._scatter = np.concatenate([edges[:, 0], edges[:, 1]])
+        degree = np.bincount(edges.ravel(), minlength=num_vertices)
+        self._inverse_degree = (1.0 / np.maximum(degree, 1))[:, None]
+        self._count = num_vertices
+        self._slots: dict[int, np.ndarray] = {}
+
+    def __call__(self, values: np.ndarray) -> np.ndarray:
+        columns = values.shape[1]
+        slots = self._slots.get(columns)
+        if slots is None:
+            slots = self._slots[columns] = (self._scatter[:, None] * columns + np.arange(columns)).ravel()
+        summed = np.bincount(slots, values.take(self._gather, axis=0).ravel(), self._count * columns)
+        return summed.reshape(self._count, columns) * self._inverse_degree
