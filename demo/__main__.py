@@ -133,6 +133,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
             "timing": {
                 "surface_deform": surface_deform,
                 "body_oriented": ours.stage_seconds.get("body_oriented", float("nan")) / 2,
+                "body_oriented_smoothing": ours.stage_seconds.get("body_oriented_smoothing", 0.0),
                 "retarget": result.product_seconds_per_frame,
                 "evaluation": result.evaluation_seconds_per_frame,
                 "resimulation": result.resimulation_seconds_per_frame,

@@ -106,8 +106,8 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
         if method.kind == "product":
             stages = {k: v / count for k, v in report.seconds.items()
                       if k not in ("total", "setup", "finish", "shape_keys")}
-            seconds = sum(stages.get(k, 0.0) for k in ("body_oriented", "detail", "self_collision",
-                                                       "body_collision"))
+            seconds = sum(stages.get(k, 0.0) for k in ("body_oriented", "body_oriented_smoothing", "detail",
+                                                       "self_collision", "body_collision"))
         elif method.kind == "resim":
             seconds = resim_seconds_per_frame or float("nan")
         results[method.name] = MethodResult(quality, distance, seconds, stages, per_frame)

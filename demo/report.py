@@ -96,7 +96,9 @@ def write_markdown(report: dict) -> str:
             timing = data["timing"]
             lines += [
                 f"Per frame: Blender's Surface Deform modifier {_number(1000 * timing['surface_deform'])} ms, "
-                f"our body-oriented step {_number(1000 * timing['body_oriented'])} ms; "
+                f"our body-oriented step {_number(1000 * timing['body_oriented'])} ms "
+                f"(smoothing both body-oriented cloths, beyond the paper: "
+                f"{_number(1000 * timing.get('body_oriented_smoothing', 0.0))} ms); "
                 f"our default through the add-on, everything included, {_number(1000 * timing['retarget'])} ms "
                 f"(of which evaluating the scene and building the BVH tree about "
                 f"{_number(1000 * timing['evaluation'])} ms); "

@@ -118,21 +118,28 @@ class Retargeter:
         self._hint: np.ndarray | None = None  # last frame's nearest triangles: speed only
 
     def body_oriented(self, source_body: np.ndarray, target_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Steps 2-3: the body-oriented source and target cloth (N, 3) on bodies (M_s, 3), (M_t, 3).
+        """Steps 2-3: the body-oriented source and target cloth (N, 3) on bodies (M_s, 3), (M_t, 3),
+        smoothed as the options say (:meth:`smooth_body_oriented`)."""
+        return self.smooth_body_oriented(*self._body_oriented(source_body, target_body))
 
-        With ``body_oriented_smoothing``, what each cloth does beyond a rigid motion is smoothed
-        over the cloth, source and target alike: a skirt vertex bound to one thigh no longer
-        follows it alone into the gap between the legs (measured on the demo: closer to
-        re-simulation, less stretch). A rigid motion of the body still moves the cloth rigidly,
-        pinned vertices keep their own motion, and the details, measured against the smoothed
-        source, still mean the same thing.
-        """
+    def _body_oriented(self, source_body: np.ndarray, target_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rest = self.rest
-        source = body_oriented_cloth(rest.source_binding, source_body, rest.source_body_triangles)
-        target = body_oriented_cloth(rest.target_binding, target_body, rest.target_body_triangles)
+        return (body_oriented_cloth(rest.source_binding, source_body, rest.source_body_triangles),
+                body_oriented_cloth(rest.target_binding, target_body, rest.target_body_triangles))
+
+    def smooth_body_oriented(self, source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Beyond the paper: what the body-oriented cloths (N, 3) do beyond a rigid motion,
+        smoothed over the cloth in ``body_oriented_smoothing`` passes, source and target alike.
+
+        A skirt vertex bound to one thigh then no longer follows it alone into the gap between
+        the legs (measured on the demo: closer to re-simulation, less stretch). A rigid motion
+        of the body still moves the cloth rigidly, pinned vertices keep their own motion, and
+        the details, measured against the smoothed source, still mean the same thing.
+        """
         passes = self.options.body_oriented_smoothing
         if not passes:
             return source, target
+        rest = self.rest
         rigid_source = rigid_fit(rest.source_cloth_rest, source)
         rigid_target = rigid_fit(rest.target_cloth_rest, target)
         bent = np.concatenate([source - rigid_source, target - rigid_target], axis=1)  # (N, 6)
@@ -148,8 +155,10 @@ class Retargeter:
         """Source body (M_s, 3), source cloth (N, 3) and the target body of one frame."""
         options = self.options
         clock = _Clock(self.timings)
-        bo_source, bo_target = self.body_oriented(source_body, target_body.positions)
+        bo_source, bo_target = self._body_oriented(source_body, target_body.positions)
         clock.lap("body_oriented")
+        bo_source, bo_target = self.smooth_body_oriented(bo_source, bo_target)
+        clock.lap("body_oriented_smoothing")
         details = detail_vectors(source_cloth, bo_source)
         frames = {}
         if options.detail_mode is DetailMode.LOCAL:
