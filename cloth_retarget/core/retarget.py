@@ -45,7 +45,7 @@ class RetargetOptions:
     #: rounds of {restore edge lengths (the source's at that frame, scaled to the target), push out}
     strain_passes: int = 50
     #: passes smoothing the body-oriented cloths' motion over the cloth (both alike); 0: the paper
-    body_oriented_smoothing: int = 30
+    body_oriented_smoothing: int = 15
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,8 @@ class Retargeter:
 
     def smooth_body_oriented(self, source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Beyond the paper: what the body-oriented cloths (N, 3) do beyond a rigid motion,
-        smoothed over the cloth in ``body_oriented_smoothing`` passes, source and target alike.
+        smoothed over the cloth in ``body_oriented_smoothing`` passes (each vertex takes its
+        neighbours' mean), source and target alike.
 
         A skirt vertex bound to one thigh then no longer follows it alone into the gap between
         the legs (measured on the demo: closer to re-simulation, less stretch). A rigid motion
@@ -144,8 +145,8 @@ class Retargeter:
         rigid_target = rigid_fit(rest.target_cloth_rest, target)
         bent = np.concatenate([source - rigid_source, target - rigid_target], axis=1)  # (N, 6)
         smoothed = bent
-        for _ in range(passes):
-            smoothed = 0.5 * (smoothed + self._neighbor_mean(smoothed))
+        for _ in range(passes):  # each vertex takes its neighbours' mean: the mesh's diagonals keep
+            smoothed = self._neighbor_mean(smoothed)  # it from oscillating, so no damping is needed
             if self._pinned is not None:
                 smoothed[self._pinned] = bent[self._pinned]
         return rigid_source + smoothed[:, :3], rigid_target + smoothed[:, 3:]
