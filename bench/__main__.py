@@ -66,19 +66,9 @@ class Garments:
 
 
 def new_mesh_object(scene, name: str, vertices: np.ndarray, faces: np.ndarray):
-    import bpy
+    from demo.scene import _new_mesh, _new_object
 
-    mesh = bpy.data.meshes.new(name)
-    mesh.vertices.add(len(vertices))
-    mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
-    mesh.loops.add(faces.size)
-    mesh.loops.foreach_set("vertex_index", faces.astype(np.int32).ravel())
-    mesh.polygons.add(len(faces))
-    mesh.polygons.foreach_set("loop_start", (4 * np.arange(len(faces))).astype(np.int32))
-    mesh.update()
-    obj = bpy.data.objects.new(name, mesh)
-    scene.collection.objects.link(obj)
-    return obj
+    return _new_object(name, _new_mesh(name, vertices, faces), scene.collection)
 
 
 def vertex_group_weights(obj) -> dict[str, np.ndarray]:
@@ -91,10 +81,11 @@ def vertex_group_weights(obj) -> dict[str, np.ndarray]:
 
 
 def set_vertex_groups(obj, weights: dict[str, np.ndarray]) -> None:
-    for name, values in weights.items():
-        group = obj.vertex_groups.new(name=name)
-        for index in np.flatnonzero(values > 1e-4).tolist():
-            group.add([index], float(values[index]), "REPLACE")
+    """Dense weights (N,) per group; those above 1e-4 become the group."""
+    from demo.scene import _add_vertex_groups
+
+    _add_vertex_groups(obj, {name: (np.flatnonzero(values > 1e-4), values[values > 1e-4])
+                             for name, values in weights.items()})
 
 
 def world_frames(obj, frames: range) -> np.ndarray:

@@ -299,11 +299,7 @@ def fit_garment(
     """The garment on ``character`` at rest: cut, flared, subdivided, pushed out of its body."""
     rows, cols = topology.shape
     grid = _flare(character.skirt.vertices[topology.rings], flare)
-    bones = [b for b, (idx, _) in character.skirt_weights.items() if len(idx)]
-    dense = np.zeros((character.skirt.n_verts, len(bones)))
-    for k, bone in enumerate(bones):
-        idx, w = character.skirt_weights[bone]
-        dense[idx, k] = w
+    bones, dense = _dense_weights(character.skirt_weights, character.skirt.n_verts)
     # positions, skin weights and the pin ring parameter all follow the same subdivision
     pin_row = np.broadcast_to((np.arange(rows, dtype=float))[:, None, None], (rows, cols, 1))
     fine = _subdivide(np.concatenate([grid, dense[topology.rings], pin_row], axis=-1), subdivisions)
@@ -314,18 +310,24 @@ def fit_garment(
 
     if surface is None:
         surface = BodySurface(character.body.vertices, character.body.faces)
-    dist, normal = surface.signed_distance(verts)
-    for _ in range(50):
-        need = clearance + 5e-4 - dist
-        if (dist >= clearance).all():
-            break
-        push = np.maximum(need, 0.0)[:, None] * normal
-        smooth = _smooth_grid(push.reshape(*shape, 3), 2).reshape(-1, 3)
-        verts = verts + np.where((need > 0)[:, None], push, smooth)  # smooth push around, exact where needed
-        dist, normal = surface.signed_distance(verts)
-    if dist.min() < clearance - 1e-4:
-        raise RuntimeError(f"could not push the garment out of the body (min clearance {dist.min():.4f} m)")
+    verts, dist = _pushed_out(verts, surface, clearance,
+                              lambda push: _smooth_grid(push.reshape(*shape, 3), 2).reshape(-1, 3), "garment")
+    return Garment(verts, grid_faces(*shape), shape, _skin(weights, bones), pin, dist)
 
+
+def _dense_weights(weights: Mapping[str, tuple[np.ndarray, np.ndarray]], count: int
+                   ) -> tuple[list[str], np.ndarray]:
+    """The bones with any weight, and their weights as a dense (count, bones) array."""
+    bones = [b for b, (idx, _) in weights.items() if len(idx)]
+    dense = np.zeros((count, len(bones)))
+    for k, bone in enumerate(bones):
+        idx, w = weights[bone]
+        dense[idx, k] = w
+    return bones, dense
+
+
+def _skin(weights: np.ndarray, bones: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Dense (N, bones) weights, tiny ones dropped and renormalised, back to per-bone groups."""
     weights = np.where(weights > 1e-4, weights, 0.0)
     weights /= weights.sum(axis=1, keepdims=True)
     skin = {}
@@ -333,7 +335,24 @@ def fit_garment(
         idx = np.flatnonzero(weights[:, k] > 0)
         if len(idx):
             skin[bone] = (idx, weights[idx, k])
-    return Garment(verts, grid_faces(*shape), shape, skin, pin, dist)
+    return skin
+
+
+def _pushed_out(verts: np.ndarray, surface: BodySurface, clearance: float,
+                smooth: Callable[[np.ndarray], np.ndarray], what: str) -> tuple[np.ndarray, np.ndarray]:
+    """``verts`` (N, 3) pushed out of the body to ``clearance``: exactly where too close, by the
+    ``smooth``-ed push around; the vertices and their signed distances (N,)."""
+    dist, normal = surface.signed_distance(verts)
+    for _ in range(50):
+        need = clearance + 5e-4 - dist
+        if (dist >= clearance).all():
+            break
+        push = np.maximum(need, 0.0)[:, None] * normal
+        verts = verts + np.where((need > 0)[:, None], push, smooth(push))
+        dist, normal = surface.signed_distance(verts)
+    if dist.min() < clearance - 1e-4:
+        raise RuntimeError(f"could not push the {what} out of the body (min clearance {dist.min():.4f} m)")
+    return verts, dist
 
 
 # --------------------------------------------------------------------------------------------
@@ -568,12 +587,7 @@ def fit_top(
     amount = scale * (offset[0] + (offset[1] - offset[0]) * topology.looseness)
     verts = verts + _smooth_mesh(amount[:, None] * normal, edges, 8)
 
-    weights = character.tights_weights
-    bones = [b for b, (idx, _) in weights.items() if len(idx)]
-    dense = np.zeros((character.tights.n_verts, len(bones)))
-    for k, bone in enumerate(bones):
-        idx, w = weights[bone]
-        dense[idx, k] = w
+    bones, dense = _dense_weights(character.tights_weights, character.tights.n_verts)
     values = np.concatenate([verts, dense[topology.vertices], topology.pin[:, None]], axis=1)
     for _ in range(subdivisions):
         values, faces = catmull_clark(values, faces)
@@ -582,26 +596,8 @@ def fit_top(
     pin = (values[:, -1] >= 0.5).astype(float)
     edges = _unique_edges(faces)
 
-    dist, normal = surface.signed_distance(verts)
-    for _ in range(50):
-        need = clearance + 5e-4 - dist
-        if (dist >= clearance).all():
-            break
-        push = np.maximum(need, 0.0)[:, None] * normal
-        smooth = _smooth_mesh(push, edges, 2)
-        verts = verts + np.where((need > 0)[:, None], push, smooth)
-        dist, normal = surface.signed_distance(verts)
-    if dist.min() < clearance - 1e-4:
-        raise RuntimeError(f"could not push the top out of the body (min clearance {dist.min():.4f} m)")
-
-    weights_fine = np.where(weights_fine > 1e-4, weights_fine, 0.0)
-    weights_fine /= weights_fine.sum(axis=1, keepdims=True)
-    skin = {}
-    for k, bone in enumerate(bones):
-        idx = np.flatnonzero(weights_fine[:, k] > 0)
-        if len(idx):
-            skin[bone] = (idx, weights_fine[idx, k])
-    return Garment(verts, faces, None, skin, pin, dist)
+    verts, dist = _pushed_out(verts, surface, clearance, lambda push: _smooth_mesh(push, edges, 2), "top")
+    return Garment(verts, faces, None, _skin(weights_fine, bones), pin, dist)
 
 
 # --------------------------------------------------------------------------------------------
