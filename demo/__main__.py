@@ -139,6 +139,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
                 "resimulation": result.resimulation_seconds_per_frame,
             },
             "bind": asdict(result.bind),
+            "bounds": result.bounds,
         }
         progress(f"demo: {target}: ours {100 * ours.quality['penetration_rate']:.4f} % inside, stretch "
                  f"{ours.quality['stretch']:.4f} (source {ours.quality['source_stretch']:.4f}); "

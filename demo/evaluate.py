@@ -27,6 +27,8 @@ from cloth_retarget.core.pc2 import read_pc2
 from cloth_retarget.core.quality import QualityAccumulator
 from cloth_retarget.core.retarget import RetargetOptions
 
+from demo.bounds import transfer_bounds
+
 PAPER = RetargetOptions(detail_mode=DetailMode.WORLD, scale_details=False, self_collision=True,
                         smoothing_passes=0, strain_passes=0, body_oriented_smoothing=0)
 DEFAULT = RetargetOptions()
@@ -76,6 +78,8 @@ class TargetResult:
     evaluation_seconds_per_frame: float  #: evaluating and reading the scene, BVH tree included
     resimulation_seconds_per_frame: float
     bind: pipeline.BindSummary
+    #: our default's transfer and the lower bounds of its family (see bounds.py), scene units
+    bounds: dict[str, float] = field(default_factory=dict)
 
 
 def job_for(scene: bpy.types.Scene, names: dict[str, str], frames: tuple[int, int], rest: int,
@@ -98,7 +102,7 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
     product = (report.seconds["total"] - report.seconds.get("setup", 0.0)
                - report.seconds.get("shape_keys", 0.0) - report.seconds.get("finish", 0.0)) / count
     progress(f"demo: {names['target_body']}: ours through the add-on: {1000 * product:.1f} ms/frame")
-    measured, evaluation_seconds = measure(job, methods, output, resim_name)
+    measured, evaluation_seconds, bounds = measure(job, methods, output, resim_name)
     results = {}
     for method in methods:
         quality, distance, per_frame, seconds = measured[method.name]
@@ -111,15 +115,17 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
         elif method.kind == "resim":
             seconds = resim_seconds_per_frame or float("nan")
         results[method.name] = MethodResult(quality, distance, seconds, stages, per_frame)
-    return TargetResult(results, product, evaluation_seconds, resim_seconds_per_frame or float("nan"), bind)
+    return TargetResult(results, product, evaluation_seconds, resim_seconds_per_frame or float("nan"), bind,
+                        bounds)
 
 
 def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resim_name: str | None
-            ) -> tuple[dict, float]:
+            ) -> tuple[dict, float, dict[str, float]]:
     """One pass over the frames: every method's cloth, computed and measured the same way.
 
     Returns per method (quality summary, mean distance to the re-simulation, per-frame measures,
-    compute seconds per frame) and the shared evaluation's seconds per frame.
+    compute seconds per frame), the shared evaluation's seconds per frame, and our default's
+    transfer bounds (:func:`~.bounds.transfer_bounds`; empty without a re-simulation).
     """
     scene = job.scene
     stored = binding_store.load(scene)
@@ -134,6 +140,8 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
         variants = {m.name: pipeline.make_retargeter(job, stored, topology, rest, m.options)
                     for m in methods if m.kind == "variant"}
         base = pipeline.make_retargeter(job, stored, topology, rest, PAPER)  # for body-oriented cloth
+        ours = pipeline.make_retargeter(job, stored, topology, rest, DEFAULT)  # its transfer, for the bounds
+        transfer: dict[str, list[np.ndarray]] = {"body_oriented_target": [], "details": [], "resim": []}
         accumulators = {
             m.name: QualityAccumulator(topology["source_cloth"].edges, rest["target_cloth"].world,
                                        rest["source_cloth"].world, body_height(rest["target_body"].world),
@@ -169,6 +177,10 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
             clothes["ours (default)"] = to_world(product_samples[index].astype(np.float64), target_matrix)
             if reference is not None:
                 clothes["re-simulation"] = reference
+                ours_source, ours_target = ours.body_oriented(source_body, target_body.world)
+                transfer["body_oriented_target"].append(ours_target)
+                transfer["details"].append(ours.details(source_cloth, ours_source, ours_target))
+                transfer["resim"].append(reference)
             for name, cloth in clothes.items():
                 _, _, signed, hints[name] = surface.sample(cloth, hints.get(name))
                 accumulators[name].add_frame(cloth, signed, bo_target, source_cloth, bo_source)
@@ -177,7 +189,9 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
     count = len(job.frames)
     return ({name: (acc.summary(), distance[name] / count if resim is not None else float("nan"),
                     acc.per_frame, compute[name] / count) for name, acc in accumulators.items()},
-            evaluation_seconds / count)
+            evaluation_seconds / count,
+            transfer_bounds(*(np.array(transfer[k]) for k in ("body_oriented_target", "details", "resim")))
+            if resim is not None else {})
 
 
 def surface_deform_seconds_per_frame(scene: bpy.types.Scene, cloth_name: str, body_name: str,

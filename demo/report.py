@@ -69,6 +69,20 @@ def goal_check(results: dict, height_ratio: float, default: str = "ours (default
     return [f"- {label}: {_number(value)} {'(met)' if met else '(NOT met)'}" for label, value, met in rows]
 
 
+def bounds_line(bounds: dict[str, float], paper_distance: float) -> list[str]:
+    """How near any per-vertex rescaling of our transfer could get (demo/bounds.py)."""
+    if not bounds:
+        return []
+
+    def cm_and_gain(key: str) -> str:
+        return f"{_number(100 * bounds[key])} cm ({_number(100 * (1 - bounds[key] / paper_distance), 2)}% closer than the paper)"
+
+    return [f"- bounds, fitted to the re-simulation itself (no method can know them): our transfer before "
+            f"collisions is {cm_and_gain('transferred')}; with the best per-vertex offset "
+            f"{cm_and_gain('fitted_offset')}; with the best per-vertex offset and detail scale "
+            f"{cm_and_gain('fitted_offset_and_scale')}"]
+
+
 def write_markdown(report: dict) -> str:
     lines = ["# Cloth Retarget demo report", ""]
     lines += [
@@ -92,7 +106,8 @@ def write_markdown(report: dict) -> str:
                   ""]
         for target, data in targets.items():
             lines += method_table(target, data["methods"])
-            lines += ["", "Goals for our default:"] + goal_check(data["methods"], data["height_ratio"]) + [""]
+            lines += ["", "Goals for our default:"] + goal_check(data["methods"], data["height_ratio"])
+            lines += bounds_line(data.get("bounds", {}), data["methods"]["paper"]["distance_to_resim"]) + [""]
             timing = data["timing"]
             lines += [
                 f"Per frame: Blender's Surface Deform modifier {_number(1000 * timing['surface_deform'])} ms, "

@@ -160,15 +160,7 @@ class Retargeter:
         clock.lap("body_oriented")
         bo_source, bo_target = self.smooth_body_oriented(bo_source, bo_target)
         clock.lap("body_oriented_smoothing")
-        details = detail_vectors(source_cloth, bo_source)
-        frames = {}
-        if options.detail_mode is DetailMode.LOCAL:
-            triangles = self.rest.cloth_triangles
-            frames = {
-                "source_frames": local_frames(bo_source, triangles, self._neighbors),
-                "target_frames": local_frames(bo_target, triangles, self._neighbors),
-            }
-        details = transfer_details(details, options.detail_mode, scale=self._scale, **frames)
+        details = self.details(source_cloth, bo_source, bo_target)
         clock.lap("detail")
         if options.self_collision:
             hits = self._make_hits(bo_target, self.rest.cloth_triangles)
@@ -182,6 +174,19 @@ class Retargeter:
         cloth, signed = self.resolve(bo_target + details, target_body, lengths)
         clock.lap("body_collision")
         return FrameResult(cloth, signed, bo_source, bo_target)
+
+    def details(self, source_cloth: np.ndarray, bo_source: np.ndarray, bo_target: np.ndarray) -> np.ndarray:
+        """Steps 4-5: the source's detail vectors (N, 3) as the target gets them, before any
+        collision handling (``bo_target + details`` is the transferred cloth)."""
+        frames = {}
+        if self.options.detail_mode is DetailMode.LOCAL:
+            triangles = self.rest.cloth_triangles
+            frames = {
+                "source_frames": local_frames(bo_source, triangles, self._neighbors),
+                "target_frames": local_frames(bo_target, triangles, self._neighbors),
+            }
+        return transfer_details(detail_vectors(source_cloth, bo_source), self.options.detail_mode,
+                                scale=self._scale, **frames)
 
     def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
