@@ -50,6 +50,7 @@ import numpy as np
 from mathutils import Matrix, Quaternion, Vector
 from mathutils.bvhtree import BVHTree
 
+from cloth_retarget.core.strain import NeighborMean
 from demo import makehuman as mh
 
 __all__ = [
@@ -556,12 +557,9 @@ def catmull_clark(values: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
 
 def _smooth_mesh(field: np.ndarray, edges: np.ndarray, passes: int) -> np.ndarray:
     """Umbrella smoothing (half the value, half the neighbours' mean) along mesh edges."""
-    degree = np.bincount(edges.ravel(), minlength=len(field)).astype(float)[:, None]
+    neighbour_mean = NeighborMean(edges, len(field))
     for _ in range(passes):
-        acc = np.zeros_like(field)
-        np.add.at(acc, edges[:, 0], field[edges[:, 1]])
-        np.add.at(acc, edges[:, 1], field[edges[:, 0]])
-        field = 0.5 * field + 0.5 * acc / degree
+        field = 0.5 * (field + neighbour_mean(field))
     return field
 
 
