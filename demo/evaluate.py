@@ -139,7 +139,7 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
         rest = {role: pipeline.MeshSample.read(read(role), depsgraph) for role in job.objects}
         variants = {m.name: pipeline.make_retargeter(job, stored, topology, rest, m.options)
                     for m in methods if m.kind == "variant"}
-        base = pipeline.make_retargeter(job, stored, topology, rest, PAPER)  # for body-oriented cloth
+        base = pipeline.make_retargeter(job, stored, topology, rest, PAPER)  # unsmoothed body-oriented cloth
         ours = pipeline.make_retargeter(job, stored, topology, rest, DEFAULT)  # its transfer, for the bounds
         transfer: dict[str, list[np.ndarray]] = {"body_oriented_target": [], "details": [], "resim": []}
         accumulators = {
@@ -177,7 +177,8 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
             clothes["ours (default)"] = to_world(product_samples[index].astype(np.float64), target_matrix)
             if reference is not None:
                 clothes["re-simulation"] = reference
-                ours_source, ours_target = ours.body_oriented(source_body, target_body.world)
+                # the paper's body-oriented cloths are the unsmoothed ones: smoothed, not computed again
+                ours_source, ours_target = ours.smooth_body_oriented(bo_source, bo_target)
                 transfer["body_oriented_target"].append(ours_target)
                 transfer["details"].append(ours.details(source_cloth, ours_source, ours_target))
                 transfer["resim"].append(reference)
