@@ -2,7 +2,7 @@
 
 For the demo skirt and a 4x and 16x denser one, on the child target:
 
-- the marginal cost per frame of a headless retarget (the product's ``pipeline.run``: every step,
+- the marginal cost per frame of a headless retarget (the product's ``pipeline.retarget``: every step,
   collision and quality passes included; Blender's start and the file load excluded), from two
   runs of different lengths, against the cost per frame of simulating the same garment on the
   target with Blender's cloth solver (same settings as the demo's re-simulation);
@@ -92,7 +92,7 @@ def world_frames(obj, frames: range) -> np.ndarray:
     """Evaluated world positions (F, N, 3) of ``obj`` over ``frames``."""
     import bpy
 
-    from cloth_retarget.blender.pipeline import MeshSample
+    from cloth_retarget.blender.mesh_io import MeshSample
 
     scene = bpy.context.scene
     out = []
@@ -120,6 +120,7 @@ def dense_case(scene, facts: dict, level: int, rows: int | None, source_motion: 
     Returns the names and the simulation's seconds per frame."""
     import bpy
 
+    from cloth_retarget.core.files import Outputs
     from cloth_retarget.core.pc2 import PC2Writer
     from demo.scene import _add_cloth
 
@@ -131,9 +132,11 @@ def dense_case(scene, facts: dict, level: int, rows: int | None, source_motion: 
     flat = motion.reshape(len(motion), -1, 3)
     source_cloth = new_mesh_object(scene, f"{SOURCE} Skirt {tag}", flat[0], faces)
     pc2 = out / f"source_{tag}.pc2"
-    with PC2Writer(pc2, flat.shape[1], 1) as writer:  # the dance repeats; streamed, not tiled in memory
+    with Outputs() as outputs:  # the dance repeats; streamed, not tiled in memory
+        writer = PC2Writer(outputs.open(pc2), flat.shape[1], 1)
         for frame in range(frames):
             writer.write(flat[frame % len(flat)])
+        writer.finish()
     modifier = source_cloth.modifiers.new("Captured", "MESH_CACHE")
     modifier.cache_format, modifier.filepath, modifier.frame_start = "PC2", str(pc2), 1
     target_skirt = bpy.data.objects[target["skirt"]]
@@ -192,14 +195,14 @@ def retarget_seconds(scene, names: dict, frames: int, out: Path) -> tuple[float,
     import bpy
 
     from cloth_retarget.blender import pipeline
-    from cloth_retarget.core.retarget import RetargetOptions
+    from cloth_retarget.core.options import BindOptions, RetargetOptions
 
-    job = pipeline.Job(scene=scene, **{role: bpy.data.objects[name] for role, name in names.items()},
-                       frame_start=1, frame_end=frames, rest_frame=1, k=6, max_distance=0.1,
+    job = pipeline.Job(scene=scene, objects={role: bpy.data.objects[name] for role, name in names.items()},
+                       frame_start=1, frame_end=frames, rest_frame=1, bind_options=BindOptions(),
                        options=RetargetOptions(), pin_group="", output_path=str(out))
     pipeline.bind(job)
     started = time.perf_counter()
-    report = pipeline.Task(pipeline.run(job)).run()
+    report = pipeline.Task(pipeline.retarget(job)).run()
     return time.perf_counter() - started, report
 
 

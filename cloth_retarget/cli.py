@@ -4,6 +4,9 @@
     python -m cloth_retarget SCENE.blend --source-body B ...        (bpy from PyPI)
 
 Exit 0 on success. On bad input: exit 2 with one line naming the problem, and nothing written.
+Stopped by SIGINT or SIGTERM: exit 130 or 143 with one line, and the PC2, report and saved .blend
+at the given paths left as they were (all three are renamed into place together at the end).
+The option flags are made from ``core.options`` (see :func:`option_list_markdown`).
 """
 
 from __future__ import annotations
@@ -11,18 +14,27 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+from enum import Enum
 
 import bpy
 
 from .blender import pipeline
 from .blender.pipeline import RetargetError, Task
-from .core.detail import DetailMode
-from .core.files import write_atomically
-from .core.retarget import RetargetOptions
+from .core.files import Outputs
+from .core.options import ROLES, OptionError, OptionSpec, as_plain, option_specs, options_from
 
 PROG = "cloth_retarget"
-_DEFAULTS = RetargetOptions()
+
+
+class Stopped(BaseException):
+    """SIGINT or SIGTERM arrived: the run stops where it is (a BaseException, so nothing on the
+    way catches it as an error)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -30,11 +42,31 @@ class _OneLineParser(argparse.ArgumentParser):
         raise RetargetError(message)
 
 
+def _option_help(spec: OptionSpec) -> str:
+    default = spec.default.value.lower() if isinstance(spec.default, Enum) else spec.default
+    if spec.kind is bool:
+        return f"{spec.description} (default: {'on' if default else 'off'})"
+    allowed = f"; {spec.range_text()}" if spec.minimum is not None or spec.maximum is not None else ""
+    return f"{spec.description} (default: {default}{allowed})"
+
+
+def _add_option(parser: argparse.ArgumentParser, spec: OptionSpec) -> None:
+    """One option's flag; ``None`` when not given (the option's default then)."""
+    if spec.kind is bool:
+        parser.add_argument(spec.flag, dest=spec.name, action=argparse.BooleanOptionalAction, default=None,
+                            help=_option_help(spec))
+    elif isinstance(spec.kind, type) and issubclass(spec.kind, Enum):
+        parser.add_argument(spec.flag, dest=spec.name, choices=[value.lower() for value, _, _ in spec.choices],
+                            help=_option_help(spec))
+    else:
+        parser.add_argument(spec.flag, dest=spec.name, type=spec.kind, metavar="N" if spec.kind is int else "D",
+                            help=_option_help(spec))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _OneLineParser(prog=PROG, description="Retarget a cloth animation to another body.")
-    for role in ("source-body", "source-cloth", "target-body", "target-cloth"):
-        parser.add_argument(f"--{role}", required=True, metavar="OBJECT",
-                            help=f"name of the {role.replace('-', ' ')} mesh object")
+    for role in ROLES:
+        parser.add_argument(role.flag, required=True, metavar="OBJECT", help=f"{role.description} (object name)")
     parser.add_argument("--frames", nargs=2, type=int, required=True, metavar=("START", "END"),
                         help="frame range, inclusive")
     parser.add_argument("--rest-frame", type=int, required=True, metavar="F",
@@ -42,20 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--output", required=True, metavar="OUT.pc2", help="PC2 file to write")
     parser.add_argument("--report", required=True, metavar="OUT.json", help="quality and timing report")
     parser.add_argument("--save", metavar="OUT.blend", help="save the scene with the result here")
-    parser.add_argument("--control-faces", type=int, default=6, metavar="K")
-    parser.add_argument("--max-distance", type=float, default=0.1, metavar="D")
-    parser.add_argument("--offset", type=float, default=_DEFAULTS.collision_offset, metavar="D",
-                        help="collision offset kept from the target body (scene units)")
-    parser.add_argument("--detail-mode", choices=[m.value.lower() for m in DetailMode],
-                        default=_DEFAULTS.detail_mode.value.lower())
-    parser.add_argument("--scale-details", action=argparse.BooleanOptionalAction,
-                        default=_DEFAULTS.scale_details)
-    parser.add_argument("--self-collision", action=argparse.BooleanOptionalAction,
-                        default=_DEFAULTS.self_collision)
-    parser.add_argument("--body-oriented-smoothing", type=int, default=_DEFAULTS.body_oriented_smoothing,
-                        metavar="N")
-    parser.add_argument("--smoothing-passes", type=int, default=_DEFAULTS.smoothing_passes, metavar="N")
-    parser.add_argument("--strain-passes", type=int, default=_DEFAULTS.strain_passes, metavar="N")
+    for spec in option_specs():
+        _add_option(parser, spec)
     parser.add_argument("--pin-group", default="", metavar="GROUP",
                         help="vertex group of the source cloth kept where the binding puts it")
     parser.add_argument("--bake-body-oriented", action="store_true",
@@ -63,32 +83,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _object(name: str, flag: str) -> bpy.types.Object:
-    obj = bpy.data.objects.get(name)
-    if obj is None:
-        raise RetargetError(f"--{flag}: no object named '{name}' in the scene")
-    return obj
+def option_list_markdown() -> str:
+    """The README's list of option flags, made from the option definitions."""
+    lines = []
+    for spec in option_specs():
+        if spec.kind is bool:
+            name = f"`--[no-]{spec.flag[2:]}`"
+        elif spec.choices:
+            name = f"`{spec.flag} {'|'.join(value.lower() for value, _, _ in spec.choices)}`"
+        else:
+            name = f"`{spec.flag} {'N' if spec.kind is int else 'D'}`"
+        lines.append(f"- {name}: {_option_help(spec)}")
+    return "\n".join(lines)
 
 
 def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job:
-    """Put the flags into the scene's settings (saved with --save) and return the job."""
+    """Check the flags, put them into the scene's settings (saved with --save), return the job."""
+    given = {spec.name: getattr(args, spec.name) for spec in option_specs() if getattr(args, spec.name) is not None}
+    try:
+        bind_options, options = options_from(given, who={spec.name: spec.flag for spec in option_specs()})
+    except OptionError as error:
+        raise RetargetError(str(error)) from None
     settings = scene.cloth_retarget
-    for flag in ("source_body", "source_cloth", "target_body", "target_cloth"):
-        obj = _object(getattr(args, flag), flag.replace("_", "-"))
+    for role in ROLES:
+        name = getattr(args, role.name)
+        obj = bpy.data.objects.get(name)
+        if obj is None:
+            raise RetargetError(f"{role.flag}: no object named '{name}' in the scene")
         if obj.type != "MESH":
-            raise RetargetError(f"--{flag.replace('_', '-')}: '{obj.name}' is not a mesh (it is a {obj.type.lower()})")
-        setattr(settings, flag, obj)
+            raise RetargetError(f"{role.flag}: '{obj.name}' is not a mesh (it is a {obj.type.lower()})")
+        setattr(settings, role.name, obj)
     settings.frame_start, settings.frame_end = args.frames
     settings.rest_frame = args.rest_frame
-    settings.control_faces = args.control_faces
-    settings.max_distance = args.max_distance
-    settings.collision_offset = args.offset
-    settings.detail_mode = args.detail_mode.upper()
-    settings.scale_details = args.scale_details
-    settings.self_collision = args.self_collision
-    settings.body_oriented_smoothing = args.body_oriented_smoothing
-    settings.smoothing_passes = args.smoothing_passes
-    settings.strain_passes = args.strain_passes
+    for name, value in {**as_plain(bind_options), **as_plain(options)}.items():
+        setattr(settings, name, value)
     settings.pin_group = args.pin_group
     settings.output_path = os.path.abspath(args.output)
     return pipeline.job_from_scene(scene)
@@ -96,31 +124,45 @@ def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job:
 
 def main(argv: list[str]) -> int:
     """Run the command; returns the exit code."""
+    def stop(signum: int, _frame) -> None:
+        raise Stopped(signum)
+
+    previous = {signum: signal.signal(signum, stop) for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
-        args = build_parser().parse_args(argv)
-        scene = bpy.context.scene
-        job = configure(scene, args)
-        pipeline.validate(job)
-        pipeline.check_writable(os.path.abspath(args.report), "report")
-        if args.save:
-            pipeline.check_writable(os.path.abspath(args.save), "save")
-        summary = pipeline.bind(job)
-        print(f"{PROG}: bound {summary.vertices} cloth vertices at frame {summary.rest_frame} "
-              f"({summary.seconds:.2f} s)", flush=True)
-        report = Task(pipeline.run(job, bake_caches=args.bake_body_oriented)).run(_print_progress)
+        return _run(argv)
     except RetargetError as error:
         print(f"{PROG}: error: {error}", file=sys.stderr, flush=True)
         return 2
-    data = report.as_dict()
-    data["bind"] = {"seconds": summary.seconds, "out_of_reach": summary.out_of_reach,
-                    "open_body_edges": summary.open_body_edges,
-                    "corresponding_faces": summary.corresponding_faces}
-    data["blender_version"] = bpy.app.version_string
-    data["scene"] = bpy.data.filepath
-    data["objects"] = {role: obj.name for role, obj in job.objects.items()}
-    write_atomically(args.report, json.dumps(data, indent=2).encode())
-    if args.save:
-        bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.save), relative_remap=True)
+    except Stopped as stopped:
+        name = signal.Signals(stopped.signum).name
+        print(f"{PROG}: stopped by {name}: nothing was written", file=sys.stderr, flush=True)
+        return 128 + stopped.signum
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _run(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    job = configure(bpy.context.scene, args)
+    report_path = os.path.abspath(args.report)
+    save_path = os.path.abspath(args.save) if args.save else None
+    pipeline.check_writable(report_path, "report")
+    if save_path:
+        pipeline.check_writable(save_path, "save")
+    with Outputs() as outputs:  # PC2, report and .blend replace what was there together, or none
+        report = Task(pipeline.retarget(job, rebind=True, bake_caches=args.bake_body_oriented,
+                                        outputs=outputs)).run(_print_progress)
+        data = report.as_dict()
+        data["blender_version"] = bpy.app.version_string
+        data["scene"] = bpy.data.filepath
+        data["objects"] = {role: obj.name for role, obj in job.objects.items()}
+        outputs.write(report_path, json.dumps(data, indent=2).encode())
+        if save_path:
+            blend = outputs.reserve(save_path, suffix=".blend")
+            bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True, relative_remap=True)
+    for warning in report.warnings:
+        print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)
     quality = report.quality
     print(f"{PROG}: wrote {report.output} ({len(job.frames)} frames), "
           f"penetration {100 * quality['penetration_rate']:.4f} %, "

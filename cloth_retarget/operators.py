@@ -1,7 +1,10 @@
 """Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Clear.
 
-Bake and Retarget run frame by frame from a timer, with progress in the status bar and ESC to
+Bake and Retarget run frame by frame from a timer, with progress in the status bar and Esc to
 stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background mode.
+While one runs, the user's file stays safe: saving writes the scene as the user had it (the run's
+evaluation is suspended around the save), and an undo, or loading another file, first cancels
+the run cleanly. The buttons are greyed out while their inputs are missing or a run is going on.
 """
 
 from __future__ import annotations
@@ -9,18 +12,35 @@ from __future__ import annotations
 import time
 
 import bpy
+from bpy.app.handlers import persistent
 
 from .blender import pipeline
 from .blender.pipeline import RetargetError, Task
+from .core.options import ROLE_NAMES
 
 #: Seconds of work per timer tick: keeps the UI responsive during a long bake.
 TICK_SECONDS = 0.1
+
+_running: list[_FrameByFrame] = []  # the modal runs in progress (at most one: see poll)
 
 
 def _report_failure(operator: bpy.types.Operator, error: Exception) -> set[str]:
     message = str(error) if isinstance(error, RetargetError) else f"{type(error).__name__}: {error}"
     operator.report({"ERROR"}, message)
     return {"CANCELLED"}
+
+
+def _inputs_missing(cls, context: bpy.types.Context) -> bool:
+    """True (and the reason shown on the greyed-out button) unless a run can start."""
+    if _running:
+        cls.poll_message_set("A Cloth Retarget run is going on: wait, or press Esc to stop it")
+        return True
+    settings = context.scene.cloth_retarget
+    missing = [name.replace("_", " ") for name in ROLE_NAMES if getattr(settings, name) is None]
+    if missing:
+        cls.poll_message_set(f"Pick the {', '.join(missing)} first")
+        return True
+    return False
 
 
 class CLOTHRETARGET_OT_bind(bpy.types.Operator):
@@ -30,17 +50,24 @@ class CLOTHRETARGET_OT_bind(bpy.types.Operator):
     bl_label = "Bind"
     bl_options = {"REGISTER", "UNDO"}
 
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        return not _inputs_missing(cls, context)
+
     def execute(self, context: bpy.types.Context) -> set[str]:
         try:
-            summary = pipeline.bind(pipeline.job_from_scene(context.scene))
+            started = time.perf_counter()
+            stored = pipeline.bind(pipeline.job_from_scene(context.scene))
         except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
             return _report_failure(self, error)
-        far = sum(summary.out_of_reach.values())
+        far = sum(stored.out_of_reach.values())
         note = f", {far} vertices beyond max distance use their nearest face" if far else ""
-        if summary.corresponding_faces:
+        if stored.corresponding_faces:
             note += "; the bodies share their mesh: the target follows the source's triangles"
-        self.report({"INFO"}, f"Bound {summary.vertices} cloth vertices at frame "
-                              f"{summary.rest_frame} in {summary.seconds:.2f} s{note}")
+        for warning in stored.warnings:
+            self.report({"WARNING"}, warning)
+        self.report({"INFO"}, f"Bound {stored.source.num_vertices} cloth vertices at frame "
+                              f"{stored.rest_frame} in {time.perf_counter() - started:.2f} s{note}")
         return {"FINISHED"}
 
 
@@ -50,11 +77,16 @@ class _FrameByFrame(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
     _task: Task | None = None
     _timer = None
+    _interrupted: str = ""
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        return not _inputs_missing(cls, context)
 
     def make_task(self, context: bpy.types.Context) -> Task:
         raise NotImplementedError
 
-    def done_message(self, report: pipeline.RetargetReport) -> str:
+    def done_message(self, report: pipeline.RunReport) -> str:
         raise NotImplementedError
 
     def execute(self, context: bpy.types.Context) -> set[str]:
@@ -62,7 +94,7 @@ class _FrameByFrame(bpy.types.Operator):
             report = self.make_task(context).run()
         except Exception as error:  # noqa: BLE001
             return _report_failure(self, error)
-        self.report({"INFO"}, self.done_message(report))
+        self._say_done(report)
         return {"FINISHED"}
 
     def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
@@ -78,9 +110,20 @@ class _FrameByFrame(bpy.types.Operator):
         manager.progress_begin(0, self._task.progress.total)
         self._timer = manager.event_timer_add(0.01, window=context.window)
         manager.modal_handler_add(self)
+        _running.append(self)
         return {"RUNNING_MODAL"}
 
+    def interrupt(self, why: str) -> None:
+        """Cancel the run now, cleanly (before an undo or a file load changes the data under it)."""
+        if self._task is not None and not self._interrupted:
+            self._task.cancel()
+            self._interrupted = why
+
     def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
+        if self._interrupted:
+            self._stop(context)
+            self.report({"WARNING"}, f"Cancelled by {self._interrupted}: nothing was written")
+            return {"CANCELLED"}
         if event.type == "ESC":
             self._task.cancel()
             self._stop(context)
@@ -104,15 +147,23 @@ class _FrameByFrame(bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def _stop(self, context: bpy.types.Context) -> None:
+        if self in _running:
+            _running.remove(self)
         manager = context.window_manager
         if self._timer is not None:
             manager.event_timer_remove(self._timer)
             self._timer = None
         manager.progress_end()
-        context.workspace.status_text_set(None)
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+
+    def _say_done(self, report: pipeline.RunReport) -> None:
+        for warning in report.warnings:
+            self.report({"WARNING"}, warning)
+        self.report({"INFO"}, self.done_message(report))
 
     def _finish(self, context: bpy.types.Context) -> set[str]:
-        self.report({"INFO"}, self.done_message(self._task.result))
+        self._say_done(self._task.result)
         for area in context.screen.areas if context.screen else ():
             area.tag_redraw()
         return {"FINISHED"}
@@ -125,11 +176,9 @@ class CLOTHRETARGET_OT_bake(_FrameByFrame):
     bl_label = "Bake Body-Oriented Cloth"
 
     def make_task(self, context: bpy.types.Context) -> Task:
-        job = pipeline.job_from_scene(context.scene)
-        pipeline.prepare(job, write_cloth=False)
-        return Task(pipeline.run(job, write_cloth=False, bake_caches=True))
+        return Task(pipeline.bake(pipeline.job_from_scene(context.scene)))
 
-    def done_message(self, report: pipeline.RetargetReport) -> str:
+    def done_message(self, report: pipeline.RunReport) -> str:
         first, last = report.frames
         return f"Baked body-oriented cloth, frames {first}-{last}, in {report.seconds['total']:.1f} s"
 
@@ -141,11 +190,9 @@ class CLOTHRETARGET_OT_retarget(_FrameByFrame):
     bl_label = "Retarget"
 
     def make_task(self, context: bpy.types.Context) -> Task:
-        job = pipeline.job_from_scene(context.scene)
-        pipeline.prepare(job, write_cloth=True)
-        return Task(pipeline.run(job))
+        return Task(pipeline.retarget(pipeline.job_from_scene(context.scene)))
 
-    def done_message(self, report: pipeline.RetargetReport) -> str:
+    def done_message(self, report: pipeline.RunReport) -> str:
         quality = report.quality
         return (f"Retargeted {report.frames[1] - report.frames[0] + 1} frames to {report.output}: "
                 f"{100 * quality['penetration_rate']:.3f} % vertex-frames inside the body, "
@@ -159,10 +206,59 @@ class CLOTHRETARGET_OT_clear(bpy.types.Operator):
     bl_label = "Clear"
     bl_options = {"REGISTER", "UNDO"}
 
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        if _running:
+            cls.poll_message_set("A Cloth Retarget run is going on: wait, or press Esc to stop it")
+            return False
+        return True
+
     def execute(self, context: bpy.types.Context) -> set[str]:
-        removed = pipeline.clear(context.scene, pipeline.job_from_scene(context.scene))
+        removed = pipeline.clear(pipeline.job_from_scene(context.scene))
         self.report({"INFO"}, "Removed " + ", ".join(removed) if removed else "Nothing to clear")
         return {"FINISHED"}
+
+
+# --- the user's file while a run goes on -----------------------------------------------------
+
+
+@persistent
+def _before_save(*_args) -> None:
+    pipeline.suspend_runs()
+
+
+@persistent
+def _after_save(*_args) -> None:
+    pipeline.resume_runs()  # had the save failed, the next frame of a run resumes it
+
+
+def _interrupter(why: str):
+    @persistent
+    def interrupt(*_args) -> None:
+        for operator in list(_running):
+            operator.interrupt(why)
+    return interrupt
+
+
+HANDLERS = {
+    "save_pre": _before_save,
+    "save_post": _after_save,
+    "undo_pre": _interrupter("undo"),
+    "redo_pre": _interrupter("redo"),
+    "load_pre": _interrupter("loading another file"),
+}
+
+
+def register_handlers() -> None:
+    for name, handler in HANDLERS.items():
+        getattr(bpy.app.handlers, name).append(handler)
+
+
+def unregister_handlers() -> None:
+    for name, handler in HANDLERS.items():
+        handlers = getattr(bpy.app.handlers, name)
+        if handler in handlers:
+            handlers.remove(handler)
 
 
 CLASSES = (CLOTHRETARGET_OT_bind, CLOTHRETARGET_OT_bake, CLOTHRETARGET_OT_retarget,

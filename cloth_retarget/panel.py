@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import itertools
+
 import bpy
 
 from .blender import binding_store, mesh_cache
+from .core.options import ROLE_NAMES, option_specs
 
 
-class CLOTHRETARGET_PT_main(bpy.types.Panel):
-    bl_idname = "CLOTHRETARGET_PT_main"
-    bl_label = "Cloth Retarget"
+class _Sidebar:
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "Cloth Retarget"
+
+
+class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
+    bl_idname = "CLOTHRETARGET_PT_main"
+    bl_label = "Cloth Retarget"
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
@@ -21,7 +27,7 @@ class CLOTHRETARGET_PT_main(bpy.types.Panel):
         settings = context.scene.cloth_retarget
 
         objects = layout.column(align=True)
-        for name in ("source_body", "source_cloth", "target_body", "target_cloth"):
+        for name in ROLE_NAMES:
             objects.prop(settings, name)
 
         frames = layout.column(align=True)
@@ -41,18 +47,20 @@ class CLOTHRETARGET_PT_main(bpy.types.Panel):
         if bound is None:
             status.label(text="Not bound", icon="INFO")
         else:
-            status.label(text=f"Bound at frame {bound[0]}: {bound[1]} cloth vertices", icon="CHECKMARK")
+            rest_frame, vertices, warnings = bound
+            status.label(text=f"Bound at frame {rest_frame}: {vertices} cloth vertices", icon="CHECKMARK")
+            for warning in warnings:
+                status.label(text=warning, icon="ERROR")
         target = settings.target_cloth
         if target is not None and mesh_cache.find_modifier(target) is not None:
             status.label(text=f"Playing on '{target.name}'", icon="PLAY")
 
 
-class CLOTHRETARGET_PT_options(bpy.types.Panel):
+class CLOTHRETARGET_PT_options(_Sidebar, bpy.types.Panel):
+    """Every option, in groups by the step it acts in (core/options.py)."""
+
     bl_idname = "CLOTHRETARGET_PT_options"
     bl_label = "Options"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Cloth Retarget"
     bl_parent_id = "CLOTHRETARGET_PT_main"
     bl_options = {"DEFAULT_CLOSED"}
 
@@ -61,18 +69,10 @@ class CLOTHRETARGET_PT_options(bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         settings = context.scene.cloth_retarget
-        binding = layout.column(align=True)
-        binding.prop(settings, "control_faces")
-        binding.prop(settings, "max_distance")
-        transfer = layout.column(align=True)
-        transfer.prop(settings, "detail_mode")
-        transfer.prop(settings, "scale_details")
-        transfer.prop(settings, "body_oriented_smoothing")
-        collision = layout.column(align=True)
-        collision.prop(settings, "collision_offset")
-        collision.prop(settings, "self_collision")
-        collision.prop(settings, "smoothing_passes")
-        collision.prop(settings, "strain_passes")
+        for _, specs in itertools.groupby(option_specs(), key=lambda spec: spec.step):
+            group = layout.column(align=True)
+            for spec in specs:
+                group.prop(settings, spec.name)
         if settings.source_cloth is not None:
             layout.prop_search(settings, "pin_group", settings.source_cloth, "vertex_groups")
         else:

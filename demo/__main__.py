@@ -138,7 +138,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
                 "evaluation": result.evaluation_seconds_per_frame,
                 "resimulation": result.resimulation_seconds_per_frame,
             },
-            "bind": asdict(result.bind),
+            "bind": result.bind,
             "bounds": result.bounds,
         }
         progress(f"demo: {target}: ours {100 * ours.quality['penetration_rate']:.4f} % inside, stretch "

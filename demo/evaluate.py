@@ -1,6 +1,6 @@
 """Measures every method the demo compares, with the same code and on the same frames.
 
-Our default runs through the product's own path (``pipeline.run``: PC2 written, Mesh Cache
+Our default runs through the product's own path (``pipeline.retarget``: PC2 written, Mesh Cache
 modifier left on the target cloth, body-oriented shape-key caches baked), timed as a user would
 see it. Then one pass over the frames evaluates the scene once per frame and, on the same
 evaluated meshes and the same BVH tree, runs the core's retargeter with each variant's options
@@ -20,12 +20,11 @@ import bpy
 import numpy as np
 
 from cloth_retarget.blender import binding_store, pipeline
-from cloth_retarget.blender.evaluation import Evaluation
-from cloth_retarget.blender.mesh_io import body_height, evaluated_mesh, read_topology, to_world
-from cloth_retarget.core.detail import DetailMode
+from cloth_retarget.blender.mesh_io import MeshSample
+from cloth_retarget.core.mesh import to_world
+from cloth_retarget.core.options import BindOptions, DetailMode, RetargetOptions
 from cloth_retarget.core.pc2 import read_pc2
-from cloth_retarget.core.quality import QualityAccumulator
-from cloth_retarget.core.retarget import RetargetOptions
+from cloth_retarget.core.quality import QualityAccumulator, body_height
 
 from demo.bounds import transfer_bounds
 
@@ -74,10 +73,10 @@ class MethodResult:
 @dataclass
 class TargetResult:
     methods: dict[str, MethodResult]
-    product_seconds_per_frame: float  #: our default through pipeline.run, everything included
+    product_seconds_per_frame: float  #: our default through pipeline.retarget, everything included
     evaluation_seconds_per_frame: float  #: evaluating and reading the scene, BVH tree included
     resimulation_seconds_per_frame: float
-    bind: pipeline.BindSummary
+    bind: dict  #: what the binding says of itself (corresponding faces, out of reach, warnings)
     #: our default's transfer and the lower bounds of its family (see bounds.py), scene units
     bounds: dict[str, float] = field(default_factory=dict)
 
@@ -85,8 +84,8 @@ class TargetResult:
 def job_for(scene: bpy.types.Scene, names: dict[str, str], frames: tuple[int, int], rest: int,
             options: RetargetOptions, output: Path) -> pipeline.Job:
     return pipeline.Job(
-        scene=scene, **{role: bpy.data.objects[name] for role, name in names.items()},
-        frame_start=frames[0], frame_end=frames[1], rest_frame=rest, k=6, max_distance=0.1,
+        scene=scene, objects={role: bpy.data.objects[name] for role, name in names.items()},
+        frame_start=frames[0], frame_end=frames[1], rest_frame=rest, bind_options=BindOptions(),
         options=options, pin_group="", output_path=str(output),
     )
 
@@ -96,8 +95,10 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
                     resim_seconds_per_frame: float | None, progress=print) -> TargetResult:
     """Run and measure ``methods`` for one target; our default's PC2 is left playing."""
     job = job_for(scene, names, frames, rest, DEFAULT, output)
-    bind = pipeline.bind(job)
-    report = pipeline.Task(pipeline.run(job, bake_caches=True)).run()
+    stored = pipeline.bind(job)
+    bind = {"corresponding_faces": stored.corresponding_faces, "out_of_reach": stored.out_of_reach,
+            "warnings": list(stored.warnings)}
+    report = pipeline.Task(pipeline.retarget(job, bake_caches=True)).run()
     count = len(job.frames)
     product = (report.seconds["total"] - report.seconds.get("setup", 0.0)
                - report.seconds.get("shape_keys", 0.0) - report.seconds.get("finish", 0.0)) / count
@@ -127,20 +128,15 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
     compute seconds per frame), the shared evaluation's seconds per frame, and our default's
     transfer bounds (:func:`~.bounds.transfer_bounds`; empty without a re-simulation).
     """
-    scene = job.scene
-    stored = binding_store.load(scene)
+    stored = binding_store.load(job.scene)
     product_samples = read_pc2(product_output)[0]
     resim = bpy.data.objects[resim_name] if resim_name else None
-    objects = {**job.objects, **({"resim": resim} if resim is not None else {})}
-    with pipeline.own_cache_muted(job.target_cloth), Evaluation(scene, objects) as evaluation:
-        read = evaluation.object
-        depsgraph = evaluation.go(job.rest_frame)
-        topology = {role: read_topology(evaluated_mesh(read(role), depsgraph)) for role in job.objects}
-        rest = {role: pipeline.MeshSample.read(read(role), depsgraph) for role in job.objects}
-        variants = {m.name: pipeline.make_retargeter(job, stored, topology, rest, m.options)
+    with pipeline.Inputs(job, writes_output=False, extra={"resim": resim} if resim is not None else {}) as inputs:
+        topology, rest = inputs.topology, inputs.rest
+        variants = {m.name: pipeline.make_retargeter(inputs, stored, m.options)
                     for m in methods if m.kind == "variant"}
-        base = pipeline.make_retargeter(job, stored, topology, rest, PAPER)  # unsmoothed body-oriented cloth
-        ours = pipeline.make_retargeter(job, stored, topology, rest, DEFAULT)  # its transfer, for the bounds
+        base = pipeline.make_retargeter(inputs, stored, PAPER)  # unsmoothed body-oriented cloth
+        ours = pipeline.make_retargeter(inputs, stored, DEFAULT)  # its transfer, for the bounds
         transfer: dict[str, list[np.ndarray]] = {"body_oriented_target": [], "details": [], "resim": []}
         accumulators = {
             m.name: QualityAccumulator(topology["source_cloth"].edges, rest["target_cloth"].world,
@@ -154,13 +150,11 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
         evaluation_seconds = 0.0
         for index, frame in enumerate(job.frames):
             clock = time.perf_counter()
-            depsgraph = evaluation.go(frame)
-            source_body = pipeline.MeshSample.read(read("source_body"), depsgraph).world
-            source_cloth = pipeline.MeshSample.read(read("source_cloth"), depsgraph).world
-            target_body = pipeline.MeshSample.read(read("target_body"), depsgraph)
-            target_matrix = pipeline.MeshSample.read(read("target_cloth"), depsgraph).matrix
-            surface = pipeline.body_surface(read("target_body"), depsgraph, topology["target_body"], target_body)
-            reference = pipeline.MeshSample.read(read("resim"), depsgraph).world if resim is not None else None
+            meshes = inputs.read_frame(frame)
+            source_body, source_cloth, target_body = meshes.source_body, meshes.source_cloth, meshes.target_body
+            surface = inputs.body_surface(meshes)
+            reference = (MeshSample.read(inputs.evaluation.object("resim"), meshes.depsgraph).world
+                         if resim is not None else None)
             evaluation_seconds += time.perf_counter() - clock
             clock = time.perf_counter()
             bo_source, bo_target = base.body_oriented(source_body, target_body.world)
@@ -174,7 +168,7 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
                 clock = time.perf_counter()
                 clothes[name] = retargeter.frame(source_body, source_cloth, surface).cloth
                 compute[name] += time.perf_counter() - clock
-            clothes["ours (default)"] = to_world(product_samples[index].astype(np.float64), target_matrix)
+            clothes["ours (default)"] = to_world(product_samples[index].astype(np.float64), meshes.target_cloth_matrix)
             if reference is not None:
                 clothes["re-simulation"] = reference
                 # the paper's body-oriented cloths are the unsmoothed ones: smoothed, not computed again

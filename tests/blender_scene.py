@@ -8,6 +8,7 @@ cloth solver or played from a PC2 cache.
 from __future__ import annotations
 
 import math
+import os
 
 import bmesh
 import bpy
@@ -118,6 +119,7 @@ def simulate_cloth(cloth: bpy.types.Object, body: bpy.types.Object) -> None:
 
 def play_from_pc2(obj: bpy.types.Object, samples: np.ndarray, path: str) -> None:
     """Play ``samples`` (F, N, 3, object space) on ``obj`` with a Mesh Cache modifier."""
+    os.makedirs(os.path.dirname(path), exist_ok=True)
     write_pc2(path, samples, start_frame=FRAMES[0])
     modifier = obj.modifiers.new("Captured", "MESH_CACHE")
     modifier.cache_format = "PC2"

@@ -1,6 +1,7 @@
 """The headless command, run as a new process: ``python -m cloth_retarget SCENE.blend ...``."""
 
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -26,7 +27,8 @@ def scene_file(addon, tmp_path_factory):
     return path
 
 
-def command(scene, out, *extra, frames=FRAMES, rest=FRAMES[0], **overrides):
+def command(scene, out, *extra, frames=FRAMES, rest=FRAMES[0], dry=False, **overrides):
+    """Run the command on ``scene`` writing into ``out`` (``dry``: only return its arguments)."""
     flags = {"source-body": "Woman", "source-cloth": "Skirt", "target-body": "Child",
              "target-cloth": "Skirt.child", **overrides}
     args = [sys.executable, "-m", "cloth_retarget", str(scene)]
@@ -34,7 +36,7 @@ def command(scene, out, *extra, frames=FRAMES, rest=FRAMES[0], **overrides):
         args += [f"--{flag}", value]
     args += ["--frames", str(frames[0]), str(frames[1]), "--rest-frame", str(rest),
              "--output", str(out / "skirt.pc2"), "--report", str(out / "report.json"), *extra]
-    return subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
+    return args if dry else subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
 
 
 def test_a_retarget_writes_pc2_report_and_blend(scene_file, tmp_path):
@@ -110,3 +112,35 @@ def test_every_option_flag_reaches_the_retarget(scene_file, tmp_path):
     assert options["collision_offset"] == pytest.approx(0.006)  # a float property: single precision
     assert options == {**options, "body_oriented_smoothing": 7, "smoothing_passes": 2, "strain_passes": 3,
                        "scale_details": False, "self_collision": True, "detail_mode": "LOCAL"}
+
+
+@pytest.fixture(scope="module")
+def long_scene_file(addon, tmp_path_factory):
+    """The captured skirt over 400 frames (the motion holds after frame 12): a run of seconds."""
+    folder = tmp_path_factory.mktemp("long")
+    blender_scene.build(simulated=False, cache_dir=str(folder))
+    bpy.context.scene.frame_end = 400
+    path = folder / "long.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_stopped_run_leaves_the_earlier_results_as_they_were(long_scene_file, tmp_path, signum):
+    out = tmp_path / "out"
+    out.mkdir()
+    earlier = command(long_scene_file, out, "--save", str(out / "result.blend"), frames=(1, 12))
+    assert earlier.returncode == 0, earlier.stderr
+    before = {path.name: path.read_bytes() for path in out.iterdir()}
+    assert set(before) == {"skirt.pc2", "report.json", "result.blend"}
+    args = command(long_scene_file, out, "--save", str(out / "result.blend"), frames=(1, 400), dry=True)
+    process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in process.stdout:  # stop it in the middle of the frames
+        if "retarget 80/400" in line:
+            process.send_signal(signum)
+            break
+    _, stderr = process.communicate(timeout=120)
+    errors = [line for line in stderr.splitlines() if "cloth_retarget" in line]
+    assert process.returncode == 128 + signum
+    assert len(errors) == 1 and f"stopped by {signal.Signals(signum).name}" in errors[0], stderr
+    assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"

@@ -1,5 +1,7 @@
-"""Bad input is refused with one message naming it, and changes nothing; bindings persist."""
+"""Bad input is refused with one message naming it, before anything is written, and changes
+nothing; problems that leave the results finite are warned about; bindings persist."""
 
+import math
 import os
 
 import bpy
@@ -8,24 +10,30 @@ import pytest
 
 import blender_scene
 from blender_scene import FRAMES
+from cloth_retarget import cli
 from cloth_retarget.blender import binding_store, mesh_cache, pipeline
 from cloth_retarget.blender.shape_key_cache import cache_objects
+from cloth_retarget.core.options import option_specs
+from cloth_retarget.core.pc2 import read_pc2, write_pc2
 
 
 @pytest.fixture
 def scene_objects(addon, tmp_path):
-    objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path))
+    objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path / "caches"))
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
     return objects
 
 
 def snapshot(tmp_path):
+    """What a refused run must leave as it was: objects, files, modifiers, settings, frame."""
+    scene = bpy.context.scene
     return (
         sorted(obj.name for obj in bpy.data.objects),
+        sorted(scene.name for scene in bpy.data.scenes),
         sorted(p.name for p in tmp_path.iterdir()),
-        [m.name for o in bpy.data.objects for m in o.modifiers],
-        bpy.context.scene.get(binding_store.KEY) is not None,
-        bpy.context.scene.frame_current,
+        [(o.name, m.name, m.show_viewport) for o in bpy.data.objects for m in o.modifiers],
+        scene.get(binding_store.KEY) is not None,
+        scene.frame_current,
     )
 
 
@@ -42,8 +50,41 @@ def make_curve():
     return curve
 
 
+def mesh_object(name, vertices, faces):
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(vertices, [], faces)
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def with_nan_vertex(obj):
+    obj.data.vertices[3].co = (math.nan, 0.0, 0.0)
+    obj.data.update()
+    return obj
+
+
+def _shuffled(obj):
+    """A copy of ``obj`` with the same vertex count and other faces."""
+    verts = [v.co[:] for v in obj.data.vertices]
+    faces = [tuple(p.vertices) for p in obj.data.polygons]
+    faces[0] = (faces[0][0], faces[0][1], faces[1][2], faces[0][3])
+    return mesh_object("Shuffled", verts, faces)
+
+
+def _vertices_only(obj):
+    return mesh_object("Points", [v.co[:] for v in obj.data.vertices], [])
+
+
+def _shrinking(obj):
+    """Frames after 6 build the body's faces away (the Build modifier, reversed): fewer vertices."""
+    build = obj.modifiers.new("Build", "BUILD")
+    build.frame_start, build.frame_duration, build.use_reverse = 6, 4, True
+    return obj
+
+
 BAD_INPUTS = {
-    "missing object": (lambda o, c: setattr(c, "target_body", None), "no target body set"),
+    "missing object": (lambda o, c: setattr(c, "target_body", None), "Pick the target body first"),
     "same object twice": (lambda o, c: setattr(c, "target_body", o["source_body"]),
                           "is both the source body and the target body"),
     "empty frame range": (lambda o, c: setattr(c, "frame_end", 0), "is empty"),
@@ -60,24 +101,28 @@ BAD_INPUTS = {
     "different connectivity": (
         lambda o, c: setattr(c, "target_cloth", _shuffled(o["target_cloth"])),
         "different connectivity"),
+    "pin group missing": (lambda o, c: setattr(c, "pin_group", "waist"), "has no vertex group 'waist'"),
+    "target body without vertices": (
+        lambda o, c: setattr(c, "target_body", mesh_object("Nothing", [], [])),
+        "target body 'Nothing' has no vertices at the rest frame 1"),
+    "target body without faces": (
+        lambda o, c: setattr(c, "target_body", _vertices_only(o["target_body"])),
+        "target body 'Points' has no faces"),
+    "NaN in the target cloth": (lambda o, c: with_nan_vertex(o["target_cloth"]),
+                                "target cloth 'Skirt.child' has a coordinate that is not a finite number at "
+                                "frame 1 (vertex 3)"),
+    "NaN in the source body": (lambda o, c: with_nan_vertex(o["source_body"]),
+                               "source body 'Woman' has a coordinate that is not a finite number at frame 1"),
+    "NaN in the target body": (lambda o, c: with_nan_vertex(o["target_body"]),
+                               "target body 'Child' has a coordinate that is not a finite number at frame 1"),
+    "body losing vertices in the range": (lambda o, c: _shrinking(o["target_body"]),
+                                          "it must keep its vertices over the range"),
 }
-
-
-def _shuffled(obj):
-    """A copy of ``obj`` with the same vertex count and other faces."""
-    verts = [v.co[:] for v in obj.data.vertices]
-    faces = [tuple(p.vertices) for p in obj.data.polygons]
-    faces[0] = (faces[0][0], faces[0][1], faces[1][2], faces[0][3])
-    mesh = bpy.data.meshes.new("Shuffled")
-    mesh.from_pydata(verts, [], faces)
-    copy = bpy.data.objects.new("Shuffled", mesh)
-    bpy.context.scene.collection.objects.link(copy)
-    return copy
-
-
-# Bind and Bake write no PC2, so the output path is only Retarget's business.
+#: Bind reads the rest frame only; Bind and Bake write no PC2.
+REST_FRAME_ONLY = {"body losing vertices in the range"}
 CASES = [(case, operator) for case in BAD_INPUTS for operator in ("bind", "bake", "retarget")
-         if operator == "retarget" or not case.startswith("output")]
+         if (operator == "retarget" or not case.startswith("output"))
+         and not (operator == "bind" and case in REST_FRAME_ONLY)]
 
 
 @pytest.mark.parametrize("case, operator", CASES)
@@ -86,8 +131,90 @@ def test_bad_input_is_refused_and_changes_nothing(scene_objects, tmp_path, case,
     breaking(scene_objects, bpy.context.scene.cloth_retarget)
     before = snapshot(tmp_path)
     result, error = run_operator(operator)
-    assert result == {"CANCELLED"} and message in error and "\n" not in error.strip()
+    assert result == {"CANCELLED"} and message in error and "\n" not in error.strip(), error
     assert snapshot(tmp_path) == before
+
+
+def test_a_nan_at_a_later_frame_stops_the_run_and_keeps_the_earlier_result(addon, tmp_path):
+    objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path / "caches"))
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
+    assert run_operator("retarget")[0] == {"FINISHED"}
+    earlier = (tmp_path / "skirt.pc2").read_bytes()
+    cloth = objects["source_cloth"]  # its motion, again, with one coordinate broken at frame 7
+    samples, start, _ = read_pc2(bpy.path.abspath(cloth.modifiers["Captured"].filepath))
+    broken = samples.copy()
+    broken[7 - int(start), 5, 2] = np.nan
+    write_pc2(tmp_path / "broken.pc2", broken, start)
+    cloth.modifiers["Captured"].filepath = str(tmp_path / "broken.pc2")
+    result, error = run_operator("retarget")
+    assert result == {"CANCELLED"}
+    assert "source cloth 'Skirt' has a coordinate that is not a finite number at frame 7 (vertex 5)" in error
+    assert (tmp_path / "skirt.pc2").read_bytes() == earlier, "the partial result is not at the output path"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.pc2", "caches", "skirt.pc2"]
+
+
+def degenerate_and_open(body):
+    """Collapse one triangle fan of the body onto a point, and cut a hole elsewhere."""
+    mesh = body.data
+    polygon = mesh.polygons[len(mesh.polygons) // 2]
+    first = mesh.vertices[polygon.vertices[0]].co.copy()
+    for index in polygon.vertices:
+        mesh.vertices[index].co = first
+    import bmesh
+
+    bm = bmesh.new()
+    bm.from_mesh(mesh)
+    bm.faces.ensure_lookup_table()
+    bmesh.ops.delete(bm, geom=[bm.faces[3]], context="FACES_ONLY")
+    bm.to_mesh(mesh)
+    bm.free()
+    mesh.update()
+
+
+def test_degenerate_and_open_bodies_are_warned_about_and_results_stay_finite(scene_objects, tmp_path):
+    degenerate_and_open(scene_objects["target_body"])
+    assert run_operator("retarget")[0] == {"FINISHED"}
+    report = pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
+    assert any("target body 'Child' has" in w and "triangles of zero area" in w for w in report.warnings)
+    assert any("target body 'Child' is not closed (4 open edges)" in w for w in report.warnings)
+    assert not any("source body" in w for w in report.warnings)
+    samples, _, _ = read_pc2(tmp_path / "skirt.pc2")
+    assert np.isfinite(samples).all()
+    # the panel shows the stored binding's warnings
+    assert binding_store.describe(bpy.context.scene)[2] == report.warnings
+
+
+def test_every_option_has_one_range_for_the_panel_the_flags_and_the_checks(addon):
+    """The settings' hard limits are the option table's; the checks refuse what lies outside."""
+    settings_type = bpy.types.Scene.bl_rna.properties["cloth_retarget"].fixed_type
+    for spec in option_specs():
+        prop = settings_type.properties[spec.name]
+        assert prop.name == spec.label and prop.description == spec.description
+        if spec.minimum is not None:
+            assert prop.hard_min == pytest.approx(spec.minimum) and prop.hard_max == pytest.approx(spec.maximum)
+            for outside in (spec.minimum - (1 if spec.kind is int else 1e-3), spec.maximum * 2 + 1):
+                with pytest.raises(ValueError, match=f"{spec.flag}: .* is outside"):
+                    spec.check(outside, spec.flag)
+
+
+OUT_OF_RANGE = {  # flag values just outside each numeric option's range, and a non-finite one
+    spec.flag: [str(spec.minimum - (1 if spec.kind is int else 1e-3)), str(spec.maximum + 1)]
+    for spec in option_specs() if spec.minimum is not None
+}
+
+
+@pytest.mark.parametrize("flag, value", [(f, v) for f, values in OUT_OF_RANGE.items() for v in values]
+                         + [("--offset", "nan"), ("--max-distance", "inf")])
+def test_the_command_refuses_an_option_outside_its_range(scene_objects, tmp_path, capsys, flag, value):
+    before = snapshot(tmp_path)
+    code = cli.main(["--source-body", "Woman", "--source-cloth", "Skirt", "--target-body", "Child",
+                     "--target-cloth", "Skirt.child", "--frames", "1", "12", "--rest-frame", "1",
+                     "--output", str(tmp_path / "out.pc2"), "--report", str(tmp_path / "out.json"),
+                     flag, value])
+    errors = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(errors) == 1 and errors[0].startswith(f"cloth_retarget: error: {flag}: ")
+    assert "outside" in errors[0] or "not a finite number" in errors[0]
+    assert snapshot(tmp_path)[2:] == before[2:], "nothing written, the settings' objects untouched"
 
 
 def test_only_meshes_can_be_picked_and_others_are_refused(scene_objects):
@@ -129,9 +256,10 @@ def test_save_and_reload_keep_binding_and_settings(scene_objects, tmp_path):
             assert np.array_equal(getattr(getattr(reloaded, side), name),
                                   getattr(getattr(stored, side), name)), (side, name)
     assert reloaded.objects["source_body"] == bpy.data.objects["Woman"]
+    assert reloaded.options == stored.options and reloaded.warnings == stored.warnings
     # retargets without binding again: the stored binding is used as it is
     job = pipeline.job_from_scene(bpy.context.scene)
-    report = pipeline.Task(pipeline.run(job)).run()
+    report = pipeline.Task(pipeline.retarget(job)).run()
     assert report.quality["frames"] == FRAMES[1] - FRAMES[0] + 1
     modifier = mesh_cache.find_modifier(bpy.data.objects["Skirt.child"])
     assert modifier.filepath == "//skirt.pc2", "relative to the saved .blend"

@@ -7,7 +7,7 @@ import pytest
 import blender_scene
 from blender_scene import FRAMES
 from cloth_retarget.blender import binding_store, mesh_cache, pipeline
-from cloth_retarget.blender.mesh_io import local_positions, world_positions
+from cloth_retarget.blender.mesh_io import MeshSample, local_positions
 from cloth_retarget.blender.shape_key_cache import cache_objects
 from cloth_retarget.core.pc2 import read_pc2
 
@@ -73,7 +73,7 @@ def test_the_rest_frame_reproduces_the_target_cloth(scene_objects, tmp_path):
 def test_shape_key_caches_play_the_body_oriented_cloth(scene_objects, tmp_path):
     bpy.ops.cloth_retarget.bake()
     cache = next(o for o in cache_objects() if o["cloth_retarget_role"] == "body_oriented_target")
-    rest = world_positions(scene_objects["target_cloth"], bpy.context.evaluated_depsgraph_get())
+    rest = MeshSample.read(scene_objects["target_cloth"], bpy.context.evaluated_depsgraph_get()).world
     for frame in (FRAMES[0], 6, FRAMES[1]):
         keyed = evaluated_local(cache, frame)
         expected = np.array([v.co for v in cache.data.shape_keys.key_blocks[f"frame {frame}"].data])
@@ -85,7 +85,7 @@ def test_shape_key_caches_play_the_body_oriented_cloth(scene_objects, tmp_path):
 
 def test_retargeted_cloth_stays_out_of_the_target_body(scene_objects, tmp_path):
     bpy.ops.cloth_retarget.retarget()
-    report = pipeline.Task(pipeline.run(pipeline.job_from_scene(bpy.context.scene))).run()
+    report = pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
     assert report.quality["penetration_rate"] == 0.0
     assert report.quality["frames"] == FRAMES[1] - FRAMES[0] + 1
 
@@ -113,7 +113,7 @@ def test_a_moved_and_scaled_target_still_lines_up(scene_objects, tmp_path):
     bpy.ops.cloth_retarget.retarget()
     samples, _, _ = read_pc2(tmp_path / "skirt.pc2")
     assert np.abs(samples[0] - rest).max() < 1e-5, "object-local coordinates of the target cloth"
-    report = pipeline.Task(pipeline.run(pipeline.job_from_scene(bpy.context.scene))).run()
+    report = pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
     assert report.quality["penetration_rate"] == 0.0
 
 
@@ -122,7 +122,7 @@ def test_cancelling_leaves_nothing_behind(scene_objects, tmp_path):
     pipeline.bind(job)
     objects_before = {obj.name for obj in bpy.data.objects}
     meshes_before = {mesh.name for mesh in bpy.data.meshes}
-    task = pipeline.Task(pipeline.run(job, bake_caches=True))
+    task = pipeline.Task(pipeline.retarget(job, bake_caches=True))
     for _ in range(3):
         assert task.step()
     task.cancel()
@@ -147,7 +147,7 @@ def test_a_target_body_with_the_source_mesh_is_bound_to_the_same_triangles(addon
     assert pipeline.bind(job).corresponding_faces
     stored = binding_store.load(bpy.context.scene)
     assert np.array_equal(stored.target.faces, stored.source.faces)
-    report = pipeline.Task(pipeline.run(job)).run()
+    report = pipeline.Task(pipeline.retarget(job)).run()
     played, _, _ = read_pc2(tmp_path / "skirt.pc2")
     rest = local_positions(objects["target_cloth"].data)
     assert np.abs(played[0] - rest).max() < 1e-5, "the rest frame is still the target cloth"

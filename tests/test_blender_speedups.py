@@ -24,7 +24,7 @@ def test_lean_evaluation_matches_the_users_scene(scene_objects, tmp_path, monkey
     pipeline.bind(job)
     with evaluation.Evaluation(job.scene, job.objects) as lean:
         assert lean.lean
-    pipeline.Task(pipeline.run(job)).run()
+    pipeline.Task(pipeline.retarget(job)).run()
     scenes_after = {scene.name for scene in bpy.data.scenes}
     assert scenes_after == {bpy.context.scene.name}, "the evaluation scene is gone"
     cloth_modifier = scene_objects["source_cloth"].modifiers["Cloth"]
@@ -33,7 +33,7 @@ def test_lean_evaluation_matches_the_users_scene(scene_objects, tmp_path, monkey
 
     monkeypatch.setattr(evaluation, "unbaked_simulation_start", lambda objects: 1)  # as if unbaked
     plain_job = pipeline.Job(**{**job.__dict__, "output_path": str(tmp_path / "plain.pc2")})
-    pipeline.Task(pipeline.run(plain_job)).run()
+    pipeline.Task(pipeline.retarget(plain_job)).run()
     lean_samples, plain_samples = read_pc2(tmp_path / "lean.pc2")[0], read_pc2(tmp_path / "plain.pc2")[0]
     assert np.abs(lean_samples - plain_samples).max() < 1e-6
 

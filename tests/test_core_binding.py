@@ -5,6 +5,7 @@ import pytest
 
 from cloth_retarget.core.binding import bind, bind_like, default_plane_distance_floor, nearest_triangles
 from cloth_retarget.core.body_oriented import body_oriented_cloth
+from cloth_retarget.core.options import BindOptions
 from shapes import cylinder_sleeve, rotation, uv_sphere
 
 
@@ -20,13 +21,13 @@ def body_and_cloth():
 
 def test_rest_frame_reproduces_the_cloth_exactly(body_and_cloth):
     body, triangles, cloth = body_and_cloth
-    binding = bind(cloth, body, triangles, k=6, max_distance=0.1)
+    binding = bind(cloth, body, triangles, BindOptions(control_faces=6, max_distance=0.1))
     assert np.abs(body_oriented_cloth(binding, body, triangles) - cloth).max() < 1e-12
 
 
 def test_weights_are_inversely_proportional_to_the_plane_distance(body_and_cloth):
     body, triangles, cloth = body_and_cloth
-    binding = bind(cloth, body, triangles, k=6, max_distance=0.1)
+    binding = bind(cloth, body, triangles, BindOptions(control_faces=6, max_distance=0.1))
     floor = default_plane_distance_floor(body, triangles)
     assert np.allclose(binding.weights.sum(axis=1), 1.0)
     product = binding.weights * np.maximum(np.abs(binding.coords[..., 2]), floor)
@@ -35,7 +36,7 @@ def test_weights_are_inversely_proportional_to_the_plane_distance(body_and_cloth
 
 def test_a_rigid_motion_of_the_body_moves_the_cloth_rigidly(body_and_cloth):
     body, triangles, cloth = body_and_cloth
-    binding = bind(cloth, body, triangles, k=6, max_distance=0.1)
+    binding = bind(cloth, body, triangles, BindOptions(control_faces=6, max_distance=0.1))
     turn = rotation([1, 2, 3], 0.7)
     shift = np.array([0.5, -1.0, 2.0])
     moved = body_oriented_cloth(binding, body @ turn.T + shift, triangles)
@@ -44,7 +45,7 @@ def test_a_rigid_motion_of_the_body_moves_the_cloth_rigidly(body_and_cloth):
 
 def test_a_uniformly_scaled_body_keeps_the_cloth_offset_in_scene_units(body_and_cloth):
     body, triangles, cloth = body_and_cloth
-    binding = bind(cloth, body, triangles, k=1, max_distance=0.1)
+    binding = bind(cloth, body, triangles, BindOptions(control_faces=1, max_distance=0.1))
     grown = body_oriented_cloth(binding, body * 2.0, triangles)
     # the offset h along the normal is kept in metres, the position on the face scales
     radial_before = np.linalg.norm(cloth, axis=1)
@@ -77,7 +78,7 @@ def test_candidates_restrict_the_search_to_the_same_answer():
 def test_a_sleeve_follows_a_bending_arm():
     arm, arm_triangles = cylinder_sleeve(0.05, 0.6, rings=13, segments=16)
     sleeve, _ = cylinder_sleeve(0.06, 0.6, rings=13, segments=16)
-    binding = bind(sleeve, arm, arm_triangles, k=4, max_distance=0.05)
+    binding = bind(sleeve, arm, arm_triangles, BindOptions(control_faces=4, max_distance=0.05))
     # bend the lower half of the arm by 90 degrees about the elbow at z = 0.3
     bend = rotation([1, 0, 0], np.pi / 2)
     elbow = np.array([0, 0, 0.3])
@@ -92,7 +93,7 @@ def test_a_sleeve_follows_a_bending_arm():
 
 def test_a_reshaped_body_binds_to_the_same_faces_and_reproduces_its_own_rest(body_and_cloth):
     body, triangles, cloth = body_and_cloth
-    source = bind(cloth, body, triangles, k=6, max_distance=0.1)
+    source = bind(cloth, body, triangles, BindOptions(control_faces=6, max_distance=0.1))
     wide = body * np.array([1.4, 1.0, 0.8])  # another shape of the same mesh
     wide_cloth = cloth * np.array([1.4, 1.0, 0.8])
     target = bind_like(source, wide_cloth, wide, triangles)
@@ -100,7 +101,7 @@ def test_a_reshaped_body_binds_to_the_same_faces_and_reproduces_its_own_rest(bod
     assert np.array_equal(target.weights, source.weights)
     assert np.abs(body_oriented_cloth(target, wide, triangles) - wide_cloth).max() < 1e-12
     # bound on its own, the reshaped body picks other triangles for some vertices
-    assert not np.array_equal(bind(wide_cloth, wide, triangles, k=6, max_distance=0.1).faces, source.faces)
+    assert not np.array_equal(bind(wide_cloth, wide, triangles, BindOptions(control_faces=6, max_distance=0.1)).faces, source.faces)
 
 
 def test_body_oriented_cloth_is_the_weighted_sum_of_its_faces_over_several_blocks():
@@ -111,7 +112,7 @@ def test_body_oriented_cloth_is_the_weighted_sum_of_its_faces_over_several_block
     rng = np.random.default_rng(4)
     cloth = rng.normal(size=(2 * body_oriented.BLOCK_ROWS + 17, 3))
     cloth *= rng.uniform(0.31, 0.4, size=(len(cloth), 1)) / np.linalg.norm(cloth, axis=1, keepdims=True)
-    binding = bind(cloth, body, triangles, k=4, max_distance=0.2)
+    binding = bind(cloth, body, triangles, BindOptions(control_faces=4, max_distance=0.2))
     moved = body * np.array([1.2, 0.9, 1.1]) + rng.normal(scale=0.01, size=body.shape)
     v0, e1, e2, normal = triangle_frames(moved, triangles[binding.faces.ravel()])
     a, b, h = (binding.coords[..., i].reshape(-1, 1) for i in range(3))

@@ -5,6 +5,7 @@ import struct
 import numpy as np
 import pytest
 
+from cloth_retarget.core.files import Outputs
 from cloth_retarget.core.pc2 import PC2Writer, read_pc2, write_pc2
 from cloth_retarget.core.quality import QualityAccumulator, penetration
 
@@ -30,8 +31,8 @@ def test_a_failed_write_leaves_no_file_and_keeps_the_old_one(tmp_path):
     write_pc2(path, np.zeros((1, 2, 3), np.float32), start_frame=1)
     before = path.read_bytes()
     with pytest.raises(RuntimeError):
-        with PC2Writer(path, 2, start_frame=1) as writer:
-            writer.write(np.ones((2, 3)))
+        with Outputs() as outputs:
+            PC2Writer(outputs.open(path), 2, start_frame=1).write(np.ones((2, 3)))
             raise RuntimeError("cancelled")
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["cloth.pc2"]

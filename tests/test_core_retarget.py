@@ -6,9 +6,10 @@ import pytest
 from cloth_retarget.core.binding import bind
 from cloth_retarget.core.collision import (BodySurface, BruteForceHits, BruteForceSurface,
                                            Proximity, push_out_of_body, shorten_piercing_details)
-from cloth_retarget.core.detail import DetailMode, size_ratio, transfer_details
+from cloth_retarget.core.detail import size_ratio, transfer_details
 from cloth_retarget.core.mesh import local_frames, tangent_neighbors, unique_edges, vertex_triangles
-from cloth_retarget.core.retarget import RestState, Retargeter, RetargetOptions
+from cloth_retarget.core.options import BindOptions, DetailMode, RetargetOptions
+from cloth_retarget.core.retarget import RestState, Retargeter
 from shapes import cylinder_sleeve, rotation, uv_sphere
 
 
@@ -72,8 +73,8 @@ def skirt_case(target_scale=1.0, offset=0.004):
     body, body_triangles = uv_sphere(0.3, rings=16, segments=32)
     cloth, cloth_triangles = uv_sphere(0.34, rings=10, segments=20)
     target_body, target_cloth = body * target_scale, cloth * target_scale
-    source_binding = bind(cloth, body, body_triangles, k=4, max_distance=0.1)
-    target_binding = bind(target_cloth, target_body, body_triangles, k=4, max_distance=0.1)
+    source_binding = bind(cloth, body, body_triangles, BindOptions(control_faces=4, max_distance=0.1))
+    target_binding = bind(target_cloth, target_body, body_triangles, BindOptions(control_faces=4, max_distance=0.1))
     rest_distance = surface(target_body, body_triangles).sample(target_cloth)[2]
     rest = RestState(source_binding, target_binding, body_triangles, body_triangles,
                      cloth_triangles, unique_edges(cloth_triangles), cloth, target_cloth,

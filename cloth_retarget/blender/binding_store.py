@@ -6,30 +6,34 @@ buffers, with the objects and vertex counts it was made for so stale bindings ar
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import bpy
 import numpy as np
 
 from ..core.binding import Binding
+from ..core.options import ROLE_NAMES, BindOptions
 
 KEY = "cloth_retarget_binding"
-FORMAT_VERSION = 1
-ROLES = ("source_body", "source_cloth", "target_body", "target_cloth")
+FORMAT_VERSION = 2
 
 
 @dataclass(frozen=True)
 class StoredBinding:
-    """Both bindings and what the rest frame fixed, as read back from the scene."""
+    """Both bindings and what the rest frame fixed."""
 
     rest_frame: int
-    objects: dict[str, bpy.types.Object | None]
-    vertex_counts: dict[str, int]
+    objects: dict[str, bpy.types.Object | None]  #: by role name
+    vertex_counts: dict[str, int]  #: by role name
     source: Binding
     target: Binding
-    target_rest_distance: np.ndarray
-    k: int
-    max_distance: float
+    target_rest_distance: np.ndarray  #: (N,) signed distance of the target cloth to its body at rest
+    options: BindOptions
+    #: the bodies share their mesh, so the target cloth is bound to the source's triangles
+    corresponding_faces: bool
+    out_of_reach: dict[str, int]  #: cloth vertices with no body triangle within max distance, by side
+    warnings: tuple[str, ...]  #: problems of the input meshes that leave the results finite
 
 
 def _pack(binding: Binding) -> dict:
@@ -58,19 +62,19 @@ def _unpack(group) -> Binding:
     )
 
 
-def save(scene: bpy.types.Scene, rest_frame: int, objects: dict[str, bpy.types.Object],
-         vertex_counts: dict[str, int], source: Binding, target: Binding,
-         target_rest_distance: np.ndarray, k: int, max_distance: float) -> None:
+def save(scene: bpy.types.Scene, stored: StoredBinding) -> None:
     scene[KEY] = {
         "version": FORMAT_VERSION,
-        "rest_frame": rest_frame,
-        "objects": {role: objects[role] for role in ROLES},
-        "vertex_counts": {role: int(vertex_counts[role]) for role in ROLES},
-        "source": _pack(source),
-        "target": _pack(target),
-        "target_rest_distance": np.ascontiguousarray(target_rest_distance, dtype=np.float64),
-        "k": k,
-        "max_distance": max_distance,
+        "rest_frame": stored.rest_frame,
+        "objects": {role: stored.objects[role] for role in ROLE_NAMES},
+        "vertex_counts": {role: int(stored.vertex_counts[role]) for role in ROLE_NAMES},
+        "source": _pack(stored.source),
+        "target": _pack(stored.target),
+        "target_rest_distance": np.ascontiguousarray(stored.target_rest_distance, dtype=np.float64),
+        "options": dataclasses.asdict(stored.options),
+        "corresponding_faces": stored.corresponding_faces,
+        "out_of_reach": dict(stored.out_of_reach),
+        "warnings": list(stored.warnings),
     }
 
 
@@ -80,22 +84,24 @@ def load(scene: bpy.types.Scene) -> StoredBinding | None:
         return None
     return StoredBinding(
         rest_frame=int(group["rest_frame"]),
-        objects={role: group["objects"].get(role) for role in ROLES},
-        vertex_counts={role: int(group["vertex_counts"][role]) for role in ROLES},
+        objects={role: group["objects"].get(role) for role in ROLE_NAMES},
+        vertex_counts={role: int(group["vertex_counts"][role]) for role in ROLE_NAMES},
         source=_unpack(group["source"]),
         target=_unpack(group["target"]),
         target_rest_distance=_array(group["target_rest_distance"], np.float64),
-        k=int(group["k"]),
-        max_distance=float(group["max_distance"]),
+        options=BindOptions(**group["options"].to_dict()),
+        corresponding_faces=bool(group["corresponding_faces"]),
+        out_of_reach={side: int(count) for side, count in group["out_of_reach"].items()},
+        warnings=tuple(str(line) for line in group["warnings"]),
     )
 
 
-def describe(scene: bpy.types.Scene) -> tuple[int, int] | None:
-    """Rest frame and cloth vertex count of the stored binding, without reading its arrays."""
+def describe(scene: bpy.types.Scene) -> tuple[int, int, list[str]] | None:
+    """Rest frame, cloth vertex count and warnings of the stored binding, without its arrays."""
     group = scene.get(KEY)
     if group is None or group.get("version") != FORMAT_VERSION:
         return None
-    return int(group["rest_frame"]), int(group["vertex_counts"]["source_cloth"])
+    return int(group["rest_frame"]), int(group["vertex_counts"]["source_cloth"]), list(group["warnings"])
 
 
 def clear(scene: bpy.types.Scene) -> bool:

@@ -1,4 +1,4 @@
-"""Evaluating only what a retarget reads, frame by frame.
+"""Evaluating only what a retarget reads, frame by frame, and putting everything back after.
 
 ``scene.frame_set`` evaluates everything in the user's scene: other characters, other cloth
 simulations, and the Collision modifiers that rebuild a BVH tree of each body every frame (on
@@ -11,13 +11,21 @@ simulation among the inputs is baked, the inputs are evaluated in a temporary sc
   switched off for the time of the run (put back afterwards: a bake is never reset by that).
 
 With an unbaked simulation among the inputs the user's scene itself is stepped through, every
-frame in order from the simulation's start, as the solver needs. Nothing of this outlives the
-run: the temporary scene and copies are removed, the settings put back, the frame restored.
+frame in order from the simulation's start, as the solver needs.
+
+Our own Mesh Cache modifier on the target cloth is muted for the time of the run: the cloth is
+read as the user made it, not as the last retarget played it.
+
+Nothing of this outlives the run: the temporary scene and copies are removed, the settings put
+back, the frame restored. :meth:`Evaluation.suspend` does the same in the middle of a run (while
+the user saves the .blend, say) and :meth:`Evaluation.resume` sets it up again.
 """
 
 from __future__ import annotations
 
 import bpy
+
+from . import mesh_cache
 
 SIMULATIONS = {"CLOTH", "SOFT_BODY"}
 #: Modifiers that only feed simulations (no effect on the evaluated mesh).
@@ -36,31 +44,64 @@ def unbaked_simulation_start(objects: list[bpy.types.Object]) -> int | None:
 
 
 class Evaluation:
-    """Use as a context manager: :meth:`go` to a frame, then read :meth:`object` for a role."""
+    """Use as a context manager: :meth:`go` to a frame, then read :meth:`object` for a role.
 
-    def __init__(self, scene: bpy.types.Scene, objects: dict[str, bpy.types.Object]):
+    ``objects`` by role; ``muted`` the objects whose own Mesh Cache modifier is switched off.
+    """
+
+    def __init__(self, scene: bpy.types.Scene, objects: dict[str, bpy.types.Object],
+                 muted: tuple[bpy.types.Object, ...] = ()):
         self.user_scene = scene
         self._objects = objects
+        self._muted = muted
         self._simulation_start = unbaked_simulation_start(list(objects.values()))
         self.lean = self._simulation_start is None
         self._evaluated: dict[str, bpy.types.Object] = dict(objects)
         self._scene: bpy.types.Scene | None = None
         self._copies: list[bpy.types.Object] = []
         self._switched: list[bpy.types.ClothCollisionSettings] = []
+        self._unmuted: list[bpy.types.Modifier] = []
         self._last: int | None = None
+        self._current: tuple[int, bpy.types.Depsgraph] | None = None  # the frame evaluated last
         self._user_frame = (scene.frame_current, scene.frame_subframe)
+        self.suspended = False
 
     def __enter__(self) -> Evaluation:
-        if self.lean:
-            try:
-                self._make_scene()
-            except BaseException:
-                self._clean_up()
-                raise
+        try:
+            self._set_up()
+        except BaseException:
+            self._clean_up()
+            raise
         return self
 
     def __exit__(self, *exc_info) -> None:
         self._clean_up()
+        if not self.lean:  # the user's scene was stepped through: put it back on its frame
+            frame, subframe = self._user_frame
+            self.user_scene.frame_set(frame, subframe=subframe)
+
+    def suspend(self) -> None:
+        """Put the user's data back as the user had it, in the middle of a run. (Stepping an
+        unbaked simulation through the user's scene keeps its frame: going back would reset
+        the simulation.)"""
+        if not self.suspended:
+            self._clean_up()
+            self.suspended = True
+
+    def resume(self) -> None:
+        """Set the run's evaluation up again after :meth:`suspend`."""
+        if self.suspended:
+            self.suspended = False
+            self._set_up()
+
+    def _set_up(self) -> None:
+        for obj in self._muted:
+            modifier = mesh_cache.find_modifier(obj)
+            if modifier is not None and modifier.show_viewport:
+                modifier.show_viewport = False
+                self._unmuted.append(modifier)
+        if self.lean:
+            self._make_scene()
 
     def _make_scene(self) -> None:
         user = self.user_scene
@@ -92,9 +133,11 @@ class Evaluation:
         if self._scene is not None:
             bpy.data.scenes.remove(self._scene)
             self._scene = None
-        if not self.lean:  # the user's scene was stepped through: put it back on its frame
-            frame, subframe = self._user_frame
-            self.user_scene.frame_set(frame, subframe=subframe)
+        self._evaluated = dict(self._objects)
+        self._current = None
+        for modifier in self._unmuted:
+            modifier.show_viewport = True
+        self._unmuted.clear()
 
     def object(self, role: str) -> bpy.types.Object:
         """The object to read for ``role`` at the current frame (maybe a copy: read, never edit)."""
@@ -102,14 +145,20 @@ class Evaluation:
 
     def go(self, frame: int) -> bpy.types.Depsgraph:
         """Evaluate ``frame``; returns the depsgraph to read the objects from."""
+        self.resume()
+        if self._current is not None and self._current[0] == frame:
+            return self._current[1]
         if self._scene is not None:
             self._scene.frame_set(frame)
-            return self._scene.view_layers[0].depsgraph
-        scene, start = self.user_scene, self._simulation_start
-        if frame > start:
-            resume = start if self._last is None or self._last >= frame else self._last + 1
-            for previous in range(max(resume, start), frame):
-                scene.frame_set(previous)
-        scene.frame_set(frame)
-        self._last = frame
-        return bpy.context.evaluated_depsgraph_get()
+            depsgraph = self._scene.view_layers[0].depsgraph
+        else:
+            scene, start = self.user_scene, self._simulation_start
+            if frame > start:
+                resume = start if self._last is None or self._last >= frame else self._last + 1
+                for previous in range(max(resume, start), frame):
+                    scene.frame_set(previous)
+            scene.frame_set(frame)
+            self._last = frame
+            depsgraph = bpy.context.evaluated_depsgraph_get()
+        self._current = (frame, depsgraph)
+        return depsgraph

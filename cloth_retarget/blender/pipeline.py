@@ -1,42 +1,44 @@
-"""The one path the N-panel and the command line share: validate, bind, bake, retarget.
+"""The one path the N-panel and the command line share: check a job, bind, bake, retarget.
 
-Long stages are generators that yield :class:`Progress` after every frame, so the UI can draw
-progress and cancel between frames; :class:`Task` drives them. Whatever happens, the scene's
-current frame is restored and nothing half-made is left behind (PC2 files are written to a
-temporary file and renamed, shape-key caches are linked only when complete).
+Every command opens the job's :class:`Inputs` once: each input checked and read at the rest
+frame before anything is written. :func:`bake` and :func:`retarget` are generators that yield
+:class:`Progress` after every frame, so the UI can draw progress and cancel between frames;
+:class:`Task` drives them. Whatever happens, the user's scene is left as it was (evaluation.py),
+files appear whole or not at all (core/files.py), and shape-key caches and a new binding are
+stored only once the run is complete.
 """
 
 from __future__ import annotations
 
-import contextlib
+import dataclasses
 import os
 import time
 from collections import defaultdict
-from dataclasses import asdict, dataclass, field
-from typing import Generator, Iterator
+from dataclasses import dataclass, field
+from typing import Callable, Generator
 
 import bpy
 import numpy as np
 
 from ..core.binding import bind as bind_cloth, bind_like
+from ..core.checks import body_warnings, first_non_finite
 from ..core.collision import BodySurface
-from ..core.detail import DetailMode
+from ..core.files import Outputs
+from ..core.mesh import to_local
+from ..core.options import (ROLE_NAMES, ROLES, BindOptions, OptionError, RetargetOptions, as_plain,
+                            option_specs, options_from)
 from ..core.pc2 import PC2Writer
-from ..core.quality import QualityAccumulator
-from ..core.retarget import RestState, Retargeter, RetargetOptions
+from ..core.quality import QualityAccumulator, body_height
+from ..core.retarget import RestState, Retargeter
+from ..core.topology import Topology
 from . import binding_store, mesh_cache
+from .binding_store import StoredBinding
 from .evaluation import Evaluation
-from .mesh_io import (Topology, body_height, evaluated_mesh, local_positions, read_topology,
-                      to_local, to_world, world_matrix, world_normals)
+from .mesh_io import MeshSample, evaluated_mesh, read_topology, world_matrix, world_normals
 from .proximity import BVHFirstHits, BVHNearestTriangles
 from .shape_key_cache import ShapeKeyCache
 
-ROLE_LABELS = {
-    "source_body": "source body",
-    "source_cloth": "source cloth",
-    "target_body": "target body",
-    "target_cloth": "target cloth",
-}
+LABELS = {role.name: role.label.lower() for role in ROLES}
 #: BVH range query: polygons kept per cloth vertex as binding candidates.
 CANDIDATE_POLYGONS = 32
 #: Detail vectors shorter than this cannot pierce anything but their own triangles (scene units).
@@ -56,74 +58,58 @@ class Progress:
 
 @dataclass(frozen=True)
 class Job:
-    """Everything one retarget needs, read from the scene's settings (see properties.py)."""
+    """Everything one run needs, as the scene's settings say (see properties.py)."""
 
     scene: bpy.types.Scene
-    source_body: bpy.types.Object | None
-    source_cloth: bpy.types.Object | None
-    target_body: bpy.types.Object | None
-    target_cloth: bpy.types.Object | None
+    objects: dict[str, bpy.types.Object | None]  #: by role name (core.options.ROLE_NAMES)
     frame_start: int
     frame_end: int
     rest_frame: int
-    k: int
-    max_distance: float
+    bind_options: BindOptions
     options: RetargetOptions
     pin_group: str
     output_path: str
 
     @property
-    def objects(self) -> dict[str, bpy.types.Object]:
-        return {role: getattr(self, role) for role in ROLE_LABELS}
-
-    @property
     def frames(self) -> range:
         return range(self.frame_start, self.frame_end + 1)
+
+    def name(self, role: str) -> str:
+        """``source body 'Woman'``: how messages name a role's object."""
+        return f"{LABELS[role]} '{self.objects[role].name}'"
 
 
 def job_from_scene(scene: bpy.types.Scene) -> Job:
     """The job the scene's Cloth Retarget settings describe."""
     settings = scene.cloth_retarget
+    try:
+        bind_options, options = options_from({spec.name: getattr(settings, spec.name) for spec in option_specs()})
+    except OptionError as error:
+        raise RetargetError(str(error)) from None
     return Job(
-        scene=scene,
-        source_body=settings.source_body,
-        source_cloth=settings.source_cloth,
-        target_body=settings.target_body,
-        target_cloth=settings.target_cloth,
-        frame_start=settings.frame_start,
-        frame_end=settings.frame_end,
-        rest_frame=settings.rest_frame,
-        k=settings.control_faces,
-        max_distance=settings.max_distance,
-        options=RetargetOptions(
-            detail_mode=DetailMode(settings.detail_mode),
-            scale_details=settings.scale_details,
-            collision_offset=settings.collision_offset,
-            self_collision=settings.self_collision,
-            smoothing_passes=settings.smoothing_passes,
-            body_oriented_smoothing=settings.body_oriented_smoothing,
-            strain_passes=settings.strain_passes,
-        ),
-        pin_group=settings.pin_group,
+        scene=scene, objects={role: getattr(settings, role) for role in ROLE_NAMES},
+        frame_start=settings.frame_start, frame_end=settings.frame_end, rest_frame=settings.rest_frame,
+        bind_options=bind_options, options=options, pin_group=settings.pin_group,
         output_path=bpy.path.abspath(settings.output_path),
     )
 
 
-# --- validation -------------------------------------------------------------------------------
+# --- checks -----------------------------------------------------------------------------------
 
 
-def validate(job: Job, need_output: bool = True) -> None:
-    """Raise :class:`RetargetError` naming the first problem with ``job``; change nothing."""
+def check_job(job: Job, writes_output: bool) -> None:
+    """Raise :class:`RetargetError` naming the first problem of ``job`` that can be seen without
+    evaluating the scene; change nothing."""
     seen: dict[str, str] = {}
-    for role, label in ROLE_LABELS.items():
-        obj = getattr(job, role)
+    for role in ROLE_NAMES:
+        obj = job.objects[role]
         if obj is None:
-            raise RetargetError(f"no {label} set")
+            raise RetargetError(f"no {LABELS[role]} set")
         if obj.type != "MESH":
-            raise RetargetError(f"{label} '{obj.name}' is not a mesh (it is a {obj.type.lower()})")
+            raise RetargetError(f"{job.name(role)} is not a mesh (it is a {obj.type.lower()})")
         if obj.name in seen:
-            raise RetargetError(f"'{obj.name}' is both the {seen[obj.name]} and the {label}")
-        seen[obj.name] = label
+            raise RetargetError(f"'{obj.name}' is both the {seen[obj.name]} and the {LABELS[role]}")
+        seen[obj.name] = LABELS[role]
     scene = job.scene
     if job.frame_end < job.frame_start:
         raise RetargetError(f"frame range {job.frame_start}..{job.frame_end} is empty")
@@ -136,29 +122,9 @@ def validate(job: Job, need_output: bool = True) -> None:
         raise RetargetError(
             f"rest frame {job.rest_frame} is outside the frame range {job.frame_start}..{job.frame_end}"
         )
-    if job.k < 1:
-        raise RetargetError(f"control faces must be at least 1, not {job.k}")
-    if not job.max_distance > 0:
-        raise RetargetError(f"max distance must be positive, not {job.max_distance}")
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    source = read_topology(evaluated_mesh(job.source_cloth, depsgraph))
-    with own_cache_muted(job.target_cloth):
-        target = read_topology(evaluated_mesh(job.target_cloth, bpy.context.evaluated_depsgraph_get()))
-    if source.num_vertices != target.num_vertices:
-        raise RetargetError(
-            f"source cloth '{job.source_cloth.name}' has {source.num_vertices} vertices, target "
-            f"cloth '{job.target_cloth.name}' has {target.num_vertices}: they must be the same mesh"
-        )
-    if not source.same_connectivity(target):
-        raise RetargetError(
-            f"source cloth '{job.source_cloth.name}' and target cloth '{job.target_cloth.name}' "
-            "have the same vertex count but different connectivity"
-        )
-    if source.num_vertices == 0:
-        raise RetargetError(f"source cloth '{job.source_cloth.name}' has no vertices")
-    if job.pin_group and job.pin_group not in job.source_cloth.vertex_groups:
-        raise RetargetError(f"source cloth '{job.source_cloth.name}' has no vertex group '{job.pin_group}'")
-    if need_output:
+    if job.pin_group and job.pin_group not in job.objects["source_cloth"].vertex_groups:
+        raise RetargetError(f"{job.name('source_cloth')} has no vertex group '{job.pin_group}'")
+    if writes_output:
         check_writable(job.output_path, "output")
 
 
@@ -175,48 +141,135 @@ def check_writable(path: str, what: str) -> None:
         raise RetargetError(f"{what} '{path}' is not writable")
 
 
-# --- scene helpers ----------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def own_cache_muted(obj: bpy.types.Object) -> Iterator[None]:
-    """Evaluate ``obj`` without our own Mesh Cache modifier: the cloth as the user made it."""
-    modifier = mesh_cache.find_modifier(obj)
-    if modifier is None or not modifier.show_viewport:
-        yield
-        return
-    modifier.show_viewport = False
-    try:
-        yield
-    finally:
-        modifier.show_viewport = True
-
-
 @dataclass
-class MeshSample:
-    """One object's evaluated mesh at one frame."""
+class FrameMeshes:
+    """The inputs of one frame, in world space."""
 
-    local: np.ndarray  #: (V, 3) object space
-    matrix: np.ndarray  #: (4, 4) world matrix
-    world: np.ndarray  #: (V, 3) world space
-
-    @classmethod
-    def read(cls, obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshSample:
-        local = local_positions(evaluated_mesh(obj, depsgraph))
-        matrix = world_matrix(obj, depsgraph)
-        return cls(local, matrix, to_world(local, matrix))
+    depsgraph: bpy.types.Depsgraph
+    source_body: np.ndarray  #: (M_s, 3)
+    target_body: MeshSample
+    source_cloth: np.ndarray | None  #: (N, 3), when read
+    target_cloth_matrix: np.ndarray  #: (4, 4)
 
 
-def body_surface(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, topology: Topology,
-                 sample: MeshSample) -> BodySurface:
-    """The body at this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
-    query = BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix)
-    normals = world_normals(evaluated_mesh(obj, depsgraph), sample.matrix)
-    return BodySurface(sample.world, topology.triangles, query, normals)
+class Inputs:
+    """A checked job with its four meshes read at the rest frame; a context manager that owns
+    the frame-by-frame evaluation (evaluation.py) and gives every later frame, checked too.
+
+    ``extra`` objects (by name) are evaluated alongside, unchecked (the demo's references).
+    """
+
+    def __init__(self, job: Job, writes_output: bool, extra: dict[str, bpy.types.Object] | None = None):
+        check_job(job, writes_output)
+        self.job = job
+        self._extra = extra or {}
+        self.evaluation: Evaluation | None = None
+        self.topology: dict[str, Topology] = {}
+        self.rest: dict[str, MeshSample] = {}
+        self.pinned: np.ndarray | None = None
+        self.warnings: list[str] = []
+
+    def __enter__(self) -> Inputs:
+        job = self.job
+        self.evaluation = Evaluation(job.scene, {**job.objects, **self._extra}, muted=(job.objects["target_cloth"],))
+        self.evaluation.__enter__()
+        _ACTIVE.append(self.evaluation)
+        try:
+            self._read_rest()
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        _ACTIVE.remove(self.evaluation)
+        self.evaluation.__exit__(*exc_info)
+
+    def _read_rest(self) -> None:
+        job, frame = self.job, self.job.rest_frame
+        depsgraph = self.evaluation.go(frame)
+        for role in ROLE_NAMES:
+            obj = self.evaluation.object(role)
+            mesh = evaluated_mesh(obj, depsgraph)
+            if not len(mesh.vertices):
+                raise RetargetError(f"{job.name(role)} has no vertices at the rest frame {frame}")
+            if not len(mesh.polygons):
+                raise RetargetError(f"{job.name(role)} has no faces at the rest frame {frame}")
+            self.topology[role] = read_topology(mesh)
+            self.rest[role] = MeshSample.read(obj, depsgraph)
+            self._check_finite(role, self.rest[role].world, frame)
+        source, target = self.topology["source_cloth"], self.topology["target_cloth"]
+        if source.num_vertices != target.num_vertices:
+            raise RetargetError(
+                f"{job.name('source_cloth')} has {source.num_vertices} vertices, {job.name('target_cloth')} "
+                f"has {target.num_vertices}: they must be the same mesh"
+            )
+        if not source.same_connectivity(target):
+            raise RetargetError(f"{job.name('source_cloth')} and {job.name('target_cloth')} have the same "
+                                "vertex count but different connectivity")
+        self.pinned = pinned_vertices(job, source.num_vertices)
+        for role in ("source_body", "target_body"):
+            self.warnings += body_warnings(job.name(role), self.rest[role].world, self.topology[role].triangles)
+
+    def _check_finite(self, role: str, positions: np.ndarray, frame: int) -> None:
+        bad = first_non_finite(positions)
+        if bad is not None:
+            raise RetargetError(f"{self.job.name(role)} has a coordinate that is not a finite number at "
+                                f"frame {frame} (vertex {bad})")
+
+    def _checked(self, role: str, sample: MeshSample, frame: int, expected: int) -> MeshSample:
+        if len(sample.world) != expected:
+            raise RetargetError(f"{self.job.name(role)} has {len(sample.world)} vertices at frame {frame} but "
+                                f"had {expected} at the rest frame: it must keep its vertices over the range")
+        self._check_finite(role, sample.world, frame)
+        return sample
+
+    def read_frame(self, frame: int, cloth: bool = True) -> FrameMeshes:
+        """Evaluate ``frame`` and read the bodies, the target cloth's matrix and (``cloth``) the
+        source cloth, each checked: same vertex count as at rest, finite coordinates."""
+        depsgraph = self.evaluation.go(frame)
+        read = self.evaluation.object
+
+        def sample(role: str) -> MeshSample:
+            return self._checked(role, MeshSample.read(read(role), depsgraph), frame, len(self.rest[role].world))
+
+        matrix = world_matrix(read("target_cloth"), depsgraph)
+        if not np.isfinite(matrix).all():
+            raise RetargetError(f"{self.job.name('target_cloth')} has a transform that is not finite at frame {frame}")
+        return FrameMeshes(
+            depsgraph=depsgraph,
+            source_body=sample("source_body").world,
+            target_body=sample("target_body"),
+            source_cloth=sample("source_cloth").world if cloth else None,
+            target_cloth_matrix=matrix,
+        )
+
+    def body_surface(self, meshes: FrameMeshes) -> BodySurface:
+        """The target body of this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
+        obj, sample = self.evaluation.object("target_body"), meshes.target_body
+        query = BVHNearestTriangles(obj, meshes.depsgraph, self.topology["target_body"], sample.local, sample.matrix)
+        normals = world_normals(evaluated_mesh(obj, meshes.depsgraph), sample.matrix)
+        return BodySurface(sample.world, self.topology["target_body"].triangles, query, normals)
 
 
-def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
-    """Vertices (N,) bool with more than half weight in the cloth's vertex group ``group_name``."""
+#: The evaluations of the runs going on (a modal run in the GUI: see operators.py).
+_ACTIVE: list[Evaluation] = []
+
+
+def suspend_runs() -> None:
+    """Put the user's data back as the user had it while runs go on (before a save, say)."""
+    for evaluation in _ACTIVE:
+        evaluation.suspend()
+
+
+def resume_runs() -> None:
+    for evaluation in _ACTIVE:
+        evaluation.resume()
+
+
+def pinned_vertices(job: Job, count: int) -> np.ndarray | None:
+    """Vertices (N,) bool with more than half weight in the source cloth's pin group, if any."""
+    cloth, group_name = job.objects["source_cloth"], job.pin_group
     if not group_name:
         return None
     if len(cloth.data.vertices) != count:
@@ -224,260 +277,269 @@ def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.
                             f"{len(cloth.data.vertices)} vertices, not {count}")
     group = cloth.vertex_groups[group_name].index
     weights = np.zeros(count)
-    for vertex in cloth.data.vertices:  # once per retarget; there is no bulk read of weights
+    for vertex in cloth.data.vertices:  # once per run; there is no bulk read of weights
         for element in vertex.groups:
             if element.group == group:
                 weights[vertex.index] = element.weight
     return weights > 0.5
 
 
-def _check_count(job: Job, role: str, count: int, expected: int, frame: int) -> None:
-    if count != expected:
-        obj = getattr(job, role)
-        raise RetargetError(
-            f"{ROLE_LABELS[role]} '{obj.name}' has {count} vertices at frame {frame} but had "
-            f"{expected} when bound: bind again"
-        )
-
-
 # --- step 1: bind -----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class BindSummary:
-    rest_frame: int
-    vertices: int
-    out_of_reach: dict[str, int]  #: cloth vertices with no body triangle within max distance
-    open_body_edges: dict[str, int]  #: edges of each body used by one face only (0: closed)
-    seconds: float
-    #: the bodies share their mesh, so the target cloth is bound to the source's triangles
-    corresponding_faces: bool = False
+def make_binding(inputs: Inputs) -> StoredBinding:
+    """Register both cloths to their bodies at the rest frame (not stored: see :func:`bind`)."""
+    job, evaluation = inputs.job, inputs.evaluation
+    depsgraph = evaluation.go(job.rest_frame)
+    bindings, out_of_reach = {}, {}
+    corresponding = False
+    for side in ("source", "target"):
+        body, topology = f"{side}_body", inputs.topology[f"{side}_body"]
+        body_sample, cloth = inputs.rest[body], inputs.rest[f"{side}_cloth"].world
+        query = BVHNearestTriangles(evaluation.object(body), depsgraph, topology, body_sample.local,
+                                    body_sample.matrix)
+        candidates, in_reach = query.range_candidates(cloth, job.bind_options.max_distance, CANDIDATE_POLYGONS)
+        out_of_reach[side] = int(np.count_nonzero(~in_reach))
+        # Bodies with one mesh (one character reshaped): the target follows the same body parts
+        # as the source, whichever triangles are nearest on each (measured on the demo: less
+        # stretch, closer to re-simulation).
+        corresponding = side == "target" and np.array_equal(topology.triangles,
+                                                            inputs.topology["source_body"].triangles)
+        if corresponding:
+            bindings[side] = bind_like(bindings["source"], cloth, body_sample.world, topology.triangles)
+        else:
+            bindings[side] = bind_cloth(cloth, body_sample.world, topology.triangles, job.bind_options, candidates)
+        if side == "target":
+            rest_distance = BodySurface(body_sample.world, topology.triangles, query).sample(cloth)[2]
+    return StoredBinding(
+        rest_frame=job.rest_frame, objects=dict(job.objects),
+        vertex_counts={role: len(sample.world) for role, sample in inputs.rest.items()},
+        source=bindings["source"], target=bindings["target"], target_rest_distance=rest_distance,
+        options=job.bind_options, corresponding_faces=corresponding, out_of_reach=out_of_reach,
+        warnings=tuple(inputs.warnings),
+    )
 
 
-def bind(job: Job) -> BindSummary:
-    """Register both cloths to their bodies at the rest frame and store it in the scene."""
-    started = time.perf_counter()
-    validate(job, need_output=False)
-    scene = job.scene
-    with own_cache_muted(job.target_cloth), Evaluation(scene, job.objects) as evaluation:
-        depsgraph = evaluation.go(job.rest_frame)
-        samples = {role: MeshSample.read(evaluation.object(role), depsgraph) for role in job.objects}
-        bindings, out_of_reach, open_edges = {}, {}, {}
-        source_triangles = None
-        for side in ("source", "target"):
-            body = evaluation.object(f"{side}_body")
-            topology = read_topology(evaluated_mesh(body, depsgraph))
-            body_sample = samples[f"{side}_body"]
-            cloth = samples[f"{side}_cloth"].world
-            query = BVHNearestTriangles(body, depsgraph, topology, body_sample.local, body_sample.matrix)
-            candidates, in_reach = query.range_candidates(cloth, job.max_distance, CANDIDATE_POLYGONS)
-            # Bodies with one mesh (one character reshaped): the target follows the same body
-            # parts as the source, whichever triangles are nearest on each (measured on the demo:
-            # less stretch, closer to re-simulation).
-            corresponding = side == "target" and np.array_equal(topology.triangles, source_triangles)
-            if corresponding:
-                bindings[side] = bind_like(bindings["source"], cloth, body_sample.world, topology.triangles)
-            else:
-                bindings[side] = bind_cloth(cloth, body_sample.world, topology.triangles, job.k,
-                                            job.max_distance, candidates)
-            source_triangles = topology.triangles
-            out_of_reach[side] = int(np.count_nonzero(~in_reach))
-            open_edges[side] = open_edge_count(topology)
-            if side == "target":
-                surface = BodySurface(body_sample.world, topology.triangles, query)
-                rest_distance = surface.sample(cloth)[2]
-        binding_store.save(
-            scene, job.rest_frame, job.objects,
-            {role: len(sample.world) for role, sample in samples.items()},
-            bindings["source"], bindings["target"], rest_distance, job.k, job.max_distance,
-        )
-    return BindSummary(job.rest_frame, len(samples["source_cloth"].world), out_of_reach,
-                       open_edges, time.perf_counter() - started, corresponding)
-
-
-def open_edge_count(topology: Topology) -> int:
-    """Edges used by one face only: 0 for a closed body (what inside/outside needs)."""
-    import trimesh  # bundled wheel; imported late so the core and tests need it only here
-
-    mesh = trimesh.Trimesh(np.zeros((topology.num_vertices, 3)), topology.triangles, process=False)
-    return int(len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)))
-
-
-def stored_binding(job: Job) -> binding_store.StoredBinding:
-    """The scene's binding, refused with a message if it was made for other objects or meshes."""
-    stored = binding_store.load(job.scene)
-    if stored is None:
-        raise RetargetError("nothing is bound yet: press Bind first")
-    for role, obj in job.objects.items():
-        if stored.objects[role] != obj:
-            bound = stored.objects[role]
-            raise RetargetError(
-                f"the binding was made for {ROLE_LABELS[role]} "
-                f"'{bound.name if bound else '(deleted)'}', not '{obj.name}': bind again"
-            )
+def bind(job: Job) -> StoredBinding:
+    """The Bind command: register both cloths to their bodies at the rest frame, store it."""
+    with Inputs(job, writes_output=False) as inputs:
+        stored = make_binding(inputs)
+    binding_store.save(job.scene, stored)
     return stored
 
 
-def prepare(job: Job, write_cloth: bool) -> None:
-    """Check the whole job, then bind if nothing is bound yet for these objects.
+def binding_for(inputs: Inputs, rebind: bool) -> tuple[StoredBinding, bool]:
+    """The binding to run with, and whether it is new (to store once the run is complete).
 
-    A binding for changed meshes is not silently replaced: :func:`run` refuses it.
+    The scene's own unless ``rebind`` or it was made for other objects; one made for these
+    objects when their meshes had other vertex counts is refused.
     """
-    validate(job, need_output=write_cloth)
-    stored = binding_store.load(job.scene)
+    job = inputs.job
+    stored = None if rebind else binding_store.load(job.scene)
     if stored is None or any(stored.objects[role] != obj for role, obj in job.objects.items()):
-        bind(job)
+        return make_binding(inputs), True
+    for role, sample in inputs.rest.items():
+        if len(sample.world) != stored.vertex_counts[role]:
+            raise RetargetError(f"{job.name(role)} has {len(sample.world)} vertices at the rest frame but "
+                                f"had {stored.vertex_counts[role]} when bound: bind again")
+    return stored, False
 
 
 # --- steps 2-7: bake and retarget ------------------------------------------------------------
 
 
 @dataclass
-class RetargetReport:
-    """What a retarget measured (METHOD.md's measures) and how long each stage took."""
+class RunReport:
+    """What a run did: METHOD.md's measures (retarget), the binding, seconds per stage."""
 
+    mode: str  #: "bake" or "retarget"
     output: str
     frames: list[int]
     rest_frame: int
     vertices: int
     options: dict
+    bind: dict
+    warnings: list[str]
     quality: dict = field(default_factory=dict)
     per_frame: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
+    counts: dict = field(default_factory=dict)  #: work done, all frames (nearest-point queries)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        return dataclasses.asdict(self)
 
 
-def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
-        ) -> Generator[Progress, None, RetargetReport]:
-    """Frame by frame: the retargeted cloth to the PC2 (``write_cloth``) and/or the
-    body-oriented source and target cloth to shape-key caches (``bake_caches``).
-
-    Yields after each frame; the report is the generator's return value (see :class:`Task`).
-    """
-    started = time.perf_counter()
-    validate(job, need_output=write_cloth)
-    stored = stored_binding(job)
-    scene = job.scene
-    timings: defaultdict[str, float] = defaultdict(float)
-    report = RetargetReport(
-        output=job.output_path if write_cloth else "", frames=[job.frame_start, job.frame_end],
-        rest_frame=stored.rest_frame, vertices=stored.source.num_vertices,
-        options={**asdict(job.options), "detail_mode": job.options.detail_mode.value,
-                 "k": stored.k, "max_distance": stored.max_distance},
-    )
-    with contextlib.ExitStack() as stack:
-        stack.enter_context(own_cache_muted(job.target_cloth))
-        evaluation = stack.enter_context(Evaluation(scene, job.objects))
-        read = evaluation.object
-        depsgraph = evaluation.go(stored.rest_frame)
-        topology = {role: read_topology(evaluated_mesh(read(role), depsgraph)) for role in job.objects}
-        rest = {role: MeshSample.read(read(role), depsgraph) for role in job.objects}
-        for role, sample in rest.items():
-            _check_count(job, role, len(sample.world), stored.vertex_counts[role], stored.rest_frame)
-        retargeter = make_retargeter(job, stored, topology, rest)
-        quality = QualityAccumulator(
-            topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
-            body_height(rest["target_body"].world), body_height(rest["source_body"].world),
-        )
-        caches = []
-        if bake_caches:
-            for side in ("source", "target"):
-                cloth = getattr(job, f"{side}_cloth")
-                cache = ShapeKeyCache(
-                    scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
-                    bpy.data.meshes.new_from_object(read(f"{side}_cloth").evaluated_get(depsgraph)),
-                    rest[f"{side}_cloth"].world,
-                )
-                stack.callback(cache.discard_unless_finished)
-                caches.append(cache)
-        writer = None
-        if write_cloth:
-            writer = stack.enter_context(
-                PC2Writer(job.output_path, stored.source.num_vertices, job.frame_start))
-        timings["setup"] = time.perf_counter() - started
-        for done, frame in enumerate(job.frames, start=1):
-            clock = time.perf_counter()
-            depsgraph = evaluation.go(frame)
-            source_body = MeshSample.read(read("source_body"), depsgraph).world
-            target_body = MeshSample.read(read("target_body"), depsgraph)
-            _check_count(job, "source_body", len(source_body), stored.vertex_counts["source_body"], frame)
-            _check_count(job, "target_body", len(target_body.world), stored.vertex_counts["target_body"], frame)
-            timings["evaluate"] += time.perf_counter() - clock
-            if write_cloth:
-                clock = time.perf_counter()
-                source_cloth = MeshSample.read(read("source_cloth"), depsgraph).world
-                _check_count(job, "source_cloth", len(source_cloth), stored.vertex_counts["source_cloth"], frame)
-                surface = body_surface(read("target_body"), depsgraph, topology["target_body"], target_body)
-                timings["evaluate"] += time.perf_counter() - clock
-                result = retargeter.frame(source_body, source_cloth, surface)
-                clock = time.perf_counter()
-                quality.add_frame(result.cloth, result.signed_distance, result.body_oriented_target,
-                                  source_cloth, result.body_oriented_source)
-                timings["quality"] += time.perf_counter() - clock
-                clock = time.perf_counter()
-                writer.write(to_local(result.cloth, world_matrix(read("target_cloth"), depsgraph)))
-                timings["write"] += time.perf_counter() - clock
-                bo_source, bo_target = result.body_oriented_source, result.body_oriented_target
-            else:
-                clock = time.perf_counter()
-                bo_source, bo_target = retargeter.body_oriented(source_body, target_body.world)
-                timings["body_oriented"] += time.perf_counter() - clock
-            if caches:
-                clock = time.perf_counter()
-                caches[0].add_frame(frame, bo_source)
-                caches[1].add_frame(frame, bo_target)
-                timings["shape_keys"] += time.perf_counter() - clock
-            yield Progress("retarget" if write_cloth else "bake", done, len(job.frames))
-        clock = time.perf_counter()
-        for cache in caches:
-            cache.finish()
-        timings["finish"] = time.perf_counter() - clock
-    # Leaving the stack committed the PC2 (renamed into place) and ended the evaluation.
-    if write_cloth:
-        mesh_cache.apply_mesh_cache(job.target_cloth, job.output_path, job.frame_start)
-        report.quality = quality.summary()
-        report.per_frame = quality.per_frame
-    for name, seconds in retargeter.timings.items():
-        timings[name] += seconds
-    timings["total"] = time.perf_counter() - started
-    report.seconds = dict(timings)
-    return report
-
-
-def make_retargeter(job: Job, stored: binding_store.StoredBinding, topology: dict[str, Topology],
-                    rest: dict[str, MeshSample], options: RetargetOptions | None = None) -> Retargeter:
-    """The core's retargeter for ``job`` (or other ``options``), from the rest frame's meshes."""
+def make_retargeter(inputs: Inputs, binding: StoredBinding, options: RetargetOptions | None = None) -> Retargeter:
+    """The core's retargeter for ``inputs`` (or other ``options``), from the rest frame's meshes."""
+    topology, rest = inputs.topology, inputs.rest
     cloth_triangles = topology["source_cloth"].triangles.tolist()  # once, for the self-collision trees
     own_triangles: dict[int, set[int]] = {}  # filled as rays need them, for all frames
     return Retargeter(
         RestState(
-            source_binding=stored.source, target_binding=stored.target,
+            source_binding=binding.source, target_binding=binding.target,
             source_body_triangles=topology["source_body"].triangles,
             target_body_triangles=topology["target_body"].triangles,
             cloth_triangles=topology["source_cloth"].triangles,
             cloth_edges=topology["source_cloth"].edges,
             source_cloth_rest=rest["source_cloth"].world,
             target_cloth_rest=rest["target_cloth"].world,
-            target_rest_distance=stored.target_rest_distance,
-            pinned=pinned_vertices(job.source_cloth, job.pin_group, stored.source.num_vertices),
+            target_rest_distance=binding.target_rest_distance,
+            pinned=inputs.pinned,
             body_height_ratio=body_height(rest["target_body"].world) / body_height(rest["source_body"].world),
         ),
-        options or job.options,
+        options or inputs.job.options,
         make_hits=lambda positions, _: BVHFirstHits(positions, cloth_triangles, SELF_COLLISION_MIN_DETAIL,
                                                     own_triangles),
     )
 
 
+class _Run:
+    """What :func:`bake` and :func:`retarget` share: the report, the clock, the caches."""
+
+    def __init__(self, mode: str, inputs: Inputs, binding: StoredBinding, output: str, started: float):
+        job = inputs.job
+        self.inputs, self.binding = inputs, binding
+        self.timings: defaultdict[str, float] = defaultdict(float)
+        self.started = started
+        self.report = RunReport(
+            mode=mode, output=output, frames=[job.frame_start, job.frame_end], rest_frame=binding.rest_frame,
+            vertices=binding.source.num_vertices,
+            options={**as_plain(binding.options), **as_plain(job.options)},
+            bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach},
+            warnings=list(inputs.warnings),
+        )
+        self.caches: list[ShapeKeyCache] = []
+
+    def lap(self, name: str, since: float) -> float:
+        now = time.perf_counter()
+        self.timings[name] += now - since
+        return now
+
+    def start_caches(self) -> None:
+        """Shape-key caches of the body-oriented source and target cloth (kept only if finished)."""
+        inputs = self.inputs
+        depsgraph = inputs.evaluation.go(inputs.job.rest_frame)
+        for side in ("source", "target"):
+            role = f"{side}_cloth"
+            cloth = inputs.job.objects[role]
+            self.caches.append(ShapeKeyCache(
+                inputs.job.scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
+                bpy.data.meshes.new_from_object(inputs.evaluation.object(role).evaluated_get(depsgraph)),
+                inputs.rest[role].world,
+            ))
+
+    def add_to_caches(self, frame: int, source: np.ndarray, target: np.ndarray) -> None:
+        clock = time.perf_counter()
+        for cache, positions in zip(self.caches, (source, target)):
+            cache.add_frame(frame, positions)
+        self.lap("shape_keys", clock)
+
+    def discard(self) -> None:
+        for cache in self.caches:
+            cache.discard_unless_finished()
+
+    def finish(self, stored_is_new: bool) -> RunReport:
+        """Link the caches, store a new binding; the report with its seconds."""
+        clock = time.perf_counter()
+        for cache in self.caches:
+            cache.finish()
+        if stored_is_new:
+            binding_store.save(self.inputs.job.scene, self.binding)
+        self.lap("finish", clock)
+        self.timings["total"] = time.perf_counter() - self.started
+        self.report.seconds = dict(self.timings)
+        return self.report
+
+
+def bake(job: Job, rebind: bool = False) -> Generator[Progress, None, RunReport]:
+    """Bake the body-oriented source and target cloth as shape-key caches, frame by frame."""
+    started = time.perf_counter()
+    with Inputs(job, writes_output=False) as inputs:
+        binding, is_new = binding_for(inputs, rebind)
+        run = _Run("bake", inputs, binding, "", started)
+        try:
+            retargeter = make_retargeter(inputs, binding)
+            run.start_caches()
+            run.timings["setup"] = time.perf_counter() - started
+            for done, frame in enumerate(job.frames, start=1):
+                clock = time.perf_counter()
+                meshes = inputs.read_frame(frame, cloth=False)
+                clock = run.lap("evaluate", clock)
+                bo_source, bo_target = retargeter.body_oriented(meshes.source_body, meshes.target_body.world)
+                run.lap("body_oriented", clock)
+                run.add_to_caches(frame, bo_source, bo_target)
+                yield Progress("bake", done, len(job.frames))
+        except BaseException:
+            run.discard()
+            raise
+    return run.finish(is_new)
+
+
+def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None
+             ) -> Generator[Progress, None, RunReport]:
+    """Retarget frame by frame into the PC2 at the job's output, played on the target cloth by
+    its Mesh Cache modifier; with ``bake_caches`` also the body-oriented shape-key caches.
+
+    The PC2 goes into ``outputs`` (committed by the caller, with its other files), or, without
+    them, into its own, committed at the end. Yields after each frame; the report is the
+    generator's return value (see :class:`Task`).
+    """
+    started = time.perf_counter()
+    own_outputs = outputs is None
+    outputs = Outputs() if own_outputs else outputs
+    with Inputs(job, writes_output=True) as inputs:
+        binding, is_new = binding_for(inputs, rebind)
+        run = _Run("retarget", inputs, binding, job.output_path, started)
+        try:
+            retargeter = make_retargeter(inputs, binding)
+            rest = inputs.rest
+            quality = QualityAccumulator(
+                inputs.topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
+                body_height(rest["target_body"].world), body_height(rest["source_body"].world),
+            )
+            if bake_caches:
+                run.start_caches()
+            writer = PC2Writer(outputs.open(job.output_path), binding.source.num_vertices, job.frame_start)
+            run.timings["setup"] = time.perf_counter() - started
+            for done, frame in enumerate(job.frames, start=1):
+                clock = time.perf_counter()
+                meshes = inputs.read_frame(frame)
+                surface = inputs.body_surface(meshes)
+                clock = run.lap("evaluate", clock)
+                result = retargeter.frame(meshes.source_body, meshes.source_cloth, surface)
+                clock = time.perf_counter()
+                quality.add_frame(result.cloth, result.signed_distance, result.body_oriented_target,
+                                  meshes.source_cloth, result.body_oriented_source)
+                clock = run.lap("quality", clock)
+                writer.write(to_local(result.cloth, meshes.target_cloth_matrix))
+                run.lap("write", clock)
+                if bake_caches:
+                    run.add_to_caches(frame, result.body_oriented_source, result.body_oriented_target)
+                yield Progress("retarget", done, len(job.frames))
+            writer.finish()
+        except BaseException:
+            run.discard()
+            if own_outputs:
+                outputs.discard()
+            raise
+    if own_outputs:
+        outputs.commit()
+    mesh_cache.apply_mesh_cache(job.objects["target_cloth"], job.output_path, job.frame_start)
+    for name, seconds in retargeter.timings.items():
+        run.timings[name] += seconds
+    run.report.quality = quality.summary()
+    run.report.per_frame = quality.per_frame
+    run.report.counts = {"nearest_queries": retargeter.nearest_queries}
+    return run.finish(is_new)
+
+
 class Task:
     """Drives a stage generator: one frame per :meth:`step`, or all of it with :meth:`run`."""
 
-    def __init__(self, steps: Generator[Progress, None, RetargetReport]):
+    def __init__(self, steps: Generator[Progress, None, RunReport]):
         self._steps = steps
         self.progress: Progress | None = None
-        self.result: RetargetReport | None = None
+        self.result: RunReport | None = None
 
     def step(self) -> bool:
         """Advance one frame; False once finished (then :attr:`result` holds the report)."""
@@ -488,10 +550,14 @@ class Task:
             self.result = finished.value
             return False
 
-    def run(self, on_progress=None) -> RetargetReport:
-        while self.step():
-            if on_progress is not None:
-                on_progress(self.progress)
+    def run(self, on_progress: Callable[[Progress], None] | None = None) -> RunReport:
+        try:
+            while self.step():
+                if on_progress is not None:
+                    on_progress(self.progress)
+        except BaseException:
+            self.cancel()  # an interruption between two frames still cleans up now
+            raise
         return self.result
 
     def cancel(self) -> None:
@@ -499,19 +565,20 @@ class Task:
         self._steps.close()
 
 
-def clear(scene: bpy.types.Scene, job: Job) -> list[str]:
+def clear(job: Job) -> list[str]:
     """Remove what Cloth Retarget added to the scene: modifier, caches, binding. Files stay."""
     from .shape_key_cache import cache_objects, remove_object
 
     removed = []
-    if job.target_cloth is not None and mesh_cache.remove_mesh_cache(job.target_cloth):
-        removed.append(f"Mesh Cache modifier on '{job.target_cloth.name}'")
-    for cloth in (job.source_cloth, job.target_cloth):
+    target = job.objects["target_cloth"]
+    if target is not None and mesh_cache.remove_mesh_cache(target):
+        removed.append(f"Mesh Cache modifier on '{target.name}'")
+    for cloth in (job.objects["source_cloth"], target):
         if cloth is None:
             continue
         for obj in cache_objects(cloth):
             removed.append(f"shape-key cache '{obj.name}'")
             remove_object(obj)
-    if binding_store.clear(scene):
+    if binding_store.clear(job.scene):
         removed.append("binding")
     return removed

@@ -6,15 +6,16 @@ import bpy
 import numpy as np
 from mathutils.bvhtree import BVHTree
 
-from ..core.mesh import closest_points_on_triangles
-from .mesh_io import Topology
+from ..core.mesh import closest_points_on_triangles, nearest_of_candidates, to_local
+from ..core.topology import Topology
 
 
 class BVHNearestTriangles:
     """Nearest triangle of an evaluated mesh to world-space points (the core's NearestTriangles).
 
-    The tree is built in C from the evaluated object (object space); the query runs per point
-    in C and then, vectorised, picks the nearest of the reported polygon's fan triangles.
+    The tree is built in C from the evaluated object (object space). Each point is one Python
+    call into it (about 4.4 us), which reports the nearest polygon; the nearest of that polygon's
+    fan triangles is then picked for all points at once.
     """
 
     def __init__(self, obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, topology: Topology,
@@ -22,12 +23,8 @@ class BVHNearestTriangles:
         self._tree = BVHTree.FromObject(obj, depsgraph)
         self._topology = topology
         self._local = local_positions
-        self._rotation_inverse = np.linalg.inv(matrix[:3, :3]).T
-        self._translation = matrix[:3, 3]
+        self._matrix = matrix
         self._scale = float(np.min(np.linalg.norm(matrix[:3, :3], axis=0)))
-
-    def _to_local(self, points: np.ndarray) -> np.ndarray:
-        return (points - self._translation) @ self._rotation_inverse
 
     def polygons(self, local_points: np.ndarray, bounds: np.ndarray | None = None) -> np.ndarray:
         """The nearest polygon (N,) to each object-space point, searched within ``bounds`` (N,)
@@ -43,7 +40,7 @@ class BVHNearestTriangles:
         return np.array(found, dtype=np.int64)
 
     def __call__(self, points: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        local = self._to_local(points)
+        local = to_local(points, self._matrix)
         bounds = None
         if hint is not None:  # the hinted triangle is on the surface: its distance bounds the search
             corners = self._topology.triangles.take(hint, axis=0)
@@ -61,40 +58,20 @@ class BVHNearestTriangles:
         can be bound; ``in_reach`` (N,) says which had some. ``radius`` is in world units
         (converted with the object's smallest scale).
         """
-        local = self._to_local(points)
         local_radius = radius / max(self._scale, 1e-12)
-        rows = []
-        in_reach = np.ones(len(local), dtype=bool)
-        for i, point in enumerate(local.tolist()):
+        polygons = np.full((len(points), limit), -1, dtype=np.int64)
+        in_reach = np.ones(len(points), dtype=bool)
+        for i, point in enumerate(to_local(points, self._matrix).tolist()):  # one C call per point
             found = self._tree.find_nearest_range(point, local_radius)
             if found:
                 found.sort(key=lambda hit: hit[3])
-                rows.append([hit[2] for hit in found[:limit]])
+                nearest = [hit[2] for hit in found[:limit]]
+                polygons[i, : len(nearest)] = nearest
             else:
-                rows.append([self._tree.find_nearest(point)[2]])
+                polygons[i, 0] = self._tree.find_nearest(point)[2]
                 in_reach[i] = False
-        width = max(len(row) for row in rows)
-        polygons = np.full((len(rows), width), -1, dtype=np.int64)
-        for i, row in enumerate(rows):
-            polygons[i, : len(row)] = row
-        triangles = self._topology.polygon_triangles[np.maximum(polygons, 0)]
-        triangles[polygons < 0] = -1
-        return triangles.reshape(len(rows), -1), in_reach
-
-
-def nearest_of_candidates(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray,
-                          candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The nearest of each point's candidate triangles (N, C) (-1 padded): index and barycentrics."""
-    valid = candidates >= 0
-    corners = triangles.take(np.where(valid, candidates, 0), axis=0)
-    closest, barycentric = closest_points_on_triangles(
-        points[:, None, :], *(positions.take(corners[..., i], axis=0) for i in range(3))
-    )
-    distance = np.sum((closest - points[:, None, :]) ** 2, axis=2)
-    distance[~valid] = np.inf
-    best = np.argmin(distance, axis=1)
-    rows = np.arange(len(points))
-    return candidates[rows, best], barycentric[rows, best]
+        widest = int((polygons >= 0).sum(axis=1).max(initial=1))
+        return self._topology.triangles_of_polygons(polygons[:, :widest]), in_reach
 
 
 class BVHFirstHits:

@@ -13,6 +13,7 @@ from functools import cached_property
 import numpy as np
 
 from .mesh import closest_points_on_triangles, edge_lengths, triangle_frames, unique_edges
+from .options import BindOptions
 
 #: Points per chunk in the brute-force nearest search: bounds its memory to chunk x triangles.
 _CHUNK_BYTES = 64 * 2**20
@@ -145,19 +146,20 @@ def bind(
     points: np.ndarray,
     positions: np.ndarray,
     triangles: np.ndarray,
-    k: int = 6,
-    max_distance: float = 0.1,
+    options: BindOptions,
     candidates: np.ndarray | None = None,
     plane_distance_floor: float | None = None,
 ) -> Binding:
     """Bind cloth ``points`` (N, 3) to the body (``positions`` (M, 3), ``triangles`` (T, 3)).
 
-    Both at the rest frame, in the same (world) space. See :func:`nearest_triangles` for ``k``,
-    ``max_distance`` and ``candidates``; :func:`plane_distance_weights` for the floor.
+    Both at the rest frame, in the same (world) space. See :func:`nearest_triangles` for the
+    options' ``control_faces`` (k) and ``max_distance``, and ``candidates``;
+    :func:`plane_distance_weights` for the floor.
     """
     if plane_distance_floor is None:
         plane_distance_floor = default_plane_distance_floor(positions, triangles)
-    faces = nearest_triangles(points, positions, triangles, k, max_distance, candidates)
+    faces = nearest_triangles(points, positions, triangles, options.control_faces, options.max_distance,
+                              candidates)
     valid = faces >= 0
     if not valid[:, 0].all():
         raise ValueError(f"{int((~valid[:, 0]).sum())} cloth vertices have no candidate triangle")

@@ -8,16 +8,10 @@ detail may be scaled by how much smaller or larger the target garment is around 
 
 from __future__ import annotations
 
-from enum import Enum
-
 import numpy as np
 
 from .mesh import edge_lengths
-
-
-class DetailMode(str, Enum):
-    WORLD = "WORLD"  #: the paper: add the detail vector in world space
-    LOCAL = "LOCAL"  #: rotate it from the source's local cloth frame into the target's
+from .options import DetailMode
 
 
 def detail_vectors(source_cloth: np.ndarray, body_oriented_source: np.ndarray) -> np.ndarray:

@@ -161,3 +161,35 @@ def ring_triangles(triangles: np.ndarray, edges: np.ndarray, num_vertices: int, 
     starts = np.concatenate([[0], np.cumsum(degree)[:-1]])
     table[found[:, 0], np.arange(len(found)) - starts[found[:, 0]]] = found[:, 1]
     return table
+
+
+def nearest_of_candidates(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray,
+                          candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest of each point's candidate triangles (N, C) (-1 padded): index (N,) and the
+    barycentric weights (N, 3) of the nearest point on it."""
+    valid = candidates >= 0
+    corners = triangles.take(np.where(valid, candidates, 0), axis=0)
+    closest, barycentric = closest_points_on_triangles(
+        points[:, None, :], *(positions.take(corners[..., i], axis=0) for i in range(3))
+    )
+    distance = np.sum((closest - points[:, None, :]) ** 2, axis=2)
+    distance[~valid] = np.inf
+    best = np.argmin(distance, axis=1)
+    rows = np.arange(len(points))
+    return candidates[rows, best], barycentric[rows, best]
+
+
+def to_world(local: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """Points (N, 3) in object space through the object's 4x4 world ``matrix``."""
+    return local @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def to_local(world: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """World points (N, 3) into the object space of the 4x4 world ``matrix``."""
+    return (world - matrix[:3, 3]) @ np.linalg.inv(matrix[:3, :3]).T
+
+
+def normals_to_world(normals: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """Object-space normals (N, 3) as unit world-space normals (the inverse transpose keeps them
+    perpendicular to a non-uniformly scaled surface)."""
+    return normalized(normals @ np.linalg.inv(matrix[:3, :3]))

@@ -2,8 +2,8 @@
 
 Little-endian header ``char[12] "POINTCACHE2\\0", int32 version = 1, int32 points,
 float32 start frame, float32 sampling (frames per sample), int32 samples``, then float32 xyz
-per point, sample after sample. :class:`PC2Writer` streams samples to a temporary file beside the
-target and renames it into place on success, so a crash never leaves half a file behind.
+per point, sample after sample. :class:`PC2Writer` streams samples into a file of an
+:class:`~.files.Outputs`, so the destination only changes, whole, when the outputs are committed.
 """
 
 from __future__ import annotations
@@ -11,26 +11,24 @@ from __future__ import annotations
 import os
 import struct
 from pathlib import Path
-from types import TracebackType
+from typing import BinaryIO
 
 import numpy as np
 
-from .files import commit, temporary_beside
+from .files import Outputs
 
 HEADER = struct.Struct("<12siiffi")
 SIGNATURE = b"POINTCACHE2\0"
 
 
 class PC2Writer:
-    """Write samples (N, 3) one at a time; ``with`` commits on success, discards on error."""
+    """Write samples (N, 3) one at a time into ``file``; :meth:`finish` completes the header."""
 
-    def __init__(self, path: str | os.PathLike, num_points: int, start_frame: float,
-                 sampling: float = 1.0):
-        self.path = Path(path)
+    def __init__(self, file: BinaryIO, num_points: int, start_frame: float, sampling: float = 1.0):
         self.num_points = num_points
         self.samples = 0
+        self._file = file
         self._start, self._sampling = float(start_frame), float(sampling)
-        self._file, self._tmp = temporary_beside(self.path)
         self._file.write(self._header())
 
     def _header(self) -> bytes:
@@ -43,32 +41,23 @@ class PC2Writer:
         self._file.write(positions.tobytes())
         self.samples += 1
 
-    def commit(self) -> Path:
+    def finish(self) -> None:
+        """Write the final sample count into the header."""
+        end = self._file.tell()
         self._file.seek(0)
         self._file.write(self._header())
-        return commit(self._file, self._tmp, self.path)
-
-    def discard(self) -> None:
-        self._file.close()
-        self._tmp.unlink(missing_ok=True)
-
-    def __enter__(self) -> PC2Writer:
-        return self
-
-    def __exit__(self, exc_type: type | None, exc: BaseException | None, tb: TracebackType | None) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
-            self.discard()
+        self._file.seek(end)
 
 
 def write_pc2(path: str | os.PathLike, samples: np.ndarray, start_frame: float,
               sampling: float = 1.0) -> Path:
-    """Write all ``samples`` (F, N, 3) at once."""
-    with PC2Writer(path, samples.shape[1], start_frame, sampling) as writer:
+    """Write all ``samples`` (F, N, 3) at once, whole or not at all."""
+    with Outputs() as outputs:
+        writer = PC2Writer(outputs.open(path), samples.shape[1], start_frame, sampling)
         for sample in samples:
             writer.write(sample)
-    return writer.path
+        writer.finish()
+    return Path(path)
 
 
 def read_pc2(path: str | os.PathLike) -> tuple[np.ndarray, float, float]:

@@ -21,6 +21,11 @@ from .mesh import edge_lengths
 PENETRATION_TOLERANCE = 1e-3
 
 
+def body_height(positions: np.ndarray) -> float:
+    """Height (z extent, scene units) of a body (M, 3): what jitter is normalised by."""
+    return float(np.ptp(positions[:, 2])) if len(positions) else 1.0
+
+
 def penetration(signed_distance: np.ndarray) -> tuple[int, float]:
     """Vertices more than the tolerance inside, and the worst depth (>= 0), for one frame."""
     return int(np.count_nonzero(signed_distance < -PENETRATION_TOLERANCE)), float(

@@ -17,8 +17,9 @@ from .binding import Binding
 from .body_oriented import body_oriented_cloth
 from .collision import (BodySurface, FirstHits, Proximity, push_onto_contact_planes, push_out_of_body,
                         shorten_piercing_details)
-from .detail import DetailMode, detail_vectors, size_ratio, transfer_details
+from .detail import detail_vectors, size_ratio, transfer_details
 from .mesh import edge_lengths, local_frames, ring_triangles, tangent_neighbors
+from .options import DetailMode, RetargetOptions
 from .strain import EdgeLengths, NeighborMean
 
 
@@ -29,23 +30,6 @@ SELF_COLLISION_RINGS = 2
 CONTACT_MARGIN = 2.0
 #: Strain passes between two pushes onto the contact planes (measured: as good as every pass).
 STRAIN_PASSES_PER_CONTACT = 5
-
-
-@dataclass(frozen=True)
-class RetargetOptions:
-    """What the user chooses. The defaults are the measured best on the demo scenes (README,
-    Quality); the paper's method is ``WORLD``, no scaling, self-collision on, no passes."""
-
-    detail_mode: DetailMode = DetailMode.WORLD
-    scale_details: bool = True
-    collision_offset: float = 0.004  #: scene units kept between cloth and target body
-    self_collision: bool = False
-    #: rounds of {smooth the collision correction over the cloth, push out again}; 0: the paper
-    smoothing_passes: int = 4
-    #: rounds of {restore edge lengths (the source's at that frame, scaled to the target), push out}
-    strain_passes: int = 50
-    #: passes smoothing the body-oriented cloths' motion over the cloth (both alike); 0: the paper
-    body_oriented_smoothing: int = 15
 
 
 @dataclass(frozen=True)
@@ -96,8 +80,9 @@ class Retargeter:
         self._make_hits = make_hits
         num_vertices = len(rest.target_cloth_rest)
         self._neighbors = tangent_neighbors(num_vertices, rest.cloth_edges)
+        # Only the self-collision step needs these, and they cost (188 ms at 1,944 vertices).
         self._own_triangles = ring_triangles(rest.cloth_triangles, rest.cloth_edges, num_vertices,
-                                             SELF_COLLISION_RINGS)
+                                             SELF_COLLISION_RINGS) if options.self_collision else None
         # Details shrink with the garment around each vertex, but a wider (heavier) body does not
         # swing its clothes wider than its size does: the local ratio is capped by the bodies'
         # height ratio (measured on the demo: closer to re-simulation on every target).

@@ -1,0 +1,64 @@
+"""Connectivity of a polygon mesh as the method uses it: fan triangles, their polygons, edges."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Topology:
+    """Connectivity of a mesh, fixed over the animation.
+
+    ``triangles`` (T, 3) fan-triangulate every polygon the same way whatever its shape, so two
+    meshes with the same polygons get the same triangles; ``triangle_polygons`` (T,) maps each
+    triangle to its polygon (the index Blender's BVH trees report); ``edges`` (E, 2) sorted,
+    lower index first.
+    """
+
+    num_vertices: int
+    polygon_sizes: np.ndarray
+    corner_vertices: np.ndarray
+    triangles: np.ndarray
+    triangle_polygons: np.ndarray
+    edges: np.ndarray
+
+    @classmethod
+    def from_polygons(cls, num_vertices: int, polygon_sizes: np.ndarray, loop_starts: np.ndarray,
+                      corner_vertices: np.ndarray, edges: np.ndarray) -> Topology:
+        """From a mesh's polygon sizes and first corners (P,), the corners' vertices (L,) in
+        polygon order (as Blender keeps them) and its edges (E, 2) in any order."""
+        # Fan triangles (c0, c_i, c_i+1) for i = 1 .. size - 2 of every polygon.
+        fans = np.maximum(polygon_sizes - 2, 0)
+        polygon = np.repeat(np.arange(len(polygon_sizes)), fans)
+        step = np.arange(len(polygon)) - np.repeat(np.cumsum(fans) - fans, fans)
+        first = loop_starts[polygon]
+        triangles = np.stack([corner_vertices[first], corner_vertices[first + 1 + step],
+                              corner_vertices[first + 2 + step]], axis=1)
+        edges = np.unique(np.sort(np.asarray(edges).reshape(-1, 2), axis=1), axis=0)
+        return cls(num_vertices, polygon_sizes, corner_vertices, triangles, polygon, edges)
+
+    @cached_property
+    def polygon_triangles(self) -> np.ndarray:
+        """Triangles of each polygon (P, max polygon size - 2), padded with -1."""
+        counts = np.maximum(self.polygon_sizes - 2, 0)
+        table = np.full((len(counts), max(int(counts.max(initial=1)), 1)), -1, dtype=np.int64)
+        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        column = np.arange(len(self.triangles)) - first[self.triangle_polygons]
+        table[self.triangle_polygons, column] = np.arange(len(self.triangles))
+        return table
+
+    def triangles_of_polygons(self, polygons: np.ndarray) -> np.ndarray:
+        """The triangles (N, C x width) of each row of polygon indices (N, C), -1 padded in and out."""
+        triangles = self.polygon_triangles.take(np.maximum(polygons, 0), axis=0)
+        triangles[polygons < 0] = -1
+        return triangles.reshape(len(polygons), -1)
+
+    def same_connectivity(self, other: Topology) -> bool:
+        return (
+            self.num_vertices == other.num_vertices
+            and np.array_equal(self.polygon_sizes, other.polygon_sizes)
+            and np.array_equal(self.corner_vertices, other.corner_vertices)
+        )
