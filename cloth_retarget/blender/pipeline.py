@@ -388,7 +388,7 @@ def run(job: Job, write_cloth: bool = True, bake_caches: bool = False
                 cloth = getattr(job, f"{side}_cloth")
                 cache = ShapeKeyCache(
                     scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
-                    bpy.data.meshes.new_from_object(read(f"{side}_cloth").evaluated_get(depsgraph)),
+                    evaluated_mesh(read(f"{side}_cloth"), depsgraph),
                     rest[f"{side}_cloth"].world,
                 )
                 stack.callback(cache.discard_unless_finished)
