@@ -6,9 +6,11 @@ user's meshes are untouched; re-baking replaces the previous cache of the same r
 The keys are *absolute* (``Key.use_relative = False``): Blender shows the key at the key's
 evaluation time, interpolating between the two keys around it, so one F-curve on ``eval_time``
 plays them all, about as fast as a Mesh Cache of the same frames (``bench/shape_key_playback.py``).
-Relative keys with one F-curve each (0 -> 1 -> 0 around their frame) cost a frame 200 times that
-at 1000 frames: every F-curve looks its ``key_blocks["frame N"]`` up by name, every frame. Each
-frame is still a shape key of its own, to inspect alone (pinned) or edit.
+Relative keys with one F-curve each (0 -> 1 -> 0 around their frame) were 40-300 times slower at
+1000 frames: every F-curve looks its ``key_blocks["frame N"]`` up by name, every frame. What is
+left grows with the number of keys (the depsgraph has a node per key block, all run again when the
+key animates: about twice a Mesh Cache's time at 2000 frames). Each frame is still a shape key of
+its own, to inspect alone (pinned) or edit.
 
 Nothing exists in ``bpy.data`` before :meth:`ShapeKeyCache.finish`: a bake is modal in the GUI
 and the user may save mid-run, so the frames wait in an unnamed temporary file and the mesh is
