@@ -48,7 +48,8 @@ def motion(rest: np.ndarray, frames: range, phase: float = 0.0) -> dict[int, np.
     shapes = {}
     for frame in frames:
         wave = np.sin(4.0 * rest[:, 0] + 0.7 * frame + phase) * np.cos(3.0 * rest[:, 1] - 0.4 * frame)
-        shapes[frame] = rest + np.column_stack([0.03 * wave, 0.02 * np.roll(wave, 1), 0.1 * wave + 0.01 * frame])
+        offset = np.column_stack([0.03 * wave, 0.02 * np.roll(wave, 1), 0.1 * wave + 0.01 * frame])
+        shapes[frame] = rest + offset
     return shapes
 
 
