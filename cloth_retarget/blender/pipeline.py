@@ -424,7 +424,7 @@ class _Run:
             cloth = inputs.job.objects[role]
             self.caches.append(ShapeKeyCache(
                 inputs.job.scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
-                bpy.data.meshes.new_from_object(inputs.evaluation.object(role).evaluated_get(depsgraph)),
+                evaluated_mesh(inputs.evaluation.object(role), depsgraph),
                 inputs.rest[role].world,
             ))
 
