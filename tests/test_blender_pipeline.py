@@ -156,3 +156,31 @@ def test_a_target_body_with_the_source_mesh_is_bound_to_the_same_triangles(addon
 
 def test_bodies_with_different_meshes_are_bound_each_to_its_nearest(scene_objects):
     assert not pipeline.bind(pipeline.job_from_scene(bpy.context.scene)).corresponding_faces
+
+
+def test_saving_in_the_middle_of_a_run_saves_the_scene_as_the_user_had_it(addon, tmp_path):
+    objects = blender_scene.build(simulated=True)
+    bpy.ops.ptcache.bake_all(bake=True)  # baked: the run evaluates in a scene of its own
+    blender_scene.configure(objects, str(tmp_path / "first.pc2"))
+    bpy.ops.cloth_retarget.retarget()  # an earlier result plays on the target cloth
+    settings = bpy.context.scene.cloth_retarget
+    settings.output_path = str(tmp_path / "skirt.pc2")
+    scenes = {scene.name for scene in bpy.data.scenes}
+    task = pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene)))
+    for _ in range(4):
+        assert task.step()
+    assert {scene.name for scene in bpy.data.scenes} != scenes, "the run evaluates in its own scene"
+    assert not objects["source_cloth"].modifiers["Cloth"].collision_settings.use_collision
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "mid-run.blend"), copy=True)
+    report = task.run()  # the run goes on after the save
+    assert report.quality["frames"] == FRAMES[1] - FRAMES[0] + 1
+    unsaved = read_pc2(tmp_path / "skirt.pc2")[0]
+    pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
+    assert np.array_equal(read_pc2(tmp_path / "skirt.pc2")[0], unsaved), "the save changed no result"
+
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "mid-run.blend"))
+    assert {scene.name for scene in bpy.data.scenes} == scenes
+    assert bpy.data.objects["Skirt"].modifiers["Cloth"].collision_settings.use_collision
+    assert [m.type for m in bpy.data.objects["Woman"].modifiers] == ["ARMATURE", "COLLISION"]
+    assert mesh_cache.find_modifier(bpy.data.objects["Skirt.child"]).show_viewport, "not left muted"
+    assert not cache_objects() and len(bpy.data.objects) == len(objects) + 2  # and the two rigs
