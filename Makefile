@@ -7,7 +7,7 @@ BPY42 := $(VENV)/bpy-4.2
 TRIMESH_WHEEL := wheels/trimesh-5.2.4-py3-none-any.whl
 TRIMESH_SHA256 := 7df0c41da5733bc55b701d2ad5a22f2100733c006d6a2a83177c39264d0d1b03
 
-.PHONY: test test-5 test-4.2 demo bench e2e wheels clean
+.PHONY: test test-5 test-4.2 demo bench e2e extension wheels clean
 
 # The unmodified PyPI wheel the extension bundles, checked against its known hash.
 $(TRIMESH_WHEEL):
@@ -46,5 +46,12 @@ test: test-5 test-4.2
 e2e: $(TRIMESH_WHEEL) $(BPY5)/.installed
 	PYTHON=$(abspath $(BPY5))/bin/python tests/e2e/run.sh
 
+# The extension's zip for Install from Disk, built into dist/ by Blender's own `extension build`
+# (with the Blender make e2e provisions, or $$BLENDER).
+extension: $(TRIMESH_WHEEL)
+	mkdir -p dist
+	blender="$${BLENDER:-$$(tests/e2e/provision_blender.sh | tail -n1)}" && \
+	"$$blender" -b --factory-startup -c extension build --source-dir "$(CURDIR)" --output-dir "$(CURDIR)/dist"
+
 clean:
-	rm -rf $(VENV) wheels out
+	rm -rf $(VENV) wheels out dist

@@ -139,7 +139,8 @@ def main(argv: list[str]) -> int:
         return 128 + stopped.signum
     finally:
         for signum, handler in previous.items():
-            signal.signal(signum, handler)
+            if handler is not None:  # None: Blender's own C handler, which Python cannot put back
+                signal.signal(signum, handler)
 
 
 def _run(argv: list[str]) -> int:

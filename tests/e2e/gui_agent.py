@@ -168,12 +168,49 @@ def op_targets() -> dict:
             "active": view_layer.objects.active.name, "frame": bpy.context.scene.frame_current}
 
 
+def op_long_run(output: str, save_as: str = "") -> dict:
+    """Make the next Retarget a long one (240 frames, slow strain passes) on a baked source cloth,
+    so the driver can press keys while it runs; ``save_as`` first makes that file the session's
+    (Ctrl+S then saves there)."""
+    scene = bpy.context.scene
+    if save_as:
+        bpy.ops.wm.save_as_mainfile(filepath=save_as)
+    cloth = _settings().source_cloth.modifiers.get("Cloth")
+    if cloth is not None and not cloth.point_cache.is_baked:
+        window, area, ui, main = _view3d()
+        with bpy.context.temp_override(window=window, area=area, region=main, scene=scene):
+            bpy.ops.ptcache.bake_all(bake=True)
+    scene.frame_end = 240
+    settings = _settings()
+    settings.frame_end, settings.strain_passes = 240, 200
+    settings.output_path = output
+    return {"frames": [settings.frame_start, settings.frame_end], "output": output,
+            "baked": cloth is None or cloth.point_cache.is_baked, "file": bpy.data.filepath}
+
+
+def op_inspect() -> dict:
+    """What a run may have left in the live session."""
+    settings = _settings()
+    cloth = settings.source_cloth.modifiers.get("Cloth")
+    modifier = _target_modifier()
+    return {
+        "scenes": sorted(scene.name for scene in bpy.data.scenes),
+        "objects": sorted(obj.name for obj in bpy.data.objects),
+        "collision": cloth.collision_settings.use_collision if cloth else None,
+        "mesh_cache_shown": modifier.show_viewport if modifier else None,
+        "caches": sorted(obj.name for obj in bpy.data.objects if obj.get("cloth_retarget_role")),
+        "output_path": bpy.path.abspath(settings.output_path),
+        "file": bpy.data.filepath,
+    }
+
+
 def _last_operator():
     operators = bpy.context.window_manager.operators
     return operators[-1].bl_idname if len(operators) else None
 
 
-OPS = {"setup": op_setup, "geometry": op_geometry, "verify": op_verify, "targets": op_targets}
+OPS = {"setup": op_setup, "geometry": op_geometry, "verify": op_verify, "targets": op_targets,
+       "long_run": op_long_run, "inspect": op_inspect}
 
 
 def tick():
@@ -186,6 +223,8 @@ def tick():
         state["last_operator"] = _last_operator()
         state["has_modifier"] = _target_modifier() is not None
         state["frame"] = bpy.context.scene.frame_current
+        state["scenes"] = len(bpy.data.scenes)
+        state["retarget_enabled"] = bpy.ops.cloth_retarget.retarget.poll()
         cmd_path = os.path.join(DIR, "cmd.json")
         if os.path.exists(cmd_path):
             with open(cmd_path) as file:
@@ -193,7 +232,7 @@ def tick():
             if cmd["seq"] != _last_seq:
                 _last_seq = cmd["seq"]
                 try:
-                    response = {"seq": cmd["seq"], "ok": True, **OPS[cmd["op"]]()}
+                    response = {"seq": cmd["seq"], "ok": True, **OPS[cmd["op"]](**cmd.get("args", {}))}
                 except Exception:  # noqa: BLE001 - the driver reports it
                     response = {"seq": cmd["seq"], "ok": False, "error": traceback.format_exc()}
                 _write("resp.json", response)

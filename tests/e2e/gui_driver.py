@@ -92,13 +92,13 @@ def state() -> dict:
 _seq = 0
 
 
-def ask(op: str, timeout: float = 30.0) -> dict:
-    """Have the agent (inside Blender) run op and return its answer."""
+def ask(op: str, timeout: float = 30.0, **args) -> dict:
+    """Have the agent (inside Blender) run op (with ``args``) and return its answer."""
     global _seq
     _seq += 1
     path = os.path.join(AGENT_DIR, "cmd.json")
     with open(path + ".tmp", "w") as file:
-        json.dump({"seq": _seq, "op": op}, file)
+        json.dump({"seq": _seq, "op": op, "args": args}, file)
     os.replace(path + ".tmp", path)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -321,6 +321,11 @@ def drive() -> None:
         problems.append(f"playback differs from the PC2: {errors}")
     if problems:
         raise Failure("; ".join(problems))
+    t = mark("verify", t)
+
+    save_and_undo_during_a_run(x, y, park)
+    t = mark("save_and_undo_during_a_run", t)
+
     targets = ask("targets")
     result["targets"] = targets
     xdo("mousemove", str(park[0]), str(park[1]))
@@ -331,6 +336,49 @@ def drive() -> None:
         raise Failure("after.png is identical to panel.png")
     mark("verify_and_after", t)
     log(f"after.png: {targets}")
+
+
+def start_long_run(x: int, y: int, output: str, save_as: str = "") -> None:
+    """Make the next Retarget long, click it, and wait until it runs (the button greyed out)."""
+    ask("long_run", timeout=60, output=output, save_as=save_as)
+    xdo("mousemove", str(x), str(y))
+    time.sleep(0.3)
+    xdo("click", "1")
+    wait_for("the long retarget to run", lambda s: "CLOTH_RETARGET_OT_retarget" in s.get("modal", []), 20)
+    wait_for("the Retarget button to be greyed out while it runs", lambda s: s.get("retarget_enabled") is False, 5)
+
+
+def save_and_undo_during_a_run(x: int, y: int, park: tuple[int, int]) -> None:
+    """Ctrl+S while a retarget runs saves the user's scene and the run goes on; Ctrl+Z cancels it
+    cleanly. (run.sh checks the saved file in a headless Blender: check_saved.py.)"""
+    saved = os.path.join(OUT, "mid_run.blend")
+    start_long_run(x, y, os.path.join(OUT, "long.pc2"), save_as=saved)
+    before = os.stat(saved).st_mtime_ns
+    xdo("mousemove", str(park[0]), str(park[1]), "key", "ctrl+s")
+    deadline = time.monotonic() + 30
+    while os.stat(saved).st_mtime_ns == before:
+        if time.monotonic() > deadline:
+            raise Failure("ctrl+s during the run did not save mid_run.blend within 30 s")
+        time.sleep(0.1)
+    if "CLOTH_RETARGET_OT_retarget" not in state().get("modal", []):
+        raise Failure("the run stopped when the user saved; it should go on")
+    log("ctrl+s during the run saved mid_run.blend; the run goes on")
+    wait_for("the long retarget to finish", lambda s: "CLOTH_RETARGET_OT_retarget" not in s.get("modal", []), 300)
+    after_save = ask("inspect")
+    samples = np.frombuffer(open(os.path.join(OUT, "long.pc2"), "rb").read()[28:32], "<i4")[0]
+    if samples != 240 or after_save["scenes"] != ["Scene"] or not after_save["collision"]:
+        raise Failure(f"after the run that was saved in the middle: {samples} samples, {after_save}")
+    result["save_during_run"] = {"samples": int(samples), **after_save}
+
+    start_long_run(x, y, os.path.join(OUT, "undone.pc2"))
+    xdo("mousemove", str(park[0]), str(park[1]), "key", "ctrl+z")
+    wait_for("ctrl+z to cancel the run", lambda s: "CLOTH_RETARGET_OT_retarget" not in s.get("modal", []), 20)
+    undone = ask("inspect")
+    leftovers = [name for name in os.listdir(OUT) if name.startswith(".") or name == "undone.pc2"]
+    if undone["scenes"] != ["Scene"] or leftovers or not undone["collision"] or undone["caches"]:
+        raise Failure(f"ctrl+z during a run left {leftovers} on disk and {undone} in the session")
+    result["undo_during_run"] = undone
+    log("ctrl+z during the run cancelled it: nothing written, nothing left in the session")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,9 @@
 #      a bad input, and the saved .blend playing the PC2 through its Mesh Cache modifier
 #   3b. headless on a scene made elsewhere (MakeHuman bodies and cloth as point caches): the
 #      paper's quality (<= 0.05 % of vertex-frames more than 1 mm inside), rest frame exact
-#   4. GUI under Xvfb: the sidebar tab, a real click on Retarget, the result; screenshots
+#   4. GUI under Xvfb: the sidebar tab, a real click on Retarget, the result; screenshots; ctrl+s
+#      during a long run saves the user's scene (checked headless) and the run goes on; ctrl+z
+#      during a run cancels it, leaving nothing
 #
 #   PYTHON=/abs/python-with-bpy-5.0.1 tests/e2e/run.sh        (make e2e sets PYTHON)
 #
@@ -192,6 +194,19 @@ else
     check_failed "the zip's contents are wrong (allow-list in tests/e2e/host_checks.py): ${zip_problem#FAIL: }"
 fi
 
+rm -rf "$REPO/dist"
+run_logged make-extension env BLENDER="$BLENDER" make -s -C "$REPO" extension \
+    || { show_log make-extension; check_failed "'make extension' failed"; }
+dist_zip="$REPO/dist/$(basename "$ZIP")"
+if [[ -f "$dist_zip" ]] && "$PYTHON" -c 'import sys, zipfile
+names = [sorted(zipfile.ZipFile(path).namelist()) for path in sys.argv[1:]]
+sys.exit(names[0] != names[1])' "$dist_zip" "$ZIP"; then
+    ok "make extension built dist/$(basename "$ZIP") with the same files"
+else
+    show_log make-extension
+    check_failed "make extension did not build dist/$(basename "$ZIP") with the zip's files"
+fi
+
 # --------------------------------------------------------------------------------------------
 step "2. install in an isolated HOME; enabled and registered"
 run_logged install blender_home -b -c extension install-file -r user_default -e "$ZIP" \
@@ -302,6 +317,10 @@ assert_clean gui-driver
     || die "gui.pc2: $(cat "$LOGS/gui-pc2-check.log")"
 say "$(cat "$LOGS/gui-pc2-check.log")"
 check_mode "$OUT/gui.pc2"
+run_logged saved-mid-run blender_home -b "$OUT/mid_run.blend" --python-exit-code 1 --python "$E2E/check_saved.py" \
+    || { show_log saved-mid-run; die "the .blend saved with ctrl+s during a run is not the user's scene (see above)"; }
+assert_clean saved-mid-run
+say "$(grep -h 'E2E-SAVED' "$LOGS/saved-mid-run.log")"
 for png in panel.png panel_click.png after.png; do
     [[ "$(head -c 8 "$OUT/$png" | od -An -tx1 | tr -d ' \n')" == 89504e470d0a1a0a ]] \
         || die "$OUT/$png is not a PNG"
@@ -310,6 +329,8 @@ done
 import json, sys
 r = json.load(open(sys.argv[1]))
 v = r["verify"]
+print(f"e2e: ok: ctrl+s during a run: it went on to {r['save_during_run']['samples']} frames; "
+      f"ctrl+z during a run cancelled it, scenes left {r['undo_during_run']['scenes']}")
 print(f"e2e: ok: clicked Retarget at {r['click']} (tabs via ctrl+Tab: {' > '.join(r['tabs_seen'])}); "
       f"modal seen running: {r['seen_running']}, progress.png: {r['progress_shot']}; "
       f"'{v['target']}' plays {v['modifier_filepath']} "
