@@ -40,9 +40,10 @@ def vertex_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return normalized(summed)
 
 
-def unique_edges(triangles: np.ndarray) -> np.ndarray:
-    """The undirected edges (E, 2) of a triangle mesh, each once, lower index first, sorted."""
-    pairs = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+def unique_edges(faces: np.ndarray) -> np.ndarray:
+    """The undirected edges (E, 2) of a mesh of polygons with the same number of corners each
+    (F, k): triangles, quads, ...; each edge once, lower index first, sorted."""
+    pairs = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)  # corner, next corner
     return np.unique(np.sort(pairs, axis=1), axis=0)
 
 
