@@ -50,6 +50,7 @@ import numpy as np
 from mathutils import Matrix, Quaternion, Vector
 from mathutils.bvhtree import BVHTree
 
+from cloth_retarget.core.mesh import unique_edges
 from cloth_retarget.core.strain import NeighborMean
 from demo import makehuman as mh
 
@@ -155,11 +156,6 @@ class Garment:
     clearance: np.ndarray
 
 
-def _unique_edges(faces: np.ndarray) -> np.ndarray:
-    e = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
-    return np.unique(np.sort(e, axis=1), axis=0)
-
-
 def garment_topology(skirt: mh.Mesh, hem_z: float) -> GarmentTopology:
     """Rows of the skirt helper from the waist down to the first ring at or below ``hem_z``."""
     loops = mh.boundary_loops(skirt.faces)
@@ -171,7 +167,7 @@ def garment_topology(skirt: mh.Mesh, hem_z: float) -> GarmentTopology:
         xy = xy[::-1]
     angle = np.arctan2(xy[:, 1], xy[:, 0])
     top = np.roll(top, -int(np.argmin(np.abs(np.angle(np.exp(1j * (angle + np.pi / 2)))))))
-    edges = _unique_edges(skirt.faces)
+    edges = unique_edges(skirt.faces)
     edges = np.concatenate([edges, edges[:, ::-1]])
     depth = np.full(skirt.n_verts, -1)
     depth[top] = 0
@@ -378,7 +374,7 @@ class TopTopology:
 
 def _neighbours(faces: np.ndarray, n: int) -> list[set[int]]:
     nbr: list[set[int]] = [set() for _ in range(n)]
-    for a, b in _unique_edges(faces).tolist():
+    for a, b in unique_edges(faces).tolist():
         nbr[a].add(b)
         nbr[b].add(a)
     return nbr
@@ -580,7 +576,7 @@ def fit_top(
         surface = BodySurface(character.body.vertices, character.body.faces)
     verts = character.tights.vertices[topology.vertices]
     faces = topology.faces
-    edges = _unique_edges(faces)
+    edges = unique_edges(faces)
     _, normal = surface.signed_distance(verts)
     amount = scale * (offset[0] + (offset[1] - offset[0]) * topology.looseness)
     verts = verts + _smooth_mesh(amount[:, None] * normal, edges, 8)
@@ -592,7 +588,7 @@ def fit_top(
     verts = values[:, :3]
     weights_fine = values[:, 3:-1]
     pin = (values[:, -1] >= 0.5).astype(float)
-    edges = _unique_edges(faces)
+    edges = unique_edges(faces)
 
     verts, dist = _pushed_out(verts, surface, clearance, lambda push: _smooth_mesh(push, edges, 2), "top")
     return Garment(verts, faces, None, _skin(weights_fine, bones), pin, dist)
