@@ -60,7 +60,7 @@ __all__ = [
     "SOURCE",
     "GarmentTopology",
     "Garment",
-    "BodySurface",
+    "BodyDistance",
     "CharacterInfo",
     "DemoScene",
     "garment_topology",
@@ -263,7 +263,7 @@ def _smooth_grid(field: np.ndarray, passes: int) -> np.ndarray:
     return field
 
 
-class BodySurface:
+class BodyDistance:
     """Signed distance to a closed body mesh (positive outside) with Blender's BVH tree."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
@@ -288,7 +288,7 @@ def fit_garment(
     character: mh.Character,
     topology: GarmentTopology,
     subdivisions: int,
-    surface: BodySurface | None = None,
+    body: BodyDistance | None = None,
     *,
     flare: float = FLARE,
     clearance: float = REST_CLEARANCE,
@@ -305,9 +305,9 @@ def fit_garment(
     weights = fine[..., 3:-1].reshape(len(verts), -1)
     pin = (fine[..., -1].ravel() <= PIN_RINGS + 1e-9).astype(float)
 
-    if surface is None:
-        surface = BodySurface(character.body.vertices, character.body.faces)
-    verts, dist = _pushed_out(verts, surface, clearance,
+    if body is None:
+        body = BodyDistance(character.body.vertices, character.body.faces)
+    verts, dist = _pushed_out(verts, body, clearance,
                               lambda push: _smooth_grid(push.reshape(*shape, 3), 2).reshape(-1, 3), "garment")
     return Garment(verts, grid_faces(*shape), shape, _skin(weights, bones), pin, dist)
 
@@ -335,18 +335,18 @@ def _skin(weights: np.ndarray, bones: list[str]) -> dict[str, tuple[np.ndarray, 
     return skin
 
 
-def _pushed_out(verts: np.ndarray, surface: BodySurface, clearance: float,
+def _pushed_out(verts: np.ndarray, body: BodyDistance, clearance: float,
                 smooth: Callable[[np.ndarray], np.ndarray], what: str) -> tuple[np.ndarray, np.ndarray]:
     """``verts`` (N, 3) pushed out of the body to ``clearance``: exactly where too close, by the
     ``smooth``-ed push around; the vertices and their signed distances (N,)."""
-    dist, normal = surface.signed_distance(verts)
+    dist, normal = body.signed_distance(verts)
     for _ in range(50):
         need = clearance + 5e-4 - dist
         if (dist >= clearance).all():
             break
         push = np.maximum(need, 0.0)[:, None] * normal
         verts = verts + np.where((need > 0)[:, None], push, smooth(push))
-        dist, normal = surface.signed_distance(verts)
+        dist, normal = body.signed_distance(verts)
     if dist.min() < clearance - 1e-4:
         raise RuntimeError(f"could not push the {what} out of the body (min clearance {dist.min():.4f} m)")
     return verts, dist
@@ -563,7 +563,7 @@ def fit_top(
     character: mh.Character,
     topology: TopTopology,
     subdivisions: int,
-    surface: BodySurface | None = None,
+    body: BodyDistance | None = None,
     *,
     scale: float = 1.0,
     offset: tuple[float, float] = TOP_OFFSET,
@@ -572,12 +572,12 @@ def fit_top(
     """The top on ``character`` at rest: its tights vertices moved out along the body normals by
     ``offset`` (shoulders, hem) x ``scale``, interpolated by looseness, the move smoothed over
     the mesh; subdivided; pushed out of the body where closer than ``clearance``."""
-    if surface is None:
-        surface = BodySurface(character.body.vertices, character.body.faces)
+    if body is None:
+        body = BodyDistance(character.body.vertices, character.body.faces)
     verts = character.tights.vertices[topology.vertices]
     faces = topology.faces
     edges = unique_edges(faces)
-    _, normal = surface.signed_distance(verts)
+    _, normal = body.signed_distance(verts)
     amount = scale * (offset[0] + (offset[1] - offset[0]) * topology.looseness)
     verts = verts + _smooth_mesh(amount[:, None] * normal, edges, 8)
 
@@ -590,7 +590,7 @@ def fit_top(
     pin = (values[:, -1] >= 0.5).astype(float)
     edges = unique_edges(faces)
 
-    verts, dist = _pushed_out(verts, surface, clearance, lambda push: _smooth_mesh(push, edges, 2), "top")
+    verts, dist = _pushed_out(verts, body, clearance, lambda push: _smooth_mesh(push, edges, 2), "top")
     return Garment(verts, faces, None, _skin(weights_fine, bones), pin, dist)
 
 
@@ -971,11 +971,11 @@ def build_demo_scene(
         body.color = colours["body"]
         _skinned(body, rig, c.body_weights)
         _add_collision(body)
-        surface = BodySurface(c.body.vertices, c.body.faces)
+        body_distance = BodyDistance(c.body.vertices, c.body.faces)
         if garment == "skirt":
-            fitted = fit_garment(c, topology, subdivisions, surface)
+            fitted = fit_garment(c, topology, subdivisions, body_distance)
         else:
-            fitted = fit_top(c, top, subdivisions, surface)  # the same ease (cm) on every body
+            fitted = fit_top(c, top, subdivisions, body_distance)  # the same ease (cm) on every body
         garment_counts.add((len(fitted.vertices), len(fitted.faces)))
         if keys is None:  # the dance is made on the source rig and played on every rig
             rest = {b.name: b.matrix_local.to_quaternion() for b in rig.data.bones}

@@ -39,11 +39,11 @@ def _faces(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:
     return starts, loops
 
 
-def _surface(obj: bpy.types.Object) -> demo.BodySurface:
-    """The body's evaluated surface in world space at the current frame."""
+def _body_distance(obj: bpy.types.Object) -> demo.BodyDistance:
+    """Signed distance to the body's evaluated surface in world space at the current frame."""
     starts, loops = _faces(obj.data)
     assert np.all(np.diff(starts) == 4) and len(loops) == 4 * len(starts)
-    return demo.BodySurface(_world(obj), loops.reshape(-1, 4))
+    return demo.BodyDistance(_world(obj), loops.reshape(-1, 4))
 
 
 def _cloths(label: str = "Skirt") -> list[str]:
@@ -133,10 +133,10 @@ def test_target_garments_are_the_source_mesh(built: dict) -> None:
 def test_garments_outside_their_bodies_at_rest(built: dict) -> None:
     bpy.context.scene.frame_set(1)
     for name in CHARACTER_NAMES:
-        surface = _surface(bpy.data.objects[name])
+        body_distance = _body_distance(bpy.data.objects[name])
         for cloth in (f"{name} Skirt", f"{name} Skirt (simulated)"):
             if cloth in bpy.data.objects:
-                dist, _ = surface.signed_distance(_world(bpy.data.objects[cloth], evaluated=False))
+                dist, _ = body_distance.signed_distance(_world(bpy.data.objects[cloth], evaluated=False))
                 assert dist.min() > 0.003, (cloth, dist.min())
         pinned = bpy.data.objects[f"{name} Skirt"].vertex_groups["pin"]
         obj = bpy.data.objects[f"{name} Skirt"]
@@ -197,7 +197,7 @@ def test_source_sim_moves_and_stays_outside(built: dict) -> None:
     for frame in range(2, FRAMES + 1):
         scene.frame_set(frame)
         cloth = _world(skirt)
-        dist, _ = _surface(body).signed_distance(cloth)
+        dist, _ = _body_distance(body).signed_distance(cloth)
         assert np.mean(dist < -0.001) < 0.02, (frame, np.mean(dist < -0.001))
         assert dist.min() > -0.02, frame
     assert np.linalg.norm(cloth - rest, axis=1).max() > 0.01
@@ -305,10 +305,10 @@ def test_top_is_the_same_mesh_everywhere(top: dict) -> None:
 def test_top_loose_and_outside_at_rest_pinned_at_the_shoulders(top: dict) -> None:
     for name in CHARACTER_NAMES:
         body = bpy.data.objects[name]
-        surface = _surface(body)
+        body_distance = _body_distance(body)
         obj = bpy.data.objects[f"{name} Top"]
         rest = _world(obj, evaluated=False)
-        dist, _ = surface.signed_distance(rest)
+        dist, _ = body_distance.signed_distance(rest)
         assert dist.min() > 0.005, (name, dist.min())
         assert 0.015 < np.median(dist) < 0.03, (name, np.median(dist))  # loose
         sim = bpy.data.objects.get(f"{name} Top (simulated)")
@@ -339,7 +339,7 @@ def test_top_sims_move_stay_outside_and_follow_at_the_pins(top: dict) -> None:
         for cloth, name in zip(_cloths("Top"), CHARACTER_NAMES):
             obj = bpy.data.objects[cloth]
             co = _world(obj)
-            dist, _ = _surface(bpy.data.objects[name]).signed_distance(co)
+            dist, _ = _body_distance(bpy.data.objects[name]).signed_distance(co)
             assert np.mean(dist < -0.001) < 0.02 and dist.min() > -0.02, (cloth, frame, dist.min())
             if frame == FRAMES:
                 moved = np.linalg.norm(co - rest[cloth], axis=1)
@@ -368,7 +368,7 @@ def test_top_resolutions_and_subdivision() -> None:
     assert np.allclose(total, 1.0)
     assert 0.05 < g.pin.mean() < 0.25
     # outward faces: the normal points away from the body
-    _, normal = demo.BodySurface(char.body.vertices, char.body.faces).signed_distance(g.vertices[g.faces[:, 0]])
+    _, normal = demo.BodyDistance(char.body.vertices, char.body.faces).signed_distance(g.vertices[g.faces[:, 0]])
     v = g.vertices[g.faces]
     n = np.cross(v[:, 1] - v[:, 0], v[:, 3] - v[:, 0])
     assert np.mean(np.einsum("ij,ij->i", n, normal) > 0) > 0.97  # (the nearest body point is on
