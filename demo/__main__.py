@@ -9,6 +9,7 @@ the skirt from the woman to every target with each method, and writes into ``out
 from __future__ import annotations
 
 import argparse
+import ast
 import hashlib
 import json
 import shutil
@@ -16,19 +17,59 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import Iterator
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
+def scene_sources() -> list[Path]:
+    """The repository's files that building the scene runs: ``demo/scene.py`` and every module of
+    the repository it imports, directly or not, with their packages' ``__init__`` (found by
+    following the import statements outside functions, so a module new to the build is not
+    forgotten)."""
+    found: set[Path] = set()
+    todo = [REPO / "demo" / "scene.py"]
+    while todo:
+        path = todo.pop()
+        if path in found:
+            continue
+        found.add(path)
+        package = path.relative_to(REPO).parent.parts
+        for node in _run_on_import(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                modules = [tuple(alias.name.split(".")) for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):  # "from m import n": n may be a module of m
+                base = package[: len(package) - node.level + 1] if node.level else ()
+                base += tuple(node.module.split(".")) if node.module else ()
+                modules = [base, *(base + (alias.name,) for alias in node.names)]
+            else:
+                continue
+            for parts in modules:
+                for depth in range(1, len(parts) + 1):  # importing a.b.c runs a/__init__, a/b/__init__
+                    folder = REPO.joinpath(*parts[:depth])
+                    todo += [p for p in (folder.with_suffix(".py"), folder / "__init__.py") if p.is_file()]
+    return sorted(found)
+
+
+def _run_on_import(node: ast.AST) -> Iterator[ast.AST]:
+    """The statements below ``node`` that run when its module is imported (not function bodies)."""
+    for child in ast.iter_child_nodes(node):
+        if not isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            yield child
+            yield from _run_on_import(child)
+
+
 def scene_cache_key(**parameters) -> str:
-    """Changes whenever the scene builder's code or parameters, or Blender's version, do (an
-    older Blender cannot read a newer one's file, and the cloth solver's results differ)."""
+    """Changes whenever the scene builder's code (:func:`scene_sources`) or parameters, or
+    Blender's version, do (an older Blender cannot read a newer one's file, and the cloth
+    solver's results differ)."""
     import bpy
 
     digest = hashlib.sha256(json.dumps({**parameters, "blender": bpy.app.version_string}, sort_keys=True).encode())
-    for name in ("scene.py", "makehuman.py"):
-        digest.update((REPO / "demo" / name).read_bytes())
+    for path in scene_sources():
+        digest.update(path.relative_to(REPO).as_posix().encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 

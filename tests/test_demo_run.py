@@ -31,6 +31,20 @@ def demo_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def test_the_scene_cache_key_hashes_every_module_the_scene_builder_imports() -> None:
+    from demo.__main__ import scene_sources
+
+    listing = ("import sys, demo.scene\n"
+               "print(*(getattr(m, '__file__', None) for m in list(sys.modules.values())), sep=chr(10))")
+    imported = subprocess.run([sys.executable, "-c", listing], cwd=REPO, capture_output=True, text=True,
+                              check=True)
+    files = {Path(f).resolve() for f in imported.stdout.splitlines()
+             if Path(f).is_absolute()}  # not bpy's "[bl_ext]" modules
+    ours = {f for f in files if f.is_relative_to(REPO)}
+    assert REPO / "demo" / "makehuman.py" in ours and REPO / "cloth_retarget" / "core" / "mesh.py" in ours
+    assert ours == set(scene_sources())
+
+
 def test_report_has_every_method_and_its_goals(demo_out: Path) -> None:
     report = json.loads((demo_out / "report.json").read_text())
     methods = report["garments"]["skirt"]["Child"]["methods"]
