@@ -51,24 +51,24 @@ class Garments:
         self.shape = (rows, cols)
 
     def make(self, values: np.ndarray, levels: int, rows: int | None = None) -> np.ndarray:
-        from demo.scene import _subdivide
+        from demo.skirt import subdivide
 
-        grid = _subdivide(values.reshape(*self.shape, -1), levels)
+        grid = subdivide(values.reshape(*self.shape, -1), levels)
         if rows is not None:
             grid = resample_rows(grid, rows)
         return grid
 
     @staticmethod
     def faces(grid: np.ndarray) -> np.ndarray:
-        from demo.scene import grid_faces
+        from demo.skirt import grid_faces
 
         return grid_faces(grid.shape[0], grid.shape[1])
 
 
 def new_mesh_object(scene, name: str, vertices: np.ndarray, faces: np.ndarray):
-    from demo.scene import _new_mesh, _new_object
+    from demo.blender_objects import new_mesh, new_object
 
-    return _new_object(name, _new_mesh(name, vertices, faces), scene.collection)
+    return new_object(name, new_mesh(name, vertices, faces), scene.collection)
 
 
 def vertex_group_weights(obj) -> dict[str, np.ndarray]:
@@ -82,10 +82,10 @@ def vertex_group_weights(obj) -> dict[str, np.ndarray]:
 
 def set_vertex_groups(obj, weights: dict[str, np.ndarray]) -> None:
     """Dense weights (N,) per group; those above 1e-4 become the group."""
-    from demo.scene import _add_vertex_groups
+    from demo.blender_objects import add_vertex_groups
 
-    _add_vertex_groups(obj, {name: (np.flatnonzero(values > 1e-4), values[values > 1e-4])
-                             for name, values in weights.items()})
+    add_vertex_groups(obj, {name: (np.flatnonzero(values > 1e-4), values[values > 1e-4])
+                            for name, values in weights.items()})
 
 
 def world_frames(obj, frames: range) -> np.ndarray:
@@ -121,7 +121,7 @@ def dense_case(scene, facts: dict, level: int, rows: int | None, source_motion: 
     import bpy
 
     from cloth_retarget.core.pc2 import PC2Writer
-    from demo.scene import _add_cloth
+    from demo.blender_objects import add_cloth
 
     target = facts["characters"][TARGET]
     garments = Garments(*grid_shape(bpy.data.objects[target["skirt"]]))
@@ -150,7 +150,7 @@ def dense_case(scene, facts: dict, level: int, rows: int | None, source_motion: 
                    for name, values in vertex_group_weights(simulated).items()}
         set_vertex_groups(sim, weights)
         sim.modifiers.new("Armature", "ARMATURE").object = simulated.parent
-        _add_cloth(sim, bpy.data.collections[target["collection"]], simulate + 1, 10)
+        add_cloth(sim, bpy.data.collections[target["collection"]], simulate + 1, 10)
         seconds = simulation_seconds_per_frame(sim, simulate)
         bpy.data.objects.remove(sim)
     return {"source_cloth": source_cloth.name, "target_cloth": target_cloth.name,

@@ -1,7 +1,7 @@
-"""The demo scene builder (demo/scene.py) on reduced scenes: 8 frames, the coarse garment, low
-cloth quality, both targets; the skirt, then the top. Needs bpy and the MakeHuman assets
-(fetch_assets' cache). Each scene is built once and saved; a test of a scene reopens its file
-when another scene is loaded."""
+"""The demo scene builder (demo/scene.py and the modules it puts together) on reduced scenes: 8
+frames, the coarse garment, low cloth quality, both targets; the skirt, then the top. Needs bpy
+and the MakeHuman assets (fetch_assets' cache). Each scene is built once and saved; a test of a
+scene reopens its file when another scene is loaded."""
 
 from __future__ import annotations
 
@@ -13,6 +13,9 @@ import pytest
 
 from demo import makehuman as mh
 from demo import scene as demo
+from demo.fitting import REST_CLEARANCE, BodyDistance, fit_skirt, fit_top
+from demo.skirt import grid_faces, skirt_topology, subdivide
+from demo.top import catmull_clark, top_topology
 
 FRAMES = 8
 MID = 5
@@ -39,11 +42,11 @@ def _faces(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:
     return starts, loops
 
 
-def _body_distance(obj: bpy.types.Object) -> demo.BodyDistance:
+def _body_distance(obj: bpy.types.Object) -> BodyDistance:
     """Signed distance to the body's evaluated surface in world space at the current frame."""
     starts, loops = _faces(obj.data)
     assert np.all(np.diff(starts) == 4) and len(loops) == 4 * len(starts)
-    return demo.BodyDistance(_world(obj), loops.reshape(-1, 4))
+    return BodyDistance(_world(obj), loops.reshape(-1, 4))
 
 
 def _cloths(label: str = "Skirt") -> list[str]:
@@ -207,9 +210,9 @@ def test_source_sim_moves_and_stays_outside(built: dict) -> None:
 def test_garment_resolutions() -> None:
     char = mh.build_character(**vars(demo.CHARACTERS["Woman"]))
     knee = char.skeleton.head("lowerleg01.L")[2]
-    topology = demo.garment_topology(char.skirt, knee)
+    topology = skirt_topology(char.skirt, knee)
     assert topology.shape == (14, 36)
-    counts = {s: demo.fit_garment(char, topology, s) for s in (0, 1)}
+    counts = {s: fit_skirt(char, topology, s) for s in (0, 1)}
     assert [len(counts[s].vertices) for s in (0, 1)] == [504, 1944]
     g = counts[1]
     assert g.faces.shape == (1872, 4) and g.faces.max() == len(g.vertices) - 1
@@ -356,28 +359,28 @@ def test_top_sims_move_stay_outside_and_follow_at_the_pins(top: dict) -> None:
 
 def test_top_resolutions_and_subdivision() -> None:
     char = mh.build_character(**vars(demo.CHARACTERS["Woman"]))
-    topology = demo.top_topology(char)
+    topology = top_topology(char)
     assert len(topology.vertices) == 1049 and topology.faces.shape == (1008, 4)
     assert np.all(np.diff(topology.vertices) > 0) and topology.vertices.max() < char.tights.n_verts
-    g = demo.fit_top(char, topology, 1)
+    g = fit_top(char, topology, 1)
     assert len(g.vertices) == 4116 and g.faces.shape == (4032, 4) and g.grid_shape is None
-    assert g.clearance.min() >= demo.REST_CLEARANCE - 1e-4
+    assert g.clearance.min() >= REST_CLEARANCE - 1e-4
     total = np.zeros(len(g.vertices))
     for idx, w in g.weights.values():
         np.add.at(total, idx, w)
     assert np.allclose(total, 1.0)
     assert 0.05 < g.pin.mean() < 0.25
     # outward faces: the normal points away from the body
-    _, normal = demo.BodyDistance(char.body.vertices, char.body.faces).signed_distance(g.vertices[g.faces[:, 0]])
+    _, normal = BodyDistance(char.body.vertices, char.body.faces).signed_distance(g.vertices[g.faces[:, 0]])
     v = g.vertices[g.faces]
     n = np.cross(v[:, 1] - v[:, 0], v[:, 3] - v[:, 0])
     assert np.mean(np.einsum("ij,ij->i", n, normal) > 0) > 0.97  # (the nearest body point is on
     # the other side of the armpit for a few)
     # the general Catmull-Clark step is the skirt's tensor-product one on the skirt's grid
-    rings = demo.garment_topology(char.skirt, char.skeleton.head("lowerleg01.L")[2]).rings
+    rings = skirt_topology(char.skirt, char.skeleton.head("lowerleg01.L")[2]).rings
     grid = char.skirt.vertices[rings]
-    fine, quads = demo.catmull_clark(grid.reshape(-1, 3), demo.grid_faces(*rings.shape))
-    expected = demo._subdivide(grid, 1).reshape(-1, 3)
+    fine, quads = catmull_clark(grid.reshape(-1, 3), grid_faces(*rings.shape))
+    expected = subdivide(grid, 1).reshape(-1, 3)
     order = np.lexsort(np.round(fine, 9).T)
     assert np.allclose(fine[order], expected[np.lexsort(np.round(expected, 9).T)], atol=1e-12)
     assert quads.shape == (4 * 468, 4) and quads.max() == len(fine) - 1
