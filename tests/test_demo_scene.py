@@ -1,7 +1,7 @@
-"""The demo scene builder (demo/scene.py) on reduced scenes: 8 frames, the coarse garment, low
-cloth quality, both targets; the skirt, then the top. Needs bpy and the MakeHuman assets
-(fetch_assets' cache). Each scene is built once and saved; a test of a scene reopens its file
-when another scene is loaded."""
+"""The demo scene builder (demo/scene.py and the modules it puts together) on reduced scenes: 8
+frames, the coarse garment, low cloth quality, both targets; the skirt, then the top. Needs bpy
+and the MakeHuman assets (fetch_assets' cache). Each scene is built once and saved; a test of a
+scene reopens its file when another scene is loaded."""
 
 from __future__ import annotations
 
@@ -13,6 +13,9 @@ import pytest
 
 from demo import makehuman as mh
 from demo import scene as demo
+from demo.fitting import REST_CLEARANCE, BodyDistance, fit_skirt, fit_top
+from demo.skirt import grid_faces, skirt_topology, subdivide
+from demo.top import catmull_clark, top_topology
 
 FRAMES = 8
 MID = 5
@@ -39,11 +42,11 @@ def _faces(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:
     return starts, loops
 
 
-def _surface(obj: bpy.types.Object) -> demo.BodySurface:
-    """The body's evaluated surface in world space at the current frame."""
+def _body_distance(obj: bpy.types.Object) -> BodyDistance:
+    """Signed distance to the body's evaluated surface in world space at the current frame."""
     starts, loops = _faces(obj.data)
     assert np.all(np.diff(starts) == 4) and len(loops) == 4 * len(starts)
-    return demo.BodySurface(_world(obj), loops.reshape(-1, 4))
+    return BodyDistance(_world(obj), loops.reshape(-1, 4))
 
 
 def _cloths(label: str = "Skirt") -> list[str]:
@@ -133,10 +136,10 @@ def test_target_garments_are_the_source_mesh(built: dict) -> None:
 def test_garments_outside_their_bodies_at_rest(built: dict) -> None:
     bpy.context.scene.frame_set(1)
     for name in CHARACTER_NAMES:
-        surface = _surface(bpy.data.objects[name])
+        body_distance = _body_distance(bpy.data.objects[name])
         for cloth in (f"{name} Skirt", f"{name} Skirt (simulated)"):
             if cloth in bpy.data.objects:
-                dist, _ = surface.signed_distance(_world(bpy.data.objects[cloth], evaluated=False))
+                dist, _ = body_distance.signed_distance(_world(bpy.data.objects[cloth], evaluated=False))
                 assert dist.min() > 0.003, (cloth, dist.min())
         pinned = bpy.data.objects[f"{name} Skirt"].vertex_groups["pin"]
         obj = bpy.data.objects[f"{name} Skirt"]
@@ -197,7 +200,7 @@ def test_source_sim_moves_and_stays_outside(built: dict) -> None:
     for frame in range(2, FRAMES + 1):
         scene.frame_set(frame)
         cloth = _world(skirt)
-        dist, _ = _surface(body).signed_distance(cloth)
+        dist, _ = _body_distance(body).signed_distance(cloth)
         assert np.mean(dist < -0.001) < 0.02, (frame, np.mean(dist < -0.001))
         assert dist.min() > -0.02, frame
     assert np.linalg.norm(cloth - rest, axis=1).max() > 0.01
@@ -207,9 +210,9 @@ def test_source_sim_moves_and_stays_outside(built: dict) -> None:
 def test_garment_resolutions() -> None:
     char = mh.build_character(**vars(demo.CHARACTERS["Woman"]))
     knee = char.skeleton.head("lowerleg01.L")[2]
-    topology = demo.garment_topology(char.skirt, knee)
+    topology = skirt_topology(char.skirt, knee)
     assert topology.shape == (14, 36)
-    counts = {s: demo.fit_garment(char, topology, s) for s in (0, 1)}
+    counts = {s: fit_skirt(char, topology, s) for s in (0, 1)}
     assert [len(counts[s].vertices) for s in (0, 1)] == [504, 1944]
     g = counts[1]
     assert g.faces.shape == (1872, 4) and g.faces.max() == len(g.vertices) - 1
@@ -305,10 +308,10 @@ def test_top_is_the_same_mesh_everywhere(top: dict) -> None:
 def test_top_loose_and_outside_at_rest_pinned_at_the_shoulders(top: dict) -> None:
     for name in CHARACTER_NAMES:
         body = bpy.data.objects[name]
-        surface = _surface(body)
+        body_distance = _body_distance(body)
         obj = bpy.data.objects[f"{name} Top"]
         rest = _world(obj, evaluated=False)
-        dist, _ = surface.signed_distance(rest)
+        dist, _ = body_distance.signed_distance(rest)
         assert dist.min() > 0.005, (name, dist.min())
         assert 0.015 < np.median(dist) < 0.03, (name, np.median(dist))  # loose
         sim = bpy.data.objects.get(f"{name} Top (simulated)")
@@ -339,7 +342,7 @@ def test_top_sims_move_stay_outside_and_follow_at_the_pins(top: dict) -> None:
         for cloth, name in zip(_cloths("Top"), CHARACTER_NAMES):
             obj = bpy.data.objects[cloth]
             co = _world(obj)
-            dist, _ = _surface(bpy.data.objects[name]).signed_distance(co)
+            dist, _ = _body_distance(bpy.data.objects[name]).signed_distance(co)
             assert np.mean(dist < -0.001) < 0.02 and dist.min() > -0.02, (cloth, frame, dist.min())
             if frame == FRAMES:
                 moved = np.linalg.norm(co - rest[cloth], axis=1)
@@ -356,28 +359,28 @@ def test_top_sims_move_stay_outside_and_follow_at_the_pins(top: dict) -> None:
 
 def test_top_resolutions_and_subdivision() -> None:
     char = mh.build_character(**vars(demo.CHARACTERS["Woman"]))
-    topology = demo.top_topology(char)
+    topology = top_topology(char)
     assert len(topology.vertices) == 1049 and topology.faces.shape == (1008, 4)
     assert np.all(np.diff(topology.vertices) > 0) and topology.vertices.max() < char.tights.n_verts
-    g = demo.fit_top(char, topology, 1)
+    g = fit_top(char, topology, 1)
     assert len(g.vertices) == 4116 and g.faces.shape == (4032, 4) and g.grid_shape is None
-    assert g.clearance.min() >= demo.REST_CLEARANCE - 1e-4
+    assert g.clearance.min() >= REST_CLEARANCE - 1e-4
     total = np.zeros(len(g.vertices))
     for idx, w in g.weights.values():
         np.add.at(total, idx, w)
     assert np.allclose(total, 1.0)
     assert 0.05 < g.pin.mean() < 0.25
     # outward faces: the normal points away from the body
-    _, normal = demo.BodySurface(char.body.vertices, char.body.faces).signed_distance(g.vertices[g.faces[:, 0]])
+    _, normal = BodyDistance(char.body.vertices, char.body.faces).signed_distance(g.vertices[g.faces[:, 0]])
     v = g.vertices[g.faces]
     n = np.cross(v[:, 1] - v[:, 0], v[:, 3] - v[:, 0])
     assert np.mean(np.einsum("ij,ij->i", n, normal) > 0) > 0.97  # (the nearest body point is on
     # the other side of the armpit for a few)
     # the general Catmull-Clark step is the skirt's tensor-product one on the skirt's grid
-    rings = demo.garment_topology(char.skirt, char.skeleton.head("lowerleg01.L")[2]).rings
+    rings = skirt_topology(char.skirt, char.skeleton.head("lowerleg01.L")[2]).rings
     grid = char.skirt.vertices[rings]
-    fine, quads = demo.catmull_clark(grid.reshape(-1, 3), demo.grid_faces(*rings.shape))
-    expected = demo._subdivide(grid, 1).reshape(-1, 3)
+    fine, quads = catmull_clark(grid.reshape(-1, 3), grid_faces(*rings.shape))
+    expected = subdivide(grid, 1).reshape(-1, 3)
     order = np.lexsort(np.round(fine, 9).T)
     assert np.allclose(fine[order], expected[np.lexsort(np.round(expected, 9).T)], atol=1e-12)
     assert quads.shape == (4 * 468, 4) and quads.max() == len(fine) - 1
