@@ -2,6 +2,7 @@
 
 - OUT_DIR/scene.blend: tests/blender_scene.py's simulated skirt scene, saved WITHOUT the add-on
   registered (the CLI sets the settings itself).
+- OUT_DIR/long.blend: the captured skirt scene over 400 frames (a run long enough to stop).
 - OUT_DIR/gui.blend: the same scene with the add-on registered and its settings configured
   (output OUT_DIR/gui.pc2), so the panel's Retarget button works as it is.
 """
@@ -27,6 +28,10 @@ def main(out: str) -> None:
                      "target_cloth": "Skirt.child"}, names
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "scene.blend"))
 
+    objects = blender_scene.build(simulated=False, cache_dir=out)  # the motion holds after frame 12
+    bpy.context.scene.frame_end = 400
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "long.blend"))
+
     cloth_retarget.register()
     try:
         objects = blender_scene.build(simulated=True)
@@ -34,7 +39,7 @@ def main(out: str) -> None:
         bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "gui.blend"))
     finally:
         cloth_retarget.unregister()
-    print(f"make_scenes: wrote {out}/scene.blend and {out}/gui.blend with bpy {bpy.app.version_string}")
+    print(f"make_scenes: wrote {out}/scene.blend, long.blend and gui.blend with bpy {bpy.app.version_string}")
 
 
 if __name__ == "__main__":

@@ -283,6 +283,29 @@ written=$(find "$OUT/bad" -mindepth 1 | head -n 5)
 [[ -z "$written" ]] || die "--target-body Nobody still wrote: $written"
 ok "--target-body Nobody: exit $rc, one line: ${err_lines[0]}"
 
+# Stopped by SIGTERM in the middle: exit 143, one line, the earlier results byte for byte, no temporary file.
+STOPPED="$OUT/stopped"
+mkdir -p "$STOPPED"
+LONG=(--source-body Woman --source-cloth Skirt --target-body Child --target-cloth Skirt.child --rest-frame 1
+      --output "$STOPPED/skirt.pc2" --report "$STOPPED/report.json" --save "$STOPPED/result.blend")
+run_logged cli-before-stop blender_home -b "$OUT/long.blend" -c cloth_retarget "${LONG[@]}" --frames 1 12 \
+    || { show_log cli-before-stop; die "the run before the stopped one failed"; }
+before=$(cd "$STOPPED" && ls -A | sort | xargs sha256sum)
+HOME="$E2E_HOME" "$BLENDER" -b "$OUT/long.blend" -c cloth_retarget "${LONG[@]}" --frames 1 400 \
+    >"$LOGS/cli-stopped.out" 2>"$LOGS/cli-stopped.err" &
+stopped_pid=$!  # Blender's own: the wrappers exec
+for _ in $(seq 600); do grep -q 'retarget 80/400' "$LOGS/cli-stopped.out" && break; sleep 0.1; done
+grep -q 'retarget 80/400' "$LOGS/cli-stopped.out" || { kill "$stopped_pid"; die "the long run never reached frame 80"; }
+kill -TERM "$stopped_pid"
+rc=0
+wait "$stopped_pid" || rc=$?
+after=$(cd "$STOPPED" && ls -A | sort | xargs sha256sum)
+mapfile -t err_lines < <(grep 'cloth_retarget' "$LOGS/cli-stopped.err" || true)
+[[ $rc -eq 143 && ${#err_lines[@]} -eq 1 && "${err_lines[0]}" == *"stopped by SIGTERM"* ]] \
+    || { cat "$LOGS/cli-stopped.err" >&2; die "SIGTERM in the middle: exit $rc (want 143), stderr above"; }
+[[ "$before" == "$after" ]] || die "SIGTERM in the middle changed $STOPPED: $after"
+ok "SIGTERM at frame 80 of 400: exit 143, '${err_lines[0]}', the earlier PC2, report and .blend unchanged, no temporary file"
+
 run_logged playback blender_home -b "$OUT/result.blend" --python-exit-code 1 \
     --python "$E2E/check_playback.py" -- Skirt.child "$OUT/skirt.pc2" 1 2 6 12 \
     || { show_log playback; die "result.blend does not play skirt.pc2 (see above)"; }
