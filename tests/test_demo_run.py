@@ -40,7 +40,8 @@ def test_the_scene_cache_key_hashes_every_module_the_scene_builder_imports() -> 
                               check=True)
     files = {Path(f).resolve() for f in imported.stdout.splitlines()
              if Path(f).is_absolute()}  # not bpy's "[bl_ext]" modules
-    ours = {f for f in files if f.is_relative_to(REPO)}
+    # the repository's own modules, not those of a virtual environment kept in it (.venv)
+    ours = {f for f in files if f.is_relative_to(REPO) and not f.relative_to(REPO).parts[0].startswith(".")}
     assert REPO / "demo" / "makehuman.py" in ours and REPO / "cloth_retarget" / "core" / "mesh.py" in ours
     assert ours == set(scene_sources())
 
