@@ -15,13 +15,18 @@ import argparse
 import json
 import os
 import signal
+import subprocess
 import sys
+import time
 from enum import Enum
+from pathlib import Path
+from typing import Callable
 
 import bpy
 
 from .blender import pipeline
 from .blender.pipeline import RetargetError, Task
+from .core.chunks import ChunkFolder
 from .core.files import Outputs
 from .core.options import ROLES, OptionError, OptionSpec, as_plain, option_specs, options_from
 
@@ -80,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="vertex group of the source cloth kept where the binding puts it")
     parser.add_argument("--bake-body-oriented", action="store_true",
                         help="also bake the body-oriented shape-key caches (for --save)")
+    parser.add_argument("--worker", metavar="FOLDER", help=argparse.SUPPRESS)  # a process started by --jobs
     return parser
 
 
@@ -101,7 +107,7 @@ def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job:
     """Check the flags, put them into the scene's settings (saved with --save), return the job."""
     given = {spec.name: getattr(args, spec.name) for spec in option_specs() if getattr(args, spec.name) is not None}
     try:
-        bind_options, options = options_from(given, who={spec.name: spec.flag for spec in option_specs()})
+        option_sets = options_from(given, who={spec.name: spec.flag for spec in option_specs()})
     except OptionError as error:
         raise RetargetError(str(error)) from None
     settings = scene.cloth_retarget
@@ -115,8 +121,9 @@ def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job:
         setattr(settings, role.name, obj)
     settings.frame_start, settings.frame_end = args.frames
     settings.rest_frame = args.rest_frame
-    for name, value in {**as_plain(bind_options), **as_plain(options)}.items():
-        setattr(settings, name, value)
+    for option_set in option_sets:
+        for name, value in as_plain(option_set).items():
+            setattr(settings, name, value)
     settings.pin_group = args.pin_group
     settings.output_path = os.path.abspath(args.output)
     return pipeline.job_from_scene(scene)
@@ -146,14 +153,20 @@ def main(argv: list[str]) -> int:
 def _run(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
     job = configure(bpy.context.scene, args)
+    if args.worker:  # one of the processes a --jobs run started: its chunks, nothing else
+        folder = ChunkFolder(args.worker, Path(job.output_path).stem)
+        Task(pipeline.retarget_chunks(job, folder)).run()
+        return 0
     report_path = os.path.abspath(args.report)
     save_path = os.path.abspath(args.save) if args.save else None
     pipeline.check_writable(report_path, "report")
     if save_path:
         pipeline.check_writable(save_path, "save")
+    processes = job.run_options.jobs or os.cpu_count() or 1
+    workers = pipeline.Workers(processes, lambda folder: _start_worker(argv, folder)) if processes > 1 else None
     with Outputs() as outputs:  # PC2, report and .blend replace what was there together, or none
         report = Task(pipeline.retarget(job, rebind=True, bake_caches=args.bake_body_oriented,
-                                        outputs=outputs)).run(_print_progress)
+                                        outputs=outputs, workers=workers)).run(_progress_printer())
         data = report.as_dict()
         data["blender_version"] = bpy.app.version_string
         data["scene"] = bpy.data.filepath
@@ -171,7 +184,30 @@ def _run(argv: list[str]) -> int:
     return 0
 
 
-def _print_progress(progress: pipeline.Progress) -> None:
-    step = max(1, progress.total // 10)
-    if progress.done % step == 0 or progress.done == progress.total:
-        print(f"{PROG}: {progress.stage} {progress.done}/{progress.total} frames", flush=True)
+def _start_worker(argv: list[str], folder: Path) -> subprocess.Popen:
+    """This command again, on the same scene, in a new process of the same kind as this one
+    (``blender -b`` for a Blender binary, ``python -m cloth_retarget`` for bpy as a module),
+    working on the chunks in ``folder``. Its output goes to a log there: the one line of a
+    failure reaches the user through this process (see pipeline.retarget_chunks)."""
+    flags = [*argv, "--worker", str(folder)]
+    if bpy.app.binary_path:  # sys.argv is Blender's: [blender, ..., -c, cloth_retarget, flags...]
+        command = next(i for i, arg in enumerate(sys.argv) if arg in ("-c", "--command"))
+        args = [bpy.app.binary_path, *sys.argv[1:command], "-c", PROG, *flags]
+    else:
+        args = [sys.executable, "-m", PROG, bpy.data.filepath, *flags]
+    log = open(folder / f"worker-{os.getpid()}-{time.monotonic_ns()}.log", "wb")
+    with log:
+        return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+
+def _progress_printer() -> Callable[[pipeline.Progress], None]:
+    """Prints a line each time another tenth of the frames is done."""
+    printed: dict[str, int] = {}
+
+    def print_progress(progress: pipeline.Progress) -> None:
+        tenth = 10 * progress.done // max(progress.total, 1)
+        if tenth != printed.get(progress.stage):
+            printed[progress.stage] = tenth
+            print(f"{PROG}: {progress.stage} {progress.done}/{progress.total} frames", flush=True)
+
+    return print_progress

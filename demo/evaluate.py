@@ -24,7 +24,7 @@ from cloth_retarget.blender.mesh_io import MeshSample
 from cloth_retarget.core.mesh import to_world
 from cloth_retarget.core.options import BindOptions, DetailMode, RetargetOptions
 from cloth_retarget.core.pc2 import read_pc2
-from cloth_retarget.core.quality import QualityAccumulator, body_height
+from cloth_retarget.core.quality import QualityAccumulator, body_height, per_frame
 
 from demo.bounds import transfer_bounds
 
@@ -178,12 +178,12 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
                 transfer["resim"].append(reference)
             for name, cloth in clothes.items():
                 _, _, signed, hints[name] = surface.sample(cloth, hints.get(name))
-                accumulators[name].add_frame(cloth, signed, bo_target, source_cloth, bo_source)
+                accumulators[name].add_frame(frame, cloth, signed, bo_target, source_cloth, bo_source)
                 if reference is not None:
                     distance[name] += float(np.linalg.norm(cloth - reference, axis=1).mean())
     count = len(job.frames)
     return ({name: (acc.summary(), distance[name] / count if resim is not None else float("nan"),
-                    acc.per_frame, compute[name] / count) for name, acc in accumulators.items()},
+                    per_frame(acc.finish(), acc.vertices), compute[name] / count) for name, acc in accumulators.items()},
             evaluation_seconds / count,
             transfer_bounds(*(np.array(transfer[k]) for k in ("body_oriented_target", "details", "resim")))
             if resim is not None else {})

@@ -19,10 +19,10 @@ from cloth_retarget.core.pc2 import write_pc2
 FRAMES = (1, 12)
 
 
-def empty_scene() -> bpy.types.Scene:
+def empty_scene(frames: tuple[int, int] = FRAMES) -> bpy.types.Scene:
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
-    scene.frame_start, scene.frame_end = FRAMES
+    scene.frame_start, scene.frame_end = frames
     scene.render.fps = 24
     return scene
 
@@ -46,7 +46,8 @@ def capsule(name: str, radius: float, height: float, segments: int, rings: int) 
     return _link(bpy.data.objects.new(name, mesh))
 
 
-def rig(body: bpy.types.Object, height: float, turn: float = 0.6) -> bpy.types.Object:
+def rig(body: bpy.types.Object, height: float, turn: float = 0.6, frames: tuple[int, int] = FRAMES
+        ) -> bpy.types.Object:
     """Two bones (hips, chest) split at mid height: the hips twist and lean, the chest bends.
 
     Frames 1 and 2 hold the rest pose, so either can be the rest frame.
@@ -70,8 +71,8 @@ def rig(body: bpy.types.Object, height: float, turn: float = 0.6) -> bpy.types.O
                 group.add([index], float(weight), "REPLACE")
     modifier = body.modifiers.new("Armature", "ARMATURE")
     modifier.object = rig_object
-    for frame in range(FRAMES[0], FRAMES[1] + 1):
-        phase = max(0.0, (frame - FRAMES[0] - 1) / (FRAMES[1] - FRAMES[0] - 1))
+    for frame in range(frames[0], frames[1] + 1):
+        phase = max(0.0, (frame - frames[0] - 1) / (frames[1] - frames[0] - 1))
         # bone-local axes: y runs along the bone (a twist), x and z bend it
         poses = {"hips": (0.0, turn * math.sin(math.pi * phase), 0.25 * turn * phase),
                  "chest": (0.5 * turn * phase, 0.0, 0.0)}
@@ -117,37 +118,38 @@ def simulate_cloth(cloth: bpy.types.Object, body: bpy.types.Object) -> None:
         body.modifiers.new("Collision", "COLLISION")
 
 
-def play_from_pc2(obj: bpy.types.Object, samples: np.ndarray, path: str) -> None:
+def play_from_pc2(obj: bpy.types.Object, samples: np.ndarray, path: str, start: int = FRAMES[0]) -> None:
     """Play ``samples`` (F, N, 3, object space) on ``obj`` with a Mesh Cache modifier."""
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    write_pc2(path, samples, start_frame=FRAMES[0])
+    write_pc2(path, samples, start_frame=start)
     modifier = obj.modifiers.new("Captured", "MESH_CACHE")
     modifier.cache_format = "PC2"
     modifier.filepath = path
-    modifier.frame_start = FRAMES[0]
+    modifier.frame_start = start
 
 
-def build(simulated: bool = True, cache_dir: str | None = None) -> dict[str, bpy.types.Object]:
-    """The four objects (and rigs) of a small retarget: returns them by role.
+def build(simulated: bool = True, cache_dir: str | None = None, frames: tuple[int, int] = FRAMES
+          ) -> dict[str, bpy.types.Object]:
+    """The four objects (and rigs) of a small retarget over ``frames``: returns them by role.
 
     ``simulated``: the source skirt is simulated; otherwise it is "captured": a PC2 cache of the
     skirt swinging around the body, played by a Mesh Cache modifier (``cache_dir`` holds it).
     """
-    empty_scene()
+    empty_scene(frames)
     source_body = capsule("Woman", radius=0.16, height=1.6, segments=32, rings=24)
     target_body = capsule("Child", radius=0.11, height=1.0, segments=24, rings=16)
-    rig(source_body, 1.6)
-    rig(target_body, 1.0)
+    rig(source_body, 1.6, frames=frames)
+    rig(target_body, 1.0, frames=frames)
     source_cloth = tube("Skirt", radius=0.19, z_low=0.45, z_high=0.8, segments=24, rings=8)
     target_cloth = tube("Skirt.child", radius=0.135, z_low=0.28, z_high=0.5, segments=24, rings=8)
     if simulated:
         simulate_cloth(source_cloth, source_body)
     else:
         rest = np.array([v.co for v in source_cloth.data.vertices])
-        frames = np.arange(FRAMES[0], FRAMES[1] + 1)
-        swing = 0.02 * np.sin(frames / 2.0)[:, None, None] * (0.8 - rest[None, :, 2:3]) / 0.35
+        times = np.arange(frames[0], frames[1] + 1)
+        swing = 0.02 * np.sin(times / 2.0)[:, None, None] * (0.8 - rest[None, :, 2:3]) / 0.35
         samples = rest[None] + swing * np.array([1.0, 0.3, 0.0])
-        play_from_pc2(source_cloth, samples.astype(np.float32), f"{cache_dir}/captured_skirt.pc2")
+        play_from_pc2(source_cloth, samples.astype(np.float32), f"{cache_dir}/captured_skirt.pc2", frames[0])
     return {"source_body": source_body, "source_cloth": source_cloth,
             "target_body": target_body, "target_cloth": target_cloth}
 

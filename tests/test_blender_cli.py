@@ -1,6 +1,8 @@
 """The headless command, run as a new process: ``python -m cloth_retarget SCENE.blend ...``."""
 
 import json
+import os
+import re
 import signal
 import subprocess
 import sys
@@ -116,10 +118,9 @@ def test_every_option_flag_reaches_the_retarget(scene_file, tmp_path):
 
 @pytest.fixture(scope="module")
 def long_scene_file(addon, tmp_path_factory):
-    """The captured skirt over 400 frames (the motion holds after frame 12): a run of seconds."""
+    """The captured skirt dancing over 400 frames: a run of seconds."""
     folder = tmp_path_factory.mktemp("long")
-    blender_scene.build(simulated=False, cache_dir=str(folder))
-    bpy.context.scene.frame_end = 400
+    blender_scene.build(simulated=False, cache_dir=str(folder), frames=(1, 400))
     path = folder / "long.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     return path
@@ -136,11 +137,102 @@ def test_a_stopped_run_leaves_the_earlier_results_as_they_were(long_scene_file, 
     args = command(long_scene_file, out, "--save", str(out / "result.blend"), frames=(1, 400), dry=True)
     process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for line in process.stdout:  # stop it in the middle of the frames
-        if "retarget 80/400" in line:
+        done = re.search(r"retarget (\d+)/400", line)
+        if done and 80 <= int(done.group(1)) < 300:
             process.send_signal(signum)
             break
+    else:
+        pytest.fail("the run ended before it could be stopped in the middle")
     _, stderr = process.communicate(timeout=120)
     errors = [line for line in stderr.splitlines() if "cloth_retarget" in line]
     assert process.returncode == 128 + signum
     assert len(errors) == 1 and f"stopped by {signal.Signals(signum).name}" in errors[0], stderr
     assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"
+
+
+def test_frames_shared_among_processes_give_the_same_result_bit_for_bit(long_scene_file, tmp_path):
+    results = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"jobs{jobs}"
+        out.mkdir()
+        done = command(long_scene_file, out, "--jobs", str(jobs), "--bake-body-oriented", "--save",
+                       str(out / "result.blend"), frames=(1, 120))
+        assert done.returncode == 0, done.stderr
+        assert sorted(p.name for p in out.iterdir()) == ["report.json", "result.blend", "skirt.pc2"], \
+            "the chunks are gone"
+        results[jobs] = ((out / "skirt.pc2").read_bytes(), json.loads((out / "report.json").read_text()))
+    (serial, serial_report), (shared, shared_report) = results[1], results[2]
+    assert shared_report["processes"] == 2 and serial_report["processes"] == 1
+    assert shared == serial
+    assert shared_report["quality"] == serial_report["quality"], "the very same measures"
+    assert shared_report["per_frame"] == serial_report["per_frame"]
+    caches = {}
+    for jobs in (1, 2):  # and the same body-oriented shape-key caches
+        bpy.ops.wm.open_mainfile(filepath=str(tmp_path / f"jobs{jobs}" / "result.blend"))
+        cache = next(o for o in bpy.data.objects if o.get("cloth_retarget_role") == "body_oriented_target")
+        caches[jobs] = np.array([[v.co[:] for v in block.data] for block in cache.data.shape_keys.key_blocks])
+    assert np.array_equal(caches[1], caches[2]) and len(caches[1]) == 121
+
+
+def test_a_worker_killed_in_the_middle_leaves_its_chunks_to_the_others(long_scene_file, tmp_path):
+    serial = tmp_path / "serial"
+    serial.mkdir()
+    assert command(long_scene_file, serial, "--jobs", "1", frames=(1, 200)).returncode == 0
+    out = tmp_path / "shared"
+    out.mkdir()
+    args = command(long_scene_file, out, "--jobs", "2", frames=(1, 200), dry=True)
+    process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    killed = None
+    for line in process.stdout:
+        workers = [pid for pid in children(process.pid) if worker_frames(pid)]
+        if workers and killed is None:
+            killed = workers[0]
+            os.kill(killed, signal.SIGKILL)
+    _, stderr = process.communicate(timeout=120)
+    assert killed is not None, "a worker was running"
+    assert process.returncode == 0, stderr
+    assert (out / "skirt.pc2").read_bytes() == (serial / "skirt.pc2").read_bytes()
+
+
+def children(pid: int) -> list[int]:
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def worker_frames(pid: int) -> bool:
+    """True once the worker process ``pid`` has claimed a chunk (it is computing frames)."""
+    try:
+        command_line = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return False
+    if b"--worker" not in command_line:
+        return False
+    folder = Path(command_line[command_line.index(b"--worker") + 1].decode())
+    return any(folder.glob("*.claim")) and len(list(folder.glob("*.claim"))) >= 2
+
+
+def test_a_bad_frame_in_a_workers_chunk_fails_the_run_with_its_line(addon, tmp_path):
+    blender_scene.build(simulated=False, cache_dir=str(tmp_path), frames=(1, 160))
+    cloth = bpy.data.objects["Skirt"]
+    path = bpy.path.abspath(cloth.modifiers["Captured"].filepath)
+    samples, start, _ = read_pc2(path)
+    broken = samples.copy()
+    broken[150 - int(start), 7, 0] = np.nan  # in the last chunk: the worker's, or this process's
+    from cloth_retarget.core.pc2 import write_pc2
+
+    write_pc2(path, broken, start)
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "broken.blend"))
+    out = tmp_path / "out"
+    out.mkdir()
+    done = command(tmp_path / "broken.blend", out, "--jobs", "2", frames=(1, 160))
+    errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
+    assert done.returncode == 2 and len(errors) == 1, done.stderr
+    assert "source cloth 'Skirt' has a coordinate that is not a finite number at frame 150 (vertex 7)" in errors[0]
+    assert list(out.iterdir()) == []

@@ -48,7 +48,7 @@ def test_measures_of_a_known_motion():
     quality = QualityAccumulator(edges, rest, rest, target_body_height=2.0, source_body_height=1.0)
     for t in range(4):
         stretched = rest * (1 + 0.1 * (t % 2))  # every other frame 10 % larger
-        quality.add_frame(stretched, np.full(3, 0.01), rest, rest, rest)
+        quality.add_frame(t + 1, stretched, np.full(3, 0.01), rest, rest, rest)
     summary = quality.summary()
     assert summary["stretch"] == pytest.approx(0.05)
     assert summary["source_stretch"] == 0.0
@@ -67,3 +67,28 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     finally:
         os.umask(umask)
     assert path.stat().st_mode & 0o777 == 0o644, "a render node running as another user can read it"
+
+
+def test_chunks_of_frames_measured_apart_join_into_the_one_pass_summary():
+    from cloth_retarget.core.quality import join, summary
+
+    rng = np.random.default_rng(7)
+    rest = rng.normal(size=(30, 3))
+    edges = np.array([[i, i + 1] for i in range(29)])
+    frames = [(rest + rng.normal(scale=0.01, size=rest.shape), rng.normal(scale=0.01, size=30),
+               rest + rng.normal(scale=0.005, size=rest.shape)) for _ in range(11)]
+
+    def measured(first: int, last: int) -> QualityAccumulator:
+        quality = QualityAccumulator(edges, rest, rest, 1.7, 1.6)
+        for frame in range(first, last + 1):
+            cloth, signed, source = frames[frame - 1]
+            quality.add_frame(frame, cloth, signed, rest, source, rest)
+        return quality
+
+    whole = measured(1, 11)
+    parts = [measured(1, 4).finish(), measured(5, 5).finish(), measured(6, 11).finish()]
+    joined = join(parts)
+    assert joined.measures == whole.finish().measures  # every jitter across the seams filled in
+    assert summary(joined, 30, (1.7, 1.6)) == whole.summary()  # exactly, not approximately
+    with pytest.raises(ValueError, match="do not follow"):
+        join([parts[0], parts[2]])

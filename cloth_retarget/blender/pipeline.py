@@ -11,10 +11,15 @@ stored only once the run is complete.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
+import shutil
+import subprocess
+import tempfile
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Generator
 
 import bpy
@@ -22,14 +27,16 @@ import numpy as np
 
 from ..core.binding import bind as bind_cloth, bind_like
 from ..core.checks import body_warnings, first_non_finite
+from ..core.chunks import Chunk, ChunkFolder, plan_chunks, processes_for
 from ..core.collision import BodySurface
 from ..core.files import Outputs
 from ..core.mesh import to_local
-from ..core.options import (ROLE_NAMES, ROLES, BindOptions, OptionError, RetargetOptions, as_plain,
-                            option_specs, options_from)
-from ..core.pc2 import PC2Writer
-from ..core.quality import QualityAccumulator, body_height
-from ..core.retarget import RestState, Retargeter
+from ..core.options import (ROLE_NAMES, ROLES, BindOptions, OptionError, RetargetOptions, RunOptions,
+                            as_plain, option_specs, options_from)
+from ..core.pc2 import PC2Writer, read_pc2
+from ..core.quality import QualityAccumulator, Records, body_height, join, per_frame
+from ..core.quality import summary as quality_summary
+from ..core.retarget import FrameResult, RestState, Retargeter
 from ..core.topology import Topology
 from . import binding_store, mesh_cache
 from .binding_store import StoredBinding
@@ -69,6 +76,7 @@ class Job:
     options: RetargetOptions
     pin_group: str
     output_path: str
+    run_options: RunOptions = RunOptions()
 
     @property
     def frames(self) -> range:
@@ -83,14 +91,15 @@ def job_from_scene(scene: bpy.types.Scene) -> Job:
     """The job the scene's Cloth Retarget settings describe."""
     settings = scene.cloth_retarget
     try:
-        bind_options, options = options_from({spec.name: getattr(settings, spec.name) for spec in option_specs()})
+        bind_options, options, run_options = options_from(
+            {spec.name: getattr(settings, spec.name) for spec in option_specs()})
     except OptionError as error:
         raise RetargetError(str(error)) from None
     return Job(
         scene=scene, objects={role: getattr(settings, role) for role in ROLE_NAMES},
         frame_start=settings.frame_start, frame_end=settings.frame_end, rest_frame=settings.rest_frame,
         bind_options=bind_options, options=options, pin_group=settings.pin_group,
-        output_path=bpy.path.abspath(settings.output_path),
+        output_path=bpy.path.abspath(settings.output_path), run_options=run_options,
     )
 
 
@@ -364,6 +373,7 @@ class RunReport:
     per_frame: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)  #: work done, all frames (nearest-point queries)
+    processes: int = 1  #: processes the frames were computed in
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -404,11 +414,14 @@ class _Run:
         self.report = RunReport(
             mode=mode, output=output, frames=[job.frame_start, job.frame_end], rest_frame=binding.rest_frame,
             vertices=binding.source.num_vertices,
-            options={**as_plain(binding.options), **as_plain(job.options)},
+            options={**as_plain(binding.options), **as_plain(job.options), **as_plain(job.run_options)},
             bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach},
             warnings=list(inputs.warnings),
         )
         self.caches: list[ShapeKeyCache] = []
+        self.counts: defaultdict[str, int] = defaultdict(int)
+        rest = inputs.rest
+        self.heights = (body_height(rest["target_body"].world), body_height(rest["source_body"].world))
 
     def lap(self, name: str, since: float) -> float:
         now = time.perf_counter()
@@ -475,14 +488,64 @@ def bake(job: Job, rebind: bool = False) -> Generator[Progress, None, RunReport]
     return run.finish(is_new)
 
 
-def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None
-             ) -> Generator[Progress, None, RunReport]:
+class _Frames:
+    """A retarget's per-frame work in one process: every frame the same, whatever came before
+    (the retargeter keeps only hints that make queries faster)."""
+
+    def __init__(self, inputs: Inputs, binding: StoredBinding, run: _Run):
+        self.inputs, self.run = inputs, run
+        self.retargeter = make_retargeter(inputs, binding)
+
+    def quality(self) -> QualityAccumulator:
+        rest = self.inputs.rest
+        return QualityAccumulator(
+            self.inputs.topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
+            body_height(rest["target_body"].world), body_height(rest["source_body"].world),
+        )
+
+    def compute(self, frame: int, quality: QualityAccumulator) -> tuple[FrameMeshes, FrameResult]:
+        """Retarget ``frame`` and account it in ``quality``."""
+        run = self.run
+        clock = time.perf_counter()
+        meshes = self.inputs.read_frame(frame)
+        surface = self.inputs.body_surface(meshes)
+        run.lap("evaluate", clock)
+        result = self.retargeter.frame(meshes.source_body, meshes.source_cloth, surface)
+        clock = time.perf_counter()
+        quality.add_frame(frame, result.cloth, result.signed_distance, result.body_oriented_target,
+                          meshes.source_cloth, result.body_oriented_source, result.inside_before)
+        run.lap("quality", clock)
+        return meshes, result
+
+    def collect(self) -> None:
+        """Move the retargeter's own seconds and counts so far into the run's."""
+        for name, seconds in self.retargeter.timings.items():
+            self.run.timings[name] += seconds
+        self.run.counts["nearest_queries"] += self.retargeter.nearest_queries
+        self.retargeter.timings.clear()
+        self.retargeter.nearest_queries = 0
+
+
+@dataclass(frozen=True)
+class Workers:
+    """Other processes to share a retarget's frames with. ``start(folder)`` starts one process
+    running :func:`retarget_chunks` on the chunk folder (its ``plan.json`` lists the chunks)."""
+
+    processes: int  #: processes in all, this one included
+    start: Callable[[Path], subprocess.Popen]
+
+
+def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None,
+             workers: Workers | None = None) -> Generator[Progress, None, RunReport]:
     """Retarget frame by frame into the PC2 at the job's output, played on the target cloth by
     its Mesh Cache modifier; with ``bake_caches`` also the body-oriented shape-key caches.
 
     The PC2 goes into ``outputs`` (committed by the caller, with its other files), or, without
-    them, into its own, committed at the end. Yields after each frame; the report is the
-    generator's return value (see :class:`Task`).
+    them, into its own, committed at the end. With ``workers`` the frames are cut into chunks
+    shared with other processes and joined (core/chunks.py): the same PC2, bit for bit, when
+    every simulation among the inputs is baked (an unbaked one must be stepped in order, in one
+    process). Yields after each frame of this process (with the frames done by all); the report
+    is the generator's return value (see :class:`Task`).
     """
     started = time.perf_counter()
     own_outputs = outputs is None
@@ -491,45 +554,166 @@ def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs:
         binding, is_new = binding_for(inputs, rebind)
         run = _Run("retarget", inputs, binding, job.output_path, started)
         try:
-            retargeter = make_retargeter(inputs, binding)
-            rest = inputs.rest
-            quality = QualityAccumulator(
-                inputs.topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
-                body_height(rest["target_body"].world), body_height(rest["source_body"].world),
-            )
+            frames = _Frames(inputs, binding, run)
+            chunks = plan_chunks(job.frame_start, job.frame_end, workers.processes if workers else 1)
+            processes = processes_for(chunks, workers.processes) if workers and inputs.evaluation.lean else 1
             if bake_caches:
                 run.start_caches()
-            writer = PC2Writer(outputs.open(job.output_path), binding.source.num_vertices, job.frame_start)
             run.timings["setup"] = time.perf_counter() - started
-            for done, frame in enumerate(job.frames, start=1):
-                clock = time.perf_counter()
-                meshes = inputs.read_frame(frame)
-                surface = inputs.body_surface(meshes)
-                clock = run.lap("evaluate", clock)
-                result = retargeter.frame(meshes.source_body, meshes.source_cloth, surface)
-                clock = time.perf_counter()
-                quality.add_frame(result.cloth, result.signed_distance, result.body_oriented_target,
-                                  meshes.source_cloth, result.body_oriented_source)
-                clock = run.lap("quality", clock)
-                writer.write(to_local(result.cloth, meshes.target_cloth_matrix))
-                run.lap("write", clock)
-                if bake_caches:
-                    run.add_to_caches(frame, result.body_oriented_source, result.body_oriented_target)
-                yield Progress("retarget", done, len(job.frames))
-            writer.finish()
+            if processes == 1:
+                records = yield from _retarget_in_order(frames, outputs, bake_caches)
+            else:
+                records = yield from _retarget_in_chunks(frames, chunks, workers, processes, outputs, bake_caches)
+            run.report.processes = processes
         except BaseException:
             run.discard()
             if own_outputs:
                 outputs.discard()
             raise
-    if own_outputs:
-        outputs.commit()
+    return _finish_retarget(run, records, outputs if own_outputs else None, is_new)
+
+
+def _retarget_in_order(frames: _Frames, outputs: Outputs, bake_caches: bool
+                       ) -> Generator[Progress, None, Records]:
+    run, job = frames.run, frames.inputs.job
+    writer = PC2Writer(outputs.open(job.output_path), run.binding.source.num_vertices, job.frame_start)
+    quality = frames.quality()
+    for done, frame in enumerate(job.frames, start=1):
+        meshes, result = frames.compute(frame, quality)
+        clock = time.perf_counter()
+        writer.write(to_local(result.cloth, meshes.target_cloth_matrix))
+        run.lap("write", clock)
+        if bake_caches:
+            run.add_to_caches(frame, result.body_oriented_source, result.body_oriented_target)
+        yield Progress("retarget", done, len(job.frames))
+    writer.finish()
+    frames.collect()
+    return quality.finish()
+
+
+def _retarget_in_chunks(frames: _Frames, chunks: list[Chunk], workers: Workers, processes: int,
+                        outputs: Outputs, bake_caches: bool) -> Generator[Progress, None, Records]:
+    """Share ``chunks`` with ``processes - 1`` worker processes, compute what is left here (also
+    what a worker that stopped left), join them into ``outputs``."""
+    run, job = frames.run, frames.inputs.job
+    output = Path(job.output_path)
+    folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks", dir=output.parent), output.stem)
+    started: list[subprocess.Popen] = []
+    try:
+        (folder.path / "plan.json").write_text(json.dumps(
+            {"chunks": [[chunk.first, chunk.last] for chunk in chunks], "bake_caches": bake_caches}))
+        started = [workers.start(folder.path) for _ in range(processes - 1)]
+        for _ in _compute_chunks(frames, folder, chunks, bake_caches):
+            yield Progress("retarget", _frames_done(folder, chunks), len(job.frames))
+        for process in started:
+            process.wait()
+        for _ in _compute_chunks(frames, folder, folder.unfinished(chunks), bake_caches, reclaim=True):
+            yield Progress("retarget", _frames_done(folder, chunks), len(job.frames))  # what a stopped worker left
+        failure = folder.failure()
+        if failure is not None:
+            raise RetargetError(failure)
+        return _join_chunks(run, folder, chunks, outputs, bake_caches)
+    finally:
+        for process in started:
+            if process.poll() is None:
+                process.terminate()
+                process.wait()
+        shutil.rmtree(folder.path, ignore_errors=True)
+
+
+def _frames_done(folder: ChunkFolder, chunks: list[Chunk]) -> int:
+    """Frames of the chunks done so far, by any process."""
+    return sum(len(chunk.frames) for chunk in chunks if folder.done(chunk))
+
+
+def _compute_chunks(frames: _Frames, folder: ChunkFolder, chunks: list[Chunk], bake_caches: bool,
+                    reclaim: bool = False) -> Generator[int, None, None]:
+    """Compute each of ``chunks`` that no other process claimed (``reclaim``: whoever claimed it)
+    into ``folder``, until another process failed; yields after each frame."""
+    run, inputs = frames.run, frames.inputs
+    vertices = run.binding.source.num_vertices
+    for chunk in chunks:
+        if folder.failure() is not None:
+            return
+        if folder.done(chunk) or not (folder.claim(chunk) or reclaim):
+            continue
+        seconds, counts = dict(run.timings), dict(run.counts)
+        with Outputs() as chunk_outputs:
+            writers = {kind: PC2Writer(chunk_outputs.open(folder.pc2(chunk, kind)), vertices, chunk.first)
+                       for kind in ("", *(("bo_source", "bo_target") if bake_caches else ()))}
+            quality = frames.quality()
+            for frame in chunk.frames:
+                meshes, result = frames.compute(frame, quality)
+                writers[""].write(to_local(result.cloth, meshes.target_cloth_matrix))
+                if bake_caches:
+                    writers["bo_source"].write(result.body_oriented_source)
+                    writers["bo_target"].write(result.body_oriented_target)
+                yield frame
+            for writer in writers.values():
+                writer.finish()
+            frames.collect()
+            folder.write(chunk, quality.finish(), {
+                "seconds": {name: value - seconds.get(name, 0.0) for name, value in run.timings.items()},
+                "counts": {name: value - counts.get(name, 0) for name, value in run.counts.items()},
+            }, chunk_outputs)
+
+
+def retarget_chunks(job: Job, folder: ChunkFolder) -> Generator[Progress, None, int]:
+    """A worker process of a chunked retarget: the chunks of ``folder``'s plan that no other
+    process has claimed, until none is left or another process failed. Binds anew (every worker
+    binds alike). Yields after each frame; returns how many frames it computed. A problem with the
+    input is recorded in the folder too, so the other workers stop and the joining process says it."""
+    plan = json.loads((folder.path / "plan.json").read_text())
+    chunks = [Chunk(first, last) for first, last in plan["chunks"]]
+    computed = 0
+    try:
+        with Inputs(job, writes_output=False) as inputs:
+            binding, _ = binding_for(inputs, rebind=True)
+            frames = _Frames(inputs, binding, _Run("retarget", inputs, binding, job.output_path, time.perf_counter()))
+            for _ in _compute_chunks(frames, folder, chunks, plan["bake_caches"]):
+                computed += 1
+                yield Progress("retarget", computed, sum(len(chunk.frames) for chunk in chunks))
+    except RetargetError as error:
+        folder.fail(str(error))
+        raise
+    return computed
+
+
+def _join_chunks(run: _Run, folder: ChunkFolder, chunks: list[Chunk], outputs: Outputs,
+                 bake_caches: bool) -> Records:
+    """The chunks' cloths as one PC2 at the job's output (into ``outputs``), their body-oriented
+    cloths into the caches, their records as one, their seconds and counts added to the run's.
+    A chunk missing or of the wrong size is refused by name."""
+    job = run.inputs.job
+    writer = PC2Writer(outputs.open(job.output_path), run.binding.source.num_vertices, job.frame_start)
+    parts = []
+    try:
+        for chunk in chunks:
+            records, info = folder.read(chunk)
+            writer.append(folder.pc2(chunk), chunk.first, len(chunk.frames))
+            if bake_caches:
+                source, target = (read_pc2(folder.pc2(chunk, kind))[0] for kind in ("bo_source", "bo_target"))
+                for index, frame in enumerate(chunk.frames):
+                    run.add_to_caches(frame, source[index], target[index])
+            parts.append(records)
+            for name, seconds in info["seconds"].items():
+                run.timings[name] += seconds
+            for name, count in info["counts"].items():
+                run.counts[name] += count
+        writer.finish()
+        return join(parts)
+    except ValueError as error:
+        raise RetargetError(str(error)) from None
+
+
+def _finish_retarget(run: _Run, records: Records, own_outputs: Outputs | None, is_new: bool) -> RunReport:
+    job = run.inputs.job
+    if own_outputs is not None:
+        own_outputs.commit()
     mesh_cache.apply_mesh_cache(job.objects["target_cloth"], job.output_path, job.frame_start)
-    for name, seconds in retargeter.timings.items():
-        run.timings[name] += seconds
-    run.report.quality = quality.summary()
-    run.report.per_frame = quality.per_frame
-    run.report.counts = {"nearest_queries": retargeter.nearest_queries}
+    run.report.quality = quality_summary(records, run.binding.source.num_vertices, run.heights)
+    run.report.per_frame = per_frame(records, run.binding.source.num_vertices)
+    run.report.counts = dict(run.counts)
     return run.finish(is_new)
 
 

@@ -135,6 +135,16 @@ class RetargetOptions:
 
 
 @dataclass(frozen=True)
+class RunOptions:
+    """How a headless run uses the machine."""
+
+    jobs: int = option(
+        0, "Jobs", "Processes the frames are shared among, this one included (0: one per core of this "
+        "machine); frames of an unbaked simulation are computed in one process, in order",
+        step="run", minimum=0, maximum=256)
+
+
+@dataclass(frozen=True)
 class Role:
     name: str
     label: str
@@ -156,10 +166,14 @@ ROLES: tuple[Role, ...] = (
 ROLE_NAMES: tuple[str, ...] = tuple(role.name for role in ROLES)
 
 
+#: Every option set: step 1, steps 2-6, the run.
+OPTION_SETS = (BindOptions, RetargetOptions, RunOptions)
+
+
 def option_specs() -> tuple[OptionSpec, ...]:
     """Every option, binding first, in the order the panel and the help show them."""
     specs = []
-    for owner in (BindOptions, RetargetOptions):
+    for owner in OPTION_SETS:
         for field in dataclasses.fields(owner):
             spec = dict(field.metadata["option"])
             spec["flag"] = spec["flag"] or "--" + field.name.replace("_", "-")
@@ -168,19 +182,18 @@ def option_specs() -> tuple[OptionSpec, ...]:
 
 
 def options_from(values: Mapping[str, Any], who: Mapping[str, str] | None = None
-                 ) -> tuple[BindOptions, RetargetOptions]:
-    """Both option sets from ``values`` (option name -> value; missing ones keep their default),
+                 ) -> tuple[BindOptions, RetargetOptions, RunOptions]:
+    """The option sets from ``values`` (option name -> value; missing ones keep their default),
     each checked against its range: :class:`OptionError` names the first bad one by ``who[name]``
     (a flag, say) or its label."""
     checked: dict[str, Any] = {}
     for spec in option_specs():
         if spec.name in values:
             checked[spec.name] = spec.check(values[spec.name], (who or {}).get(spec.name))
-    bind_names = {field.name for field in dataclasses.fields(BindOptions)}
-    return (BindOptions(**{k: v for k, v in checked.items() if k in bind_names}),
-            RetargetOptions(**{k: v for k, v in checked.items() if k not in bind_names}))
+    return tuple(owner(**{field.name: checked[field.name] for field in dataclasses.fields(owner)
+                          if field.name in checked}) for owner in OPTION_SETS)
 
 
-def as_plain(options: BindOptions | RetargetOptions) -> dict[str, Any]:
+def as_plain(options: BindOptions | RetargetOptions | RunOptions) -> dict[str, Any]:
     """Option name -> value with enums as their strings (for reports)."""
     return {k: v.value if isinstance(v, Enum) else v for k, v in dataclasses.asdict(options).items()}

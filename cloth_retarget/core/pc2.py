@@ -41,6 +41,23 @@ class PC2Writer:
         self._file.write(positions.tobytes())
         self.samples += 1
 
+    def append(self, path: str | os.PathLike, start_frame: int, samples: int) -> None:
+        """Copy the samples of the PC2 at ``path`` (a chunk of this one) after those written so
+        far; it must hold ``samples`` samples of this cache's points from ``start_frame`` on."""
+        with open(path, "rb") as file:
+            header = file.read(HEADER.size)
+            signature, _version, points, start, sampling, count = HEADER.unpack(header) \
+                if len(header) == HEADER.size else (b"", 0, 0, 0.0, 0.0, 0)
+            size = os.fstat(file.fileno()).st_size
+            expected = (self.num_points, float(start_frame), self._sampling, samples,
+                        HEADER.size + samples * self.num_points * 12)
+            if signature != SIGNATURE or (points, start, sampling, count, size) != expected:
+                raise ValueError(f"{path} holds {count} samples of {points} points from frame {start:g} "
+                                 f"({size} bytes): expected {samples} of {self.num_points} from {start_frame}")
+            while block := file.read(1 << 20):
+                self._file.write(block)
+        self.samples += samples
+
     def finish(self) -> None:
         """Write the final sample count into the header."""
         end = self._file.tell()

@@ -20,6 +20,7 @@ from .collision import (BodySurface, FirstHits, Proximity, push_onto_contact_pla
 from .detail import detail_vectors, size_ratio, transfer_details
 from .mesh import edge_lengths, local_frames, ring_triangles, tangent_neighbors
 from .options import DetailMode, RetargetOptions
+from .quality import penetration
 from .strain import EdgeLengths, NeighborMean
 
 
@@ -60,6 +61,7 @@ class RestState:
 class FrameResult:
     cloth: np.ndarray  #: (N, 3) the retargeted target cloth
     signed_distance: np.ndarray  #: (N,) its signed distance to the target body
+    inside_before: int  #: vertices more than the penetration tolerance inside before step 6
     body_oriented_source: np.ndarray  #: (N, 3)
     body_oriented_target: np.ndarray  #: (N, 3)
 
@@ -156,9 +158,9 @@ class Retargeter:
         if self._pinned is not None:
             details[self._pinned] = 0.0
         lengths = edge_lengths(source_cloth, self.rest.cloth_edges) * self._length_scale
-        cloth, signed = self.resolve(bo_target + details, target_body, lengths)
+        cloth, signed, inside_before = self.resolve(bo_target + details, target_body, lengths)
         clock.lap("body_collision")
-        return FrameResult(cloth, signed, bo_source, bo_target)
+        return FrameResult(cloth, signed, inside_before, bo_source, bo_target)
 
     def details(self, source_cloth: np.ndarray, bo_source: np.ndarray, bo_target: np.ndarray) -> np.ndarray:
         """Steps 4-5: the source's detail vectors (N, 3) as the target gets them, before any
@@ -174,8 +176,9 @@ class Retargeter:
                                 scale=self._scale, **frames)
 
     def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """Step 6 for the transferred cloth (N, 3): the cloth and its signed distances (N,).
+                ) -> tuple[np.ndarray, np.ndarray, int]:
+        """Step 6 for the transferred cloth (N, 3): the cloth, its signed distances (N,), and how
+        many vertices were inside (by more than the penetration tolerance) before.
 
         ``lengths`` (E,) are the edge lengths the strain passes restore.
         The paper's push-out, then the optional rounds that smooth its correction over the cloth
@@ -186,6 +189,7 @@ class Retargeter:
         options = self.options
         margin = CONTACT_MARGIN * options.collision_offset
         proximity = Proximity(body, transferred, self._hint)
+        inside_before = penetration(proximity.signed)[0]
         cloth = push_out_of_body(transferred, proximity, clearance)
         for _ in range(options.smoothing_passes):
             correction = cloth - transferred
@@ -200,7 +204,7 @@ class Retargeter:
             cloth = push_out_of_body(cloth, proximity, clearance)
         self.nearest_queries += proximity.queries
         self._hint = proximity.triangle
-        return cloth, proximity.signed
+        return cloth, proximity.signed, inside_before
 
 
 def rigid_fit(rest: np.ndarray, moved: np.ndarray) -> np.ndarray:
