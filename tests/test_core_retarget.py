@@ -181,3 +181,20 @@ def test_pinned_vertices_stay_where_the_binding_puts_them():
     result = retargeter.frame(body, swinging, surface(target_body, triangles))
     assert np.abs(result.cloth[pinned] - result.body_oriented_target[pinned]).max() < 1e-12
     assert np.abs(result.cloth[~pinned] - result.body_oriented_target[~pinned]).max() > 1e-3
+
+
+def test_accelerated_edge_passes_get_nearer_the_lengths_than_as_many_plain_ones():
+    from cloth_retarget.core.strain import EdgeLengths
+
+    sheet, triangles = cylinder_sleeve(0.1, 0.3, rings=12, segments=24)
+    edges = unique_edges(triangles)
+    lengths = np.linalg.norm(sheet[edges[:, 1]] - sheet[edges[:, 0]], axis=1)
+    crumpled = sheet * [1.3, 0.8, 1.2] + np.random.default_rng(1).normal(scale=0.005, size=sheet.shape)
+    projection = EdgeLengths(edges, len(sheet))
+
+    def error(points):
+        return np.abs(np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1) / lengths - 1).mean()
+
+    plain, accelerated = projection.project(crumpled, lengths, 10), projection.project_accelerated(crumpled, lengths, 10)
+    assert error(accelerated) < 0.5 * error(plain) < 0.5 * error(crumpled)
+    assert error(projection.project_accelerated(crumpled, lengths, 20)) < error(projection.project(crumpled, lengths, 50))

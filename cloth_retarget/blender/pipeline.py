@@ -46,8 +46,6 @@ from .proximity import BVHFirstHits, BVHNearestTriangles
 from .shape_key_cache import ShapeKeyCache
 
 LABELS = {role.name: role.label.lower() for role in ROLES}
-#: BVH range query: polygons kept per cloth vertex as binding candidates.
-CANDIDATE_POLYGONS = 32
 #: Detail vectors shorter than this cannot pierce anything but their own triangles (scene units).
 SELF_COLLISION_MIN_DETAIL = 1e-3
 
@@ -307,7 +305,8 @@ def make_binding(inputs: Inputs) -> StoredBinding:
         body_sample, cloth = inputs.rest[body], inputs.rest[f"{side}_cloth"].world
         query = BVHNearestTriangles(evaluation.object(body), depsgraph, topology, body_sample.local,
                                     body_sample.matrix)
-        candidates, in_reach = query.range_candidates(cloth, job.bind_options.max_distance, CANDIDATE_POLYGONS)
+        candidates, in_reach = query.binding_candidates(cloth, job.bind_options.control_faces,
+                                                        job.bind_options.max_distance)
         out_of_reach[side] = int(np.count_nonzero(~in_reach))
         # Bodies with one mesh (one character reshaped): the target follows the same body parts
         # as the source, whichever triangles are nearest on each (measured on the demo: less

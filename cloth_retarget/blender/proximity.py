@@ -50,28 +50,55 @@ class BVHNearestTriangles:
         candidates = self._topology.polygon_triangles.take(self.polygons(local, bounds), axis=0)
         return nearest_of_candidates(local, self._local, self._topology.triangles, candidates)
 
-    def range_candidates(self, points: np.ndarray, radius: float, limit: int
-                         ) -> tuple[np.ndarray, np.ndarray]:
-        """Triangles (N, C) of the up to ``limit`` polygons within ``radius`` of each point.
+    def binding_candidates(self, points: np.ndarray, count: int, max_distance: float
+                           ) -> tuple[np.ndarray, np.ndarray]:
+        """Triangles (N, C), -1 padded, among which are each point's ``count`` nearest within
+        ``max_distance`` (world units, converted with the object's smallest scale); ``in_reach``
+        (N,) says which points have any triangle that close (the others get their nearest
+        polygon's, so every cloth vertex can be bound).
 
-        Padded with -1. A point with none in reach gets its nearest polygon, so every cloth vertex
-        can be bound; ``in_reach`` (N,) says which had some. ``radius`` is in world units
-        (converted with the object's smallest scale).
+        Each point's search radius starts a little beyond its nearest polygon and doubles until
+        ``count`` triangles lie within it (or it reaches ``max_distance``): every triangle nearer
+        than those is within the radius, so the answer is exactly that of trying all triangles,
+        from a few dozen BVH hits instead of every polygon within ``max_distance``.
         """
-        local_radius = radius / max(self._scale, 1e-12)
-        polygons = np.full((len(points), limit), -1, dtype=np.int64)
-        in_reach = np.ones(len(points), dtype=bool)
-        for i, point in enumerate(to_local(points, self._matrix).tolist()):  # one C call per point
-            found = self._tree.find_nearest_range(point, local_radius)
-            if found:
-                found.sort(key=lambda hit: hit[3])
-                nearest = [hit[2] for hit in found[:limit]]
-                polygons[i, : len(nearest)] = nearest
-            else:
-                polygons[i, 0] = self._tree.find_nearest(point)[2]
-                in_reach[i] = False
-        widest = int((polygons >= 0).sum(axis=1).max(initial=1))
-        return self._topology.triangles_of_polygons(polygons[:, :widest]), in_reach
+        local = to_local(points, self._matrix)
+        reach = max_distance / max(self._scale, 1e-12)
+        edges = self._topology.edges
+        step = float(np.mean(np.linalg.norm(self._local[edges[:, 1]] - self._local[edges[:, 0]], axis=1)))
+        find, find_range = self._tree.find_nearest, self._tree.find_nearest_range
+        listed = local.tolist()
+        first = [find(point) for point in listed]  # one C call per point
+        nearest = np.array([hit[2] for hit in first], dtype=np.int64)
+        distance = np.array([hit[3] for hit in first])
+        in_reach = distance <= reach
+        found: list[list[int]] = [[polygon] for polygon in nearest.tolist()]
+        radius = np.minimum(distance + 2.0 * step, reach)
+        todo = np.flatnonzero(in_reach)
+        while len(todo):
+            for row, r in zip(todo.tolist(), radius[todo].tolist()):  # one C call per point
+                # the tree holds each triangle, and names a polygon once per triangle of it
+                found[row] = list(dict.fromkeys(hit[2] for hit in find_range(listed[row], r))) or found[row]
+            triangles = self._triangles_within(local[todo], [found[row] for row in todo.tolist()])
+            corners = [self._local.take(self._topology.triangles.take(np.maximum(triangles, 0), axis=0)[..., i], axis=0)
+                       for i in range(3)]
+            closest, _ = closest_points_on_triangles(local[todo][:, None, :], *corners)
+            near = np.linalg.norm(closest - local[todo][:, None, :], axis=2) <= radius[todo, None]
+            enough = ((near & (triangles >= 0)).sum(axis=1) >= count) | (radius[todo] >= reach)
+            todo = todo[~enough]
+            radius[todo] = np.minimum(2.0 * radius[todo], reach)
+        # in index order, as an exhaustive search tries them: equally near triangles (around a
+        # body vertex, say) are then picked alike whatever order the tree reports them in
+        triangles = self._triangles_within(local, found)
+        ordered = np.sort(np.where(triangles >= 0, triangles, np.iinfo(np.int64).max), axis=1)
+        return np.where(ordered == np.iinfo(np.int64).max, -1, ordered), in_reach
+
+    def _triangles_within(self, points: np.ndarray, polygons: list[list[int]]) -> np.ndarray:
+        """The triangles (N, C) of each point's polygons, -1 padded."""
+        table = np.full((len(polygons), max(len(row) for row in polygons)), -1, dtype=np.int64)
+        for row, indices in enumerate(polygons):
+            table[row, : len(indices)] = indices
+        return self._topology.triangles_of_polygons(table)
 
 
 class BVHFirstHits:

@@ -109,8 +109,9 @@ class Proximity:
 
     def update(self, points: np.ndarray, threshold: np.ndarray | float) -> np.ndarray:
         """Distances of ``points`` (N, 3): exact where below ``threshold``, else lower bounds."""
-        bound = self.exact_distance - np.linalg.norm(points - self._reference, axis=1)
-        stale = np.flatnonzero(bound < threshold)
+        moved = np.linalg.norm(points - self._reference, axis=1)
+        bound = self.exact_distance - moved
+        stale = np.flatnonzero((bound < threshold) & (moved > 0))  # an unmoved vertex's is exact
         if len(stale):
             nearest, normal, exact, triangle = self.body.sample(points[stale], self.triangle[stale])
             self._reference[stale] = points[stale]

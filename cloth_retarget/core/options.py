@@ -129,9 +129,9 @@ class RetargetOptions:
         "or spikes), each followed by pushing the cloth onto its contact planes; 0 is the paper's "
         "method", step="collision", minimum=0, maximum=50)
     strain_passes: int = option(
-        50, "Strain Passes", "Passes moving edge lengths towards the source's at that frame, scaled "
-        "to the target garment (no rubber stretch), with pushes onto the contact planes between "
-        "them; 0 is the paper's method", step="collision", minimum=0, maximum=200)
+        20, "Strain Passes", "Accelerated passes moving edge lengths towards the source's at that "
+        "frame, scaled to the target garment (no rubber stretch), with pushes onto the contact "
+        "planes between them; 0 is the paper's method", step="collision", minimum=0, maximum=200)
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,9 @@ from .strain import EdgeLengths, NeighborMean
 SELF_COLLISION_RINGS = 2
 #: Vertices within this many collision offsets of the body get a contact plane (see resolve).
 CONTACT_MARGIN = 2.0
-#: Strain passes between two pushes onto the contact planes (measured: as good as every pass).
-STRAIN_PASSES_PER_CONTACT = 5
+#: Strain passes between two pushes onto the contact planes, which restart the acceleration
+#: (measured on the demo: 10 is better than 5, and than one push at the end).
+STRAIN_PASSES_PER_CONTACT = 10
 
 
 @dataclass(frozen=True)
@@ -198,7 +199,8 @@ class Retargeter:
                 correction[fixed] = 0.0
             cloth = push_onto_contact_planes(transferred + correction, proximity, clearance, margin)
         for done in range(0, options.strain_passes, STRAIN_PASSES_PER_CONTACT):
-            cloth = self._edges.project(cloth, lengths, min(STRAIN_PASSES_PER_CONTACT, options.strain_passes - done))
+            cloth = self._edges.project_accelerated(
+                cloth, lengths, min(STRAIN_PASSES_PER_CONTACT, options.strain_passes - done))
             cloth = push_onto_contact_planes(cloth, proximity, clearance, margin)
         if options.smoothing_passes or options.strain_passes:
             cloth = push_out_of_body(cloth, proximity, clearance)

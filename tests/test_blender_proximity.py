@@ -1,0 +1,52 @@
+"""Blender's BVH trees behind the core's queries give exactly the answers of trying everything."""
+
+import bpy
+import numpy as np
+import pytest
+
+import blender_scene
+from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, read_topology
+from cloth_retarget.blender.proximity import BVHNearestTriangles
+from cloth_retarget.core.binding import nearest_triangles
+from cloth_retarget.core.mesh import closest_points_on_triangles
+
+
+@pytest.fixture
+def body(addon):
+    blender_scene.empty_scene()
+    obj = blender_scene.capsule("Body", radius=0.16, height=1.6, segments=32, rings=24)
+    obj.location, obj.scale = (0.3, -0.2, 0.1), (1.2, 1.2, 1.2)  # off the origin, scaled
+    bpy.context.view_layer.update()
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    topology = read_topology(evaluated_mesh(obj, depsgraph))
+    sample = MeshSample.read(obj, depsgraph)
+    return BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix), sample, topology
+
+
+def test_binding_candidates_hold_the_k_nearest_triangles_of_an_exhaustive_search(body):
+    query, sample, topology = body
+    rng = np.random.default_rng(3)
+    centre = sample.world.mean(axis=0)
+    directions = rng.normal(size=(400, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    # around the body, from on it to far away (some beyond the max distance)
+    points = centre + directions * np.array([0.25, 0.25, 1.1]) * rng.uniform(0.6, 1.4, size=(400, 1))
+    for k, max_distance in ((6, 0.1), (1, 0.05), (12, 0.3)):
+        candidates, in_reach = query.binding_candidates(points, k, max_distance)
+        exhaustive = nearest_triangles(points, sample.world, topology.triangles, k, max_distance)
+        searched = nearest_triangles(points, sample.world, topology.triangles, k, max_distance, candidates)
+        # the same triangles, but where two are equally near (around a shared vertex) either one, and
+        # for a point out of reach, the nearest as Blender's tree finds it in single precision
+        assert np.allclose(distances(points, sample, topology, searched),
+                           distances(points, sample, topology, exhaustive), rtol=0, atol=1e-6), (k, max_distance)
+        assert (searched >= 0).sum() == (exhaustive >= 0).sum()
+        assert all(len(set(row[row >= 0])) == (row >= 0).sum() for row in searched), "no triangle twice"
+        assert not in_reach.all() and in_reach.any()
+        assert np.array_equal(in_reach, distances(points, sample, topology, exhaustive)[:, 0] <= max_distance)
+
+
+def distances(points, sample, topology, faces):
+    """Distance (N, k) from each point to each of its triangles (inf for padding)."""
+    corners = [sample.world[topology.triangles[np.maximum(faces, 0), i]] for i in range(3)]
+    closest, _ = closest_points_on_triangles(points[:, None, :], *corners)
+    return np.where(faces >= 0, np.linalg.norm(closest - points[:, None, :], axis=2), np.inf)
