@@ -2,15 +2,21 @@
 
 For the demo skirt and a 4x and 16x denser one, on the child target:
 
-- the marginal cost per frame of a headless retarget (the product's ``pipeline.retarget``: every step,
-  collision and quality passes included; Blender's start and the file load excluded), from two
-  runs of different lengths, against the cost per frame of simulating the same garment on the
-  target with Blender's cloth solver (same settings as the demo's re-simulation);
-- the body-oriented deformation (step 2) against Blender's Surface Deform modifier on the same
-  garment and body (the modifier's own evaluation time);
-- the cost per vertex and frame, also over 1000 frames;
-- the peak memory of 1000 frames of a 40k-vertex garment (a separate process, so the figure is
-  the retarget's alone).
+- Blender's floor: a pass over the frames that only changes the frame and reads what the
+  retarget reads (the lean evaluation, no compute);
+- the marginal cost per frame of a headless retarget in this process (the product's
+  ``pipeline.retarget``: every step, collision and quality passes included; Blender's start and
+  the file load excluded), from two runs of different lengths; our compute is that less the
+  floor, per vertex and frame; the binding and setting up, in seconds;
+- the command (``python -m cloth_retarget``) with ``--jobs 1`` and ``--jobs 2`` on the same
+  saved scene: wall seconds, their ratio, the PC2 files compared byte for byte, and the marginal
+  cost per frame with two processes against Blender's cloth solver simulating the same garment
+  on the target (the demo's settings);
+- the body-oriented deformation (step 2) against Blender's Surface Deform modifier;
+- the peak memory, all processes together, of 1000 frames of a 40k-vertex garment with
+  ``--jobs 2``;
+- the body-oriented shape-key cache of 250 and 1000 frames played against a Mesh Cache of the
+  same frames (bench/shape_key_playback.py).
 
 The dense garments are the demo skirt subdivided further; their source motion is the demo's
 simulated skirt subdivided the same way, played as a point cache (a captured cloth).
@@ -20,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import time
@@ -190,20 +195,85 @@ def simulation_seconds_per_frame(cloth, frames: int) -> float:
         bpy.data.scenes.remove(scene)
 
 
-def retarget_seconds(scene, names: dict, frames: int, out: Path) -> tuple[float, dict]:
-    """Wall seconds of one headless retarget of frames 1..``frames``, and its report."""
+def job_for(scene, names: dict, frames: int, out: Path):
     import bpy
 
     from cloth_retarget.blender import pipeline
     from cloth_retarget.core.options import BindOptions, RetargetOptions
 
-    job = pipeline.Job(scene=scene, objects={role: bpy.data.objects[name] for role, name in names.items()},
-                       frame_start=1, frame_end=frames, rest_frame=1, bind_options=BindOptions(),
-                       options=RetargetOptions(), pin_group="", output_path=str(out))
-    pipeline.bind(job)
+    return pipeline.Job(scene=scene, objects={role: bpy.data.objects[name] for role, name in names.items()},
+                        frame_start=1, frame_end=frames, rest_frame=1, bind_options=BindOptions(),
+                        options=RetargetOptions(), pin_group="", output_path=str(out))
+
+
+def retarget_seconds(scene, names: dict, frames: int, out: Path) -> tuple[float, dict]:
+    """Wall seconds of one retarget of frames 1..``frames`` in this process (binding included),
+    and its report."""
+    from cloth_retarget.blender import pipeline
+
+    job = job_for(scene, names, frames, out)
     started = time.perf_counter()
-    report = pipeline.Task(pipeline.retarget(job)).run()
+    report = pipeline.Task(pipeline.retarget(job, rebind=True)).run()
     return time.perf_counter() - started, report
+
+
+def floor_seconds_per_frame(scene, names: dict, frames: int) -> float:
+    """Blender's own work per frame: changing the frame and reading the inputs as the retarget
+    does (the same lean evaluation and reads), with no compute."""
+    from cloth_retarget.blender import pipeline
+
+    job = job_for(scene, names, frames, Path("/nonexistent.pc2"))
+    with pipeline.Inputs(job, writes_output=False) as inputs:
+        started = time.perf_counter()
+        for frame in job.frames:
+            inputs.read_frame(frame)
+        return (time.perf_counter() - started) / frames
+
+
+def command(blend: Path, names: dict, frames: int, jobs: int, out: Path, memory: bool = False) -> dict:
+    """The headless command on ``blend`` in processes of its own: wall seconds, and with
+    ``memory`` the peak resident memory of all its processes added up (each one's peak)."""
+    args = [sys.executable, "-m", "cloth_retarget", str(blend)]
+    for role, name in names.items():
+        args += [f"--{role.replace('_', '-')}", name]
+    args += ["--frames", "1", str(frames), "--rest-frame", "1", "--output", str(out),
+             "--report", str(out.with_suffix(".json")), "--jobs", str(jobs)]
+    started = time.perf_counter()
+    process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    peaks: dict[int, float] = {}
+    while process.poll() is None:
+        if memory:
+            for pid in (process.pid, *descendants(process.pid)):
+                peaks[pid] = max(peaks.get(pid, 0.0), resident_peak_mib(pid))
+        time.sleep(0.05)
+    seconds = time.perf_counter() - started
+    if process.returncode != 0:
+        raise RuntimeError(f"{' '.join(args)} failed: {process.stderr.read()}")
+    report = json.loads(out.with_suffix(".json").read_text())
+    return {"seconds": seconds, "processes": report["processes"], "peak_mib": sum(peaks.values()),
+            "pc2": out}
+
+
+def descendants(pid: int) -> list[int]:
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                children.append(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return children + [grandchild for child in children for grandchild in descendants(child)]
+
+
+def resident_peak_mib(pid: int) -> float:
+    """A process's peak resident memory so far (VmHWM), 0 once it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
 
 
 def body_oriented_and_surface_deform(scene, names: dict, frames: int) -> tuple[float, float]:
@@ -228,47 +298,18 @@ def body_oriented_and_surface_deform(scene, names: dict, frames: int) -> tuple[f
     return ours, theirs
 
 
-def peak_resident_mib() -> float:
-    """This process's peak resident memory (VmHWM: unlike ru_maxrss, not inherited from the
-    parent that started it)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) / 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def memory_child(blend: str, names: str, frames: int, out: str) -> None:
-    """In a process of its own: one retarget; prints the peak resident memory as JSON."""
-    import bpy
-
-    import cloth_retarget
-
-    bpy.ops.wm.open_mainfile(filepath=blend)
-    cloth_retarget.register()
-    before = peak_resident_mib()
-    seconds, report = retarget_seconds(bpy.context.scene, json.loads(names), frames, Path(out))
-    print(json.dumps({"peak_mib": peak_resident_mib(), "after_load_mib": before, "seconds": seconds,
-                      "frames": report.quality["frames"], "vertices": report.vertices}))
-    cloth_retarget.unregister()
-
-
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=REPO / "out" / "bench")
     parser.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2],
                         help="extra subdivisions of the demo skirt: 0 = demo, 1 = 4x, 2 = 16x")
-    parser.add_argument("--memory-child", nargs=4, metavar=("BLEND", "NAMES", "FRAMES", "OUT"),
-                        help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.memory_child:
-        blend, names, frames, out = args.memory_child
-        memory_child(blend, names, int(frames), out)
-        return 0
 
     import bpy
 
     import cloth_retarget
+    from bench import shape_key_playback
     from demo.__main__ import cached_scene
     from demo.makehuman import default_cache_dir
 
@@ -284,60 +325,90 @@ def main(argv: list[str]) -> int:
         make_cyclic(bpy.data.objects[info["rig"]])
     source_motion = world_frames(bpy.data.objects[facts["characters"][SOURCE]["skirt"]], range(1, 98))
     bodies = {"source_body": facts["characters"][SOURCE]["body"], "target_body": facts["characters"][TARGET]["body"]}
-    rows = []
+    cases = []
     for level in args.levels:
-        simulate = {0: 24, 1: 8}.get(level, 3)
-        case = dense_case(scene, facts, level, None, source_motion, LONG_FRAMES, out, simulate)
-        names = {**bodies, "source_cloth": case["source_cloth"], "target_cloth": case["target_cloth"]}
-        # files per garment: each garment's Mesh Cache keeps a file of its own vertex count
+        case = dense_case(scene, facts, level, None, source_motion, LONG_FRAMES, out, {0: 24, 1: 8}.get(level, 3))
+        cases.append({**case, "level": level, "names": {**bodies, "source_cloth": case["source_cloth"],
+                                                         "target_cloth": case["target_cloth"]}})
+    columns = grid_shape(bpy.data.objects[facts["characters"][TARGET]["skirt"]])[1] * 4
+    memory_case = dense_case(scene, facts, 2, int(np.ceil(MEMORY_VERTICES / columns)), source_motion,
+                             LONG_FRAMES, out, 0)
+    saved = out / "bench.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(saved))  # what the commands open
+
+    rows = []
+    for case in cases:
+        names, level = case["names"], case["level"]
+        floor = floor_seconds_per_frame(scene, names, 97)
         short, _ = retarget_seconds(scene, names, 25, out / f"short_L{level}.pc2")
         long, report = retarget_seconds(scene, names, 97, out / f"long_L{level}.pc2")
         marginal = (long - short) / (97 - 25)
         ours, surface_deform = body_oriented_and_surface_deform(scene, names, 25)
+        runs = {(jobs, frames): command(saved, names, frames, jobs, out / f"jobs{jobs}_{frames}_L{level}.pc2")
+                for jobs in (1, 2) for frames in ((25, 97, LONG_FRAMES) if level == 0 else (25, 97))}
+        longest = max(frames for _, frames in runs)
+        same = all(runs[(1, frames)]["pc2"].read_bytes() == runs[(2, frames)]["pc2"].read_bytes()
+                   for frames in {frames for _, frames in runs})
+        two = runs[(2, longest)]
+        two_marginal = (two["seconds"] - runs[(2, 25)]["seconds"]) / (longest - 25)
         row = {"garment": ["demo", "4x", "16x"][level] if level < 3 else f"{4 ** level}x",
                "vertices": case["vertices"], "simulation_ms": 1000 * case["simulation_seconds_per_frame"],
-               "retarget_ms": 1000 * marginal, "body_oriented_ms": 1000 * ours,
+               "floor_ms": 1000 * floor, "retarget_ms": 1000 * marginal,
+               "compute_us_per_vertex_frame": 1e6 * (marginal - floor) / case["vertices"],
+               "setup_s": report.seconds["setup"], "body_oriented_ms": 1000 * ours,
                "surface_deform_ms": 1000 * surface_deform,
-               "stages_ms": {k: 1000 * v / 97 for k, v in report.seconds.items()}}
-        if level == 0:
-            thousand, _ = retarget_seconds(scene, names, LONG_FRAMES, out / "thousand.pc2")
-            row["retarget_1000_frames_ms"] = 1000 * thousand / LONG_FRAMES
+               "stages_ms": {k: 1000 * v / 97 for k, v in report.seconds.items()},
+               "queries_per_vertex_frame": report.counts["nearest_queries"] / 97 / case["vertices"],
+               "commands": {f"jobs {jobs}, {frames} frames": {"seconds": run["seconds"], "processes": run["processes"]}
+                            for (jobs, frames), run in runs.items()},
+               "jobs_2_speedup": {frames: runs[(1, frames)]["seconds"] / runs[(2, frames)]["seconds"]
+                                  for _, frames in runs if _ == 2},
+               "jobs_2_marginal_ms": 1000 * two_marginal, "same_pc2": same}
         rows.append(row)
         print(json.dumps(row), flush=True)
-    # 40k vertices, 1000 frames, in a process of its own
-    columns = grid_shape(bpy.data.objects[facts["characters"][TARGET]["skirt"]])[1] * 4
-    grid_rows = int(np.ceil(MEMORY_VERTICES / columns))
-    case = dense_case(scene, facts, 2, grid_rows, source_motion, LONG_FRAMES, out, 0)
-    names = {**bodies, "source_cloth": case["source_cloth"], "target_cloth": case["target_cloth"]}
-    memory_blend = out / "memory.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(memory_blend))
-    done = subprocess.run([sys.executable, "-m", "bench", "--memory-child", str(memory_blend),
-                           json.dumps(names), str(LONG_FRAMES), str(out / "memory.pc2")],
-                          cwd=REPO, capture_output=True, text=True, check=True)
-    memory = json.loads(done.stdout.strip().splitlines()[-1])
-    (out / "bench.json").write_text(json.dumps({"rows": rows, "memory": memory}, indent=2))
-    print_table(rows, memory)
+    memory = command(saved, {**bodies, "source_cloth": memory_case["source_cloth"],
+                             "target_cloth": memory_case["target_cloth"]}, LONG_FRAMES, 2, out / "memory.pc2",
+                     memory=True)
+    memory = {"vertices": memory_case["vertices"], "frames": LONG_FRAMES, "processes": memory["processes"],
+              "peak_mib": memory["peak_mib"], "seconds": memory["seconds"]}
+    playback = [shape_key_playback.measure(frames, shape_key_playback.VERTICES) for frames in (250, LONG_FRAMES)]
+    (out / "bench.json").write_text(json.dumps({"rows": rows, "memory": memory, "playback": playback}, indent=2,
+                                               default=str))
+    print_table(rows, memory, playback)
     cloth_retarget.unregister()
     return 0
 
 
-def print_table(rows: list[dict], memory: dict) -> None:
+def print_table(rows: list[dict], memory: dict, playback: list[dict]) -> None:
     print()
-    print("| garment | vertices | cloth sim ms/frame | retarget ms/frame | sim / retarget (goal >= 100) "
-          "| body-oriented ms | Surface Deform ms | ours / Surface Deform (goal <= 1) | us per vertex-frame |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| garment | vertices | floor ms/frame | retarget ms/frame (goal <= 2x floor) | compute us per "
+          "vertex-frame (goal <= 1.5) | bind + setup s | cloth sim ms/frame | --jobs 2 ms/frame | sim / "
+          "--jobs 2 (goal >= 40 demo, 100 16x) | --jobs 2 speedup, 97 frames (goal >= 1.7) | same PC2 |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
     for row in rows:
-        print(f"| {row['garment']} | {row['vertices']} | {row['simulation_ms']:.0f} | {row['retarget_ms']:.1f} "
-              f"| {row['simulation_ms'] / row['retarget_ms']:.1f} | {row['body_oriented_ms']:.3f} "
-              f"| {row['surface_deform_ms']:.3f} | {row['body_oriented_ms'] / row['surface_deform_ms']:.2f} "
-              f"| {1000 * row['retarget_ms'] / row['vertices']:.2f} |")
+        print(f"| {row['garment']} | {row['vertices']} | {row['floor_ms']:.1f} | {row['retarget_ms']:.1f} "
+              f"({row['retarget_ms'] / row['floor_ms']:.1f}x) | {row['compute_us_per_vertex_frame']:.2f} "
+              f"| {row['setup_s']:.2f} | {row['simulation_ms']:.0f} | {row['jobs_2_marginal_ms']:.1f} "
+              f"| {row['simulation_ms'] / row['jobs_2_marginal_ms']:.1f} | {row['jobs_2_speedup'][97]:.2f} "
+              f"| {'yes' if row['same_pc2'] else 'NO'} |")
+    print()
     demo = rows[0]
-    if "retarget_1000_frames_ms" in demo:
-        print(f"\n1000 frames of the demo garment: {demo['retarget_1000_frames_ms']:.1f} ms/frame "
-              f"({1000 * demo['retarget_1000_frames_ms'] / demo['vertices']:.2f} us per vertex-frame)")
-    print(f"1000 frames of a {memory['vertices']}-vertex garment: peak memory {memory['peak_mib']:.0f} MiB "
-          f"({memory['after_load_mib']:.0f} MiB after loading Blender and the scene; goal < 2048), "
-          f"{1000 * memory['seconds'] / memory['frames']:.0f} ms/frame")
+    if LONG_FRAMES in demo["jobs_2_speedup"]:
+        print(f"{LONG_FRAMES} frames of the demo garment: --jobs 2 is {demo['jobs_2_speedup'][LONG_FRAMES]:.2f}x "
+              f"as fast as --jobs 1 ({demo['commands'][f'jobs 1, {LONG_FRAMES} frames']['seconds']:.1f} s and "
+              f"{demo['commands'][f'jobs 2, {LONG_FRAMES} frames']['seconds']:.1f} s, Blender's start included)")
+    print("Where a demo frame goes (ms, this process): " + ", ".join(
+        f"{name} {ms:.2f}" for name, ms in sorted(demo["stages_ms"].items(), key=lambda kv: -kv[1])
+        if name not in ("total", "setup", "finish")) + f"; nearest-point queries per vertex and frame "
+        f"{demo['queries_per_vertex_frame']:.2f}")
+    print("Body-oriented step against Surface Deform (ms/frame): " + ", ".join(
+        f"{row['garment']} {row['body_oriented_ms']:.3f} vs {row['surface_deform_ms']:.3f}" for row in rows))
+    print(f"{memory['frames']} frames of a {memory['vertices']}-vertex garment with --jobs 2 "
+          f"({memory['processes']} processes): peak memory {memory['peak_mib']:.0f} MiB, all processes "
+          f"together (goal < 2048), {memory['seconds']:.0f} s")
+    for row in playback:
+        print(f"Shape-key cache of {row['frames']} frames ({row['vertices']} vertices): {row['shape_keys_ms']:.3f} "
+              f"ms/frame, a Mesh Cache of the same {row['mesh_cache_ms']:.3f} ({row['ratio']:.2f}x; goal <= 2x)")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ import bpy
 import numpy as np
 from mathutils.bvhtree import BVHTree
 
+from ..core.binding import candidate_distances
 from ..core.mesh import closest_points_on_triangles, nearest_of_candidates, to_local
 from ..core.topology import Topology
 
@@ -80,11 +81,8 @@ class BVHNearestTriangles:
                 # the tree holds each triangle, and names a polygon once per triangle of it
                 found[row] = list(dict.fromkeys(hit[2] for hit in find_range(listed[row], r))) or found[row]
             triangles = self._triangles_within(local[todo], [found[row] for row in todo.tolist()])
-            corners = [self._local.take(self._topology.triangles.take(np.maximum(triangles, 0), axis=0)[..., i], axis=0)
-                       for i in range(3)]
-            closest, _ = closest_points_on_triangles(local[todo][:, None, :], *corners)
-            near = np.linalg.norm(closest - local[todo][:, None, :], axis=2) <= radius[todo, None]
-            enough = ((near & (triangles >= 0)).sum(axis=1) >= count) | (radius[todo] >= reach)
+            near = candidate_distances(local[todo], self._local, self._topology.triangles, triangles) <= radius[todo, None]
+            enough = (near.sum(axis=1) >= count) | (radius[todo] >= reach)
             todo = todo[~enough]
             radius[todo] = np.minimum(2.0 * radius[todo], reach)
         # in index order, as an exhaustive search tries them: equally near triangles (around a

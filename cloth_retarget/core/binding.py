@@ -15,7 +15,8 @@ import numpy as np
 from .mesh import closest_points_on_triangles, edge_lengths, triangle_frames, unique_edges
 from .options import BindOptions
 
-#: Points per chunk in the brute-force nearest search: bounds its memory to chunk x triangles.
+#: Bytes of the (points, triangles, 3) temporaries of a nearest search, all of them (about eight
+#: at a time): bounds its memory whatever the number of points.
 _CHUNK_BYTES = 64 * 2**20
 
 
@@ -67,15 +68,24 @@ def nearest_triangles(
     if candidates is None:
         return _nearest_triangles_exhaustive(points, positions, triangles, k, max_distance)
     candidates = np.asarray(candidates, dtype=np.int64)
-    valid = candidates >= 0
-    safe = np.where(valid, candidates, 0)
-    tri = triangles[safe]
-    closest, _ = closest_points_on_triangles(
-        points[:, None, :], positions[tri[..., 0]], positions[tri[..., 1]], positions[tri[..., 2]]
-    )
-    distance = np.linalg.norm(closest - points[:, None, :], axis=2)
-    distance[~valid] = np.inf
-    return _pick_nearest(safe, distance, k, max_distance)
+    distance = candidate_distances(points, positions, triangles, candidates)
+    return _pick_nearest(np.where(candidates >= 0, candidates, 0), distance, k, max_distance)
+
+
+def candidate_distances(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray,
+                        candidates: np.ndarray) -> np.ndarray:
+    """Distance (N, C) from each point (N, 3) to each of its candidate triangles (N, C), -1
+    padded (inf there); in blocks of rows, so that the temporaries stay within ``_CHUNK_BYTES``."""
+    distance = np.full(candidates.shape, np.inf)
+    rows = max(1, _CHUNK_BYTES // (max(candidates.shape[1], 1) * 8 * 3 * 8))
+    for start in range(0, len(points), rows):
+        block = slice(start, start + rows)
+        corners = triangles.take(np.maximum(candidates[block], 0), axis=0)
+        closest, _ = closest_points_on_triangles(
+            points[block, None, :], *(positions.take(corners[..., i], axis=0) for i in range(3)))
+        distance[block] = np.where(candidates[block] >= 0,
+                                   np.linalg.norm(closest - points[block, None, :], axis=2), np.inf)
+    return distance
 
 
 def _nearest_triangles_exhaustive(
