@@ -154,6 +154,27 @@ def build(simulated: bool = True, cache_dir: str | None = None, frames: tuple[in
             "target_body": target_body, "target_cloth": target_cloth}
 
 
+#: The crowd's extra targets: name, body radius and height (the skirt scales with them).
+CROWD = (("Teen", 0.13, 1.3), ("Giant", 0.2, 1.9))
+
+
+def crowd(cache_dir: str, frames: tuple[int, int] = FRAMES) -> list[tuple[bpy.types.Object, bpy.types.Object]]:
+    """The captured scene of :func:`build` with more targets (:data:`CROWD`) dancing alike:
+    the (target body, target cloth) pairs, the child first."""
+    objects = build(simulated=False, cache_dir=cache_dir, frames=frames)
+    pairs = [(objects["target_body"], objects["target_cloth"])]
+    for name, radius, height in CROWD:
+        body = capsule(name, radius=radius, height=height, segments=24, rings=16)
+        rig(body, height, frames=frames)
+        scale = height / 1.6
+        cloth = tube(f"Skirt.{name.lower()}", radius=radius + 0.025, z_low=0.45 * scale, z_high=0.8 * scale,
+                     segments=24, rings=8)
+        body.location.x = cloth.location.x = bpy.data.objects[f"{name} rig"].location.x = 0.6 * len(pairs)
+        pairs.append((body, cloth))
+    bpy.context.view_layer.update()
+    return pairs
+
+
 def captured(objects: dict[str, bpy.types.Object], cache_dir: str) -> dict[str, bpy.types.Object]:
     """The same motion in a new scene of plain meshes played by Mesh Cache modifiers (bodies and
     source cloth as point caches, no rigs, no simulation): how a scene from elsewhere arrives."""

@@ -1,42 +1,37 @@
 """The one path the N-panel and the command line share: check a job, bind, bake, retarget.
 
-Every command opens the job's :class:`Inputs` once: each input checked and read at the rest
-frame before anything is written. :func:`bake` and :func:`retarget` are generators that yield
-:class:`Progress` after every frame, so the UI can draw progress and cancel between frames;
-:class:`Task` drives them. Whatever happens, the user's scene is left as it was (evaluation.py),
-files appear whole or not at all (core/files.py), and shape-key caches and a new binding are
-stored only once the run is complete.
+A job is one source and one target (:class:`Job`); a crowd is one source and many targets, a job
+per target (:class:`Crowd`). Every command opens its :class:`Inputs` once: each input checked and
+read at the rest frame before anything is written. :func:`bake` and :func:`retarget` are
+generators that yield :class:`Progress` after every frame, so the UI can draw progress and cancel
+between frames; :class:`Task` drives them. Frames shared among processes (``--jobs``, farms) are
+farm.py's. Whatever happens, the user's scene is left as it was (evaluation.py), files appear
+whole or not at all (core/files.py), and shape-key caches and a new binding are stored only once
+the run is complete.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
-import shutil
-import subprocess
-import tempfile
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Generator
 
 import bpy
 import numpy as np
 
-from ..core.binding import bind as bind_cloth, bind_like
+from ..core.binding import Binding, bind as bind_cloth, bind_like
 from ..core.checks import body_warnings, first_non_finite
-from ..core.chunks import Chunk, ChunkFolder, plan_chunks, processes_for
 from ..core.collision import BodySurface
 from ..core.files import Outputs
 from ..core.mesh import to_local
 from ..core.options import (ROLE_NAMES, ROLES, BindOptions, OptionError, RetargetOptions, RunOptions,
                             as_plain, option_specs, options_from)
-from ..core.pc2 import PC2Writer, read_pc2
-from ..core.quality import QualityAccumulator, Records, body_height, join, per_frame
+from ..core.pc2 import PC2Writer
+from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
-from ..core.retarget import FrameResult, RestState, Retargeter
+from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
 from ..core.topology import Topology
 from . import binding_store, mesh_cache
 from .binding_store import StoredBinding
@@ -46,6 +41,8 @@ from .proximity import BVHFirstHits, BVHNearestTriangles
 from .shape_key_cache import ShapeKeyCache
 
 LABELS = {role.name: role.label.lower() for role in ROLES}
+SOURCE_ROLES = ("source_body", "source_cloth")
+TARGET_ROLES = ("target_body", "target_cloth")
 #: Detail vectors shorter than this cannot pierce anything but their own triangles (scene units).
 SELF_COLLISION_MIN_DETAIL = 1e-3
 
@@ -83,6 +80,27 @@ class Job:
     def name(self, role: str) -> str:
         """``source body 'Woman'``: how messages name a role's object."""
         return f"{LABELS[role]} '{self.objects[role].name}'"
+
+
+@dataclass(frozen=True)
+class Crowd:
+    """One source and many targets: a job per target, all with the same source objects, frames,
+    rest frame, binding options and pin group; each with its target, output and options. The
+    source's side of every frame is computed once for all of them."""
+
+    jobs: tuple[Job, ...]
+
+    @property
+    def first(self) -> Job:
+        return self.jobs[0]
+
+    @property
+    def frames(self) -> range:
+        return self.first.frames
+
+
+def crowd_of(work: Job | Crowd) -> Crowd:
+    return work if isinstance(work, Crowd) else Crowd((work,))
 
 
 def job_from_scene(scene: bpy.types.Scene) -> Job:
@@ -135,8 +153,33 @@ def check_job(job: Job, writes_output: bool) -> None:
         check_writable(job.output_path, "output")
 
 
+def check_crowd(crowd: Crowd, writes_output: bool) -> None:
+    """:func:`check_job` for each target, and what a crowd needs of them together."""
+    first = crowd.first
+    shared = ("scene", "frame_start", "frame_end", "rest_frame", "bind_options", "pin_group")
+    seen: dict[str, str] = {first.objects[role].name: LABELS[role] for role in SOURCE_ROLES
+                            if first.objects[role] is not None}
+    outputs: set[str] = set()
+    for job in crowd.jobs:
+        check_job(job, writes_output)
+        if any(getattr(job, name) != getattr(first, name) for name in shared) or any(
+                job.objects[role] != first.objects[role] for role in SOURCE_ROLES):
+            raise RetargetError(f"the targets of one run share their source, frames and binding options: "
+                                f"{job.name('target_cloth')} has others")
+        for role in TARGET_ROLES:
+            name = job.objects[role].name
+            if name in seen:
+                raise RetargetError(f"'{name}' is both the {seen[name]} and a {LABELS[role]}")
+            seen[name] = LABELS[role]
+        if writes_output and job.output_path in outputs:
+            raise RetargetError(f"two targets write to '{job.output_path}'")
+        outputs.add(job.output_path)
+
+
 def check_writable(path: str, what: str) -> None:
     """Raise unless a file can be created at ``path`` (without creating it)."""
+    import os
+
     if not path or path.startswith("//"):
         raise RetargetError(f"{what} path '{path}' is relative to an unsaved .blend: save it or give a full path")
     folder = os.path.dirname(os.path.abspath(path))
@@ -148,37 +191,90 @@ def check_writable(path: str, what: str) -> None:
         raise RetargetError(f"{what} '{path}' is not writable")
 
 
+# --- the inputs, at rest and frame by frame ---------------------------------------------------
+
+
+@dataclass
+class TargetInputs:
+    """One target's view of the inputs at rest: its job, and the four roles' meshes (the source's
+    shared with the other targets)."""
+
+    job: Job
+    index: int
+    topology: dict[str, Topology]
+    rest: dict[str, MeshSample]
+    warnings: list[str]
+
+
+@dataclass
+class TargetMeshes:
+    body: MeshSample  #: the target body of the frame
+    cloth_matrix: np.ndarray  #: (4, 4) the target cloth's world matrix
+
+
 @dataclass
 class FrameMeshes:
     """The inputs of one frame, in world space."""
 
     depsgraph: bpy.types.Depsgraph
     source_body: np.ndarray  #: (M_s, 3)
-    target_body: MeshSample
     source_cloth: np.ndarray | None  #: (N, 3), when read
-    target_cloth_matrix: np.ndarray  #: (4, 4)
+    targets: list[TargetMeshes]
+
+    @property
+    def target_body(self) -> MeshSample:  # a job's one target
+        return self.targets[0].body
+
+    @property
+    def target_cloth_matrix(self) -> np.ndarray:
+        return self.targets[0].cloth_matrix
+
+
+def _role_key(role: str, index: int) -> str:
+    """The evaluation's name of a role's object: the source's once, the targets' by index."""
+    return role if role in SOURCE_ROLES else f"{role} {index}"
 
 
 class Inputs:
-    """A checked job with its four meshes read at the rest frame; a context manager that owns
+    """A checked job or crowd with its meshes read at the rest frame; a context manager that owns
     the frame-by-frame evaluation (evaluation.py) and gives every later frame, checked too.
 
-    ``extra`` objects (by name) are evaluated alongside, unchecked (the demo's references).
+    ``targets`` holds each target's view; for a job, ``job``, ``rest``, ``topology`` and
+    ``warnings`` are its one target's. ``extra`` objects (by name) are evaluated alongside,
+    unchecked (the demo's references).
     """
 
-    def __init__(self, job: Job, writes_output: bool, extra: dict[str, bpy.types.Object] | None = None):
-        check_job(job, writes_output)
-        self.job = job
+    def __init__(self, work: Job | Crowd, writes_output: bool, extra: dict[str, bpy.types.Object] | None = None):
+        self.crowd = crowd_of(work)
+        check_crowd(self.crowd, writes_output)
         self._extra = extra or {}
         self.evaluation: Evaluation | None = None
-        self.topology: dict[str, Topology] = {}
-        self.rest: dict[str, MeshSample] = {}
+        self.targets: list[TargetInputs] = []
         self.pinned: np.ndarray | None = None
-        self.warnings: list[str] = []
+
+    @property
+    def job(self) -> Job:
+        return self.crowd.first
+
+    @property
+    def rest(self) -> dict[str, MeshSample]:
+        return self.targets[0].rest
+
+    @property
+    def topology(self) -> dict[str, Topology]:
+        return self.targets[0].topology
+
+    @property
+    def warnings(self) -> list[str]:
+        return self.targets[0].warnings
 
     def __enter__(self) -> Inputs:
-        job = self.job
-        self.evaluation = Evaluation(job.scene, {**job.objects, **self._extra}, muted=(job.objects["target_cloth"],))
+        first = self.crowd.first
+        objects = {role: first.objects[role] for role in SOURCE_ROLES}
+        for index, job in enumerate(self.crowd.jobs):
+            objects.update({_role_key(role, index): job.objects[role] for role in TARGET_ROLES})
+        muted = tuple(job.objects["target_cloth"] for job in self.crowd.jobs)
+        self.evaluation = Evaluation(first.scene, {**objects, **self._extra}, muted=muted)
         self.evaluation.__enter__()
         _ACTIVE.append(self.evaluation)
         try:
@@ -192,71 +288,83 @@ class Inputs:
         _ACTIVE.remove(self.evaluation)
         self.evaluation.__exit__(*exc_info)
 
-    def _read_rest(self) -> None:
-        job, frame = self.job, self.job.rest_frame
-        depsgraph = self.evaluation.go(frame)
-        for role in ROLE_NAMES:
-            obj = self.evaluation.object(role)
-            mesh = evaluated_mesh(obj, depsgraph)
-            if not len(mesh.vertices):
-                raise RetargetError(f"{job.name(role)} has no vertices at the rest frame {frame}")
-            if not len(mesh.polygons):
-                raise RetargetError(f"{job.name(role)} has no faces at the rest frame {frame}")
-            self.topology[role] = read_topology(mesh)
-            self.rest[role] = MeshSample.read(obj, depsgraph)
-            self._check_finite(role, self.rest[role].world, frame)
-        source, target = self.topology["source_cloth"], self.topology["target_cloth"]
-        if source.num_vertices != target.num_vertices:
-            raise RetargetError(
-                f"{job.name('source_cloth')} has {source.num_vertices} vertices, {job.name('target_cloth')} "
-                f"has {target.num_vertices}: they must be the same mesh"
-            )
-        if not source.same_connectivity(target):
-            raise RetargetError(f"{job.name('source_cloth')} and {job.name('target_cloth')} have the same "
-                                "vertex count but different connectivity")
-        self.pinned = pinned_vertices(job, source.num_vertices)
-        for role in ("source_body", "target_body"):
-            self.warnings += body_warnings(job.name(role), self.rest[role].world, self.topology[role].triangles)
+    def _read(self, job: Job, role: str, index: int, depsgraph) -> tuple[Topology, MeshSample]:
+        frame = job.rest_frame
+        obj = self.evaluation.object(_role_key(role, index))
+        mesh = evaluated_mesh(obj, depsgraph)
+        if not len(mesh.vertices):
+            raise RetargetError(f"{job.name(role)} has no vertices at the rest frame {frame}")
+        if not len(mesh.polygons):
+            raise RetargetError(f"{job.name(role)} has no faces at the rest frame {frame}")
+        sample = MeshSample.read(obj, depsgraph)
+        self._check_finite(job, role, sample.world, frame)
+        return read_topology(mesh), sample
 
-    def _check_finite(self, role: str, positions: np.ndarray, frame: int) -> None:
+    def _read_rest(self) -> None:
+        first = self.crowd.first
+        depsgraph = self.evaluation.go(first.rest_frame)
+        source = {role: self._read(first, role, 0, depsgraph) for role in SOURCE_ROLES}
+        cloth = source["source_cloth"][0]
+        self.pinned = pinned_vertices(first, cloth.num_vertices)
+        source_warnings = body_warnings(first.name("source_body"), source["source_body"][1].world,
+                                        source["source_body"][0].triangles)
+        for index, job in enumerate(self.crowd.jobs):
+            meshes = {**source, **{role: self._read(job, role, index, depsgraph) for role in TARGET_ROLES}}
+            target = meshes["target_cloth"][0]
+            if cloth.num_vertices != target.num_vertices:
+                raise RetargetError(
+                    f"{job.name('source_cloth')} has {cloth.num_vertices} vertices, {job.name('target_cloth')} "
+                    f"has {target.num_vertices}: they must be the same mesh"
+                )
+            if not cloth.same_connectivity(target):
+                raise RetargetError(f"{job.name('source_cloth')} and {job.name('target_cloth')} have the same "
+                                    "vertex count but different connectivity")
+            body = meshes["target_body"]
+            warnings = source_warnings + body_warnings(job.name("target_body"), body[1].world, body[0].triangles)
+            self.targets.append(TargetInputs(job, index, {role: m[0] for role, m in meshes.items()},
+                                             {role: m[1] for role, m in meshes.items()}, warnings))
+
+    def _check_finite(self, job: Job, role: str, positions: np.ndarray, frame: int) -> None:
         bad = first_non_finite(positions)
         if bad is not None:
-            raise RetargetError(f"{self.job.name(role)} has a coordinate that is not a finite number at "
+            raise RetargetError(f"{job.name(role)} has a coordinate that is not a finite number at "
                                 f"frame {frame} (vertex {bad})")
 
-    def _checked(self, role: str, sample: MeshSample, frame: int, expected: int) -> MeshSample:
+    def _sample(self, target: TargetInputs, role: str, depsgraph, frame: int) -> MeshSample:
+        sample = MeshSample.read(self.evaluation.object(_role_key(role, target.index)), depsgraph)
+        expected = len(target.rest[role].world)
         if len(sample.world) != expected:
-            raise RetargetError(f"{self.job.name(role)} has {len(sample.world)} vertices at frame {frame} but "
+            raise RetargetError(f"{target.job.name(role)} has {len(sample.world)} vertices at frame {frame} but "
                                 f"had {expected} at the rest frame: it must keep its vertices over the range")
-        self._check_finite(role, sample.world, frame)
+        self._check_finite(target.job, role, sample.world, frame)
         return sample
 
     def read_frame(self, frame: int, cloth: bool = True) -> FrameMeshes:
-        """Evaluate ``frame`` and read the bodies, the target cloth's matrix and (``cloth``) the
+        """Evaluate ``frame`` and read the bodies, the target cloths' matrices and (``cloth``) the
         source cloth, each checked: same vertex count as at rest, finite coordinates."""
         depsgraph = self.evaluation.go(frame)
-        read = self.evaluation.object
-
-        def sample(role: str) -> MeshSample:
-            return self._checked(role, MeshSample.read(read(role), depsgraph), frame, len(self.rest[role].world))
-
-        matrix = world_matrix(read("target_cloth"), depsgraph)
-        if not np.isfinite(matrix).all():
-            raise RetargetError(f"{self.job.name('target_cloth')} has a transform that is not finite at frame {frame}")
+        first = self.targets[0]
+        targets = []
+        for target in self.targets:
+            matrix = world_matrix(self.evaluation.object(_role_key("target_cloth", target.index)), depsgraph)
+            if not np.isfinite(matrix).all():
+                raise RetargetError(f"{target.job.name('target_cloth')} has a transform that is not finite "
+                                    f"at frame {frame}")
+            targets.append(TargetMeshes(self._sample(target, "target_body", depsgraph, frame), matrix))
         return FrameMeshes(
             depsgraph=depsgraph,
-            source_body=sample("source_body").world,
-            target_body=sample("target_body"),
-            source_cloth=sample("source_cloth").world if cloth else None,
-            target_cloth_matrix=matrix,
+            source_body=self._sample(first, "source_body", depsgraph, frame).world,
+            source_cloth=self._sample(first, "source_cloth", depsgraph, frame).world if cloth else None,
+            targets=targets,
         )
 
-    def body_surface(self, meshes: FrameMeshes) -> BodySurface:
-        """The target body of this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
-        obj, sample = self.evaluation.object("target_body"), meshes.target_body
-        query = BVHNearestTriangles(obj, meshes.depsgraph, self.topology["target_body"], sample.local, sample.matrix)
+    def body_surface(self, meshes: FrameMeshes, index: int = 0) -> BodySurface:
+        """A target body of this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
+        target = self.targets[index]
+        obj, sample = self.evaluation.object(_role_key("target_body", index)), meshes.targets[index].body
+        query = BVHNearestTriangles(obj, meshes.depsgraph, target.topology["target_body"], sample.local, sample.matrix)
         normals = world_normals(evaluated_mesh(obj, meshes.depsgraph), sample.matrix)
-        return BodySurface(sample.world, self.topology["target_body"].triangles, query, normals)
+        return BodySurface(sample.world, target.topology["target_body"].triangles, query, normals)
 
 
 #: The evaluations of the runs going on (a modal run in the GUI: see operators.py).
@@ -294,38 +402,53 @@ def pinned_vertices(job: Job, count: int) -> np.ndarray | None:
 # --- step 1: bind -----------------------------------------------------------------------------
 
 
-def make_binding(inputs: Inputs) -> StoredBinding:
-    """Register both cloths to their bodies at the rest frame (not stored: see :func:`bind`)."""
-    job, evaluation = inputs.job, inputs.evaluation
-    depsgraph = evaluation.go(job.rest_frame)
-    bindings, out_of_reach = {}, {}
-    corresponding = False
-    for side in ("source", "target"):
-        body, topology = f"{side}_body", inputs.topology[f"{side}_body"]
-        body_sample, cloth = inputs.rest[body], inputs.rest[f"{side}_cloth"].world
-        query = BVHNearestTriangles(evaluation.object(body), depsgraph, topology, body_sample.local,
-                                    body_sample.matrix)
-        candidates, in_reach = query.binding_candidates(cloth, job.bind_options.control_faces,
-                                                        job.bind_options.max_distance)
-        out_of_reach[side] = int(np.count_nonzero(~in_reach))
+def _bind_to(inputs: Inputs, target: TargetInputs, side: str) -> tuple[Binding, int, BVHNearestTriangles]:
+    """Bind ``side``'s cloth to its body at rest: the binding, the vertices out of reach, the query."""
+    job, depsgraph = target.job, inputs.evaluation.go(target.job.rest_frame)
+    body = f"{side}_body"
+    topology, sample = target.topology[body], target.rest[body]
+    query = BVHNearestTriangles(inputs.evaluation.object(_role_key(body, target.index)), depsgraph, topology,
+                                sample.local, sample.matrix)
+    cloth = target.rest[f"{side}_cloth"].world
+    candidates, in_reach = query.binding_candidates(cloth, job.bind_options.control_faces, job.bind_options.max_distance)
+    return (bind_cloth(cloth, sample.world, topology.triangles, job.bind_options, candidates),
+            int(np.count_nonzero(~in_reach)), query)
+
+
+def make_bindings(inputs: Inputs) -> list[StoredBinding]:
+    """Register the source cloth to its body, and each target cloth to its, at the rest frame
+    (not stored: see :func:`bind`). The source is bound once for all targets."""
+    source_target = inputs.targets[0]
+    source, source_out, _ = _bind_to(inputs, source_target, "source")
+    bindings = []
+    for target in inputs.targets:
+        job, body_topology = target.job, target.topology["target_body"]
         # Bodies with one mesh (one character reshaped): the target follows the same body parts
         # as the source, whichever triangles are nearest on each (measured on the demo: less
         # stretch, closer to re-simulation).
-        corresponding = side == "target" and np.array_equal(topology.triangles,
-                                                            inputs.topology["source_body"].triangles)
+        corresponding = np.array_equal(body_topology.triangles, target.topology["source_body"].triangles)
+        body, cloth = target.rest["target_body"], target.rest["target_cloth"].world
         if corresponding:
-            bindings[side] = bind_like(bindings["source"], cloth, body_sample.world, topology.triangles)
+            bound = bind_like(source, cloth, body.world, body_topology.triangles)
+            query = BVHNearestTriangles(inputs.evaluation.object(_role_key("target_body", target.index)),
+                                        inputs.evaluation.go(job.rest_frame), body_topology, body.local, body.matrix)
         else:
-            bindings[side] = bind_cloth(cloth, body_sample.world, topology.triangles, job.bind_options, candidates)
-        if side == "target":
-            rest_distance = BodySurface(body_sample.world, topology.triangles, query).sample(cloth)[2]
-    return StoredBinding(
-        rest_frame=job.rest_frame, objects=dict(job.objects),
-        vertex_counts={role: len(sample.world) for role, sample in inputs.rest.items()},
-        source=bindings["source"], target=bindings["target"], target_rest_distance=rest_distance,
-        options=job.bind_options, corresponding_faces=corresponding, out_of_reach=out_of_reach,
-        warnings=tuple(inputs.warnings),
-    )
+            bound, _, query = _bind_to(inputs, target, "target")
+        rest_distance = BodySurface(body.world, body_topology.triangles, query).sample(cloth)[2]
+        target_out = int(np.count_nonzero(np.abs(rest_distance) > job.bind_options.max_distance))
+        bindings.append(StoredBinding(
+            rest_frame=job.rest_frame, objects=dict(job.objects),
+            vertex_counts={role: len(sample.world) for role, sample in target.rest.items()},
+            source=source, target=bound, target_rest_distance=rest_distance, options=job.bind_options,
+            corresponding_faces=corresponding, out_of_reach={"source": source_out, "target": target_out},
+            warnings=tuple(target.warnings),
+        ))
+    return bindings
+
+
+def make_binding(inputs: Inputs) -> StoredBinding:
+    """The binding of a job's one target (see :func:`make_bindings`)."""
+    return make_bindings(inputs)[0]
 
 
 def bind(job: Job) -> StoredBinding:
@@ -336,21 +459,22 @@ def bind(job: Job) -> StoredBinding:
     return stored
 
 
-def binding_for(inputs: Inputs, rebind: bool) -> tuple[StoredBinding, bool]:
-    """The binding to run with, and whether it is new (to store once the run is complete).
+def bindings_for(inputs: Inputs, rebind: bool) -> tuple[list[StoredBinding], bool]:
+    """The bindings to run with, and whether they are new (a job's to store once the run is
+    complete; a crowd's are made for each run).
 
-    The scene's own unless ``rebind`` or it was made for other objects; one made for these
-    objects when their meshes had other vertex counts is refused.
+    A job's is the scene's unless ``rebind`` or it was made for other objects; one made for
+    these objects when their meshes had other vertex counts is refused.
     """
     job = inputs.job
-    stored = None if rebind else binding_store.load(job.scene)
+    stored = None if rebind or len(inputs.targets) > 1 else binding_store.load(job.scene)
     if stored is None or any(stored.objects[role] != obj for role, obj in job.objects.items()):
-        return make_binding(inputs), True
+        return make_bindings(inputs), len(inputs.targets) == 1
     for role, sample in inputs.rest.items():
         if len(sample.world) != stored.vertex_counts[role]:
             raise RetargetError(f"{job.name(role)} has {len(sample.world)} vertices at the rest frame but "
                                 f"had {stored.vertex_counts[role]} when bound: bind again")
-    return stored, False
+    return [stored], False
 
 
 # --- steps 2-7: bake and retarget ------------------------------------------------------------
@@ -358,10 +482,12 @@ def binding_for(inputs: Inputs, rebind: bool) -> tuple[StoredBinding, bool]:
 
 @dataclass
 class RunReport:
-    """What a run did: METHOD.md's measures (retarget), the binding, seconds per stage."""
+    """What a run did for one target: METHOD.md's measures (retarget), the binding, seconds per
+    stage (a crowd's shared stages are in its own report)."""
 
     mode: str  #: "bake" or "retarget"
     output: str
+    objects: dict[str, str]  #: the objects' names by role
     frames: list[int]
     rest_frame: int
     vertices: int
@@ -378,9 +504,27 @@ class RunReport:
         return dataclasses.asdict(self)
 
 
-def make_retargeter(inputs: Inputs, binding: StoredBinding, options: RetargetOptions | None = None) -> Retargeter:
-    """The core's retargeter for ``inputs`` (or other ``options``), from the rest frame's meshes."""
-    topology, rest = inputs.topology, inputs.rest
+@dataclass
+class CrowdReport:
+    """What a crowd's run did: a report per target, and the seconds of the whole run."""
+
+    targets: list[RunReport]
+    seconds: dict
+    processes: int = 1
+
+    def as_dict(self) -> dict:
+        return {"targets": [target.as_dict() for target in self.targets], "seconds": self.seconds,
+                "processes": self.processes}
+
+
+def make_retargeter(target: Inputs | TargetInputs, binding: StoredBinding, options: RetargetOptions | None = None,
+                    source: SourceMotion | None = None, pinned: np.ndarray | None = None) -> Retargeter:
+    """The core's retargeter for a target (a job's one, given its ``Inputs``) with other
+    ``options`` or the target's own, from the rest frame's meshes; ``source`` a source side
+    shared with other targets."""
+    if isinstance(target, Inputs):
+        target, pinned = target.targets[0], target.pinned
+    topology, rest = target.topology, target.rest
     cloth_triangles = topology["source_cloth"].triangles.tolist()  # once, for the self-collision trees
     own_triangles: dict[int, set[int]] = {}  # filled as rays need them, for all frames
     return Retargeter(
@@ -393,56 +537,117 @@ def make_retargeter(inputs: Inputs, binding: StoredBinding, options: RetargetOpt
             source_cloth_rest=rest["source_cloth"].world,
             target_cloth_rest=rest["target_cloth"].world,
             target_rest_distance=binding.target_rest_distance,
-            pinned=inputs.pinned,
+            pinned=pinned,
             body_height_ratio=body_height(rest["target_body"].world) / body_height(rest["source_body"].world),
         ),
-        options or inputs.job.options,
+        options or target.job.options,
         make_hits=lambda positions, _: BVHFirstHits(positions, cloth_triangles, SELF_COLLISION_MIN_DETAIL,
                                                     own_triangles),
+        source=source,
     )
 
 
-class _Run:
-    """What :func:`bake` and :func:`retarget` share: the report, the clock, the caches."""
+class Run:
+    """What a run of a job or crowd keeps: its inputs and bindings, a retargeter per target
+    (targets with the same source-side options share one source side), the reports, the
+    clock, the shape-key caches."""
 
-    def __init__(self, mode: str, inputs: Inputs, binding: StoredBinding, output: str, started: float):
-        job = inputs.job
-        self.inputs, self.binding = inputs, binding
+    def __init__(self, mode: str, inputs: Inputs, bindings: list[StoredBinding], started: float):
+        self.mode, self.inputs, self.bindings, self.started = mode, inputs, bindings, started
         self.timings: defaultdict[str, float] = defaultdict(float)
-        self.started = started
-        self.report = RunReport(
-            mode=mode, output=output, frames=[job.frame_start, job.frame_end], rest_frame=binding.rest_frame,
+        sources: dict[tuple, SourceMotion] = {}
+        self.retargeters: list[Retargeter] = []
+        for target, binding in zip(inputs.targets, bindings):
+            retargeter = make_retargeter(target, binding, source=sources.get(SourceMotion.key(target.job.options)),
+                                         pinned=inputs.pinned)
+            sources.setdefault(SourceMotion.key(target.job.options), retargeter.source)
+            self.retargeters.append(retargeter)
+        self.sources = list(sources.values())
+        self.reports = [RunReport(
+            mode=mode, output=target.job.output_path if mode == "retarget" else "",
+            objects={role: obj.name for role, obj in target.job.objects.items()},
+            frames=[target.job.frame_start, target.job.frame_end], rest_frame=binding.rest_frame,
             vertices=binding.source.num_vertices,
-            options={**as_plain(binding.options), **as_plain(job.options), **as_plain(job.run_options)},
+            options={**as_plain(binding.options), **as_plain(target.job.options), **as_plain(target.job.run_options)},
             bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach},
-            warnings=list(inputs.warnings),
-        )
+            warnings=list(target.warnings),
+        ) for target, binding in zip(inputs.targets, bindings)]
+        self.counts = [defaultdict(int) for _ in inputs.targets]
         self.caches: list[ShapeKeyCache] = []
-        self.counts: defaultdict[str, int] = defaultdict(int)
-        rest = inputs.rest
-        self.heights = (body_height(rest["target_body"].world), body_height(rest["source_body"].world))
+
+    @property
+    def vertices(self) -> int:
+        return self.bindings[0].source.num_vertices
 
     def lap(self, name: str, since: float) -> float:
         now = time.perf_counter()
         self.timings[name] += now - since
         return now
 
+    def qualities(self, indices: tuple[int, ...] | None = None) -> list[QualityAccumulator]:
+        """A fresh accumulator of the quality measures per target (of ``indices``, or all)."""
+        targets = self.inputs.targets if indices is None else [self.inputs.targets[i] for i in indices]
+        return [QualityAccumulator(
+            target.topology["source_cloth"].edges, target.rest["target_cloth"].world,
+            target.rest["source_cloth"].world, body_height(target.rest["target_body"].world),
+            body_height(target.rest["source_body"].world),
+        ) for target in targets]
+
+    def compute(self, frame: int, qualities: list[QualityAccumulator], indices: tuple[int, ...] | None = None
+                ) -> tuple[FrameMeshes, list[FrameResult]]:
+        """Retarget ``frame`` for every target (of ``indices``, or all) and account it in
+        ``qualities``: the source's side once per distinct source-side options, then each target's."""
+        clock = time.perf_counter()
+        meshes = self.inputs.read_frame(frame)
+        self.lap("evaluate", clock)
+        shared: dict[int, SourceFrame] = {}
+        results = []
+        for quality, index in zip(qualities, range(len(self.retargeters)) if indices is None else indices):
+            retargeter = self.retargeters[index]
+            source = shared.get(id(retargeter.source))
+            if source is None:
+                source = shared[id(retargeter.source)] = retargeter.source.frame(meshes.source_body, meshes.source_cloth)
+            clock = time.perf_counter()
+            surface = self.inputs.body_surface(meshes, index)
+            clock = self.lap("evaluate", clock)
+            result = retargeter.frame_from(source, surface)
+            clock = time.perf_counter()
+            quality.add_frame(frame, result.cloth, result.signed_distance, result.body_oriented_target,
+                              meshes.source_cloth, result.body_oriented_source, result.inside_before)
+            self.lap("quality", clock)
+            results.append(result)
+        return meshes, results
+
+    def collect(self) -> None:
+        """Move the retargeters' own seconds and counts so far into the run's."""
+        for source in self.sources:
+            for name, seconds in source.timings.items():
+                self.timings[name] += seconds
+            source.timings.clear()
+        for counts, retargeter in zip(self.counts, self.retargeters):
+            for name, seconds in retargeter.timings.items():
+                self.timings[name] += seconds
+            counts["nearest_queries"] += retargeter.nearest_queries
+            retargeter.timings.clear()
+            retargeter.nearest_queries = 0
+
     def start_caches(self) -> None:
-        """Shape-key caches of the body-oriented source and target cloth (kept only if finished)."""
+        """Shape-key caches of the body-oriented source cloth and of each target's (kept only if
+        finished)."""
         inputs = self.inputs
         depsgraph = inputs.evaluation.go(inputs.job.rest_frame)
-        for side in ("source", "target"):
-            role = f"{side}_cloth"
-            cloth = inputs.job.objects[role]
+        roles = [("source_cloth", 0, "source")] + [("target_cloth", target.index, "target") for target in inputs.targets]
+        for role, index, side in roles:
+            target = inputs.targets[index]
+            cloth = target.job.objects[role]
             self.caches.append(ShapeKeyCache(
                 inputs.job.scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
-                evaluated_mesh(inputs.evaluation.object(role), depsgraph),
-                inputs.rest[role].world,
+                evaluated_mesh(inputs.evaluation.object(_role_key(role, index)), depsgraph), target.rest[role].world,
             ))
 
-    def add_to_caches(self, frame: int, source: np.ndarray, target: np.ndarray) -> None:
+    def add_to_caches(self, frame: int, source: np.ndarray, targets: list[np.ndarray]) -> None:
         clock = time.perf_counter()
-        for cache, positions in zip(self.caches, (source, target)):
+        for cache, positions in zip(self.caches, (source, *targets)):
             cache.add_frame(frame, positions)
         self.lap("shape_keys", clock)
 
@@ -450,27 +655,44 @@ class _Run:
         for cache in self.caches:
             cache.discard_unless_finished()
 
-    def finish(self, stored_is_new: bool) -> RunReport:
-        """Link the caches, store a new binding; the report with its seconds."""
+    def finish_caches(self, stored_is_new: bool) -> None:
+        """Link the caches, store a job's new binding."""
         clock = time.perf_counter()
         for cache in self.caches:
             cache.finish()
         if stored_is_new:
-            binding_store.save(self.inputs.job.scene, self.binding)
+            binding_store.save(self.inputs.job.scene, self.bindings[0])
         self.lap("finish", clock)
+
+    def finish(self, records: list[Records] | None, stored_is_new: bool, processes: int = 1) -> RunReport | CrowdReport:
+        """The reports, with each target's quality (``records``) and the seconds; the caches linked
+        and a job's new binding stored. A job's one report, or a crowd's."""
+        self.finish_caches(stored_is_new)
         self.timings["total"] = time.perf_counter() - self.started
-        self.report.seconds = dict(self.timings)
-        return self.report
+        for index, report in enumerate(self.reports):
+            if records is not None:
+                report.quality = quality_summary(records[index], self.vertices, self._heights(index))
+                report.per_frame = per_frame(records[index], self.vertices)
+            report.counts = dict(self.counts[index])
+            report.processes = processes
+        if len(self.reports) == 1:
+            self.reports[0].seconds = dict(self.timings)
+            return self.reports[0]
+        return CrowdReport(self.reports, dict(self.timings), processes)
+
+    def _heights(self, index: int) -> tuple[float, float]:
+        rest = self.inputs.targets[index].rest
+        return body_height(rest["target_body"].world), body_height(rest["source_body"].world)
 
 
 def bake(job: Job, rebind: bool = False) -> Generator[Progress, None, RunReport]:
     """Bake the body-oriented source and target cloth as shape-key caches, frame by frame."""
     started = time.perf_counter()
     with Inputs(job, writes_output=False) as inputs:
-        binding, is_new = binding_for(inputs, rebind)
-        run = _Run("bake", inputs, binding, "", started)
+        bindings, is_new = bindings_for(inputs, rebind)
+        run = Run("bake", inputs, bindings, started)
         try:
-            retargeter = make_retargeter(inputs, binding)
+            retargeter = run.retargeters[0]
             run.start_caches()
             run.timings["setup"] = time.perf_counter() - started
             for done, frame in enumerate(job.frames, start=1):
@@ -479,250 +701,74 @@ def bake(job: Job, rebind: bool = False) -> Generator[Progress, None, RunReport]
                 clock = run.lap("evaluate", clock)
                 bo_source, bo_target = retargeter.body_oriented(meshes.source_body, meshes.target_body.world)
                 run.lap("body_oriented", clock)
-                run.add_to_caches(frame, bo_source, bo_target)
+                run.add_to_caches(frame, bo_source, [bo_target])
                 yield Progress("bake", done, len(job.frames))
         except BaseException:
             run.discard()
             raise
-    return run.finish(is_new)
+    return run.finish(None, is_new)
 
 
-class _Frames:
-    """A retarget's per-frame work in one process: every frame the same, whatever came before
-    (the retargeter keeps only hints that make queries faster)."""
+def retarget(work: Job | Crowd, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None,
+             ) -> Generator[Progress, None, RunReport | CrowdReport]:
+    """Retarget frame by frame into the PC2 at each target's output, played on its target cloth
+    by its Mesh Cache modifier; with ``bake_caches`` also the body-oriented shape-key caches.
 
-    def __init__(self, inputs: Inputs, binding: StoredBinding, run: _Run):
-        self.inputs, self.run = inputs, run
-        self.retargeter = make_retargeter(inputs, binding)
-
-    def quality(self) -> QualityAccumulator:
-        rest = self.inputs.rest
-        return QualityAccumulator(
-            self.inputs.topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
-            body_height(rest["target_body"].world), body_height(rest["source_body"].world),
-        )
-
-    def compute(self, frame: int, quality: QualityAccumulator) -> tuple[FrameMeshes, FrameResult]:
-        """Retarget ``frame`` and account it in ``quality``."""
-        run = self.run
-        clock = time.perf_counter()
-        meshes = self.inputs.read_frame(frame)
-        surface = self.inputs.body_surface(meshes)
-        run.lap("evaluate", clock)
-        result = self.retargeter.frame(meshes.source_body, meshes.source_cloth, surface)
-        clock = time.perf_counter()
-        quality.add_frame(frame, result.cloth, result.signed_distance, result.body_oriented_target,
-                          meshes.source_cloth, result.body_oriented_source, result.inside_before)
-        run.lap("quality", clock)
-        return meshes, result
-
-    def collect(self) -> None:
-        """Move the retargeter's own seconds and counts so far into the run's."""
-        for name, seconds in self.retargeter.timings.items():
-            self.run.timings[name] += seconds
-        self.run.counts["nearest_queries"] += self.retargeter.nearest_queries
-        self.retargeter.timings.clear()
-        self.retargeter.nearest_queries = 0
-
-
-@dataclass(frozen=True)
-class Workers:
-    """Other processes to share a retarget's frames with. ``start(folder)`` starts one process
-    running :func:`retarget_chunks` on the chunk folder (its ``plan.json`` lists the chunks)."""
-
-    processes: int  #: processes in all, this one included
-    start: Callable[[Path], subprocess.Popen]
-
-
-def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None,
-             workers: Workers | None = None) -> Generator[Progress, None, RunReport]:
-    """Retarget frame by frame into the PC2 at the job's output, played on the target cloth by
-    its Mesh Cache modifier; with ``bake_caches`` also the body-oriented shape-key caches.
-
-    The PC2 goes into ``outputs`` (committed by the caller, with its other files), or, without
-    them, into its own, committed at the end. With ``workers`` the frames are cut into chunks
-    shared with other processes and joined (core/chunks.py): the same PC2, bit for bit, when
-    every simulation among the inputs is baked (an unbaked one must be stepped in order, in one
-    process). Yields after each frame of this process (with the frames done by all); the report
-    is the generator's return value (see :class:`Task`).
+    The PC2 files go into ``outputs`` (committed by the caller, with its other files), or, without
+    them, into their own, committed at the end. Yields after each frame; the report (a job's, or
+    a crowd's) is the generator's return value (see :class:`Task`). farm.py shares the frames
+    among processes.
     """
     started = time.perf_counter()
     own_outputs = outputs is None
     outputs = Outputs() if own_outputs else outputs
-    with Inputs(job, writes_output=True) as inputs:
-        binding, is_new = binding_for(inputs, rebind)
-        run = _Run("retarget", inputs, binding, job.output_path, started)
+    crowd = crowd_of(work)
+    with Inputs(crowd, writes_output=True) as inputs:
+        bindings, is_new = bindings_for(inputs, rebind)
+        run = Run("retarget", inputs, bindings, started)
         try:
-            frames = _Frames(inputs, binding, run)
-            chunks = plan_chunks(job.frame_start, job.frame_end, workers.processes if workers else 1)
-            processes = processes_for(chunks, workers.processes) if workers and inputs.evaluation.lean else 1
             if bake_caches:
                 run.start_caches()
+            writers = [PC2Writer(outputs.open(job.output_path), run.vertices, job.frame_start) for job in crowd.jobs]
+            qualities = run.qualities()
             run.timings["setup"] = time.perf_counter() - started
-            if processes == 1:
-                records = yield from _retarget_in_order(frames, outputs, bake_caches)
-            else:
-                records = yield from _retarget_in_chunks(frames, chunks, workers, processes, outputs, bake_caches)
-            run.report.processes = processes
+            for done, frame in enumerate(crowd.frames, start=1):
+                meshes, results = run.compute(frame, qualities)
+                clock = time.perf_counter()
+                for writer, result, target in zip(writers, results, meshes.targets):
+                    writer.write(to_local(result.cloth, target.cloth_matrix))
+                run.lap("write", clock)
+                if bake_caches:
+                    run.add_to_caches(frame, results[0].body_oriented_source,
+                                      [result.body_oriented_target for result in results])
+                yield Progress("retarget", done, len(crowd.frames))
+            for writer in writers:
+                writer.finish()
+            run.collect()
         except BaseException:
             run.discard()
             if own_outputs:
                 outputs.discard()
             raise
-    return _finish_retarget(run, records, outputs if own_outputs else None, is_new)
+    if own_outputs:
+        outputs.commit()
+    play_results(crowd)
+    return run.finish([quality.finish() for quality in qualities], is_new)
 
 
-def _retarget_in_order(frames: _Frames, outputs: Outputs, bake_caches: bool
-                       ) -> Generator[Progress, None, Records]:
-    run, job = frames.run, frames.inputs.job
-    writer = PC2Writer(outputs.open(job.output_path), run.binding.source.num_vertices, job.frame_start)
-    quality = frames.quality()
-    for done, frame in enumerate(job.frames, start=1):
-        meshes, result = frames.compute(frame, quality)
-        clock = time.perf_counter()
-        writer.write(to_local(result.cloth, meshes.target_cloth_matrix))
-        run.lap("write", clock)
-        if bake_caches:
-            run.add_to_caches(frame, result.body_oriented_source, result.body_oriented_target)
-        yield Progress("retarget", done, len(job.frames))
-    writer.finish()
-    frames.collect()
-    return quality.finish()
-
-
-def _retarget_in_chunks(frames: _Frames, chunks: list[Chunk], workers: Workers, processes: int,
-                        outputs: Outputs, bake_caches: bool) -> Generator[Progress, None, Records]:
-    """Share ``chunks`` with ``processes - 1`` worker processes, compute what is left here (also
-    what a worker that stopped left), join them into ``outputs``."""
-    run, job = frames.run, frames.inputs.job
-    output = Path(job.output_path)
-    folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks", dir=output.parent), output.stem)
-    started: list[subprocess.Popen] = []
-    try:
-        (folder.path / "plan.json").write_text(json.dumps(
-            {"chunks": [[chunk.first, chunk.last] for chunk in chunks], "bake_caches": bake_caches}))
-        started = [workers.start(folder.path) for _ in range(processes - 1)]
-        for _ in _compute_chunks(frames, folder, chunks, bake_caches):
-            yield Progress("retarget", _frames_done(folder, chunks), len(job.frames))
-        for process in started:
-            process.wait()
-        for _ in _compute_chunks(frames, folder, folder.unfinished(chunks), bake_caches, reclaim=True):
-            yield Progress("retarget", _frames_done(folder, chunks), len(job.frames))  # what a stopped worker left
-        failure = folder.failure()
-        if failure is not None:
-            raise RetargetError(failure)
-        return _join_chunks(run, folder, chunks, outputs, bake_caches)
-    finally:
-        for process in started:
-            if process.poll() is None:
-                process.terminate()
-                process.wait()
-        shutil.rmtree(folder.path, ignore_errors=True)
-
-
-def _frames_done(folder: ChunkFolder, chunks: list[Chunk]) -> int:
-    """Frames of the chunks done so far, by any process."""
-    return sum(len(chunk.frames) for chunk in chunks if folder.done(chunk))
-
-
-def _compute_chunks(frames: _Frames, folder: ChunkFolder, chunks: list[Chunk], bake_caches: bool,
-                    reclaim: bool = False) -> Generator[int, None, None]:
-    """Compute each of ``chunks`` that no other process claimed (``reclaim``: whoever claimed it)
-    into ``folder``, until another process failed; yields after each frame."""
-    run, inputs = frames.run, frames.inputs
-    vertices = run.binding.source.num_vertices
-    for chunk in chunks:
-        if folder.failure() is not None:
-            return
-        if folder.done(chunk) or not (folder.claim(chunk) or reclaim):
-            continue
-        seconds, counts = dict(run.timings), dict(run.counts)
-        with Outputs() as chunk_outputs:
-            writers = {kind: PC2Writer(chunk_outputs.open(folder.pc2(chunk, kind)), vertices, chunk.first)
-                       for kind in ("", *(("bo_source", "bo_target") if bake_caches else ()))}
-            quality = frames.quality()
-            for frame in chunk.frames:
-                meshes, result = frames.compute(frame, quality)
-                writers[""].write(to_local(result.cloth, meshes.target_cloth_matrix))
-                if bake_caches:
-                    writers["bo_source"].write(result.body_oriented_source)
-                    writers["bo_target"].write(result.body_oriented_target)
-                yield frame
-            for writer in writers.values():
-                writer.finish()
-            frames.collect()
-            folder.write(chunk, quality.finish(), {
-                "seconds": {name: value - seconds.get(name, 0.0) for name, value in run.timings.items()},
-                "counts": {name: value - counts.get(name, 0) for name, value in run.counts.items()},
-            }, chunk_outputs)
-
-
-def retarget_chunks(job: Job, folder: ChunkFolder) -> Generator[Progress, None, int]:
-    """A worker process of a chunked retarget: the chunks of ``folder``'s plan that no other
-    process has claimed, until none is left or another process failed. Binds anew (every worker
-    binds alike). Yields after each frame; returns how many frames it computed. A problem with the
-    input is recorded in the folder too, so the other workers stop and the joining process says it."""
-    plan = json.loads((folder.path / "plan.json").read_text())
-    chunks = [Chunk(first, last) for first, last in plan["chunks"]]
-    computed = 0
-    try:
-        with Inputs(job, writes_output=False) as inputs:
-            binding, _ = binding_for(inputs, rebind=True)
-            frames = _Frames(inputs, binding, _Run("retarget", inputs, binding, job.output_path, time.perf_counter()))
-            for _ in _compute_chunks(frames, folder, chunks, plan["bake_caches"]):
-                computed += 1
-                yield Progress("retarget", computed, sum(len(chunk.frames) for chunk in chunks))
-    except RetargetError as error:
-        folder.fail(str(error))
-        raise
-    return computed
-
-
-def _join_chunks(run: _Run, folder: ChunkFolder, chunks: list[Chunk], outputs: Outputs,
-                 bake_caches: bool) -> Records:
-    """The chunks' cloths as one PC2 at the job's output (into ``outputs``), their body-oriented
-    cloths into the caches, their records as one, their seconds and counts added to the run's.
-    A chunk missing or of the wrong size is refused by name."""
-    job = run.inputs.job
-    writer = PC2Writer(outputs.open(job.output_path), run.binding.source.num_vertices, job.frame_start)
-    parts = []
-    try:
-        for chunk in chunks:
-            records, info = folder.read(chunk)
-            writer.append(folder.pc2(chunk), chunk.first, len(chunk.frames))
-            if bake_caches:
-                source, target = (read_pc2(folder.pc2(chunk, kind))[0] for kind in ("bo_source", "bo_target"))
-                for index, frame in enumerate(chunk.frames):
-                    run.add_to_caches(frame, source[index], target[index])
-            parts.append(records)
-            for name, seconds in info["seconds"].items():
-                run.timings[name] += seconds
-            for name, count in info["counts"].items():
-                run.counts[name] += count
-        writer.finish()
-        return join(parts)
-    except ValueError as error:
-        raise RetargetError(str(error)) from None
-
-
-def _finish_retarget(run: _Run, records: Records, own_outputs: Outputs | None, is_new: bool) -> RunReport:
-    job = run.inputs.job
-    if own_outputs is not None:
-        own_outputs.commit()
-    mesh_cache.apply_mesh_cache(job.objects["target_cloth"], job.output_path, job.frame_start)
-    run.report.quality = quality_summary(records, run.binding.source.num_vertices, run.heights)
-    run.report.per_frame = per_frame(records, run.binding.source.num_vertices)
-    run.report.counts = dict(run.counts)
-    return run.finish(is_new)
+def play_results(crowd: Crowd) -> None:
+    """Each target cloth plays its PC2 through its Mesh Cache modifier."""
+    for job in crowd.jobs:
+        mesh_cache.apply_mesh_cache(job.objects["target_cloth"], job.output_path, job.frame_start)
 
 
 class Task:
     """Drives a stage generator: one frame per :meth:`step`, or all of it with :meth:`run`."""
 
-    def __init__(self, steps: Generator[Progress, None, RunReport]):
+    def __init__(self, steps: Generator[Progress, None, RunReport | CrowdReport]):
         self._steps = steps
         self.progress: Progress | None = None
-        self.result: RunReport | None = None
+        self.result: RunReport | CrowdReport | None = None
 
     def step(self) -> bool:
         """Advance one frame; False once finished (then :attr:`result` holds the report)."""
@@ -733,7 +779,7 @@ class Task:
             self.result = finished.value
             return False
 
-    def run(self, on_progress: Callable[[Progress], None] | None = None) -> RunReport:
+    def run(self, on_progress: Callable[[Progress], None] | None = None) -> RunReport | CrowdReport:
         try:
             while self.step():
                 if on_progress is not None:

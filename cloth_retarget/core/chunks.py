@@ -1,12 +1,13 @@
-"""Frames in chunks: the plan, the files a chunk leaves, and the claims that share the work.
+"""Frames in chunks: the plan of a shared run, the files each task leaves, and the claims.
 
 A retarget's frames are independent (nothing carried from one frame to the next changes a
-result), so a range can be cut into consecutive chunks computed by several processes and joined:
-each chunk leaves, in a chunk folder, its cloth as a PC2 starting at its first frame, its quality
-records (core/quality.py ``Records``) and its seconds. Processes share the chunks by claiming
-them: the claim is a file created exclusively, so each chunk is computed once, whichever process
-gets there first; a process that stops leaves its claim without the chunk, which another process
-computes again (:meth:`ChunkFolder.unfinished`).
+result), so a run can be cut into tasks, each a chunk of consecutive frames for a group of
+targets, computed by several processes or machines and joined. A task leaves, in the run's chunk
+folder, per target: its cloth as a PC2 from its chunk's first frame, its quality records
+(core/quality.py ``Records``) and its seconds; then a mark that it is done. Processes on one
+machine share the tasks by claiming them (a file created exclusively, so each task is computed
+once, by whichever process gets there first; a process that stops leaves its claim without the
+mark, and another computes the task again). A farm runs each task as a command of its own.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from .quality import MEASURES, Records
 MIN_CHUNK_FRAMES = 8
 #: Chunks per process: enough that processes finishing early take over others' work.
 CHUNKS_PER_PROCESS = 4
+#: Targets per task at most: a task shares the source's side of each frame among its targets.
+TARGETS_PER_TASK = 8
 
 
 @dataclass(frozen=True, order=True)
@@ -51,72 +54,118 @@ def plan_chunks(first: int, last: int, processes: int) -> list[Chunk]:
     return [Chunk(bounds[i], bounds[i + 1] - 1) for i in range(chunks)]
 
 
-def processes_for(chunks: list[Chunk], processes: int) -> int:
-    """How many processes are worth starting for ``chunks``."""
-    return max(1, min(processes, len(chunks)))
+@dataclass(frozen=True)
+class Task:
+    chunk: Chunk
+    targets: tuple[int, ...]  #: indices of the run's targets
+
+    @property
+    def name(self) -> str:
+        return f"{self.chunk.name}.t{self.targets[0]}-{self.targets[-1]}"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The tasks of a shared run: every chunk for every group of targets."""
+
+    chunks: tuple[Chunk, ...]
+    groups: tuple[tuple[int, ...], ...]
+    bake_caches: bool = False
+
+    @classmethod
+    def make(cls, first: int, last: int, targets: int, processes: int, bake_caches: bool = False) -> Plan:
+        groups = tuple(tuple(range(start, min(start + TARGETS_PER_TASK, targets)))
+                       for start in range(0, targets, TARGETS_PER_TASK))
+        return cls(tuple(plan_chunks(first, last, processes)), groups, bake_caches)
+
+    @property
+    def tasks(self) -> list[Task]:
+        return [Task(chunk, group) for chunk in self.chunks for group in self.groups]
+
+    def to_json(self) -> str:
+        return json.dumps({"chunks": [[c.first, c.last] for c in self.chunks],
+                           "groups": [list(group) for group in self.groups], "bake_caches": self.bake_caches})
+
+    @classmethod
+    def from_json(cls, text: str) -> Plan:
+        data = json.loads(text)
+        return cls(tuple(Chunk(first, last) for first, last in data["chunks"]),
+                   tuple(tuple(group) for group in data["groups"]), data["bake_caches"])
 
 
 class ChunkFolder:
-    """The files of a chunked run in ``path``, for the outputs named by ``stem``."""
+    """The files of a shared run in ``path``: its plan, each task's files, claims and marks."""
 
-    def __init__(self, path: str | os.PathLike, stem: str = "cloth"):
+    def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
-        self.stem = stem
 
-    def pc2(self, chunk: Chunk, kind: str = "") -> Path:
-        """The chunk's cloth (``kind`` "", in the target cloth's object space), or its body-oriented
-        source or target cloth (``kind`` "bo_source", "bo_target", world space)."""
-        return self.path / f"{self.stem}.{chunk.name}{'.' + kind if kind else ''}.pc2"
+    @property
+    def plan(self) -> Plan:
+        return Plan.from_json((self.path / "plan.json").read_text())
 
-    def records(self, chunk: Chunk) -> Path:
-        return self.path / f"{self.stem}.{chunk.name}.json"
+    def write_plan(self, plan: Plan) -> None:
+        (self.path / "plan.json").write_text(plan.to_json())
 
-    def ends(self, chunk: Chunk) -> Path:
-        return self.path / f"{self.stem}.{chunk.name}.npz"
+    def pc2(self, target: int, chunk: Chunk, kind: str = "") -> Path:
+        """A target's cloth of a chunk (``kind`` "", in the target cloth's object space), or its
+        body-oriented target cloth ("bo_target", world space); the body-oriented source cloth is
+        ``kind`` "bo_source" of target 0."""
+        return self.path / f"target{target}.{chunk.name}{'.' + kind if kind else ''}.pc2"
 
-    def _claim(self, chunk: Chunk) -> Path:
-        return self.path / f"{self.stem}.{chunk.name}.claim"
+    def records(self, target: int, chunk: Chunk) -> Path:
+        return self.path / f"target{target}.{chunk.name}.json"
 
-    def claim(self, chunk: Chunk) -> bool:
-        """True if this process gets ``chunk`` (no other has claimed it)."""
+    def ends(self, target: int, chunk: Chunk) -> Path:
+        return self.path / f"target{target}.{chunk.name}.npz"
+
+    def claim(self, task: Task) -> bool:
+        """True if this process gets ``task`` (no other has claimed it)."""
         try:
-            os.close(os.open(self._claim(chunk), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            os.close(os.open(self.path / f"{task.name}.claim", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
         except FileExistsError:
             return False
         return True
 
-    def done(self, chunk: Chunk) -> bool:
-        return self.records(chunk).exists()
+    def _mark(self, task: Task) -> Path:
+        return self.path / f"{task.name}.done"
 
-    def unfinished(self, chunks: list[Chunk]) -> list[Chunk]:
-        return [chunk for chunk in chunks if not self.done(chunk)]
+    def done(self, task: Task) -> bool:
+        return self._mark(task).exists()
 
-    def write(self, chunk: Chunk, records: Records, info: dict, outputs: Outputs) -> None:
-        """The chunk's records, ends and ``info`` (seconds, counts) into ``outputs``; its PC2 files
-        are already there. The records file is renamed last: it marks the chunk done."""
-        with open(outputs.reserve(self.ends(chunk), suffix=".npz"), "wb") as file:
+    def unfinished(self, tasks: list[Task]) -> list[Task]:
+        return [task for task in tasks if not self.done(task)]
+
+    def write(self, target: int, chunk: Chunk, records: Records, info: dict, outputs: Outputs) -> None:
+        """A target's records of a chunk, their end frames and ``info`` (seconds, counts) into
+        ``outputs`` (its PC2 files are there already)."""
+        with open(outputs.reserve(self.ends(target, chunk), suffix=".npz"), "wb") as file:
             np.savez(file, frames=np.array(sorted(records.ends)),
                      **{f"{kind}_{frame}": cloths[index] for frame, cloths in records.ends.items()
                         for index, kind in enumerate(("result", "source"))})
-        outputs.write(self.records(chunk), json.dumps(
+        outputs.write(self.records(target, chunk), json.dumps(
             {"frames": records.frames, "measures": records.measures, **info}).encode())
 
-    def read(self, chunk: Chunk) -> tuple[Records, dict]:
-        """The chunk's records and info, refused with a message naming the chunk if incomplete."""
+    def mark_done(self, task: Task, outputs: Outputs) -> None:
+        """The task's mark, the last of its files that ``outputs`` renames into place."""
+        outputs.write(self._mark(task), b"")
+
+    def read(self, target: int, chunk: Chunk) -> tuple[Records, dict]:
+        """A target's records and info of a chunk, refused with a message naming it if incomplete."""
         try:
-            data = json.loads(self.records(chunk).read_text())
-            with np.load(self.ends(chunk)) as ends:
+            data = json.loads(self.records(target, chunk).read_text())
+            with np.load(self.ends(target, chunk)) as ends:
                 cloths = {int(frame): (ends[f"result_{frame}"], ends[f"source_{frame}"]) for frame in ends["frames"]}
         except (OSError, ValueError, KeyError) as error:
-            raise ValueError(f"chunk {chunk.name} in {self.path} is missing or damaged: {error}") from None
+            raise ValueError(f"chunk {chunk.name} of target {target} in {self.path} is missing or damaged: "
+                             f"{error}") from None
         if data["frames"] != list(chunk.frames) or set(data["measures"]) != set(MEASURES):
-            raise ValueError(f"chunk {chunk.name} in {self.path} holds frames {data['frames'][:1]}.. "
-                             f"of {len(data['frames'])}, not {chunk.first}..{chunk.last}")
+            raise ValueError(f"chunk {chunk.name} of target {target} in {self.path} holds frames "
+                             f"{data['frames'][:1]}.. of {len(data['frames'])}, not {chunk.first}..{chunk.last}")
         info = {key: value for key, value in data.items() if key not in ("frames", "measures")}
         return Records(data["frames"], data["measures"], cloths), info
 
     def fail(self, message: str) -> None:
-        """Record the first failure of any process; the others stop at their next chunk."""
+        """Record the first failure of any process; the others stop at their next task."""
         try:
             fd = os.open(self.path / "error.txt", os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:

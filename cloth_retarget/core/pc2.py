@@ -44,7 +44,11 @@ class PC2Writer:
     def append(self, path: str | os.PathLike, start_frame: int, samples: int) -> None:
         """Copy the samples of the PC2 at ``path`` (a chunk of this one) after those written so
         far; it must hold ``samples`` samples of this cache's points from ``start_frame`` on."""
-        with open(path, "rb") as file:
+        try:
+            file = open(path, "rb")
+        except OSError as error:
+            raise ValueError(f"{path} is missing ({error.strerror})") from None
+        with file:
             header = file.read(HEADER.size)
             signature, _version, points, start, sampling, count = HEADER.unpack(header) \
                 if len(header) == HEADER.size else (b"", 0, 0, 0.0, 0.0, 0)

@@ -67,15 +67,92 @@ class FrameResult:
     body_oriented_target: np.ndarray  #: (N, 3)
 
 
+class MotionSmoothing:
+    """Beyond the paper: what a body-oriented cloth (N, 3) does beyond a rigid motion, smoothed
+    over the cloth in ``passes`` passes (each vertex takes its neighbours' mean).
+
+    A skirt vertex bound to one thigh then no longer follows it alone into the gap between the
+    legs (measured on the demo: closer to re-simulation, less stretch). A rigid motion of the
+    body still moves the cloth rigidly, pinned vertices keep their own motion, and the details,
+    measured against the smoothed source, still mean the same thing. Source and target are
+    smoothed alike (each column on its own: the same numbers as smoothing both together).
+    """
+
+    def __init__(self, rest: np.ndarray, neighbor_mean: NeighborMean, pinned: np.ndarray | None, passes: int):
+        self._rest, self._mean, self._pinned, self.passes = rest, neighbor_mean, pinned, passes
+
+    def __call__(self, cloth: np.ndarray) -> np.ndarray:
+        if not self.passes:
+            return cloth
+        rigid = rigid_fit(self._rest, cloth)
+        bent = cloth - rigid
+        smoothed = bent
+        for _ in range(self.passes):  # the mesh's diagonals keep the plain mean from oscillating,
+            smoothed = self._mean(smoothed)  # so no damping is needed
+            if self._pinned is not None:
+                smoothed[self._pinned] = bent[self._pinned]
+        return rigid + smoothed
+
+
+@dataclass(frozen=True)
+class SourceFrame:
+    """What one frame of the source gives every target (steps 2 and 4 on the source side)."""
+
+    cloth: np.ndarray  #: (N, 3) the source cloth
+    body_oriented: np.ndarray  #: (N, 3) its body-oriented cloth, smoothed as the options say
+    details: np.ndarray  #: (N, 3) the detail vectors: cloth less body-oriented cloth
+    edge_lengths: np.ndarray  #: (E,) the source cloth's edge lengths
+    local_frames: np.ndarray | None  #: (N, 3, 3) frames of the body-oriented cloth (local details)
+
+
+class SourceMotion:
+    """The source's side of every frame, computed once for all the targets of a job: its
+    body-oriented cloth and detail vectors. Depends on the options only through
+    :meth:`key` (targets whose options share it share one source side)."""
+
+    def __init__(self, rest: RestState, options: RetargetOptions, neighbors: np.ndarray,
+                 neighbor_mean: NeighborMean):
+        self.rest, self.options = rest, options
+        self._neighbors = neighbors
+        pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
+        self._smoothing = MotionSmoothing(rest.source_cloth_rest, neighbor_mean, pinned, options.body_oriented_smoothing)
+        self.timings: defaultdict[str, float] = defaultdict(float)
+
+    @staticmethod
+    def key(options: RetargetOptions) -> tuple:
+        return options.body_oriented_smoothing, options.detail_mode
+
+    def body_oriented(self, source_body: np.ndarray) -> np.ndarray:
+        """Step 2 on the source body (M_s, 3): the source's body-oriented cloth (N, 3), unsmoothed."""
+        rest = self.rest
+        return body_oriented_cloth(rest.source_binding, source_body, rest.source_body_triangles)
+
+    def frame(self, source_body: np.ndarray, source_cloth: np.ndarray) -> SourceFrame:
+        """Source body (M_s, 3) and cloth (N, 3) of one frame."""
+        clock = _Clock(self.timings)
+        raw = self.body_oriented(source_body)
+        clock.lap("body_oriented")
+        body_oriented = self._smoothing(raw)
+        clock.lap("body_oriented_smoothing")
+        frames = (local_frames(body_oriented, self.rest.cloth_triangles, self._neighbors)
+                  if self.options.detail_mode is DetailMode.LOCAL else None)
+        source = SourceFrame(source_cloth, body_oriented, detail_vectors(source_cloth, body_oriented),
+                             edge_lengths(source_cloth, self.rest.cloth_edges), frames)
+        clock.lap("detail")
+        return source
+
+
 class Retargeter:
     """Retarget frames of a cloth animation from one body to another.
 
     ``make_hits(positions, triangles)`` builds the segment query for the self-collision step on
-    the body-oriented target cloth of a frame. ``timings`` adds up seconds per step.
+    the body-oriented target cloth of a frame. ``source`` is the source's side, shared with the
+    other targets of a job (made here when not given). ``timings`` adds up seconds per step.
     """
 
     def __init__(self, rest: RestState, options: RetargetOptions,
-                 make_hits: Callable[[np.ndarray, np.ndarray], FirstHits] | None = None):
+                 make_hits: Callable[[np.ndarray, np.ndarray], FirstHits] | None = None,
+                 source: SourceMotion | None = None):
         if options.self_collision and make_hits is None:
             raise ValueError("self-collision needs a segment query (make_hits)")
         self.rest = rest
@@ -83,6 +160,10 @@ class Retargeter:
         self._make_hits = make_hits
         num_vertices = len(rest.target_cloth_rest)
         self._neighbors = tangent_neighbors(num_vertices, rest.cloth_edges)
+        self._neighbor_mean = NeighborMean(rest.cloth_edges, num_vertices)
+        if source is not None and SourceMotion.key(source.options) != SourceMotion.key(options):
+            raise ValueError("a shared source side needs the same smoothing and detail mode")
+        self.source = source or SourceMotion(rest, options, self._neighbors, self._neighbor_mean)
         # Only the self-collision step needs these, and they cost (188 ms at 1,944 vertices).
         self._own_triangles = ring_triangles(rest.cloth_triangles, rest.cloth_edges, num_vertices,
                                              SELF_COLLISION_RINGS) if options.self_collision else None
@@ -96,59 +177,44 @@ class Retargeter:
         )
         self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)
         self._pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
+        self._smoothing = MotionSmoothing(rest.target_cloth_rest, self._neighbor_mean, self._pinned,
+                                          options.body_oriented_smoothing)
         self._edges = EdgeLengths(rest.cloth_edges, num_vertices, self._pinned)
         # target rest length per source rest length, edge by edge
         self._length_scale = edge_lengths(rest.target_cloth_rest, rest.cloth_edges) / np.maximum(
             edge_lengths(rest.source_cloth_rest, rest.cloth_edges), 1e-12)
-        self._neighbor_mean = NeighborMean(rest.cloth_edges, num_vertices)
         self.timings: defaultdict[str, float] = defaultdict(float)
         self.nearest_queries = 0  #: nearest-point queries made, all frames
         self._hint: np.ndarray | None = None  # last frame's nearest triangles: speed only
 
+    def body_oriented_target(self, target_body: np.ndarray) -> np.ndarray:
+        """Step 3 on the target body (M_t, 3): the target's body-oriented cloth (N, 3), unsmoothed."""
+        rest = self.rest
+        return body_oriented_cloth(rest.target_binding, target_body, rest.target_body_triangles)
+
     def body_oriented(self, source_body: np.ndarray, target_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Steps 2-3: the body-oriented source and target cloth (N, 3) on bodies (M_s, 3), (M_t, 3),
         smoothed as the options say (:meth:`smooth_body_oriented`)."""
-        return self.smooth_body_oriented(*self._body_oriented(source_body, target_body))
-
-    def _body_oriented(self, source_body: np.ndarray, target_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        rest = self.rest
-        return (body_oriented_cloth(rest.source_binding, source_body, rest.source_body_triangles),
-                body_oriented_cloth(rest.target_binding, target_body, rest.target_body_triangles))
+        return self.smooth_body_oriented(self.source.body_oriented(source_body), self.body_oriented_target(target_body))
 
     def smooth_body_oriented(self, source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Beyond the paper: what the body-oriented cloths (N, 3) do beyond a rigid motion,
-        smoothed over the cloth in ``body_oriented_smoothing`` passes (each vertex takes its
-        neighbours' mean), source and target alike.
-
-        A skirt vertex bound to one thigh then no longer follows it alone into the gap between
-        the legs (measured on the demo: closer to re-simulation, less stretch). A rigid motion
-        of the body still moves the cloth rigidly, pinned vertices keep their own motion, and
-        the details, measured against the smoothed source, still mean the same thing.
-        """
-        passes = self.options.body_oriented_smoothing
-        if not passes:
-            return source, target
-        rest = self.rest
-        rigid_source = rigid_fit(rest.source_cloth_rest, source)
-        rigid_target = rigid_fit(rest.target_cloth_rest, target)
-        bent = np.concatenate([source - rigid_source, target - rigid_target], axis=1)  # (N, 6)
-        smoothed = bent
-        for _ in range(passes):  # each vertex takes its neighbours' mean: the mesh's diagonals keep
-            smoothed = self._neighbor_mean(smoothed)  # it from oscillating, so no damping is needed
-            if self._pinned is not None:
-                smoothed[self._pinned] = bent[self._pinned]
-        return rigid_source + smoothed[:, :3], rigid_target + smoothed[:, 3:]
+        """Both body-oriented cloths (N, 3) smoothed as the options say (:class:`MotionSmoothing`)."""
+        return self.source._smoothing(source), self._smoothing(target)
 
     def frame(self, source_body: np.ndarray, source_cloth: np.ndarray,
               target_body: BodySurface) -> FrameResult:
         """Source body (M_s, 3), source cloth (N, 3) and the target body of one frame."""
+        return self.frame_from(self.source.frame(source_body, source_cloth), target_body)
+
+    def frame_from(self, source: SourceFrame, target_body: BodySurface) -> FrameResult:
+        """The target's side of one frame, from the source's side (:meth:`SourceMotion.frame`)."""
         options = self.options
         clock = _Clock(self.timings)
-        bo_source, bo_target = self._body_oriented(source_body, target_body.positions)
+        bo_target = self.body_oriented_target(target_body.positions)
         clock.lap("body_oriented")
-        bo_source, bo_target = self.smooth_body_oriented(bo_source, bo_target)
+        bo_target = self._smoothing(bo_target)
         clock.lap("body_oriented_smoothing")
-        details = self.details(source_cloth, bo_source, bo_target)
+        details = self._transfer(source, bo_target)
         clock.lap("detail")
         if options.self_collision:
             hits = self._make_hits(bo_target, self.rest.cloth_triangles)
@@ -156,25 +222,28 @@ class Retargeter:
                 bo_target, details, hits, self._own_triangles, options.collision_offset
             )
             clock.lap("self_collision")
-        if self._pinned is not None:
-            details[self._pinned] = 0.0
-        lengths = edge_lengths(source_cloth, self.rest.cloth_edges) * self._length_scale
+        if self._pinned is not None:  # not in place: the source's details serve other targets too
+            details = np.where(self._pinned[:, None], 0.0, details)
+        lengths = source.edge_lengths * self._length_scale
         cloth, signed, inside_before = self.resolve(bo_target + details, target_body, lengths)
         clock.lap("body_collision")
-        return FrameResult(cloth, signed, inside_before, bo_source, bo_target)
+        return FrameResult(cloth, signed, inside_before, source.body_oriented, bo_target)
 
     def details(self, source_cloth: np.ndarray, bo_source: np.ndarray, bo_target: np.ndarray) -> np.ndarray:
         """Steps 4-5: the source's detail vectors (N, 3) as the target gets them, before any
         collision handling (``bo_target + details`` is the transferred cloth)."""
+        frames = (local_frames(bo_source, self.rest.cloth_triangles, self._neighbors)
+                  if self.options.detail_mode is DetailMode.LOCAL else None)
+        source = SourceFrame(source_cloth, bo_source, detail_vectors(source_cloth, bo_source),
+                             edge_lengths(source_cloth, self.rest.cloth_edges), frames)
+        return self._transfer(source, bo_target)
+
+    def _transfer(self, source: SourceFrame, bo_target: np.ndarray) -> np.ndarray:
         frames = {}
         if self.options.detail_mode is DetailMode.LOCAL:
-            triangles = self.rest.cloth_triangles
-            frames = {
-                "source_frames": local_frames(bo_source, triangles, self._neighbors),
-                "target_frames": local_frames(bo_target, triangles, self._neighbors),
-            }
-        return transfer_details(detail_vectors(source_cloth, bo_source), self.options.detail_mode,
-                                scale=self._scale, **frames)
+            frames = {"source_frames": source.local_frames,
+                      "target_frames": local_frames(bo_target, self.rest.cloth_triangles, self._neighbors)}
+        return transfer_details(source.details, self.options.detail_mode, scale=self._scale, **frames)
 
     def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, int]:
