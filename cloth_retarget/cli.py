@@ -124,6 +124,29 @@ def option_list_markdown() -> str:
     return "\n".join(lines)
 
 
+def flags_for(work: pipeline.Job | pipeline.Crowd, report: str) -> list[str]:
+    """The flags of this command that run ``work`` (the panel's "Retarget in Background"): made
+    from the roles and option definitions, as the parser reads them."""
+    crowd = pipeline.crowd_of(work)
+    first = crowd.first
+    flags = ["--source-body", first.objects["source_body"].name, "--source-cloth", first.objects["source_cloth"].name]
+    for job in crowd.jobs:
+        flags += ["--target-body", job.objects["target_body"].name, "--target-cloth", job.objects["target_cloth"].name]
+    output = first.output_path if len(crowd.jobs) == 1 else os.path.dirname(first.output_path)
+    flags += ["--frames", str(first.frame_start), str(first.frame_end), "--rest-frame", str(first.rest_frame),
+              "--output", output, "--report", report]
+    values = {**as_plain(first.bind_options), **as_plain(first.options), **as_plain(first.run_options)}
+    for spec in option_specs():
+        value = values[spec.name]
+        if spec.kind is bool:
+            flags.append(spec.flag if value else f"--no-{spec.flag[2:]}")
+        else:
+            flags += [spec.flag, str(value).lower() if spec.choices else repr(value)]
+    if first.pin_group:
+        flags += ["--pin-group", first.pin_group]
+    return flags
+
+
 def read_job_file(path: str) -> dict:
     """A job file (TOML)::
 
@@ -289,7 +312,7 @@ def _run(argv: list[str]) -> int:
             blend = outputs.reserve(save_path, suffix=".blend")
             bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True, relative_remap=True)
     reports = report.targets if isinstance(report, pipeline.CrowdReport) else [report]
-    for warning in dict.fromkeys(warning for target in reports for warning in target.warnings):
+    for warning in report.warnings:
         print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)
     for target in reports:
         print(f"{PROG}: wrote {target.output} ({target.frames[1] - target.frames[0] + 1} frames), "

@@ -9,6 +9,10 @@ the run cleanly. The buttons are greyed out while their inputs are missing or a 
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import threading
 import time
 
 import bpy
@@ -190,13 +194,132 @@ class CLOTHRETARGET_OT_retarget(_FrameByFrame):
     bl_label = "Retarget"
 
     def make_task(self, context: bpy.types.Context) -> Task:
-        return Task(pipeline.retarget(pipeline.job_from_scene(context.scene)))
+        return Task(pipeline.retarget(pipeline.work_from_scene(context.scene)))
 
-    def done_message(self, report: pipeline.RunReport) -> str:
-        quality = report.quality
-        return (f"Retargeted {report.frames[1] - report.frames[0] + 1} frames to {report.output}: "
-                f"{100 * quality['penetration_rate']:.3f} % vertex-frames inside the body, "
-                f"{report.seconds['total']:.1f} s")
+    def done_message(self, report: pipeline.RunReport | pipeline.CrowdReport) -> str:
+        return _retargeted(report)
+
+
+def _retargeted(report: pipeline.RunReport | pipeline.CrowdReport) -> str:
+    targets = report.targets if isinstance(report, pipeline.CrowdReport) else [report]
+    inside = max(target.quality["penetration_rate"] for target in targets)
+    where = targets[0].output if len(targets) == 1 else f"{len(targets)} targets"
+    return (f"Retargeted {targets[0].frames[1] - targets[0].frames[0] + 1} frames to {where}: "
+            f"{100 * inside:.3f} % vertex-frames inside the body at most, {report.seconds['total']:.1f} s")
+
+
+class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
+    """Retarget in a headless Blender of its own, the frames shared among the Jobs setting's
+    processes, while you go on working; the result plays here when it is done"""
+
+    bl_idname = "cloth_retarget.retarget_background"
+    bl_label = "Retarget in Background"
+    bl_options = {"REGISTER"}
+    _process: subprocess.Popen | None = None
+    _timer = None
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        if _inputs_missing(cls, context):
+            return False
+        if not bpy.app.binary_path:
+            cls.poll_message_set("Only in Blender itself: it runs another Blender")
+            return False
+        if not bpy.data.filepath or bpy.data.is_dirty:
+            cls.poll_message_set("Save the .blend first: the headless run reads it from disk")
+            return False
+        return True
+
+    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
+        from . import cli
+
+        try:
+            self._work = pipeline.work_from_scene(context.scene)
+            pipeline.check_crowd(pipeline.crowd_of(self._work), writes_output=True)
+        except RetargetError as error:
+            return _report_failure(self, error)
+        first = pipeline.crowd_of(self._work).first
+        self._report_path = os.path.splitext(first.output_path)[0] + ".json"
+        command = [bpy.app.binary_path, "-b", bpy.data.filepath, "-c", cli.PROG,
+                   *cli.flags_for(self._work, self._report_path)]
+        self._lines: list[str] = []
+        self._process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                         stdin=subprocess.DEVNULL)
+        threading.Thread(target=lambda: self._lines.extend(iter(self._process.stdout.readline, "")),
+                         daemon=True).start()
+        manager = context.window_manager
+        self._timer = manager.event_timer_add(0.25, window=context.window)
+        manager.modal_handler_add(self)
+        _running.append(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
+        if event.type == "ESC":
+            self._process.terminate()  # the command stops cleanly on SIGTERM: nothing written
+            self._process.wait()
+            self._stop(context)
+            self.report({"WARNING"}, "Cancelled: nothing was written")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        progress = [line for line in self._lines if ": retarget " in line]
+        if progress:
+            context.workspace.status_text_set(f"Cloth Retarget in background: {progress[-1].split(': ', 1)[1].strip()}"
+                                              " (Esc to stop)")
+        if self._process.poll() is None:
+            return {"RUNNING_MODAL"}
+        self._stop(context)
+        if self._process.returncode != 0:
+            errors = [line.split(": error: ", 1)[1].strip() for line in self._lines if ": error: " in line]
+            self.report({"ERROR"}, errors[-1] if errors else f"the headless run failed (exit {self._process.returncode})")
+            return {"CANCELLED"}
+        pipeline.play_results(pipeline.crowd_of(self._work))
+        seconds = json.loads(open(self._report_path).read()).get("seconds", {}).get("total", 0.0)
+        self.report({"INFO"}, f"Retargeted in the background in {seconds:.1f} s; the result plays")
+        return {"FINISHED"}
+
+    def _stop(self, context: bpy.types.Context) -> None:
+        if self in _running:
+            _running.remove(self)
+        context.window_manager.event_timer_remove(self._timer)
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+
+    def interrupt(self, why: str) -> None:
+        """A background run reads the saved file and writes its own: nothing here to cancel."""
+
+
+class CLOTHRETARGET_OT_target_add(bpy.types.Operator):
+    """Add a target to the crowd: another body wearing the same source cloth"""
+
+    bl_idname = "cloth_retarget.target_add"
+    bl_label = "Add Target"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        settings = context.scene.cloth_retarget
+        settings.more_targets.add()
+        settings.active_target = len(settings.more_targets) - 1
+        return {"FINISHED"}
+
+
+class CLOTHRETARGET_OT_target_remove(bpy.types.Operator):
+    """Remove the selected target from the crowd"""
+
+    bl_idname = "cloth_retarget.target_remove"
+    bl_label = "Remove Target"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        settings = context.scene.cloth_retarget
+        return 0 <= settings.active_target < len(settings.more_targets)
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        settings = context.scene.cloth_retarget
+        settings.more_targets.remove(settings.active_target)
+        settings.active_target = min(settings.active_target, max(len(settings.more_targets) - 1, 0))
+        return {"FINISHED"}
 
 
 class CLOTHRETARGET_OT_clear(bpy.types.Operator):
@@ -262,4 +385,5 @@ def unregister_handlers() -> None:
 
 
 CLASSES = (CLOTHRETARGET_OT_bind, CLOTHRETARGET_OT_bake, CLOTHRETARGET_OT_retarget,
+           CLOTHRETARGET_OT_retarget_background, CLOTHRETARGET_OT_target_add, CLOTHRETARGET_OT_target_remove,
            CLOTHRETARGET_OT_clear)

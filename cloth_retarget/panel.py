@@ -40,6 +40,7 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
         layout.operator("cloth_retarget.bind", icon="CONSTRAINT")
         layout.operator("cloth_retarget.bake", icon="SHAPEKEY_DATA")
         layout.operator("cloth_retarget.retarget", icon="MOD_CLOTH")
+        layout.operator("cloth_retarget.retarget_background", icon="CONSOLE")
         layout.operator("cloth_retarget.clear", icon="TRASH")
 
         bound = binding_store.describe(context.scene)
@@ -54,6 +55,34 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
         target = settings.target_cloth
         if target is not None and mesh_cache.find_modifier(target) is not None:
             status.label(text=f"Playing on '{target.name}'", icon="PLAY")
+
+
+class CLOTHRETARGET_UL_targets(bpy.types.UIList):
+    """A crowd's further targets: a body and its cloth per row."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_property, index=0, flt_flag=0):
+        row = layout.row(align=True)
+        row.prop(item, "body", text="")
+        row.prop(item, "cloth", text="")
+
+
+class CLOTHRETARGET_PT_targets(_Sidebar, bpy.types.Panel):
+    """More targets wearing the same source cloth: Retarget then makes a PC2 per target."""
+
+    bl_idname = "CLOTHRETARGET_PT_targets"
+    bl_label = "More Targets"
+    bl_parent_id = "CLOTHRETARGET_PT_main"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context: bpy.types.Context) -> None:
+        settings = context.scene.cloth_retarget
+        row = self.layout.row()
+        row.template_list("CLOTHRETARGET_UL_targets", "", settings, "more_targets", settings, "active_target", rows=3)
+        buttons = row.column(align=True)
+        buttons.operator("cloth_retarget.target_add", icon="ADD", text="")
+        buttons.operator("cloth_retarget.target_remove", icon="REMOVE", text="")
+        if len(settings.more_targets):
+            self.layout.label(text="Each target cloth's PC2: <its name>.pc2 beside the Output", icon="INFO")
 
 
 class CLOTHRETARGET_PT_options(_Sidebar, bpy.types.Panel):
@@ -79,4 +108,4 @@ class CLOTHRETARGET_PT_options(_Sidebar, bpy.types.Panel):
             layout.prop(settings, "pin_group")
 
 
-CLASSES = (CLOTHRETARGET_PT_main, CLOTHRETARGET_PT_options)
+CLASSES = (CLOTHRETARGET_UL_targets, CLOTHRETARGET_PT_main, CLOTHRETARGET_PT_targets, CLOTHRETARGET_PT_options)

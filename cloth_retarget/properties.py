@@ -9,7 +9,8 @@ from __future__ import annotations
 from enum import Enum
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
+                       StringProperty)
 
 from .core.options import ROLES, OptionSpec, option_specs
 
@@ -32,16 +33,20 @@ def option_property(spec: OptionSpec):
     return FloatProperty(default=spec.default, precision=4, **limits, **length, **common)
 
 
-def settings_class() -> type[bpy.types.PropertyGroup]:
-    """A new ``CLOTHRETARGET_PG_settings`` class, made at each registration. Its annotations
-    hold the property definitions themselves (not strings): they are cleared when it is
-    unregistered, as bpy 4.2 crashes at exit when a pointer property with a poll function
-    outlives its class's registration."""
-    annotations = {
-        role.name: PointerProperty(name=role.label, description=role.description, type=bpy.types.Object,
-                                   poll=_is_mesh)
-        for role in ROLES
-    }
+def _mesh_pointer(name: str, description: str) -> PointerProperty:
+    return PointerProperty(name=name, description=description, type=bpy.types.Object, poll=_is_mesh)
+
+
+def property_groups() -> tuple[type[bpy.types.PropertyGroup], ...]:
+    """New ``CLOTHRETARGET_PG_target`` and ``CLOTHRETARGET_PG_settings`` classes, in the order to
+    register them, made at each registration. Their annotations hold the property definitions
+    themselves (not strings): they are cleared when unregistered, as bpy 4.2 crashes at exit when
+    a pointer property with a poll function outlives its class's registration."""
+    target = type("CLOTHRETARGET_PG_target", (bpy.types.PropertyGroup,), {"__module__": __name__, "__annotations__": {
+        "body": _mesh_pointer("Body", "Another target's body"),
+        "cloth": _mesh_pointer("Cloth", "Another target's cloth: the same garment dressed on that body at the rest frame"),
+    }})
+    annotations = {role.name: _mesh_pointer(role.label, role.description) for role in ROLES}
     annotations.update(
         frame_start=IntProperty(name="Start", description="First frame to retarget", default=1),
         frame_end=IntProperty(name="End", description="Last frame to retarget (inclusive)", default=250),
@@ -51,9 +56,14 @@ def settings_class() -> type[bpy.types.PropertyGroup]:
             name="Pin Group", default="",
             description="Vertex group of the source cloth whose vertices stay where the binding puts them "
             "(e.g. the waistband pinned in the simulation)"),
-        output_path=StringProperty(name="Output", default="//cloth_retarget.pc2", subtype="FILE_PATH",
-                                   description="PC2 file the retargeted cloth is written to"),
+        output_path=StringProperty(
+            name="Output", default="//cloth_retarget.pc2", subtype="FILE_PATH",
+            description="PC2 file the retargeted cloth is written to (with more targets, each target "
+            "cloth's is <its name>.pc2 in this file's folder)"),
+        more_targets=CollectionProperty(type=target, name="More Targets",
+                                        description="More targets wearing the same source cloth: a crowd"),
+        active_target=IntProperty(name="Active Target", default=0, min=0),
     )
     annotations.update({spec.name: option_property(spec) for spec in option_specs()})
-    return type("CLOTHRETARGET_PG_settings", (bpy.types.PropertyGroup,),
-                {"__annotations__": annotations, "__module__": __name__})
+    return target, type("CLOTHRETARGET_PG_settings", (bpy.types.PropertyGroup,),
+                        {"__annotations__": annotations, "__module__": __name__})

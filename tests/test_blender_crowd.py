@@ -145,3 +145,24 @@ def test_a_bad_crowd_is_refused_in_one_line(crowd_file, tmp_path, case):
     errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
     assert done.returncode == 2 and len(errors) == 1 and message in errors[0], done.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_panels_more_targets_retarget_a_crowd_and_a_background_run_is_offered(addon, tmp_path):
+    pairs = blender_scene.crowd(str(tmp_path / "caches"))
+    objects = {"source_body": bpy.data.objects["Woman"], "source_cloth": bpy.data.objects["Skirt"],
+               "target_body": pairs[0][0], "target_cloth": pairs[0][1]}
+    blender_scene.configure(objects, str(tmp_path / "first.pc2"))
+    settings = bpy.context.scene.cloth_retarget
+    for body, cloth in pairs[1:]:
+        assert bpy.ops.cloth_retarget.target_add() == {"FINISHED"}
+        settings.more_targets[-1].body, settings.more_targets[-1].cloth = body, cloth
+    assert bpy.ops.cloth_retarget.retarget() == {"FINISHED"}
+    for body, cloth in pairs:
+        samples, start, _ = read_pc2(tmp_path / f"{cloth.name}.pc2")
+        assert samples.shape[0] == FRAMES[1] - FRAMES[0] + 1
+        assert cloth.modifiers["Cloth Retarget"].filepath.endswith(f"{cloth.name}.pc2")
+    assert not (tmp_path / "first.pc2").exists(), "with more targets, each target's PC2 is named after its cloth"
+    settings.active_target = 0
+    assert bpy.ops.cloth_retarget.target_remove() == {"FINISHED"} and len(settings.more_targets) == len(pairs) - 2
+    # bpy as a module has no Blender binary to run in the background: the button says so
+    assert not bpy.ops.cloth_retarget.retarget_background.poll()

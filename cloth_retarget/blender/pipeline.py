@@ -13,6 +13,7 @@ the run is complete.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -119,6 +120,20 @@ def job_from_scene(scene: bpy.types.Scene) -> Job:
     )
 
 
+def work_from_scene(scene: bpy.types.Scene) -> Job | Crowd:
+    """The job the settings describe, or, with more targets listed, the crowd: each target
+    cloth's PC2 is then ``<its name>.pc2`` in the Output's folder."""
+    job = job_from_scene(scene)
+    more = scene.cloth_retarget.more_targets
+    if not len(more):
+        return job
+    folder = os.path.dirname(job.output_path)
+    pairs = [(job.objects["target_body"], job.objects["target_cloth"])] + [(entry.body, entry.cloth) for entry in more]
+    return Crowd(tuple(dataclasses.replace(
+        job, objects={**job.objects, "target_body": body, "target_cloth": cloth},
+        output_path=os.path.join(folder, f"{cloth.name if cloth else 'cloth'}.pc2")) for body, cloth in pairs))
+
+
 # --- checks -----------------------------------------------------------------------------------
 
 
@@ -178,8 +193,6 @@ def check_crowd(crowd: Crowd, writes_output: bool) -> None:
 
 def check_writable(path: str, what: str) -> None:
     """Raise unless a file can be created at ``path`` (without creating it)."""
-    import os
-
     if not path or path.startswith("//"):
         raise RetargetError(f"{what} path '{path}' is relative to an unsaved .blend: save it or give a full path")
     folder = os.path.dirname(os.path.abspath(path))
@@ -511,6 +524,11 @@ class CrowdReport:
     targets: list[RunReport]
     seconds: dict
     processes: int = 1
+
+    @property
+    def warnings(self) -> list[str]:
+        """Every target's warnings, each once."""
+        return list(dict.fromkeys(warning for target in self.targets for warning in target.warnings))
 
     def as_dict(self) -> dict:
         return {"targets": [target.as_dict() for target in self.targets], "seconds": self.seconds,
