@@ -102,6 +102,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--garments", nargs="+", default=["skirt", "top"], choices=["skirt", "top"])
     parser.add_argument("--preview-frames", type=int, nargs="+")
     parser.add_argument("--tile", type=int, nargs=2, default=(1120, 630), help="preview tile size")
+    parser.add_argument("--crowd", type=int, default=8, help="characters in the crowd wearing the skirt (0: none)")
     args = parser.parse_args(argv)
 
     import bpy
@@ -123,16 +124,39 @@ def main(argv: list[str]) -> int:
     try:
         for garment in args.garments:
             garments[garment], scenes[garment] = run_garment(garment, out, args, progress)
+        crowd = run_crowd(out, args, progress) if args.crowd else None
     finally:
         cloth_retarget.unregister()  # bpy 4.2 crashes at exit with the add-on still registered
     first = scenes[args.garments[0]]
     data = {"blender_version": bpy.app.version_string, "cloth_retarget": cloth_retarget.__version__,
-            "scene": first, "scenes": scenes, "garments": garments, "seconds": time.perf_counter() - started}
+            "scene": first, "scenes": scenes, "garments": garments, "crowd": crowd,
+            "seconds": time.perf_counter() - started}
     (out / "report.json").write_text(json.dumps(data, indent=2, default=float))
     (out / "report.md").write_text(report.write_markdown(data))
     progress(f"demo: wrote {out} in {time.perf_counter() - started:.0f} s")
     print((out / "report.md").read_text())
     return 0
+
+
+def run_crowd(out: Path, args: argparse.Namespace, progress) -> dict:
+    """The skirt on the crowd (demo/crowd.py), in a scene of its own; saved as demo_crowd.blend."""
+    import bpy
+
+    from demo import crowd
+    from demo.makehuman import default_cache_dir
+
+    names = crowd.CROWD[: args.crowd]
+    blend, facts = cached_scene(default_cache_dir().parent, progress, frames=args.frames,
+                                subdivisions=args.subdivisions, targets=names, quality=args.quality[0],
+                                garment="skirt", simulate_targets=False)
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo_crowd.blend"))  # PC2 paths relative to out/
+    preview_frames = args.preview_frames or [facts["frame_start"], *range(facts["frame_start"] + 32,
+                                                                          facts["frame_end"] + 1, 32)]
+    result = crowd.run_crowd(bpy.context.scene, facts, out, preview_frames, tuple(args.tile), progress)
+    bpy.context.scene.frame_set(facts["frame_start"])
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo_crowd.blend"))
+    return result
 
 
 def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> tuple[dict, dict]:

@@ -83,6 +83,27 @@ def bounds_line(bounds: dict[str, float], paper_distance: float) -> list[str]:
             f"{cm_and_gain('fitted_offset_and_scale')}"]
 
 
+def crowd_table(crowd: dict | None) -> list[str]:
+    """The skirt on the crowd: one run for every target (demo/crowd.py)."""
+    if not crowd:
+        return []
+    lines = ["## The crowd", "",
+             f"The skirt retargeted from the source to {len(crowd['targets'])} characters in one run, frames "
+             f"{crowd['frames'][0]}-{crowd['frames'][1]}: {_number(crowd['target_frame_ms'])} ms per target-frame, "
+             f"against {_number(crowd['alone_frame_ms'])} ms per frame for one of them alone "
+             f"({_number(crowd['target_frame_ms'] / crowd['alone_frame_ms'], 2)}x; the source's side of each frame "
+             "is computed once for all). No target is simulated: stretch and jitter are against the source's.", "",
+             "| character | height / source's | inside > 1 mm (% vertex-frames) | worst depth (mm) | stretch / source's "
+             "| jitter / source's |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    for name, row in crowd["targets"].items():
+        quality = row["quality"]
+        lines.append(f"| {name} | {_number(row['height_ratio'], 2)} | {_number(100 * quality['penetration_rate'])} "
+                     f"| {_number(1000 * quality['worst_depth'])} "
+                     f"| {_number(quality['stretch'] / max(quality['source_stretch'], 1e-12))} "
+                     f"| {_number(quality['jitter'] / max(quality['source_jitter'], 1e-12))} |")
+    return lines + [""]
+
+
 def write_markdown(report: dict) -> str:
     lines = ["# Cloth Retarget demo report", ""]
     lines += [
@@ -121,6 +142,7 @@ def write_markdown(report: dict) -> str:
                 f"({_number(timing['resimulation'] / timing['retarget'])}x the retarget).",
                 "",
             ]
-    lines += ["Pictures: `preview.png`, `preview_top.png` (contact sheets), `per_frame.png`, "
+    lines += crowd_table(report.get("crowd"))
+    lines += ["Pictures: `preview.png`, `preview_top.png`, `preview_crowd.png` (contact sheets), `per_frame.png`, "
               "`per_frame_top.png` (penetration and stretch per frame).", ""]
     return "\n".join(lines)

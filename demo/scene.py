@@ -50,11 +50,20 @@ class CharacterSpec:
     height: float = 0.5
 
 
-#: Source first; the targets are shaped with macro targets only.
+#: Source first; the targets are shaped with macro targets only. After the man and the child, the
+#: crowd (demo/crowd.py): heights and builds around the source's.
 CHARACTERS: dict[str, CharacterSpec] = {
     "Woman": CharacterSpec(gender=0.0, age=0.5, muscle=0.5, weight=0.5, height=0.55),
     "Man": CharacterSpec(gender=1.0, age=0.5, muscle=0.6, weight=0.85),
     "Child": CharacterSpec(gender=0.5, age=0.1, muscle=0.5, weight=0.5),
+    "Tall Woman": CharacterSpec(gender=0.0, age=0.55, muscle=0.5, weight=0.45, height=0.95),
+    "Petite Woman": CharacterSpec(gender=0.1, age=0.45, muscle=0.4, weight=0.4, height=0.1),
+    "Heavy Woman": CharacterSpec(gender=0.0, age=0.6, muscle=0.4, weight=0.95, height=0.5),
+    "Old Woman": CharacterSpec(gender=0.05, age=0.95, muscle=0.3, weight=0.6, height=0.35),
+    "Teen": CharacterSpec(gender=0.4, age=0.3, muscle=0.45, weight=0.4, height=0.5),
+    "Boy": CharacterSpec(gender=0.9, age=0.15, muscle=0.5, weight=0.5),
+    "Slim Man": CharacterSpec(gender=1.0, age=0.5, muscle=0.4, weight=0.3, height=0.7),
+    "Strong Man": CharacterSpec(gender=1.0, age=0.45, muscle=0.95, weight=0.7, height=0.6),
 }
 SOURCE = "Woman"
 

@@ -24,7 +24,7 @@ def demo_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
     done = subprocess.run(
         [sys.executable, "-m", "demo", "--out", str(out), "--frames", str(FRAMES), "--subdivisions", "0",
          "--targets", "Child", "--garments", "skirt", "--quality", "4", "4", "--preview-frames", "1", "9",
-         "--tile", "240", "135"],
+         "--tile", "240", "135", "--crowd", "2"],
         cwd=REPO, capture_output=True, text=True, timeout=900,
     )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
@@ -58,8 +58,18 @@ def test_report_has_every_method_and_its_goals(demo_out: Path) -> None:
     assert "### Child" in markdown and "Goals for our default:" in markdown and "Surface Deform" in markdown
 
 
+def test_the_crowd_is_retargeted_in_one_run(demo_out: Path) -> None:
+    crowd = json.loads((demo_out / "report.json").read_text())["crowd"]
+    assert list(crowd["targets"]) == ["Tall Woman", "Petite Woman"]
+    for name, row in crowd["targets"].items():
+        samples, start, _ = read_pc2(demo_out / "pc2_crowd" / f"{name}.pc2")
+        assert len(samples) == FRAMES and start == 1.0 and np.isfinite(samples).all()
+        assert row["quality"]["penetration_rate"] == 0.0, name
+    assert "## The crowd" in (demo_out / "report.md").read_text()
+
+
 def test_pictures_are_written(demo_out: Path) -> None:
-    for name in ("preview.png", "per_frame.png"):
+    for name in ("preview.png", "per_frame.png", "preview_crowd.png"):
         assert (demo_out / name).stat().st_size > 10_000, name
 
 
