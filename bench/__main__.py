@@ -254,6 +254,30 @@ def command(blend: Path, names: dict, frames: int, jobs: int, out: Path, memory:
             "pc2": out}
 
 
+def _burn(count: int) -> None:
+    total = 0
+    for value in range(count):
+        total += value * value
+
+
+def parallel_throughput(processes: int = 2, count: int = 15_000_000) -> float:
+    """How much more work ``processes`` processes get done at once than one: a pure-Python busy
+    loop (no memory traffic, no threads) alone, then in each of ``processes`` processes side by
+    side. Near ``processes`` on a machine with that many cores to give; near 1 where the "cores"
+    share one (what a virtual machine's may do)."""
+    import multiprocessing
+
+    started = time.perf_counter()
+    _burn(count)
+    alone = time.perf_counter() - started
+    with multiprocessing.get_context("spawn").Pool(processes) as pool:
+        pool.map(_burn, [count // 10] * processes)  # the processes' start is not timed
+        started = time.perf_counter()
+        pool.map(_burn, [count] * processes)
+        together = time.perf_counter() - started
+    return processes * alone / together
+
+
 def descendants(pid: int) -> list[int]:
     children = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
@@ -305,11 +329,13 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2],
                         help="extra subdivisions of the demo skirt: 0 = demo, 1 = 4x, 2 = 16x")
     args = parser.parse_args(argv)
+    throughput = parallel_throughput()
+    print(f"bench: this machine does {throughput:.2f}x the work of one process with two side by side", flush=True)
 
     import bpy
 
     import cloth_retarget
-    from bench import shape_key_playback
+    from bench import crowd, shape_key_playback
     from demo.__main__ import cached_scene
     from demo.makehuman import default_cache_dir
 
@@ -372,15 +398,19 @@ def main(argv: list[str]) -> int:
     memory = {"vertices": memory_case["vertices"], "frames": LONG_FRAMES, "processes": memory["processes"],
               "peak_mib": memory["peak_mib"], "seconds": memory["seconds"]}
     playback = [shape_key_playback.measure(frames, shape_key_playback.VERTICES) for frames in (250, LONG_FRAMES)]
-    (out / "bench.json").write_text(json.dumps({"rows": rows, "memory": memory, "playback": playback}, indent=2,
-                                               default=str))
-    print_table(rows, memory, playback)
+    crowd_figures = crowd.measure(out / "crowd")
+    (out / "bench.json").write_text(json.dumps({"parallel_throughput": throughput, "rows": rows, "memory": memory,
+                                                "playback": playback, "crowd": crowd_figures}, indent=2, default=str))
+    print_table(throughput, rows, memory, playback)
+    crowd.print_figures(crowd_figures)
     cloth_retarget.unregister()
     return 0
 
 
-def print_table(rows: list[dict], memory: dict, playback: list[dict]) -> None:
+def print_table(throughput: float, rows: list[dict], memory: dict, playback: list[dict]) -> None:
     print()
+    print(f"Two processes side by side do {throughput:.2f}x the work of one on this machine (a busy loop, no "
+          "memory traffic): what any speed-up from --jobs 2 or two Dask workers is bounded by.")
     print("| garment | vertices | floor ms/frame | retarget ms/frame (goal <= 2x floor) | compute us per "
           "vertex-frame (goal <= 1.5) | bind + setup s | cloth sim ms/frame | --jobs 2 ms/frame | sim / "
           "--jobs 2 (goal >= 40 demo, 100 16x) | --jobs 2 speedup, 97 frames (goal >= 1.7) | same PC2 |")
