@@ -294,8 +294,11 @@ before=$(cd "$STOPPED" && ls -A | sort | xargs sha256sum)
 HOME="$E2E_HOME" "$BLENDER" -b "$OUT/long.blend" -c cloth_retarget "${LONG[@]}" --frames 1 400 \
     >"$LOGS/cli-stopped.out" 2>"$LOGS/cli-stopped.err" &
 stopped_pid=$!  # Blender's own: the wrappers exec
-for _ in $(seq 600); do grep -q 'retarget 80/400' "$LOGS/cli-stopped.out" && break; sleep 0.1; done
-grep -q 'retarget 80/400' "$LOGS/cli-stopped.out" || { kill "$stopped_pid"; die "the long run never reached frame 80"; }
+past_80() {  # a progress line of 80 to 299 frames done (of 400)
+    grep -qE 'retarget ([89][0-9]|[12][0-9][0-9])/400' "$LOGS/cli-stopped.out"
+}
+for _ in $(seq 600); do past_80 && break; sleep 0.1; done
+past_80 || { kill "$stopped_pid" 2>/dev/null; die "the long run was not seen between frames 80 and 299"; }
 kill -TERM "$stopped_pid"
 rc=0
 wait "$stopped_pid" || rc=$?
@@ -304,7 +307,22 @@ mapfile -t err_lines < <(grep 'cloth_retarget' "$LOGS/cli-stopped.err" || true)
 [[ $rc -eq 143 && ${#err_lines[@]} -eq 1 && "${err_lines[0]}" == *"stopped by SIGTERM"* ]] \
     || { cat "$LOGS/cli-stopped.err" >&2; die "SIGTERM in the middle: exit $rc (want 143), stderr above"; }
 [[ "$before" == "$after" ]] || die "SIGTERM in the middle changed $STOPPED: $after"
-ok "SIGTERM at frame 80 of 400: exit 143, '${err_lines[0]}', the earlier PC2, report and .blend unchanged, no temporary file"
+ok "SIGTERM past frame 80 of 400: exit 143, '${err_lines[0]}', the earlier PC2, report and .blend unchanged, no temporary file"
+
+# --jobs 2: two Blender processes share the frames; the same PC2, byte for byte, as one.
+SHARED="$OUT/shared"
+mkdir -p "$SHARED"
+for jobs in 1 2; do
+    run_logged "cli-jobs$jobs" blender_home -b "$OUT/long.blend" -c cloth_retarget --source-body Woman \
+        --source-cloth Skirt --target-body Child --target-cloth Skirt.child --rest-frame 1 --frames 1 120 \
+        --output "$SHARED/jobs$jobs.pc2" --report "$SHARED/jobs$jobs.json" --jobs "$jobs" \
+        || { show_log "cli-jobs$jobs"; die "--jobs $jobs failed"; }
+    assert_clean "cli-jobs$jobs"
+done
+cmp -s "$SHARED/jobs1.pc2" "$SHARED/jobs2.pc2" || die "--jobs 2 wrote another PC2 than --jobs 1"
+processes=$("$PYTHON" -c 'import json, sys; print(json.load(open(sys.argv[1]))["processes"])' "$SHARED/jobs2.json")
+[[ "$processes" == 2 ]] || die "--jobs 2 ran in $processes processes"
+ok "--jobs 2 in real Blender: 2 processes, the same PC2 as --jobs 1, byte for byte ($(stat -c %s "$SHARED/jobs2.pc2") bytes)"
 
 run_logged playback blender_home -b "$OUT/result.blend" --python-exit-code 1 \
     --python "$E2E/check_playback.py" -- Skirt.child "$OUT/skirt.pc2" 1 2 6 12 \
