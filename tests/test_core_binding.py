@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cloth_retarget.core.binding import bind, bind_like, default_plane_distance_floor, nearest_triangles
+from cloth_retarget.core.binding import Candidates, bind, bind_like, default_plane_distance_floor, nearest_triangles
 from cloth_retarget.core.body_oriented import body_oriented_cloth
 from cloth_retarget.core.options import BindOptions
 from shapes import cylinder_sleeve, rotation, uv_sphere
@@ -65,14 +65,18 @@ def test_control_faces_are_the_k_nearest_within_reach():
 
 def test_candidates_restrict_the_search_to_the_same_answer():
     body, triangles = uv_sphere(1.0, rings=8, segments=16)
-    points = np.array([[0.1, 0.05, 1.05], [1.02, 0.1, 0.03]])  # no ties between triangles
+    rng = np.random.default_rng(2)
+    points = rng.normal(size=(40, 3)) * 0.7  # inside, on and outside the sphere
     everything = nearest_triangles(points, body, triangles, k=3, max_distance=0.5)
-    candidates = np.full((2, len(triangles)), -1)
-    candidates[:, : len(triangles)] = np.arange(len(triangles))[::-1]
-    assert np.array_equal(
-        np.sort(nearest_triangles(points, body, triangles, 3, 0.5, candidates), axis=1),
-        np.sort(everything, axis=1),
-    )
+    # every triangle as a candidate, in a shuffled order: the same triangles, in the same order
+    rows, faces = np.repeat(np.arange(40), len(triangles)), np.tile(np.arange(len(triangles)), 40)
+    shuffle = rng.permutation(len(rows))
+    candidates = Candidates(rows[shuffle], faces[shuffle])
+    assert np.array_equal(nearest_triangles(points, body, triangles, 3, 0.5, candidates), everything)
+    # and a few candidates: the nearest among them
+    few = Candidates(np.array([0, 0, 1]), np.array([5, 7, 9]))
+    picked = nearest_triangles(points[:2], body, triangles, 2, 10.0, few)
+    assert set(picked[0]) == {5, 7} and list(picked[1]) == [9, -1]
 
 
 def test_a_sleeve_follows_a_bending_arm():

@@ -6,7 +6,7 @@ import bpy
 import numpy as np
 from mathutils.bvhtree import BVHTree
 
-from ..core.binding import candidate_distances
+from ..core.binding import Candidates, pair_distances
 from ..core.mesh import closest_points_on_triangles, nearest_of_candidates, to_local
 from ..core.topology import Topology
 
@@ -52,11 +52,11 @@ class BVHNearestTriangles:
         return nearest_of_candidates(local, self._local, self._topology.triangles, candidates)
 
     def binding_candidates(self, points: np.ndarray, count: int, max_distance: float
-                           ) -> tuple[np.ndarray, np.ndarray]:
-        """Triangles (N, C), -1 padded, among which are each point's ``count`` nearest within
-        ``max_distance`` (world units, converted with the object's smallest scale); ``in_reach``
-        (N,) says which points have any triangle that close (the others get their nearest
-        polygon's, so every cloth vertex can be bound).
+                           ) -> tuple[Candidates, np.ndarray]:
+        """Triangles among which are each point's ``count`` nearest within ``max_distance``
+        (world units, converted with the object's smallest scale), and ``in_reach`` (N,): which
+        points have any triangle that close (the others get their nearest polygon's, so every
+        cloth vertex can be bound).
 
         Each point's search radius starts a little beyond its nearest polygon and doubles until
         ``count`` triangles lie within it (or it reaches ``max_distance``): every triangle nearer
@@ -70,33 +70,42 @@ class BVHNearestTriangles:
         find, find_range = self._tree.find_nearest, self._tree.find_nearest_range
         listed = local.tolist()
         first = [find(point) for point in listed]  # one C call per point
-        nearest = np.array([hit[2] for hit in first], dtype=np.int64)
         distance = np.array([hit[3] for hit in first])
         in_reach = distance <= reach
-        found: list[list[int]] = [[polygon] for polygon in nearest.tolist()]
-        radius = np.minimum(distance + 2.0 * step, reach)
+        found: list[list[int]] = [[hit[2]] for hit in first]
+        radius = np.minimum(distance + step, reach)
         todo = np.flatnonzero(in_reach)
+        done = [self._distances(local, np.flatnonzero(~in_reach), found)]  # out of reach: the nearest polygon's
         while len(todo):
             for row, r in zip(todo.tolist(), radius[todo].tolist()):  # one C call per point
                 # the tree holds each triangle, and names a polygon once per triangle of it
                 found[row] = list(dict.fromkeys(hit[2] for hit in find_range(listed[row], r))) or found[row]
-            triangles = self._triangles_within(local[todo], [found[row] for row in todo.tolist()])
-            near = candidate_distances(local[todo], self._local, self._topology.triangles, triangles) <= radius[todo, None]
-            enough = (near.sum(axis=1) >= count) | (radius[todo] >= reach)
-            todo = todo[~enough]
+            rows, faces, distances = self._distances(local, todo, found)
+            near = np.bincount(rows[distances <= radius[rows]], minlength=len(points))
+            enough = np.zeros(len(points), dtype=bool)
+            enough[todo] = (near[todo] >= count) | (radius[todo] >= reach)
+            done.append(tuple(array[enough[rows]] for array in (rows, faces, distances)))
+            todo = todo[~enough[todo]]
             radius[todo] = np.minimum(2.0 * radius[todo], reach)
-        # in index order, as an exhaustive search tries them: equally near triangles (around a
-        # body vertex, say) are then picked alike whatever order the tree reports them in
-        triangles = self._triangles_within(local, found)
-        ordered = np.sort(np.where(triangles >= 0, triangles, np.iinfo(np.int64).max), axis=1)
-        return np.where(ordered == np.iinfo(np.int64).max, -1, ordered), in_reach
+        # (the distances, in object space, are measured again in world space by the binding: in
+        # single precision, the tree's space would break near-ties another way than the world's)
+        rows, faces, _ = (np.concatenate(arrays) for arrays in zip(*done))
+        return Candidates(rows, faces), in_reach
 
-    def _triangles_within(self, points: np.ndarray, polygons: list[list[int]]) -> np.ndarray:
-        """The triangles (N, C) of each point's polygons, -1 padded."""
-        table = np.full((len(polygons), max(len(row) for row in polygons)), -1, dtype=np.int64)
-        for row, indices in enumerate(polygons):
-            table[row, : len(indices)] = indices
-        return self._topology.triangles_of_polygons(table)
+    def _distances(self, local: np.ndarray, rows: np.ndarray, found: list[list[int]]
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The (point row, triangle) pairs of the polygons ``found`` for ``rows``, with distances."""
+        pair_rows, faces = self._pairs(rows, [found[row] for row in rows.tolist()])
+        return pair_rows, faces, pair_distances(local, self._local, self._topology.triangles, pair_rows, faces)
+
+    def _pairs(self, rows: np.ndarray, polygons: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
+        """(point row, triangle) pairs (M,), (M,) of the ``polygons`` of each of ``rows``."""
+        sizes = np.array([len(row) for row in polygons], dtype=np.int64)
+        listed = np.fromiter((polygon for row in polygons for polygon in row), dtype=np.int64, count=int(sizes.sum()))
+        table = self._topology.polygon_triangles.take(listed, axis=0)  # (M', width), -1 padded
+        owner = np.repeat(np.repeat(rows, sizes), table.shape[1])
+        faces = table.ravel()
+        return owner[faces >= 0], faces[faces >= 0]
 
 
 class BVHFirstHits:

@@ -50,41 +50,58 @@ class Binding:
         return len(self.slots)
 
 
+@dataclass(frozen=True)
+class Candidates:
+    """Triangles that may be among the points' nearest, as pairs in any order: point ``rows``
+    (M,) and triangle ``faces`` (M,), each pair once."""
+
+    rows: np.ndarray
+    faces: np.ndarray
+
+
 def nearest_triangles(
     points: np.ndarray,
     positions: np.ndarray,
     triangles: np.ndarray,
     k: int,
     max_distance: float,
-    candidates: np.ndarray | None = None,
+    candidates: Candidates | None = None,
 ) -> np.ndarray:
-    """The ``k`` triangles nearest to each point within ``max_distance``, nearest first.
+    """The ``k`` triangles nearest to each point within ``max_distance``, nearest first (equally
+    near ones by index).
 
-    points (N, 3); positions (M, 3) and triangles (T, 3) the body. ``candidates`` (N, C), padded
-    with -1, restricts the search (a BVH range query gives them); without it every triangle is
-    tried. Returns (N, k) triangle indices, -1 where fewer than ``k`` are in reach; a point with
-    none in reach keeps its single nearest triangle, so every vertex is bound.
+    points (N, 3); positions (M, 3) and triangles (T, 3) the body. ``candidates`` restricts the
+    search (a BVH query gives them); without it every triangle is tried. Returns (N, k) triangle
+    indices, -1 where fewer than ``k`` are in reach; a point with none in reach keeps its single
+    nearest triangle, so every vertex is bound.
     """
     if candidates is None:
         return _nearest_triangles_exhaustive(points, positions, triangles, k, max_distance)
-    candidates = np.asarray(candidates, dtype=np.int64)
-    distance = candidate_distances(points, positions, triangles, candidates)
-    return _pick_nearest(np.where(candidates >= 0, candidates, 0), distance, k, max_distance)
+    rows, faces = candidates.rows, candidates.faces
+    distance = pair_distances(points, positions, triangles, rows, faces)
+    order = np.lexsort((faces, distance, rows))  # by point, then distance, then index
+    rows, faces, distance = rows[order], faces[order], distance[order]
+    rank = np.arange(len(rows)) - np.searchsorted(rows, rows)  # place among its point's pairs
+    keep = rank < k
+    picked = np.full((len(points), k), -1, dtype=np.int64)
+    picked_distance = np.full((len(points), k), np.inf)
+    picked[rows[keep], rank[keep]] = faces[keep]
+    picked_distance[rows[keep], rank[keep]] = distance[keep]
+    return _in_reach(picked, picked_distance, max_distance)
 
 
-def candidate_distances(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray,
-                        candidates: np.ndarray) -> np.ndarray:
-    """Distance (N, C) from each point (N, 3) to each of its candidate triangles (N, C), -1
-    padded (inf there); in blocks of rows, so that the temporaries stay within ``_CHUNK_BYTES``."""
-    distance = np.full(candidates.shape, np.inf)
-    rows = max(1, _CHUNK_BYTES // (max(candidates.shape[1], 1) * 8 * 3 * 8))
-    for start in range(0, len(points), rows):
-        block = slice(start, start + rows)
-        corners = triangles.take(np.maximum(candidates[block], 0), axis=0)
-        closest, _ = closest_points_on_triangles(
-            points[block, None, :], *(positions.take(corners[..., i], axis=0) for i in range(3)))
-        distance[block] = np.where(candidates[block] >= 0,
-                                   np.linalg.norm(closest - points[block, None, :], axis=2), np.inf)
+def pair_distances(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray, rows: np.ndarray,
+                   faces: np.ndarray) -> np.ndarray:
+    """Distance (M,) from point ``rows[m]`` (points (N, 3)) to triangle ``faces[m]``; in blocks,
+    so that the temporaries stay within ``_CHUNK_BYTES``."""
+    distance = np.empty(len(rows))
+    size = max(1, _CHUNK_BYTES // (8 * 3 * 8))
+    for start in range(0, len(rows), size):
+        block = slice(start, start + size)
+        corners = triangles.take(faces[block], axis=0)
+        near = points.take(rows[block], axis=0)
+        closest, _ = closest_points_on_triangles(near, *(positions.take(corners[:, i], axis=0) for i in range(3)))
+        distance[block] = np.linalg.norm(closest - near, axis=1)
     return distance
 
 
@@ -108,12 +125,17 @@ def _pick_nearest(faces: np.ndarray, distance: np.ndarray, k: int, max_distance:
     order = np.argsort(distance, axis=1, kind="stable")[:, :k_avail]
     picked = np.take_along_axis(faces, order, axis=1)
     picked_distance = np.take_along_axis(distance, order, axis=1)
-    out_of_reach = ~(picked_distance <= max_distance)
-    out_of_reach[:, 0] &= ~np.isfinite(picked_distance[:, 0])  # always keep the nearest one
-    picked = np.where(out_of_reach, -1, picked)
     if k_avail < k:
         picked = np.pad(picked, ((0, 0), (0, k - k_avail)), constant_values=-1)
-    return picked
+        picked_distance = np.pad(picked_distance, ((0, 0), (0, k - k_avail)), constant_values=np.inf)
+    return _in_reach(picked, picked_distance, max_distance)
+
+
+def _in_reach(picked: np.ndarray, distance: np.ndarray, max_distance: float) -> np.ndarray:
+    """``picked`` (N, k) triangles, -1 where beyond ``max_distance`` but for each point's nearest."""
+    out_of_reach = ~(distance <= max_distance)
+    out_of_reach[:, 0] &= ~np.isfinite(distance[:, 0])  # always keep the nearest one
+    return np.where(out_of_reach, -1, picked)
 
 
 def local_coordinates(
@@ -157,7 +179,7 @@ def bind(
     positions: np.ndarray,
     triangles: np.ndarray,
     options: BindOptions,
-    candidates: np.ndarray | None = None,
+    candidates: Candidates | None = None,
     plane_distance_floor: float | None = None,
 ) -> Binding:
     """Bind cloth ``points`` (N, 3) to the body (``positions`` (M, 3), ``triangles`` (T, 3)).

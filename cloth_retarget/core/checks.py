@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import edge_lengths, unique_edges
 
 #: A triangle whose area is below this fraction of its body's squared mean edge length has none.
 ZERO_AREA = 1e-12
@@ -26,8 +25,9 @@ def zero_area_triangles(positions: np.ndarray, triangles: np.ndarray) -> int:
     if not len(triangles):
         return 0
     v0 = positions[triangles[:, 0]]
-    doubled_area = np.linalg.norm(np.cross(positions[triangles[:, 1]] - v0, positions[triangles[:, 2]] - v0), axis=1)
-    scale = float(np.mean(edge_lengths(positions, unique_edges(triangles)))) ** 2
+    e1, e2 = positions[triangles[:, 1]] - v0, positions[triangles[:, 2]] - v0
+    doubled_area = np.linalg.norm(np.cross(e1, e2), axis=1)
+    scale = float(np.mean(np.linalg.norm(e1, axis=1))) ** 2  # the body's size of triangle
     return int(np.count_nonzero(doubled_area <= 2 * ZERO_AREA * scale))
 
 
