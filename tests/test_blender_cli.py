@@ -14,6 +14,7 @@ import pytest
 
 import blender_scene
 from blender_scene import FRAMES
+from processes import arguments, children
 from cloth_retarget.core.pc2 import read_pc2
 
 REPO = Path(__file__).resolve().parents[1]
@@ -194,28 +195,13 @@ def test_a_worker_killed_in_the_middle_leaves_its_chunks_to_the_others(long_scen
     assert (out / "skirt.pc2").read_bytes() == (serial / "skirt.pc2").read_bytes()
 
 
-def children(pid: int) -> list[int]:
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            found.append(int(stat.parent.name))
-    return found
-
-
 def worker_frames(pid: int) -> bool:
     """True once the worker process ``pid`` has claimed a chunk (it is computing frames)."""
-    try:
-        command_line = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except OSError:
+    command_line = arguments(pid)
+    if "--worker" not in command_line:
         return False
-    if b"--worker" not in command_line:
-        return False
-    folder = Path(command_line[command_line.index(b"--worker") + 1].decode())
-    return any(folder.glob("*.claim")) and len(list(folder.glob("*.claim"))) >= 2
+    folder = Path(command_line[command_line.index("--worker") + 1])
+    return len(list(folder.glob("*.claim"))) >= 2
 
 
 def test_a_bad_frame_in_a_workers_chunk_fails_the_run_with_its_line(addon, tmp_path):

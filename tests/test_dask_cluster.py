@@ -12,33 +12,15 @@ from pathlib import Path
 
 import pytest
 
+from processes import arguments, parent, running
 from test_blender_crowd import LONG, command, crowd_file, crowd_flags, alone  # noqa: F401 (fixtures)
 
 DASK = Path(sys.executable).with_name("dask")
 
 
-def proc_children(pid: int) -> list[int]:
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                found.append(int(stat.parent.name))
-        except (OSError, ValueError, IndexError):
-            continue
-    return found
-
-
 def task_processes() -> list[tuple[int, int]]:
     """(task process, its parent) of every retarget task running now."""
-    running = []
-    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
-        try:
-            if b"--task" in cmdline.read_bytes().split(b"\0"):
-                stat = (cmdline.parent / "stat").read_text()
-                running.append((int(cmdline.parent.name), int(stat.rsplit(")", 1)[1].split()[1])))
-        except (OSError, ValueError, IndexError):
-            continue
-    return running
+    return [(pid, parent(pid)) for pid in running() if "--task" in arguments(pid) and parent(pid)]
 
 
 @pytest.fixture
