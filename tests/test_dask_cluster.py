@@ -23,8 +23,9 @@ def task_processes() -> list[tuple[int, int]]:
     return [(pid, parent(pid)) for pid in running() if "--task" in arguments(pid) and parent(pid)]
 
 
-@pytest.fixture
-def cluster(tmp_path):
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    tmp_path = tmp_path_factory.mktemp("cluster")
     scheduler_file = tmp_path / "scheduler.json"
     processes = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                    "--scheduler-file", scheduler_file], stdout=subprocess.DEVNULL,
