@@ -50,3 +50,20 @@ def distances(points, sample, topology, faces):
     corners = [sample.world[topology.triangles[np.maximum(faces, 0), i]] for i in range(3)]
     closest, _ = closest_points_on_triangles(points[:, None, :], *corners)
     return np.where(faces >= 0, np.linalg.norm(closest - points[:, None, :], axis=2), np.inf)
+
+
+def test_nearest_triangle_and_weights_give_the_nearest_point_of_an_exhaustive_search(body):
+    query, sample, topology = body
+    rng = np.random.default_rng(5)
+    centre = sample.world.mean(axis=0)
+    directions = rng.normal(size=(300, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    points = centre + directions * np.array([0.25, 0.25, 1.1]) * rng.uniform(0.8, 1.2, size=(300, 1))
+    triangle, weights = query(points)
+    corners = sample.world[topology.triangles[triangle]]
+    found = np.einsum("nc,nci->ni", weights, corners)
+    every = np.arange(len(topology.triangles))[None, :].repeat(len(points), axis=0)
+    nearest = distances(points, sample, topology, every).min(axis=1)
+    assert np.allclose(weights.sum(axis=1), 1.0) and (weights >= 0).all()
+    # Blender's tree works in single precision: the same nearest point to within a few micrometres
+    assert np.allclose(np.linalg.norm(found - points, axis=1), nearest, rtol=0, atol=5e-6)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import itertools
+
 import bpy
 import numpy as np
 from mathutils.bvhtree import BVHTree
 
 from ..core.binding import Candidates, pair_distances
-from ..core.mesh import closest_points_on_triangles, nearest_of_candidates, to_local
+from ..core.mesh import locate_on_triangles, nearest_of_candidates, to_local
 from ..core.topology import Topology
 
 
@@ -15,8 +17,11 @@ class BVHNearestTriangles:
     """Nearest triangle of an evaluated mesh to world-space points (the core's NearestTriangles).
 
     The tree is built in C from the evaluated object (object space). Each point is one Python
-    call into it (about 4.4 us), which reports the nearest polygon; the nearest of that polygon's
-    fan triangles is then picked for all points at once.
+    call into it (about 4.4 us), which reports the nearest point and its polygon; the fan
+    triangle of that polygon the point lies on, and the point's barycentric weights on it, are
+    then found for all points at once (measured: five times cheaper than the nearest point on
+    each of the polygon's triangles, which is only computed where the tree's triangles of a
+    bent quad are not ours).
     """
 
     def __init__(self, obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, topology: Topology,
@@ -27,29 +32,37 @@ class BVHNearestTriangles:
         self._matrix = matrix
         self._scale = float(np.min(np.linalg.norm(matrix[:3, :3], axis=0)))
 
-    def polygons(self, local_points: np.ndarray, bounds: np.ndarray | None = None) -> np.ndarray:
-        """The nearest polygon (N,) to each object-space point, searched within ``bounds`` (N,)
-        where given (each must be at least the true distance: then the answer is the same,
-        found about three times faster)."""
+    def nearest(self, local_points: np.ndarray, bounds: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest point (N, 3) on the mesh to each object-space point and its polygon (N,),
+        searched within ``bounds`` (N,) where given (each must be at least the true distance:
+        then the answer is the same, found about three times faster)."""
         find = self._tree.find_nearest
         points = local_points.tolist()
         if bounds is None:
-            return np.array([find(p)[2] for p in points], dtype=np.int64)
-        found = [find(p, b)[2] for p, b in zip(points, bounds.tolist())]
-        if None in found:  # a bound a rounding error too tight: search without it
-            found = [index if index is not None else find(p)[2] for index, p in zip(found, points)]
-        return np.array(found, dtype=np.int64)
+            hits = [find(p) for p in points]
+        else:
+            hits = [find(p, b) for p, b in zip(points, bounds.tolist())]
+            if any(hit[2] is None for hit in hits):  # a bound a rounding error too tight: search without it
+                hits = [hit if hit[2] is not None else find(p) for hit, p in zip(hits, points)]
+        located = np.fromiter(itertools.chain.from_iterable(hit[0] for hit in hits), np.float64, 3 * len(hits))
+        return located.reshape(-1, 3), np.fromiter((hit[2] for hit in hits), np.int64, len(hits))
 
     def __call__(self, points: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         local = to_local(points, self._matrix)
         bounds = None
-        if hint is not None:  # the hinted triangle is on the surface: its distance bounds the search
+        if hint is not None:  # any point of the hinted triangle bounds the search: its centroid
             corners = self._topology.triangles.take(hint, axis=0)
-            closest, _ = closest_points_on_triangles(
-                local, *(self._local.take(corners[:, i], axis=0) for i in range(3)))
-            bounds = np.linalg.norm(closest - local, axis=1) * (1 + 1e-6) + 1e-9
-        candidates = self._topology.polygon_triangles.take(self.polygons(local, bounds), axis=0)
-        return nearest_of_candidates(local, self._local, self._topology.triangles, candidates)
+            centroid = sum(self._local.take(corners[:, i], axis=0) for i in range(3)) / 3.0
+            bounds = np.linalg.norm(centroid - local, axis=1) * (1 + 1e-6) + 1e-9
+        located, polygons = self.nearest(local, bounds)
+        candidates = self._topology.polygon_triangles.take(polygons, axis=0)
+        triangle, barycentric, on = locate_on_triangles(located, self._local, self._topology.triangles, candidates)
+        off = np.flatnonzero(~on)
+        if len(off):
+            triangle[off], barycentric[off] = nearest_of_candidates(local[off], self._local, self._topology.triangles,
+                                                                    candidates[off])
+        return triangle, barycentric
 
     def binding_candidates(self, points: np.ndarray, count: int, max_distance: float
                            ) -> tuple[Candidates, np.ndarray]:
