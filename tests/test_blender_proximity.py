@@ -25,12 +25,7 @@ def body(addon):
 
 def test_binding_candidates_hold_the_k_nearest_triangles_of_an_exhaustive_search(body):
     query, sample, topology = body
-    rng = np.random.default_rng(3)
-    centre = sample.world.mean(axis=0)
-    directions = rng.normal(size=(400, 3))
-    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    # around the body, from on it to far away (some beyond the max distance)
-    points = centre + directions * np.array([0.25, 0.25, 1.1]) * rng.uniform(0.6, 1.4, size=(400, 1))
+    points = points_around(sample, 400, seed=3, spread=(0.6, 1.4))  # some beyond the max distance
     for k, max_distance in ((6, 0.1), (1, 0.05), (12, 0.3)):
         candidates, in_reach = query.binding_candidates(points, k, max_distance)
         exhaustive = nearest_triangles(points, sample.world, topology.triangles, k, max_distance)
@@ -45,6 +40,14 @@ def test_binding_candidates_hold_the_k_nearest_triangles_of_an_exhaustive_search
         assert np.array_equal(in_reach, distances(points, sample, topology, exhaustive)[:, 0] <= max_distance)
 
 
+def points_around(sample, count, seed, spread):
+    """``count`` points around the capsule, from ``spread`` times its half extents from its centre."""
+    rng = np.random.default_rng(seed)
+    directions = rng.normal(size=(count, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    return sample.world.mean(axis=0) + directions * np.array([0.25, 0.25, 1.1]) * rng.uniform(*spread, size=(count, 1))
+
+
 def distances(points, sample, topology, faces):
     """Distance (N, k) from each point to each of its triangles (inf for padding)."""
     corners = [sample.world[topology.triangles[np.maximum(faces, 0), i]] for i in range(3)]
@@ -54,11 +57,7 @@ def distances(points, sample, topology, faces):
 
 def test_nearest_triangle_and_weights_give_the_nearest_point_of_an_exhaustive_search(body):
     query, sample, topology = body
-    rng = np.random.default_rng(5)
-    centre = sample.world.mean(axis=0)
-    directions = rng.normal(size=(300, 3))
-    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    points = centre + directions * np.array([0.25, 0.25, 1.1]) * rng.uniform(0.8, 1.2, size=(300, 1))
+    points = points_around(sample, 300, seed=5, spread=(0.8, 1.2))
     triangle, weights = query(points)
     corners = sample.world[topology.triangles[triangle]]
     found = np.einsum("nc,nci->ni", weights, corners)
