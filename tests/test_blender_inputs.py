@@ -154,7 +154,7 @@ def test_a_nan_at_a_later_frame_stops_the_run_and_keeps_the_earlier_result(addon
 
 
 def degenerate_and_open(body):
-    """Collapse one triangle fan of the body onto a point, and cut a hole elsewhere."""
+    """Collapse one polygon of the closed body onto a point, and cut a four-edged hole elsewhere."""
     mesh = body.data
     polygon = mesh.polygons[len(mesh.polygons) // 2]
     first = mesh.vertices[polygon.vertices[0]].co.copy()
@@ -164,8 +164,11 @@ def degenerate_and_open(body):
 
     bm = bmesh.new()
     bm.from_mesh(mesh)
-    bm.faces.ensure_lookup_table()
-    bmesh.ops.delete(bm, geom=[bm.faces[3]], context="FACES_ONLY")
+    collapsed = set(polygon.vertices)
+    # a quad away from the collapsed one (face order differs between machines: no fixed index)
+    hole = next(face for face in bm.faces
+                if len(face.verts) == 4 and not collapsed & {v.index for v in face.verts})
+    bmesh.ops.delete(bm, geom=[hole], context="FACES_ONLY")
     bm.to_mesh(mesh)
     bm.free()
     mesh.update()
