@@ -65,6 +65,8 @@ class FrameResult:
     inside_before: int  #: vertices more than the penetration tolerance inside before step 6
     body_oriented_source: np.ndarray  #: (N, 3)
     body_oriented_target: np.ndarray  #: (N, 3)
+    #: (N, 3) the transferred cloth before step 6 (how far step 6 moved each vertex: the preview)
+    transferred: np.ndarray | None = None
 
 
 class MotionSmoothing:
@@ -225,9 +227,10 @@ class Retargeter:
         if self._pinned is not None:  # not in place: the source's details serve other targets too
             details = np.where(self._pinned[:, None], 0.0, details)
         lengths = source.edge_lengths * self._length_scale
-        cloth, signed, inside_before = self.resolve(bo_target + details, target_body, lengths)
+        transferred = bo_target + details
+        cloth, signed, inside_before = self.resolve(transferred, target_body, lengths)
         clock.lap("body_collision")
-        return FrameResult(cloth, signed, inside_before, source.body_oriented, bo_target)
+        return FrameResult(cloth, signed, inside_before, source.body_oriented, bo_target, transferred)
 
     def details(self, source_cloth: np.ndarray, bo_source: np.ndarray, bo_target: np.ndarray) -> np.ndarray:
         """Steps 4-5: the source's detail vectors (N, 3) as the target gets them, before any
