@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import bpy
 
-from . import cli, operators, panel, properties
+from . import cli, operators, panel, preview_ui, properties
+from .blender import preview
 
-_register_classes, _unregister_classes = bpy.utils.register_classes_factory((*operators.CLASSES, *panel.CLASSES))
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(
+    (*operators.CLASSES, *panel.CLASSES, *preview_ui.CLASSES))
 _groups: tuple[type[bpy.types.PropertyGroup], ...] = ()
 _cli_handle = None
 
@@ -20,6 +22,7 @@ def register() -> None:
     _register_classes()
     bpy.types.Scene.cloth_retarget = bpy.props.PointerProperty(type=_groups[-1])
     operators.register_handlers()
+    preview.register_handlers()
     _cli_handle = bpy.utils.register_cli_command(cli.PROG, cli.main)
 
 
@@ -28,6 +31,7 @@ def unregister() -> None:
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)
         _cli_handle = None
+    preview.unregister_handlers()  # turns the preview off first
     operators.unregister_handlers()
     del bpy.types.Scene.cloth_retarget
     _unregister_classes()

@@ -34,7 +34,7 @@ from typing import Callable
 
 import bpy
 
-from .blender import farm, pipeline
+from .blender import farm, pipeline, worst_frames_store
 from .blender.pipeline import RetargetError, Task
 from .core.chunks import ChunkFolder, Plan
 from .core.files import Outputs
@@ -308,6 +308,7 @@ def _run(argv: list[str]) -> int:
         data["blender_version"] = bpy.app.version_string
         data["scene"] = bpy.data.filepath
         outputs.write(report_path, json.dumps(data, indent=2).encode())
+        worst_frames_store.remember(pipeline.crowd_of(work).first.scene, data)  # for the panel, in --save's file
         if save_path:
             blend = outputs.reserve(save_path, suffix=".blend")
             bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True, relative_remap=True)

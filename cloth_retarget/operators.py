@@ -18,7 +18,7 @@ import time
 import bpy
 from bpy.app.handlers import persistent
 
-from .blender import pipeline
+from .blender import pipeline, worst_frames_store
 from .blender.pipeline import RetargetError, Task
 from .core.options import ROLE_NAMES
 
@@ -199,6 +199,10 @@ class CLOTHRETARGET_OT_retarget(_FrameByFrame):
     def done_message(self, report: pipeline.RunReport | pipeline.CrowdReport) -> str:
         return _retargeted(report)
 
+    def _say_done(self, report: pipeline.RunReport | pipeline.CrowdReport) -> None:
+        worst_frames_store.remember(bpy.context.scene, report.as_dict())  # for the Worst Frames panel
+        super()._say_done(report)
+
 
 def _retargeted(report: pipeline.RunReport | pipeline.CrowdReport) -> str:
     targets = report.targets if isinstance(report, pipeline.CrowdReport) else [report]
@@ -274,7 +278,9 @@ class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
             self.report({"ERROR"}, errors[-1] if errors else f"the headless run failed (exit {self._process.returncode})")
             return {"CANCELLED"}
         pipeline.play_results(pipeline.crowd_of(self._work))
-        seconds = json.loads(open(self._report_path).read()).get("seconds", {}).get("total", 0.0)
+        report = json.loads(open(self._report_path).read())
+        worst_frames_store.remember(context.scene, report)
+        seconds = report.get("seconds", {}).get("total", 0.0)
         self.report({"INFO"}, f"Retargeted in the background in {seconds:.1f} s; the result plays")
         return {"FINISHED"}
 

@@ -13,6 +13,7 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
                        StringProperty)
 
 from .core.options import ROLES, OptionSpec, option_specs
+from .core.vertex_quality import MEASURES
 
 
 def _is_mesh(_self, obj: bpy.types.Object) -> bool:
@@ -65,5 +66,19 @@ def property_groups() -> tuple[type[bpy.types.PropertyGroup], ...]:
         active_target=IntProperty(name="Active Target", default=0, min=0),
     )
     annotations.update({spec.name: option_property(spec) for spec in option_specs()})
+    annotations.update(preview_properties())
     return target, type("CLOTHRETARGET_PG_settings", (bpy.types.PropertyGroup,),
                         {"__annotations__": annotations, "__module__": __name__})
+
+
+def preview_properties() -> dict:
+    """The live preview's measure and each measure's full colour scale (core/vertex_quality.py)."""
+    properties = {"preview_measure": EnumProperty(
+        name="Measure", description="What the previewed cloth's colours show",
+        items=[(item.name, item.label, item.description) for item in MEASURES], default=MEASURES[0].name)}
+    for item in MEASURES:
+        unit = {"subtype": "DISTANCE", "unit": "LENGTH"} if item.unit == "m" else {"subtype": "PERCENTAGE"}
+        properties[item.setting] = FloatProperty(
+            name="Scale", description=f"{item.label} at the end of the colour scale", default=item.scale,
+            min=1e-4, soft_max=0.5 if item.unit == "m" else 50.0, precision=3, **unit)
+    return properties

@@ -34,7 +34,7 @@ from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
 from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
 from ..core.topology import Topology
-from . import binding_store, mesh_cache
+from . import binding_store, mesh_cache, worst_frames_store
 from .binding_store import StoredBinding
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology, world_matrix, world_normals
@@ -380,7 +380,8 @@ class Inputs:
         return BodySurface(sample.world, target.topology["target_body"].triangles, query, normals)
 
 
-#: The evaluations of the runs going on (a modal run in the GUI: see operators.py).
+#: The evaluations of the runs going on (a modal run in the GUI: see operators.py), and the live
+#: preview (preview.py): whatever a save must suspend.
 _ACTIVE: list[Evaluation] = []
 
 
@@ -828,4 +829,6 @@ def clear(job: Job) -> list[str]:
             remove_object(obj)
     if binding_store.clear(job.scene):
         removed.append("binding")
+    if worst_frames_store.clear(job.scene):
+        removed.append("worst frames")
     return removed
