@@ -7,6 +7,7 @@ runs op NAME and writes DIR/resp.json {"seq": N, "ok": ..., ...}. The driver (gu
 does the clicks and key presses with xdotool: this script never presses a button itself.
 """
 
+import importlib
 import json
 import os
 import sys
@@ -14,6 +15,7 @@ import time
 import traceback
 
 import bpy
+import mathutils
 import numpy as np
 
 DIR = sys.argv[sys.argv.index("--") + 1]
@@ -64,9 +66,33 @@ def _target_modifier():
     return modifier if modifier is not None and modifier.type == "MESH_CACHE" else None
 
 
-def _panel_operators() -> list[str]:
-    """The operators CLOTHRETARGET_PT_main draws, in order: draw() run on a recording layout."""
-    log: list[str] = []
+#: The tab's panels in the order Blender draws them (the order they are registered in).
+PANELS = ("CLOTHRETARGET_PT_main", "CLOTHRETARGET_PT_targets", "CLOTHRETARGET_PT_options",
+          "CLOTHRETARGET_PT_preview", "CLOTHRETARGET_PT_worst_frames")
+
+
+def _prop_widgets(data, name: str, expand: bool) -> list[dict]:
+    """The boxes of the theme's button colours a ``layout.prop`` draws: a number field, or one
+    box per item of an expanded enum; none for text fields, pointers and menus."""
+    prop = data.bl_rna.properties[name]
+    if prop.type in ("INT", "FLOAT") and not getattr(prop, "array_length", 0):
+        return [{"kind": "number", "name": name}]
+    if prop.type == "ENUM" and expand:
+        return [{"kind": "enum", "name": name, "value": item.identifier} for item in prop.enum_items]
+    return []
+
+
+def _panel_widgets() -> list[dict]:
+    """The button-coloured boxes the tab's open panels draw, in reading order: each panel's
+    draw() run on a recording layout (operators with the properties set on them)."""
+    widgets: list[dict] = []
+
+    class Properties:
+        def __init__(self, record: dict):
+            object.__setattr__(self, "record", record)
+
+        def __setattr__(self, name, value):
+            self.record["props"][name] = value
 
     class Recorder:
         def __setattr__(self, name, value):  # use_property_split etc.
@@ -75,15 +101,33 @@ def _panel_operators() -> list[str]:
         def __getattr__(self, name):
             def call(*args, **kwargs):
                 if name == "operator":
-                    log.append(args[0] if args else kwargs["operator"])
+                    idname = args[0] if args else kwargs["operator"]
+                    module, operator = idname.split(".")
+                    # a greyed-out button is drawn in other colours: the driver leaves it out
+                    record = {"kind": "operator", "name": idname, "props": {},
+                              "enabled": getattr(getattr(bpy.ops, module), operator).poll()}
+                    widgets.append(record)
+                    return Properties(record)
+                if name == "prop":
+                    widgets.extend(_prop_widgets(args[0], args[1], kwargs.get("expand", False)))
                 return Recorder()
             return call
 
     class FakePanel:
         layout = Recorder()
 
-    bpy.types.CLOTHRETARGET_PT_main.draw(FakePanel(), bpy.context)
-    return log
+    for name in PANELS:
+        panel = getattr(bpy.types, name, None)
+        if panel is None or "DEFAULT_CLOSED" in getattr(panel, "bl_options", set()):
+            continue
+        if hasattr(panel, "poll") and not panel.poll(bpy.context):
+            continue
+        panel.draw(FakePanel(), bpy.context)
+    return widgets
+
+
+def _panel_operators() -> list[str]:
+    return [widget["name"] for widget in _panel_widgets() if widget["kind"] == "operator"]
 
 
 def op_setup() -> dict:
@@ -95,13 +139,19 @@ def op_setup() -> dict:
         bpy.ops.view3d.view_all(center=False)
     area.tag_redraw()
     prefs = bpy.context.preferences
-    tool = prefs.themes[0].user_interface.wcol_tool
+    theme = prefs.themes[0].user_interface
+    tool = theme.wcol_tool
+    # buttons, depressed ones, enum items (the chosen one selected), number fields
+    colors = [theme.wcol_tool.inner, theme.wcol_tool.inner_sel, theme.wcol_radio.inner, theme.wcol_radio.inner_sel,
+              theme.wcol_num.inner]
     return {
         "window": {"x": window.x, "y": window.y, "width": window.width, "height": window.height},
         "ui_scale": prefs.system.ui_scale, "pixel_size": prefs.system.pixel_size,
         "button_color": [round(255 * c) for c in tool.inner[:3]],
         "button_hover_color": [round(255 * c) for c in tool.inner_sel[:3]],
+        "button_colors": sorted({tuple(round(255 * c) for c in color[:3]) for color in colors}),
         "operators": _panel_operators(),
+        "widgets": _panel_widgets(),
         "addon": bpy.types.CLOTHRETARGET_PT_main.__module__,
     }
 
@@ -204,13 +254,122 @@ def op_inspect() -> dict:
     }
 
 
+def op_widgets() -> dict:
+    """The panels' widgets now (the Worst Frames panel shows after a Retarget, say)."""
+    return {"widgets": _panel_widgets()}
+
+
+def _preview():
+    """The installed extension's blender/preview.py (the package the panels come from)."""
+    package = bpy.types.CLOTHRETARGET_PT_main.__module__.rsplit(".", 1)[0]
+    return importlib.import_module(f"{package}.blender.preview")
+
+
+def _session() -> dict:
+    """What a preview could leave in the session: objects and their visibility, meshes with their
+    attributes, materials, the viewports' shading."""
+    scene = bpy.context.scene
+    return {
+        "objects": {obj.name: [obj.hide_get(view_layer=layer) for layer in scene.view_layers] + [obj.hide_viewport]
+                    for obj in bpy.data.objects},
+        "meshes": {mesh.name: sorted(a.name for a in mesh.attributes) for mesh in bpy.data.meshes},
+        "materials": sorted(m.name for m in bpy.data.materials),
+        "shading": [space.shading.color_type for screen in bpy.data.screens for area in screen.areas
+                    for space in area.spaces if space.type == "VIEW_3D"],
+    }
+
+
+_before_preview: dict = {}
+
+
+def op_preview_view() -> dict:
+    """Show the target side alone (the source objects hidden with the eye, nothing selected), the
+    view on the target cloth, the timeline fitted to the scene's frames; note the session."""
+    global _before_preview
+    window, area, ui, main = _view3d()
+    settings = _settings()
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(False)
+    for obj in (settings.source_body, settings.source_cloth):
+        obj.hide_set(True)
+    cloth = settings.target_cloth
+    corners = np.array([cloth.matrix_world @ mathutils.Vector(corner) for corner in cloth.bound_box])
+    view = area.spaces.active.region_3d
+    view.view_location = mathutils.Vector(corners.mean(axis=0))
+    view.view_rotation = mathutils.Euler((1.25, 0.0, 0.55)).to_quaternion()
+    view.view_distance = 3.2 * float(np.ptp(corners, axis=0).max())
+    timeline = min((a for a in window.screen.areas if a.type == "DOPESHEET_EDITOR"), key=lambda a: a.height)
+    with bpy.context.temp_override(window=window, area=timeline, region=_region(timeline, "WINDOW")):
+        bpy.ops.action.view_all()
+    area.tag_redraw()
+    _before_preview = _session()
+    return {"timeline": _rect(window, _region(timeline, "WINDOW"))}
+
+
+def _region(area, kind: str):
+    return next(region for region in area.regions if region.type == kind)
+
+
+def op_timeline(frame: int) -> dict:
+    """Where to click in the timeline's scrubbing strip (its top) to go to ``frame``."""
+    window = _window()
+    timeline = min((a for a in window.screen.areas if a.type == "DOPESHEET_EDITOR"), key=lambda a: a.height)
+    region = _region(timeline, "WINDOW")
+    x, _ = region.view2d.view_to_region(frame, 0, clip=False)
+    scale = bpy.context.preferences.system.ui_scale
+    return {"x": region.x + x, "y": window.height - (region.y + region.height) + int(10 * scale)}
+
+
+def op_preview_info() -> dict:
+    """The preview now: its frame, the cloth's box on screen (window pixels, top-left origin), its
+    vertices' centroid, the display colours (sRGB) of its colour attribute."""
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+
+    shown = _preview().active()
+    if shown is None or shown.object is None:
+        return {"on": False}
+    window, area, ui, main = _view3d()
+    mesh = shown.object.data
+    positions = np.empty(3 * len(mesh.vertices), np.float32)
+    mesh.attributes["position"].data.foreach_get("vector", positions)
+    positions = positions.reshape(-1, 3)
+    points = [location_3d_to_region_2d(main, area.spaces.active.region_3d, mathutils.Vector(p)) for p in positions]
+    xy = np.array([(main.x + p.x, window.height - (main.y + p.y)) for p in points if p is not None])
+    linear = np.empty(4 * len(mesh.vertices), np.float32)
+    mesh.attributes[_preview().COLOUR_ATTRIBUTE].data.foreach_get("color", linear)
+    linear = linear.reshape(-1, 4)[:, :3]
+    srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * np.power(np.maximum(linear, 0), 1 / 2.4) - 0.055)
+    return {"on": True, "frame": shown.frame, "problem": shown.problem, "ms": 1000 * shown.seconds,
+            "measure": _settings().preview_measure, "box": [int(xy[:, 0].min()), int(xy[:, 1].min()),
+                                                           int(xy[:, 0].max()), int(xy[:, 1].max())],
+            "centroid": positions.mean(axis=0).tolist(), "colours": srgb.round(3).tolist(),
+            "target_hidden": _settings().target_cloth.hide_get()}
+
+
+def op_preview_inspect() -> dict:
+    """The session against the one noted before the preview was turned on."""
+    now = _session()
+    return {"same": now == _before_preview, "now": now, "before": _before_preview,
+            "on": _preview().active() is not None, "problem": _preview().problem()}
+
+
+def op_preview_done() -> dict:
+    """The source objects shown again, as the later steps expect them."""
+    settings = _settings()
+    for obj in (settings.source_body, settings.source_cloth):
+        obj.hide_set(False)
+    return {}
+
+
 def _last_operator():
     operators = bpy.context.window_manager.operators
     return operators[-1].bl_idname if len(operators) else None
 
 
 OPS = {"setup": op_setup, "geometry": op_geometry, "verify": op_verify, "targets": op_targets,
-       "long_run": op_long_run, "inspect": op_inspect}
+       "long_run": op_long_run, "inspect": op_inspect, "widgets": op_widgets, "preview_view": op_preview_view,
+       "timeline": op_timeline, "preview_info": op_preview_info, "preview_inspect": op_preview_inspect,
+       "preview_done": op_preview_done}
 
 
 def tick():
@@ -225,6 +384,10 @@ def tick():
         state["frame"] = bpy.context.scene.frame_current
         state["scenes"] = len(bpy.data.scenes)
         state["retarget_enabled"] = bpy.ops.cloth_retarget.retarget.poll()
+        shown = _preview().active()
+        state["preview"] = None if shown is None else {"frame": shown.frame, "problem": shown.problem,
+                                                       "measure": _settings().preview_measure,
+                                                       "display": list(shown.key.display)}
         cmd_path = os.path.join(DIR, "cmd.json")
         if os.path.exists(cmd_path):
             with open(cmd_path) as file:

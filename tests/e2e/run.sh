@@ -7,7 +7,10 @@
 #      a bad input, and the saved .blend playing the PC2 through its Mesh Cache modifier
 #   3b. headless on a scene made elsewhere (MakeHuman bodies and cloth as point caches): the
 #      paper's quality (<= 0.05 % of vertex-frames more than 1 mm inside), rest frame exact
-#   4. GUI under Xvfb: the sidebar tab, a real click on Retarget, the result; screenshots; ctrl+s
+#   4. GUI under Xvfb: the sidebar tab, a real click on Retarget, the result; screenshots; Live
+#      Preview clicked on, three frames clicked in the timeline (the cloth moves, in the distance
+#      measure's colours), Stretch and Push clicked (their colours on it), a worst frame's button
+#      clicked (the frame changes), off by a click and by ctrl+z (the session as before); ctrl+s
 #      during a long run saves the user's scene (checked headless) and the run goes on; ctrl+z
 #      during a run cancels it, leaving nothing
 #
@@ -15,7 +18,8 @@
 #
 # Outputs in out/e2e/ (cleaned first): logs/, build/*.zip, home/ (the isolated HOME), scene.blend,
 # skirt.pc2, report.json, result.blend, gui.blend, gui.pc2, panel.png, panel_click.png, after.png,
-# progress.png (best effort), gui_result.json.
+# progress.png (best effort), preview_frame{3,7,11}.png, preview_{scale,stretch,push,worst_frame}.png,
+# preview_readme.png (the README's picture), gui_result.json.
 # Exit 0 only if every check passed; otherwise "e2e: FAIL: ..." and exit 1.
 #
 # Environment:
@@ -348,7 +352,7 @@ say "$(grep -h '^ok:' "$LOGS/foreign-check.log")"
 step "4. GUI under Xvfb: sidebar tab, a real click on Retarget, screenshots"
 rc=0
 HOME="$E2E_HOME" "$CHROOT_RUN" env LIBGL_ALWAYS_SOFTWARE=1 \
-    xvfb-run -a -s '-screen 0 1280x800x24 -nolisten tcp' \
+    xvfb-run -a -s '-screen 0 1280x1024x24 -nolisten tcp' \
     python3 "$E2E/gui_driver.py" "$OUT/gui.blend" "$OUT" 2>&1 | tee "$LOGS/gui-driver.log" || rc=$?
 [[ -f "$OUT/gui.log" ]] && cp "$OUT/gui.log" "$LOGS/gui.log"
 [[ $rc -eq 0 ]] || { [[ -f "$LOGS/gui.log" ]] && show_log gui; die "the GUI run failed (exit $rc; $OUT/failure.png shows the screen)"; }
@@ -362,7 +366,8 @@ run_logged saved-mid-run blender_home -b "$OUT/mid_run.blend" --python-exit-code
     || { show_log saved-mid-run; die "the .blend saved with ctrl+s during a run is not the user's scene (see above)"; }
 assert_clean saved-mid-run
 say "$(grep -h 'E2E-SAVED' "$LOGS/saved-mid-run.log")"
-for png in panel.png panel_click.png after.png; do
+for png in panel.png panel_click.png after.png preview_frame3.png preview_frame7.png preview_frame11.png \
+        preview_scale.png preview_stretch.png preview_push.png preview_worst_frame.png preview_readme.png; do
     [[ "$(head -c 8 "$OUT/$png" | od -An -tx1 | tr -d ' \n')" == 89504e470d0a1a0a ]] \
         || die "$OUT/$png is not a PNG"
 done
@@ -377,6 +382,15 @@ print(f"e2e: ok: clicked Retarget at {r['click']} (tabs via ctrl+Tab: {' > '.joi
       f"'{v['target']}' plays {v['modifier_filepath']} "
       f"(matches within {max(v['playback_error'].values()):.1e}); "
       f"GUI timings {', '.join(f'{k} {s:.1f} s' for k, s in r['timings'].items())}")
+p = r["preview"]
+print(f"e2e: ok: Live Preview clicked on; timeline clicks to frames {', '.join(map(str, p['frames']))}: the cloth moved "
+      f"{100 * p['moved_m']:.1f} cm ({p['pixels_changed']} pixels), the distance colours on it "
+      f"({', '.join(str(f['counts']['distance']) for f in p['frames'].values())} pixels), the preview in "
+      f"{', '.join('{:.0f}'.format(f['ms']) for f in p['frames'].values())} ms; the scale typed from 3 to 6 cm "
+      f"moved their median hue from {p['scale_hue'][0]:.0f} to {p['scale_hue'][1]:.0f} degrees; Stretch and Push clicked: "
+      f"{p['stretch']['stretch']} and {p['push']['push']} pixels of their colours, "
+      f"{p['stretch']['distance']} and {p['push']['distance']} of the distance's left; the worst frame's button "
+      f"went to frame {p['worst_frame_clicked']}; off by a click and by ctrl+z: {p['off']}")
 EOF
-ok "screenshots: $OUT/panel.png, $OUT/panel_click.png (the button found), $OUT/after.png$(
+ok "screenshots: $OUT/panel.png, $OUT/panel_click.png (the button found), $OUT/after.png, $OUT/preview_*.png$(
     [[ -f "$OUT/progress.png" ]] && printf ', %s (status bar while running)' "$OUT/progress.png")"
