@@ -335,7 +335,7 @@ def main(argv: list[str]) -> int:
     import bpy
 
     import cloth_retarget
-    from bench import crowd, shape_key_playback
+    from bench import crowd, preview_latency, shape_key_playback
     from demo.__main__ import cached_scene
     from demo.makehuman import default_cache_dir
 
@@ -403,6 +403,7 @@ def main(argv: list[str]) -> int:
                                                 "playback": playback, "crowd": crowd_figures}, indent=2, default=str))
     print_table(throughput, rows, memory, playback)
     crowd.print_figures(crowd_figures)
+    preview_latency.print_figures(preview_latency.measure())
     cloth_retarget.unregister()
     return 0
 

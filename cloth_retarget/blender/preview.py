@@ -260,7 +260,7 @@ class Preview:
         self.result = self.retargeter.frame(source_body.world, source_cloth.world, surface)
         # The run's distances are exact only near the body (lower bounds further out, which is all
         # penetration needs): the colours need them all.
-        distance = surface.sample(self.result.cloth)[2]
+        distance = surface.sample(self.result.cloth, self.result.nearest_triangle)[2]
         self.quality = VertexQuality.of(self.result.cloth, distance, self.result.transferred,
                                         source_cloth.world, self._topology.edges, self._length_scale)
         self.frame, self.problem = frame, ""

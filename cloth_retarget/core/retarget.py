@@ -67,6 +67,8 @@ class FrameResult:
     body_oriented_target: np.ndarray  #: (N, 3)
     #: (N, 3) the transferred cloth before step 6 (how far step 6 moved each vertex: the preview)
     transferred: np.ndarray | None = None
+    #: (N,) each vertex's nearest body triangle at its last exact query: a hint for more queries
+    nearest_triangle: np.ndarray | None = None
 
 
 class MotionSmoothing:
@@ -230,7 +232,7 @@ class Retargeter:
         transferred = bo_target + details
         cloth, signed, inside_before = self.resolve(transferred, target_body, lengths)
         clock.lap("body_collision")
-        return FrameResult(cloth, signed, inside_before, source.body_oriented, bo_target, transferred)
+        return FrameResult(cloth, signed, inside_before, source.body_oriented, bo_target, transferred, self._hint)
 
     def details(self, source_cloth: np.ndarray, bo_source: np.ndarray, bo_target: np.ndarray) -> np.ndarray:
         """Steps 4-5: the source's detail vectors (N, 3) as the target gets them, before any
