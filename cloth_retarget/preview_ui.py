@@ -86,8 +86,8 @@ class CLOTHRETARGET_PT_preview(_Sidebar, bpy.types.Panel):
         on = shown is not None and shown.scene == context.scene
         layout.operator("cloth_retarget.preview", text="Live Preview On" if on else "Live Preview",
                         icon="HIDE_OFF" if on else "HIDE_ON", depress=on)
-        if preview.problem():
-            layout.label(text=preview.problem(), icon="ERROR")
+        if preview.problem():  # a frame it cannot show, or why it is off
+            layout.label(text=preview.problem(), icon="ERROR" if on else "INFO")
         layout.row().prop(settings, "preview_measure", expand=True)
         item = measure(settings.preview_measure)
         scale = layout.column()

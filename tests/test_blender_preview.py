@@ -252,6 +252,7 @@ def test_undo_and_loading_turn_it_off_and_leftovers_are_swept(captured, tmp_path
     preview.HANDLERS["load_pre"]()
     assert preview.active() is None
     bpy.ops.wm.open_mainfile(filepath=path)  # load_post sweeps
+    assert not preview.problem(), "another file: the last one's news is not shown"
     loaded = snapshot()
     before["scene"] = loaded["scene"] = None
     assert loaded == before

@@ -422,6 +422,13 @@ def _sweep(*_args) -> None:
     sweep()
 
 
+@persistent
+def _loaded(*_args) -> None:
+    global _problem
+    _problem = ""  # another file: why the last one's preview went off is no news here
+    sweep()
+
+
 def sweep() -> list[str]:
     """Remove what a preview left in the data (an undo step taken, or a file autosaved, while it
     was on) and put back what it changed, as its marker says; the names removed. Nothing while
@@ -460,7 +467,7 @@ HANDLERS = {
     "load_pre": _turn_off("loading a file"),
     "undo_post": _sweep,
     "redo_post": _sweep,
-    "load_post": _sweep,
+    "load_post": _loaded,
 }
 
 
