@@ -344,7 +344,7 @@ def problem() -> str:
 def start(scene: bpy.types.Scene) -> Preview:
     """Turn the preview on for ``scene`` (off first, if it was on) and show the current frame."""
     global _preview, _problem
-    stop()
+    _close()
     try:
         preview = Preview(scene)
     except RetargetError as error:
@@ -361,6 +361,12 @@ def start(scene: bpy.types.Scene) -> Preview:
 
 def stop(why: str = "") -> None:
     """Turn the preview off: the scene as it was before (``why``: the panel says why it went off)."""
+    _close(why)
+    if bpy.app.timers.is_registered(_tick):  # bpy 4.2 crashes at exit on a timer left registered
+        bpy.app.timers.unregister(_tick)
+
+
+def _close(why: str = "") -> None:
     global _preview, _problem
     preview, _preview, _problem = _preview, None, why
     if preview is not None:
@@ -373,17 +379,16 @@ def _run_going_on() -> bool:
 
 
 def _tick() -> float | None:
-    if _preview is None:
-        return None
-    if _run_going_on():
-        return TICK
-    try:
-        _preview.refresh()
-    except RetargetError as error:  # a new start failed: the panel says why
-        stop(str(error))
-    except ReferenceError:
-        stop("an input object was deleted")
-    return TICK
+    """Every TICK seconds while the preview is on: follow the settings. (It goes off by returning
+    None: a timer does not unregister itself.)"""
+    if _preview is not None and not _run_going_on():
+        try:
+            _preview.refresh()
+        except RetargetError as error:  # a new start failed: the panel says why
+            _close(str(error))
+        except ReferenceError:
+            _close("an input object was deleted")
+    return TICK if _preview is not None else None
 
 
 @persistent
