@@ -335,3 +335,18 @@ def test_the_retarget_button_lists_the_worst_frames(captured):
     assert not any(worst_frames_store.load(bpy.context.scene).values())
     assert bpy.ops.cloth_retarget.retarget() == {"FINISHED"}
     assert worst_frames_store.load(bpy.context.scene)["stretch"]
+
+
+def test_frame_handlers_are_there_only_while_the_preview_is_on(captured):
+    """Off, a frame change runs none of the preview's code (and a headless run's SIGTERM, which
+    Blender would swallow in a handler, reaches the command)."""
+    def ours():
+        return [handler for name in ("frame_change_post", "depsgraph_update_post")
+                for handler in getattr(bpy.app.handlers, name) if handler.__module__ == preview.__name__]
+    assert ours() == []
+    preview.start(bpy.context.scene)
+    assert len(ours()) == 2
+    preview.start(bpy.context.scene)  # again: not twice
+    assert len(ours()) == 2
+    preview.stop()
+    assert ours() == []

@@ -352,6 +352,7 @@ def start(scene: bpy.types.Scene) -> Preview:
         raise
     _preview, _problem = preview, ""
     pipeline._ACTIVE.append(preview)  # a save suspends it as it does runs
+    _add_handlers(WHILE_ON)
     if not bpy.app.timers.is_registered(_tick):
         bpy.app.timers.register(_tick, first_interval=TICK)
     if bpy.context.scene == scene:
@@ -369,6 +370,7 @@ def stop(why: str = "") -> None:
 def _close(why: str = "") -> None:
     global _preview, _problem
     preview, _preview, _problem = _preview, None, why
+    _remove_handlers(WHILE_ON)
     if preview is not None:
         pipeline._ACTIVE.remove(preview)
         preview.suspend()
@@ -464,9 +466,15 @@ def sweep() -> list[str]:
     return removed
 
 
-HANDLERS = {
+#: Handlers there only while the preview is on: a frame change costs nothing otherwise, and a
+#: signal that arrives in a handler is lost to Blender's handler call (a headless run's SIGTERM).
+WHILE_ON = {
     "frame_change_post": _on_frame_change,
     "depsgraph_update_post": _on_depsgraph_update,
+}
+
+#: Handlers there while the add-on is: the preview off before undo and loading, leftovers swept.
+HANDLERS = {
     "undo_pre": _turn_off("undo"),
     "redo_pre": _turn_off("redo"),
     "load_pre": _turn_off("loading a file"),
@@ -476,14 +484,22 @@ HANDLERS = {
 }
 
 
+def _add_handlers(handlers: dict) -> None:
+    for name, handler in handlers.items():
+        if handler not in getattr(bpy.app.handlers, name):
+            getattr(bpy.app.handlers, name).append(handler)
+
+
+def _remove_handlers(handlers: dict) -> None:
+    for name, handler in handlers.items():
+        if handler in getattr(bpy.app.handlers, name):
+            getattr(bpy.app.handlers, name).remove(handler)
+
+
 def register_handlers() -> None:
-    for name, handler in HANDLERS.items():
-        getattr(bpy.app.handlers, name).append(handler)
+    _add_handlers(HANDLERS)
 
 
 def unregister_handlers() -> None:
     stop()
-    for name, handler in HANDLERS.items():
-        handlers = getattr(bpy.app.handlers, name)
-        if handler in handlers:
-            handlers.remove(handler)
+    _remove_handlers(HANDLERS)
