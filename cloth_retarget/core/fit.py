@@ -1,0 +1,400 @@
+"""Fitting: the target cloth made from the source cloth and both bodies at the rest frame.
+
+With no target cloth given, the garment is carried from the source body onto the target body:
+
+1. **Correspondence**: where each source body vertex lies on the target body, its *image*
+   (M_s, 3). Bodies with one mesh (one character reshaped): the target's own vertices. Bodies
+   with different meshes: the source body is first aligned with the target (each vertex moved
+   by the bones it is skinned to, from their source to their target rest frames, where both
+   have armatures with bones of the same names, :func:`align_by_bones`; else by the bodies'
+   extents, :func:`align_by_extents`), then moved onto the target's surface by nearest points
+   whose moves are smoothed over the source mesh (:func:`match_surface`).
+2. **Maps**: at each cloth vertex, the affine map that best takes the source body near it onto
+   its image (moving least squares, :func:`local_maps`). Smooth; a body moved, scaled or turned
+   about the up direction gives the cloth moved, scaled or turned alike; and the ease between
+   cloth and body grows and shrinks with the body around it.
+3. **Resting and hanging** (:func:`carry`): where the cloth rests on the body (within a few
+   times the source cloth's own closest distance to it, :func:`support`) it goes where its map
+   takes it. Where it hangs away from the body, it hangs from there: its edges keep their
+   source directions, stretched and turned as the body under the resting cloth is overall
+   (one affine fit over all of it, kept upright: :func:`upright`), so that a skirt's hem hangs
+   down as the source's does instead of being turned and sheared by the far body parts nearest
+   to it. Positions are solved for in least squares over both (:func:`solve_positions`).
+4. **Pins**: pinned vertices go where the source binding puts them on the image of the body
+   (the same body triangles, at the source's distance from them scaled as the map scales the
+   cloth there), and stay there.
+5. **Out of the body, lengths kept**: vertices closer than the clearance (the source cloth's own
+   smallest distance to its body, scaled as the garment is, at least :data:`MIN_CLEARANCE`)
+   are pushed out, then edge-length passes restore the *graded* lengths (the source's rest
+   lengths as steps 3-4 change them), with pushes back onto the contact planes between them
+   and an exact push-out after each round.
+
+All positions in world space, scene units. Nearest-point queries come from outside (Blender's
+BVH tree in the add-on, the exact brute force in tests) through :class:`~.collision.BodySurface`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .binding import Binding
+from .body_oriented import body_oriented_cloth
+from .collision import BodySurface, Proximity, push_onto_contact_planes, push_out_of_body
+from .mesh import edge_lengths, vertex_normals
+from .strain import EdgeLengths, NeighborMean
+
+#: The fitted cloth keeps at least this distance from the target body (scene units), whatever
+#: the source cloth's own smallest distance to its body is.
+MIN_CLEARANCE = 1e-3
+#: Source body vertices whose images define the map at a cloth vertex (the nearest ones).
+MAP_NEIGHBOURS = 48
+#: How strongly a map's linear part is held to a rotation and uniform scale, relative to the
+#: mean spread of its neighbourhood: decides the directions a flat patch of body cannot (its
+#: normal), and barely moves the others.
+MAP_REGULARISATION = 0.05
+#: A cloth vertex rests on the body up to this many times the source cloth's smallest distance
+#: to its body, and hangs from this many on (smoothly between).
+SUPPORT_DISTANCES = (2.0, 5.0)
+#: How strongly a resting vertex is held where its map takes it, against its edges' directions
+#: (an edge weighs 1); a pinned vertex this many times more where the binding puts it.
+ANCHOR_WEIGHT = 10.0
+PIN_WEIGHT = 100.0
+#: Conjugate-gradient iterations placing the cloth (:func:`solve_positions`).
+SOLVE_ITERATIONS = 2000
+#: Rounds of edge-length passes, each followed by pushes out of the body.
+RELAX_ROUNDS = 12
+#: Accelerated edge-length passes per round.
+RELAX_PASSES = 10
+#: Vertices within this many clearances of the body get a contact plane in the passes.
+CONTACT_MARGIN = 2.0
+#: Nearest-point steps of the surface matching, each with the smoothing passes of its move.
+MATCH_SMOOTHING = (40, 20, 10, 5, 2)
+#: A match whose normals differ by more than this (cosine below) is not trusted: its move comes
+#: from its neighbours' (it found the wrong side of a thin part, say).
+MATCH_NORMAL_AGREEMENT = 0.3
+#: Bytes of the (rows, body vertices) distance blocks of the neighbour search.
+_CHUNK_BYTES = 32 * 2**20
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """The fitted cloth and what it says of itself (world space, scene units)."""
+
+    cloth: np.ndarray  #: (N, 3)
+    graded_lengths: np.ndarray  #: (E,) the edge lengths the relaxation restores
+    clearance: float  #: the distance kept from the target body
+    signed_distance: np.ndarray  #: (N,) of the fitted cloth to the target body
+    #: for the report: stretch (mean |len / graded - 1|), smallest distance, pinned, size ratio
+    facts: dict = field(default_factory=dict)
+
+
+# --- 1. correspondence -------------------------------------------------------------------------
+
+
+def align_by_extents(points: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """``points`` (M, 3) moved and scaled, axis by axis, so that the bounding box of ``source``
+    (M_s, 3) lands on that of ``target`` (M_t, 3): for bodies standing the same way."""
+    low, high = source.min(axis=0), source.max(axis=0)
+    target_low, target_high = target.min(axis=0), target.max(axis=0)
+    scale = (target_high - target_low) / np.maximum(high - low, 1e-12)
+    return target_low + (points - low) * scale
+
+
+def bone_transforms(source_frames: np.ndarray, target_frames: np.ndarray, source_lengths: np.ndarray,
+                    target_lengths: np.ndarray) -> np.ndarray:
+    """(B, 4, 4): for each bone, the map from its source frame to its target frame, scaled by
+    the ratio of its lengths. Frames (B, 4, 4) are rigid (a rotation, and the bone's head as
+    origin) in world space; lengths (B,) in scene units."""
+    scale = target_lengths / np.maximum(source_lengths, 1e-12)
+    scaled = target_frames.copy()
+    scaled[:, :3, :3] *= scale[:, None, None]
+    return scaled @ np.linalg.inv(source_frames)
+
+
+def align_by_bones(points: np.ndarray, weights: np.ndarray, transforms: np.ndarray) -> np.ndarray:
+    """``points`` (M, 3) moved by the blend (linear blend skinning) of the bone ``transforms``
+    (B, 4, 4) with their skin ``weights`` (M, B); rows are normalised, a row without weight
+    keeps its point (the caller aligns those otherwise)."""
+    total = weights.sum(axis=1)
+    blend = (weights / np.maximum(total, 1e-12)[:, None]) @ transforms[:, :3, :].reshape(len(transforms), 12)
+    blend = blend.reshape(-1, 3, 4)
+    moved = np.einsum("mij,mj->mi", blend[:, :, :3], points) + blend[:, :, 3]
+    return np.where((total > 0)[:, None], moved, points)
+
+
+def match_surface(aligned: np.ndarray, triangles: np.ndarray, edges: np.ndarray, target: BodySurface,
+                  smoothing: tuple[int, ...] = MATCH_SMOOTHING) -> tuple[np.ndarray, np.ndarray]:
+    """The image on the ``target`` surface of each vertex of a mesh (``triangles`` (T, 3),
+    ``edges`` (E, 2)) already ``aligned`` (M, 3) with it.
+
+    Each step moves every vertex towards its nearest target point, the moves smoothed over the
+    mesh in ``smoothing[i]`` passes (a non-rigid registration, from coarse to fine), trusting
+    only matches whose normals agree; a last step lands every trusted vertex on its nearest
+    point. Returns the images (M, 3) and which vertices were trusted (M,) bool.
+    """
+    mean = NeighborMean(edges, len(aligned))
+    points = aligned.copy()
+    hint = None
+    trusted = np.ones(len(points), dtype=bool)
+    for passes in (*smoothing, 0):
+        nearest, normal, _, hint = target.sample(points, hint)
+        trusted = np.einsum("ij,ij->i", vertex_normals(points, triangles), normal) > MATCH_NORMAL_AGREEMENT
+        move = np.concatenate([(nearest - points) * trusted[:, None], trusted[:, None].astype(float)], axis=1)
+        for _ in range(passes):  # (move, weight) together: an untrusted vertex takes its neighbours'
+            move = 0.5 * (move + mean(move))
+        points = points + (move[:, :3] / np.maximum(move[:, 3:], 1e-6) if passes else move[:, :3])
+    return points, trusted
+
+
+# --- 2. maps -----------------------------------------------------------------------------------
+
+
+def nearest_vertices(points: np.ndarray, positions: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``count`` vertices of ``positions`` (M, 3) nearest to each point (N, 3), nearest first:
+    indices (N, count) and distances (N, count)."""
+    count = min(count, len(positions))
+    indices = np.empty((len(points), count), dtype=np.int64)
+    distances = np.empty((len(points), count))
+    squared = np.einsum("ij,ij->i", positions, positions)
+    rows = max(1, _CHUNK_BYTES // (8 * max(len(positions), 1)))
+    for start in range(0, len(points), rows):
+        block = points[start:start + rows]
+        # |p - q|^2 from one matrix product: no (rows, M, 3) temporary
+        d2 = np.maximum(np.einsum("ij,ij->i", block, block)[:, None] + squared[None, :] - 2.0 * block @ positions.T,
+                        0.0)
+        part = (np.argpartition(d2, count - 1, axis=1)[:, :count] if count < len(positions)
+                else np.broadcast_to(np.arange(len(positions)), d2.shape))
+        near = np.take_along_axis(d2, part, axis=1)
+        order = np.argsort(near, axis=1, kind="stable")
+        indices[start:start + rows] = np.take_along_axis(part, order, axis=1)
+        distances[start:start + rows] = np.sqrt(np.take_along_axis(near, order, axis=1))
+    return indices, distances
+
+
+def map_neighbours(points: np.ndarray, anchors: np.ndarray, neighbours: int = MAP_NEIGHBOURS
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The anchors (N, K) that define the map at each point, and their weights (N, K) (see
+    :func:`local_maps`)."""
+    index, distance = nearest_vertices(points, anchors, neighbours + 1)
+    far = distance[:, -1:]
+    index, distance = index[:, :-1], distance[:, :-1]
+    weight = (1.0 - (distance / np.maximum(far, 1e-12)) ** 2) ** 2
+    weight = weight + 1e-9 * (weight.sum(axis=1, keepdims=True) == 0)  # all equally far: equal weights
+    return index, weight / weight.sum(axis=1, keepdims=True)
+
+
+def local_maps(points: np.ndarray, anchors: np.ndarray, images: np.ndarray, neighbours: int = MAP_NEIGHBOURS,
+               regularisation: float = MAP_REGULARISATION,
+               near: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """At each of ``points`` (N, 3), the affine map (N, 3, 4) nearest (weighted least squares)
+    to taking its ``neighbours`` nearest ``anchors`` (M, 3) (the source body's vertices) to their
+    ``images`` (M, 3): ``x' = map[:, :, :3] @ x + map[:, :, 3]``.
+
+    The anchors weigh ``(1 - (d / d_far)^2)^2``, ``d_far`` the distance of the next nearest
+    anchor (so the map changes continuously when the neighbours do); the linear part is held
+    towards the neighbourhood's best rotation and uniform scale by ``regularisation`` (which
+    decides the directions a flat neighbourhood leaves open). A similarity (rotation, uniform
+    scale, move) of the anchors is reproduced exactly, any other affine map up to the
+    regularisation. ``near``: :func:`map_neighbours`, when already known.
+    """
+    index, weight = near if near is not None else map_neighbours(points, anchors, neighbours)
+    source, target = anchors[index], images[index]  # (N, K, 3)
+    source_mean = np.einsum("nk,nki->ni", weight, source)
+    target_mean = np.einsum("nk,nki->ni", weight, target)
+    x, y = source - source_mean[:, None], target - target_mean[:, None]
+    cxx = np.einsum("nk,nki,nkj->nij", weight, x, x)
+    cyx = np.einsum("nk,nki,nkj->nij", weight, y, x)
+    # the best rotation and uniform scale (Umeyama), towards which the linear part is held
+    u, sigma, vt = np.linalg.svd(cyx)
+    flip = np.ones((len(points), 3))
+    flip[:, 2] = np.sign(np.linalg.det(u @ vt))
+    rotation = u @ (flip[:, :, None] * vt)
+    spread = np.trace(cxx, axis1=1, axis2=2)
+    scale = np.einsum("ni,ni->n", sigma, flip) / np.maximum(spread, 1e-24)
+    damping = (regularisation * spread / 3.0 + 1e-24)[:, None, None]
+    linear = (cyx + damping * scale[:, None, None] * rotation) @ np.linalg.inv(cxx + damping * np.eye(3))
+    offset = target_mean - np.einsum("nij,nj->ni", linear, source_mean)
+    return np.concatenate([linear, offset[:, :, None]], axis=2)
+
+
+def apply_maps(maps: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Each point (N, 3) through its own affine map (N, 3, 4)."""
+    return np.einsum("nij,nj->ni", maps[:, :, :3], points) + maps[:, :, 3]
+
+
+def polar_stretch(linear: np.ndarray) -> np.ndarray:
+    """The symmetric stretch ``S`` (..., 3, 3) of linear maps ``L = R S`` (..., 3, 3), ``R`` a
+    rotation: what a map does to lengths and angles, without its turn."""
+    _, sigma, vt = np.linalg.svd(linear)
+    return np.einsum("...ji,...j,...jk->...ik", vt, sigma, vt)
+
+
+def affine_fit(anchors: np.ndarray, images: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The linear part (3, 3) of the affine map that best takes ``anchors`` (M, 3) to ``images``
+    (M, 3), weighted by ``weights`` (M,) (least squares)."""
+    total = max(float(weights.sum()), 1e-300)
+    source_mean, target_mean = weights @ anchors / total, weights @ images / total
+    x, y = anchors - source_mean, images - target_mean
+    cxx, cyx = (x * weights[:, None]).T @ x, (y * weights[:, None]).T @ x
+    return cyx @ np.linalg.pinv(cxx, rcond=1e-9)
+
+
+def upright(linear: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """The part (3, 3) of a linear map (3, 3) that keeps the ``up`` direction (3,) up: its turn
+    about ``up`` only, and its stretch without what it couples between ``up`` and across it.
+    What hangs down under gravity still hangs down, and what is level stays level, whichever way
+    the body leans; a body turned about ``up`` turns it."""
+    up = up / np.linalg.norm(up)
+    across = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]  # (3, 2): a basis across up
+    u, _, vt = np.linalg.svd(across.T @ linear @ across)
+    if np.linalg.det(u @ vt) < 0:
+        u[:, -1] *= -1.0  # a turn, not a mirror
+    turn = across @ (u @ vt) @ across.T + np.outer(up, up)
+    stretch = polar_stretch(linear)
+    level = across @ across.T
+    return turn @ (level @ stretch @ level + float(up @ stretch @ up) * np.outer(up, up))
+
+
+# --- 3. resting and hanging --------------------------------------------------------------------
+
+
+def support(distance: np.ndarray, near: float, far: float) -> np.ndarray:
+    """How much (N,) each cloth vertex rests on the body, by its distance (N,) from it: 1 up to
+    ``near``, 0 from ``far`` on, smoothly between."""
+    t = np.clip((distance - near) / max(far - near, 1e-12), 0.0, 1.0)
+    return 1.0 - t * t * (3.0 - 2.0 * t)
+
+
+def solve_positions(edges: np.ndarray, vectors: np.ndarray, anchored: np.ndarray, weight: np.ndarray,
+                    start: np.ndarray, iterations: int = SOLVE_ITERATIONS) -> np.ndarray:
+    """Positions (N, 3) whose edges (E, 2) are nearest to ``vectors`` (E, 3) (``x_j - x_i`` for
+    edge ``(i, j)``) while each vertex is held near ``anchored`` (N, 3) by its ``weight`` (N,):
+    least squares, by conjugate gradients (Jacobi preconditioned) from ``start`` (N, 3). Some
+    weight must be positive, or the positions are free to move as a whole."""
+    count = len(start)
+    i, j = edges[:, 0], edges[:, 1]
+    diagonal = (np.bincount(edges.ravel(), minlength=count) + weight)[:, None]
+
+    def apply(x: np.ndarray) -> np.ndarray:  # (graph Laplacian + weights) x, all three axes at once
+        return diagonal * x - np.stack([np.bincount(i, x[j, a], count) + np.bincount(j, x[i, a], count)
+                                        for a in range(3)], axis=1)
+
+    rhs = weight[:, None] * anchored + np.stack(
+        [np.bincount(j, vectors[:, a], count) - np.bincount(i, vectors[:, a], count) for a in range(3)], axis=1)
+    x = start.copy()
+    residual = rhs - apply(x)
+    preconditioned = residual / diagonal
+    direction = preconditioned
+    product_before = np.vdot(residual, preconditioned)
+    tolerance = 1e-24 * max(np.vdot(rhs, rhs), 1e-300)
+    for _ in range(iterations):
+        if np.vdot(residual, residual) <= tolerance:
+            break
+        applied = apply(direction)
+        step = product_before / max(np.vdot(direction, applied), 1e-300)
+        x += step * direction
+        residual -= step * applied
+        preconditioned = residual / diagonal
+        product = np.vdot(residual, preconditioned)
+        direction = preconditioned + (product / max(product_before, 1e-300)) * direction
+        product_before = product
+    return x
+
+
+def carry(source_cloth: np.ndarray, cloth_edges: np.ndarray, maps: np.ndarray, supported: np.ndarray,
+          hanging: np.ndarray, anchored: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The cloth (N, 3) where its vertices' ``maps`` (N, 3, 4) take it where it rests on the body
+    (``supported`` (N,) 1), hanging from there where it does not (0): there each edge keeps its
+    source direction, turned and stretched by ``hanging`` (3, 3). ``anchored`` (N, 3) holds the
+    vertices where it is not NaN (pinned ones) there. Returns the cloth and its graded edge
+    vectors (E, 3): the edges as resting and hanging want them."""
+    i, j = cloth_edges[:, 0], cloth_edges[:, 1]
+    mapped = apply_maps(maps, source_cloth)
+    rests = (0.5 * (supported[i] + supported[j]))[:, None]
+    vectors = rests * (mapped[j] - mapped[i]) + (1.0 - rests) * (source_cloth[j] - source_cloth[i]) @ hanging.T
+    weight = ANCHOR_WEIGHT * supported + 1e-9  # a cloth resting nowhere is still placed
+    target = mapped
+    if anchored is not None:
+        held = ~np.isnan(anchored[:, 0])
+        weight = np.where(held, ANCHOR_WEIGHT * PIN_WEIGHT, weight)
+        target = np.where(held[:, None], anchored, mapped)
+    return solve_positions(cloth_edges, vectors, target, weight, target), vectors
+
+
+# --- 4-5. the whole fit ------------------------------------------------------------------------
+
+
+def rest_clearance(source_signed_distance: np.ndarray, size_ratio: float = 1.0) -> float:
+    """The distance a fitted cloth keeps from the target body: the source cloth's smallest
+    distance to its body (N,), scaled as the garment is (``size_ratio``, target over source),
+    at least :data:`MIN_CLEARANCE`."""
+    return max(float(np.min(source_signed_distance, initial=np.inf)) * size_ratio, MIN_CLEARANCE)
+
+
+def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np.ndarray,
+              body_image: np.ndarray, body_triangles: np.ndarray, source_surface: BodySurface,
+              target: BodySurface, pinned: np.ndarray | None = None, pin_binding: Binding | None = None,
+              clearance: float | None = None, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> FitResult:
+    """The target cloth for ``source_cloth`` (N, 3) with ``cloth_edges`` (E, 2).
+
+    ``source_body`` (M, 3) and ``body_image`` (M, 3): the source body's vertices and where they
+    lie on the target body (the target's own vertices when the bodies share their mesh, else see
+    :func:`match_surface`); ``body_triangles`` (T, 3) the source body's; ``source_surface`` the
+    source body with its nearest-point query, ``target`` the target body (its own mesh) with
+    its. ``pinned`` (N,) bool and ``pin_binding`` (the pinned vertices, in order, bound to the
+    source body) put the pinned vertices where the source's are on the body. ``clearance``:
+    the distance kept from the target body (default :func:`rest_clearance`); ``up`` (3,) the
+    direction against gravity, along which hanging cloth hangs.
+    """
+    count = len(source_cloth)
+    fixed = pinned if pinned is not None and pinned.any() else None
+    near = map_neighbours(source_cloth, source_body)
+    maps = local_maps(source_cloth, source_body, body_image, near=near)
+    distance = source_surface.sample(source_cloth)[2]
+    closest = max(float(np.min(distance, initial=np.inf)), MIN_CLEARANCE)
+    supported = support(distance, *(closest * factor for factor in SUPPORT_DISTANCES))
+    anchored = None
+    if fixed is not None:
+        supported[fixed] = 1.0
+        coords = pin_binding.coords.copy()  # the distance from the body scaled as the map scales there
+        coords[..., 2] *= np.cbrt(np.abs(np.linalg.det(maps[fixed, :, :3])))[:, None]
+        anchored = np.full((count, 3), np.nan)
+        anchored[fixed] = body_oriented_cloth(replace(pin_binding, coords=coords), body_image, body_triangles)
+    # hanging cloth: turned and stretched as the body under the resting cloth is (one affine fit
+    # over all of it: exact for an affine change of the body), upright
+    index, weight = near
+    rests = supported if supported.any() else np.ones(count)
+    under = np.bincount(index.ravel(), (weight * rests[:, None]).ravel(), len(source_body))
+    hanging = upright(affine_fit(source_body, body_image, under), up)
+    carried, vectors = carry(source_cloth, cloth_edges, maps, supported, hanging, anchored)
+    graded = np.linalg.norm(vectors, axis=1)
+    if fixed is not None:  # between two pinned vertices: the lengths the body gives them
+        both = fixed[cloth_edges].all(axis=1)
+        graded[both] = edge_lengths(carried, cloth_edges[both])
+    size_ratio = float(np.exp(np.mean(np.log(np.maximum(graded, 1e-12) /
+                                             np.maximum(edge_lengths(source_cloth, cloth_edges), 1e-12)))))
+    if clearance is None:
+        clearance = rest_clearance(distance, size_ratio)
+    clearances = np.full(count, clearance)
+    proximity = Proximity(target, carried)
+    inside_before = int(np.count_nonzero(proximity.signed < 0))
+    cloth = push_out_of_body(carried, proximity, clearances)
+    edges = EdgeLengths(cloth_edges, count, fixed)
+    margin = CONTACT_MARGIN * clearance
+    for _ in range(RELAX_ROUNDS):
+        cloth = edges.project_accelerated(cloth, graded, RELAX_PASSES)
+        cloth = push_onto_contact_planes(cloth, proximity, clearances, margin)
+        cloth = push_out_of_body(cloth, proximity, clearances)
+    signed = proximity.update(cloth, np.inf)  # exact everywhere
+    facts = {
+        "clearance": clearance,
+        "stretch": float(np.mean(np.abs(edge_lengths(cloth, cloth_edges) / np.maximum(graded, 1e-12) - 1.0))),
+        "min_distance": float(np.min(signed, initial=np.inf)),
+        "inside_before": inside_before,
+        "pinned": int(np.count_nonzero(fixed)) if fixed is not None else 0,
+        "resting": float(np.mean(supported)),
+        "size_ratio": size_ratio,
+    }
+    return FitResult(cloth, graded, clearance, signed, facts)
