@@ -1,4 +1,5 @@
-"""Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Clear.
+"""Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Clear, and Fit
+Target Cloth.
 
 Bake and Retarget run frame by frame from a timer, with progress in the status bar and Esc to
 stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background mode.
@@ -14,7 +15,7 @@ import time
 import bpy
 from bpy.app.handlers import persistent
 
-from .blender import pipeline
+from .blender import fitting, pipeline
 from .blender.pipeline import RetargetError, Task
 from .core.options import ROLE_NAMES
 
@@ -68,6 +69,37 @@ class CLOTHRETARGET_OT_bind(bpy.types.Operator):
             self.report({"WARNING"}, warning)
         self.report({"INFO"}, f"Bound {stored.source.num_vertices} cloth vertices at frame "
                               f"{stored.rest_frame} in {time.perf_counter() - started:.2f} s{note}")
+        return {"FINISHED"}
+
+
+class CLOTHRETARGET_OT_fit(bpy.types.Operator):
+    """Make the target cloth from the source cloth, the source body and the target body at the rest frame (a new object, or the fitted one remade)"""
+
+    bl_idname = "cloth_retarget.fit"
+    bl_label = "Fit Target Cloth"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        if _running:
+            cls.poll_message_set("A Cloth Retarget run is going on: wait, or press Esc to stop it")
+            return False
+        settings = context.scene.cloth_retarget
+        missing = [name.replace("_", " ") for name in fitting.FIT_ROLES if getattr(settings, name) is None]
+        if missing:
+            cls.poll_message_set(f"Pick the {', '.join(missing)} first")
+            return False
+        return True
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        try:
+            obj, report = fitting.fit_from_scene(context.scene)
+        except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
+            return _report_failure(self, error)
+        facts = report.facts
+        self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
+                              f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from the body, "
+                              f"stretch {100 * facts['stretch']:.2f} %")
         return {"FINISHED"}
 
 
@@ -262,4 +294,4 @@ def unregister_handlers() -> None:
 
 
 CLASSES = (CLOTHRETARGET_OT_bind, CLOTHRETARGET_OT_bake, CLOTHRETARGET_OT_retarget,
-           CLOTHRETARGET_OT_clear)
+           CLOTHRETARGET_OT_clear, CLOTHRETARGET_OT_fit)

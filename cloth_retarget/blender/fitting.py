@@ -1,0 +1,298 @@
+"""Fit Target Cloth: a target cloth made from the source cloth and both bodies at the rest frame
+(the geometry is core/fit.py's), as a new object dressed on the target body.
+
+The new object is a copy of the source cloth's mesh (its UVs, materials and vertex groups, so a
+pin group or skin weights carry over), without modifiers, shape keys or animation, placed as the
+target body is (same parent, same transform) and linked into the target body's collection. It is
+marked as fitted (:data:`FITTED_KEY`): fitting again under its name replaces its mesh, while an
+object the user made is never replaced. Nothing else in the scene changes (the rest frame is
+evaluated as every run does it, evaluation.py).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+from ..core import fit
+from ..core.binding import bind
+from ..core.checks import first_non_finite
+from ..core.collision import BodySurface
+from ..core.mesh import to_local
+from ..core.options import BindOptions
+from ..core.topology import Topology
+from .evaluation import Evaluation
+from .mesh_io import MeshSample, evaluated_mesh, read_topology
+from .pipeline import RetargetError
+from .proximity import BVHNearestTriangles
+
+#: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
+FITTED_KEY = "cloth_retarget_fitted"
+#: The roles a fit reads.
+FIT_ROLES = ("source_body", "source_cloth", "target_body")
+LABELS = {"source_body": "source body", "source_cloth": "source cloth", "target_body": "target body"}
+
+
+@dataclass
+class FitReport:
+    """What a fit did, for the report and the panel's message."""
+
+    name: str  #: the fitted object
+    vertices: int
+    rest_frame: int
+    correspondence: str  #: "same mesh", "bones" or "extents" (see core/fit.py)
+    seconds: float
+    facts: dict = field(default_factory=dict)  #: core.fit.FitResult.facts, and matched bones
+
+    def as_dict(self) -> dict:
+        return {"object": self.name, "vertices": self.vertices, "rest_frame": self.rest_frame,
+                "correspondence": self.correspondence, "seconds": self.seconds, **self.facts}
+
+
+@dataclass
+class _Rest:
+    """One object's evaluated mesh at the rest frame."""
+
+    sample: MeshSample
+    topology: Topology
+    surface: BodySurface | None = None
+
+
+def default_name(source_cloth: bpy.types.Object, target_body: bpy.types.Object) -> str:
+    return f"{source_cloth.name} on {target_body.name}"
+
+
+def is_fitted(obj: bpy.types.Object | None) -> bool:
+    return obj is not None and FITTED_KEY in obj.keys()
+
+
+def check_name(name: str) -> None:
+    """Raise unless a fit may create or replace an object called ``name``."""
+    if not name:
+        raise RetargetError("the fitted target cloth needs a name")
+    existing = bpy.data.objects.get(name)
+    if existing is not None and not is_fitted(existing):
+        raise RetargetError(f"an object named '{name}' exists and was not made by a fit: give the fitted "
+                            "target cloth another name")
+
+
+def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object], rest_frame: int, name: str,
+                     pin_group: str = "", bind_options: BindOptions = BindOptions(), match_surfaces: bool = False
+                     ) -> tuple[bpy.types.Object, FitReport]:
+    """Make (or remake) the fitted target cloth ``name`` from ``objects`` (by role: source body,
+    source cloth, target body) at ``rest_frame``; :class:`RetargetError` names a bad input.
+    ``match_surfaces``: match the bodies by their surfaces even when they share their mesh (to
+    see what a body of another mesh would get)."""
+    started = time.perf_counter()
+    _check_objects(objects)
+    check_name(name)
+    source_cloth = objects["source_cloth"]
+    if pin_group and pin_group not in source_cloth.vertex_groups:
+        raise RetargetError(f"source cloth '{source_cloth.name}' has no vertex group '{pin_group}'")
+    with Evaluation(scene, dict(objects)) as evaluation:
+        depsgraph = evaluation.go(rest_frame)
+        rest = {role: _read(evaluation.object(role), depsgraph, role, rest_frame, objects[role]) for role in FIT_ROLES}
+        source, target, cloth = rest["source_body"], rest["target_body"], rest["source_cloth"]
+        correspondence, facts = "same mesh", {}
+        same_mesh = not match_surfaces and np.array_equal(source.topology.triangles, target.topology.triangles)
+        if same_mesh:
+            image = target.sample.world
+        else:
+            image, correspondence, facts = _match(objects, evaluation, depsgraph, source, target)
+        pinned = _pinned(source_cloth, pin_group, len(cloth.sample.world))
+        pin_binding = None
+        if pinned is not None and pinned.any():
+            query = source.surface.nearest_triangles
+            candidates, _ = query.binding_candidates(cloth.sample.world[pinned], bind_options.control_faces,
+                                                     bind_options.max_distance)
+            pin_binding = bind(cloth.sample.world[pinned], source.sample.world, source.topology.triangles,
+                               bind_options, candidates)
+        result = fit.fit_cloth(cloth.sample.world, cloth.topology.edges, source.sample.world, image,
+                               source.topology.triangles, source.surface, target.surface, pinned, pin_binding)
+        # placed as the target body is: its vertices in the body's space at the rest frame
+        local = to_local(result.cloth, target.sample.matrix)
+        obj = _make_object(name, source_cloth, evaluation.object("source_cloth").evaluated_get(depsgraph),
+                           depsgraph, objects["target_body"], local, cloth.topology, rest_frame)
+    report = FitReport(obj.name, len(result.cloth), rest_frame, correspondence, time.perf_counter() - started,
+                       {**result.facts, **facts})
+    return obj, report
+
+
+def fit_from_scene(scene: bpy.types.Scene) -> tuple[bpy.types.Object, FitReport]:
+    """The panel's Fit Target Cloth: fit from the scene's Cloth Retarget settings (objects, rest
+    frame, pin group, binding options) and make the result the target cloth. A target cloth
+    that a fit made is remade under its name; otherwise a new object is named after the source
+    cloth and the target body."""
+    from ..core.options import option_specs, options_from  # noqa: PLC0415
+
+    settings = scene.cloth_retarget
+    objects = {role: getattr(settings, role) for role in FIT_ROLES}
+    _check_objects(objects)
+    try:
+        bind_options = options_from({spec.name: getattr(settings, spec.name) for spec in option_specs()})[0]
+    except ValueError as error:
+        raise RetargetError(str(error)) from None
+    current = settings.target_cloth
+    name = current.name if is_fitted(current) else default_name(objects["source_cloth"], objects["target_body"])
+    obj, report = fit_target_cloth(scene, objects, settings.rest_frame, name, settings.pin_group, bind_options)
+    settings.target_cloth = obj
+    return obj, report
+
+
+def _check_objects(objects: dict[str, bpy.types.Object]) -> None:
+    seen: dict[str, str] = {}
+    for role in FIT_ROLES:
+        obj = objects.get(role)
+        if obj is None:
+            raise RetargetError(f"no {LABELS[role]} set")
+        if obj.type != "MESH":
+            raise RetargetError(f"{LABELS[role]} '{obj.name}' is not a mesh (it is a {obj.type.lower()})")
+        if obj.name in seen:
+            raise RetargetError(f"'{obj.name}' is both the {seen[obj.name]} and the {LABELS[role]}")
+        seen[obj.name] = LABELS[role]
+
+
+def _read(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, role: str, frame: int,
+          user_object: bpy.types.Object) -> _Rest:
+    mesh = evaluated_mesh(obj, depsgraph)
+    who = f"{LABELS[role]} '{user_object.name}'"
+    if not len(mesh.vertices) or not len(mesh.polygons):
+        raise RetargetError(f"{who} has no faces at the rest frame {frame}")
+    sample, topology = MeshSample.read(obj, depsgraph), read_topology(mesh)
+    bad = first_non_finite(sample.world)
+    if bad is not None:
+        raise RetargetError(f"{who} has a coordinate that is not a finite number at frame {frame} (vertex {bad})")
+    surface = None
+    if role != "source_cloth":
+        query = BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix)
+        surface = BodySurface(sample.world, topology.triangles, query)
+    return _Rest(sample, topology, surface)
+
+
+def _match(objects: dict[str, bpy.types.Object], evaluation: Evaluation, depsgraph: bpy.types.Depsgraph,
+           source: _Rest, target: _Rest) -> tuple[np.ndarray, str, dict]:
+    """Bodies with different meshes: the source body's image on the target's surface, aligned by
+    the bones both armatures have (by name), or else by the bodies' extents."""
+    bones = _bone_alignment(objects["source_body"], objects["target_body"], depsgraph, len(source.sample.world))
+    if bones is not None:
+        weights, transforms, names = bones
+        aligned = fit.align_by_bones(source.sample.world, weights, transforms)
+        unweighted = weights.sum(axis=1) <= 0
+        if unweighted.any():  # vertices no shared bone moves: by the extents
+            aligned[unweighted] = fit.align_by_extents(source.sample.world[unweighted], source.sample.world,
+                                                       target.sample.world)
+        how, facts = "bones", {"bones": len(names)}
+    else:
+        aligned = fit.align_by_extents(source.sample.world, source.sample.world, target.sample.world)
+        how, facts = "extents", {}
+    image, trusted = fit.match_surface(aligned, source.topology.triangles, source.topology.edges, target.surface)
+    facts["matched"] = float(np.mean(trusted))
+    return image, how, facts
+
+
+def armature_of(body: bpy.types.Object) -> bpy.types.Object | None:
+    """The armature deforming ``body`` (its first enabled Armature modifier's), if any."""
+    for modifier in body.modifiers:
+        if modifier.type == "ARMATURE" and modifier.show_viewport and modifier.object is not None:
+            return modifier.object
+    return None
+
+
+def _bone_frames(armature: bpy.types.Object, depsgraph: bpy.types.Depsgraph, names: list[str]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """World frames (B, 4, 4) (rotation, head) and lengths (B,) of the posed bones ``names``."""
+    evaluated = armature.evaluated_get(depsgraph)
+    world = np.array(evaluated.matrix_world)
+    frames, lengths = np.zeros((len(names), 4, 4)), np.zeros(len(names))
+    for index, bone_name in enumerate(names):  # once per bone
+        pose_bone = evaluated.pose.bones[bone_name]
+        matrix = world @ np.array(pose_bone.matrix)
+        axes = np.linalg.norm(matrix[:3, :3], axis=0)
+        frames[index, :3, :3] = matrix[:3, :3] / np.maximum(axes, 1e-12)
+        frames[index, :3, 3] = matrix[:3, 3]
+        frames[index, 3, 3] = 1.0
+        lengths[index] = pose_bone.length * axes[1]  # a bone runs along its y axis
+    return frames, lengths
+
+
+def _bone_alignment(source_body: bpy.types.Object, target_body: bpy.types.Object, depsgraph: bpy.types.Depsgraph,
+                    count: int) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
+    """Skin weights (M, B) of the source body and bone transforms (B, 4, 4) source -> target for
+    the bones both armatures have and the source body is skinned to; None if there are none
+    (or the evaluated source body no longer has its mesh's vertices)."""
+    source_rig, target_rig = armature_of(source_body), armature_of(target_body)
+    if source_rig is None or target_rig is None or len(source_body.data.vertices) != count:
+        return None
+    shared = [bone.name for bone in source_rig.data.bones if bone.name in target_rig.data.bones]
+    groups = {group.index: group.name for group in source_body.vertex_groups if group.name in shared}
+    names = sorted(set(groups.values()))
+    if not names:
+        return None
+    column = {index: names.index(name) for index, name in groups.items()}
+    weights = np.zeros((count, len(names)))
+    for vertex in source_body.data.vertices:  # once per fit; there is no bulk read of weights
+        for element in vertex.groups:
+            if element.group in column:
+                weights[vertex.index, column[element.group]] = element.weight
+    source_frames, source_lengths = _bone_frames(source_rig, depsgraph, names)
+    target_frames, target_lengths = _bone_frames(target_rig, depsgraph, names)
+    return weights, fit.bone_transforms(source_frames, target_frames, source_lengths, target_lengths), names
+
+
+def group_weights(obj: bpy.types.Object, group_name: str, count: int) -> np.ndarray:
+    """The weights (N,) of ``obj``'s vertex group ``group_name`` (0 where a vertex is not in it)."""
+    if len(obj.data.vertices) != count:
+        raise RetargetError(f"vertex group '{group_name}' is on the mesh before modifiers, which has "
+                            f"{len(obj.data.vertices)} vertices, not {count}")
+    index = obj.vertex_groups[group_name].index
+    weights = np.zeros(count)
+    for vertex in obj.data.vertices:  # once per fit; there is no bulk read of weights
+        for element in vertex.groups:
+            if element.group == index:
+                weights[vertex.index] = element.weight
+    return weights
+
+
+def _pinned(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
+    """Vertices (N,) with more than half weight in the pin group, as the retarget takes them."""
+    return group_weights(cloth, group_name, count) > 0.5 if group_name else None
+
+
+def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types.Object,
+                 depsgraph: bpy.types.Depsgraph, target_body: bpy.types.Object, local: np.ndarray,
+                 topology: Topology, rest_frame: int) -> bpy.types.Object:
+    """The fitted object ``name``, placed as ``target_body`` is (same parent, same transform),
+    with vertices ``local`` (N, 3) in its space: a new one, or the fitted one of that name with
+    its mesh replaced."""
+    base = source_cloth.data
+    if len(base.vertices) == topology.num_vertices and len(base.polygons) == len(topology.polygon_sizes):
+        mesh = base.copy()  # the source's own mesh: UVs, materials, vertex groups as the user made them
+    else:  # modifiers before the cloth change its mesh: the evaluated one, with all its layers
+        mesh = bpy.data.meshes.new_from_object(evaluated, preserve_all_data_layers=True, depsgraph=depsgraph)
+    mesh.name = name
+    existing = bpy.data.objects.get(name)
+    if existing is not None:  # a fitted object (see check_name): its mesh is replaced, the rest kept
+        old = existing.data
+        existing.data = mesh
+        if old.users == 0:
+            bpy.data.meshes.remove(old)
+        obj = existing
+    else:
+        obj = bpy.data.objects.new(name, mesh)
+        for group in source_cloth.vertex_groups:  # the mesh brings the weights (and the names, in 4.x)
+            if group.name not in obj.vertex_groups:
+                obj.vertex_groups.new(name=group.name)
+        collections = target_body.users_collection or (bpy.context.scene.collection,)
+        collections[0].objects.link(obj)
+    if mesh.shape_keys is not None:
+        obj.shape_key_clear()
+    mesh.vertices.foreach_set("co", local.astype(np.float32).ravel())
+    mesh.update()
+    obj.parent, obj.parent_type, obj.parent_bone = target_body.parent, target_body.parent_type, target_body.parent_bone
+    obj.matrix_parent_inverse = target_body.matrix_parent_inverse.copy()
+    obj.matrix_basis = target_body.matrix_basis.copy()
+    obj[FITTED_KEY] = {"source_cloth": source_cloth.name, "target_body": target_body.name, "rest_frame": rest_frame}
+    return obj

@@ -1,0 +1,170 @@
+"""Fit Target Cloth in Blender (blender/fitting.py, the operator): a new target cloth object made
+from the source cloth and both bodies at the rest frame."""
+
+import bpy
+import numpy as np
+import pytest
+
+import blender_scene
+from cloth_retarget.blender import fitting
+from cloth_retarget.blender.pipeline import RetargetError
+from cloth_retarget.core.mesh import edge_lengths, unique_edges
+
+#: The test scene's target capsule: radius and height (blender_scene.build).
+CHILD_RADIUS, CHILD_HEIGHT = 0.11, 1.0
+
+
+@pytest.fixture
+def objects(addon):
+    built = blender_scene.build(simulated=True)
+    return {role: built[role] for role in fitting.FIT_ROLES}
+
+
+def coordinates(obj):
+    return np.array([vertex.co[:] for vertex in obj.data.vertices])
+
+
+def world(obj):
+    return coordinates(obj) @ np.array(obj.matrix_world)[:3, :3].T + np.array(obj.matrix_world)[:3, 3]
+
+
+def polygons(obj):
+    return [tuple(polygon.vertices) for polygon in obj.data.polygons]
+
+
+def test_a_fit_makes_a_new_object_of_the_source_cloths_mesh_and_changes_nothing_else(objects):
+    source = objects["source_cloth"]
+    source.data.uv_layers.new(name="UVMap")
+    source.data.materials.append(bpy.data.materials.new("Cotton"))
+    before = {obj.name: (coordinates(obj).tobytes() if obj.type == "MESH" else None, len(obj.modifiers))
+              for obj in bpy.data.objects}
+    frame = bpy.context.scene.frame_current
+    obj, report = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
+    assert obj.name == "Fitted Skirt" and report.vertices == len(source.data.vertices)
+    assert polygons(obj) == polygons(source), "the same mesh: vertex for vertex, face for face"
+    assert [g.name for g in obj.vertex_groups] == [g.name for g in source.vertex_groups]
+    assert obj.data.uv_layers.keys() == ["UVMap"] and obj.data.materials[0].name == "Cotton"
+    assert len(obj.modifiers) == 0 and obj.data.shape_keys is None
+    assert obj.users_collection == objects["target_body"].users_collection
+    assert report.correspondence == "bones", "both capsules have the bones hips and chest"
+    after = {o.name: (coordinates(o).tobytes() if o.type == "MESH" else None, len(o.modifiers))
+             for o in bpy.data.objects if o is not obj}
+    assert after == before and bpy.context.scene.frame_current == frame
+    assert len(bpy.data.scenes) == 1
+
+
+def test_the_fitted_cloth_is_outside_the_target_body_graded_as_the_body_is(objects):
+    obj, report = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
+    fitted = world(obj)
+    # the capsule is an ellipsoid (its equation; its facets lie within 1 % of it)
+    half = CHILD_HEIGHT / 2
+    inside = (fitted[:, 0] / CHILD_RADIUS) ** 2 + (fitted[:, 1] / CHILD_RADIUS) ** 2 + ((fitted[:, 2] - half) / half) ** 2
+    assert inside.min() > 1.02
+    # edge lengths: the source's as the capsules' proportions scale them, within twice the
+    # source cloth's own mean strain over its simulation
+    source = objects["source_cloth"]
+    edges = unique_edges(np.array(polygons(source)))
+    graded = edge_lengths(world(source) * np.array([CHILD_RADIUS / 0.16, CHILD_RADIUS / 0.16, CHILD_HEIGHT / 1.6]), edges)
+    strain = np.mean(np.abs(edge_lengths(fitted, edges) / graded - 1))
+    scene, rest = bpy.context.scene, edge_lengths(world(source), edges)
+    own = []
+    for frame in range(*blender_scene.FRAMES):
+        scene.frame_set(frame)
+        mesh = source.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        own.append(np.mean(np.abs(edge_lengths(np.array([v.co[:] for v in mesh.vertices]), edges) / rest - 1)))
+    scene.frame_set(1)
+    assert strain <= 2 * np.mean(own)
+    # the pinned ring is on the body where the source's is: at the hips, the same share of the height up
+    pinned = fitting.group_weights(source, "pin", len(fitted)) > 0.5
+    assert np.allclose(fitted[pinned, 2] / CHILD_HEIGHT, world(source)[pinned, 2] / 1.6, atol=0.01)
+
+
+@pytest.mark.parametrize("remesh", ["REMESH", "DECIMATE", "SUBSURF"])
+def test_a_remeshed_target_body_gives_the_same_cloth_within_3_mm(objects, remesh):
+    scene = bpy.context.scene
+    original, _ = fitting.fit_target_cloth(scene, objects, 1, "Fitted Skirt", "pin")
+    body = objects["target_body"]
+    copy = body.copy()
+    copy.data = body.data.copy()
+    copy.name = f"{body.name} {remesh.lower()}"
+    scene.collection.objects.link(copy)
+    modifier = copy.modifiers.new(remesh, remesh)  # after the Armature: the posed body remeshed
+    if remesh == "REMESH":
+        modifier.mode, modifier.voxel_size = "VOXEL", 0.01
+    elif remesh == "DECIMATE":
+        modifier.ratio = 0.5
+    evaluated = copy.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    assert len(evaluated.vertices) != len(body.data.vertices)
+    remeshed, report = fitting.fit_target_cloth(scene, {**objects, "target_body": copy}, 1, "Fitted again", "pin")
+    assert np.linalg.norm(world(remeshed) - world(original), axis=1).mean() < 0.003
+
+
+def test_fitting_again_remakes_the_fitted_object_but_never_a_users_own(objects):
+    scene = bpy.context.scene
+    first, _ = fitting.fit_target_cloth(scene, objects, 1, "Fitted Skirt", "pin")
+    old_mesh, meshes = first.data.as_pointer(), len(bpy.data.meshes)
+    again, _ = fitting.fit_target_cloth(scene, objects, 2, "Fitted Skirt", "pin")
+    assert again == first and again.data.as_pointer() != old_mesh, "the same object, a new mesh"
+    assert len(bpy.data.meshes) == meshes, "the old mesh is gone"
+    assert len([o for o in bpy.data.objects if o.name.startswith("Fitted Skirt")]) == 1
+    with pytest.raises(RetargetError, match="'Skirt.child' exists and was not made by a fit"):
+        fitting.fit_target_cloth(scene, objects, 1, "Skirt.child", "pin")
+    with pytest.raises(RetargetError, match="has no vertex group 'belt'"):
+        fitting.fit_target_cloth(scene, objects, 1, "Fitted Skirt", "belt")
+
+
+def test_the_panels_button_fits_and_picks_the_result_as_target_cloth(objects, tmp_path):
+    blender_scene.configure({**objects, "target_cloth": None}, str(tmp_path / "out.pc2"), pin_group="pin")
+    assert bpy.ops.cloth_retarget.fit() == {"FINISHED"}
+    settings = bpy.context.scene.cloth_retarget
+    assert settings.target_cloth.name == "Skirt on Child"
+    assert bpy.ops.cloth_retarget.fit() == {"FINISHED"}, "again: the fitted one is remade"
+    assert settings.target_cloth.name == "Skirt on Child" and "Skirt on Child.001" not in bpy.data.objects
+    assert bpy.ops.cloth_retarget.retarget() == {"FINISHED"}  # and it can be retargeted onto
+    settings.target_body = None
+    assert not bpy.ops.cloth_retarget.fit.poll()
+
+
+def makehuman_scene():
+    """The demo's woman in its skirt and its man, at rest (no simulation): one body mesh, rigged."""
+    from demo import makehuman as mh
+    from demo.blender_objects import add_pin_group, add_skinning, new_armature, new_mesh, new_object
+    from demo.fitting import fit_skirt
+    from demo.scene import CHARACTERS
+    from demo.skirt import skirt_topology
+
+    mh.fetch_assets()
+    blender_scene.empty_scene()
+    collection = bpy.context.scene.collection
+    made = {}
+    for name in ("Woman", "Man"):
+        character = mh.build_character(**vars(CHARACTERS[name]))
+        rig = new_armature(f"{name} Rig", character.skeleton, collection)
+        body = new_object(name, new_mesh(name, character.body.vertices, character.body.faces), collection)
+        add_skinning(body, rig, character.body_weights)
+        made[name] = body
+        if name == "Woman":
+            knee = float(np.mean([character.skeleton.head(f"lowerleg01.{s}")[2] for s in "LR"]))
+            skirt = fit_skirt(character, skirt_topology(character.skirt, knee), 1)
+            cloth = new_object("Woman Skirt", new_mesh("Woman Skirt", skirt.vertices, skirt.faces), collection)
+            add_pin_group(cloth, skirt.pin)
+            made["skirt"] = cloth
+    return {"source_body": made["Woman"], "source_cloth": made["skirt"], "target_body": made["Man"]}
+
+
+def test_on_the_demos_bodies_a_remeshed_target_gives_the_same_cloth_within_3_mm(addon):
+    objects = makehuman_scene()
+    scene = bpy.context.scene
+    body = objects["target_body"]
+    copy = body.copy()
+    copy.data = body.data.copy()
+    scene.collection.objects.link(copy)
+    copy.modifiers.new("Decimate", "DECIMATE").ratio = 0.3
+    same, same_report = fitting.fit_target_cloth(scene, objects, 1, "Fit by mesh", "pin")
+    surfaces, _ = fitting.fit_target_cloth(scene, objects, 1, "Fit by surface", "pin", match_surfaces=True)
+    remeshed, report = fitting.fit_target_cloth(scene, {**objects, "target_body": copy}, 1, "Fit remeshed", "pin")
+    assert same_report.correspondence == "same mesh" and report.correspondence == "bones"
+    assert np.linalg.norm(world(remeshed) - world(surfaces), axis=1).mean() < 0.003
+    # the bodies' own correspondence (one mesh) places the skirt otherwise than matching their
+    # surfaces does: MakeHuman slides the man's skin along his hips (see the README)
+    assert np.linalg.norm(world(remeshed) - world(same), axis=1).mean() < 0.04
