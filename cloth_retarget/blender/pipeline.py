@@ -175,6 +175,8 @@ class Inputs:
         self.rest: dict[str, MeshSample] = {}
         self.pinned: np.ndarray | None = None
         self.warnings: list[str] = []
+        self.drape: dict = {}  #: what the drape did, when the options ask for it (drape.py)
+        self.undraped: dict[str, MeshSample] = {}  #: the cloths' rest shapes the drape replaced
 
     def __enter__(self) -> Inputs:
         job = self.job
@@ -183,6 +185,9 @@ class Inputs:
         _ACTIVE.append(self.evaluation)
         try:
             self._read_rest()
+            if job.options.drape:  # the settled shapes replace the cloths' rest shapes (issue 14)
+                from .drape import drape_rest
+                self.drape = drape_rest(self)
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -373,6 +378,7 @@ class RunReport:
     seconds: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)  #: work done, all frames (nearest-point queries)
     processes: int = 1  #: processes the frames were computed in
+    drape: dict = field(default_factory=dict)  #: what the drape did to the rest shapes (drape.py)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -417,6 +423,7 @@ class _Run:
             bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach},
             warnings=list(inputs.warnings),
         )
+        self.report.drape = dict(inputs.drape)
         self.caches: list[ShapeKeyCache] = []
         self.counts: defaultdict[str, int] = defaultdict(int)
         rest = inputs.rest
@@ -496,7 +503,7 @@ class _Frames:
         self.retargeter = make_retargeter(inputs, binding)
 
     def quality(self) -> QualityAccumulator:
-        rest = self.inputs.rest
+        rest = {**self.inputs.rest, **self.inputs.undraped}  # stretch against the cloths' own rest lengths
         return QualityAccumulator(
             self.inputs.topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
             body_height(rest["target_body"].world), body_height(rest["source_body"].world),

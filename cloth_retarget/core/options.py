@@ -132,6 +132,33 @@ class RetargetOptions:
         20, "Strain Passes", "Accelerated passes moving edge lengths towards the source's at that "
         "frame, scaled to the target garment (no rubber stretch), with pushes onto the contact "
         "planes between them; 0 is the paper's method", step="collision", minimum=0, maximum=200)
+    # The drape (issue 14): the rest shapes the binding and the steps above start from.
+    drape: bool = option(
+        False, "Drape", "Settle both cloths on their bodies at the rest pose with Blender's cloth solver "
+        "first, and retarget against the settled shapes: only the source's motion is carried over, the "
+        "target keeps its own drape", step="drape")
+    drape_hanging: float = option(
+        0.3, "Drape Where Hanging", "Fraction of the drape taken where a cloth hangs away from its body "
+        "(where it rests on it, all of it): a swinging part's drape at rest is a poorer guess of the "
+        "shape it swings about", step="drape", minimum=0.0, maximum=1.0)
+    drape_frames: int = option(
+        40, "Drape Frames", "Frames the cloth solver settles each cloth for", step="drape", minimum=1,
+        maximum=1000)
+    drape_quality: int = option(
+        5, "Drape Quality", "Solver steps per frame of the drape, where the source cloth has no cloth "
+        "modifier (else all its settings are used)", step="drape", minimum=1, maximum=80)
+    drape_mass: float = option(
+        0.3, "Drape Mass", "Mass of a cloth vertex in the drape, where the source cloth has no cloth "
+        "modifier", step="drape", minimum=0.001, maximum=10.0, unit="kg")
+    drape_stiffness: float = option(
+        15.0, "Drape Stiffness", "Tension, compression and shear stiffness of the drape, where the "
+        "source cloth has no cloth modifier", step="drape", minimum=0.0, maximum=10000.0)
+    drape_bending: float = option(
+        0.5, "Drape Bending", "Bending stiffness of the drape, where the source cloth has no cloth "
+        "modifier", step="drape", minimum=0.0, maximum=10000.0)
+    drape_distance: float = option(
+        0.004, "Drape Distance", "Collision distance of the cloth in the drape, where the source cloth "
+        "has no cloth modifier", step="drape", minimum=0.0001, maximum=1.0, unit="m")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,273 @@
+"""Drape: a cloth settled on its body at the rest pose by Blender's own cloth solver.
+
+:func:`settle` simulates, in a temporary scene of its own, a copy of the cloth (its positions at
+the rest frame, its pinned vertices held) for some frames on a still copy of its body (the body
+as it is at the rest frame, a collider), and returns where the cloth came to rest. The cloth
+settings are the source cloth's cloth modifier's where it has one, else the drape options'
+(the panel shows their defaults); a body with a Collision modifier keeps its thickness and
+friction. Everything made is removed again (new objects each time: a freed bake would keep
+serving its old frames from memory); the user's scene is not touched.
+
+:func:`drape_rest` is the hook for a run: both cloths settled, source and target alike, and put
+in place of the rest shapes the binding and the retargeter use, so that the details carry only
+the source's motion and the target keeps its own drape (all of the drape where a cloth rests on
+its body, a part of it where it hangs: core/drape.py).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+
+from ..core.collision import BodySurface
+from ..core.drape import blend_drape, drape_fractions
+from ..core.mesh import to_local, to_world
+from ..core.topology import Topology
+from .proximity import BVHNearestTriangles
+
+SCENE_NAME = ".Cloth Retarget drape"
+PIN_GROUP = ".cloth_retarget_pin"
+#: Outer thickness (scene units) of a body that has no Collision modifier of its own.
+BODY_THICKNESS = 0.001
+#: Settled shapes kept for the inputs they were made from (a Bind and a Retarget in a row).
+_SETTLED: dict[str, np.ndarray] = {}
+_SETTLED_KEPT = 8
+
+
+@dataclass(frozen=True)
+class DrapeSettings:
+    """The cloth solver's settings for a drape: the drape options' or a cloth modifier's."""
+
+    frames: int
+    quality: int
+    mass: float
+    stiffness: float  #: tension, compression and shear
+    bending: float
+    distance: float  #: the cloth's collision distance
+    modifier: bpy.types.ClothModifier | None = None  #: copy every setting of this one instead
+
+    def key(self) -> str:
+        """What decides the result (for the cache of settled shapes)."""
+        if self.modifier is None:
+            return repr((self.frames, self.quality, self.mass, self.stiffness, self.bending, self.distance))
+        values = [self.frames]
+        for settings in (self.modifier.settings, self.modifier.collision_settings):
+            values += [(p.identifier, getattr(settings, p.identifier)) for p in _copyable(settings)]
+        return repr(values)
+
+
+def cloth_modifier(obj: bpy.types.Object) -> bpy.types.ClothModifier | None:
+    for modifier in obj.modifiers:
+        if modifier.type == "CLOTH":
+            return modifier
+    return None
+
+
+def settings_for(cloth: bpy.types.Object, options) -> DrapeSettings:
+    """The drape's settings: ``cloth``'s cloth modifier's if it has one, else ``options``'
+    (core.options.RetargetOptions' drape fields)."""
+    return DrapeSettings(options.drape_frames, options.drape_quality, options.drape_mass, options.drape_stiffness,
+                         options.drape_bending, options.drape_distance, cloth_modifier(cloth))
+
+
+def settle(scene: bpy.types.Scene, positions: np.ndarray, topology: Topology, body: np.ndarray,
+           body_topology: Topology, settings: DrapeSettings, pin_weights: np.ndarray | None = None,
+           body_collision: bpy.types.CollisionSettings | None = None, natural: np.ndarray | None = None
+           ) -> np.ndarray:
+    """Where a cloth at ``positions`` (N, 3, world space) with ``topology`` comes to rest on a
+    still body at ``body`` (M, 3, world) after ``settings.frames`` frames of Blender's cloth
+    solver; vertices with ``pin_weights`` (N,) are pinned as a cloth's pin group pins them.
+
+    The cloth's springs are as long as its edges in ``natural`` (N, 3) (its mesh as made, before
+    any simulation), else as in ``positions``: the solver takes the shape it gets for unstretched
+    otherwise, so a cloth that has settled already would sag again. (Through the cloth's rest
+    shape key, which Blender 4.2 ignores: there a settled source cloth sags again. A simulation
+    whose rest frame is its first, as the demo's, starts from its mesh as made: the same.)"""
+    key = _key(positions, topology, body, body_topology, settings, pin_weights, body_collision, scene, natural)
+    if key in _SETTLED:
+        return _SETTLED[key].copy()
+    drape_scene = bpy.data.scenes.new(SCENE_NAME)
+    made: list[bpy.types.ID] = []
+    try:
+        drape_scene.frame_start, drape_scene.frame_end = 1, settings.frames + 1
+        drape_scene.render.fps, drape_scene.render.fps_base = scene.render.fps, scene.render.fps_base
+        drape_scene.gravity = scene.gravity
+        drape_scene.use_gravity = scene.use_gravity
+        drape_scene.unit_settings.scale_length = scene.unit_settings.scale_length
+        collider = _object(drape_scene, made, "body", body, body_topology)
+        collider.modifiers.new("Collision", "COLLISION")
+        _copy_collision(body_collision, collider.collision)
+        cloth = _object(drape_scene, made, "cloth", positions, topology)
+        modifier = cloth.modifiers.new("Cloth", "CLOTH")
+        _configure(modifier, settings, cloth, pin_weights)
+        if natural is not None and not np.array_equal(natural, positions):
+            cloth.shape_key_add(name="Basis")  # the start: the positions given
+            rest = cloth.shape_key_add(name="Natural", from_mix=False)
+            rest.data.foreach_set("co", natural.astype(np.float32).ravel())
+            modifier.settings.rest_shape_key = rest  # the springs' lengths
+        for frame in range(1, settings.frames + 2):  # the solver steps frame after frame from its start
+            drape_scene.frame_set(frame)
+        evaluated = cloth.evaluated_get(drape_scene.view_layers[0].depsgraph)
+        buffer = np.empty(len(positions) * 3, dtype=np.float32)
+        evaluated.data.attributes["position"].data.foreach_get("vector", buffer)
+        settled = buffer.reshape(-1, 3).astype(np.float64)  # the objects stand at the origin: world space
+    finally:
+        for datablock in made:
+            if isinstance(datablock, bpy.types.Object):
+                bpy.data.objects.remove(datablock)
+        for datablock in made:
+            if isinstance(datablock, bpy.types.Mesh):
+                bpy.data.meshes.remove(datablock)
+        bpy.data.scenes.remove(drape_scene)
+    if len(_SETTLED) >= _SETTLED_KEPT:
+        _SETTLED.pop(next(iter(_SETTLED)))
+    _SETTLED[key] = settled.copy()
+    return settled
+
+
+def _key(*parts) -> str:
+    digest = hashlib.sha256()
+    for part in parts:
+        if isinstance(part, np.ndarray):
+            digest.update(np.ascontiguousarray(part).tobytes())
+        elif isinstance(part, Topology):
+            digest.update(part.corner_vertices.tobytes() + part.polygon_sizes.tobytes())
+        elif isinstance(part, DrapeSettings):
+            digest.update(part.key().encode())
+        elif isinstance(part, bpy.types.CollisionSettings):
+            digest.update(repr([getattr(part, p.identifier) for p in _copyable(part)]).encode())
+        elif part is None:
+            digest.update(b"none")
+        elif isinstance(part, bpy.types.Scene):
+            digest.update(repr((tuple(part.gravity), part.use_gravity, part.render.fps, part.render.fps_base,
+                                part.unit_settings.scale_length)).encode())
+        else:
+            digest.update(repr(part).encode())
+    return digest.hexdigest()
+
+
+def _object(scene: bpy.types.Scene, made: list, name: str, positions: np.ndarray, topology: Topology
+            ) -> bpy.types.Object:
+    """A mesh object of ``topology`` at ``positions`` (world space), linked into ``scene``."""
+    mesh = bpy.data.meshes.new(f"{SCENE_NAME} {name}")
+    made.append(mesh)
+    mesh.vertices.add(len(positions))
+    mesh.vertices.foreach_set("co", positions.astype(np.float32).ravel())
+    mesh.loops.add(len(topology.corner_vertices))
+    mesh.loops.foreach_set("vertex_index", topology.corner_vertices.astype(np.int32))
+    mesh.polygons.add(len(topology.polygon_sizes))
+    starts = np.concatenate([[0], np.cumsum(topology.polygon_sizes)[:-1]]).astype(np.int32)
+    mesh.polygons.foreach_set("loop_start", starts)
+    mesh.update(calc_edges=True)
+    obj = bpy.data.objects.new(f"{SCENE_NAME} {name}", mesh)
+    made.insert(0, obj)  # objects go before their meshes
+    scene.collection.objects.link(obj)
+    return obj
+
+
+def _mesh_positions(mesh: bpy.types.Mesh) -> np.ndarray:
+    buffer = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", buffer)
+    return buffer.reshape(-1, 3).astype(np.float64)
+
+
+def _copyable(settings: bpy.types.bpy_struct) -> list:
+    """The settings' plain properties (numbers, flags, choices) that can be set."""
+    return [p for p in settings.bl_rna.properties
+            if not p.is_readonly and p.type in {"BOOLEAN", "INT", "FLOAT", "ENUM"} and p.identifier != "rna_type"
+            and not getattr(p, "is_array", False)]
+
+
+def _copy(source: bpy.types.bpy_struct, target: bpy.types.bpy_struct) -> None:
+    for prop in _copyable(source):
+        setattr(target, prop.identifier, getattr(source, prop.identifier))
+
+
+def _copy_collision(source: bpy.types.CollisionSettings | None, target: bpy.types.CollisionSettings) -> None:
+    if source is not None:
+        _copy(source, target)
+    else:
+        target.thickness_outer = BODY_THICKNESS
+
+
+def _configure(modifier: bpy.types.ClothModifier, settings: DrapeSettings, cloth: bpy.types.Object,
+               pin_weights: np.ndarray | None) -> None:
+    cloth_settings, collision = modifier.settings, modifier.collision_settings
+    if settings.modifier is not None:
+        _copy(settings.modifier.settings, cloth_settings)
+        _copy(settings.modifier.collision_settings, collision)
+        cloth_settings.effector_weights.gravity = settings.modifier.settings.effector_weights.gravity
+    else:
+        cloth_settings.quality = settings.quality
+        cloth_settings.mass = settings.mass
+        cloth_settings.tension_stiffness = cloth_settings.compression_stiffness = settings.stiffness
+        cloth_settings.shear_stiffness = settings.stiffness
+        cloth_settings.bending_stiffness = settings.bending
+        collision.distance_min = settings.distance
+    collision.use_collision = True
+    collision.collection = None  # every collider of the drape's scene: the body
+    if pin_weights is not None and np.any(pin_weights > 0):
+        group = cloth.vertex_groups.new(name=PIN_GROUP)
+        for weight in np.unique(pin_weights[pin_weights > 0]):  # one call per distinct weight
+            group.add(np.flatnonzero(pin_weights == weight).tolist(), float(weight), "REPLACE")
+        cloth_settings.vertex_group_mass = PIN_GROUP
+    else:
+        cloth_settings.vertex_group_mass = ""
+    modifier.point_cache.frame_start = 1
+    modifier.point_cache.frame_end = settings.frames + 1
+
+
+def drape_rest(inputs) -> dict:
+    """Settle both cloths of a run's :class:`~.pipeline.Inputs` on their bodies at the rest
+    frame, take as much of each drape as core/drape.py says (all of it where the cloth rests on
+    the body, the drape options' fraction where it hangs), and put the results in place of the
+    cloths' rest shapes (``inputs.rest``; the shapes they replace go to ``inputs.undraped``).
+    Returns what it did, for the report: seconds, and how far the cloths moved (mean, max)."""
+    from .fitting import group_weights  # noqa: PLC0415 - fitting imports the pipeline
+
+    job, evaluation = inputs.job, inputs.evaluation
+    started = time.perf_counter()
+    source_cloth = job.objects["source_cloth"]
+    settings = settings_for(source_cloth, job.options)
+    count = inputs.topology["source_cloth"].num_vertices
+    group = settings.modifier.settings.vertex_group_mass if settings.modifier is not None else ""
+    group = group if group in source_cloth.vertex_groups else job.pin_group
+    pin_weights = group_weights(source_cloth, group, count) if group else None
+    held = pin_weights > 0.5 if pin_weights is not None else None  # what the solver held stays put
+    if pin_weights is None or not np.any(pin_weights > 0):
+        inputs.warnings.append(f"the drape holds no vertex of source cloth '{source_cloth.name}' (no pin group on "
+                               "its cloth modifier or in the settings): the cloths may slide down their bodies")
+    facts = {"frames": settings.frames, "settings": "source cloth's" if settings.modifier is not None else "options",
+             "pin_group": group, "hanging": job.options.drape_hanging}
+    depsgraph = evaluation.go(job.rest_frame)
+    settled, bodies = {}, {}
+    for side in ("source", "target"):
+        cloth, body = f"{side}_cloth", f"{side}_body"
+        user_body, user_cloth = job.objects[body], job.objects[cloth]
+        collision = user_body.collision if any(m.type == "COLLISION" for m in user_body.modifiers) else None
+        natural = None  # the cloth's mesh as made (the springs' rest lengths): when it has the vertices
+        if len(user_cloth.data.vertices) == count:
+            natural = to_world(_mesh_positions(user_cloth.data), inputs.rest[cloth].matrix)
+        settled[side] = settle(job.scene, inputs.rest[cloth].world, inputs.topology[cloth], inputs.rest[body].world,
+                               inputs.topology[body], settings, pin_weights, collision, natural)
+        sample, topology = inputs.rest[body], inputs.topology[body]
+        query = BVHNearestTriangles(evaluation.object(body), depsgraph, topology, sample.local, sample.matrix)
+        bodies[side] = BodySurface(sample.world, topology.triangles, query)
+    fraction = drape_fractions(*(bodies[side].sample(settled[side])[2] for side in ("source", "target")),
+                               job.options.drape_hanging)
+    facts["fraction_mean"] = float(fraction.mean())
+    inputs.undraped = {}
+    for side in ("source", "target"):
+        cloth = f"{side}_cloth"
+        sample = inputs.rest[cloth]
+        shape = blend_drape(sample.world, settled[side], fraction, inputs.topology[cloth].edges, bodies[side], held)
+        moved = np.linalg.norm(shape - sample.world, axis=1)
+        facts[f"{side}_moved_mean"], facts[f"{side}_moved_max"] = float(moved.mean()), float(moved.max())
+        inputs.undraped[cloth] = sample
+        inputs.rest[cloth] = type(sample)(to_local(shape, sample.matrix), sample.matrix, shape)
+    facts["seconds"] = time.perf_counter() - started
+    return facts

@@ -1,0 +1,131 @@
+"""The drape (blender/drape.py): cloths settled on their bodies at the rest pose by Blender's
+cloth solver, and a retarget against the settled shapes."""
+
+from dataclasses import replace
+
+import bpy
+import numpy as np
+import pytest
+
+import blender_scene
+from cloth_retarget.blender import drape, pipeline
+from cloth_retarget.blender.mesh_io import read_topology
+from cloth_retarget.core.options import RetargetOptions
+
+
+@pytest.fixture
+def objects(addon):
+    return blender_scene.build(simulated=True)
+
+
+def positions(obj):
+    return np.array([vertex.co[:] for vertex in obj.data.vertices])
+
+
+def everything():
+    return (sorted(o.name for o in bpy.data.objects), sorted(m.name for m in bpy.data.meshes),
+            sorted(s.name for s in bpy.data.scenes), bpy.context.scene.frame_current)
+
+
+def settle_target(objects, frames=20, **changes):
+    """The test's child skirt settled on the child, pinned by the source's pin group."""
+    cloth, body = objects["target_cloth"], objects["target_body"]
+    bpy.context.scene.frame_set(1)  # the rest pose
+    settings = replace(drape.settings_for(cloth, replace(RetargetOptions(), drape_frames=frames)), **changes)
+    pin = np.zeros(len(cloth.data.vertices))
+    pin[: cloth["ring_size"]] = 1.0  # the top ring
+    evaluated = body.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    body_positions = np.array([v.co[:] for v in evaluated.vertices])
+    return drape.settle(bpy.context.scene, positions(cloth), read_topology(cloth.data), body_positions,
+                        read_topology(evaluated), settings, pin), pin
+
+
+def test_a_settled_cloth_fell_where_free_kept_its_pins_and_left_the_scene_as_it_was(objects):
+    before = everything()
+    settled, pin = settle_target(objects, stiffness=2.0, mass=1.0)  # soft enough to sag
+    rest = positions(objects["target_cloth"])
+    assert everything() == before
+    held = pin > 0
+    assert np.abs(settled[held] - rest[held]).max() < 1e-6
+    # the free cloth sagged under gravity, and stays out of the child capsule (r 0.11, 1 m tall)
+    assert (settled[~held, 2] - rest[~held, 2]).mean() < -1e-3
+    inside = (settled[:, 0] / 0.11) ** 2 + (settled[:, 1] / 0.11) ** 2 + ((settled[:, 2] - 0.5) / 0.5) ** 2
+    assert inside.min() > 1.0
+
+
+def test_a_drape_is_the_same_each_time_and_its_settings_count(objects):
+    first, _ = settle_target(objects)
+    drape._SETTLED.clear()  # computed anew, not remembered
+    again, _ = settle_target(objects)
+    assert np.array_equal(first, again)
+    stiff, _ = settle_target(objects, stiffness=500.0, bending=50.0)
+    assert np.abs(stiff - first).max() > 1e-4
+
+
+def test_a_cloth_without_a_cloth_modifier_drapes_with_the_options(objects):
+    options = replace(RetargetOptions(), drape_quality=3, drape_mass=0.5)
+    assert drape.settings_for(objects["target_cloth"], options).modifier is None
+    assert drape.settings_for(objects["target_cloth"], options).mass == 0.5
+    assert drape.settings_for(objects["source_cloth"], options).modifier == objects["source_cloth"].modifiers["Cloth"]
+
+
+def test_a_retarget_with_the_drape_binds_the_settled_shapes_and_reports_it(objects, tmp_path):
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=15)
+    job = pipeline.job_from_scene(bpy.context.scene)
+    before = everything()
+    with pipeline.Inputs(job, writes_output=False) as inputs:
+        settled = {role: inputs.rest[role].world.copy() for role in ("source_cloth", "target_cloth")}
+        undraped = {role: sample.world for role, sample in inputs.undraped.items()}
+    assert everything() == before
+    assert np.abs(undraped["target_cloth"] - positions(objects["target_cloth"])).max() < 1e-6
+    assert np.abs(settled["source_cloth"] - undraped["source_cloth"]).max() > 1e-4, "the source settled"
+    report = pipeline.Task(pipeline.retarget(job)).run()
+    assert report.drape["frames"] == 15 and report.drape["settings"] == "source cloth's"
+    assert report.drape["pin_group"] == "pin"
+    assert report.quality["penetration_rate"] == 0.0
+    assert everything()[2:] == before[2:]
+
+
+def test_a_drape_that_holds_nothing_is_warned_of(objects, tmp_path):
+    objects["source_cloth"].modifiers["Cloth"].settings.vertex_group_mass = ""
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=3)
+    with pipeline.Inputs(pipeline.job_from_scene(bpy.context.scene), writes_output=False) as inputs:
+        assert any("holds no vertex" in warning for warning in inputs.warnings)
+
+
+@pytest.mark.skipif(bpy.app.version < (4, 3), reason="Blender 4.2's cloth ignores the rest shape key the drape "
+                    "gives it its springs' lengths by: a settled cloth sags again (see drape.settle)")
+def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(objects, tmp_path):
+    """The README's promise: retargeted with the drape, the rest frame reproduces the draped
+    target where the source's rest frame was settled (here: all of it, a captured source cloth
+    that starts from its own drape)."""
+    scene = bpy.context.scene
+    settings = objects["source_cloth"].modifiers["Cloth"].settings  # soft enough to sag
+    settings.tension_stiffness = settings.compression_stiffness = settings.shear_stiffness = 2.0
+    settings.mass = 1.0
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=80, pin_group="pin",
+                            drape_stiffness=2.0, drape_mass=1.0)  # the same, once the modifier is gone
+    with pipeline.Inputs(pipeline.job_from_scene(scene), writes_output=False) as inputs:
+        source_settled = inputs.rest["source_cloth"].world.copy()
+    # the source cloth, captured: its rest frame the settled shape, then the simulation's motion
+    frames = []
+    for frame in range(*blender_scene.FRAMES):
+        scene.frame_set(frame)
+        mesh = objects["source_cloth"].evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        frames.append(np.array([v.co[:] for v in mesh.vertices]))
+    frames.append(frames[-1])
+    frames = np.array(frames) - frames[0] + source_settled
+    objects["source_cloth"].modifiers.remove(objects["source_cloth"].modifiers["Cloth"])
+    blender_scene.play_from_pc2(objects["source_cloth"], frames.astype(np.float32), str(tmp_path / "captured.pc2"))
+    scene.frame_set(1)
+    job = pipeline.job_from_scene(scene)
+    with pipeline.Inputs(job, writes_output=False) as inputs:
+        draped_target = inputs.rest["target_cloth"].world.copy()
+        assert inputs.drape["pin_group"] == "pin" and not inputs.warnings
+    pipeline.Task(pipeline.retarget(job)).run()
+    from cloth_retarget.core.pc2 import read_pc2
+
+    first = read_pc2(job.output_path)[0][0].astype(np.float64)
+    target = positions(objects["target_cloth"])
+    assert np.abs(draped_target - target).max() > 2e-3, "the drape moved the target"
+    assert np.linalg.norm(first - draped_target, axis=1).mean() < 1e-3
