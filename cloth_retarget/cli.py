@@ -85,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="vertex group of the source cloth kept where the binding puts it")
     parser.add_argument("--bake-body-oriented", action="store_true",
                         help="also bake the body-oriented shape-key caches (for --save)")
+    parser.add_argument("--fit", action="store_true",
+                        help="make the target cloth first: a new object named by --target-cloth, fitted from "
+                             "the source cloth and both bodies at the rest frame")
     parser.add_argument("--worker", metavar="FOLDER", help=argparse.SUPPRESS)  # a process started by --jobs
     return parser
 
@@ -150,8 +153,31 @@ def main(argv: list[str]) -> int:
                 signal.signal(signum, handler)
 
 
+def fit_first(scene: bpy.types.Scene, args: argparse.Namespace) -> dict:
+    """--fit: make the target cloth named by --target-cloth (see blender/fitting.py); what the
+    fit did, for the report. A worker of --jobs fits alike (the same result)."""
+    from .blender import fitting
+
+    objects = {}
+    for role in ROLES:
+        if role.name in fitting.FIT_ROLES:
+            obj = bpy.data.objects.get(getattr(args, role.name))
+            if obj is None:
+                raise RetargetError(f"{role.flag}: no object named '{getattr(args, role.name)}' in the scene")
+            objects[role.name] = obj
+    given = {spec.name: getattr(args, spec.name) for spec in option_specs() if getattr(args, spec.name) is not None}
+    try:
+        bind_options = options_from(given, who={spec.name: spec.flag for spec in option_specs()})[0]
+    except OptionError as error:
+        raise RetargetError(str(error)) from None
+    _, report = fitting.fit_target_cloth(scene, objects, args.rest_frame, args.target_cloth, args.pin_group,
+                                         bind_options)
+    return report.as_dict()
+
+
 def _run(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
+    fitted = fit_first(bpy.context.scene, args) if args.fit else None
     job = configure(bpy.context.scene, args)
     if args.worker:  # one of the processes a --jobs run started: its chunks, nothing else
         folder = ChunkFolder(args.worker, Path(job.output_path).stem)
@@ -171,12 +197,17 @@ def _run(argv: list[str]) -> int:
         data["blender_version"] = bpy.app.version_string
         data["scene"] = bpy.data.filepath
         data["objects"] = {role: obj.name for role, obj in job.objects.items()}
+        if fitted is not None:
+            data["fit"] = fitted
         outputs.write(report_path, json.dumps(data, indent=2).encode())
         if save_path:
             blend = outputs.reserve(save_path, suffix=".blend")
             bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True, relative_remap=True)
     for warning in report.warnings:
         print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)
+    if fitted is not None:
+        print(f"{PROG}: fitted '{fitted['object']}' ({fitted['vertices']} vertices, {fitted['correspondence']}) "
+              f"in {fitted['seconds']:.2f} s", flush=True)
     quality = report.quality
     print(f"{PROG}: wrote {report.output} ({len(job.frames)} frames), "
           f"penetration {100 * quality['penetration_rate']:.4f} %, "

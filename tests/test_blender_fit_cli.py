@@ -1,0 +1,76 @@
+"""The headless command's --fit and --drape (python -m cloth_retarget, a new process)."""
+
+import json
+
+import bpy
+import pytest
+
+import blender_scene
+from cloth_retarget.core.pc2 import read_pc2
+from test_blender_cli import command
+
+
+@pytest.fixture(scope="module")
+def scene_file(addon, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fit_cli")
+    blender_scene.build(simulated=True)
+    path = folder / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+def test_fit_makes_the_target_cloth_named_and_retargets_onto_it(scene_file, tmp_path):
+    done = command(scene_file, tmp_path, "--fit", "--pin-group", "pin", "--save", str(tmp_path / "result.blend"),
+                   **{"target-cloth": "Fitted Skirt"})
+    assert done.returncode == 0, done.stderr
+    assert "fitted 'Fitted Skirt' (192 vertices, bones)" in done.stdout
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["fit"]["object"] == "Fitted Skirt" and report["objects"]["target_cloth"] == "Fitted Skirt"
+    assert report["fit"]["min_distance"] > 0 and report["fit"]["pinned"] == 24
+    assert report["quality"]["penetration_rate"] == 0.0
+    assert read_pc2(tmp_path / "skirt.pc2")[0].shape == (12, 192, 3)
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "result.blend"))
+    fitted = bpy.data.objects["Fitted Skirt"]
+    assert fitted.modifiers["Cloth Retarget"].filepath == "//skirt.pc2"
+    assert bpy.context.scene.cloth_retarget.target_cloth == fitted
+
+
+def test_fit_refuses_to_replace_an_object_it_did_not_make(scene_file, tmp_path):
+    done = command(scene_file, tmp_path, "--fit")  # --target-cloth Skirt.child: the user's
+    errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
+    assert done.returncode == 2 and len(errors) == 1, done.stderr
+    assert "'Skirt.child' exists and was not made by a fit" in errors[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_drape_settles_both_cloths_first_and_says_so(scene_file, tmp_path):
+    done = command(scene_file, tmp_path, "--fit", "--drape", "--drape-frames", "5", "--pin-group", "pin",
+                   **{"target-cloth": "Fitted Skirt"})
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["options"]["drape"] is True and report["options"]["drape_frames"] == 5
+    assert report["drape"]["frames"] == 5 and report["drape"]["settings"] == "source cloth's"
+    assert report["drape"]["source_moved_max"] > 0
+    assert report["quality"]["penetration_rate"] == 0.0
+
+
+@pytest.fixture(scope="module")
+def captured_file(addon, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fit_cli_long")
+    blender_scene.build(simulated=False, cache_dir=str(folder), frames=(1, 120))
+    path = folder / "long.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+def test_fit_and_drape_in_several_processes_give_the_same_result_bit_for_bit(captured_file, tmp_path):
+    results = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"jobs{jobs}"
+        out.mkdir()
+        done = command(captured_file, out, "--fit", "--drape", "--drape-frames", "5", "--jobs", str(jobs),
+                       frames=(1, 120), **{"target-cloth": "Fitted Skirt"})
+        assert done.returncode == 0, done.stderr
+        results[jobs] = ((out / "skirt.pc2").read_bytes(), json.loads((out / "report.json").read_text()))
+    assert results[2][1]["processes"] == 2
+    assert results[1][0] == results[2][0], "every worker fits and drapes alike"
