@@ -86,11 +86,13 @@ def test_a_retarget_with_the_drape_binds_the_settled_shapes_and_reports_it(objec
     assert everything()[2:] == before[2:]
 
 
-def test_a_drape_that_holds_nothing_is_warned_of(objects, tmp_path):
+def test_a_cloth_that_nothing_holds_is_not_draped_and_that_is_said(objects, tmp_path):
     objects["source_cloth"].modifiers["Cloth"].settings.vertex_group_mass = ""
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=3)
     with pipeline.Inputs(pipeline.job_from_scene(bpy.context.scene), writes_output=False) as inputs:
-        assert any("holds no vertex" in warning for warning in inputs.warnings)
+        assert any(warning.startswith("not draped: nothing holds source cloth 'Skirt'") for warning in inputs.warnings)
+        assert inputs.drape == {"skipped": "nothing pinned"} and not inputs.undraped
+        assert np.abs(inputs.rest["target_cloth"].world - positions(objects["target_cloth"])).max() < 1e-6
 
 
 @pytest.mark.skipif(bpy.app.version < (4, 3), reason="Blender 4.2's cloth ignores the rest shape key the drape "
@@ -129,3 +131,4 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
     target = positions(objects["target_cloth"])
     assert np.abs(draped_target - target).max() > 2e-3, "the drape moved the target"
     assert np.linalg.norm(first - draped_target, axis=1).mean() < 1e-3
+

@@ -226,7 +226,10 @@ def drape_rest(inputs) -> dict:
     frame, take as much of each drape as core/drape.py says (all of it where the cloth rests on
     the body, the drape options' fraction where it hangs), and put the results in place of the
     cloths' rest shapes (``inputs.rest``; the shapes they replace go to ``inputs.undraped``).
-    Returns what it did, for the report: seconds, and how far the cloths moved (mean, max)."""
+    Returns what it did, for the report: seconds, and how far the cloths moved (mean, max).
+
+    A cloth that nothing pins (no pin group on the source's cloth modifier, none in the
+    settings) is not draped: it would slide down its body; a warning says so."""
     from .fitting import group_weights  # noqa: PLC0415 - fitting imports the pipeline
 
     job, evaluation = inputs.job, inputs.evaluation
@@ -238,9 +241,10 @@ def drape_rest(inputs) -> dict:
     group = group if group in source_cloth.vertex_groups else job.pin_group
     pin_weights = group_weights(source_cloth, group, count) if group else None
     held = pin_weights > 0.5 if pin_weights is not None else None  # what the solver held stays put
-    if pin_weights is None or not np.any(pin_weights > 0):
-        inputs.warnings.append(f"the drape holds no vertex of source cloth '{source_cloth.name}' (no pin group on "
-                               "its cloth modifier or in the settings): the cloths may slide down their bodies")
+    if pin_weights is None or not np.any(pin_weights > 0):  # it would slide down its body: left as it is
+        inputs.warnings.append(f"not draped: nothing holds source cloth '{source_cloth.name}' on its body (no pin "
+                               "group on its cloth modifier or in the settings)")
+        return {"skipped": "nothing pinned"}
     facts = {"frames": settings.frames, "settings": "source cloth's" if settings.modifier is not None else "options",
              "pin_group": group, "hanging": job.options.drape_hanging}
     depsgraph = evaluation.go(job.rest_frame)
@@ -252,8 +256,10 @@ def drape_rest(inputs) -> dict:
         natural = None  # the cloth's mesh as made (the springs' rest lengths): when it has the vertices
         if len(user_cloth.data.vertices) == count:
             natural = to_world(_mesh_positions(user_cloth.data), inputs.rest[cloth].matrix)
+        clock = time.perf_counter()
         settled[side] = settle(job.scene, inputs.rest[cloth].world, inputs.topology[cloth], inputs.rest[body].world,
                                inputs.topology[body], settings, pin_weights, collision, natural)
+        facts[f"{side}_seconds"] = time.perf_counter() - clock  # (none when remembered from before)
         sample, topology = inputs.rest[body], inputs.topology[body]
         query = BVHNearestTriangles(evaluation.object(body), depsgraph, topology, sample.local, sample.matrix)
         bodies[side] = BodySurface(sample.world, topology.triangles, query)
