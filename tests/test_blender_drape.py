@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import drape, pipeline
+from cloth_retarget.blender import binding_store, drape, pipeline
 from cloth_retarget.blender.mesh_io import read_topology
 from cloth_retarget.core.options import RetargetOptions
 
@@ -132,3 +132,32 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
     assert np.abs(draped_target - target).max() > 2e-3, "the drape moved the target"
     assert np.linalg.norm(first - draped_target, axis=1).mean() < 1e-3
 
+
+
+def test_a_binding_of_draped_shapes_is_never_taken_for_one_of_the_cloths_own(objects, tmp_path):
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False)
+    own = pipeline.bind(pipeline.job_from_scene(bpy.context.scene))
+    assert not own.draped
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=5)
+    with pipeline.Inputs(pipeline.job_from_scene(bpy.context.scene), writes_output=False) as inputs:
+        (draped,), is_new = pipeline.bindings_for(inputs, rebind=False)
+    assert is_new and draped.draped  # bound anew, to the settled shapes
+    assert not np.array_equal(draped.target_rest_distance, own.target_rest_distance)
+    binding_store.save(bpy.context.scene, draped)
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False)
+    with pipeline.Inputs(pipeline.job_from_scene(bpy.context.scene), writes_output=False) as inputs:
+        (again,), is_new = pipeline.bindings_for(inputs, rebind=False)
+    assert is_new and not again.draped
+    assert np.array_equal(again.target_rest_distance, own.target_rest_distance)
+
+
+def test_a_crowd_with_the_drape_is_refused_before_anything_is_read(objects, tmp_path):
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True)
+    job = pipeline.job_from_scene(bpy.context.scene)
+    copies = {}
+    for role in ("target_body", "target_cloth"):
+        copies[role] = job.objects[role].copy()
+        bpy.context.scene.collection.objects.link(copies[role])
+    other = replace(job, objects={**job.objects, **copies}, output_path=str(tmp_path / "other.pc2"))
+    with pytest.raises(pipeline.RetargetError, match="the drape retargets one target per run"):
+        pipeline.Inputs(pipeline.Crowd((job, other)), writes_output=True)

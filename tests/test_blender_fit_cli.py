@@ -25,8 +25,8 @@ def test_fit_makes_the_target_cloth_named_and_retargets_onto_it(scene_file, tmp_
     assert done.returncode == 0, done.stderr
     assert "fitted 'Fitted Skirt' (192 vertices, bones)" in done.stdout
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["fit"]["object"] == "Fitted Skirt" and report["objects"]["target_cloth"] == "Fitted Skirt"
-    assert report["fit"]["min_distance"] > 0 and report["fit"]["pinned"] == 24
+    assert report["fit"][0]["object"] == "Fitted Skirt" and report["objects"]["target_cloth"] == "Fitted Skirt"
+    assert report["fit"][0]["min_distance"] > 0 and report["fit"][0]["pinned"] == 24
     assert report["quality"]["penetration_rate"] == 0.0
     assert read_pc2(tmp_path / "skirt.pc2")[0].shape == (12, 192, 3)
     bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "result.blend"))

@@ -34,6 +34,7 @@ class StoredBinding:
     corresponding_faces: bool
     out_of_reach: dict[str, int]  #: cloth vertices with no body triangle within max distance, by side
     warnings: tuple[str, ...]  #: problems of the input meshes that leave the results finite
+    draped: bool = False  #: bound to the drape's settled rest shapes (drape.py), not the cloths' own
 
 
 def _pack(binding: Binding) -> dict:
@@ -75,6 +76,7 @@ def save(scene: bpy.types.Scene, stored: StoredBinding) -> None:
         "corresponding_faces": stored.corresponding_faces,
         "out_of_reach": dict(stored.out_of_reach),
         "warnings": list(stored.warnings),
+        "draped": stored.draped,
     }
 
 
@@ -93,6 +95,7 @@ def load(scene: bpy.types.Scene) -> StoredBinding | None:
         corresponding_faces=bool(group["corresponding_faces"]),
         out_of_reach={side: int(count) for side, count in group["out_of_reach"].items()},
         warnings=tuple(str(line) for line in group["warnings"]),
+        draped=bool(group.get("draped", False)),
     )
 
 

@@ -221,28 +221,30 @@ def _configure(modifier: bpy.types.ClothModifier, settings: DrapeSettings, cloth
     modifier.point_cache.frame_end = settings.frames + 1
 
 
-def drape_rest(inputs) -> dict:
-    """Settle both cloths of a run's :class:`~.pipeline.Inputs` on their bodies at the rest
-    frame, take as much of each drape as core/drape.py says (all of it where the cloth rests on
-    the body, the drape options' fraction where it hangs), and put the results in place of the
-    cloths' rest shapes (``inputs.rest``; the shapes they replace go to ``inputs.undraped``).
+def drape_rest(evaluation, target) -> dict:
+    """Settle both cloths of a run's target (a :class:`~.pipeline.TargetInputs`, its objects in
+    ``evaluation``) on their bodies at the rest frame, take as much of each drape as
+    core/drape.py says (all of it where the cloth rests on the body, the drape options' fraction
+    where it hangs), and put the results in place of the cloths' rest shapes (``target.rest``;
+    the shapes they replace go to ``target.undraped``).
     Returns what it did, for the report: seconds, and how far the cloths moved (mean, max).
 
     A cloth that nothing pins (no pin group on the source's cloth modifier, none in the
     settings) is not draped: it would slide down its body; a warning says so."""
     from .fitting import group_weights  # noqa: PLC0415 - fitting imports the pipeline
+    from .pipeline import role_key  # noqa: PLC0415 - the pipeline imports this module
 
-    job, evaluation = inputs.job, inputs.evaluation
+    job = target.job
     started = time.perf_counter()
     source_cloth = job.objects["source_cloth"]
     settings = settings_for(source_cloth, job.options)
-    count = inputs.topology["source_cloth"].num_vertices
+    count = target.topology["source_cloth"].num_vertices
     group = settings.modifier.settings.vertex_group_mass if settings.modifier is not None else ""
     group = group if group in source_cloth.vertex_groups else job.pin_group
     pin_weights = group_weights(source_cloth, group, count) if group else None
     held = pin_weights > 0.5 if pin_weights is not None else None  # what the solver held stays put
     if pin_weights is None or not np.any(pin_weights > 0):  # it would slide down its body: left as it is
-        inputs.warnings.append(f"not draped: nothing holds source cloth '{source_cloth.name}' on its body (no pin "
+        target.warnings.append(f"not draped: nothing holds source cloth '{source_cloth.name}' on its body (no pin "
                                "group on its cloth modifier or in the settings)")
         return {"skipped": "nothing pinned"}
     facts = {"frames": settings.frames, "settings": "source cloth's" if settings.modifier is not None else "options",
@@ -255,25 +257,26 @@ def drape_rest(inputs) -> dict:
         collision = user_body.collision if any(m.type == "COLLISION" for m in user_body.modifiers) else None
         natural = None  # the cloth's mesh as made (the springs' rest lengths): when it has the vertices
         if len(user_cloth.data.vertices) == count:
-            natural = to_world(_mesh_positions(user_cloth.data), inputs.rest[cloth].matrix)
+            natural = to_world(_mesh_positions(user_cloth.data), target.rest[cloth].matrix)
         clock = time.perf_counter()
-        settled[side] = settle(job.scene, inputs.rest[cloth].world, inputs.topology[cloth], inputs.rest[body].world,
-                               inputs.topology[body], settings, pin_weights, collision, natural)
+        settled[side] = settle(job.scene, target.rest[cloth].world, target.topology[cloth], target.rest[body].world,
+                               target.topology[body], settings, pin_weights, collision, natural)
         facts[f"{side}_seconds"] = time.perf_counter() - clock  # (none when remembered from before)
-        sample, topology = inputs.rest[body], inputs.topology[body]
-        query = BVHNearestTriangles(evaluation.object(body), depsgraph, topology, sample.local, sample.matrix)
+        sample, topology = target.rest[body], target.topology[body]
+        query = BVHNearestTriangles(evaluation.object(role_key(body, target.index)), depsgraph, topology,
+                                    sample.local, sample.matrix)
         bodies[side] = BodySurface(sample.world, topology.triangles, query)
     fraction = drape_fractions(*(bodies[side].sample(settled[side])[2] for side in ("source", "target")),
                                job.options.drape_hanging)
     facts["fraction_mean"] = float(fraction.mean())
-    inputs.undraped = {}
+    target.undraped.clear()
     for side in ("source", "target"):
         cloth = f"{side}_cloth"
-        sample = inputs.rest[cloth]
-        shape = blend_drape(sample.world, settled[side], fraction, inputs.topology[cloth].edges, bodies[side], held)
+        sample = target.rest[cloth]
+        shape = blend_drape(sample.world, settled[side], fraction, target.topology[cloth].edges, bodies[side], held)
         moved = np.linalg.norm(shape - sample.world, axis=1)
         facts[f"{side}_moved_mean"], facts[f"{side}_moved_max"] = float(moved.mean()), float(moved.max())
-        inputs.undraped[cloth] = sample
-        inputs.rest[cloth] = type(sample)(to_local(shape, sample.matrix), sample.matrix, shape)
+        target.undraped[cloth] = sample
+        target.rest[cloth] = type(sample)(to_local(shape, sample.matrix), sample.matrix, shape)
     facts["seconds"] = time.perf_counter() - started
     return facts
