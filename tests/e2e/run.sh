@@ -324,6 +324,32 @@ processes=$("$PYTHON" -c 'import json, sys; print(json.load(open(sys.argv[1]))["
 [[ "$processes" == 2 ]] || die "--jobs 2 ran in $processes processes"
 ok "--jobs 2 in real Blender: 2 processes, the same PC2 as --jobs 1, byte for byte ($(stat -c %s "$SHARED/jobs2.pc2") bytes)"
 
+# --fit --drape: the target cloth made by Fit Target Cloth, both cloths settled by Blender's own
+# cloth solver at the rest pose, then the retarget; the fitted object saved with the result.
+FITTED="$OUT/fitted"
+mkdir -p "$FITTED"
+run_logged cli-fit blender_home -b "$SCENE" -c cloth_retarget --source-body Woman --source-cloth Skirt \
+    --target-body Child --target-cloth "Fitted Skirt" --fit --drape --drape-frames 5 --pin-group pin \
+    --frames 1 12 --rest-frame 1 --output "$FITTED/skirt.pc2" --report "$FITTED/report.json" \
+    --save "$FITTED/result.blend" || { show_log cli-fit; die "--fit --drape failed"; }
+assert_clean cli-fit
+fit_facts=$("$PYTHON" - "$FITTED/report.json" <<'PY'
+import json, sys
+report = json.load(open(sys.argv[1]))
+fit, drape = report["fit"][0], report["drape"]
+assert fit["object"] == "Fitted Skirt" and report["objects"]["target_cloth"] == "Fitted Skirt", fit
+assert fit["min_distance"] > 0 and drape["frames"] == 5 and drape["target_moved_mean"] > 0, drape
+assert report["quality"]["penetration_rate"] == 0.0, report["quality"]
+print(f"fitted {fit['vertices']} vertices ({fit['correspondence']}) {1000 * fit['min_distance']:.1f} mm off the body "
+      f"in {fit['seconds']:.2f} s; draped 5 frames (the target moved {1000 * drape['target_moved_mean']:.2f} mm "
+      f"on average) in {drape['seconds']:.2f} s; penetration 0")
+PY
+) || die "--fit --drape report: $fit_facts"
+run_logged fit-saved blender_home -b "$FITTED/result.blend" --python-exit-code 1 \
+    --python-expr 'import bpy, sys; sys.exit(0 if "Fitted Skirt" in bpy.data.objects else 1)' \
+    || { show_log fit-saved; die "the saved .blend has no 'Fitted Skirt'"; }
+ok "--fit --drape in real Blender: $fit_facts; the saved .blend has the fitted object"
+
 run_logged playback blender_home -b "$OUT/result.blend" --python-exit-code 1 \
     --python "$E2E/check_playback.py" -- Skirt.child "$OUT/skirt.pc2" 1 2 6 12 \
     || { show_log playback; die "result.blend does not play skirt.pc2 (see above)"; }
