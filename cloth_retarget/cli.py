@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="vertex group of the source cloth kept where the binding puts it")
     parser.add_argument("--bake-body-oriented", action="store_true",
                         help="also bake the body-oriented shape-key caches (for --save)")
+    parser.add_argument("--fit", action="store_true",
+                        help="make each target cloth first: a new object named by --target-cloth, fitted from "
+                             "the source cloth and both bodies at the rest frame")
     parser.add_argument("--plan", metavar="TASKS.json",
                         help="write the run as tasks for a farm (command lines, and the one joining them); "
                         "compute nothing")
@@ -276,8 +279,38 @@ def main(argv: list[str]) -> int:
                 signal.signal(signum, handler)
 
 
+def fit_first(scene: bpy.types.Scene, args: argparse.Namespace) -> list[dict]:
+    """--fit: make each target cloth named by --target-cloth on its --target-body (see
+    blender/fitting.py); what each fit did, for the report. Every process of a shared run fits
+    alike (the same result)."""
+    from .blender import fitting
+
+    if args.job:
+        raise RetargetError("--fit takes its objects from the flags, not from a --job file")
+    bodies, cloths = args.target_body or [], args.target_cloth or []
+    if len(bodies) != len(cloths) or not bodies:
+        raise RetargetError(f"--target-body and --target-cloth go in pairs: {len(bodies)} bodies, {len(cloths)} cloths")
+    given = {spec.name: getattr(args, spec.name) for spec in option_specs() if getattr(args, spec.name) is not None}
+    try:
+        bind_options = options_from(given, who={spec.name: spec.flag for spec in option_specs()})[0]
+    except OptionError as error:
+        raise RetargetError(str(error)) from None
+    if args.rest_frame is None:
+        raise RetargetError("--rest-frame is required")
+    source = {"source_body": _object("--source-body", args.source_body),
+              "source_cloth": _object("--source-cloth", args.source_cloth)}
+    fits = []
+    for body, cloth in zip(bodies, cloths):
+        objects = {**source, "target_body": _object("--target-body", body)}
+        _, report = fitting.fit_target_cloth(scene, objects, args.rest_frame, cloth, args.pin_group or "",
+                                             bind_options)
+        fits.append(report.as_dict())
+    return fits
+
+
 def _run(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
+    fitted = fit_first(bpy.context.scene, args) if args.fit else []
     work = configure(bpy.context.scene, args)
     if args.worker:  # one of the processes of a --jobs run: its share of the tasks
         Task(farm.work(work, ChunkFolder(args.worker))).run()
@@ -307,6 +340,8 @@ def _run(argv: list[str]) -> int:
         data = report.as_dict()
         data["blender_version"] = bpy.app.version_string
         data["scene"] = bpy.data.filepath
+        if fitted:
+            data["fit"] = fitted  #: one per target
         outputs.write(report_path, json.dumps(data, indent=2).encode())
         worst_frames_store.remember(pipeline.crowd_of(work).first.scene, data)  # for the panel, in --save's file
         if save_path:
@@ -315,6 +350,9 @@ def _run(argv: list[str]) -> int:
     reports = report.targets if isinstance(report, pipeline.CrowdReport) else [report]
     for warning in report.warnings:
         print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)
+    for fit in fitted:
+        print(f"{PROG}: fitted '{fit['object']}' ({fit['vertices']} vertices, {fit['correspondence']}) "
+              f"in {fit['seconds']:.2f} s", flush=True)
     for target in reports:
         print(f"{PROG}: wrote {target.output} ({target.frames[1] - target.frames[0] + 1} frames), "
               f"penetration {100 * target.quality['penetration_rate']:.4f} %", flush=True)

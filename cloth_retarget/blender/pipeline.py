@@ -189,6 +189,9 @@ def check_crowd(crowd: Crowd, writes_output: bool) -> None:
         if writes_output and job.output_path in outputs:
             raise RetargetError(f"two targets write to '{job.output_path}'")
         outputs.add(job.output_path)
+    if len(crowd.jobs) > 1 and any(job.options.drape for job in crowd.jobs):
+        # each target's drape changes the source's rest shape too (core/drape.py): one binding each
+        raise RetargetError("the drape retargets one target per run: run the targets one by one, or without it")
 
 
 def check_writable(path: str, what: str) -> None:
@@ -217,6 +220,8 @@ class TargetInputs:
     topology: dict[str, Topology]
     rest: dict[str, MeshSample]
     warnings: list[str]
+    drape: dict = field(default_factory=dict)  #: what the drape did, when the options ask for it (drape.py)
+    undraped: dict[str, MeshSample] = field(default_factory=dict)  #: the cloths' rest shapes the drape replaced
 
 
 @dataclass
@@ -243,7 +248,7 @@ class FrameMeshes:
         return self.targets[0].cloth_matrix
 
 
-def _role_key(role: str, index: int) -> str:
+def role_key(role: str, index: int) -> str:
     """The evaluation's name of a role's object: the source's once, the targets' by index."""
     return role if role in SOURCE_ROLES else f"{role} {index}"
 
@@ -281,17 +286,28 @@ class Inputs:
     def warnings(self) -> list[str]:
         return self.targets[0].warnings
 
+    @property
+    def drape(self) -> dict:
+        return self.targets[0].drape
+
+    @property
+    def undraped(self) -> dict[str, MeshSample]:
+        return self.targets[0].undraped
+
     def __enter__(self) -> Inputs:
         first = self.crowd.first
         objects = {role: first.objects[role] for role in SOURCE_ROLES}
         for index, job in enumerate(self.crowd.jobs):
-            objects.update({_role_key(role, index): job.objects[role] for role in TARGET_ROLES})
+            objects.update({role_key(role, index): job.objects[role] for role in TARGET_ROLES})
         muted = tuple(job.objects["target_cloth"] for job in self.crowd.jobs)
         self.evaluation = Evaluation(first.scene, {**objects, **self._extra}, muted=muted)
         self.evaluation.__enter__()
         _ACTIVE.append(self.evaluation)
         try:
             self._read_rest()
+            if self.job.options.drape:  # the settled shapes replace the cloths' rest shapes (issue 14)
+                from .drape import drape_rest
+                self.targets[0].drape = drape_rest(self.evaluation, self.targets[0])
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -303,7 +319,7 @@ class Inputs:
 
     def _read(self, job: Job, role: str, index: int, depsgraph) -> tuple[Topology, MeshSample]:
         frame = job.rest_frame
-        obj = self.evaluation.object(_role_key(role, index))
+        obj = self.evaluation.object(role_key(role, index))
         mesh = evaluated_mesh(obj, depsgraph)
         if not len(mesh.vertices):
             raise RetargetError(f"{job.name(role)} has no vertices at the rest frame {frame}")
@@ -344,7 +360,7 @@ class Inputs:
                                 f"frame {frame} (vertex {bad})")
 
     def _sample(self, target: TargetInputs, role: str, depsgraph, frame: int) -> MeshSample:
-        sample = MeshSample.read(self.evaluation.object(_role_key(role, target.index)), depsgraph)
+        sample = MeshSample.read(self.evaluation.object(role_key(role, target.index)), depsgraph)
         expected = len(target.rest[role].world)
         if len(sample.world) != expected:
             raise RetargetError(f"{target.job.name(role)} has {len(sample.world)} vertices at frame {frame} but "
@@ -359,7 +375,7 @@ class Inputs:
         first = self.targets[0]
         targets = []
         for target in self.targets:
-            matrix = world_matrix(self.evaluation.object(_role_key("target_cloth", target.index)), depsgraph)
+            matrix = world_matrix(self.evaluation.object(role_key("target_cloth", target.index)), depsgraph)
             if not np.isfinite(matrix).all():
                 raise RetargetError(f"{target.job.name('target_cloth')} has a transform that is not finite "
                                     f"at frame {frame}")
@@ -374,7 +390,7 @@ class Inputs:
     def body_surface(self, meshes: FrameMeshes, index: int = 0) -> BodySurface:
         """A target body of this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
         target = self.targets[index]
-        obj, sample = self.evaluation.object(_role_key("target_body", index)), meshes.targets[index].body
+        obj, sample = self.evaluation.object(role_key("target_body", index)), meshes.targets[index].body
         query = BVHNearestTriangles(obj, meshes.depsgraph, target.topology["target_body"], sample.local, sample.matrix)
         normals = world_normals(evaluated_mesh(obj, meshes.depsgraph), sample.matrix)
         return BodySurface(sample.world, target.topology["target_body"].triangles, query, normals)
@@ -421,7 +437,7 @@ def _bind_to(inputs: Inputs, target: TargetInputs, side: str) -> tuple[Binding, 
     job, depsgraph = target.job, inputs.evaluation.go(target.job.rest_frame)
     body = f"{side}_body"
     topology, sample = target.topology[body], target.rest[body]
-    query = BVHNearestTriangles(inputs.evaluation.object(_role_key(body, target.index)), depsgraph, topology,
+    query = BVHNearestTriangles(inputs.evaluation.object(role_key(body, target.index)), depsgraph, topology,
                                 sample.local, sample.matrix)
     cloth = target.rest[f"{side}_cloth"].world
     candidates, in_reach = query.binding_candidates(cloth, job.bind_options.control_faces, job.bind_options.max_distance)
@@ -444,7 +460,7 @@ def make_bindings(inputs: Inputs) -> list[StoredBinding]:
         body, cloth = target.rest["target_body"], target.rest["target_cloth"].world
         if corresponding:
             bound = bind_like(source, cloth, body.world, body_topology.triangles)
-            query = BVHNearestTriangles(inputs.evaluation.object(_role_key("target_body", target.index)),
+            query = BVHNearestTriangles(inputs.evaluation.object(role_key("target_body", target.index)),
                                         inputs.evaluation.go(job.rest_frame), body_topology, body.local, body.matrix)
         else:
             bound, _, query = _bind_to(inputs, target, "target")
@@ -455,7 +471,7 @@ def make_bindings(inputs: Inputs) -> list[StoredBinding]:
             vertex_counts={role: len(sample.world) for role, sample in target.rest.items()},
             source=source, target=bound, target_rest_distance=rest_distance, options=job.bind_options,
             corresponding_faces=corresponding, out_of_reach={"source": source_out, "target": target_out},
-            warnings=tuple(target.warnings),
+            warnings=tuple(target.warnings), draped=bool(target.undraped),
         ))
     return bindings
 
@@ -477,12 +493,14 @@ def bindings_for(inputs: Inputs, rebind: bool) -> tuple[list[StoredBinding], boo
     """The bindings to run with, and whether they are new (a job's to store once the run is
     complete; a crowd's are made for each run).
 
-    A job's is the scene's unless ``rebind`` or it was made for other objects; one made for
-    these objects when their meshes had other vertex counts is refused.
+    A job's is the scene's unless ``rebind``, it was made for other objects, or either was
+    draped (the drape's shapes follow its options: made anew each time); one made for these
+    objects when their meshes had other vertex counts is refused.
     """
     job = inputs.job
     stored = None if rebind or len(inputs.targets) > 1 else binding_store.load(job.scene)
-    if stored is None or any(stored.objects[role] != obj for role, obj in job.objects.items()):
+    if (stored is None or stored.draped or bool(inputs.undraped)
+            or any(stored.objects[role] != obj for role, obj in job.objects.items())):
         return make_bindings(inputs), len(inputs.targets) == 1
     for role, sample in inputs.rest.items():
         if len(sample.world) != stored.vertex_counts[role]:
@@ -513,6 +531,7 @@ class RunReport:
     seconds: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)  #: work done, all frames (nearest-point queries)
     processes: int = 1  #: processes the frames were computed in
+    drape: dict = field(default_factory=dict)  #: what the drape did to the rest shapes (drape.py)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -589,7 +608,7 @@ class Run:
             vertices=binding.source.num_vertices,
             options={**as_plain(binding.options), **as_plain(target.job.options), **as_plain(target.job.run_options)},
             bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach},
-            warnings=list(target.warnings),
+            warnings=list(target.warnings), drape=dict(target.drape),
         ) for target, binding in zip(inputs.targets, bindings)]
         self.counts = [defaultdict(int) for _ in inputs.targets]
         self.caches: list[ShapeKeyCache] = []
@@ -606,11 +625,11 @@ class Run:
     def qualities(self, indices: tuple[int, ...] | None = None) -> list[QualityAccumulator]:
         """A fresh accumulator of the quality measures per target (of ``indices``, or all)."""
         targets = self.inputs.targets if indices is None else [self.inputs.targets[i] for i in indices]
+        rests = [{**target.rest, **target.undraped} for target in targets]  # stretch against the cloths' own lengths
         return [QualityAccumulator(
-            target.topology["source_cloth"].edges, target.rest["target_cloth"].world,
-            target.rest["source_cloth"].world, body_height(target.rest["target_body"].world),
-            body_height(target.rest["source_body"].world),
-        ) for target in targets]
+            target.topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
+            body_height(rest["target_body"].world), body_height(rest["source_body"].world),
+        ) for target, rest in zip(targets, rests)]
 
     def compute(self, frame: int, qualities: list[QualityAccumulator], indices: tuple[int, ...] | None = None
                 ) -> tuple[FrameMeshes, list[FrameResult]]:
@@ -661,7 +680,7 @@ class Run:
             cloth = target.job.objects[role]
             self.caches.append(ShapeKeyCache(
                 inputs.job.scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
-                evaluated_mesh(inputs.evaluation.object(_role_key(role, index)), depsgraph), target.rest[role].world,
+                evaluated_mesh(inputs.evaluation.object(role_key(role, index)), depsgraph), target.rest[role].world,
             ))
 
     def add_to_caches(self, frame: int, source: np.ndarray, targets: list[np.ndarray]) -> None:
