@@ -16,7 +16,10 @@ For the demo skirt and a 4x and 16x denser one, on the child target:
 - the peak memory, all processes together, of 1000 frames of a 40k-vertex garment with
   ``--jobs 2``;
 - the body-oriented shape-key cache of 250 and 1000 frames played against a Mesh Cache of the
-  same frames (bench/shape_key_playback.py).
+  same frames (bench/shape_key_playback.py);
+- a crowd of targets in one run and on a Dask cluster (bench/crowd.py);
+- the live preview's latency on the demo skirt (bench/preview_latency.py);
+- the one-time costs of Fit Target Cloth and the drape per target (bench/fit_drape.py).
 
 The dense garments are the demo skirt subdivided further; their source motion is the demo's
 simulated skirt subdivided the same way, played as a point cache (a captured cloth).
@@ -335,7 +338,7 @@ def main(argv: list[str]) -> int:
     import bpy
 
     import cloth_retarget
-    from bench import crowd, preview_latency, shape_key_playback
+    from bench import crowd, fit_drape, preview_latency, shape_key_playback
     from demo.__main__ import cached_scene
     from demo.makehuman import default_cache_dir
 
@@ -399,11 +402,15 @@ def main(argv: list[str]) -> int:
               "peak_mib": memory["peak_mib"], "seconds": memory["seconds"]}
     playback = [shape_key_playback.measure(frames, shape_key_playback.VERTICES) for frames in (250, LONG_FRAMES)]
     crowd_figures = crowd.measure(out / "crowd")
+    preview = preview_latency.measure()
+    fits = [row for garment in ("top", "skirt") for row in fit_drape.measure(garment)]
     (out / "bench.json").write_text(json.dumps({"parallel_throughput": throughput, "rows": rows, "memory": memory,
-                                                "playback": playback, "crowd": crowd_figures}, indent=2, default=str))
+                                                "playback": playback, "crowd": crowd_figures, "preview": preview,
+                                                "fit_drape": fits}, indent=2, default=str))
     print_table(throughput, rows, memory, playback)
     crowd.print_figures(crowd_figures)
-    preview_latency.print_figures(preview_latency.measure())
+    preview_latency.print_figures(preview)
+    fit_drape.print_rows(fits)
     cloth_retarget.unregister()
     return 0
 

@@ -172,6 +172,18 @@ def test_changing_an_option_updates_the_preview_at_the_current_frame(captured):
     assert len([obj for obj in bpy.data.objects if preview.MARKER in obj]) == 1
 
 
+def test_turning_the_drape_on_starts_the_preview_anew_on_the_settled_shapes(addon, tmp_path):
+    objects = blender_scene.build(simulated=True, cache_dir=str(tmp_path))  # pinned by its cloth modifier
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape_frames=3)
+    settings = bpy.context.scene.cloth_retarget
+    first = preview.start(bpy.context.scene)
+    assert not first._binding.draped
+    settings.drape = True
+    first.refresh()
+    assert preview.active() is not first and preview.active()._binding.draped, "bound to the drape's shapes"
+    preview.stop()
+
+
 def test_the_measures_hold_the_right_values(captured):
     settings = bpy.context.scene.cloth_retarget
     # the paper's transfer (world details, unscaled, unsmoothed), so that the transferred cloth

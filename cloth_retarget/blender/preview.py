@@ -31,7 +31,7 @@ from bpy.app.handlers import persistent
 
 from ..core.checks import first_non_finite
 from ..core.collision import BodySurface
-from ..core.options import ROLE_NAMES, RetargetOptions
+from ..core.options import ROLE_NAMES, RetargetOptions, option_specs
 from ..core.retarget import FrameResult, Retargeter
 from ..core.topology import Topology
 from ..core.vertex_quality import MEASURES, VertexQuality, colours, measure, rest_length_scale
@@ -56,7 +56,7 @@ NEUTRAL = (0.5, 0.5, 0.5)  # linear grey, before any frame is computed
 class SettingsKey(NamedTuple):
     """What the preview depends on, in three parts that each need less work when they change."""
 
-    restart: tuple  #: objects, rest frame, pin group, binding options: the rest frame again
+    restart: tuple  #: objects, rest frame, pin group, binding and drape options: the rest frame again
     options: RetargetOptions  #: a new Retargeter
     display: tuple  #: measure and its scale: new colours
 
@@ -65,8 +65,9 @@ def settings_key(scene: bpy.types.Scene) -> SettingsKey:
     job = pipeline.job_from_scene(scene)  # checks the options' values
     settings = scene.cloth_retarget
     shown = measure(settings.preview_measure)
+    drape = tuple(getattr(job.options, spec.name) for spec in option_specs() if spec.step == "drape")
     return SettingsKey((tuple(job.objects[role] for role in ROLE_NAMES), job.rest_frame, job.pin_group,
-                        job.bind_options), job.options,
+                        job.bind_options, drape), job.options,
                        (shown.name, shown.scale_in_values(getattr(settings, shown.setting))))
 
 

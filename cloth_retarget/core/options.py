@@ -36,7 +36,7 @@ class OptionSpec:
     description: str
     default: Any
     kind: type
-    step: str  #: "bind", "transfer" or "collision": where it acts (groups the panel)
+    step: str  #: "bind", "transfer", "collision" or "drape": where it acts (groups the panel)
     minimum: float | None = None
     maximum: float | None = None
     unit: str = ""
