@@ -378,7 +378,7 @@ say "$(grep -h '^ok:' "$LOGS/foreign-check.log")"
 step "4. GUI under Xvfb: sidebar tab, a real click on Retarget, screenshots"
 rc=0
 HOME="$E2E_HOME" "$CHROOT_RUN" env LIBGL_ALWAYS_SOFTWARE=1 \
-    xvfb-run -a -s '-screen 0 1280x1024x24 -nolisten tcp' \
+    xvfb-run -a -s '-screen 0 1280x1200x24 -nolisten tcp' \
     python3 "$E2E/gui_driver.py" "$OUT/gui.blend" "$OUT" 2>&1 | tee "$LOGS/gui-driver.log" || rc=$?
 [[ -f "$OUT/gui.log" ]] && cp "$OUT/gui.log" "$LOGS/gui.log"
 [[ $rc -eq 0 ]] || { [[ -f "$LOGS/gui.log" ]] && show_log gui; die "the GUI run failed (exit $rc; $OUT/failure.png shows the screen)"; }
