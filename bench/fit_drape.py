@@ -20,26 +20,43 @@ sys.path.insert(0, str(REPO))
 GOAL_SECONDS = 30.0
 
 
+def open_demo(garment: str) -> dict:
+    """Open the demo's cached scene of ``garment`` (its own parameters, as ``make demo`` builds
+    it); its facts."""
+    import bpy
+
+    from demo.__main__ import cached_scene
+    from demo.makehuman import default_cache_dir
+
+    blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
+                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6, garment=garment)
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    return facts
+
+
+def fit_inputs(facts: dict, target: str) -> dict:
+    """What Fit Target Cloth reads for ``target`` of the demo: the source's body and garment, the
+    target's body."""
+    import bpy
+
+    source, info = facts["characters"][facts["source"]], facts["characters"][target]
+    return {"source_body": bpy.data.objects[source["body"]], "source_cloth": bpy.data.objects[source["skirt"]],
+            "target_body": bpy.data.objects[info["body"]]}
+
+
 def measure(garment: str = "top") -> list[dict]:
     """Fit and drape seconds for each target of the demo's ``garment`` scene (cached)."""
     import bpy
 
     from cloth_retarget.blender import drape, fitting, pipeline
     from cloth_retarget.core.options import BindOptions, RetargetOptions
-    from demo.__main__ import cached_scene
-    from demo.makehuman import default_cache_dir
 
-    blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
-                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6,
-                                garment=garment)
-    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    facts = open_demo(garment)
     scene = bpy.context.scene
-    source = facts["characters"][facts["source"]]
     rows = []
     for target in facts["targets"]:
         info = facts["characters"][target]
-        objects = {"source_body": bpy.data.objects[source["body"]], "source_cloth": bpy.data.objects[source["skirt"]],
-                   "target_body": bpy.data.objects[info["body"]]}
+        objects = fit_inputs(facts, target)
         started = time.perf_counter()
         fitted, report = fitting.fit_target_cloth(scene, objects, 1, f"{info['skirt']} (bench fit)", "pin")
         fit_seconds = time.perf_counter() - started

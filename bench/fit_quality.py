@@ -24,9 +24,8 @@ import cloth_retarget  # noqa: E402
 from cloth_retarget.blender import fitting, pipeline  # noqa: E402
 from cloth_retarget.core.options import BindOptions, RetargetOptions  # noqa: E402
 from cloth_retarget.core.pc2 import read_pc2  # noqa: E402
-from demo.__main__ import cached_scene  # noqa: E402
+from bench.fit_drape import fit_inputs, open_demo  # noqa: E402
 from demo.blender_objects import bake  # noqa: E402
-from demo.makehuman import default_cache_dir  # noqa: E402
 
 OUT = REPO / "out" / "bench"
 
@@ -61,16 +60,12 @@ def retarget(scene, base: dict, cloth, resim, out: Path) -> dict:
 
 def measure(garment: str) -> list[tuple[str, dict, dict]]:
     """(target, the demo's fitting, Fit Target Cloth) measures for each target of ``garment``."""
-    blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
-                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6, garment=garment)
-    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    facts = open_demo(garment)
     scene = bpy.context.scene
-    src = facts["characters"][facts["source"]]
     rows = []
     for target in facts["targets"]:
         info = facts["characters"][target]
-        base = {"source_body": bpy.data.objects[src["body"]], "source_cloth": bpy.data.objects[src["skirt"]],
-                "target_body": bpy.data.objects[info["body"]]}
+        base = fit_inputs(facts, target)
         scene.frame_set(1)
         started = time.perf_counter()
         fitted, fit_report = fitting.fit_target_cloth(scene, base, 1, f"{info['skirt']} (fitted)", "pin")

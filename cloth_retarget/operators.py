@@ -29,16 +29,23 @@ TICK_SECONDS = 0.1
 _running: list[_FrameByFrame] = []  # the modal runs in progress (at most one: see poll)
 
 
-def _report_failure(operator: bpy.types.Operator, error: Exception) -> set[str]:
+def report_failure(operator: bpy.types.Operator, error: Exception) -> set[str]:
     message = str(error) if isinstance(error, RetargetError) else f"{type(error).__name__}: {error}"
     operator.report({"ERROR"}, message)
     return {"CANCELLED"}
 
 
-def _inputs_missing(cls, context: bpy.types.Context) -> bool:
-    """True (and the reason shown on the greyed-out button) unless a run can start."""
+def run_going_on(cls) -> bool:
+    """True (and the reason shown on the greyed-out button) while a run goes on."""
     if _running:
         cls.poll_message_set("A Cloth Retarget run is going on: wait, or press Esc to stop it")
+        return True
+    return False
+
+
+def inputs_missing(cls, context: bpy.types.Context) -> bool:
+    """True (and the reason shown on the greyed-out button) unless a run can start."""
+    if run_going_on(cls):
         return True
     settings = context.scene.cloth_retarget
     missing = [name.replace("_", " ") for name in ROLE_NAMES if getattr(settings, name) is None]
@@ -57,14 +64,14 @@ class CLOTHRETARGET_OT_bind(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        return not _inputs_missing(cls, context)
+        return not inputs_missing(cls, context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         try:
             started = time.perf_counter()
             stored = pipeline.bind(pipeline.job_from_scene(context.scene))
         except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
-            return _report_failure(self, error)
+            return report_failure(self, error)
         far = sum(stored.out_of_reach.values())
         note = f", {far} vertices beyond max distance use their nearest face" if far else ""
         if stored.corresponding_faces:
@@ -85,8 +92,7 @@ class CLOTHRETARGET_OT_fit(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        if _running:
-            cls.poll_message_set("A Cloth Retarget run is going on: wait, or press Esc to stop it")
+        if run_going_on(cls):
             return False
         settings = context.scene.cloth_retarget
         missing = [name.replace("_", " ") for name in fitting.FIT_ROLES if getattr(settings, name) is None]
@@ -99,7 +105,7 @@ class CLOTHRETARGET_OT_fit(bpy.types.Operator):
         try:
             obj, report = fitting.fit_from_scene(context.scene)
         except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
-            return _report_failure(self, error)
+            return report_failure(self, error)
         facts = report.facts
         self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
                               f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from the body, "
@@ -117,7 +123,7 @@ class _FrameByFrame(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        return not _inputs_missing(cls, context)
+        return not inputs_missing(cls, context)
 
     def make_task(self, context: bpy.types.Context) -> Task:
         raise NotImplementedError
@@ -129,7 +135,7 @@ class _FrameByFrame(bpy.types.Operator):
         try:
             report = self.make_task(context).run()
         except Exception as error:  # noqa: BLE001
-            return _report_failure(self, error)
+            return report_failure(self, error)
         self._say_done(report)
         return {"FINISHED"}
 
@@ -141,7 +147,7 @@ class _FrameByFrame(bpy.types.Operator):
             if not self._task.step():
                 return self._finish(context)
         except Exception as error:  # noqa: BLE001
-            return _report_failure(self, error)
+            return report_failure(self, error)
         manager = context.window_manager
         manager.progress_begin(0, self._task.progress.total)
         self._timer = manager.event_timer_add(0.01, window=context.window)
@@ -175,7 +181,7 @@ class _FrameByFrame(bpy.types.Operator):
                     return self._finish(context)
         except Exception as error:  # noqa: BLE001
             self._stop(context)
-            return _report_failure(self, error)
+            return report_failure(self, error)
         progress = self._task.progress
         context.window_manager.progress_update(progress.done)
         context.workspace.status_text_set(
@@ -256,7 +262,7 @@ class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        if _inputs_missing(cls, context):
+        if inputs_missing(cls, context):
             return False
         if not bpy.app.binary_path:
             cls.poll_message_set("Only in Blender itself: it runs another Blender")
@@ -273,7 +279,7 @@ class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
             self._work = pipeline.work_from_scene(context.scene)
             pipeline.check_crowd(pipeline.crowd_of(self._work), writes_output=True)
         except RetargetError as error:
-            return _report_failure(self, error)
+            return report_failure(self, error)
         first = pipeline.crowd_of(self._work).first
         self._report_path = os.path.splitext(first.output_path)[0] + ".json"
         command = [bpy.app.binary_path, "-b", bpy.data.filepath, "-c", cli.PROG,
@@ -369,10 +375,7 @@ class CLOTHRETARGET_OT_clear(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        if _running:
-            cls.poll_message_set("A Cloth Retarget run is going on: wait, or press Esc to stop it")
-            return False
-        return True
+        return not run_going_on(cls)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         removed = pipeline.clear(pipeline.job_from_scene(context.scene))

@@ -14,7 +14,7 @@ from .blender import preview, worst_frames_store
 from .blender.pipeline import RetargetError
 from .core.vertex_quality import measure
 from .core.worst_frames import WORST_MEASURES
-from .operators import _inputs_missing, _report_failure, _running
+from .operators import inputs_missing, report_failure, run_going_on
 from .panel import _Sidebar
 
 
@@ -28,7 +28,7 @@ class CLOTHRETARGET_OT_preview(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        return preview.active() is not None or not _inputs_missing(cls, context)
+        return preview.active() is not None or not inputs_missing(cls, context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         if preview.active() is not None:
@@ -38,7 +38,7 @@ class CLOTHRETARGET_OT_preview(bpy.types.Operator):
         try:
             shown = preview.start(context.scene)
         except RetargetError as error:
-            return _report_failure(self, error)
+            return report_failure(self, error)
         if shown.problem:
             self.report({"WARNING"}, shown.problem)
         else:
@@ -58,10 +58,7 @@ class CLOTHRETARGET_OT_jump_to_frame(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        if _running:
-            cls.poll_message_set("A Cloth Retarget run is going on: wait, or press Esc to stop it")
-            return False
-        return True
+        return not run_going_on(cls)
 
     @classmethod
     def description(cls, context: bpy.types.Context, properties) -> str:

@@ -7,7 +7,7 @@ import pytest
 
 import blender_scene
 from cloth_retarget.core.pc2 import read_pc2
-from test_blender_cli import command
+from test_blender_cli import command, long_scene_file  # noqa: F401 - a fixture
 
 
 @pytest.fixture(scope="module")
@@ -54,21 +54,12 @@ def test_drape_settles_both_cloths_first_and_says_so(scene_file, tmp_path):
     assert report["quality"]["penetration_rate"] == 0.0
 
 
-@pytest.fixture(scope="module")
-def captured_file(addon, tmp_path_factory):
-    folder = tmp_path_factory.mktemp("fit_cli_long")
-    blender_scene.build(simulated=False, cache_dir=str(folder), frames=(1, 120))
-    path = folder / "long.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    return path
-
-
-def test_fit_and_drape_in_several_processes_give_the_same_result_bit_for_bit(captured_file, tmp_path):
+def test_fit_and_drape_in_several_processes_give_the_same_result_bit_for_bit(long_scene_file, tmp_path):
     results = {}
     for jobs in (1, 2):
         out = tmp_path / f"jobs{jobs}"
         out.mkdir()
-        done = command(captured_file, out, "--fit", "--drape", "--drape-frames", "5", "--jobs", str(jobs),
+        done = command(long_scene_file, out, "--fit", "--drape", "--drape-frames", "5", "--jobs", str(jobs),
                        frames=(1, 120), **{"target-cloth": "Fitted Skirt"})
         assert done.returncode == 0, done.stderr
         results[jobs] = ((out / "skirt.pc2").read_bytes(), json.loads((out / "report.json").read_text()))

@@ -25,7 +25,7 @@ from ..core.mesh import to_local
 from ..core.options import BindOptions
 from ..core.topology import Topology
 from .evaluation import Evaluation
-from .mesh_io import MeshSample, evaluated_mesh, read_topology
+from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights
 from .pipeline import RetargetError
 from .proximity import BVHNearestTriangles
 
@@ -247,13 +247,7 @@ def group_weights(obj: bpy.types.Object, group_name: str, count: int) -> np.ndar
     if len(obj.data.vertices) != count:
         raise RetargetError(f"vertex group '{group_name}' is on the mesh before modifiers, which has "
                             f"{len(obj.data.vertices)} vertices, not {count}")
-    index = obj.vertex_groups[group_name].index
-    weights = np.zeros(count)
-    for vertex in obj.data.vertices:  # once per fit; there is no bulk read of weights
-        for element in vertex.groups:
-            if element.group == index:
-                weights[vertex.index] = element.weight
-    return weights
+    return vertex_group_weights(obj, group_name)
 
 
 def _pinned(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:

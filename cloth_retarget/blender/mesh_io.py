@@ -63,3 +63,15 @@ def read_topology(mesh: bpy.types.Mesh) -> Topology:
     edges = np.empty(len(mesh.edges) * 2, dtype=np.int64)
     mesh.edges.foreach_get("vertices", edges)
     return Topology.from_polygons(len(mesh.vertices), sizes, starts, corners, edges)
+
+
+def vertex_group_weights(obj: bpy.types.Object, group_name: str) -> np.ndarray:
+    """The weights (V,) of ``obj``'s vertex group ``group_name`` on its mesh before modifiers
+    (0 where a vertex is not in it)."""
+    index = obj.vertex_groups[group_name].index
+    weights = np.zeros(len(obj.data.vertices))
+    for vertex in obj.data.vertices:  # once per run or fit; there is no bulk read of weights
+        for element in vertex.groups:
+            if element.group == index:
+                weights[vertex.index] = element.weight
+    return weights

@@ -37,7 +37,7 @@ from ..core.topology import Topology
 from . import binding_store, mesh_cache, worst_frames_store
 from .binding_store import StoredBinding
 from .evaluation import Evaluation
-from .mesh_io import MeshSample, evaluated_mesh, read_topology, world_matrix, world_normals
+from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights, world_matrix, world_normals
 from .proximity import BVHFirstHits, BVHNearestTriangles
 from .shape_key_cache import ShapeKeyCache
 
@@ -420,13 +420,7 @@ def pinned_vertices(job: Job, count: int) -> np.ndarray | None:
     if len(cloth.data.vertices) != count:
         raise RetargetError(f"pin group '{group_name}' is on the mesh before modifiers, which has "
                             f"{len(cloth.data.vertices)} vertices, not {count}")
-    group = cloth.vertex_groups[group_name].index
-    weights = np.zeros(count)
-    for vertex in cloth.data.vertices:  # once per run; there is no bulk read of weights
-        for element in vertex.groups:
-            if element.group == group:
-                weights[vertex.index] = element.weight
-    return weights > 0.5
+    return vertex_group_weights(cloth, group_name) > 0.5
 
 
 # --- step 1: bind -----------------------------------------------------------------------------
