@@ -257,30 +257,6 @@ def command(blend: Path, names: dict, frames: int, jobs: int, out: Path, memory:
             "pc2": out}
 
 
-def _burn(count: int) -> None:
-    total = 0
-    for value in range(count):
-        total += value * value
-
-
-def parallel_throughput(processes: int = 2, count: int = 15_000_000) -> float:
-    """How much more work ``processes`` processes get done at once than one: a pure-Python busy
-    loop (no memory traffic, no threads) alone, then in each of ``processes`` processes side by
-    side. Near ``processes`` on a machine with that many cores to give; near 1 where the "cores"
-    share one (what a virtual machine's may do)."""
-    import multiprocessing
-
-    started = time.perf_counter()
-    _burn(count)
-    alone = time.perf_counter() - started
-    with multiprocessing.get_context("spawn").Pool(processes) as pool:
-        pool.map(_burn, [count // 10] * processes)  # the processes' start is not timed
-        started = time.perf_counter()
-        pool.map(_burn, [count] * processes)
-        together = time.perf_counter() - started
-    return processes * alone / together
-
-
 def descendants(pid: int) -> list[int]:
     children = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
@@ -332,6 +308,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2],
                         help="extra subdivisions of the demo skirt: 0 = demo, 1 = 4x, 2 = 16x")
     args = parser.parse_args(argv)
+    from bench.throughput import parallel_throughput
+
     throughput = parallel_throughput()
     print(f"bench: this machine does {throughput:.2f}x the work of one process with two side by side", flush=True)
 
