@@ -43,12 +43,12 @@ def run_going_on(cls) -> bool:
     return False
 
 
-def inputs_missing(cls, context: bpy.types.Context) -> bool:
-    """True (and the reason shown on the greyed-out button) unless a run can start."""
+def inputs_missing(cls, context: bpy.types.Context, roles: tuple[str, ...] = ROLE_NAMES) -> bool:
+    """True (and the reason shown on the greyed-out button) unless a run of ``roles`` can start."""
     if run_going_on(cls):
         return True
     settings = context.scene.cloth_retarget
-    missing = [name.replace("_", " ") for name in ROLE_NAMES if getattr(settings, name) is None]
+    missing = [name.replace("_", " ") for name in roles if getattr(settings, name) is None]
     if missing:
         cls.poll_message_set(f"Pick the {', '.join(missing)} first")
         return True
@@ -92,14 +92,7 @@ class CLOTHRETARGET_OT_fit(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        if run_going_on(cls):
-            return False
-        settings = context.scene.cloth_retarget
-        missing = [name.replace("_", " ") for name in fitting.FIT_ROLES if getattr(settings, name) is None]
-        if missing:
-            cls.poll_message_set(f"Pick the {', '.join(missing)} first")
-            return False
-        return True
+        return not inputs_missing(cls, context, fitting.FIT_ROLES)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         try:

@@ -26,14 +26,13 @@ from ..core.options import BindOptions
 from ..core.topology import Topology
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights
-from .pipeline import RetargetError
+from .pipeline import LABELS, RetargetError, check_objects
 from .proximity import BVHNearestTriangles
 
 #: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
 FITTED_KEY = "cloth_retarget_fitted"
 #: The roles a fit reads.
 FIT_ROLES = ("source_body", "source_cloth", "target_body")
-LABELS = {"source_body": "source body", "source_cloth": "source cloth", "target_body": "target body"}
 
 
 @dataclass
@@ -87,7 +86,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
     ``match_surfaces``: match the bodies by their surfaces even when they share their mesh (to
     see what a body of another mesh would get)."""
     started = time.perf_counter()
-    _check_objects(objects)
+    check_objects(objects, FIT_ROLES)
     check_name(name)
     source_cloth = objects["source_cloth"]
     if pin_group and pin_group not in source_cloth.vertex_groups:
@@ -130,7 +129,7 @@ def fit_from_scene(scene: bpy.types.Scene) -> tuple[bpy.types.Object, FitReport]
 
     settings = scene.cloth_retarget
     objects = {role: getattr(settings, role) for role in FIT_ROLES}
-    _check_objects(objects)
+    check_objects(objects, FIT_ROLES)
     try:
         bind_options = options_from({spec.name: getattr(settings, spec.name) for spec in option_specs()})[0]
     except ValueError as error:
@@ -140,19 +139,6 @@ def fit_from_scene(scene: bpy.types.Scene) -> tuple[bpy.types.Object, FitReport]
     obj, report = fit_target_cloth(scene, objects, settings.rest_frame, name, settings.pin_group, bind_options)
     settings.target_cloth = obj
     return obj, report
-
-
-def _check_objects(objects: dict[str, bpy.types.Object]) -> None:
-    seen: dict[str, str] = {}
-    for role in FIT_ROLES:
-        obj = objects.get(role)
-        if obj is None:
-            raise RetargetError(f"no {LABELS[role]} set")
-        if obj.type != "MESH":
-            raise RetargetError(f"{LABELS[role]} '{obj.name}' is not a mesh (it is a {obj.type.lower()})")
-        if obj.name in seen:
-            raise RetargetError(f"'{obj.name}' is both the {seen[obj.name]} and the {LABELS[role]}")
-        seen[obj.name] = LABELS[role]
 
 
 def _read(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, role: str, frame: int,

@@ -17,7 +17,7 @@ import os
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
-from typing import Callable, Generator
+from typing import Callable, Generator, Iterable
 
 import bpy
 import numpy as np
@@ -137,19 +137,24 @@ def work_from_scene(scene: bpy.types.Scene) -> Job | Crowd:
 # --- checks -----------------------------------------------------------------------------------
 
 
-def check_job(job: Job, writes_output: bool) -> None:
-    """Raise :class:`RetargetError` naming the first problem of ``job`` that can be seen without
-    evaluating the scene; change nothing."""
+def check_objects(objects: dict[str, bpy.types.Object | None], roles: Iterable[str]) -> None:
+    """Raise :class:`RetargetError` unless each of ``roles`` has a mesh object of its own."""
     seen: dict[str, str] = {}
-    for role in ROLE_NAMES:
-        obj = job.objects[role]
+    for role in roles:
+        obj = objects.get(role)
         if obj is None:
             raise RetargetError(f"no {LABELS[role]} set")
         if obj.type != "MESH":
-            raise RetargetError(f"{job.name(role)} is not a mesh (it is a {obj.type.lower()})")
+            raise RetargetError(f"{LABELS[role]} '{obj.name}' is not a mesh (it is a {obj.type.lower()})")
         if obj.name in seen:
             raise RetargetError(f"'{obj.name}' is both the {seen[obj.name]} and the {LABELS[role]}")
         seen[obj.name] = LABELS[role]
+
+
+def check_job(job: Job, writes_output: bool) -> None:
+    """Raise :class:`RetargetError` naming the first problem of ``job`` that can be seen without
+    evaluating the scene; change nothing."""
+    check_objects(job.objects, ROLE_NAMES)
     scene = job.scene
     if job.frame_end < job.frame_start:
         raise RetargetError(f"frame range {job.frame_start}..{job.frame_end} is empty")
