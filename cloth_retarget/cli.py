@@ -38,7 +38,7 @@ from .blender import farm, pipeline, worst_frames_store
 from .blender.pipeline import RetargetError, Task
 from .core.chunks import ChunkFolder, Plan
 from .core.files import Outputs
-from .core.options import ROLES, OptionError, OptionSpec, as_plain, option_specs, options_from
+from .core.options import ROLES, BindOptions, OptionError, OptionSpec, as_plain, option_specs, options_from
 
 PROG = "cloth_retarget"
 
@@ -208,9 +208,13 @@ def _object(flag: str, name: str | None) -> bpy.types.Object:
     return obj
 
 
-def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job | pipeline.Crowd:
-    """Check the flags (and the job file), put them into the scene's settings (saved with
-    --save; a crowd's first target), return the job, or the crowd."""
+def configure(scene: bpy.types.Scene, args: argparse.Namespace
+              ) -> tuple[pipeline.Job | pipeline.Crowd, list[dict]]:
+    """Check the flags (and the job file), make each target cloth first with --fit, put them into
+    the scene's settings (saved with --save; a crowd's first target); return the job, or the
+    crowd, and what each fit did (for the report)."""
+    if args.fit and args.job:
+        raise RetargetError("--fit takes its objects from the flags, not from a --job file")
     from_file = read_job_file(args.job) if args.job else {"options": {}, "target_options": []}
     value = {name: getattr(args, name) if getattr(args, name) is not None else from_file.get(name)
              for name in ("source_body", "source_cloth", "target_body", "target_cloth", "frames", "rest_frame",
@@ -234,6 +238,9 @@ def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job 
         raise RetargetError(str(error)) from None
     source = {"source_body": _object("--source-body", value["source_body"]),
               "source_cloth": _object("--source-cloth", value["source_cloth"])}
+    fits = [fit_target(scene, source, _object("--target-body", body), cloth, value["rest_frame"],  # made first
+                       value["pin_group"] or "", bind_options)
+            for body, cloth in zip(bodies, cloths)] if args.fit else []
     targets = [(_object("--target-body", body), _object("--target-cloth", cloth)) for body, cloth in zip(bodies, cloths)]
     output = os.path.abspath(value["output"])
     if len(targets) > 1 and not os.path.isdir(output):
@@ -255,7 +262,18 @@ def configure(scene: bpy.types.Scene, args: argparse.Namespace) -> pipeline.Job 
     jobs = tuple(dataclasses.replace(first, objects={**source, "target_body": body, "target_cloth": cloth},
                                      options=target_options, output_path=path)
                  for (body, cloth), target_options, path in zip(targets, per_target, outputs))
-    return jobs[0] if len(jobs) == 1 else pipeline.Crowd(jobs)
+    return (jobs[0] if len(jobs) == 1 else pipeline.Crowd(jobs)), fits
+
+
+def fit_target(scene: bpy.types.Scene, source: dict[str, bpy.types.Object], body: bpy.types.Object, name: str,
+               rest_frame: int, pin_group: str, bind_options: BindOptions) -> dict:
+    """--fit: make the target cloth ``name`` on ``body`` (see blender/fitting.py); what the fit
+    did. Every process of a shared run fits alike (the same result)."""
+    from .blender import fitting
+
+    _, report = fitting.fit_target_cloth(scene, {**source, "target_body": body}, rest_frame, name, pin_group,
+                                         bind_options)
+    return report.as_dict()
 
 
 def main(argv: list[str]) -> int:
@@ -279,39 +297,9 @@ def main(argv: list[str]) -> int:
                 signal.signal(signum, handler)
 
 
-def fit_first(scene: bpy.types.Scene, args: argparse.Namespace) -> list[dict]:
-    """--fit: make each target cloth named by --target-cloth on its --target-body (see
-    blender/fitting.py); what each fit did, for the report. Every process of a shared run fits
-    alike (the same result)."""
-    from .blender import fitting
-
-    if args.job:
-        raise RetargetError("--fit takes its objects from the flags, not from a --job file")
-    bodies, cloths = args.target_body or [], args.target_cloth or []
-    if len(bodies) != len(cloths) or not bodies:
-        raise RetargetError(f"--target-body and --target-cloth go in pairs: {len(bodies)} bodies, {len(cloths)} cloths")
-    given = {spec.name: getattr(args, spec.name) for spec in option_specs() if getattr(args, spec.name) is not None}
-    try:
-        bind_options = options_from(given, who={spec.name: spec.flag for spec in option_specs()})[0]
-    except OptionError as error:
-        raise RetargetError(str(error)) from None
-    if args.rest_frame is None:
-        raise RetargetError("--rest-frame is required")
-    source = {"source_body": _object("--source-body", args.source_body),
-              "source_cloth": _object("--source-cloth", args.source_cloth)}
-    fits = []
-    for body, cloth in zip(bodies, cloths):
-        objects = {**source, "target_body": _object("--target-body", body)}
-        _, report = fitting.fit_target_cloth(scene, objects, args.rest_frame, cloth, args.pin_group or "",
-                                             bind_options)
-        fits.append(report.as_dict())
-    return fits
-
-
 def _run(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
-    fitted = fit_first(bpy.context.scene, args) if args.fit else []
-    work = configure(bpy.context.scene, args)
+    work, fitted = configure(bpy.context.scene, args)
     if args.worker:  # one of the processes of a --jobs run: its share of the tasks
         Task(farm.work(work, ChunkFolder(args.worker))).run()
         return 0
