@@ -99,6 +99,12 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--quality", type=int, nargs=2, default=(10, 6), metavar=("SKIRT", "TOP"),
                         help="cloth solver quality steps of each garment's simulations")
     parser.add_argument("--targets", nargs="+", default=["Man", "Child"])
+    parser.add_argument("--fitting", choices=["addon", "hand"], default="addon",
+                        help="the targets' garments: Cloth Retarget's Fit Target Cloth, or the garment's own "
+                             "shape fitted onto each body (demo/fitting.py)")
+    parser.add_argument("--compare-fitting", action="store_true",
+                        help="also retarget onto the other fitting's scene (our default only; built once and "
+                             "cached) and compare the two in the report")
     parser.add_argument("--garments", nargs="+", default=["skirt", "top"], choices=["skirt", "top"])
     parser.add_argument("--preview-frames", type=int, nargs="+")
     parser.add_argument("--tile", type=int, nargs=2, default=(1120, 630), help="preview tile size")
@@ -144,9 +150,9 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
     from demo.makehuman import default_cache_dir
 
     suffix = "" if garment == "skirt" else f"_{garment}"
-    blend, facts = cached_scene(default_cache_dir().parent, progress, frames=args.frames,
-                                subdivisions=args.subdivisions, targets=tuple(args.targets),
-                                quality=args.quality[0 if garment == "skirt" else 1], garment=garment)
+    parameters = dict(frames=args.frames, subdivisions=args.subdivisions, targets=tuple(args.targets),
+                      quality=args.quality[0 if garment == "skirt" else 1], garment=garment)
+    blend, facts = cached_scene(default_cache_dir().parent, progress, fitting=args.fitting, **parameters)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     bpy.ops.wm.save_as_mainfile(filepath=str(out / f"demo{suffix}.blend"))  # PC2 paths relative to out/
     (out / f"pc2{suffix}").mkdir()
@@ -164,7 +170,7 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
         result = evaluate.evaluate_target(
             scene, names, info["skirt_simulated"], frames, rest, methods,
             out / f"pc2{suffix}" / f"{target}.pc2",
-            facts["sim_seconds_per_frame"].get(info["skirt_simulated"]), progress)
+            facts["sim_seconds_per_frame"].get(info["skirt_simulated"]), progress, evaluate.REGIONS[garment])
         surface_deform = evaluate.surface_deform_seconds_per_frame(scene, info["skirt"], info["body"],
                                                                    frames, rest)
         ours = result.methods["ours (default)"]
@@ -212,9 +218,49 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
     bpy.ops.wm.save_as_mainfile(filepath=str(out / f"demo{suffix}.blend"))
     scene_facts = {"source": facts["source"], "targets": facts["targets"], "frames": list(frames),
                    "rest_frame": rest, "garment_vertices": facts["garment_vertices"],
-                   "build_seconds": facts["build_seconds"],
+                   "build_seconds": facts["build_seconds"], "fitting": args.fitting,
                    "simulation_seconds_per_frame": facts["sim_seconds_per_frame"]}
+    if args.compare_fitting:
+        other = "hand" if args.fitting == "addon" else "addon"
+        compared = compare_fitting(garment, out, parameters, other, progress)
+        for target, data in results_by_target.items():
+            ours = data["methods"]["ours (default)"]
+            data["fitting"] = {args.fitting: {key: ours[key] for key in ("quality", "distance_to_resim",
+                                                                         "region_distances")},
+                               other: compared[target]}
     return results_by_target, scene_facts
+
+
+def compare_fitting(garment: str, out: Path, parameters: dict, fitting: str, progress) -> dict:
+    """Our default retargeted onto the scene whose targets' garments ``fitting`` made (each
+    measured against its own re-simulation, which starts from that garment)."""
+    import bpy
+
+    from demo import evaluate
+    from demo.makehuman import default_cache_dir
+
+    blend, facts = cached_scene(default_cache_dir().parent, progress, fitting=fitting, **parameters)
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    folder = out / f"pc2_{garment}_{fitting}_fitted"
+    folder.mkdir()
+    source = facts["characters"][facts["source"]]
+    frames = (facts["frame_start"], facts["frame_end"])
+    methods = [evaluate.Method("naive displacement", "naive"), evaluate.Method("body-oriented only", "body_oriented"),
+               evaluate.Method("ours (default)", "product", evaluate.DEFAULT), evaluate.Method("re-simulation", "resim")]
+    compared = {}
+    for target in facts["targets"]:
+        info = facts["characters"][target]
+        names = {"source_body": source["body"], "source_cloth": source["skirt"],
+                 "target_body": info["body"], "target_cloth": info["skirt"]}
+        progress(f"demo: the {garment} on {target}, {fitting} fitted: our default")
+        result = evaluate.evaluate_target(bpy.context.scene, names, info["skirt_simulated"], frames, frames[0],
+                                          methods, folder / f"{target}.pc2", None, progress,
+                                          evaluate.REGIONS[garment])
+        ours = result.methods["ours (default)"]
+        compared[target] = {"quality": ours.quality, "distance_to_resim": ours.distance_to_resim,
+                            "region_distances": ours.region_distances}
+    shutil.rmtree(folder)
+    return compared
 
 
 if __name__ == "__main__":

@@ -7,7 +7,10 @@ evaluated meshes and the same BVH tree, runs the core's retargeter with each var
 (the paper's method and each change on its own), computes the baselines (the naive displacement
 transfer, the paper's "obvious method", and the body-oriented cloth alone) and reads the garment
 simulated directly on the target (the reference); every method's cloth is measured the same way
-(METHOD.md's measures, plus the mean distance to the re-simulation).
+(METHOD.md's measures, plus the mean distance to the re-simulation, over the whole garment and
+over named regions of it). The ablation's drape row (our default with the drape switched the
+other way) has rest shapes and a binding of its own: it is computed in a second pass. Stretch is
+measured against the cloths' own rest lengths throughout, drape or not.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from cloth_retarget.blender import binding_store, pipeline
+from cloth_retarget.blender import pipeline
 from cloth_retarget.blender.mesh_io import MeshSample
 from cloth_retarget.core.mesh import to_world
 from cloth_retarget.core.options import BindOptions, DetailMode, RetargetOptions
@@ -56,8 +59,24 @@ def ablation_methods() -> list[Method]:
     methods = [Method("naive displacement", "naive"), Method("body-oriented only", "body_oriented"),
                Method("paper", "variant", PAPER)]
     methods += [Method(name, "variant", replace(PAPER, **change)) for name, change in changes.items()]
+    methods += [Method("ours - drape" if DEFAULT.drape else "ours + drape", "drape",
+                       replace(DEFAULT, drape=not DEFAULT.drape))]
     methods += [Method("ours (default)", "product", DEFAULT), Method("re-simulation", "resim")]
     return methods
+
+
+def chest(rest_cloth: np.ndarray, rest_body: np.ndarray) -> np.ndarray:
+    """The garment's vertices (N,) bool over the chest, on the source at rest: in front of the
+    body (MakeHuman's face -y), from 0.68 to 0.80 of its height up, within 6 % of the height of
+    its middle across. The same vertices on every target (the garment is one mesh)."""
+    height, ground = float(np.ptp(rest_body[:, 2])), float(rest_body[:, 2].min())
+    centre = rest_body.mean(axis=0)
+    up = (rest_cloth[:, 2] - ground) / height
+    return (up > 0.68) & (up < 0.80) & (rest_cloth[:, 1] < centre[1]) & (np.abs(rest_cloth[:, 0] - centre[0]) < 0.06 * height)
+
+
+#: The regions each garment's report measures the distance to re-simulation over, apart.
+REGIONS = {"top": {"chest": chest}, "skirt": {}}
 
 
 @dataclass
@@ -68,6 +87,8 @@ class MethodResult:
     compute_seconds_per_frame: float
     stage_seconds: dict = field(default_factory=dict)
     per_frame: dict = field(default_factory=dict)
+    #: mean distance to the re-simulation over each region (REGIONS), scene units
+    region_distances: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -92,7 +113,8 @@ def job_for(scene: bpy.types.Scene, names: dict[str, str], frames: tuple[int, in
 
 def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: str | None,
                     frames: tuple[int, int], rest: int, methods: list[Method], output: Path,
-                    resim_seconds_per_frame: float | None, progress=print) -> TargetResult:
+                    resim_seconds_per_frame: float | None, progress=print, regions: dict | None = None
+                    ) -> TargetResult:
     """Run and measure ``methods`` for one target; our default's PC2 is left playing."""
     job = job_for(scene, names, frames, rest, DEFAULT, output)
     stored = pipeline.bind(job)
@@ -103,10 +125,10 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
     product = (report.seconds["total"] - report.seconds.get("setup", 0.0)
                - report.seconds.get("shape_keys", 0.0) - report.seconds.get("finish", 0.0)) / count
     progress(f"demo: {names['target_body']}: ours through the add-on: {1000 * product:.1f} ms/frame")
-    measured, evaluation_seconds, bounds = measure(job, methods, output, resim_name)
+    measured, evaluation_seconds, bounds = measure(job, methods, output, resim_name, regions or {})
     results = {}
     for method in methods:
-        quality, distance, per_frame, seconds = measured[method.name]
+        quality, distance, per_frame, seconds, region_distances = measured[method.name]
         stages = {}
         if method.kind == "product":
             stages = {k: v / count for k, v in report.seconds.items()
@@ -115,38 +137,38 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
                                                        "self_collision", "body_collision"))
         elif method.kind == "resim":
             seconds = resim_seconds_per_frame or float("nan")
-        results[method.name] = MethodResult(quality, distance, seconds, stages, per_frame)
+        results[method.name] = MethodResult(quality, distance, seconds, stages, per_frame, region_distances)
     return TargetResult(results, product, evaluation_seconds, resim_seconds_per_frame or float("nan"), bind,
                         bounds)
 
 
-def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resim_name: str | None
-            ) -> tuple[dict, float, dict[str, float]]:
+def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resim_name: str | None,
+            regions: dict | None = None) -> tuple[dict, float, dict[str, float]]:
     """One pass over the frames: every method's cloth, computed and measured the same way.
 
     Returns per method (quality summary, mean distance to the re-simulation, per-frame measures,
-    compute seconds per frame), the shared evaluation's seconds per frame, and our default's
-    transfer bounds (:func:`~.bounds.transfer_bounds`; empty without a re-simulation).
+    compute seconds per frame, mean distance over each of ``regions`` (name -> a function of the
+    source cloth and body at rest giving the vertices)), the shared evaluation's seconds per
+    frame, and our default's transfer bounds (:func:`~.bounds.transfer_bounds`; empty without a
+    re-simulation). The drape methods take a second pass of their own (:func:`_measure_drape`).
     """
-    stored = binding_store.load(job.scene)
+    regions = regions or {}
     product_samples = read_pc2(product_output)[0]
     resim = bpy.data.objects[resim_name] if resim_name else None
-    with pipeline.Inputs(job, writes_output=False, extra={"resim": resim} if resim is not None else {}) as inputs:
+    extra = {"resim": resim} if resim is not None else {}
+    undraped = replace(job, options=replace(job.options, drape=False))  # the variants' rest shapes
+    with pipeline.Inputs(undraped, writes_output=False, extra=extra) as inputs:
         topology, rest = inputs.topology, inputs.rest
+        masks = {name: pick(rest["source_cloth"].world, rest["source_body"].world) for name, pick in regions.items()}
+        stored = pipeline.make_binding(inputs)  # undraped, whatever our default does
         variants = {m.name: pipeline.make_retargeter(inputs, stored, m.options)
                     for m in methods if m.kind == "variant"}
         base = pipeline.make_retargeter(inputs, stored, PAPER)  # unsmoothed body-oriented cloth
-        ours = pipeline.make_retargeter(inputs, stored, DEFAULT)  # its transfer, for the bounds
+        ours = pipeline.make_retargeter(inputs, stored, replace(DEFAULT, drape=False))  # its transfer, for the bounds
         transfer: dict[str, list[np.ndarray]] = {"body_oriented_target": [], "details": [], "resim": []}
-        accumulators = {
-            m.name: QualityAccumulator(topology["source_cloth"].edges, rest["target_cloth"].world,
-                                       rest["source_cloth"].world, body_height(rest["target_body"].world),
-                                       body_height(rest["source_body"].world))
-            for m in methods if m.kind != "resim" or resim is not None
-        }
-        distance = {name: 0.0 for name in accumulators}
-        compute = {name: 0.0 for name in accumulators}
-        hints: dict[str, np.ndarray] = {}  # each method's last nearest triangles: faster queries
+        measures = {m.name: _Measures(inputs, masks) for m in methods
+                    if m.kind not in ("drape", "resim") or (m.kind == "resim" and resim is not None)}
+        compute = {name: 0.0 for name in measures}
         evaluation_seconds = 0.0
         for index, frame in enumerate(job.frames):
             clock = time.perf_counter()
@@ -177,16 +199,70 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
                 transfer["details"].append(ours.details(source_cloth, ours_source, ours_target))
                 transfer["resim"].append(reference)
             for name, cloth in clothes.items():
-                _, _, signed, hints[name] = surface.sample(cloth, hints.get(name))
-                accumulators[name].add_frame(frame, cloth, signed, bo_target, source_cloth, bo_source)
-                if reference is not None:
-                    distance[name] += float(np.linalg.norm(cloth - reference, axis=1).mean())
+                measures[name].add(frame, cloth, surface, bo_target, source_cloth, bo_source, reference)
     count = len(job.frames)
-    return ({name: (acc.summary(), distance[name] / count if resim is not None else float("nan"),
-                    per_frame(acc.finish(), acc.vertices), compute[name] / count) for name, acc in accumulators.items()},
-            evaluation_seconds / count,
+    results = {name: measure.result(compute[name] / count) for name, measure in measures.items()}
+    for method in methods:
+        if method.kind == "drape":
+            results[method.name] = _measure_drape(job, method.options, resim, masks)
+    return (results, evaluation_seconds / count,
             transfer_bounds(*(np.array(transfer[k]) for k in ("body_oriented_target", "details", "resim")))
             if resim is not None else {})
+
+
+class _Measures:
+    """One method's measures, frame by frame: METHOD.md's (against the cloths' own rest lengths),
+    the distance to the re-simulation, over the garment and each region."""
+
+    def __init__(self, inputs: pipeline.Inputs, masks: dict[str, np.ndarray]):
+        rest = {**inputs.rest, **inputs.undraped}
+        self.accumulator = QualityAccumulator(
+            inputs.topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
+            body_height(rest["target_body"].world), body_height(rest["source_body"].world))
+        self.masks = masks
+        self.distance = 0.0
+        self.regions = {name: 0.0 for name in masks}
+        self.frames = 0
+        self.referenced = False  # a re-simulation to be measured against
+        self.hint: np.ndarray | None = None  # the last nearest triangles: faster queries
+
+    def add(self, frame: int, cloth: np.ndarray, surface, bo_target: np.ndarray, source_cloth: np.ndarray,
+            bo_source: np.ndarray, reference: np.ndarray | None) -> None:
+        _, _, signed, self.hint = surface.sample(cloth, self.hint)
+        self.accumulator.add_frame(frame, cloth, signed, bo_target, source_cloth, bo_source)
+        self.frames += 1
+        if reference is not None:
+            self.referenced = True
+            distance = np.linalg.norm(cloth - reference, axis=1)
+            self.distance += float(distance.mean())
+            for name, mask in self.masks.items():
+                self.regions[name] += float(distance[mask].mean())
+
+    def result(self, seconds_per_frame: float) -> tuple:
+        frames, acc, nan = max(self.frames, 1), self.accumulator, float("nan")
+        return (acc.summary(), self.distance / frames if self.referenced else nan,
+                per_frame(acc.finish(), acc.vertices), seconds_per_frame,
+                {name: value / frames if self.referenced else nan for name, value in self.regions.items()})
+
+
+def _measure_drape(job: pipeline.Job, options: RetargetOptions, resim, masks: dict[str, np.ndarray]) -> tuple:
+    """Our default with the drape the other way: its own rest shapes, binding and pass."""
+    drape_job = replace(job, options=options)
+    with pipeline.Inputs(drape_job, writes_output=False, extra={"resim": resim} if resim is not None else {}) as inputs:
+        retargeter = pipeline.make_retargeter(inputs, pipeline.make_binding(inputs), options)
+        measures = _Measures(inputs, masks)
+        seconds = 0.0
+        for frame in job.frames:
+            meshes = inputs.read_frame(frame)
+            surface = inputs.body_surface(meshes)
+            reference = (MeshSample.read(inputs.evaluation.object("resim"), meshes.depsgraph).world
+                         if resim is not None else None)
+            clock = time.perf_counter()
+            result = retargeter.frame(meshes.source_body, meshes.source_cloth, surface)
+            seconds += time.perf_counter() - clock
+            measures.add(frame, result.cloth, surface, result.body_oriented_target, meshes.source_cloth,
+                         result.body_oriented_source, reference)
+    return measures.result(seconds / len(job.frames))
 
 
 def surface_deform_seconds_per_frame(scene: bpy.types.Scene, cloth_name: str, body_name: str,

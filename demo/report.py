@@ -25,15 +25,19 @@ def _number(value: float, digits: int = 3) -> str:
 def method_table(target: str, results: dict) -> list[str]:
     resim = results.get("re-simulation")
     resim_jitter = resim["quality"]["jitter"] if resim else float("nan")
+    regions = list(next(iter(results.values())).get("region_distances", {}))
     lines = [
         f"### {target}",
         "",
         "| method | inside > 1 mm (% vertex-frames) | worst depth (mm) | detail ratio | stretch | "
-        "stretch / source's | jitter / source's | jitter / re-sim's | distance to re-sim (cm) | compute ms per frame |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "stretch / source's | jitter / source's | jitter / re-sim's | distance to re-sim (cm) | "
+        + "".join(f"over the {region} (cm) | " for region in regions) + "compute ms per frame |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | " + "---: | " * len(regions) + "---: |",
     ]
     for name, result in results.items():
         quality = result["quality"]
+        region_cells = "".join(f"| {_number(100 * result.get('region_distances', {}).get(region, float('nan')))} "
+                               for region in regions)
         lines.append(
             f"| {name} | {_number(100 * quality['penetration_rate'])} "
             f"| {_number(1000 * quality['worst_depth'])} | {_number(quality['detail_ratio'])} "
@@ -42,6 +46,7 @@ def method_table(target: str, results: dict) -> list[str]:
             f"| {_number(quality['jitter'] / max(quality['source_jitter'], 1e-12))} "
             f"| {_number(quality['jitter'] / resim_jitter if resim_jitter else float('nan'))} "
             f"| {_number(100 * result['distance_to_resim'])} "
+            f"{region_cells}"
             f"| {_number(1000 * result['compute_seconds_per_frame'])} |"
         )
     return lines
@@ -67,6 +72,67 @@ def goal_check(results: dict, height_ratio: float, default: str = "ours (default
              f"{height_ratio:.2f}x the source's)", closer, closer > wanted),
         ]
     return [f"- {label}: {_number(value)} {'(met)' if met else '(NOT met)'}" for label, value, met in rows]
+
+
+#: Issue 14's goals for the drape, each case against our default without it ("today's").
+DRAPE_GOALS = {("top", "Child"): ("distance at most 0.565 cm", lambda d, today: d["all"] <= 0.00565),
+               ("top", "Man"): ("over the chest at least 15 % closer than without it",
+                                lambda d, today: d["chest"] <= 0.85 * today["chest"]),
+               ("skirt", "Man"): ("distance at most 1.45 cm", lambda d, today: d["all"] <= 0.0145)}
+#: No case further from re-simulation than without the drape by more than this fraction.
+DRAPE_WORSE = 0.01
+
+
+def drape_check(garment: str, target: str, results: dict) -> list[str]:
+    """Issue 14's goals for the drape on one case: the drape's row against the one without."""
+    names = [name for name in results if name in ("ours + drape", "ours - drape")]
+    if not names:
+        return []
+    draped_name, plain_name = ("ours + drape", "ours (default)") if names[0] == "ours + drape" else \
+        ("ours (default)", "ours - drape")
+    draped, plain = results[draped_name], results[plain_name]
+
+    def distances(result: dict) -> dict:
+        return {"all": result["distance_to_resim"], **result.get("region_distances", {})}
+
+    with_drape, today = distances(draped), distances(plain)
+    rows = []
+    if (garment, target) in DRAPE_GOALS:
+        label, met = DRAPE_GOALS[garment, target]
+        rows.append((label, 100 * with_drape["all"], met(with_drape, today)))
+    for region, value in with_drape.items():
+        worse = value / today[region] - 1
+        rows.append((f"{'distance' if region == 'all' else 'over the ' + region}: "
+                     f"{_number(100 * today[region])} -> {_number(100 * value)} cm, worse by at most 1 % "
+                     "(fraction)", worse, worse <= DRAPE_WORSE))
+    quality = draped["quality"]
+    rows.append(("penetration 0 with the drape", 100 * quality["penetration_rate"], quality["penetration_rate"] == 0))
+    rows.append(("stretch <= 3x source's with the drape", quality["stretch"] / quality["source_stretch"],
+                 quality["stretch"] <= GOALS["stretch_ratio"] * quality["source_stretch"]))
+    return ["", f"The drape ({draped_name} against {plain_name}):"] + [
+        f"- {label}: {_number(value)} {'(met)' if met else '(NOT met)'}" for label, value, met in rows]
+
+
+def fitting_lines(target: str, fitting: dict) -> list[str]:
+    """Our default on the scene fitted by the add-on against the one fitted by hand (each
+    measured against its own re-simulation): issue 14's goal, within 5 %, penetration 0."""
+    if not fitting or "addon" not in fitting or "hand" not in fitting:
+        return []
+    addon, hand = fitting["addon"], fitting["hand"]
+    rows = []
+    for label, key in (("distance to re-sim (cm)", "distance"), ("stretch / source's", "stretch"),
+                       ("inside > 1 mm (% vertex-frames)", "penetration")):
+        values = []
+        for result in (hand, addon):
+            quality = result["quality"]
+            values.append({"distance": 100 * result["distance_to_resim"],
+                           "stretch": quality["stretch"] / quality["source_stretch"],
+                           "penetration": 100 * quality["penetration_rate"]}[key])
+        met = values[1] <= 1.05 * values[0] + (1e-12 if key == "penetration" else 0)
+        if key == "penetration":
+            met = values[1] == 0
+        rows.append(f"| {target} | {label} | {_number(values[0])} | {_number(values[1])} | {'met' if met else 'NOT met'} |")
+    return rows
 
 
 def bounds_line(bounds: dict[str, float], paper_distance: float) -> list[str]:
@@ -104,9 +170,17 @@ def write_markdown(report: dict) -> str:
                   f"{scene['garment_vertices']} vertices, {scene['source']} to {', '.join(scene['targets'])}, "
                   f"frames {scene['frames'][0]}-{scene['frames'][1]} at 24 fps, rest frame {scene['rest_frame']}.",
                   ""]
+        fitting_rows = [row for target, data in targets.items() for row in fitting_lines(target, data.get("fitting"))]
+        if fitting_rows:
+            lines += [f"Target garments: {scene.get('fitting', 'addon')} fitted. Our default on the scenes whose "
+                      "targets' garments Cloth Retarget's Fit Target Cloth made and on those the demo fitted by "
+                      "hand (each against its own re-simulation; goal: within 5 %, penetration 0):", "",
+                      "| target | measure | hand fitted | add-on fitted | goal |", "| --- | --- | ---: | ---: | --- |",
+                      *fitting_rows, ""]
         for target, data in targets.items():
             lines += method_table(target, data["methods"])
             lines += ["", "Goals for our default:"] + goal_check(data["methods"], data["height_ratio"])
+            lines += drape_check(garment, target, data["methods"])
             lines += bounds_line(data.get("bounds", {}), data["methods"]["paper"]["distance_to_resim"]) + [""]
             timing = data["timing"]
             lines += [

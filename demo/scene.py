@@ -3,9 +3,11 @@ as a module.
 
 A source woman wears a knee-length flared skirt simulated with Blender's cloth solver and baked into
 the .blend. Each target (a heavier man, a child) gets the same garment, vertex for vertex, fitted
-to its own body at rest ("Man Skirt", no modifiers: what the retarget writes onto), and the same
-garment simulated directly on its body with identical settings ("Man Skirt (simulated)", hidden
-in renders: the reference a retarget is compared with). All rigs are the MakeHuman default
+to its own body at rest by Cloth Retarget's Fit Target Cloth ("Man Skirt", no modifiers: what the
+retarget writes onto; ``fitting="hand"``: the garment's own shape fitted onto that body as the
+source's is, demo/fitting.py), and the same garment simulated directly on its body from that
+fitted shape with identical settings ("Man Skirt (simulated)", hidden in renders: the reference a
+retarget is compared with). All rigs are the MakeHuman default
 skeleton and play the same pose-bone rotations; root translations scale with body height.
 
     cd /work/main && .venv/bpy-5.0.1/bin/python -c "from pathlib import Path; \\
@@ -30,6 +32,7 @@ import bpy
 import numpy as np
 from mathutils import Vector
 
+from cloth_retarget.blender.fitting import fit_target_cloth
 from demo import makehuman as mh
 from demo.blender_objects import (add_cloth, add_collision, add_pin_group, add_skinning, bake, new_armature,
                                   new_mesh, new_object)
@@ -111,6 +114,22 @@ class DemoScene:
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
 
+def fit_with_addon(scene: bpy.types.Scene, source_body: bpy.types.Object, source_garment: bpy.types.Object,
+                   target_body: bpy.types.Object, name: str) -> tuple[bpy.types.Object, float]:
+    """The target's garment made by Cloth Retarget's Fit Target Cloth from the source's at the
+    rest frame (1), pinned where the source's is: the object and its clearance from the body."""
+    objects = {"source_body": source_body, "source_cloth": source_garment, "target_body": target_body}
+    obj, report = fit_target_cloth(scene, objects, 1, name, "pin")
+    return obj, report.facts["min_distance"]
+
+
+def copy_vertex_groups(source: bpy.types.Object, target: bpy.types.Object) -> None:
+    """``target``'s vertex groups named as ``source``'s (a copy of its mesh has the weights)."""
+    for group in source.vertex_groups:
+        if group.name not in target.vertex_groups:
+            target.vertex_groups.new(name=group.name)
+
+
 def _camera_and_light(scene: bpy.types.Scene, xmin: float, xmax: float, top: float) -> None:
     cam = new_object("Camera", bpy.data.cameras.new("Camera"), scene.collection)
     cam.data.lens = 50.0
@@ -130,6 +149,12 @@ def _camera_and_light(scene: bpy.types.Scene, xmin: float, xmax: float, top: flo
     scene.display.shading.color_type = "OBJECT"
 
 
+#: How a target's garment is made: "addon" fits the source's with Cloth Retarget's Fit Target
+#: Cloth (blender/fitting.py), "hand" fits the garment's own shape onto the target as the source's
+#: is (demo/fitting.py).
+FITTINGS = ("addon", "hand")
+
+
 def build_demo_scene(
     path: Path | None = None,
     *,
@@ -139,10 +164,14 @@ def build_demo_scene(
     targets: tuple[str, ...] = ("Man", "Child"),
     simulate_targets: bool = True,
     quality: int = 10,
+    fitting: str = "addon",
     progress: Progress = print,
 ) -> DemoScene:
     """Reset the file, build the source and ``targets`` wearing ``garment`` ("skirt" or "top",
-    see :data:`GARMENTS`), bake the cloth, save to ``path`` if given."""
+    see :data:`GARMENTS`), each target's garment made as ``fitting`` says (:data:`FITTINGS`),
+    bake the cloth, save to ``path`` if given."""
+    if fitting not in FITTINGS:
+        raise ValueError(f"unknown fitting {fitting!r}; one of {FITTINGS}")
     if garment not in GARMENTS:
         raise ValueError(f"unknown garment {garment!r}; one of {sorted(GARMENTS)}")
     label = GARMENTS[garment]
@@ -196,36 +225,47 @@ def build_demo_scene(
         body.color = colours["body"]
         add_skinning(body, rig, c.body_weights)
         add_collision(body)
-        body_distance = BodyDistance(c.body.vertices, c.body.faces)
-        if garment == "skirt":
-            fitted = fit_skirt(c, topology, subdivisions, body_distance)
-        else:
-            fitted = fit_top(c, top, subdivisions, body_distance)  # the same ease (cm) on every body
-        garment_counts.add((len(fitted.vertices), len(fitted.faces)))
         if keys is None:  # the dance is made on the source rig and played on every rig
             rest = {b.name: b.matrix_local.to_quaternion() for b in rig.data.bones}
             keys = dance_keys(c.skeleton, rest, frames)
             to_local = rig.data.bones["root"].matrix_local.to_3x3().inverted()
         animate(rig, keys, c.height_m / src.height_m, to_local)
         skirt_name = f"{n} {label}"
-        skirt = new_object(skirt_name, new_mesh(skirt_name, fitted.vertices, fitted.faces), coll)
-        skirt.parent = rig
-        add_pin_group(skirt, fitted.pin)
         simulated = None
+        if n == SOURCE or fitting == "hand":
+            body_distance = BodyDistance(c.body.vertices, c.body.faces)
+            if garment == "skirt":
+                fitted = fit_skirt(c, topology, subdivisions, body_distance)
+            else:
+                fitted = fit_top(c, top, subdivisions, body_distance)  # the same ease (cm) on every body
+            skirt = new_object(skirt_name, new_mesh(skirt_name, fitted.vertices, fitted.faces), coll)
+            skirt.parent = rig
+            add_pin_group(skirt, fitted.pin)
+            weights, clearance = fitted.weights, float(fitted.clearance.min())
+        else:  # Cloth Retarget's Fit Target Cloth: the source's garment carried onto this body
+            skirt, clearance = fit_with_addon(scene, bodies[SOURCE], source_garment, body, skirt_name)
+            weights = None  # the fitted mesh carries the source garment's skin weights and pin group
+        garment_counts.add((len(skirt.data.vertices), len(skirt.data.polygons)))
         if n == SOURCE:
             skirt.color = colours["source"]
             add_skinning(skirt, rig, fitted.weights)
             add_cloth(skirt, coll, frames, quality)
             cloths.append(skirt)
+            source_garment = skirt
         else:
             skirt.color = colours["target"]
             if simulate_targets:
                 sim_name = f"{n} {label} (simulated)"
-                sim = new_object(sim_name, new_mesh(sim_name, fitted.vertices, fitted.faces), coll)
+                sim = new_object(sim_name, skirt.data.copy(), coll)
+                sim.data.name = sim_name
                 sim.color = colours["simulated"]
                 sim.hide_render = True
-                add_pin_group(sim, fitted.pin)
-                add_skinning(sim, rig, fitted.weights)
+                if weights is not None:
+                    add_pin_group(sim, fitted.pin)
+                    add_skinning(sim, rig, weights)
+                else:
+                    copy_vertex_groups(skirt, sim)
+                    add_skinning(sim, rig, {})
                 add_cloth(sim, coll, frames, quality)
                 cloths.append(sim)
                 simulated = sim.name
@@ -233,12 +273,12 @@ def build_demo_scene(
         infos[n] = CharacterInfo(
             name=n, collection=coll.name, body=body.name, rig=rig.name, skirt=skirt.name,
             skirt_simulated=simulated, height=c.height_m, body_vertices=c.body.n_verts,
-            location_x=xs[n], rest_clearance=float(fitted.clearance.min()),
+            location_x=xs[n], rest_clearance=clearance,
         )
         stages[f"build {n}"] = time.perf_counter() - t0
         progress(f"demo: {n}: height {c.height_m:.3f} m, body {c.body.n_verts} verts, garment "
-                 f"{len(fitted.vertices)} verts, rest clearance >= {fitted.clearance.min() * 1000:.1f} mm "
-                 f"({time.perf_counter() - t0:.1f} s)")
+                 f"{len(skirt.data.vertices)} verts ({'source' if n == SOURCE else fitting + ' fitted'}), "
+                 f"rest clearance >= {clearance * 1000:.1f} mm ({time.perf_counter() - t0:.1f} s)")
     if len(garment_counts) != 1:
         raise RuntimeError(f"garments differ between characters: {garment_counts}")
     (n_verts, n_faces), = garment_counts

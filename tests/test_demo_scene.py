@@ -137,10 +137,14 @@ def test_garments_outside_their_bodies_at_rest(built: dict) -> None:
     bpy.context.scene.frame_set(1)
     for name in CHARACTER_NAMES:
         body_distance = _body_distance(bpy.data.objects[name])
+        # the source's garment 3 mm out at least; a target's, fitted by the add-on, most of the
+        # clearance the fit kept (the source's, scaled as the garment is; measured here on the
+        # body's quads, not the fit's triangles)
+        least = 0.003 if name == "Woman" else 0.75 * built["result"].characters[name].rest_clearance
         for cloth in (f"{name} Skirt", f"{name} Skirt (simulated)"):
             if cloth in bpy.data.objects:
                 dist, _ = body_distance.signed_distance(_world(bpy.data.objects[cloth], evaluated=False))
-                assert dist.min() > 0.003, (cloth, dist.min())
+                assert dist.min() > least > 0.001, (cloth, dist.min())
         pinned = bpy.data.objects[f"{name} Skirt"].vertex_groups["pin"]
         obj = bpy.data.objects[f"{name} Skirt"]
         z = _world(obj, evaluated=False)[:, 2]
@@ -312,8 +316,11 @@ def test_top_loose_and_outside_at_rest_pinned_at_the_shoulders(top: dict) -> Non
         obj = bpy.data.objects[f"{name} Top"]
         rest = _world(obj, evaluated=False)
         dist, _ = body_distance.signed_distance(rest)
-        assert dist.min() > 0.005, (name, dist.min())
-        assert 0.015 < np.median(dist) < 0.03, (name, np.median(dist))  # loose
+        # loose: 1.5-3 cm on the source; a target's, fitted by the add-on, as much as its size
+        # scales that (its height against the source's)
+        scale = 1.0 if name == "Woman" else top["result"].characters[name].height / top["result"].characters["Woman"].height
+        assert dist.min() > 0.005 * min(scale, 1.0), (name, dist.min())
+        assert 0.015 * scale < np.median(dist) < 0.03 * scale, (name, np.median(dist))
         sim = bpy.data.objects.get(f"{name} Top (simulated)")
         if sim is not None:
             assert np.abs(_world(sim, evaluated=False) - rest).max() < 1e-6

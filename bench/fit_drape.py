@@ -1,0 +1,87 @@
+"""The one-time costs of Fit Target Cloth and the drape, per target, on the demo's top (4116
+vertices) and skirt: ``python -m bench.fit_drape`` (also part of ``make bench``).
+
+Per target: the fit (blender/fitting.py, the rest frame's evaluation included) and the target
+cloth's drape (Blender's cloth solver, the demo's cloth settings, the drape options' frames); the
+source cloth's drape once for all targets. Seconds of wall time, on the cached demo scenes.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+#: Issue 14's bar: fit and drape of one target under this many seconds, for the 4k-vertex top.
+GOAL_SECONDS = 30.0
+
+
+def measure(garment: str = "top") -> list[dict]:
+    """Fit and drape seconds for each target of the demo's ``garment`` scene (cached)."""
+    import bpy
+
+    from cloth_retarget.blender import drape, fitting, pipeline
+    from cloth_retarget.core.options import BindOptions, RetargetOptions
+    from demo.__main__ import cached_scene
+    from demo.makehuman import default_cache_dir
+
+    blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
+                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6,
+                                garment=garment, fitting="addon")
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    scene = bpy.context.scene
+    source = facts["characters"][facts["source"]]
+    rows = []
+    for target in facts["targets"]:
+        info = facts["characters"][target]
+        objects = {"source_body": bpy.data.objects[source["body"]], "source_cloth": bpy.data.objects[source["skirt"]],
+                   "target_body": bpy.data.objects[info["body"]]}
+        started = time.perf_counter()
+        fitted, report = fitting.fit_target_cloth(scene, objects, 1, f"{info['skirt']} (bench fit)", "pin")
+        fit_seconds = time.perf_counter() - started
+        job = pipeline.Job(scene=scene, objects={**objects, "target_cloth": fitted}, frame_start=1, frame_end=97,
+                           rest_frame=1, bind_options=BindOptions(), options=replace(RetargetOptions(), drape=True),
+                           pin_group="", output_path=str(REPO / "out" / "bench" / "unused.pc2"))
+        if not rows:
+            drape._SETTLED.clear()  # the source's drape computed here once, for all targets
+        with pipeline.Inputs(job, writes_output=False) as inputs:
+            draped = inputs.drape
+        rows.append({"garment": garment, "target": target, "vertices": report.vertices, "fit_s": fit_seconds,
+                     "drape_s": draped["target_seconds"], "frames": draped["frames"],
+                     "source_drape_s": draped["source_seconds"] if not rows else None})
+        bpy.data.objects.remove(fitted)
+    return rows
+
+
+def print_rows(rows: list[dict]) -> None:
+    print()
+    print("| garment | target | vertices | fit s | target's drape s | fit + drape s (goal < 30 for the top) | "
+          "source's drape s (once) |")
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
+    for row in rows:
+        total = row["fit_s"] + row["drape_s"]
+        goal = "" if row["garment"] != "top" else (" (met)" if total < GOAL_SECONDS else " (NOT met)")
+        source = "" if row["source_drape_s"] is None else f"{row['source_drape_s']:.1f}"
+        print(f"| {row['garment']} | {row['target']} | {row['vertices']} | {row['fit_s']:.1f} | "
+              f"{row['drape_s']:.1f} | {total:.1f}{goal} | {source} |")
+    print(f"(drapes of {rows[0]['frames']} frames)")
+
+
+def main(argv: list[str]) -> int:
+    import cloth_retarget
+
+    cloth_retarget.register()
+    try:
+        rows = [row for garment in (argv or ["top", "skirt"]) for row in measure(garment)]
+    finally:
+        cloth_retarget.unregister()
+    print_rows(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
