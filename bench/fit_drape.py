@@ -20,16 +20,17 @@ sys.path.insert(0, str(REPO))
 GOAL_SECONDS = 30.0
 
 
-def open_demo(garment: str) -> dict:
+def open_demo(garment: str, fitting: str = "addon") -> dict:
     """Open the demo's cached scene of ``garment`` (its own parameters, as ``make demo`` builds
-    it); its facts."""
+    it, the targets' garments made by ``fitting``: demo/scene.py's FITTINGS); its facts."""
     import bpy
 
     from demo.__main__ import cached_scene
     from demo.makehuman import default_cache_dir
 
     blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
-                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6, garment=garment)
+                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6, garment=garment,
+                                fitting=fitting)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     return facts
 

@@ -60,7 +60,7 @@ def retarget(scene, base: dict, cloth, resim, out: Path) -> dict:
 
 def measure(garment: str) -> list[tuple[str, dict, dict]]:
     """(target, the demo's fitting, Fit Target Cloth) measures for each target of ``garment``."""
-    facts = open_demo(garment)
+    facts = open_demo(garment, fitting="hand")
     scene = bpy.context.scene
     rows = []
     for target in facts["targets"]:

@@ -3,6 +3,7 @@ from the source cloth and both bodies at the rest frame."""
 
 import bpy
 import numpy as np
+from mathutils.bvhtree import BVHTree
 import pytest
 
 import blender_scene
@@ -77,6 +78,21 @@ def test_the_fitted_cloth_is_outside_the_target_body_graded_as_the_body_is(objec
     # the pinned ring is on the body where the source's is: at the hips, the same share of the height up
     pinned = fitting.group_weights(source, "pin", len(fitted)) > 0.5
     assert np.allclose(fitted[pinned, 2] / CHILD_HEIGHT, world(source)[pinned, 2] / 1.6, atol=0.01)
+
+
+def test_the_fit_keeps_the_source_cloth_solvers_collision_distance_from_the_target_body(objects):
+    # a re-simulation of a fit any closer would push it out at its first frame
+    cloth = next(m for m in objects["source_cloth"].modifiers if m.type == "CLOTH")
+    cloth.collision_settings.distance_min = 0.02
+    objects["target_body"].modifiers.new("Collision", "COLLISION")
+    objects["target_body"].collision.thickness_outer = 0.01
+    obj, report = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
+    assert report.facts["clearance"] == pytest.approx(0.03)
+    body = objects["target_body"]
+    mesh = body.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    tree = BVHTree.FromPolygons([body.matrix_world @ v.co for v in mesh.vertices], [p.vertices for p in mesh.polygons])
+    assert min(tree.find_nearest(point)[3] for point in world(obj)) > 0.03 - 1e-4
+    assert any(m.type == "COLLISION" for m in body.modifiers), "the user's modifiers as they were"
 
 
 @pytest.mark.parametrize("remesh", ["REMESH", "DECIMATE", "SUBSURF"])

@@ -30,10 +30,11 @@ def garment():
     return cloth, unique_edges(triangles), pinned
 
 
-def fit_onto(image, cloth, edges, pinned=None, target_triangles=BODY_TRIANGLES, target=None):
+def fit_onto(image, cloth, edges, pinned=None, target_triangles=BODY_TRIANGLES, target=None, solver_distance=0.0):
     pin_binding = bind(cloth[pinned], BODY, BODY_TRIANGLES, BindOptions()) if pinned is not None else None
     target = target if target is not None else surface(image)
-    return fit.fit_cloth(cloth, edges, BODY, image, BODY_TRIANGLES, surface(BODY), target, pinned, pin_binding)
+    return fit.fit_cloth(cloth, edges, BODY, image, BODY_TRIANGLES, surface(BODY), target, pinned, pin_binding,
+                         solver_distance=solver_distance)
 
 
 def similarity(points, scale, turn, move):
@@ -48,6 +49,16 @@ def test_a_moved_turned_scaled_body_gets_the_moved_turned_scaled_cloth_pins_incl
     assert np.abs(result.cloth - expected).max() < 1e-6
     assert result.facts["size_ratio"] == pytest.approx(0.6)
     assert result.clearance == pytest.approx(0.6 * 0.05, rel=0.05)  # the source's closest distance, scaled
+
+
+def test_a_smaller_body_keeps_at_least_the_cloth_solvers_distance_from_the_cloth():
+    cloth, edges, pinned = garment()
+    result = fit_onto(0.5 * BODY, cloth, edges, pinned, solver_distance=0.04)
+    assert result.clearance == pytest.approx(0.04), "the source's 5 cm halved is 2.5 cm: the solver's 4 cm instead"
+    # the distance to the half-size sphere from its equation, less the sag of its 48 x 24 facets
+    # (0.5 (1 - cos^2(pi / 48)) = 2.1 mm): without the solver's distance it would be 2.5 cm
+    assert (np.linalg.norm(result.cloth, axis=1) - 0.5).min() > 0.04 - 2.5e-3
+    assert fit_onto(0.5 * BODY, cloth, edges, pinned).clearance == pytest.approx(0.5 * 0.05, rel=0.05)
 
 
 def test_the_same_body_gives_the_source_cloth_back():

@@ -24,6 +24,7 @@ from ..core.collision import BodySurface
 from ..core.mesh import to_local
 from ..core.options import BindOptions
 from ..core.topology import Topology
+from .drape import cloth_modifier
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights
 from .pipeline import LABELS, RetargetError, check_objects
@@ -91,6 +92,8 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
     source_cloth = objects["source_cloth"]
     if pin_group and pin_group not in source_cloth.vertex_groups:
         raise RetargetError(f"source cloth '{source_cloth.name}' has no vertex group '{pin_group}'")
+    # read before the evaluation, which switches the collisions off while it runs
+    distance = solver_distance(source_cloth, objects["target_body"], objects["source_body"])
     with Evaluation(scene, dict(objects)) as evaluation:
         depsgraph = evaluation.go(rest_frame)
         rest = {role: _read(evaluation.object(role), depsgraph, role, rest_frame, objects[role]) for role in FIT_ROLES}
@@ -110,7 +113,8 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
             pin_binding = bind(cloth.sample.world[pinned], source.sample.world, source.topology.triangles,
                                bind_options, candidates)
         result = fit.fit_cloth(cloth.sample.world, cloth.topology.edges, source.sample.world, image,
-                               source.topology.triangles, source.surface, target.surface, pinned, pin_binding)
+                               source.topology.triangles, source.surface, target.surface, pinned, pin_binding,
+                               solver_distance=distance)
         # placed as the target body is: its vertices in the body's space at the rest frame
         local = to_local(result.cloth, target.sample.matrix)
         obj = _make_object(name, source_cloth, evaluation.object("source_cloth").evaluated_get(depsgraph),
@@ -139,6 +143,18 @@ def fit_from_scene(scene: bpy.types.Scene) -> tuple[bpy.types.Object, FitReport]
     obj, report = fit_target_cloth(scene, objects, settings.rest_frame, name, settings.pin_group, bind_options)
     settings.target_cloth = obj
     return obj, report
+
+
+def solver_distance(cloth: bpy.types.Object, *bodies: bpy.types.Object) -> float:
+    """The distance Blender's cloth solver keeps ``cloth`` from a body: its cloth modifier's
+    collision distance plus the outer thickness of the first of ``bodies`` with a Collision
+    modifier; 0 for a cloth without a cloth modifier (no solver known)."""
+    modifier = cloth_modifier(cloth)
+    if modifier is None or not modifier.collision_settings.use_collision:
+        return 0.0
+    thickness = next((body.collision.thickness_outer for body in bodies
+                      if any(m.type == "COLLISION" for m in body.modifiers)), 0.0)
+    return float(modifier.collision_settings.distance_min + thickness)
 
 
 def _read(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, role: str, frame: int,

@@ -24,8 +24,8 @@ With no target cloth given, the garment is carried from the source body onto the
    (the same body triangles, at the source's distance from them scaled as the map scales the
    cloth there), and stay there.
 5. **Out of the body, lengths kept**: vertices closer than the clearance (the source cloth's own
-   smallest distance to its body, scaled as the garment is, at least :data:`MIN_CLEARANCE`)
-   are pushed out, then edge-length passes restore the *graded* lengths (the source's rest
+   smallest distance to its body, scaled as the garment is, at least the cloth solver's
+   collision distance where the cloth has one, and :data:`MIN_CLEARANCE`) are pushed out, then edge-length passes restore the *graded* lengths (the source's rest
    lengths as steps 3-4 change them), with pushes back onto the contact planes between them
    and an exact push-out after each round.
 
@@ -326,17 +326,21 @@ def carry(source_cloth: np.ndarray, cloth_edges: np.ndarray, maps: np.ndarray, s
 # --- 4-5. the whole fit ------------------------------------------------------------------------
 
 
-def rest_clearance(source_signed_distance: np.ndarray, size_ratio: float = 1.0) -> float:
+def rest_clearance(source_signed_distance: np.ndarray, size_ratio: float = 1.0, solver_distance: float = 0.0
+                   ) -> float:
     """The distance a fitted cloth keeps from the target body: the source cloth's smallest
     distance to its body (N,), scaled as the garment is (``size_ratio``, target over source),
-    at least :data:`MIN_CLEARANCE`."""
-    return max(float(np.min(source_signed_distance, initial=np.inf)) * size_ratio, MIN_CLEARANCE)
+    at least ``solver_distance`` (the distance a cloth solver keeps the cloth from the body:
+    a fit closer than that would be pushed out in a re-simulation's first frame, and drift from
+    the retarget from there on) and :data:`MIN_CLEARANCE`."""
+    return max(float(np.min(source_signed_distance, initial=np.inf)) * size_ratio, solver_distance, MIN_CLEARANCE)
 
 
 def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np.ndarray,
               body_image: np.ndarray, body_triangles: np.ndarray, source_surface: BodySurface,
               target: BodySurface, pinned: np.ndarray | None = None, pin_binding: Binding | None = None,
-              clearance: float | None = None, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> FitResult:
+              clearance: float | None = None, solver_distance: float = 0.0,
+              up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> FitResult:
     """The target cloth for ``source_cloth`` (N, 3) with ``cloth_edges`` (E, 2).
 
     ``source_body`` (M, 3) and ``body_image`` (M, 3): the source body's vertices and where they
@@ -345,7 +349,8 @@ def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np
     source body with its nearest-point query, ``target`` the target body (its own mesh) with
     its. ``pinned`` (N,) bool and ``pin_binding`` (the pinned vertices, in order, bound to the
     source body) put the pinned vertices where the source's are on the body. ``clearance``:
-    the distance kept from the target body (default :func:`rest_clearance`); ``up`` (3,) the
+    the distance kept from the target body (default :func:`rest_clearance`, at least
+    ``solver_distance``, the cloth solver's collision distance); ``up`` (3,) the
     direction against gravity, along which hanging cloth hangs.
     """
     count = len(source_cloth)
@@ -376,7 +381,7 @@ def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np
     size_ratio = float(np.exp(np.mean(np.log(np.maximum(graded, 1e-12) /
                                              np.maximum(edge_lengths(source_cloth, cloth_edges), 1e-12)))))
     if clearance is None:
-        clearance = rest_clearance(distance, size_ratio)
+        clearance = rest_clearance(distance, size_ratio, solver_distance)
     clearances = np.full(count, clearance)
     proximity = Proximity(target, carried)
     inside_before = int(np.count_nonzero(proximity.signed < 0))
