@@ -30,7 +30,7 @@ $(BPY42)/.installed: $(TRIMESH_WHEEL)
 	touch $@
 
 demo: $(BPY5)/.installed
-	$(BPY5)/bin/python -m demo
+	$(BPY5)/bin/python -m demo --compare-fitting
 
 # Speed, side by side in one run (see bench/__main__.py); prints its table. Not part of CI.
 bench: $(BPY5)/.installed

@@ -28,6 +28,7 @@ simulated skirt subdivided the same way, played as a point cache (a captured clo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -204,9 +205,11 @@ def job_for(scene, names: dict, frames: int, out: Path):
     from cloth_retarget.blender import pipeline
     from cloth_retarget.core.options import BindOptions, RetargetOptions
 
+    # the per-frame work without the drape: its one-time cost per target is timed apart (fit_drape.py)
     return pipeline.Job(scene=scene, objects={role: bpy.data.objects[name] for role, name in names.items()},
                         frame_start=1, frame_end=frames, rest_frame=1, bind_options=BindOptions(),
-                        options=RetargetOptions(), pin_group="", output_path=str(out))
+                        options=dataclasses.replace(RetargetOptions(), drape=False), pin_group="",
+                        output_path=str(out))
 
 
 def retarget_seconds(scene, names: dict, frames: int, out: Path) -> tuple[float, dict]:
@@ -240,7 +243,7 @@ def command(blend: Path, names: dict, frames: int, jobs: int, out: Path, memory:
     for role, name in names.items():
         args += [f"--{role.replace('_', '-')}", name]
     args += ["--frames", "1", str(frames), "--rest-frame", "1", "--output", str(out),
-             "--report", str(out.with_suffix(".json")), "--jobs", str(jobs)]
+             "--report", str(out.with_suffix(".json")), "--jobs", str(jobs), "--no-drape"]
     started = time.perf_counter()
     process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     peaks: dict[int, float] = {}

@@ -81,7 +81,7 @@ def on_dask(blend: Path, facts: dict, names: tuple[str, ...], address: str, out:
     args = [sys.executable, "-m", "cloth_retarget", str(blend), "--source-body", source["body"],
             "--source-cloth", source["skirt"], "--frames", str(facts["frame_start"]), str(facts["frame_end"]),
             "--rest-frame", str(facts["frame_start"]), "--output", str(out), "--report", str(out / "report.json"),
-            "--dask", address]
+            "--dask", address, "--no-drape"]  # the per-frame work: the drape's one-time cost is timed apart
     for name in names:
         info = facts["characters"][name]
         args += ["--target-body", info["body"], "--target-cloth", info["skirt"]]

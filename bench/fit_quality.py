@@ -12,6 +12,7 @@ way, the change, and penetration.
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,9 +43,10 @@ def world(obj: bpy.types.Object) -> np.ndarray:
 
 
 def retarget(scene, base: dict, cloth, resim, out: Path) -> dict:
-    """Our default onto ``cloth``, measured against ``resim``: stretch over the source's, distance."""
+    """Our default without the drape (the fit alone) onto ``cloth``, measured against ``resim``:
+    stretch over the source's, distance."""
     job = pipeline.Job(scene=scene, objects={**base, "target_cloth": cloth}, frame_start=1, frame_end=97,
-                       rest_frame=1, bind_options=BindOptions(), options=RetargetOptions(), pin_group="",
+                       rest_frame=1, bind_options=BindOptions(), options=replace(RetargetOptions(), drape=False), pin_group="",
                        output_path=str(out))
     report = pipeline.Task(pipeline.retarget(job, rebind=True)).run()
     samples, matrix = read_pc2(out)[0], np.array(cloth.matrix_world)  # the PC2 is in the cloth's local space

@@ -32,7 +32,7 @@ from cloth_retarget.core.quality import QualityAccumulator, body_height, per_fra
 from demo.bounds import transfer_bounds
 
 PAPER = RetargetOptions(detail_mode=DetailMode.WORLD, scale_details=False, self_collision=True,
-                        smoothing_passes=0, strain_passes=0, body_oriented_smoothing=0)
+                        smoothing_passes=0, strain_passes=0, body_oriented_smoothing=0, drape=False)
 DEFAULT = RetargetOptions()
 
 

@@ -151,13 +151,28 @@ def test_a_binding_of_draped_shapes_is_never_taken_for_one_of_the_cloths_own(obj
     assert np.array_equal(again.target_rest_distance, own.target_rest_distance)
 
 
-def test_a_crowd_with_the_drape_is_refused_before_anything_is_read(objects, tmp_path):
-    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True)
+def test_a_crowd_with_the_drape_gives_each_target_what_it_gets_alone(objects, tmp_path):
+    """Each target's drape changes the source's rest shape too: a crowd binds the source for each."""
+    from cloth_retarget.core.pc2 import read_pc2
+
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=5, pin_group="pin",
+                            drape_hanging=0.0)
     job = pipeline.job_from_scene(bpy.context.scene)
     copies = {}
     for role in ("target_body", "target_cloth"):
         copies[role] = job.objects[role].copy()
+        copies[role].data = job.objects[role].data.copy()
         bpy.context.scene.collection.objects.link(copies[role])
+    cloth = positions(copies["target_cloth"])  # its hem flared: it hangs there, so less of its drape is taken
+    low = cloth[:, 2] < np.median(cloth[:, 2])
+    cloth[low, :2] *= 1.8
+    copies["target_cloth"].data.vertices.foreach_set("co", cloth.ravel())
     other = replace(job, objects={**job.objects, **copies}, output_path=str(tmp_path / "other.pc2"))
-    with pytest.raises(pipeline.RetargetError, match="the drape retargets one target per run"):
-        pipeline.Inputs(pipeline.Crowd((job, other)), writes_output=True)
+    crowd = pipeline.Task(pipeline.retarget(pipeline.Crowd((job, other)), rebind=True)).run()
+    together = [read_pc2(run.output_path)[0] for run in (job, other)]
+    assert all(row.drape["source_moved_max"] > 0 for row in crowd.targets)
+    for run, crowded in zip((job, other), together):
+        pipeline.Task(pipeline.retarget(run, rebind=True)).run()
+        assert np.array_equal(read_pc2(run.output_path)[0], crowded), run.output_path
+    fractions = [row.drape["fraction_mean"] for row in crowd.targets]
+    assert fractions[1] < fractions[0] - 0.05, fractions

@@ -194,9 +194,6 @@ def check_crowd(crowd: Crowd, writes_output: bool) -> None:
         if writes_output and job.output_path in outputs:
             raise RetargetError(f"two targets write to '{job.output_path}'")
         outputs.add(job.output_path)
-    if len(crowd.jobs) > 1 and any(job.options.drape for job in crowd.jobs):
-        # each target's drape changes the source's rest shape too (core/drape.py): one binding each
-        raise RetargetError("the drape retargets one target per run: run the targets one by one, or without it")
 
 
 def check_writable(path: str, what: str) -> None:
@@ -310,9 +307,10 @@ class Inputs:
         _ACTIVE.append(self.evaluation)
         try:
             self._read_rest()
-            if self.job.options.drape:  # the settled shapes replace the cloths' rest shapes (issue 14)
-                from .drape import drape_rest
-                self.targets[0].drape = drape_rest(self.evaluation, self.targets[0])
+            for target in self.targets:  # the settled shapes replace the cloths' rest shapes (issue 14)
+                if target.job.options.drape:
+                    from .drape import drape_rest
+                    target.drape = drape_rest(self.evaluation, target)
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -446,11 +444,17 @@ def _bind_to(inputs: Inputs, target: TargetInputs, side: str) -> tuple[Binding, 
 
 def make_bindings(inputs: Inputs) -> list[StoredBinding]:
     """Register the source cloth to its body, and each target cloth to its, at the rest frame
-    (not stored: see :func:`bind`). The source is bound once for all targets."""
-    source_target = inputs.targets[0]
-    source, source_out, _ = _bind_to(inputs, source_target, "source")
+    (not stored: see :func:`bind`). The source is bound once for all targets, but for each
+    draped one: a target's drape changes the source's rest shape too (core/drape.py)."""
+    shared = None
     bindings = []
     for target in inputs.targets:
+        if target.undraped:
+            source, source_out, _ = _bind_to(inputs, target, "source")
+        else:
+            if shared is None:
+                shared = _bind_to(inputs, target, "source")[:2]
+            source, source_out = shared
         job, body_topology = target.job, target.topology["target_body"]
         # Bodies with one mesh (one character reshaped): the target follows the same body parts
         # as the source, whichever triangles are nearest on each (measured on the demo: less
@@ -595,9 +599,10 @@ class Run:
         sources: dict[tuple, SourceMotion] = {}
         self.retargeters: list[Retargeter] = []
         for target, binding in zip(inputs.targets, bindings):
-            retargeter = make_retargeter(target, binding, source=sources.get(SourceMotion.key(target.job.options)),
-                                         pinned=inputs.pinned)
-            sources.setdefault(SourceMotion.key(target.job.options), retargeter.source)
+            # a draped target's source side is its own (its drape changed the source's rest shape)
+            key = (SourceMotion.key(target.job.options), target.index if target.undraped else None)
+            retargeter = make_retargeter(target, binding, source=sources.get(key), pinned=inputs.pinned)
+            sources.setdefault(key, retargeter.source)
             self.retargeters.append(retargeter)
         self.sources = list(sources.values())
         self.reports = [RunReport(

@@ -132,13 +132,14 @@ class RetargetOptions:
         20, "Strain Passes", "Accelerated passes moving edge lengths towards the source's at that "
         "frame, scaled to the target garment (no rubber stretch), with pushes onto the contact "
         "planes between them; 0 is the paper's method", step="collision", minimum=0, maximum=200)
-    # The drape (issue 14): the rest shapes the binding and the steps above start from.
+    # The drape (issue 14): the rest shapes the binding and the steps above start from. On by
+    # default: on the demo it brought every case closer to re-simulation (README, Quality).
     drape: bool = option(
-        False, "Drape", "Settle both cloths on their bodies at the rest pose with Blender's cloth solver "
+        True, "Drape", "Settle both cloths on their bodies at the rest pose with Blender's cloth solver "
         "first, and retarget against the settled shapes: only the source's motion is carried over, the "
         "target keeps its own drape", step="drape")
     drape_hanging: float = option(
-        0.3, "Drape Where Hanging", "Fraction of the drape taken where a cloth hangs away from its body "
+        0.6, "Drape Where Hanging", "Fraction of the drape taken where a cloth hangs away from its body "
         "(where it rests on it, all of it): a swinging part's drape at rest is a poorer guess of the "
         "shape it swings about", step="drape", minimum=0.0, maximum=1.0)
     drape_frames: int = option(
