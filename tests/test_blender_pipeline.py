@@ -62,7 +62,9 @@ def test_mesh_cache_playback_equals_the_pc2_written(scene_objects, tmp_path):
         assert np.abs(played - samples[index]).max() < 1e-6, f"frame {frame}"
 
 
-def test_the_rest_frame_reproduces_the_target_cloth(scene_objects, tmp_path):
+def test_without_the_drape_the_rest_frame_reproduces_the_target_cloth(scene_objects, tmp_path):
+    # (with it, the draped target: test_blender_drape.py)
+    bpy.context.scene.cloth_retarget.drape = False
     target = scene_objects["target_cloth"]
     rest = np.array([v.co for v in target.data.vertices])
     bpy.ops.cloth_retarget.retarget()
@@ -71,6 +73,7 @@ def test_the_rest_frame_reproduces_the_target_cloth(scene_objects, tmp_path):
 
 
 def test_shape_key_caches_play_the_body_oriented_cloth(scene_objects, tmp_path):
+    bpy.context.scene.cloth_retarget.drape = False  # its rest frame is then the cloth as made
     bpy.ops.cloth_retarget.bake()
     cache = next(o for o in cache_objects() if o["cloth_retarget_role"] == "body_oriented_target")
     rest = MeshSample.read(scene_objects["target_cloth"], bpy.context.evaluated_depsgraph_get()).world
@@ -110,6 +113,7 @@ def test_a_moved_and_scaled_target_still_lines_up(scene_objects, tmp_path):
         rig.location, rig.scale = (2.0, 1.0, 0.0), (1.5, 1.5, 1.5)
     bpy.context.view_layer.update()
     rest = np.array([v.co for v in scene_objects["target_cloth"].data.vertices])
+    bpy.context.scene.cloth_retarget.drape = False  # its rest frame is then the cloth as made
     bpy.ops.cloth_retarget.retarget()
     samples, _, _ = read_pc2(tmp_path / "skirt.pc2")
     assert np.abs(samples[0] - rest).max() < 1e-5, "object-local coordinates of the target cloth"

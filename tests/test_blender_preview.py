@@ -174,7 +174,7 @@ def test_changing_an_option_updates_the_preview_at_the_current_frame(captured):
 
 def test_turning_the_drape_on_starts_the_preview_anew_on_the_settled_shapes(addon, tmp_path):
     objects = blender_scene.build(simulated=True, cache_dir=str(tmp_path))  # pinned by its cloth modifier
-    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape_frames=3)
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False, drape_frames=3)
     settings = bpy.context.scene.cloth_retarget
     first = preview.start(bpy.context.scene)
     assert not first._binding.draped
