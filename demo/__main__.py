@@ -248,16 +248,20 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
         other = "hand" if args.fitting == "addon" else "addon"
         compared = compare_fitting(garment, out, parameters, other, progress)
         for target, data in results_by_target.items():
-            ours = data["methods"]["ours (default)"]
-            data["fitting"] = {args.fitting: {key: ours[key] for key in ("quality", "distance_to_resim",
-                                                                         "region_distances")},
+            data["fitting"] = {args.fitting: {name: _summary(data["methods"][name]) for name in compared[target]},
                                other: compared[target]}
     return results_by_target, scene_facts
 
 
+def _summary(result: dict) -> dict:
+    """What the fitting comparison keeps of a method's result."""
+    return {key: result[key] for key in ("quality", "distance_to_resim", "region_distances")}
+
+
 def compare_fitting(garment: str, out: Path, parameters: dict, fitting: str, progress) -> dict:
-    """Our default retargeted onto the scene whose targets' garments ``fitting`` made (each
-    measured against its own re-simulation, which starts from that garment)."""
+    """Our default, and it with the drape switched the other way, retargeted onto the scene
+    whose targets' garments ``fitting`` made (each measured against its own re-simulation, which
+    starts from that garment): per target, per method name, what :func:`_summary` keeps."""
     import bpy
 
     from demo import evaluate
@@ -269,20 +273,19 @@ def compare_fitting(garment: str, out: Path, parameters: dict, fitting: str, pro
     folder.mkdir()
     source = facts["characters"][facts["source"]]
     frames = (facts["frame_start"], facts["frame_end"])
-    methods = [evaluate.Method("naive displacement", "naive"), evaluate.Method("body-oriented only", "body_oriented"),
-               evaluate.Method("ours (default)", "product", evaluate.DEFAULT), evaluate.Method("re-simulation", "resim")]
+    compared_methods = [m for m in evaluate.ablation_methods() if m.name == "ours (default)" or m.kind == "drape"]
+    methods = [m for m in evaluate.ablation_methods() if m.kind in ("naive", "body_oriented", "resim")]
+    methods[-1:-1] = compared_methods  # (the pass computes the baselines anyway)
     compared = {}
     for target in facts["targets"]:
         info = facts["characters"][target]
         names = {"source_body": source["body"], "source_cloth": source["skirt"],
                  "target_body": info["body"], "target_cloth": info["skirt"]}
-        progress(f"demo: the {garment} on {target}, {fitting} fitted: our default")
+        progress(f"demo: the {garment} on {target}, {fitting} fitted: our default, and with the drape switched")
         result = evaluate.evaluate_target(bpy.context.scene, names, info["skirt_simulated"], frames, frames[0],
                                           methods, folder / f"{target}.pc2", None, progress,
                                           evaluate.REGIONS[garment])
-        ours = result.methods["ours (default)"]
-        compared[target] = {"quality": ours.quality, "distance_to_resim": ours.distance_to_resim,
-                            "region_distances": ours.region_distances}
+        compared[target] = {m.name: _summary(asdict(result.methods[m.name])) for m in compared_methods}
     shutil.rmtree(folder)
     return compared
 

@@ -114,24 +114,29 @@ def drape_check(garment: str, target: str, results: dict) -> list[str]:
 
 
 def fitting_lines(target: str, fitting: dict) -> list[str]:
-    """Our default on the scene fitted by the add-on against the one fitted by hand (each
-    measured against its own re-simulation): issue 14's goal, within 5 %, penetration 0."""
+    """Our methods on the scene fitted by the add-on against the one fitted by hand (each
+    measured against its own re-simulation). Issue 14's goal is for the fit alone (the method
+    without the drape): within 5 % of the hand fitting, penetration 0."""
     if not fitting or "addon" not in fitting or "hand" not in fitting:
         return []
     addon, hand = fitting["addon"], fitting["hand"]
     rows = []
-    for label, key in (("distance to re-sim (cm)", "distance"), ("stretch / source's", "stretch"),
-                       ("inside > 1 mm (% vertex-frames)", "penetration")):
-        values = []
-        for result in (hand, addon):
-            quality = result["quality"]
-            values.append({"distance": 100 * result["distance_to_resim"],
-                           "stretch": quality["stretch"] / quality["source_stretch"],
-                           "penetration": 100 * quality["penetration_rate"]}[key])
-        met = values[1] <= 1.05 * values[0] + (1e-12 if key == "penetration" else 0)
-        if key == "penetration":
-            met = values[1] == 0
-        rows.append(f"| {target} | {label} | {_number(values[0])} | {_number(values[1])} | {'met' if met else 'NOT met'} |")
+    for method in addon:  # our default and it with the drape switched: one of them is without it
+        alone = method == "ours - drape" or (method == "ours (default)" and "ours + drape" in addon)
+        for label, key in (("distance to re-sim (cm)", "distance"), ("stretch / source's", "stretch"),
+                           ("inside > 1 mm (% vertex-frames)", "penetration")):
+            values = []
+            for result in (hand[method], addon[method]):
+                quality = result["quality"]
+                values.append({"distance": 100 * result["distance_to_resim"],
+                               "stretch": quality["stretch"] / quality["source_stretch"],
+                               "penetration": 100 * quality["penetration_rate"]}[key])
+            goal = "-"
+            if alone and key == "distance":
+                goal = "met" if values[1] <= 1.05 * values[0] else "NOT met"
+            elif alone and key == "penetration":
+                goal = "met" if values[1] == 0 else "NOT met"
+            rows.append(f"| {target} | {method} | {label} | {_number(values[0])} | {_number(values[1])} | {goal} |")
     return rows
 
 
@@ -193,11 +198,12 @@ def write_markdown(report: dict) -> str:
                   ""]
         fitting_rows = [row for target, data in targets.items() for row in fitting_lines(target, data.get("fitting"))]
         if fitting_rows:
-            lines += [f"Target garments: {scene.get('fitting', 'addon')} fitted. Our default on the scenes whose "
+            lines += [f"Target garments: {scene.get('fitting', 'addon')} fitted. Our methods on the scenes whose "
                       "targets' garments Cloth Retarget's Fit Target Cloth made and on those the demo fitted by "
-                      "hand (each against its own re-simulation; goal: within 5 %, penetration 0):", "",
-                      "| target | measure | hand fitted | add-on fitted | goal |", "| --- | --- | ---: | ---: | --- |",
-                      *fitting_rows, ""]
+                      "hand (each against its own re-simulation; goal for the fit alone, without the drape: "
+                      "within 5 %, penetration 0):", "",
+                      "| target | method | measure | hand fitted | add-on fitted | goal |",
+                      "| --- | --- | --- | ---: | ---: | --- |", *fitting_rows, ""]
         for target, data in targets.items():
             lines += method_table(target, data["methods"])
             lines += ["", "Goals for our default:"] + goal_check(data["methods"], data["height_ratio"])

@@ -24,7 +24,7 @@ def demo_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
     done = subprocess.run(
         [sys.executable, "-m", "demo", "--out", str(out), "--frames", str(FRAMES), "--subdivisions", "0",
          "--targets", "Child", "--garments", "skirt", "--quality", "4", "4", "--preview-frames", "1", "9",
-         "--tile", "240", "135", "--crowd", "2"],
+         "--tile", "240", "135", "--crowd", "2", "--compare-fitting"],
         cwd=REPO, capture_output=True, text=True, timeout=900,
     )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
@@ -56,6 +56,12 @@ def test_report_has_every_method_and_its_goals(demo_out: Path) -> None:
     assert methods["re-simulation"]["distance_to_resim"] == 0.0
     markdown = (demo_out / "report.md").read_text()
     assert "### Child" in markdown and "Goals for our default:" in markdown and "Surface Deform" in markdown
+    # the drape switched the other way, with its own pass, and both fittings compared
+    assert {"ours - drape", "ours (default)"} <= set(methods) and "The drape (ours (default) against" in markdown
+    fitting = report["garments"]["skirt"]["Child"]["fitting"]
+    assert set(fitting) == {"addon", "hand"} and set(fitting["hand"]) == {"ours (default)", "ours - drape"}
+    assert fitting["hand"]["ours - drape"]["distance_to_resim"] != fitting["addon"]["ours - drape"]["distance_to_resim"]
+    assert "| Child | ours - drape | distance to re-sim (cm) |" in markdown
 
 
 def test_the_crowd_is_retargeted_in_one_run(demo_out: Path) -> None:
