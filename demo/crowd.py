@@ -1,6 +1,6 @@
 """The demo's crowd: the source's simulated skirt retargeted, in one run, to eight MakeHuman
-characters of other heights and builds (made from the CC0 macro targets), the source's side of
-each frame computed once for all of them (``pipeline.Crowd``).
+characters of other heights and builds (made from the CC0 macro targets), each frame evaluated
+once for all of them (``pipeline.Crowd``; the source's side is shared too without the drape).
 
 No target is simulated (nothing to compare with but the source itself): the table gives each
 target's penetration, stretch and jitter against the source's, and the run's cost per

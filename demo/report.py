@@ -132,7 +132,7 @@ def fitting_lines(target: str, fitting: dict) -> list[str]:
                                "stretch": quality["stretch"] / quality["source_stretch"],
                                "penetration": 100 * quality["penetration_rate"]}[key])
             goal = "-"
-            if alone and key == "distance":
+            if alone and key in ("distance", "stretch"):
                 goal = "met" if values[1] <= 1.05 * values[0] else "NOT met"
             elif alone and key == "penetration":
                 goal = "met" if values[1] == 0 else "NOT met"
@@ -162,8 +162,9 @@ def crowd_table(crowd: dict | None) -> list[str]:
              f"The skirt retargeted from the source to {len(crowd['targets'])} characters in one run, frames "
              f"{crowd['frames'][0]}-{crowd['frames'][1]}: {_number(crowd['target_frame_ms'])} ms per target-frame, "
              f"against {_number(crowd['alone_frame_ms'])} ms per frame for one of them alone "
-             f"({_number(crowd['target_frame_ms'] / crowd['alone_frame_ms'], 2)}x; the source's side of each frame "
-             "is computed once for all). No target is simulated: stretch and jitter are against the source's.", "",
+             f"({_number(crowd['target_frame_ms'] / crowd['alone_frame_ms'], 2)}x; each frame is evaluated once for "
+             "all, and the source's side is computed once for all targets without the drape; with it, each "
+             "target's). No target is simulated: stretch and jitter are against the source's.", "",
              "| character | height / source's | inside > 1 mm (% vertex-frames) | worst depth (mm) | stretch / source's "
              "| jitter / source's |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
     for name, row in crowd["targets"].items():
@@ -201,7 +202,7 @@ def write_markdown(report: dict) -> str:
             lines += [f"Target garments: {scene.get('fitting', 'addon')} fitted. Our methods on the scenes whose "
                       "targets' garments Cloth Retarget's Fit Target Cloth made and on those the demo fitted by "
                       "hand (each against its own re-simulation; goal for the fit alone, without the drape: "
-                      "within 5 %, penetration 0):", "",
+                      "distance and stretch within 5 %, penetration 0):", "",
                       "| target | method | measure | hand fitted | add-on fitted | goal |",
                       "| --- | --- | --- | ---: | ---: | --- |", *fitting_rows, ""]
         for target, data in targets.items():
