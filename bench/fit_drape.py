@@ -20,9 +20,9 @@ sys.path.insert(0, str(REPO))
 GOAL_SECONDS = 30.0
 
 
-def open_demo(garment: str, fitting: str = "addon") -> dict:
+def open_demo(garment: str) -> dict:
     """Open the demo's cached scene of ``garment`` (its own parameters, as ``make demo`` builds
-    it, the targets' garments made by ``fitting``: demo/scene.py's FITTINGS); its facts."""
+    it: the targets' garments made by Fit Target Cloth); its facts."""
     import bpy
 
     from demo.__main__ import cached_scene
@@ -30,7 +30,7 @@ def open_demo(garment: str, fitting: str = "addon") -> dict:
 
     blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
                                 targets=("Man", "Child"), quality=10 if garment == "skirt" else 6, garment=garment,
-                                fitting=fitting)
+                                fitting="addon")
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     return facts
 
