@@ -8,6 +8,7 @@ source cloth's drape once for all targets. Seconds of wall time, on the cached d
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import replace
@@ -55,6 +56,7 @@ def measure(garment: str = "top") -> list[dict]:
     facts = open_demo(garment)
     scene = bpy.context.scene
     rows = []
+    os.environ[drape.CACHE_VARIABLE] = ""  # every drape simulated, none read from the disk
     for target in facts["targets"]:
         info = facts["characters"][target]
         objects = fit_inputs(facts, target)

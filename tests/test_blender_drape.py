@@ -53,13 +53,35 @@ def test_a_settled_cloth_fell_where_free_kept_its_pins_and_left_the_scene_as_it_
     assert inside.min() > 1.0
 
 
-def test_a_drape_is_the_same_each_time_and_its_settings_count(objects):
+def forget_drapes(monkeypatch, tmp_path):
+    """Nothing remembered in this process, and another folder of settled shapes on disk."""
+    drape._SETTLED.clear()
+    monkeypatch.setenv(drape.CACHE_VARIABLE, str(tmp_path / "drapes"))
+
+
+def test_a_drape_is_the_same_each_time_and_its_settings_count(objects, monkeypatch, tmp_path):
     first, _ = settle_target(objects)
-    drape._SETTLED.clear()  # computed anew, not remembered
+    forget_drapes(monkeypatch, tmp_path)  # computed anew, not remembered
     again, _ = settle_target(objects)
     assert np.array_equal(first, again)
     stiff, _ = settle_target(objects, stiffness=500.0, bending=50.0)
     assert np.abs(stiff - first).max() > 1e-4
+
+
+def test_a_settled_shape_is_kept_on_disk_for_other_sessions_and_processes(objects, monkeypatch, tmp_path):
+    forget_drapes(monkeypatch, tmp_path)
+    first, _ = settle_target(objects)
+    kept = list((tmp_path / "drapes").glob("*.npy"))
+    assert len(kept) == 1 and np.array_equal(np.load(kept[0]), first)
+    drape._SETTLED.clear()  # another session: read from the disk, not simulated again
+    monkeypatch.setattr(drape, "_simulate", lambda *args: pytest.fail("simulated again"))
+    assert np.array_equal(settle_target(objects)[0], first)
+    kept[0].write_bytes(b"not a shape")  # a damaged file is simulated again (and replaced)
+    drape._SETTLED.clear()
+    monkeypatch.undo()
+    monkeypatch.setenv(drape.CACHE_VARIABLE, str(tmp_path / "drapes"))
+    assert np.array_equal(settle_target(objects)[0], first)
+    assert np.array_equal(np.load(kept[0]), first)
 
 
 def test_a_cloth_without_a_cloth_modifier_drapes_with_the_options(objects):

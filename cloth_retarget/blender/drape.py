@@ -6,7 +6,10 @@ as it is at the rest frame, a collider), and returns where the cloth came to res
 settings are the source cloth's cloth modifier's where it has one, else the drape options'
 (the panel shows their defaults); a body with a Collision modifier keeps its thickness and
 friction. Everything made is removed again (new objects each time: a freed bake would keep
-serving its old frames from memory); the user's scene is not touched.
+serving its old frames from memory); the user's scene is not touched. A settled shape is kept,
+by everything it was made from (Blender's version included), in memory and on disk
+(:func:`cache_folder`): a later run, session or process of the machine reads it instead of
+simulating again (each of ``--jobs``, a farm's tasks), and gets the same shape bit for bit.
 
 :func:`drape_rest` is the hook for a run: both cloths settled, source and target alike, and put
 in place of the rest shapes the binding and the retargeter use, so that the details carry only
@@ -17,8 +20,11 @@ its body, a part of it where it hangs: core/drape.py).
 from __future__ import annotations
 
 import hashlib
+import os
+import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import bpy
 import numpy as np
@@ -36,6 +42,10 @@ BODY_THICKNESS = 0.001
 #: Settled shapes kept for the inputs they were made from (a Bind and a Retarget in a row).
 _SETTLED: dict[str, np.ndarray] = {}
 _SETTLED_KEPT = 8
+#: The environment variable naming the folder of settled shapes kept on disk (:func:`cache_folder`).
+CACHE_VARIABLE = "CLOTH_RETARGET_DRAPE_CACHE"
+#: Settled shapes kept on disk (about 100 kB each for a 4k-vertex garment).
+CACHE_KEPT = 256
 
 
 @dataclass(frozen=True)
@@ -87,9 +97,25 @@ def settle(scene: bpy.types.Scene, positions: np.ndarray, topology: Topology, bo
     otherwise, so a cloth that has settled already would sag again. (Through the cloth's rest
     shape key, which Blender 4.2 ignores: there a settled source cloth sags again. A simulation
     whose rest frame is its first, as the demo's, starts from its mesh as made: the same.)"""
-    key = _key(positions, topology, body, body_topology, settings, pin_weights, body_collision, scene, natural)
+    key = _key(bpy.app.version_string, positions, topology, body, body_topology, settings, pin_weights,
+               body_collision, scene, natural)
     if key in _SETTLED:
         return _SETTLED[key].copy()
+    settled = _load(key, len(positions))
+    if settled is None:
+        settled = _simulate(scene, positions, topology, body, body_topology, settings, pin_weights, body_collision,
+                            natural)
+        _store(key, settled)
+    if len(_SETTLED) >= _SETTLED_KEPT:
+        _SETTLED.pop(next(iter(_SETTLED)))
+    _SETTLED[key] = settled.copy()
+    return settled
+
+
+def _simulate(scene: bpy.types.Scene, positions: np.ndarray, topology: Topology, body: np.ndarray,
+              body_topology: Topology, settings: DrapeSettings, pin_weights: np.ndarray | None,
+              body_collision: bpy.types.CollisionSettings | None, natural: np.ndarray | None) -> np.ndarray:
+    """The drape itself (see :func:`settle`), in a temporary scene removed again."""
     drape_scene = bpy.data.scenes.new(SCENE_NAME)
     made: list[bpy.types.ID] = []
     try:
@@ -123,10 +149,54 @@ def settle(scene: bpy.types.Scene, positions: np.ndarray, topology: Topology, bo
             if isinstance(datablock, bpy.types.Mesh):
                 bpy.data.meshes.remove(datablock)
         bpy.data.scenes.remove(drape_scene)
-    if len(_SETTLED) >= _SETTLED_KEPT:
-        _SETTLED.pop(next(iter(_SETTLED)))
-    _SETTLED[key] = settled.copy()
     return settled
+
+
+def cache_folder() -> Path | None:
+    """Where settled shapes are kept between sessions and processes (each of ``--jobs``, a
+    farm's tasks): ``$CLOTH_RETARGET_DRAPE_CACHE`` if set (empty: nowhere), else the
+    extension's user folder, else ``~/.cache/cloth_retarget/drape`` (run from a checkout)."""
+    override = os.environ.get(CACHE_VARIABLE)
+    if override is not None:
+        return Path(override) if override else None
+    try:
+        return Path(bpy.utils.extension_path_user(__package__.rsplit(".", 1)[0], path="drape", create=True))
+    except (ValueError, RuntimeError, TypeError, AttributeError):  # not installed as an extension
+        return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "cloth_retarget" / "drape"
+
+
+def _load(key: str, count: int) -> np.ndarray | None:
+    """The settled shape (count, 3) kept for ``key``, if any and whole."""
+    folder = cache_folder()
+    path = folder / f"{key}.npy" if folder is not None else None
+    if path is None or not path.is_file():
+        return None
+    try:
+        settled = np.load(path, allow_pickle=False)
+    except (OSError, ValueError):
+        return None
+    if settled.shape != (count, 3) or settled.dtype != np.float64 or not np.isfinite(settled).all():
+        return None
+    return settled
+
+
+def _store(key: str, settled: np.ndarray) -> None:
+    """Keep ``settled`` for ``key`` (written whole, then renamed: a process reading at the same
+    time sees it whole or not at all); the oldest beyond :data:`CACHE_KEPT` go. A folder that
+    cannot be written only means the next run drapes again."""
+    folder = cache_folder()
+    if folder is None:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, suffix=".npy.part", delete=False) as file:
+            np.save(file, settled, allow_pickle=False)
+        os.replace(file.name, folder / f"{key}.npy")
+        kept = sorted(folder.glob("*.npy"), key=lambda path: path.stat().st_mtime, reverse=True)
+        for old in kept[CACHE_KEPT:]:
+            old.unlink(missing_ok=True)
+    except OSError:
+        pass
 
 
 def _key(*parts) -> str:
