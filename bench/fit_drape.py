@@ -30,8 +30,7 @@ def open_demo(garment: str) -> dict:
     from demo.makehuman import default_cache_dir
 
     blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
-                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6, garment=garment,
-                                fitting="addon")
+                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6, garment=garment)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     return facts
 

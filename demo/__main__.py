@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import ast
 import hashlib
+import inspect
 import json
 import shutil
 import sys
@@ -77,6 +78,11 @@ def cached_scene(cache: Path, progress, **parameters) -> tuple[Path, dict]:
     """The demo scene .blend and its facts, built once per builder version and parameters."""
     from demo import makehuman, scene
 
+    # the builder's defaults filled in: callers that leave one out share the scene with those
+    # that name it
+    defaults = {name: p.default for name, p in inspect.signature(scene.build_demo_scene).parameters.items()
+                if p.kind is p.KEYWORD_ONLY and name not in ("progress",)}
+    parameters = {**defaults, **parameters}
     folder = cache / "demo" / scene_cache_key(**parameters)
     blend, facts = folder / "scene.blend", folder / "scene.json"
     if blend.exists() and facts.exists():
