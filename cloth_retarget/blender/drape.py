@@ -77,6 +77,11 @@ def cloth_modifier(obj: bpy.types.Object) -> bpy.types.ClothModifier | None:
     return None
 
 
+def collision_of(body: bpy.types.Object) -> bpy.types.CollisionSettings | None:
+    """``body``'s collision settings, where a Collision modifier makes them count."""
+    return body.collision if any(modifier.type == "COLLISION" for modifier in body.modifiers) else None
+
+
 def settings_for(cloth: bpy.types.Object, options) -> DrapeSettings:
     """The drape's settings: ``cloth``'s cloth modifier's if it has one, else ``options``'
     (core.options.RetargetOptions' drape fields)."""
@@ -301,8 +306,7 @@ def drape_rest(evaluation, target) -> dict:
 
     A cloth that nothing pins (no pin group on the source's cloth modifier, none in the
     settings) is not draped: it would slide down its body; a warning says so."""
-    from .fitting import group_weights  # noqa: PLC0415 - fitting imports the pipeline
-    from .pipeline import role_key  # noqa: PLC0415 - the pipeline imports this module
+    from .pipeline import group_weights, role_key  # noqa: PLC0415 - the pipeline imports this module
 
     job = target.job
     started = time.perf_counter()
@@ -324,7 +328,7 @@ def drape_rest(evaluation, target) -> dict:
     for side in ("source", "target"):
         cloth, body = f"{side}_cloth", f"{side}_body"
         user_body, user_cloth = job.objects[body], job.objects[cloth]
-        collision = user_body.collision if any(m.type == "COLLISION" for m in user_body.modifiers) else None
+        collision = collision_of(user_body)
         natural = None  # the cloth's mesh as made (the springs' rest lengths): when it has the vertices
         if len(user_cloth.data.vertices) == count:
             natural = to_world(_mesh_positions(user_cloth.data), target.rest[cloth].matrix)

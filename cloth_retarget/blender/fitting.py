@@ -24,10 +24,10 @@ from ..core.collision import BodySurface
 from ..core.mesh import to_local
 from ..core.options import BindOptions
 from ..core.topology import Topology
-from .drape import cloth_modifier
+from .drape import cloth_modifier, collision_of
 from .evaluation import Evaluation
-from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights
-from .pipeline import LABELS, RetargetError, check_objects
+from .mesh_io import MeshSample, evaluated_mesh, read_topology
+from .pipeline import LABELS, RetargetError, check_objects, pinned_vertices
 from .proximity import BVHNearestTriangles
 
 #: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
@@ -104,7 +104,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
             image = target.sample.world
         else:
             image, correspondence, facts = _match(objects, evaluation, depsgraph, source, target)
-        pinned = _pinned(source_cloth, pin_group, len(cloth.sample.world))
+        pinned = pinned_vertices(source_cloth, pin_group, len(cloth.sample.world))  # as the retarget takes them
         pin_binding = None
         if pinned is not None and pinned.any():
             query = source.surface.nearest_triangles
@@ -152,8 +152,8 @@ def solver_distance(cloth: bpy.types.Object, *bodies: bpy.types.Object) -> float
     modifier = cloth_modifier(cloth)
     if modifier is None or not modifier.collision_settings.use_collision:
         return 0.0
-    thickness = next((body.collision.thickness_outer for body in bodies
-                      if any(m.type == "COLLISION" for m in body.modifiers)), 0.0)
+    thickness = next((collision.thickness_outer for collision in map(collision_of, bodies)
+                      if collision is not None), 0.0)
     return float(modifier.collision_settings.distance_min + thickness)
 
 
@@ -244,18 +244,6 @@ def _bone_alignment(source_body: bpy.types.Object, target_body: bpy.types.Object
     return weights, fit.bone_transforms(source_frames, target_frames, source_lengths, target_lengths), names
 
 
-def group_weights(obj: bpy.types.Object, group_name: str, count: int) -> np.ndarray:
-    """The weights (N,) of ``obj``'s vertex group ``group_name`` (0 where a vertex is not in it)."""
-    if len(obj.data.vertices) != count:
-        raise RetargetError(f"vertex group '{group_name}' is on the mesh before modifiers, which has "
-                            f"{len(obj.data.vertices)} vertices, not {count}")
-    return vertex_group_weights(obj, group_name)
-
-
-def _pinned(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
-    """Vertices (N,) with more than half weight in the pin group, as the retarget takes them."""
-    return group_weights(cloth, group_name, count) > 0.5 if group_name else None
-
 
 def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types.Object,
                  depsgraph: bpy.types.Depsgraph, target_body: bpy.types.Object, local: np.ndarray,
@@ -277,10 +265,7 @@ def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types
             bpy.data.meshes.remove(old)
         obj = existing
     else:
-        obj = bpy.data.objects.new(name, mesh)
-        for group in source_cloth.vertex_groups:  # the mesh brings the weights (and the names, in 4.x)
-            if group.name not in obj.vertex_groups:
-                obj.vertex_groups.new(name=group.name)
+        obj = bpy.data.objects.new(name, mesh)  # the mesh brings the vertex groups, names and weights
         collections = target_body.users_collection or (bpy.context.scene.collection,)
         collections[0].objects.link(obj)
     if mesh.shape_keys is not None:

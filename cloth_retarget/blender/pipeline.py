@@ -337,7 +337,7 @@ class Inputs:
         depsgraph = self.evaluation.go(first.rest_frame)
         source = {role: self._read(first, role, 0, depsgraph) for role in SOURCE_ROLES}
         cloth = source["source_cloth"][0]
-        self.pinned = pinned_vertices(first, cloth.num_vertices)
+        self.pinned = pinned_vertices(first.objects["source_cloth"], first.pin_group, cloth.num_vertices)
         source_warnings = body_warnings(first.name("source_body"), source["source_body"][1].world,
                                         source["source_body"][0].triangles)
         for index, job in enumerate(self.crowd.jobs):
@@ -415,15 +415,19 @@ def resume_runs() -> None:
         evaluation.resume()
 
 
-def pinned_vertices(job: Job, count: int) -> np.ndarray | None:
-    """Vertices (N,) bool with more than half weight in the source cloth's pin group, if any."""
-    cloth, group_name = job.objects["source_cloth"], job.pin_group
-    if not group_name:
-        return None
-    if len(cloth.data.vertices) != count:
-        raise RetargetError(f"pin group '{group_name}' is on the mesh before modifiers, which has "
-                            f"{len(cloth.data.vertices)} vertices, not {count}")
-    return vertex_group_weights(cloth, group_name) > 0.5
+def group_weights(obj: bpy.types.Object, group_name: str, count: int, what: str = "vertex group") -> np.ndarray:
+    """The weights (N,) of ``obj``'s vertex group ``group_name`` (0 where a vertex is not in it),
+    for its evaluated mesh of ``count`` vertices; :class:`RetargetError` when modifiers changed
+    the vertices the group is on."""
+    if len(obj.data.vertices) != count:
+        raise RetargetError(f"{what} '{group_name}' is on the mesh before modifiers, which has "
+                            f"{len(obj.data.vertices)} vertices, not {count}")
+    return vertex_group_weights(obj, group_name)
+
+
+def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
+    """Vertices (N,) bool with more than half weight in ``cloth``'s pin group, if any ("": none)."""
+    return group_weights(cloth, group_name, count, "pin group") > 0.5 if group_name else None
 
 
 # --- step 1: bind -----------------------------------------------------------------------------
