@@ -132,13 +132,6 @@ def fit_with_addon(scene: bpy.types.Scene, source_body: bpy.types.Object, source
     return obj, report.facts["min_distance"]
 
 
-def copy_vertex_groups(source: bpy.types.Object, target: bpy.types.Object) -> None:
-    """``target``'s vertex groups named as ``source``'s (a copy of its mesh has the weights)."""
-    for group in source.vertex_groups:
-        if group.name not in target.vertex_groups:
-            target.vertex_groups.new(name=group.name)
-
-
 def _camera_and_light(scene: bpy.types.Scene, xmin: float, xmax: float, top: float) -> None:
     cam = new_object("Camera", bpy.data.cameras.new("Camera"), scene.collection)
     cam.data.lens = 50.0
@@ -253,11 +246,11 @@ def build_demo_scene(
             weights, clearance = fitted.weights, float(fitted.clearance.min())
         else:  # Cloth Retarget's Fit Target Cloth: the source's garment carried onto this body
             skirt, clearance = fit_with_addon(scene, bodies[SOURCE], source_garment, body, skirt_name)
-            weights = None  # the fitted mesh carries the source garment's skin weights and pin group
+            weights = {}  # the fitted mesh carries the source garment's skin weights and pin group
         garment_counts.add((len(skirt.data.vertices), len(skirt.data.polygons)))
         if n == SOURCE:
             skirt.color = colours["source"]
-            add_skinning(skirt, rig, fitted.weights)
+            add_skinning(skirt, rig, weights)
             add_cloth(skirt, coll, frames, quality)
             cloths.append(skirt)
             source_garment = skirt
@@ -269,12 +262,7 @@ def build_demo_scene(
                 sim.data.name = sim_name
                 sim.color = colours["simulated"]
                 sim.hide_render = True
-                if weights is not None:
-                    add_pin_group(sim, fitted.pin)
-                    add_skinning(sim, rig, weights)
-                else:
-                    copy_vertex_groups(skirt, sim)
-                    add_skinning(sim, rig, {})
+                add_skinning(sim, rig, weights)  # the copy of the garment's mesh brings its pin group
                 add_cloth(sim, coll, frames, quality)
                 cloths.append(sim)
                 simulated = sim.name
