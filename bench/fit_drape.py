@@ -47,33 +47,45 @@ def fit_inputs(facts: dict, target: str) -> dict:
 
 def measure(garment: str = "top") -> list[dict]:
     """Fit and drape seconds for each target of the demo's ``garment`` scene (cached)."""
-    import bpy
-
-    from cloth_retarget.blender import drape, fitting, pipeline
-    from cloth_retarget.core.options import BindOptions, RetargetOptions
+    from cloth_retarget.blender import drape
 
     facts = open_demo(garment)
-    scene = bpy.context.scene
-    rows = []
+    kept = os.environ.get(drape.CACHE_VARIABLE)
     os.environ[drape.CACHE_VARIABLE] = ""  # every drape simulated, none read from the disk
-    for target in facts["targets"]:
-        info = facts["characters"][target]
-        objects = fit_inputs(facts, target)
-        started = time.perf_counter()
-        fitted, report = fitting.fit_target_cloth(scene, objects, 1, f"{info['skirt']} (bench fit)", "pin")
-        fit_seconds = time.perf_counter() - started
-        job = pipeline.Job(scene=scene, objects={**objects, "target_cloth": fitted}, frame_start=1, frame_end=97,
-                           rest_frame=1, bind_options=BindOptions(), options=replace(RetargetOptions(), drape=True),
-                           pin_group="", output_path=str(REPO / "out" / "bench" / "unused.pc2"))
-        if not rows:
-            drape._SETTLED.clear()  # the source's drape computed here once, for all targets
-        with pipeline.Inputs(job, writes_output=False) as inputs:
-            draped = inputs.drape
-        rows.append({"garment": garment, "target": target, "vertices": report.vertices, "fit_s": fit_seconds,
-                     "drape_s": draped["target_seconds"], "frames": draped["frames"],
-                     "source_drape_s": draped["source_seconds"] if not rows else None})
-        bpy.data.objects.remove(fitted)
-    return rows
+    try:
+        drape._SETTLED.clear()  # the source's drape computed here once, for all targets
+        return [measure_target(garment, facts, target, first=index == 0)
+                for index, target in enumerate(facts["targets"])]
+    finally:  # the rest of the bench as it was
+        if kept is None:
+            del os.environ[drape.CACHE_VARIABLE]
+        else:
+            os.environ[drape.CACHE_VARIABLE] = kept
+
+
+def measure_target(garment: str, facts: dict, target: str, first: bool) -> dict:
+    """Fit and drape seconds for ``target`` of the open demo scene; the source's drape too, made
+    by the ``first`` target's run."""
+    import bpy
+
+    from cloth_retarget.blender import fitting, pipeline
+    from cloth_retarget.core.options import BindOptions, RetargetOptions
+
+    scene = bpy.context.scene
+    info = facts["characters"][target]
+    objects = fit_inputs(facts, target)
+    started = time.perf_counter()
+    fitted, report = fitting.fit_target_cloth(scene, objects, 1, f"{info['skirt']} (bench fit)", "pin")
+    fit_seconds = time.perf_counter() - started
+    job = pipeline.Job(scene=scene, objects={**objects, "target_cloth": fitted}, frame_start=1, frame_end=97,
+                       rest_frame=1, bind_options=BindOptions(), options=replace(RetargetOptions(), drape=True),
+                       pin_group="", output_path=str(REPO / "out" / "bench" / "unused.pc2"))
+    with pipeline.Inputs(job, writes_output=False) as inputs:
+        draped = inputs.drape
+    bpy.data.objects.remove(fitted)
+    return {"garment": garment, "target": target, "vertices": report.vertices, "fit_s": fit_seconds,
+            "drape_s": draped["target_seconds"], "frames": draped["frames"],
+            "source_drape_s": draped["source_seconds"] if first else None}
 
 
 def print_rows(rows: list[dict]) -> None:

@@ -279,9 +279,10 @@ def compare_fitting(garment: str, out: Path, parameters: dict, fitting: str, pro
     folder.mkdir()
     source = facts["characters"][facts["source"]]
     frames = (facts["frame_start"], facts["frame_end"])
-    compared_methods = [m for m in evaluate.ablation_methods() if m.name == "ours (default)" or m.kind == "drape"]
-    methods = [m for m in evaluate.ablation_methods() if m.kind in ("naive", "body_oriented", "resim")]
-    methods[-1:-1] = compared_methods  # (the pass computes the baselines anyway)
+    # our default and it with the drape switched, with the baselines the pass computes anyway
+    methods = [m for m in evaluate.ablation_methods() if m.kind in ("naive", "body_oriented", "drape", "product",
+                                                                    "resim")]
+    compared_methods = [m for m in methods if m.kind in ("drape", "product")]
     compared = {}
     for target in facts["targets"]:
         info = facts["characters"][target]

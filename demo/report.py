@@ -83,13 +83,23 @@ DRAPE_GOALS = {("top", "Child"): ("distance at most 0.565 cm", lambda d, today: 
 DRAPE_WORSE = 0.01
 
 
+def drape_pair(names) -> tuple[str, str] | None:
+    """Of our methods' ``names``, the one with the drape and the one without: our default and
+    the ablation's row with the drape switched the other way (demo/evaluate.py); None without
+    that row."""
+    if "ours + drape" in names:
+        return "ours + drape", "ours (default)"
+    if "ours - drape" in names:
+        return "ours (default)", "ours - drape"
+    return None
+
+
 def drape_check(garment: str, target: str, results: dict) -> list[str]:
     """Issue 14's goals for the drape on one case: the drape's row against the one without."""
-    names = [name for name in results if name in ("ours + drape", "ours - drape")]
-    if not names:
+    pair = drape_pair(results)
+    if pair is None:
         return []
-    draped_name, plain_name = ("ours + drape", "ours (default)") if names[0] == "ours + drape" else \
-        ("ours (default)", "ours - drape")
+    draped_name, plain_name = pair
     draped, plain = results[draped_name], results[plain_name]
 
     def distances(result: dict) -> dict:
@@ -120,9 +130,10 @@ def fitting_lines(target: str, fitting: dict) -> list[str]:
     if not fitting or "addon" not in fitting or "hand" not in fitting:
         return []
     addon, hand = fitting["addon"], fitting["hand"]
+    _, without_drape = drape_pair(addon)
     rows = []
     for method in addon:  # our default and it with the drape switched: one of them is without it
-        alone = method == "ours - drape" or (method == "ours (default)" and "ours + drape" in addon)
+        alone = method == without_drape
         for label, key in (("distance to re-sim (cm)", "distance"), ("stretch / source's", "stretch"),
                            ("inside > 1 mm (% vertex-frames)", "penetration")):
             values = []
