@@ -224,7 +224,9 @@ def transformed(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
 
 
 def polygons(obj: bpy.types.Object) -> list[tuple[int, ...]]:
-    return [tuple(polygon.vertices) for polygon in obj.data.polygons]
+    """The polygons of ``obj``'s evaluated mesh (its modifiers may change them)."""
+    mesh = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    return [tuple(polygon.vertices) for polygon in mesh.polygons]
 
 
 # --- the product, driven as a user drives it -------------------------------------------------

@@ -1,0 +1,133 @@
+"""Modifier stacks as artists make them, on the cloths and the bodies (issue 23: Nothing
+invisible, nothing stopped; Cloths read as simulated): render smoothing after a simulation,
+modifiers added to the retargeted cloth, an Alembic cache of a simulation, a decimated body."""
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+
+import user_scenes
+from brute_force import fan_triangles, inside_rate
+from cloth_retarget.core.pc2 import read_pc2
+from user_scenes import ADA, BO, FRAMES, Placement, character, flags, played_world, run_here
+
+SOURCE_VERTICES = user_scenes.SKIRT_SEGMENTS * user_scenes.SKIRT_RINGS
+
+
+@pytest.fixture(scope="module")
+def dance(addon, tmp_path_factory) -> Path:
+    """Ada in her simulated skirt (baked); Bo, and Bo with a decimated body beside him."""
+    user_scenes.empty_scene()
+    user_scenes.simulate(character("Ada", ADA))
+    character("Bo", BO)
+    user_scenes.decimate(character("Bo decimated", BO, Placement(0, (3, 0))).body, 0.4)
+    path = tmp_path_factory.mktemp("stacks") / "dance.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+@pytest.fixture(scope="module")
+def plain(dance, tmp_path_factory) -> Path:
+    """Bo's PC2 from the scene as built."""
+    out = tmp_path_factory.mktemp("plain") / "skirt.pc2"
+    run = run_here(dance, flags("Ada Skirt", [("Bo", "Bo Skirt")], out))
+    assert run.code == 0, run.lines
+    return out
+
+
+def with_source_subdivided(dance: Path, folder: Path) -> Path:
+    """The scene with render smoothing on Ada's skirt: a Subdivision Surface after its Cloth."""
+    bpy.ops.wm.open_mainfile(filepath=str(dance))
+    bpy.data.objects["Ada Skirt"].modifiers.new("Subdivision", "SUBSURF")
+    path = folder / "subdivided.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+def test_a_subdivision_after_the_simulation_is_left_out_of_what_is_read_and_named(dance, plain, tmp_path):
+    run = run_here(with_source_subdivided(dance, tmp_path), flags("Ada Skirt", [("Bo", "Bo Skirt")],
+                                                                  tmp_path / "skirt.pc2"))
+    assert run.code == 0, run.lines
+    assert (tmp_path / "skirt.pc2").read_bytes() == plain.read_bytes(), "the simulated cage is what is read"
+    assert any("'Ada Skirt'" in warning and "Subdivision" in warning for warning in run.report["warnings"]), \
+        run.report["warnings"]
+
+
+def test_a_fit_from_a_source_subdivided_after_its_simulation_fits_the_cage(dance, tmp_path):
+    run = run_here(with_source_subdivided(dance, tmp_path), flags("Ada Skirt", [("Bo", "Fitted Skirt")],
+                                                                  tmp_path / "skirt.pc2", "--fit", "--pin-group", "pin"))
+    assert run.code == 0, run.lines
+    fitted = bpy.data.objects["Fitted Skirt"]
+    assert len(fitted.data.vertices) == SOURCE_VERTICES and len(fitted.data.polygons) == SOURCE_VERTICES - user_scenes.SKIRT_SEGMENTS
+
+
+ADDED = {  # modifiers an artist adds to the retargeted cloth, and their settings
+    "SOLIDIFY": {"thickness": 0.01},
+    "SUBSURF": {"levels": 1},
+    "DISPLACE": {"strength": 0.02},
+}
+
+
+@pytest.mark.parametrize("kind", list(ADDED))
+def test_a_modifier_added_after_a_retarget_acts_on_the_retargeted_cloth(dance, tmp_path, kind):
+    run = run_here(dance, flags("Ada Skirt", [("Bo", "Bo Skirt")], tmp_path / "skirt.pc2"))
+    assert run.code == 0, run.lines
+    cloth = bpy.data.objects["Bo Skirt"]
+    added = cloth.modifiers.new("Added", kind)
+    # the same modifier on a plain copy of the cloth standing where the PC2 puts it
+    check = bpy.data.objects.new("Check", cloth.data.copy())
+    bpy.context.scene.collection.objects.link(check)
+    made = check.modifiers.new("Added", kind)
+    for name, value in ADDED[kind].items():
+        setattr(added, name, value)
+        setattr(made, name, value)
+    samples = read_pc2(tmp_path / "skirt.pc2")[0]
+    for frame in (FRAMES[0], 8, FRAMES[1]):
+        check.data.vertices.foreach_set("co", samples[frame - FRAMES[0]].ravel())
+        check.data.update()
+        bpy.context.scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        played, expected = (np.array([v.co[:] for v in obj.evaluated_get(depsgraph).data.vertices])
+                            for obj in (cloth, check))
+        assert played.shape == expected.shape, f"frame {frame}: {len(played)} vertices, not {len(expected)}"
+        apart = float(np.abs(played - expected).max())
+        assert apart < 1e-5, f"frame {frame}: {1000 * apart:.2f} mm from the modifier's output of the PC2's frame"
+
+
+def test_a_decimated_target_body_keeps_the_retargeted_cloth_outside_it(dance, tmp_path):
+    run = run_here(dance, flags("Ada Skirt", [("Bo decimated", "Bo decimated Skirt")], tmp_path / "skirt.pc2"))
+    assert run.code == 0, run.lines
+    body = bpy.data.objects["Bo decimated"]
+    triangles = fan_triangles(user_scenes.polygons(body))
+    assert len(triangles) < 2 * len(body.data.polygons), "decimated"
+    played = played_world(tmp_path / "skirt.pc2", bpy.data.objects["Bo decimated Skirt"])
+    assert inside_rate(played, user_scenes.motion(body), triangles) == 0.0
+
+
+@pytest.fixture(scope="module")
+def from_alembic(dance, tmp_path_factory) -> Path:
+    """The scene with Ada's simulated skirt exported to Alembic and imported again ("Ada_Skirt")."""
+    folder = tmp_path_factory.mktemp("alembic")
+    bpy.ops.wm.open_mainfile(filepath=str(dance))
+    imported = user_scenes.to_alembic(bpy.data.objects["Ada Skirt"], folder / "skirt.abc")
+    assert imported.name == "Ada_Skirt" and not imported.vertex_groups
+    path = folder / "alembic.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+def test_an_alembic_cache_of_a_simulation_gives_what_its_bake_gives(from_alembic, tmp_path):
+    # without the drape: a drape takes its settings from the cloth modifier, which a cache has not
+    results = {}
+    for cloth in ("Ada Skirt", "Ada_Skirt"):
+        run = run_here(from_alembic, flags(cloth, [("Bo", "Bo Skirt")], tmp_path / f"{cloth}.pc2", "--no-drape"))
+        assert run.code == 0, run.lines
+        results[cloth] = (tmp_path / f"{cloth}.pc2").read_bytes()
+    assert results["Ada_Skirt"] == results["Ada Skirt"]
+
+
+def test_an_alembic_cache_without_the_pin_group_is_said_so_naming_the_object(from_alembic, tmp_path):
+    run = run_here(from_alembic, flags("Ada_Skirt", [("Bo", "Bo Skirt")], tmp_path / "skirt.pc2", "--pin-group", "pin"))
+    assert any("'Ada_Skirt'" in line and "'pin'" in line for line in run.lines), run.lines
