@@ -60,12 +60,14 @@ def signed_distances(points: np.ndarray, vertices: np.ndarray, triangles: np.nda
     distance = np.linalg.norm(closest - points[:, None, :], axis=-1)
     nearest = np.argmin(distance, axis=1)
     rows = np.arange(len(points))
-    normal = np.einsum("pc,pci->pi", weights[rows, nearest], vertex_normals(vertices, triangles)[triangles[nearest]])
+    normals = vertex_normals(vertices, triangles)[triangles[nearest]]
+    normal = np.einsum("pc,pci->pi", weights[rows, nearest], normals)
     side = np.sign(np.einsum("pi,pi->p", points - closest[rows, nearest], normal))
     return np.where(side < 0, -1.0, 1.0) * distance[rows, nearest]
 
 
-def inside_rate(points: np.ndarray, surfaces: np.ndarray, triangles: np.ndarray, tolerance: float = 1e-3) -> float:
+def inside_rate(points: np.ndarray, surfaces: np.ndarray, triangles: np.ndarray, tolerance: float = 1e-3
+                ) -> float:
     """The share of (vertex, frame) pairs of ``points`` (F, N, 3) more than ``tolerance`` behind
     that frame's surface (``surfaces`` (F, V, 3) with ``triangles``): METHOD.md's penetration and
     layer penetration, measured by brute force."""

@@ -21,8 +21,9 @@ def surface(positions: np.ndarray, triangles: np.ndarray) -> BodySurface:
     return BodySurface(positions, triangles, BruteForceSurface(positions, triangles))
 
 
-def rest_state(source_body: np.ndarray, source_cloth: np.ndarray, target_body: np.ndarray, target_cloth: np.ndarray,
-               body_triangles: np.ndarray, cloth_triangles: np.ndarray) -> RestState:
+def rest_state(source_body: np.ndarray, source_cloth: np.ndarray, target_body: np.ndarray,
+               target_cloth: np.ndarray, body_triangles: np.ndarray, cloth_triangles: np.ndarray
+               ) -> RestState:
     """What the rest frame fixes, from both characters' rest shapes (world space): the one place
     a test of this module builds it."""
     return RestState(bind(source_cloth, source_body, body_triangles, BIND),
@@ -63,8 +64,8 @@ def retarget(turn: np.ndarray, shift: np.ndarray) -> np.ndarray:
                      for source_body, source_cloth, target_body_now in frames])
 
 
-@pytest.mark.parametrize("degrees, shift", [(0, (3.0, 2.0, 0.0)), (90, (0.0, 0.0, 0.0)), (37, (3.0, -1.0, 0.0)),
-                                            (-120, (0.0, 3.0, 0.0))])
+@pytest.mark.parametrize("degrees, shift", [(0, (3.0, 2.0, 0.0)), (90, (0.0, 0.0, 0.0)),
+                                            (37, (3.0, -1.0, 0.0)), (-120, (0.0, 3.0, 0.0))])
 def test_a_target_turned_about_the_vertical_and_moved_gets_its_cloth_turned_and_moved(degrees, shift):
     turn, shift = rotation([0, 0, 1], np.radians(degrees)), np.array(shift)
     home = retarget(np.eye(3), np.zeros(3))

@@ -41,7 +41,8 @@ def assert_where_the_body_is(fitted: bpy.types.Object, body: bpy.types.Object) -
     to the body otherwise than by its proportions)."""
     assert set(fitted.users_collection) == set(body.users_collection), fitted.users_collection
     assert fitted.visible_get(), "visible"
-    assert np.allclose(np.array(fitted.matrix_world), np.array(body.matrix_world), atol=1e-6), fitted.matrix_world
+    matrix = np.array(fitted.matrix_world)
+    assert np.allclose(matrix, np.array(body.matrix_world), atol=1e-6), matrix
     world = user_scenes.world_positions(fitted, REST_FRAME)
     inside = signed_distances(world, user_scenes.world_positions(body, REST_FRAME),
                               fan_triangles(user_scenes.polygons(body))).min()
@@ -64,8 +65,9 @@ def test_the_panels_fit_puts_the_fitted_cloth_where_the_target_body_is(addon, tm
 @pytest.mark.parametrize("collection", ["master", "Characters"])
 def test_a_fitted_cloth_saved_by_the_command_is_where_the_target_body_is(addon, tmp_path, collection):
     saved = tmp_path / "result.blend"
-    run = run_here(dance(tmp_path, collection), flags("Ada Skirt", [("Bo", "Fitted Skirt")], tmp_path / "skirt.pc2",
-                                                      "--fit", "--pin-group", "pin", "--save", str(saved)))
+    args = flags("Ada Skirt", [("Bo", "Fitted Skirt")], tmp_path / "skirt.pc2", "--fit", "--pin-group", "pin",
+                 "--save", str(saved))
+    run = run_here(dance(tmp_path, collection), args)
     assert run.code == 0, run.lines
     bpy.ops.wm.open_mainfile(filepath=str(saved))
     assert_where_the_body_is(bpy.data.objects["Fitted Skirt"], bpy.data.objects["Bo"])

@@ -44,15 +44,17 @@ def skirt_flags(out: Path, *extra: str) -> list[str]:
 def test_an_overskirt_retargeted_on_its_own_stays_outside_the_skirt_as_in_the_source(layers, tmp_path):
     played = {}
     for garment in GARMENTS:
-        run = run_here(layers, flags(f"Ada {garment}", [("Bo", f"Bo {garment}")], tmp_path / f"{garment}.pc2"))
+        pc2 = tmp_path / f"{garment}.pc2"
+        run = run_here(layers, flags(f"Ada {garment}", [("Bo", f"Bo {garment}")], pc2))
         assert run.code == 0, run.lines
-        played[garment] = played_world(tmp_path / f"{garment}.pc2", bpy.data.objects[f"Bo {garment}"])
+        played[garment] = played_world(pc2, bpy.data.objects[f"Bo {garment}"])
     triangles = fan_triangles(user_scenes.polygons(bpy.data.objects["Bo Skirt"]))
     source = inside_rate(user_scenes.motion(bpy.data.objects["Ada Overskirt"]),
                          user_scenes.motion(bpy.data.objects["Ada Skirt"]), triangles)
     retargeted = inside_rate(played["Overskirt"], played["Skirt"], triangles)
     assert retargeted <= source + LAYER_ALLOWANCE, \
-        f"{100 * retargeted:.2f} % of the overskirt's vertex-frames inside the skirt, {100 * source:.2f} % in the source"
+        f"{100 * retargeted:.2f} % of the overskirt's vertex-frames inside the skirt, {100 * source:.2f} % " \
+        "in the source"
 
 
 def empty_drape_cache() -> dict[str, str]:
@@ -73,11 +75,14 @@ def serial(layers, tmp_path_factory) -> tuple[Path, dict[str, str]]:
 def assert_same_bits(pc2: Path, expected: Path, what: str) -> None:
     if pc2.read_bytes() != expected.read_bytes():
         apart = np.linalg.norm(read_pc2(pc2)[0] - read_pc2(expected)[0], axis=2).max(axis=1)
-        pytest.fail(f"{what}: up to {1000 * apart.max():.2f} mm apart, from frame "
-                    f"{FRAMES[0] + int(np.flatnonzero(apart)[0])} on" if apart.any() else f"{what}: other bytes")
+        if not apart.any():
+            pytest.fail(f"{what}: other bytes")
+        first = FRAMES[0] + int(np.flatnonzero(apart)[0])
+        pytest.fail(f"{what}: up to {1000 * apart.max():.2f} mm apart, from frame {first} on")
 
 
-def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_process(layers, serial, tmp_path):
+def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_process(layers, serial,
+                                                                                   tmp_path):
     shared = run_process(layers, skirt_flags(tmp_path / "shared.pc2", "--jobs", "2"), empty_drape_cache())
     assert shared.code == 0, shared.lines
     assert_same_bits(tmp_path / "shared.pc2", serial[0], "--jobs 2")
@@ -89,7 +94,8 @@ def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_pro
     plan = json.loads((tmp_path / "tasks.json").read_text())
     assert len(plan["tasks"]) > 1
     for step in [*plan["tasks"], plan["join"]]:
-        done = subprocess.run(step["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=300, env=env)
+        done = subprocess.run(step["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=300,
+                              env=env)
         assert done.returncode == 0, done.stderr
     assert_same_bits(tmp_path / "farmed.pc2", serial[0], "a farm's tasks")
 

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import user_scenes
-from user_scenes import ADA, BO, FRAMES, HOME, Placement, character, flags, played_world, run_here, transformed
+from user_scenes import (ADA, BO, FRAMES, HOME, Placement, character, flags, played_world, run_here,
+                         transformed)
 
 #: The targets' placements, each a Bo of its own beside the one at home ("Bo").
 TARGETS = {
@@ -85,7 +86,8 @@ def test_every_target_of_a_crowd_gets_the_home_targets_cloth_placed_alike(dance,
     assert run.code == 0, run.lines
     for key, placement in {"home": HOME, **TARGETS}.items():
         cloth = pair(key)[1]
-        assert_placed_alike(played_world(tmp_path / f"{cloth}.pc2", bpy.data.objects[cloth]), alone["home"], placement)
+        played = played_world(tmp_path / f"{cloth}.pc2", bpy.data.objects[cloth])
+        assert_placed_alike(played, alone["home"], placement)
 
 
 @pytest.mark.parametrize("key", ["home", *TARGETS])
@@ -127,5 +129,6 @@ def cached_at_home(baked_motion, tmp_path_factory) -> np.ndarray:
 
 
 @pytest.mark.parametrize("key", list(SOURCES))
-def test_a_source_placed_otherwise_gives_the_target_the_same_cloth(baked_motion, cached_at_home, tmp_path, key):
+def test_a_source_placed_otherwise_gives_the_target_the_same_cloth(baked_motion, cached_at_home, tmp_path,
+                                                                     key):
     assert_placed_alike(source_placed(tmp_path, SOURCES[key], baked_motion), cached_at_home, HOME)

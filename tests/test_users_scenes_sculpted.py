@@ -31,15 +31,18 @@ def test_nearest_points_on_a_sculpted_body_are_the_nearest_on_its_own_triangles(
     mesh.calc_loop_triangles()
     blenders = {tuple(sorted(triangle.vertices)) for triangle in mesh.loop_triangles}
     ours = fan_triangles(user_scenes.polygons(body))
-    assert sum(tuple(sorted(triangle)) not in blenders for triangle in ours) > 10, "quads Blender splits otherwise"
+    otherwise = sum(tuple(sorted(triangle)) not in blenders for triangle in ours)
+    assert otherwise > 10, "quads Blender splits along their other diagonal"
     rng = np.random.default_rng(2)  # points up to 3 cm off the surface, where the split matters
     directions = rng.normal(size=(2000, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    points = sample.world[rng.integers(0, len(sample.world), 2000)] + directions * rng.uniform(0, 0.03, (2000, 1))
+    points = sample.world[rng.integers(0, len(sample.world), 2000)]
+    points += directions * rng.uniform(0, 0.03, (2000, 1))
     triangle, weights = BVHNearestTriangles(body, depsgraph, topology, sample.local, sample.matrix)(points)
     found = np.einsum("nc,nci->ni", weights, sample.world[topology.triangles[triangle]])
     closest, _ = closest_on_triangles(points, sample.world[ours])
     nearest = np.linalg.norm(closest - points[:, None], axis=2).min(axis=1)
     # Blender's tree works in single precision: the same distance to within a few micrometres
     worse = np.linalg.norm(found - points, axis=1) - nearest
-    assert worse.max() < 5e-6, f"{np.count_nonzero(worse > 5e-6)} points given a point up to {1000 * worse.max():.2f} mm further"
+    assert worse.max() < 5e-6, \
+        f"{np.count_nonzero(worse > 5e-6)} points given a point up to {1000 * worse.max():.2f} mm further"

@@ -13,7 +13,7 @@ from brute_force import fan_triangles, inside_rate
 from cloth_retarget.core.pc2 import read_pc2
 from user_scenes import ADA, BO, FRAMES, Placement, character, flags, played_world, run_here
 
-SOURCE_VERTICES = user_scenes.SKIRT_SEGMENTS * user_scenes.SKIRT_RINGS
+BO_SKIRT = [("Bo", "Bo Skirt")]
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +32,7 @@ def dance(addon, tmp_path_factory) -> Path:
 def plain(dance, tmp_path_factory) -> Path:
     """Bo's PC2 from the scene as built."""
     out = tmp_path_factory.mktemp("plain") / "skirt.pc2"
-    run = run_here(dance, flags("Ada Skirt", [("Bo", "Bo Skirt")], out))
+    run = run_here(dance, flags("Ada Skirt", BO_SKIRT, out))
     assert run.code == 0, run.lines
     return out
 
@@ -47,8 +47,8 @@ def with_source_subdivided(dance: Path, folder: Path) -> Path:
 
 
 def test_a_subdivision_after_the_simulation_is_left_out_of_what_is_read_and_named(dance, plain, tmp_path):
-    run = run_here(with_source_subdivided(dance, tmp_path), flags("Ada Skirt", [("Bo", "Bo Skirt")],
-                                                                  tmp_path / "skirt.pc2"))
+    scene = with_source_subdivided(dance, tmp_path)
+    run = run_here(scene, flags("Ada Skirt", BO_SKIRT, tmp_path / "skirt.pc2"))
     assert run.code == 0, run.lines
     assert (tmp_path / "skirt.pc2").read_bytes() == plain.read_bytes(), "the simulated cage is what is read"
     assert any("'Ada Skirt'" in warning and "Subdivision" in warning for warning in run.report["warnings"]), \
@@ -56,11 +56,12 @@ def test_a_subdivision_after_the_simulation_is_left_out_of_what_is_read_and_name
 
 
 def test_a_fit_from_a_source_subdivided_after_its_simulation_fits_the_cage(dance, tmp_path):
-    run = run_here(with_source_subdivided(dance, tmp_path), flags("Ada Skirt", [("Bo", "Fitted Skirt")],
-                                                                  tmp_path / "skirt.pc2", "--fit", "--pin-group", "pin"))
+    args = flags("Ada Skirt", [("Bo", "Fitted Skirt")], tmp_path / "skirt.pc2", "--fit", "--pin-group", "pin")
+    run = run_here(with_source_subdivided(dance, tmp_path), args)
     assert run.code == 0, run.lines
-    fitted = bpy.data.objects["Fitted Skirt"]
-    assert len(fitted.data.vertices) == SOURCE_VERTICES and len(fitted.data.polygons) == SOURCE_VERTICES - user_scenes.SKIRT_SEGMENTS
+    fitted, source = (bpy.data.objects[name].data for name in ("Fitted Skirt", "Ada Skirt"))
+    assert [tuple(p.vertices) for p in fitted.polygons] == [tuple(p.vertices) for p in source.polygons], \
+        "the simulated mesh, before its Subdivision"
 
 
 ADDED = {  # modifiers an artist adds to the retargeted cloth, and their settings
@@ -72,7 +73,7 @@ ADDED = {  # modifiers an artist adds to the retargeted cloth, and their setting
 
 @pytest.mark.parametrize("kind", list(ADDED))
 def test_a_modifier_added_after_a_retarget_acts_on_the_retargeted_cloth(dance, tmp_path, kind):
-    run = run_here(dance, flags("Ada Skirt", [("Bo", "Bo Skirt")], tmp_path / "skirt.pc2"))
+    run = run_here(dance, flags("Ada Skirt", BO_SKIRT, tmp_path / "skirt.pc2"))
     assert run.code == 0, run.lines
     cloth = bpy.data.objects["Bo Skirt"]
     added = cloth.modifiers.new("Added", kind)
@@ -93,11 +94,12 @@ def test_a_modifier_added_after_a_retarget_acts_on_the_retargeted_cloth(dance, t
                             for obj in (cloth, check))
         assert played.shape == expected.shape, f"frame {frame}: {len(played)} vertices, not {len(expected)}"
         apart = float(np.abs(played - expected).max())
-        assert apart < 1e-5, f"frame {frame}: {1000 * apart:.2f} mm from the modifier's output of the PC2's frame"
+        assert apart < 1e-5, f"frame {frame}: {1000 * apart:.2f} mm from the modifier's output of the PC2"
 
 
 def test_a_decimated_target_body_keeps_the_retargeted_cloth_outside_it(dance, tmp_path):
-    run = run_here(dance, flags("Ada Skirt", [("Bo decimated", "Bo decimated Skirt")], tmp_path / "skirt.pc2"))
+    pairs = [("Bo decimated", "Bo decimated Skirt")]
+    run = run_here(dance, flags("Ada Skirt", pairs, tmp_path / "skirt.pc2"))
     assert run.code == 0, run.lines
     body = bpy.data.objects["Bo decimated"]
     triangles = fan_triangles(user_scenes.polygons(body))
@@ -122,12 +124,12 @@ def test_an_alembic_cache_of_a_simulation_gives_what_its_bake_gives(from_alembic
     # without the drape: a drape takes its settings from the cloth modifier, which a cache has not
     results = {}
     for cloth in ("Ada Skirt", "Ada_Skirt"):
-        run = run_here(from_alembic, flags(cloth, [("Bo", "Bo Skirt")], tmp_path / f"{cloth}.pc2", "--no-drape"))
+        run = run_here(from_alembic, flags(cloth, BO_SKIRT, tmp_path / f"{cloth}.pc2", "--no-drape"))
         assert run.code == 0, run.lines
         results[cloth] = (tmp_path / f"{cloth}.pc2").read_bytes()
     assert results["Ada_Skirt"] == results["Ada Skirt"]
 
 
 def test_an_alembic_cache_without_the_pin_group_is_said_so_naming_the_object(from_alembic, tmp_path):
-    run = run_here(from_alembic, flags("Ada_Skirt", [("Bo", "Bo Skirt")], tmp_path / "skirt.pc2", "--pin-group", "pin"))
+    run = run_here(from_alembic, flags("Ada_Skirt", BO_SKIRT, tmp_path / "skirt.pc2", "--pin-group", "pin"))
     assert any("'Ada_Skirt'" in line and "'pin'" in line for line in run.lines), run.lines

@@ -110,8 +110,8 @@ def skirt(name: str, figure: Figure, outside: float = 0.0, scale: float = 1.0) -
     rows = []
     for ring in range(SKIRT_RINGS):
         share = ring / (SKIRT_RINGS - 1)
-        radius = (SKIRT_TOP[0] + share * (SKIRT_BOTTOM[0] - SKIRT_TOP[0])) * figure.radius / ADA.radius + outside
-        height = (SKIRT_TOP[1] + share * (SKIRT_BOTTOM[1] - SKIRT_TOP[1])) * figure.height / ADA.height
+        radius, height = (top + share * (bottom - top) for top, bottom in zip(SKIRT_TOP, SKIRT_BOTTOM))
+        radius, height = radius * figure.radius / ADA.radius + outside, height * figure.height / ADA.height
         rows += [(radius * math.cos(angle), radius * math.sin(angle), height)
                  for angle in np.linspace(0, 2 * math.pi, SKIRT_SEGMENTS, endpoint=False)]
     ring = SKIRT_SEGMENTS
@@ -126,8 +126,8 @@ def skirt(name: str, figure: Figure, outside: float = 0.0, scale: float = 1.0) -
     return obj
 
 
-def character(name: str, figure: Figure, placement: Placement = HOME, garments: dict[str, float] | None = None,
-              frames: tuple[int, int] = FRAMES) -> Character:
+def character(name: str, figure: Figure, placement: Placement = HOME,
+              garments: dict[str, float] | None = None, frames: tuple[int, int] = FRAMES) -> Character:
     """A skinned capsule ``name`` dancing over ``frames``, dressed in ``garments`` (name: how
     far outside the skirt; "<name> <garment>" objects), placed as ``placement`` says."""
     scale = 100.0 if placement.how == "fbx" else 1.0
