@@ -17,7 +17,7 @@ from .binding import Binding
 from .body_oriented import body_oriented_cloth
 from .collision import (BodySurface, FirstHits, Proximity, push_onto_contact_planes, push_out_of_body,
                         shorten_piercing_details)
-from .detail import detail_vectors, size_ratio, transfer_details
+from .detail import detail_vectors, facing_turn, size_ratio, transfer_details
 from .mesh import edge_lengths, local_frames, ring_triangles, tangent_neighbors
 from .options import DetailMode, RetargetOptions
 from .quality import penetration
@@ -179,6 +179,9 @@ class Retargeter:
                        rest.body_height_ratio)
             if options.scale_details else None
         )
+        # world details turn with the target's facing (a character turned about the vertical
+        # swings as the source turned with it would); local ones turn with the cloth itself
+        self.facing = facing_turn(rest.source_cloth_rest, rest.target_cloth_rest)  #: (3, 3)
         self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)
         self._pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
         self._smoothing = MotionSmoothing(rest.target_cloth_rest, self._neighbor_mean, self._pinned,
@@ -248,7 +251,8 @@ class Retargeter:
         if self.options.detail_mode is DetailMode.LOCAL:
             frames = {"source_frames": source.local_frames,
                       "target_frames": local_frames(bo_target, self.rest.cloth_triangles, self._neighbors)}
-        return transfer_details(source.details, self.options.detail_mode, scale=self._scale, **frames)
+        return transfer_details(source.details, self.options.detail_mode, scale=self._scale, turn=self.facing,
+                                **frames)
 
     def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, int]:
