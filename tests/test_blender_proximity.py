@@ -20,7 +20,7 @@ def body(addon):
     depsgraph = bpy.context.evaluated_depsgraph_get()
     topology = read_topology(evaluated_mesh(obj, depsgraph))
     sample = MeshSample.read(obj, depsgraph)
-    return BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix), sample, topology
+    return BVHNearestTriangles(topology, sample.world), sample, topology
 
 
 def test_binding_candidates_hold_the_k_nearest_triangles_of_an_exhaustive_search(body):
@@ -66,3 +66,43 @@ def test_nearest_triangle_and_weights_give_the_nearest_point_of_an_exhaustive_se
     assert np.allclose(weights.sum(axis=1), 1.0) and (weights >= 0).all()
     # Blender's tree works in single precision: the same nearest point to within a few micrometres
     assert np.allclose(np.linalg.norm(found - points, axis=1), nearest, rtol=0, atol=5e-6)
+
+
+def test_nearest_points_are_exact_on_our_triangles_of_bent_quads(addon):
+    """Quads folded along their first diagonal, which Blender's own tree of the object splits
+    along the other one: our query answers on our fan triangles, as trying all of them does."""
+    from mathutils.bvhtree import BVHTree
+
+    from cloth_retarget.core.collision import BruteForceSurface
+
+    blender_scene.empty_scene()
+    rng = np.random.default_rng(7)
+    corners = []
+    for x in range(6):
+        for y in range(6):  # a square folded steeply along its 0-2 diagonal
+            fold = rng.uniform(0.6, 1.0)
+            corners += [(x, y, 0.0), (x + 1, y, fold), (x + 1, y + 1, 0.0), (x, y + 1, fold)]
+    quads = [tuple(range(i, i + 4)) for i in range(0, len(corners), 4)]
+    mesh = bpy.data.meshes.new("Folded")
+    mesh.from_pydata([tuple(0.1 * np.array(c)) for c in corners], [], quads)
+    obj = bpy.data.objects.new("Folded", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.location, obj.scale = (0.5, -0.3, 0.2), (1.0, 2.0, 0.7)  # off the origin, scaled unevenly
+    bpy.context.view_layer.update()
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    topology = read_topology(evaluated_mesh(obj, depsgraph))
+    sample = MeshSample.read(obj, depsgraph)
+    points = sample.world.mean(axis=0) + rng.uniform(-0.35, 0.35, size=(600, 3)) * [1, 2, 0.3]
+
+    triangle, weights = BVHNearestTriangles(topology, sample.world)(points)
+    found = np.einsum("nc,nci->ni", weights, sample.world[topology.triangles[triangle]])
+    exact_triangle, exact_weights = BruteForceSurface(sample.world, topology.triangles)(points)
+    exact = np.einsum("nc,nci->ni", exact_weights, sample.world[topology.triangles[exact_triangle]])
+    assert np.abs(np.linalg.norm(found - points, axis=1) - np.linalg.norm(exact - points, axis=1)).max() < 1e-6
+
+    blenders = BVHTree.FromObject(obj, depsgraph)  # its own split, in object space
+    local = (points - sample.matrix[:3, 3]) @ np.linalg.inv(sample.matrix[:3, :3]).T
+    theirs = np.array([blenders.find_nearest(p)[0] for p in local.tolist()]) @ sample.matrix[:3, :3].T \
+        + sample.matrix[:3, 3]
+    off = np.abs(np.linalg.norm(theirs - points, axis=1) - np.linalg.norm(exact - points, axis=1))
+    assert off.max() > 1e-3, "the scene shows the difference Blender's split makes"

@@ -8,6 +8,7 @@ import blender_scene
 from cloth_retarget.blender import evaluation, pipeline
 from cloth_retarget.blender.mesh_io import evaluated_mesh, local_positions, read_topology, world_matrix
 from cloth_retarget.blender.proximity import BVHNearestTriangles
+from cloth_retarget.core.mesh import to_world
 from cloth_retarget.core.pc2 import read_pc2
 
 
@@ -45,7 +46,7 @@ def test_hinted_nearest_queries_give_the_unhinted_answer(scene_objects):
     depsgraph = bpy.context.evaluated_depsgraph_get()
     mesh = evaluated_mesh(body, depsgraph)
     topology = read_topology(mesh)
-    query = BVHNearestTriangles(body, depsgraph, topology, local_positions(mesh), world_matrix(body, depsgraph))
+    query = BVHNearestTriangles(topology, to_world(local_positions(mesh), world_matrix(body, depsgraph)))
     rng = np.random.default_rng(4)
     points = rng.uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 1.1], size=(500, 3))
     hints = rng.integers(0, len(topology.triangles), size=500)  # even poor hints only bound the search

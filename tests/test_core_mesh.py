@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from cloth_retarget.core.mesh import locate_on_triangles, unique_edges
+from cloth_retarget.core.mesh import unique_edges
 
 
 def test_edges_of_two_triangles_each_once_lower_index_first_sorted():
@@ -23,18 +23,3 @@ def test_edges_of_pentagons_follow_their_corners():
     expected = {(0, 1), (1, 2), (2, 3), (3, 4), (0, 4), (3, 5), (5, 6), (6, 7), (4, 7)}
     assert {tuple(e) for e in unique_edges(pentagons).tolist()} == expected
     assert len(unique_edges(pentagons)) == len(expected)
-
-
-def test_points_on_triangles_are_located_with_their_weights_and_others_flagged_off():
-    rng = np.random.default_rng(2)
-    positions = rng.normal(size=(30, 3))
-    triangles = rng.permutation(30).reshape(10, 3)
-    weights = rng.dirichlet([1, 1, 1], size=10)
-    points = np.einsum("nc,nci->ni", weights, positions[triangles])  # point n lies on triangle n
-    others = (np.arange(10)[:, None] + np.array([3, 7])) % 10
-    candidates = np.concatenate([others, np.arange(10)[:, None], np.full((10, 1), -1)], axis=1)
-    triangle, located, on = locate_on_triangles(points, positions, triangles, candidates)
-    assert triangle.tolist() == list(range(10)) and on.all()
-    assert np.allclose(located, weights)
-    beyond = positions[triangles[:, 0]] + 2.0 * (positions[triangles[:, 1]] - positions[triangles[:, 0]])
-    assert not locate_on_triangles(beyond, positions, triangles, np.arange(10)[:, None])[2].any()  # in plane, outside

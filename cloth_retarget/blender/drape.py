@@ -29,11 +29,10 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core.collision import BodySurface
 from ..core.drape import blend_drape, drape_fractions
 from ..core.mesh import to_local, to_world
 from ..core.topology import Topology
-from .proximity import BVHNearestTriangles
+from .proximity import body_surface
 
 SCENE_NAME = ".Cloth Retarget drape"
 PIN_GROUP = ".cloth_retarget_pin"
@@ -296,9 +295,8 @@ def _configure(modifier: bpy.types.ClothModifier, settings: DrapeSettings, cloth
     modifier.point_cache.frame_end = settings.frames + 1
 
 
-def drape_rest(evaluation, target) -> dict:
-    """Settle both cloths of a run's target (a :class:`~.pipeline.TargetInputs`, its objects in
-    ``evaluation``) on their bodies at the rest frame, take as much of each drape as
+def drape_rest(target) -> dict:
+    """Settle both cloths of a run's target (a :class:`~.pipeline.TargetInputs`) on their bodies at the rest frame, take as much of each drape as
     core/drape.py says (all of it where the cloth rests on the body, the drape options' fraction
     where it hangs), and put the results in place of the cloths' rest shapes (``target.rest``;
     the shapes they replace go to ``target.undraped``).
@@ -306,7 +304,7 @@ def drape_rest(evaluation, target) -> dict:
 
     A cloth that nothing pins (no pin group on the source's cloth modifier, none in the
     settings) is not draped: it would slide down its body; a warning says so."""
-    from .pipeline import group_weights, role_key  # noqa: PLC0415 - the pipeline imports this module
+    from .pipeline import group_weights  # noqa: PLC0415 - the pipeline imports this module
 
     job = target.job
     started = time.perf_counter()
@@ -323,7 +321,6 @@ def drape_rest(evaluation, target) -> dict:
         return {"skipped": "nothing pinned"}
     facts = {"frames": settings.frames, "settings": "source cloth's" if settings.modifier is not None else "options",
              "pin_group": group, "hanging": job.options.drape_hanging}
-    depsgraph = evaluation.go(job.rest_frame)
     settled, bodies = {}, {}
     for side in ("source", "target"):
         cloth, body = f"{side}_cloth", f"{side}_body"
@@ -336,10 +333,7 @@ def drape_rest(evaluation, target) -> dict:
         settled[side] = settle(job.scene, target.rest[cloth].world, target.topology[cloth], target.rest[body].world,
                                target.topology[body], settings, pin_weights, collision, natural)
         facts[f"{side}_seconds"] = time.perf_counter() - clock  # (none when remembered from before)
-        sample, topology = target.rest[body], target.topology[body]
-        query = BVHNearestTriangles(evaluation.object(role_key(body, target.index)), depsgraph, topology,
-                                    sample.local, sample.matrix)
-        bodies[side] = BodySurface(sample.world, topology.triangles, query)
+        bodies[side] = body_surface(target.topology[body], target.rest[body])
     fraction = drape_fractions(*(bodies[side].sample(settled[side])[2] for side in ("source", "target")),
                                job.options.drape_hanging)
     facts["fraction_mean"] = float(fraction.mean())

@@ -28,7 +28,7 @@ from .drape import cloth_modifier, collision_of
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology
 from .pipeline import LABELS, RetargetError, check_objects, pinned_vertices
-from .proximity import BVHNearestTriangles
+from .proximity import body_surface
 
 #: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
 FITTED_KEY = "cloth_retarget_fitted"
@@ -167,11 +167,7 @@ def _read(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, role: str, fram
     bad = first_non_finite(sample.world)
     if bad is not None:
         raise RetargetError(f"{who} has a coordinate that is not a finite number at frame {frame} (vertex {bad})")
-    surface = None
-    if role != "source_cloth":
-        query = BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix)
-        surface = BodySurface(sample.world, topology.triangles, query)
-    return _Rest(sample, topology, surface)
+    return _Rest(sample, topology, body_surface(topology, sample) if role != "source_cloth" else None)
 
 
 def _match(objects: dict[str, bpy.types.Object], evaluation: Evaluation, depsgraph: bpy.types.Depsgraph,

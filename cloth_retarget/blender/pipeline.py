@@ -38,7 +38,7 @@ from . import binding_store, mesh_cache, worst_frames_store
 from .binding_store import StoredBinding
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights, world_matrix, world_normals
-from .proximity import BVHFirstHits, BVHNearestTriangles
+from .proximity import BVHFirstHits, BVHNearestTriangles, body_surface
 from .shape_key_cache import ShapeKeyCache
 
 LABELS = {role.name: role.label.lower() for role in ROLES}
@@ -310,7 +310,7 @@ class Inputs:
             for target in self.targets:  # the settled shapes replace the cloths' rest shapes (issue 14)
                 if target.job.options.drape:
                     from .drape import drape_rest
-                    target.drape = drape_rest(self.evaluation, target)
+                    target.drape = drape_rest(target)
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -392,11 +392,9 @@ class Inputs:
 
     def body_surface(self, meshes: FrameMeshes, index: int = 0) -> BodySurface:
         """A target body of this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
-        target = self.targets[index]
         obj, sample = self.evaluation.object(role_key("target_body", index)), meshes.targets[index].body
-        query = BVHNearestTriangles(obj, meshes.depsgraph, target.topology["target_body"], sample.local, sample.matrix)
         normals = world_normals(evaluated_mesh(obj, meshes.depsgraph), sample.matrix)
-        return BodySurface(sample.world, target.topology["target_body"].triangles, query, normals)
+        return body_surface(self.targets[index].topology["target_body"], sample, normals)
 
 
 #: The evaluations of the runs going on (a modal run in the GUI: see operators.py), and the live
@@ -433,13 +431,11 @@ def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.
 # --- step 1: bind -----------------------------------------------------------------------------
 
 
-def _bind_to(inputs: Inputs, target: TargetInputs, side: str) -> tuple[Binding, int, BVHNearestTriangles]:
+def _bind_to(target: TargetInputs, side: str) -> tuple[Binding, int, BVHNearestTriangles]:
     """Bind ``side``'s cloth to its body at rest: the binding, the vertices out of reach, the query."""
-    job, depsgraph = target.job, inputs.evaluation.go(target.job.rest_frame)
-    body = f"{side}_body"
+    job, body = target.job, f"{side}_body"
     topology, sample = target.topology[body], target.rest[body]
-    query = BVHNearestTriangles(inputs.evaluation.object(role_key(body, target.index)), depsgraph, topology,
-                                sample.local, sample.matrix)
+    query = BVHNearestTriangles(topology, sample.world)
     cloth = target.rest[f"{side}_cloth"].world
     candidates, in_reach = query.binding_candidates(cloth, job.bind_options.control_faces, job.bind_options.max_distance)
     return (bind_cloth(cloth, sample.world, topology.triangles, job.bind_options, candidates),
@@ -454,10 +450,10 @@ def make_bindings(inputs: Inputs) -> list[StoredBinding]:
     bindings = []
     for target in inputs.targets:
         if target.undraped:
-            source, source_out, _ = _bind_to(inputs, target, "source")
+            source, source_out, _ = _bind_to(target, "source")
         else:
             if shared is None:
-                shared = _bind_to(inputs, target, "source")[:2]
+                shared = _bind_to(target, "source")[:2]
             source, source_out = shared
         job, body_topology = target.job, target.topology["target_body"]
         # Bodies with one mesh (one character reshaped): the target follows the same body parts
@@ -467,10 +463,9 @@ def make_bindings(inputs: Inputs) -> list[StoredBinding]:
         body, cloth = target.rest["target_body"], target.rest["target_cloth"].world
         if corresponding:
             bound = bind_like(source, cloth, body.world, body_topology.triangles)
-            query = BVHNearestTriangles(inputs.evaluation.object(role_key("target_body", target.index)),
-                                        inputs.evaluation.go(job.rest_frame), body_topology, body.local, body.matrix)
+            query = BVHNearestTriangles(body_topology, body.world)
         else:
-            bound, _, query = _bind_to(inputs, target, "target")
+            bound, _, query = _bind_to(target, "target")
         rest_distance = BodySurface(body.world, body_topology.triangles, query).sample(cloth)[2]
         target_out = int(np.count_nonzero(np.abs(rest_distance) > job.bind_options.max_distance))
         bindings.append(StoredBinding(

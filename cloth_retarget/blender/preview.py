@@ -30,7 +30,6 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from ..core.checks import first_non_finite
-from ..core.collision import BodySurface
 from ..core.options import ROLE_NAMES, RetargetOptions, option_specs
 from ..core.retarget import FrameResult, Retargeter
 from ..core.topology import Topology
@@ -38,7 +37,7 @@ from ..core.vertex_quality import MEASURES, VertexQuality, colours, measure, res
 from . import pipeline
 from .mesh_io import MeshSample, evaluated_mesh, world_normals
 from .pipeline import RetargetError
-from .proximity import BVHNearestTriangles
+from .proximity import body_surface
 
 NAME = "Cloth Retarget Preview"
 #: Custom property on the preview's object, mesh and material; on the object, what to put back.
@@ -254,10 +253,9 @@ class Preview:
         except RetargetError as error:
             self.problem = str(error)
             return
-        obj, topology = self.job.objects["target_body"], self._target.topology["target_body"]
-        surface = BodySurface(body.world, topology.triangles,
-                              BVHNearestTriangles(obj, depsgraph, topology, body.local, body.matrix),
-                              world_normals(evaluated_mesh(obj, depsgraph), body.matrix))
+        obj = self.job.objects["target_body"]
+        surface = body_surface(self._target.topology["target_body"], body,
+                               world_normals(evaluated_mesh(obj, depsgraph), body.matrix))
         self.result = self.retargeter.frame(source_body.world, source_cloth.world, surface)
         # The run's distances are exact only near the body (lower bounds further out, which is all
         # penetration needs): the colours need them all.

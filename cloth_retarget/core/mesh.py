@@ -194,36 +194,3 @@ def normals_to_world(normals: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     """Object-space normals (N, 3) as unit world-space normals (the inverse transpose keeps them
     perpendicular to a non-uniformly scaled surface)."""
     return normalized(normals @ np.linalg.inv(matrix[:3, :3]))
-
-
-#: A point is on a triangle when its barycentric weights are all above this (single-precision
-#: points from Blender's trees land a little off).
-ON_TRIANGLE = -1e-4
-
-
-def locate_on_triangles(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray,
-                        candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For points (N, 3) lying on one of their candidate triangles (N, C) (-1 padded): which one
-    (N,), the point's barycentric weights on it (N, 3) (clamped to the triangle), and ``on``
-    (N,): False where the point projects onto no candidate. Of the candidates it projects onto,
-    the one whose plane is nearest holds it (a point on one face of a sharp fold can also
-    project onto the other)."""
-    valid = candidates >= 0
-    corners = triangles.take(np.where(valid, candidates, 0), axis=0)
-    a, b, c = (positions.take(corners[..., i], axis=0) for i in range(3))
-    e1, e2, offset = b - a, c - a, points[:, None, :] - a
-    d00, d01, d11 = _dot(e1, e1), _dot(e1, e2), _dot(e2, e2)
-    d20, d21 = _dot(offset, e1), _dot(offset, e2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denominator = d00 * d11 - d01 * d01
-        v = (d11 * d20 - d01 * d21) / denominator
-        w = (d00 * d21 - d01 * d20) / denominator
-    weights = np.stack([1.0 - v - w, v, w], axis=-1)
-    inside = valid & (denominator > 0) & (weights.min(axis=-1) >= ON_TRIANGLE)
-    off_plane = np.linalg.norm(offset - v[..., None] * e1 - w[..., None] * e2, axis=-1)
-    best = np.argmin(np.where(inside, off_plane, np.inf), axis=1)
-    rows = np.arange(len(points))
-    on = inside[rows, best]
-    chosen = np.clip(weights[rows, best], 0.0, None)
-    chosen = chosen / np.where(on, chosen.sum(axis=1), 1.0)[:, None]
-    return candidates[rows, best], chosen, on

@@ -1,4 +1,4 @@
-"""Connectivity of a polygon mesh as the method uses it: fan triangles, their polygons, edges."""
+"""Connectivity of a polygon mesh as the method uses it: fan triangles and edges."""
 
 from __future__ import annotations
 
@@ -13,16 +13,14 @@ class Topology:
     """Connectivity of a mesh, fixed over the animation.
 
     ``triangles`` (T, 3) fan-triangulate every polygon the same way whatever its shape, so two
-    meshes with the same polygons get the same triangles; ``triangle_polygons`` (T,) maps each
-    triangle to its polygon (the index Blender's BVH trees report); ``edges`` (E, 2) sorted,
-    lower index first.
+    meshes with the same polygons get the same triangles (and one mesh the same ones at every
+    frame); ``edges`` (E, 2) sorted, lower index first.
     """
 
     num_vertices: int
     polygon_sizes: np.ndarray
     corner_vertices: np.ndarray
     triangles: np.ndarray
-    triangle_polygons: np.ndarray
     edges: np.ndarray
 
     @classmethod
@@ -38,23 +36,12 @@ class Topology:
         triangles = np.stack([corner_vertices[first], corner_vertices[first + 1 + step],
                               corner_vertices[first + 2 + step]], axis=1)
         edges = np.unique(np.sort(np.asarray(edges).reshape(-1, 2), axis=1), axis=0)
-        return cls(num_vertices, polygon_sizes, corner_vertices, triangles, polygon, edges)
+        return cls(num_vertices, polygon_sizes, corner_vertices, triangles, edges)
 
     @cached_property
-    def polygon_triangles(self) -> np.ndarray:
-        """Triangles of each polygon (P, max polygon size - 2), padded with -1."""
-        counts = np.maximum(self.polygon_sizes - 2, 0)
-        table = np.full((len(counts), max(int(counts.max(initial=1)), 1)), -1, dtype=np.int64)
-        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        column = np.arange(len(self.triangles)) - first[self.triangle_polygons]
-        table[self.triangle_polygons, column] = np.arange(len(self.triangles))
-        return table
-
-    def triangles_of_polygons(self, polygons: np.ndarray) -> np.ndarray:
-        """The triangles (N, C x width) of each row of polygon indices (N, C), -1 padded in and out."""
-        triangles = self.polygon_triangles.take(np.maximum(polygons, 0), axis=0)
-        triangles[polygons < 0] = -1
-        return triangles.reshape(len(polygons), -1)
+    def triangle_list(self) -> list[list[int]]:
+        """``triangles`` as lists (what C functions taking sequences want, made once)."""
+        return self.triangles.tolist()
 
     def same_connectivity(self, other: Topology) -> bool:
         return (
