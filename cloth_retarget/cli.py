@@ -79,7 +79,8 @@ def _add_option(parser: argparse.ArgumentParser, spec: OptionSpec) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _OneLineParser(prog=PROG, description="Retarget a cloth animation to other bodies.")
+    # allow_abbrev off: an abbreviation would slip past the flags a shared run strips for its workers
+    parser = _OneLineParser(prog=PROG, description="Retarget a cloth animation to other bodies.", allow_abbrev=False)
     for role in ROLES:
         crowd = role.name.startswith("target")
         parser.add_argument(role.flag, action="append" if crowd else "store", metavar="OBJECT",
@@ -282,14 +283,16 @@ def main(argv: list[str]) -> int:
         raise Stopped(signum)
 
     previous = {signum: signal.signal(signum, stop) for signum in (signal.SIGINT, signal.SIGTERM)}
+    outputs = Outputs()  # PC2 files, report and .blend replace what was there together, or none
     try:
-        return _run(argv)
+        return _run(argv, outputs)
     except RetargetError as error:
         print(f"{PROG}: error: {error}", file=sys.stderr, flush=True)
         return 2
     except Stopped as stopped:
         name = signal.Signals(stopped.signum).name
-        print(f"{PROG}: stopped by {name}: nothing was written", file=sys.stderr, flush=True)
+        written = f"after writing {', '.join(map(str, outputs.committed))}" if outputs.committed else "nothing was written"
+        print(f"{PROG}: stopped by {name}: {written}", file=sys.stderr, flush=True)
         return 128 + stopped.signum
     finally:
         for signum, handler in previous.items():
@@ -297,7 +300,7 @@ def main(argv: list[str]) -> int:
                 signal.signal(signum, handler)
 
 
-def _run(argv: list[str]) -> int:
+def _run(argv: list[str], outputs: Outputs) -> int:
     args = build_parser().parse_args(argv)
     work, fitted = configure(bpy.context.scene, args)
     if args.worker:  # one of the processes of a --jobs run: its share of the tasks
@@ -314,7 +317,7 @@ def _run(argv: list[str]) -> int:
         pipeline.check_writable(save_path, "save")
     if args.plan:
         return _write_plan(work, argv, os.path.abspath(args.plan), args.bake_body_oriented)
-    with Outputs() as outputs:  # PC2 files, report and .blend replace what was there together, or none
+    with outputs:
         if args.join:
             steps = farm.join_run(work, ChunkFolder(args.join), outputs)
         elif args.dask:
@@ -332,9 +335,9 @@ def _run(argv: list[str]) -> int:
             data["fit"] = fitted  #: one per target
         outputs.write(report_path, json.dumps(data, indent=2).encode())
         worst_frames_store.remember(pipeline.crowd_of(work).first.scene, data)  # for the panel, in --save's file
-        if save_path:
-            blend = outputs.reserve(save_path, suffix=".blend")
-            bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True, relative_remap=True)
+        if save_path:  # saved once the PC2 files are in place: the Mesh Cache modifiers read them
+            outputs.at_commit(save_path, lambda blend: bpy.ops.wm.save_as_mainfile(
+                filepath=str(blend), copy=True, relative_remap=True), suffix=".blend")
     reports = report.targets if isinstance(report, pipeline.CrowdReport) else [report]
     for warning in report.warnings:
         print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)

@@ -92,3 +92,33 @@ def test_chunks_of_frames_measured_apart_join_into_the_one_pass_summary():
     assert summary(joined, 30, (1.7, 1.6)) == whole.summary()  # exactly, not approximately
     with pytest.raises(ValueError, match="do not follow"):
         join([parts[0], parts[2]])
+
+
+def test_a_file_written_at_the_commit_finds_the_files_before_it_in_place(tmp_path):
+    seen = []
+    with Outputs() as outputs:
+        outputs.write(tmp_path / "cloth.pc2", b"new cloth")
+        outputs.at_commit(tmp_path / "scene.blend", lambda path: (seen.append((tmp_path / "cloth.pc2").read_bytes()),
+                                                                  path.write_bytes(b"new scene")))
+        assert not (tmp_path / "cloth.pc2").exists() and not seen  # nothing is in place before the commit
+    assert seen == [b"new cloth"] and (tmp_path / "scene.blend").read_bytes() == b"new scene"
+    assert outputs.committed == [tmp_path / "cloth.pc2", tmp_path / "scene.blend"]
+
+
+def test_a_failure_in_the_middle_of_a_commit_puts_every_file_back(tmp_path):
+    (tmp_path / "cloth.pc2").write_bytes(b"old cloth")
+    (tmp_path / "scene.blend").write_bytes(b"old scene")
+
+    def fail(path):
+        path.write_bytes(b"half a scene")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        with Outputs() as outputs:
+            outputs.write(tmp_path / "report.json", b"new report")  # a destination that was not there
+            outputs.write(tmp_path / "cloth.pc2", b"new cloth")
+            outputs.at_commit(tmp_path / "scene.blend", fail)
+    assert (tmp_path / "cloth.pc2").read_bytes() == b"old cloth"
+    assert (tmp_path / "scene.blend").read_bytes() == b"old scene"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["cloth.pc2", "scene.blend"]
+    assert outputs.committed == []
