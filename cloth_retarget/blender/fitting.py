@@ -117,7 +117,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
                                solver_distance=distance)
         # placed as the target body is: its vertices in the body's space at the rest frame
         local = to_local(result.cloth, target.sample.matrix)
-        obj = _make_object(name, source_cloth, evaluation.object("source_cloth").evaluated_get(depsgraph),
+        obj = _make_object(scene, name, source_cloth, evaluation.object("source_cloth").evaluated_get(depsgraph),
                            depsgraph, objects["target_body"], local, cloth.topology, rest_frame)
     report = FitReport(obj.name, len(result.cloth), rest_frame, correspondence, time.perf_counter() - started,
                        {**result.facts, **facts})
@@ -191,6 +191,17 @@ def _match(objects: dict[str, bpy.types.Object], evaluation: Evaluation, depsgra
     return image, how, facts
 
 
+def collections_of(obj: bpy.types.Object, scene: bpy.types.Scene) -> list[bpy.types.Collection]:
+    """The collections of ``scene`` that hold ``obj`` (not those of a run's temporary scenes),
+    else the collection active in the scene's view layer."""
+    own = {scene.collection, *scene.collection.children_recursive}
+    held = [collection for collection in obj.users_collection if collection in own]
+    if held:
+        return held
+    layer = bpy.context.view_layer if bpy.context.scene == scene else scene.view_layers[0]
+    return [layer.active_layer_collection.collection]
+
+
 def armature_of(body: bpy.types.Object) -> bpy.types.Object | None:
     """The armature deforming ``body`` (its first enabled Armature modifier's), if any."""
     for modifier in body.modifiers:
@@ -241,12 +252,12 @@ def _bone_alignment(source_body: bpy.types.Object, target_body: bpy.types.Object
 
 
 
-def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types.Object,
+def _make_object(scene: bpy.types.Scene, name: str, source_cloth: bpy.types.Object, evaluated: bpy.types.Object,
                  depsgraph: bpy.types.Depsgraph, target_body: bpy.types.Object, local: np.ndarray,
                  topology: Topology, rest_frame: int) -> bpy.types.Object:
-    """The fitted object ``name``, placed as ``target_body`` is (same parent, same transform),
-    with vertices ``local`` (N, 3) in its space: a new one, or the fitted one of that name with
-    its mesh replaced."""
+    """The fitted object ``name``, placed as ``target_body`` is (same parent, same transform) in
+    ``scene``'s collections that hold it, with vertices ``local`` (N, 3) in its space: a new one,
+    or the fitted one of that name with its mesh replaced."""
     base = source_cloth.data
     if len(base.vertices) == topology.num_vertices and len(base.polygons) == len(topology.polygon_sizes):
         mesh = base.copy()  # the source's own mesh: UVs, materials, vertex groups as the user made them
@@ -262,8 +273,8 @@ def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types
         obj = existing
     else:
         obj = bpy.data.objects.new(name, mesh)  # the mesh brings the vertex groups, names and weights
-        collections = target_body.users_collection or (bpy.context.scene.collection,)
-        collections[0].objects.link(obj)
+        for collection in collections_of(target_body, scene):
+            collection.objects.link(obj)
     if mesh.shape_keys is not None:
         obj.shape_key_clear()
     mesh.vertices.foreach_set("co", local.astype(np.float32).ravel())
@@ -271,5 +282,7 @@ def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types
     obj.parent, obj.parent_type, obj.parent_bone = target_body.parent, target_body.parent_type, target_body.parent_bone
     obj.matrix_parent_inverse = target_body.matrix_parent_inverse.copy()
     obj.matrix_basis = target_body.matrix_basis.copy()
+    # as the body's now, not when the scene is next evaluated (a file saved first would keep identity)
+    obj.matrix_world = target_body.matrix_world.copy()
     obj[FITTED_KEY] = {"source_cloth": source_cloth.name, "target_body": target_body.name, "rest_frame": rest_frame}
     return obj
