@@ -6,7 +6,7 @@ import pytest
 
 import blender_scene
 from cloth_retarget.blender import evaluation, pipeline
-from cloth_retarget.blender.mesh_io import evaluated_mesh, local_positions, read_topology, world_matrix
+from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, local_positions, read_topology, world_matrix
 from cloth_retarget.blender.proximity import BVHNearestTriangles
 from cloth_retarget.core.mesh import to_world
 from cloth_retarget.core.pc2 import read_pc2
@@ -53,3 +53,24 @@ def test_hinted_nearest_queries_give_the_unhinted_answer(scene_objects):
     plain = query(points)
     hinted = query(points, hints)
     assert np.array_equal(plain[0], hinted[0]) and np.allclose(plain[1], hinted[1])
+
+
+def test_a_baked_cloth_that_others_collide_with_is_read_as_baked_in_any_order(scene_objects):
+    """A Collision modifier after the Cloth (an inner garment): the lean evaluation reads its bake,
+    whichever frame comes first (as a worker process starting in the middle of the range does)."""
+    cloth = scene_objects["source_cloth"]
+    bpy.ops.ptcache.free_bake_all()
+    cloth.modifiers.new("Collision", "COLLISION")
+    bpy.ops.ptcache.bake_all(bake=True)
+    scene = bpy.context.scene
+    baked = {}
+    for frame in (4, 9):
+        scene.frame_set(frame)
+        baked[frame] = MeshSample.read(cloth, bpy.context.evaluated_depsgraph_get()).world
+    for order in ((9, 4), (4, 9)):
+        with evaluation.Evaluation(scene, {"source_cloth": cloth}) as lean:
+            assert lean.lean
+            for frame in order:
+                read = MeshSample.read(lean.object("source_cloth"), lean.go(frame)).world
+                assert np.array_equal(read, baked[frame]), (order, frame)
+    assert [m.type for m in cloth.modifiers] == ["CLOTH", "COLLISION"]

@@ -7,6 +7,8 @@ simulation among the inputs is baked, the inputs are evaluated in a temporary sc
 
 - a body with a Collision modifier is evaluated as a copy of the object without it (the copy
   shares its mesh, modifiers before and after, parent and animation: the same evaluated mesh);
+  an object with a simulation of its own (a cloth that others collide with) is evaluated itself,
+  Collision modifier and all: a copy would not read its bake, but simulate again;
 - a baked cloth simulation reads its bake whatever its colliders do, so its collision is
   switched off for the time of the run (put back afterwards: a bake is never reset by that).
 
@@ -110,7 +112,8 @@ class Evaluation:
         scene.render.fps, scene.render.fps_base = user.render.fps, user.render.fps_base
         scene.render.frame_map_old, scene.render.frame_map_new = user.render.frame_map_old, user.render.frame_map_new
         for role, obj in self._objects.items():
-            if any(m.type in SIMULATION_ONLY for m in obj.modifiers):
+            if any(m.type in SIMULATION_ONLY for m in obj.modifiers) and not any(
+                    m.type in SIMULATIONS for m in obj.modifiers):
                 copy = obj.copy()
                 for modifier in [m for m in copy.modifiers if m.type in SIMULATION_ONLY]:
                     copy.modifiers.remove(modifier)
