@@ -6,7 +6,7 @@ import itertools
 
 import bpy
 
-from .blender import binding_store, mesh_cache
+from .blender import binding_store, mesh_cache, modifier_stack
 from .core.options import ROLE_NAMES, option_specs
 
 
@@ -54,8 +54,14 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
             for warning in warnings:
                 status.label(text=warning, icon="ERROR")
         target = settings.target_cloth
-        if target is not None and mesh_cache.find_modifier(target) is not None:
-            status.label(text=f"Playing on '{target.name}'", icon="PLAY")
+        cache = mesh_cache.find_modifier(target) if target is not None else None
+        if cache is not None:
+            blocking = modifier_stack.blocking(target, cache)
+            if blocking:  # the cache meets a mesh of other vertices and plays nothing
+                status.label(text=f"'{blocking[0].name}' changes the vertices before the Cloth Retarget cache: "
+                                  "move it below", icon="ERROR")
+            else:
+                status.label(text=f"Playing on '{target.name}'", icon="PLAY")
 
 
 class CLOTHRETARGET_UL_targets(bpy.types.UIList):

@@ -15,8 +15,10 @@ simulation among the inputs is baked, the inputs are evaluated in a temporary sc
 With an unbaked simulation among the inputs the user's scene itself is stepped through, every
 frame in order from the simulation's start, as the solver needs.
 
-Our own Mesh Cache modifier on the target cloth is muted for the time of the run: the cloth is
-read as the user made it, not as the last retarget played it.
+The cloths are read as simulated (modifier_stack.py): our own Mesh Cache modifier on a target
+cloth, and the modifiers after a cloth's motion that change its topology, are switched off in
+viewports for the time of the run: a cloth is read as the user made or simulated it, not as the
+last retarget played it, nor as its render smoothing makes it.
 
 Nothing of this outlives the run: the temporary scene and copies are removed, the settings put
 back, the frame restored. :meth:`Evaluation.suspend` does the same in the middle of a run (while
@@ -27,7 +29,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import mesh_cache
+from . import mesh_cache, modifier_stack
 
 SIMULATIONS = {"CLOTH", "SOFT_BODY"}
 #: Modifiers that only feed simulations (no effect on the evaluated mesh).
@@ -48,14 +50,16 @@ def unbaked_simulation_start(objects: list[bpy.types.Object]) -> int | None:
 class Evaluation:
     """Use as a context manager: :meth:`go` to a frame, then read :meth:`object` for a role.
 
-    ``objects`` by role; ``muted`` the objects whose own Mesh Cache modifier is switched off.
+    ``objects`` by role; ``cloths`` those read as simulated (see the module's notes):
+    :attr:`left_out` names, by object name, the modifiers left out of what is read.
     """
 
     def __init__(self, scene: bpy.types.Scene, objects: dict[str, bpy.types.Object],
-                 muted: tuple[bpy.types.Object, ...] = ()):
+                 cloths: tuple[bpy.types.Object, ...] = ()):
         self.user_scene = scene
         self._objects = objects
-        self._muted = muted
+        self._cloths = cloths
+        self.left_out: dict[str, list[str]] = {}
         self._simulation_start = unbaked_simulation_start(list(objects.values()))
         self.lean = self._simulation_start is None
         self._evaluated: dict[str, bpy.types.Object] = dict(objects)
@@ -97,11 +101,14 @@ class Evaluation:
             self._set_up()
 
     def _set_up(self) -> None:
-        for obj in self._muted:
-            modifier = mesh_cache.find_modifier(obj)
-            if modifier is not None and modifier.show_viewport:
-                modifier.show_viewport = False
-                self._unmuted.append(modifier)
+        for obj in self._cloths:
+            own = mesh_cache.find_modifier(obj)
+            left_out = modifier_stack.left_out(obj, ignore=own)
+            self.left_out[obj.name] = [modifier.name for modifier in left_out]
+            for modifier in (own, *left_out):
+                if modifier is not None and modifier.show_viewport:
+                    modifier.show_viewport = False
+                    self._unmuted.append(modifier)
         if self.lean:
             self._make_scene()
 

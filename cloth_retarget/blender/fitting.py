@@ -94,7 +94,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
         raise RetargetError(f"source cloth '{source_cloth.name}' has no vertex group '{pin_group}'")
     # read before the evaluation, which switches the collisions off while it runs
     distance = solver_distance(source_cloth, objects["target_body"], objects["source_body"])
-    with Evaluation(scene, dict(objects)) as evaluation:
+    with Evaluation(scene, dict(objects), cloths=(source_cloth,)) as evaluation:
         depsgraph = evaluation.go(rest_frame)
         rest = {role: _read(evaluation.object(role), depsgraph, role, rest_frame, objects[role]) for role in FIT_ROLES}
         source, target, cloth = rest["source_body"], rest["target_body"], rest["source_cloth"]

@@ -6,6 +6,8 @@ import os
 
 import bpy
 
+from . import modifier_stack
+
 MODIFIER_NAME = "Cloth Retarget"
 
 
@@ -29,10 +31,18 @@ def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
                      blend_path: str | None = None) -> bpy.types.Modifier:
     """Add, or update, the Mesh Cache modifier that plays ``filepath`` on ``obj``.
 
-    Last in the stack, so it overwrites whatever the stack made of the cloth (the PC2 holds the
-    evaluated cloth); scene frame ``start_frame`` plays the file's first sample.
+    It overwrites what the stack made of the cloth where the retarget read it: just before the
+    modifiers left out of what is read (modifier_stack.py), else last; so those, and the ones
+    the artist adds later, act on its result. Scene frame ``start_frame`` plays the file's first
+    sample.
     """
     modifier = find_modifier(obj) or obj.modifiers.new(MODIFIER_NAME, "MESH_CACHE")
+    modifier.use_pin_to_last = False  # (made pinned before: what is added later went before it)
+    place = modifier_stack.first_left_out(obj, ignore=modifier)
+    position = list(obj.modifiers).index(modifier)
+    place = len(obj.modifiers) - 1 if place is None else place - (place > position)
+    if place != position:
+        obj.modifiers.move(position, place)
     modifier.cache_format = "PC2"
     modifier.filepath = cache_path_for_blend(
         filepath, bpy.data.filepath if blend_path is None else blend_path
@@ -49,7 +59,6 @@ def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
     modifier.flip_axis = set() if isinstance(modifier.flip_axis, set) else (False, False, False)
     modifier.factor = 1.0
     modifier.vertex_group = ""
-    modifier.use_pin_to_last = True  # stays last whatever the user adds later
     modifier.show_viewport = modifier.show_render = True
     return modifier
 

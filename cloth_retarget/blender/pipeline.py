@@ -38,6 +38,7 @@ from . import binding_store, mesh_cache, worst_frames_store
 from .binding_store import StoredBinding
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights, world_matrix, world_normals
+from .modifier_stack import left_out_note
 from .proximity import BVHFirstHits, BVHNearestTriangles, body_surface
 from .shape_key_cache import ShapeKeyCache
 
@@ -301,8 +302,8 @@ class Inputs:
         objects = {role: first.objects[role] for role in SOURCE_ROLES}
         for index, job in enumerate(self.crowd.jobs):
             objects.update({role_key(role, index): job.objects[role] for role in TARGET_ROLES})
-        muted = tuple(job.objects["target_cloth"] for job in self.crowd.jobs)
-        self.evaluation = Evaluation(first.scene, {**objects, **self._extra}, muted=muted)
+        cloths = (first.objects["source_cloth"], *(job.objects["target_cloth"] for job in self.crowd.jobs))
+        self.evaluation = Evaluation(first.scene, {**objects, **self._extra}, cloths=cloths)
         self.evaluation.__enter__()
         _ACTIVE.append(self.evaluation)
         try:
@@ -339,7 +340,7 @@ class Inputs:
         cloth = source["source_cloth"][0]
         self.pinned = pinned_vertices(first.objects["source_cloth"], first.pin_group, cloth.num_vertices)
         source_warnings = body_warnings(first.name("source_body"), source["source_body"][1].world,
-                                        source["source_body"][0].triangles)
+                                        source["source_body"][0].triangles) + self._left_out(first, "source_cloth")
         for index, job in enumerate(self.crowd.jobs):
             meshes = {**source, **{role: self._read(job, role, index, depsgraph) for role in TARGET_ROLES}}
             target = meshes["target_cloth"][0]
@@ -352,9 +353,15 @@ class Inputs:
                 raise RetargetError(f"{job.name('source_cloth')} and {job.name('target_cloth')} have the same "
                                     "vertex count but different connectivity")
             body = meshes["target_body"]
-            warnings = source_warnings + body_warnings(job.name("target_body"), body[1].world, body[0].triangles)
+            warnings = (source_warnings + body_warnings(job.name("target_body"), body[1].world, body[0].triangles)
+                        + self._left_out(job, "target_cloth"))
             self.targets.append(TargetInputs(job, index, {role: m[0] for role, m in meshes.items()},
                                              {role: m[1] for role, m in meshes.items()}, warnings))
+
+    def _left_out(self, job: Job, role: str) -> list[str]:
+        """The line saying which modifiers of a cloth are left out of what is read, if any."""
+        names = self.evaluation.left_out.get(job.objects[role].name)
+        return [left_out_note(job.name(role), [job.objects[role].modifiers[name] for name in names])] if names else []
 
     def _check_finite(self, job: Job, role: str, positions: np.ndarray, frame: int) -> None:
         bad = first_non_finite(positions)
@@ -418,8 +425,8 @@ def group_weights(obj: bpy.types.Object, group_name: str, count: int, what: str 
     for its evaluated mesh of ``count`` vertices; :class:`RetargetError` when modifiers changed
     the vertices the group is on."""
     if len(obj.data.vertices) != count:
-        raise RetargetError(f"{what} '{group_name}' is on the mesh before modifiers, which has "
-                            f"{len(obj.data.vertices)} vertices, not {count}")
+        raise RetargetError(f"{what} '{group_name}' of '{obj.name}' is on its mesh before modifiers, which has "
+                            f"{len(obj.data.vertices)} vertices, not the {count} its modifiers make")
     return vertex_group_weights(obj, group_name)
 
 
