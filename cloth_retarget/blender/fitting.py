@@ -28,7 +28,7 @@ from .drape import cloth_modifier, collision_of
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology
 from .pipeline import LABELS, RetargetError, check_objects, pinned_vertices
-from .proximity import BVHNearestTriangles
+from .proximity import body_surface
 
 #: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
 FITTED_KEY = "cloth_retarget_fitted"
@@ -94,7 +94,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
         raise RetargetError(f"source cloth '{source_cloth.name}' has no vertex group '{pin_group}'")
     # read before the evaluation, which switches the collisions off while it runs
     distance = solver_distance(source_cloth, objects["target_body"], objects["source_body"])
-    with Evaluation(scene, dict(objects)) as evaluation:
+    with Evaluation(scene, dict(objects), cloths=(source_cloth,)) as evaluation:
         depsgraph = evaluation.go(rest_frame)
         rest = {role: _read(evaluation.object(role), depsgraph, role, rest_frame, objects[role]) for role in FIT_ROLES}
         source, target, cloth = rest["source_body"], rest["target_body"], rest["source_cloth"]
@@ -117,7 +117,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
                                solver_distance=distance)
         # placed as the target body is: its vertices in the body's space at the rest frame
         local = to_local(result.cloth, target.sample.matrix)
-        obj = _make_object(name, source_cloth, evaluation.object("source_cloth").evaluated_get(depsgraph),
+        obj = _make_object(scene, name, source_cloth, evaluation.object("source_cloth").evaluated_get(depsgraph),
                            depsgraph, objects["target_body"], local, cloth.topology, rest_frame)
     report = FitReport(obj.name, len(result.cloth), rest_frame, correspondence, time.perf_counter() - started,
                        {**result.facts, **facts})
@@ -167,11 +167,7 @@ def _read(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, role: str, fram
     bad = first_non_finite(sample.world)
     if bad is not None:
         raise RetargetError(f"{who} has a coordinate that is not a finite number at frame {frame} (vertex {bad})")
-    surface = None
-    if role != "source_cloth":
-        query = BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix)
-        surface = BodySurface(sample.world, topology.triangles, query)
-    return _Rest(sample, topology, surface)
+    return _Rest(sample, topology, body_surface(topology, sample) if role != "source_cloth" else None)
 
 
 def _match(objects: dict[str, bpy.types.Object], evaluation: Evaluation, depsgraph: bpy.types.Depsgraph,
@@ -193,6 +189,17 @@ def _match(objects: dict[str, bpy.types.Object], evaluation: Evaluation, depsgra
     image, trusted = fit.match_surface(aligned, source.topology.triangles, source.topology.edges, target.surface)
     facts["matched"] = float(np.mean(trusted))
     return image, how, facts
+
+
+def collections_of(obj: bpy.types.Object, scene: bpy.types.Scene) -> list[bpy.types.Collection]:
+    """The collections of ``scene`` that hold ``obj`` (not those of a run's temporary scenes),
+    else the collection active in the scene's view layer."""
+    own = {scene.collection, *scene.collection.children_recursive}
+    held = [collection for collection in obj.users_collection if collection in own]
+    if held:
+        return held
+    layer = bpy.context.view_layer if bpy.context.scene == scene else scene.view_layers[0]
+    return [layer.active_layer_collection.collection]
 
 
 def armature_of(body: bpy.types.Object) -> bpy.types.Object | None:
@@ -245,12 +252,12 @@ def _bone_alignment(source_body: bpy.types.Object, target_body: bpy.types.Object
 
 
 
-def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types.Object,
+def _make_object(scene: bpy.types.Scene, name: str, source_cloth: bpy.types.Object, evaluated: bpy.types.Object,
                  depsgraph: bpy.types.Depsgraph, target_body: bpy.types.Object, local: np.ndarray,
                  topology: Topology, rest_frame: int) -> bpy.types.Object:
-    """The fitted object ``name``, placed as ``target_body`` is (same parent, same transform),
-    with vertices ``local`` (N, 3) in its space: a new one, or the fitted one of that name with
-    its mesh replaced."""
+    """The fitted object ``name``, placed as ``target_body`` is (same parent, same transform) in
+    ``scene``'s collections that hold it, with vertices ``local`` (N, 3) in its space: a new one,
+    or the fitted one of that name with its mesh replaced."""
     base = source_cloth.data
     if len(base.vertices) == topology.num_vertices and len(base.polygons) == len(topology.polygon_sizes):
         mesh = base.copy()  # the source's own mesh: UVs, materials, vertex groups as the user made them
@@ -266,8 +273,8 @@ def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types
         obj = existing
     else:
         obj = bpy.data.objects.new(name, mesh)  # the mesh brings the vertex groups, names and weights
-        collections = target_body.users_collection or (bpy.context.scene.collection,)
-        collections[0].objects.link(obj)
+        for collection in collections_of(target_body, scene):
+            collection.objects.link(obj)
     if mesh.shape_keys is not None:
         obj.shape_key_clear()
     mesh.vertices.foreach_set("co", local.astype(np.float32).ravel())
@@ -275,5 +282,7 @@ def _make_object(name: str, source_cloth: bpy.types.Object, evaluated: bpy.types
     obj.parent, obj.parent_type, obj.parent_bone = target_body.parent, target_body.parent_type, target_body.parent_bone
     obj.matrix_parent_inverse = target_body.matrix_parent_inverse.copy()
     obj.matrix_basis = target_body.matrix_basis.copy()
+    # as the body's now, not when the scene is next evaluated (a file saved first would keep identity)
+    obj.matrix_world = target_body.matrix_world.copy()
     obj[FITTED_KEY] = {"source_cloth": source_cloth.name, "target_body": target_body.name, "rest_frame": rest_frame}
     return obj

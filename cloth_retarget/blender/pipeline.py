@@ -38,7 +38,8 @@ from . import binding_store, mesh_cache, worst_frames_store
 from .binding_store import StoredBinding
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights, world_matrix, world_normals
-from .proximity import BVHFirstHits, BVHNearestTriangles
+from .modifier_stack import left_out_note
+from .proximity import BVHFirstHits, BVHNearestTriangles, body_surface
 from .shape_key_cache import ShapeKeyCache
 
 LABELS = {role.name: role.label.lower() for role in ROLES}
@@ -301,8 +302,8 @@ class Inputs:
         objects = {role: first.objects[role] for role in SOURCE_ROLES}
         for index, job in enumerate(self.crowd.jobs):
             objects.update({role_key(role, index): job.objects[role] for role in TARGET_ROLES})
-        muted = tuple(job.objects["target_cloth"] for job in self.crowd.jobs)
-        self.evaluation = Evaluation(first.scene, {**objects, **self._extra}, muted=muted)
+        cloths = (first.objects["source_cloth"], *(job.objects["target_cloth"] for job in self.crowd.jobs))
+        self.evaluation = Evaluation(first.scene, {**objects, **self._extra}, cloths=cloths)
         self.evaluation.__enter__()
         _ACTIVE.append(self.evaluation)
         try:
@@ -310,7 +311,7 @@ class Inputs:
             for target in self.targets:  # the settled shapes replace the cloths' rest shapes (issue 14)
                 if target.job.options.drape:
                     from .drape import drape_rest
-                    target.drape = drape_rest(self.evaluation, target)
+                    target.drape = drape_rest(target)
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -339,7 +340,7 @@ class Inputs:
         cloth = source["source_cloth"][0]
         self.pinned = pinned_vertices(first.objects["source_cloth"], first.pin_group, cloth.num_vertices)
         source_warnings = body_warnings(first.name("source_body"), source["source_body"][1].world,
-                                        source["source_body"][0].triangles)
+                                        source["source_body"][0].triangles) + self._left_out(first, "source_cloth")
         for index, job in enumerate(self.crowd.jobs):
             meshes = {**source, **{role: self._read(job, role, index, depsgraph) for role in TARGET_ROLES}}
             target = meshes["target_cloth"][0]
@@ -352,9 +353,15 @@ class Inputs:
                 raise RetargetError(f"{job.name('source_cloth')} and {job.name('target_cloth')} have the same "
                                     "vertex count but different connectivity")
             body = meshes["target_body"]
-            warnings = source_warnings + body_warnings(job.name("target_body"), body[1].world, body[0].triangles)
+            warnings = (source_warnings + body_warnings(job.name("target_body"), body[1].world, body[0].triangles)
+                        + self._left_out(job, "target_cloth"))
             self.targets.append(TargetInputs(job, index, {role: m[0] for role, m in meshes.items()},
                                              {role: m[1] for role, m in meshes.items()}, warnings))
+
+    def _left_out(self, job: Job, role: str) -> list[str]:
+        """The line saying which modifiers of a cloth are left out of what is read, if any."""
+        names = self.evaluation.left_out.get(job.objects[role].name)
+        return [left_out_note(job.name(role), [job.objects[role].modifiers[name] for name in names])] if names else []
 
     def _check_finite(self, job: Job, role: str, positions: np.ndarray, frame: int) -> None:
         bad = first_non_finite(positions)
@@ -392,11 +399,9 @@ class Inputs:
 
     def body_surface(self, meshes: FrameMeshes, index: int = 0) -> BodySurface:
         """A target body of this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
-        target = self.targets[index]
         obj, sample = self.evaluation.object(role_key("target_body", index)), meshes.targets[index].body
-        query = BVHNearestTriangles(obj, meshes.depsgraph, target.topology["target_body"], sample.local, sample.matrix)
         normals = world_normals(evaluated_mesh(obj, meshes.depsgraph), sample.matrix)
-        return BodySurface(sample.world, target.topology["target_body"].triangles, query, normals)
+        return body_surface(self.targets[index].topology["target_body"], sample, normals)
 
 
 #: The evaluations of the runs going on (a modal run in the GUI: see operators.py), and the live
@@ -420,8 +425,8 @@ def group_weights(obj: bpy.types.Object, group_name: str, count: int, what: str 
     for its evaluated mesh of ``count`` vertices; :class:`RetargetError` when modifiers changed
     the vertices the group is on."""
     if len(obj.data.vertices) != count:
-        raise RetargetError(f"{what} '{group_name}' is on the mesh before modifiers, which has "
-                            f"{len(obj.data.vertices)} vertices, not {count}")
+        raise RetargetError(f"{what} '{group_name}' of '{obj.name}' is on its mesh before modifiers, which has "
+                            f"{len(obj.data.vertices)} vertices, not the {count} its modifiers make")
     return vertex_group_weights(obj, group_name)
 
 
@@ -433,13 +438,11 @@ def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.
 # --- step 1: bind -----------------------------------------------------------------------------
 
 
-def _bind_to(inputs: Inputs, target: TargetInputs, side: str) -> tuple[Binding, int, BVHNearestTriangles]:
+def _bind_to(target: TargetInputs, side: str) -> tuple[Binding, int, BVHNearestTriangles]:
     """Bind ``side``'s cloth to its body at rest: the binding, the vertices out of reach, the query."""
-    job, depsgraph = target.job, inputs.evaluation.go(target.job.rest_frame)
-    body = f"{side}_body"
+    job, body = target.job, f"{side}_body"
     topology, sample = target.topology[body], target.rest[body]
-    query = BVHNearestTriangles(inputs.evaluation.object(role_key(body, target.index)), depsgraph, topology,
-                                sample.local, sample.matrix)
+    query = BVHNearestTriangles(topology, sample.world)
     cloth = target.rest[f"{side}_cloth"].world
     candidates, in_reach = query.binding_candidates(cloth, job.bind_options.control_faces, job.bind_options.max_distance)
     return (bind_cloth(cloth, sample.world, topology.triangles, job.bind_options, candidates),
@@ -454,10 +457,10 @@ def make_bindings(inputs: Inputs) -> list[StoredBinding]:
     bindings = []
     for target in inputs.targets:
         if target.undraped:
-            source, source_out, _ = _bind_to(inputs, target, "source")
+            source, source_out, _ = _bind_to(target, "source")
         else:
             if shared is None:
-                shared = _bind_to(inputs, target, "source")[:2]
+                shared = _bind_to(target, "source")[:2]
             source, source_out = shared
         job, body_topology = target.job, target.topology["target_body"]
         # Bodies with one mesh (one character reshaped): the target follows the same body parts
@@ -467,10 +470,9 @@ def make_bindings(inputs: Inputs) -> list[StoredBinding]:
         body, cloth = target.rest["target_body"], target.rest["target_cloth"].world
         if corresponding:
             bound = bind_like(source, cloth, body.world, body_topology.triangles)
-            query = BVHNearestTriangles(inputs.evaluation.object(role_key("target_body", target.index)),
-                                        inputs.evaluation.go(job.rest_frame), body_topology, body.local, body.matrix)
+            query = BVHNearestTriangles(body_topology, body.world)
         else:
-            bound, _, query = _bind_to(inputs, target, "target")
+            bound, _, query = _bind_to(target, "target")
         rest_distance = BodySurface(body.world, body_topology.triangles, query).sample(cloth)[2]
         target_out = int(np.count_nonzero(np.abs(rest_distance) > job.bind_options.max_distance))
         bindings.append(StoredBinding(
