@@ -9,7 +9,7 @@ import blender_scene
 import user_scenes
 from brute_force import closest_on_triangles, fan_triangles
 from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, read_topology
-from cloth_retarget.blender.proximity import BVHNearestTriangles
+from cloth_retarget.blender.proximity import body_surface
 
 
 def sculpted_body() -> bpy.types.Object:
@@ -38,8 +38,7 @@ def test_nearest_points_on_a_sculpted_body_are_the_nearest_on_its_own_triangles(
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     points = sample.world[rng.integers(0, len(sample.world), 2000)]
     points += directions * rng.uniform(0, 0.03, (2000, 1))
-    triangle, weights = BVHNearestTriangles(body, depsgraph, topology, sample.local, sample.matrix)(points)
-    found = np.einsum("nc,nci->ni", weights, sample.world[topology.triangles[triangle]])
+    found = body_surface(topology, sample).sample(points)[0]
     closest, _ = closest_on_triangles(points, sample.world[ours])
     nearest = np.linalg.norm(closest - points[:, None], axis=2).min(axis=1)
     # Blender's tree works in single precision: the same distance to within a few micrometres
