@@ -3,6 +3,7 @@ invisible, nothing stopped; Cloths read as simulated): render smoothing after a 
 modifiers added to the retargeted cloth, an Alembic cache of a simulation, a decimated body."""
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -71,20 +72,20 @@ ADDED = {  # modifiers an artist adds to the retargeted cloth, and their setting
 }
 
 
-@pytest.mark.parametrize("kind", list(ADDED))
-def test_a_modifier_added_after_a_retarget_acts_on_the_retargeted_cloth(dance, tmp_path, kind):
-    run = run_here(dance, flags("Ada Skirt", BO_SKIRT, tmp_path / "skirt.pc2"))
-    assert run.code == 0, run.lines
-    cloth = bpy.data.objects["Bo Skirt"]
-    added = cloth.modifiers.new("Added", kind)
-    # the same modifier on a plain copy of the cloth standing where the PC2 puts it
+def add(obj: bpy.types.Object, kind: str) -> bpy.types.Modifier:
+    modifier = obj.modifiers.new("Added", kind)
+    for name, value in ADDED[kind].items():
+        setattr(modifier, name, value)
+    return modifier
+
+
+def assert_acts_on_the_pc2(cloth: bpy.types.Object, kind: str, pc2: Path) -> None:
+    """``cloth`` evaluates, frame by frame, as the modifier ``kind`` (:data:`ADDED`) alone makes
+    of a plain copy of it standing where the PC2 puts it."""
     check = bpy.data.objects.new("Check", cloth.data.copy())
     bpy.context.scene.collection.objects.link(check)
-    made = check.modifiers.new("Added", kind)
-    for name, value in ADDED[kind].items():
-        setattr(added, name, value)
-        setattr(made, name, value)
-    samples = read_pc2(tmp_path / "skirt.pc2")[0]
+    add(check, kind)
+    samples = read_pc2(pc2)[0]
     for frame in (FRAMES[0], 8, FRAMES[1]):
         check.data.vertices.foreach_set("co", samples[frame - FRAMES[0]].ravel())
         check.data.update()
@@ -95,6 +96,68 @@ def test_a_modifier_added_after_a_retarget_acts_on_the_retargeted_cloth(dance, t
         assert played.shape == expected.shape, f"frame {frame}: {len(played)} vertices, not {len(expected)}"
         apart = float(np.abs(played - expected).max())
         assert apart < 1e-5, f"frame {frame}: {1000 * apart:.2f} mm from the modifier's output of the PC2"
+
+
+@pytest.mark.parametrize("kind", list(ADDED))
+def test_a_modifier_added_after_a_retarget_acts_on_the_retargeted_cloth(dance, tmp_path, kind):
+    run = run_here(dance, flags("Ada Skirt", BO_SKIRT, tmp_path / "skirt.pc2"))
+    assert run.code == 0, run.lines
+    cloth = bpy.data.objects["Bo Skirt"]
+    add(cloth, kind)
+    assert_acts_on_the_pc2(cloth, kind, tmp_path / "skirt.pc2")
+
+
+class Layout:
+    """A panel's layout that keeps the texts it is asked to show (and ignores the rest)."""
+
+    def __init__(self):
+        self.texts: list[str] = []
+
+    def label(self, text: str = "", **_) -> None:
+        self.texts.append(text)
+
+    def __getattr__(self, name: str):
+        return lambda *args, **kwargs: self  # column(), prop(), operator(), ...
+
+
+def panel_texts() -> list[str]:
+    from cloth_retarget.panel import CLOTHRETARGET_PT_main
+
+    layout = Layout()
+    CLOTHRETARGET_PT_main.draw(SimpleNamespace(layout=layout), bpy.context)
+    return layout.texts
+
+
+def retarget_with_the_smoothing_moved(dance: Path, folder: Path, place: int) -> bpy.types.Object:
+    """Retarget, add a Subdivision to Bo's skirt (after the cache), drag it to ``place`` in the
+    stack, and retarget again; Bo's skirt."""
+    run = run_here(dance, flags("Ada Skirt", BO_SKIRT, folder / "first.pc2"))
+    assert run.code == 0, run.lines
+    cloth = bpy.data.objects["Bo Skirt"]
+    add(cloth, "SUBSURF")
+    cloth.modifiers.move(len(cloth.modifiers) - 1, place)
+    texts = panel_texts()
+    assert any("'Added'" in text for text in texts), f"named before the next retarget: {texts}"
+    moved = folder / "moved.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(moved))
+    run = run_here(moved, flags("Ada Skirt", BO_SKIRT, folder / "skirt.pc2"))
+    assert run.code == 0, run.lines
+    return bpy.data.objects["Bo Skirt"]
+
+
+def test_a_modifier_dragged_just_above_the_cache_is_named_and_the_next_retarget_plays_under_it(dance,
+                                                                                              tmp_path):
+    cloth = retarget_with_the_smoothing_moved(dance, tmp_path, place=1)  # [Armature, Added, Cloth Retarget]
+    assert_acts_on_the_pc2(cloth, "SUBSURF", tmp_path / "skirt.pc2")
+
+
+def test_a_smoothing_moved_above_the_skinning_plays_under_it_unless_the_panel_says_it_does_not(dance,
+                                                                                                 tmp_path):
+    # [Added, Armature, Cloth Retarget]: a cache before the Armature is deformed by it again, one
+    # after it meets the smoothing's vertices; whatever the product does, the panel tells the truth
+    cloth = retarget_with_the_smoothing_moved(dance, tmp_path, place=0)
+    if f"Playing on '{cloth.name}'" in panel_texts():
+        assert_acts_on_the_pc2(cloth, "SUBSURF", tmp_path / "skirt.pc2")
 
 
 def test_a_decimated_target_body_keeps_the_retargeted_cloth_outside_it(dance, tmp_path):
