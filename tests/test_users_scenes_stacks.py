@@ -65,6 +65,28 @@ def test_a_fit_from_a_source_subdivided_after_its_simulation_fits_the_cage(dance
         "the simulated mesh, before its Subdivision"
 
 
+@pytest.fixture(scope="module")
+def finer(addon, tmp_path_factory) -> Path:
+    """Ada's skirt subdivided before it is simulated (a finer cloth than its mesh; its pin group
+    on the coarser one); Bo."""
+    user_scenes.empty_scene()
+    ada = character("Ada", ADA)
+    user_scenes.first_in_stack(ada.cloth, "Finer", "SUBSURF")
+    user_scenes.simulate(ada)
+    character("Bo", BO)
+    path = tmp_path_factory.mktemp("finer") / "finer.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+@pytest.mark.parametrize("extra", [[], ["--pin-group", "pin"], ["--fit", "--pin-group", "pin"]],
+                         ids=["retargeted", "pinned", "fitted"])
+def test_a_source_cloth_finer_than_its_mesh_is_refused_naming_it(finer, tmp_path, extra):
+    pairs = [("Bo", "Fitted Skirt" if "--fit" in extra else "Bo Skirt")]
+    run = run_here(finer, flags("Ada Skirt", pairs, tmp_path / "skirt.pc2", *extra))
+    assert run.code == 2 and len(run.lines) == 1 and "'Ada Skirt'" in run.lines[0], run.lines
+
+
 ADDED = {  # modifiers an artist adds to the retargeted cloth, and their settings
     "SOLIDIFY": {"thickness": 0.01},
     "SUBSURF": {"levels": 1},

@@ -177,12 +177,18 @@ def simulate(character: Character, frames: tuple[int, int] = FRAMES) -> None:
         bpy.ops.ptcache.bake_all(bake=True)
 
 
+def first_in_stack(obj: bpy.types.Object, name: str, kind: str) -> bpy.types.Modifier:
+    """A new modifier at the top of ``obj``'s stack, before its skinning."""
+    modifier = obj.modifiers.new(name, kind)
+    with bpy.context.temp_override(object=obj):
+        bpy.ops.object.modifier_move_to_index(modifier=name, index=0)
+    return modifier
+
+
 def decimate(body: bpy.types.Object, ratio: float) -> None:
-    """A Decimate modifier at the top of ``body``'s stack (the skin weights go with the
-    vertices kept): a lighter body of other triangles."""
-    body.modifiers.new("Decimate", "DECIMATE").ratio = ratio
-    with bpy.context.temp_override(object=body):
-        bpy.ops.object.modifier_move_to_index(modifier="Decimate", index=0)
+    """A Decimate at the top of ``body``'s stack (the skin weights go with the vertices kept):
+    a lighter body of other triangles."""
+    first_in_stack(body, "Decimate", "DECIMATE").ratio = ratio
 
 
 def play_cached(cloth: bpy.types.Object, world: np.ndarray, path: Path) -> None:
