@@ -48,7 +48,7 @@ def test_an_overskirt_retargeted_on_its_own_stays_outside_the_skirt_as_in_the_so
         run = run_here(layers, flags(f"Ada {garment}", [("Bo", f"Bo {garment}")], pc2))
         assert run.code == 0, run.lines
         played[garment] = played_world(pc2, bpy.data.objects[f"Bo {garment}"])
-    triangles = fan_triangles(user_scenes.polygons(bpy.data.objects["Bo Skirt"]))
+    triangles = fan_triangles(user_scenes.polygons(bpy.data.objects["Bo Skirt"]))  # every skirt's mesh
     source = inside_rate(user_scenes.motion(bpy.data.objects["Ada Overskirt"]),
                          user_scenes.motion(bpy.data.objects["Ada Skirt"]), triangles)
     retargeted = inside_rate(played["Overskirt"], played["Skirt"], triangles)
@@ -57,16 +57,17 @@ def test_an_overskirt_retargeted_on_its_own_stays_outside_the_skirt_as_in_the_so
         "in the source"
 
 
-def empty_drape_cache() -> dict[str, str]:
-    """The environment of a process whose drape cache is a new, empty folder."""
-    return {**os.environ, "CLOTH_RETARGET_DRAPE_CACHE": tempfile.mkdtemp(prefix="cloth_retarget_drapes_")}
+def empty_drape_cache(folder: Path) -> dict[str, str]:
+    """The environment of a process whose drape cache is a new, empty folder in ``folder``."""
+    return {**os.environ, "CLOTH_RETARGET_DRAPE_CACHE": tempfile.mkdtemp(prefix="drapes_", dir=folder)}
 
 
 @pytest.fixture(scope="module")
 def serial(layers, tmp_path_factory) -> tuple[Path, dict[str, str]]:
     """The skirt's PC2 from one process and an empty drape cache; that process's environment
     (its cache now holding the drapes)."""
-    out, env = tmp_path_factory.mktemp("serial") / "skirt.pc2", empty_drape_cache()
+    folder = tmp_path_factory.mktemp("serial")
+    out, env = folder / "skirt.pc2", empty_drape_cache(folder)
     run = run_process(layers, skirt_flags(out, "--jobs", "1"), env)
     assert run.code == 0, run.lines
     return out, env
@@ -83,11 +84,13 @@ def assert_same_bits(pc2: Path, expected: Path, what: str) -> None:
 
 def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_process(layers, serial,
                                                                                    tmp_path):
-    shared = run_process(layers, skirt_flags(tmp_path / "shared.pc2", "--jobs", "2"), empty_drape_cache())
+    shared = run_process(layers, skirt_flags(tmp_path / "shared.pc2", "--jobs", "2"),
+                         empty_drape_cache(tmp_path))
     assert shared.code == 0, shared.lines
     assert_same_bits(tmp_path / "shared.pc2", serial[0], "--jobs 2")
-    # a farm's tasks: each chunk of frames computed by a process of its own, from its first frame
-    env = empty_drape_cache()
+    # (over these few frames the second process may find no chunk left) a farm's tasks: each
+    # chunk of frames computed by a process of its own, from its first frame
+    env = empty_drape_cache(tmp_path)
     planned = run_process(layers, skirt_flags(tmp_path / "farmed.pc2", "--jobs", "2", "--plan",
                                               str(tmp_path / "tasks.json")), env)
     assert planned.code == 0, planned.lines
@@ -101,7 +104,7 @@ def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_pro
 
 
 def test_runs_again_with_the_drape_cache_full_or_empty_give_the_same_bits(layers, serial, tmp_path):
-    for name, env in (("full", serial[1]), ("empty", empty_drape_cache())):
+    for name, env in (("full", serial[1]), ("empty", empty_drape_cache(tmp_path))):
         run = run_process(layers, skirt_flags(tmp_path / f"{name}.pc2", "--jobs", "1"), env)
         assert run.code == 0, run.lines
         assert_same_bits(tmp_path / f"{name}.pc2", serial[0], f"the drape cache {name}")
@@ -115,6 +118,7 @@ def test_the_skirts_motion_is_read_from_its_bake_whatever_collides_with_it(layer
     assert np.array_equal(user_scenes.motion(cloth), baked), "... and its bake is as it was"
     without = tmp_path / "without_collision.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(without))
-    run = run_process(without, skirt_flags(tmp_path / "skirt.pc2", "--jobs", "1"), empty_drape_cache())
+    run = run_process(without, skirt_flags(tmp_path / "skirt.pc2", "--jobs", "1"),
+                      empty_drape_cache(tmp_path))
     assert run.code == 0, run.lines
     assert_same_bits(tmp_path / "skirt.pc2", serial[0], "without the Collision modifier")

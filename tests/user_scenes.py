@@ -17,7 +17,7 @@ import json
 import math
 import subprocess
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import bpy
@@ -87,8 +87,7 @@ LAYER_GAP = 0.01
 class Character:
     body: bpy.types.Object
     rig: bpy.types.Object
-    cloths: dict[str, bpy.types.Object] = field(default_factory=dict)  #: by garment: "Skirt", ...
-    placement: Placement = HOME
+    cloths: dict[str, bpy.types.Object]  #: by garment: "Skirt", ...
 
     @property
     def cloth(self) -> bpy.types.Object:
@@ -154,7 +153,7 @@ def character(name: str, figure: Figure, placement: Placement = HOME,
             obj.select_set(obj in (armature, body, *cloths.values()))
         bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
     bpy.context.view_layer.update()
-    return Character(body, armature, cloths, placement)
+    return Character(body, armature, cloths)
 
 
 def simulate(character: Character, frames: tuple[int, int] = FRAMES) -> None:
@@ -243,7 +242,9 @@ class Run:
     """What a run of the headless command did."""
 
     code: int
-    lines: list[str]  #: the command's lines on its error output (errors, warnings)
+    #: what it said: its errors and warnings (run_here), or all its output, Blender's own
+    #: messages included (run_process)
+    lines: list[str]
     report: dict | None  #: its JSON report, when it wrote one
 
 
