@@ -342,6 +342,8 @@ def _run(argv: list[str], outputs: Outputs) -> int:
     for warning in report.warnings:
         print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)
     for fit in fitted:
+        for warning in fit["warnings"]:
+            print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)
         print(f"{PROG}: fitted '{fit['object']}' ({fit['vertices']} vertices, {fit['correspondence']}) "
               f"in {fit['seconds']:.2f} s", flush=True)
     for target in reports:

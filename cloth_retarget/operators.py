@@ -100,6 +100,8 @@ class CLOTHRETARGET_OT_fit(bpy.types.Operator):
         except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
             return report_failure(self, error)
         facts = report.facts
+        for warning in report.warnings:
+            self.report({"WARNING"}, warning)
         self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
                               f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from the body, "
                               f"stretch {100 * facts['stretch']:.2f} %")

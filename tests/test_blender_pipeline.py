@@ -188,3 +188,16 @@ def test_saving_in_the_middle_of_a_run_saves_the_scene_as_the_user_had_it(addon,
     assert [m.type for m in bpy.data.objects["Woman"].modifiers] == ["ARMATURE", "COLLISION"]
     assert mesh_cache.find_modifier(bpy.data.objects["Skirt.child"]).show_viewport, "not left muted"
     assert not cache_objects() and len(bpy.data.objects) == len(objects) + 2  # and the two rigs
+
+
+def test_a_cloth_played_from_alembic_has_no_pin_group_and_the_run_says_so(addon, tmp_path):
+    objects = blender_scene.from_alembic(blender_scene.build(simulated=True), str(tmp_path))
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), pin_group="pin", drape=False)
+    cloth = objects["source_cloth"]
+    assert not cloth.vertex_groups and [m.type for m in cloth.modifiers] == ["MESH_SEQUENCE_CACHE"]
+    report = pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
+    assert f"source cloth '{cloth.name}' has no vertex group 'pin': its modifier" in " ".join(report.warnings)
+    assert read_pc2(tmp_path / "skirt.pc2")[0].shape[0] == FRAMES[1] - FRAMES[0] + 1
+    objects["source_cloth"].modifiers.clear()  # a cloth that plays nothing: the name is a typo
+    with pytest.raises(pipeline.RetargetError, match=f"source cloth '{cloth.name}' has no vertex group 'pin'$"):
+        pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()

@@ -134,6 +134,21 @@ def test_each_frame_change_shows_what_the_retargeter_gives_for_that_frame(scene_
     assert preview.active().object.matrix_world == Matrix.Identity(4), "the preview holds world positions"
 
 
+def test_a_source_cloth_smoothed_after_its_cache_is_previewed_as_its_cage_and_put_back(captured):
+    smoothing = captured["source_cloth"].modifiers.new("Smooth Render", "SUBSURF")
+    frames = (5, 8)
+    expected = expected_frames(frames)
+    before = snapshot()
+    preview.start(bpy.context.scene)
+    assert not smoothing.show_viewport, "switched off while the preview reads the viewport's cloth"
+    for frame in frames:
+        bpy.context.scene.frame_set(frame)
+        assert not preview.problem() and np.abs(shown_positions() - expected[frame]).max() < 1e-5
+    preview.stop()
+    bpy.context.scene.frame_set(before["scene"][0])
+    assert smoothing.show_viewport and snapshot() == before
+
+
 def test_jumping_between_frames_needs_no_order(captured):
     expected = expected_frames((3, 7, 11))
     preview.start(bpy.context.scene)

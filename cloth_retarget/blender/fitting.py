@@ -27,7 +27,7 @@ from ..core.topology import Topology
 from .drape import cloth_modifier, collision_of
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology
-from .pipeline import LABELS, RetargetError, check_objects, pinned_vertices
+from .pipeline import LABELS, RetargetError, check_objects, check_pin_group, pinned_vertices
 from .proximity import body_surface
 
 #: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
@@ -46,10 +46,12 @@ class FitReport:
     correspondence: str  #: "same mesh", "bones" or "extents" (see core/fit.py)
     seconds: float
     facts: dict = field(default_factory=dict)  #: core.fit.FitResult.facts, and matched bones
+    warnings: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {"object": self.name, "vertices": self.vertices, "rest_frame": self.rest_frame,
-                "correspondence": self.correspondence, "seconds": self.seconds, **self.facts}
+                "correspondence": self.correspondence, "seconds": self.seconds, "warnings": self.warnings,
+                **self.facts}
 
 
 @dataclass
@@ -90,8 +92,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
     check_objects(objects, FIT_ROLES)
     check_name(name)
     source_cloth = objects["source_cloth"]
-    if pin_group and pin_group not in source_cloth.vertex_groups:
-        raise RetargetError(f"source cloth '{source_cloth.name}' has no vertex group '{pin_group}'")
+    warnings = check_pin_group(source_cloth, pin_group, f"source cloth '{source_cloth.name}'")
     # read before the evaluation, which switches the collisions off while it runs
     distance = solver_distance(source_cloth, objects["target_body"], objects["source_body"])
     with Evaluation(scene, dict(objects), cloths=(source_cloth,)) as evaluation:
@@ -120,7 +121,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
         obj = _make_object(scene, name, source_cloth, evaluation.object("source_cloth").evaluated_get(depsgraph),
                            depsgraph, objects["target_body"], local, cloth.topology, rest_frame)
     report = FitReport(obj.name, len(result.cloth), rest_frame, correspondence, time.perf_counter() - started,
-                       {**result.facts, **facts})
+                       {**result.facts, **facts}, warnings)
     return obj, report
 
 

@@ -168,8 +168,7 @@ def check_job(job: Job, writes_output: bool) -> None:
         raise RetargetError(
             f"rest frame {job.rest_frame} is outside the frame range {job.frame_start}..{job.frame_end}"
         )
-    if job.pin_group and job.pin_group not in job.objects["source_cloth"].vertex_groups:
-        raise RetargetError(f"{job.name('source_cloth')} has no vertex group '{job.pin_group}'")
+    check_pin_group(job.objects["source_cloth"], job.pin_group, job.name("source_cloth"))
     if writes_output:
         check_writable(job.output_path, "output")
 
@@ -195,6 +194,19 @@ def check_crowd(crowd: Crowd, writes_output: bool) -> None:
         if writes_output and job.output_path in outputs:
             raise RetargetError(f"two targets write to '{job.output_path}'")
         outputs.add(job.output_path)
+
+
+def check_pin_group(cloth: bpy.types.Object, group_name: str, who: str) -> list[str]:
+    """Raise unless ``cloth`` (``who`` in messages) has the vertex group ``group_name`` ("": no
+    pins); where it plays a cache that keeps no vertex groups (Alembic, USD: a Mesh Sequence
+    Cache), the warning that nothing is pinned instead."""
+    if not group_name or group_name in cloth.vertex_groups:
+        return []
+    cache = next((modifier for modifier in cloth.modifiers if modifier.type == "MESH_SEQUENCE_CACHE"), None)
+    if cache is None:
+        raise RetargetError(f"{who} has no vertex group '{group_name}'")
+    return [f"{who} has no vertex group '{group_name}': its modifier '{cache.name}' plays a cache, which keeps "
+            "no vertex groups, so none of its vertices is pinned"]
 
 
 def check_writable(path: str, what: str) -> None:
@@ -339,8 +351,9 @@ class Inputs:
         source = {role: self._read(first, role, 0, depsgraph) for role in SOURCE_ROLES}
         cloth = source["source_cloth"][0]
         self.pinned = pinned_vertices(first.objects["source_cloth"], first.pin_group, cloth.num_vertices)
-        source_warnings = body_warnings(first.name("source_body"), source["source_body"][1].world,
-                                        source["source_body"][0].triangles) + self._left_out(first, "source_cloth")
+        source_warnings = (body_warnings(first.name("source_body"), source["source_body"][1].world,
+                                         source["source_body"][0].triangles) + self._left_out(first, "source_cloth")
+                           + check_pin_group(first.objects["source_cloth"], first.pin_group, first.name("source_cloth")))
         for index, job in enumerate(self.crowd.jobs):
             meshes = {**source, **{role: self._read(job, role, index, depsgraph) for role in TARGET_ROLES}}
             target = meshes["target_cloth"][0]
@@ -431,8 +444,11 @@ def group_weights(obj: bpy.types.Object, group_name: str, count: int, what: str 
 
 
 def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
-    """Vertices (N,) bool with more than half weight in ``cloth``'s pin group, if any ("": none)."""
-    return group_weights(cloth, group_name, count, "pin group") > 0.5 if group_name else None
+    """Vertices (N,) bool with more than half weight in ``cloth``'s pin group, if it has it ("": none;
+    see :func:`check_pin_group`)."""
+    if not group_name or group_name not in cloth.vertex_groups:
+        return None
+    return group_weights(cloth, group_name, count, "pin group") > 0.5
 
 
 # --- step 1: bind -----------------------------------------------------------------------------

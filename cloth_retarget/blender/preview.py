@@ -34,7 +34,7 @@ from ..core.options import ROLE_NAMES, RetargetOptions, option_specs
 from ..core.retarget import FrameResult, Retargeter
 from ..core.topology import Topology
 from ..core.vertex_quality import MEASURES, VertexQuality, colours, measure, rest_length_scale
-from . import pipeline
+from . import modifier_stack, pipeline
 from .mesh_io import MeshSample, evaluated_mesh, world_normals
 from .pipeline import RetargetError
 from .proximity import body_surface
@@ -72,15 +72,21 @@ def settings_key(scene: bpy.types.Scene) -> SettingsKey:
 
 class _Display:
     """The preview object, its mesh and material, and what was changed of the user's to show it
-    (the target cloth hidden in each view layer, Solid viewports colouring by attribute);
-    :meth:`remove` puts it all back and removes them."""
+    (the target cloth hidden in each view layer, Solid viewports colouring by attribute, the
+    source cloth's modifiers left out of what is read switched off in viewports, as a run does:
+    the preview reads the viewport's cloth); :meth:`remove` puts it all back and removes them."""
 
-    def __init__(self, scene: bpy.types.Scene, target: bpy.types.Object, topology: Topology):
+    def __init__(self, scene: bpy.types.Scene, target: bpy.types.Object, topology: Topology,
+                 source_cloth: bpy.types.Object):
         self.target = target
         self.object = self.mesh = self.material = None
         self.hidden: list[tuple[bpy.types.ViewLayer, bool]] = []
         self.shading: list[tuple[bpy.types.SpaceView3D, str]] = []
+        self.muted: list[bpy.types.Modifier] = []
         try:
+            for modifier in modifier_stack.left_out(source_cloth):
+                modifier.show_viewport = False
+                self.muted.append(modifier)
             self.mesh = _new_mesh(topology, target.data)
             self.material = _new_material()
             self.mesh.materials.append(self.material)
@@ -99,6 +105,7 @@ class _Display:
             self.object[MARKER] = json.dumps({
                 "hidden": [[target.name, scene.name, layer.name, was] for layer, was in self.hidden],
                 "shading": [[*place, was] for place, (_, was) in zip(places, self.shading)],
+                "muted": [[modifier.id_data.name, modifier.name] for modifier in self.muted],
             })
         except BaseException:
             self.remove()
@@ -127,6 +134,11 @@ class _Display:
             try:
                 space.shading.color_type = was
             except ReferenceError:  # its workspace was deleted
+                pass
+        for modifier in self.muted:
+            try:
+                modifier.show_viewport = True
+            except ReferenceError:  # the user deleted it, or its object
                 pass
         _remove(self.object, self.mesh, self.material)
 
@@ -233,13 +245,16 @@ class Preview:
         self.seconds = 0.0
         self.problem = ""
         self.suspended = False
-        self._display: _Display | None = _Display(scene, self.job.objects["target_cloth"], self._topology)
+        self._display: _Display | None = self._show_on(scene)
         self._show()
 
     @property
     def object(self) -> bpy.types.Object | None:
         """The preview object (None while suspended)."""
         return None if self._display is None else self._display.object
+
+    def _show_on(self, scene: bpy.types.Scene) -> _Display:
+        return _Display(scene, self.job.objects["target_cloth"], self._topology, self.job.objects["source_cloth"])
 
     def update(self, depsgraph: bpy.types.Depsgraph) -> None:
         """Retarget the frame ``depsgraph`` has evaluated and show it; a problem with the inputs
@@ -321,7 +336,7 @@ class Preview:
     def resume(self) -> None:
         if self.suspended:
             self.suspended = False
-            self._display = _Display(self.scene, self.job.objects["target_cloth"], self._topology)
+            self._display = self._show_on(self.scene)
             self._show()
 
 
@@ -456,6 +471,10 @@ def sweep() -> list[str]:
                 continue
             if shading.color_type == ATTRIBUTE_SHADING:  # as the preview left it
                 shading.color_type = was
+        for name, modifier in record.get("muted", []):
+            cloth = bpy.data.objects.get(name)
+            if cloth is not None and modifier in cloth.modifiers:
+                cloth.modifiers[modifier].show_viewport = True
         removed.append(obj.name)
         bpy.data.objects.remove(obj)
     for collection in (bpy.data.meshes, bpy.data.materials):
