@@ -580,6 +580,11 @@ class CrowdReport:
                 "processes": self.processes}
 
 
+def facing_degrees(turn: np.ndarray) -> float:
+    """The angle (degrees, counter-clockwise seen from above) of a turn (3, 3) about the vertical."""
+    return float(np.degrees(np.arctan2(turn[1, 0], turn[0, 0])))
+
+
 def make_retargeter(target: Inputs | TargetInputs, binding: StoredBinding, options: RetargetOptions | None = None,
                     source: SourceMotion | None = None, pinned: np.ndarray | None = None) -> Retargeter:
     """The core's retargeter for a target (a job's one, given its ``Inputs``) with other
@@ -633,9 +638,10 @@ class Run:
             frames=[target.job.frame_start, target.job.frame_end], rest_frame=binding.rest_frame,
             vertices=binding.source.num_vertices,
             options={**as_plain(binding.options), **as_plain(target.job.options), **as_plain(target.job.run_options)},
-            bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach},
+            bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach,
+                  "facing_degrees": facing_degrees(retargeter.facing)},
             warnings=list(target.warnings), drape=dict(target.drape),
-        ) for target, binding in zip(inputs.targets, bindings)]
+        ) for target, binding, retargeter in zip(inputs.targets, bindings, self.retargeters)]
         self.counts = [defaultdict(int) for _ in inputs.targets]
         self.caches: list[ShapeKeyCache] = []
 
