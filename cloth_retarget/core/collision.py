@@ -59,6 +59,11 @@ class BodySurface:
         The normal interpolates the vertex normals, so it turns smoothly over edges; the sign
         says on which side of it the point lies (negative: inside the body).
         """
+        return self.locate(points, hint)[:4]
+
+    def locate(self, points: np.ndarray, hint: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample`, and the barycentric weights (N, 3) of the nearest points."""
         triangle, barycentric = self.nearest_triangles(points, hint)
         corners = self.triangles.take(triangle, axis=0)
         nearest = np.einsum("nc,nci->ni", barycentric, self.positions.take(corners, axis=0))
@@ -66,7 +71,7 @@ class BodySurface:
         offset = points - nearest
         distance = np.linalg.norm(offset, axis=1)
         sign = np.where(np.einsum("ij,ij->i", offset, normal) < 0, -1.0, 1.0)
-        return nearest, normal, sign * distance, triangle
+        return nearest, normal, sign * distance, triangle, barycentric
 
 
 class BruteForceSurface:
