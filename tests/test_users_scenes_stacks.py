@@ -215,7 +215,8 @@ def test_an_alembic_cache_of_a_simulation_gives_what_its_bake_gives(from_alembic
     assert results["Ada_Skirt"] == results["Ada Skirt"]
 
 
-def test_an_alembic_cache_without_the_pin_group_runs_unpinned_with_a_warning_naming_it(from_alembic, tmp_path):
+def test_an_alembic_cache_without_the_pin_group_runs_unpinned_with_a_warning_naming_it(from_alembic,
+                                                                                      tmp_path):
     run = run_here(from_alembic, flags("Ada_Skirt", BO_SKIRT, tmp_path / "skirt.pc2", "--pin-group", "pin"))
     assert run.code == 0, run.lines
     assert any("'Ada_Skirt'" in warning and "'pin'" in warning for warning in run.report["warnings"]), \
