@@ -63,14 +63,12 @@ def empty_drape_cache(folder: Path) -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def serial(layers, tmp_path_factory) -> tuple[Path, dict[str, str]]:
-    """The skirt's PC2 from one process and an empty drape cache; that process's environment
-    (its cache now holding the drapes)."""
+def serial(layers, tmp_path_factory) -> Path:
+    """The skirt's PC2 from one process (and an empty drape cache)."""
     folder = tmp_path_factory.mktemp("serial")
-    out, env = folder / "skirt.pc2", empty_drape_cache(folder)
-    run = run_process(layers, skirt_flags(out, "--jobs", "1"), env)
+    run = run_process(layers, skirt_flags(folder / "skirt.pc2", "--jobs", "1"), empty_drape_cache(folder))
     assert run.code == 0, run.lines
-    return out, env
+    return folder / "skirt.pc2"
 
 
 def assert_same_bits(pc2: Path, expected: Path, what: str) -> None:
@@ -87,7 +85,7 @@ def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_pro
     shared = run_process(layers, skirt_flags(tmp_path / "shared.pc2", "--jobs", "2"),
                          empty_drape_cache(tmp_path))
     assert shared.code == 0, shared.lines
-    assert_same_bits(tmp_path / "shared.pc2", serial[0], "--jobs 2")
+    assert_same_bits(tmp_path / "shared.pc2", serial, "--jobs 2")
     # (over these few frames the second process may find no chunk left) a farm's tasks: each
     # chunk of frames computed by a process of its own, from its first frame
     env = empty_drape_cache(tmp_path)
@@ -100,14 +98,15 @@ def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_pro
         done = subprocess.run(step["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=300,
                               env=env)
         assert done.returncode == 0, done.stderr
-    assert_same_bits(tmp_path / "farmed.pc2", serial[0], "a farm's tasks")
+    assert_same_bits(tmp_path / "farmed.pc2", serial, "a farm's tasks")
 
 
-def test_runs_again_with_the_drape_cache_full_or_empty_give_the_same_bits(layers, serial, tmp_path):
-    for name, env in (("full", serial[1]), ("empty", empty_drape_cache(tmp_path))):
-        run = run_process(layers, skirt_flags(tmp_path / f"{name}.pc2", "--jobs", "1"), env)
+def test_with_the_drape_runs_again_with_its_cache_full_or_empty_give_the_same_bits(layers, tmp_path):
+    first = empty_drape_cache(tmp_path)
+    for name, env in (("first", first), ("full", first), ("empty", empty_drape_cache(tmp_path))):
+        run = run_process(layers, skirt_flags(tmp_path / f"{name}.pc2", "--jobs", "1", "--drape"), env)
         assert run.code == 0, run.lines
-        assert_same_bits(tmp_path / f"{name}.pc2", serial[0], f"the drape cache {name}")
+        assert_same_bits(tmp_path / f"{name}.pc2", tmp_path / "first.pc2", f"the drape cache {name}")
 
 
 def test_the_skirts_motion_is_read_from_its_bake_whatever_collides_with_it(layers, serial, tmp_path):
@@ -121,4 +120,4 @@ def test_the_skirts_motion_is_read_from_its_bake_whatever_collides_with_it(layer
     run = run_process(without, skirt_flags(tmp_path / "skirt.pc2", "--jobs", "1"),
                       empty_drape_cache(tmp_path))
     assert run.code == 0, run.lines
-    assert_same_bits(tmp_path / "skirt.pc2", serial[0], "without the Collision modifier")
+    assert_same_bits(tmp_path / "skirt.pc2", serial, "without the Collision modifier")
