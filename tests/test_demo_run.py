@@ -56,12 +56,12 @@ def test_report_has_every_method_and_its_goals(demo_out: Path) -> None:
     assert methods["re-simulation"]["distance_to_resim"] == 0.0
     markdown = (demo_out / "report.md").read_text()
     assert "### Child" in markdown and "Goals for our default:" in markdown and "Surface Deform" in markdown
-    # the drape switched the other way, with its own pass, and both fittings compared
-    assert {"ours - drape", "ours (default)"} <= set(methods) and "The drape (ours (default) against" in markdown
+    # the drape switched the other way (on: it is off by default), with its own pass, and both fittings compared
+    assert {"ours + drape", "ours (default)"} <= set(methods) and "The drape (ours + drape against" in markdown
     fitting = report["garments"]["skirt"]["Child"]["fitting"]
-    assert set(fitting) == {"addon", "hand"} and set(fitting["hand"]) == {"ours (default)", "ours - drape"}
-    assert fitting["hand"]["ours - drape"]["distance_to_resim"] != fitting["addon"]["ours - drape"]["distance_to_resim"]
-    assert "| Child | ours - drape | distance to re-sim (cm) |" in markdown
+    assert set(fitting) == {"addon", "hand"} and set(fitting["hand"]) == {"ours (default)", "ours + drape"}
+    assert fitting["hand"]["ours (default)"]["distance_to_resim"] != fitting["addon"]["ours (default)"]["distance_to_resim"]
+    assert "| Child | ours (default) | distance to re-sim (cm) |" in markdown
 
 
 def test_the_crowd_is_retargeted_in_one_run(demo_out: Path) -> None:

@@ -132,10 +132,12 @@ class RetargetOptions:
         20, "Strain Passes", "Accelerated passes moving edge lengths towards the source's at that "
         "frame, scaled to the target garment (no rubber stretch), with pushes onto the contact "
         "planes between them; 0 is the paper's method", step="collision", minimum=0, maximum=200)
-    # The drape (issue 14): the rest shapes the binding and the steps above start from. On by
-    # default: on the demo it brought every case closer to re-simulation (README, Quality).
+    # The drape (issue 14): the rest shapes the binding and the steps above start from. Off by
+    # default: on scenes it was not chosen on it moved the user's own cloth at rest by millimetres
+    # to centimetres, put an outer layer inside an inner one and was further from re-simulation on
+    # some (bench/drape_effect.py; README, The drape).
     drape: bool = option(
-        True, "Drape", "Settle both cloths on their bodies at the rest pose with Blender's cloth solver "
+        False, "Drape", "Settle both cloths on their bodies at the rest pose with Blender's cloth solver "
         "first, and retarget against the settled shapes: only the source's motion is carried over, the "
         "target keeps its own drape", step="drape")
     drape_hanging: float = option(
