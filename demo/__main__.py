@@ -24,13 +24,17 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-def scene_sources() -> list[Path]:
-    """The repository's files that building the scene runs: ``demo/scene.py`` and every module of
-    the repository it imports, directly or not, with their packages' ``__init__`` (found by
+#: The demo scene's builder.
+SCENE_BUILDER = REPO / "demo" / "scene.py"
+
+
+def scene_sources(builder: Path = SCENE_BUILDER) -> list[Path]:
+    """The repository's files that building a scene runs: its ``builder`` module and every module
+    of the repository it imports, directly or not, with their packages' ``__init__`` (found by
     following the import statements outside functions, so a module new to the build is not
     forgotten)."""
     found: set[Path] = set()
-    todo = [REPO / "demo" / "scene.py"]
+    todo = [builder]
     while todo:
         path = todo.pop()
         if path in found:
@@ -61,14 +65,14 @@ def _run_on_import(node: ast.AST) -> Iterator[ast.AST]:
             yield from _run_on_import(child)
 
 
-def scene_cache_key(**parameters) -> str:
-    """Changes whenever the scene builder's code (:func:`scene_sources`) or parameters, or
+def scene_cache_key(builder: Path = SCENE_BUILDER, /, **parameters) -> str:
+    """Changes whenever the scene ``builder``'s code (:func:`scene_sources`) or parameters, or
     Blender's version, do (an older Blender cannot read a newer one's file, and the cloth
     solver's results differ)."""
     import bpy
 
     digest = hashlib.sha256(json.dumps({**parameters, "blender": bpy.app.version_string}, sort_keys=True).encode())
-    for path in scene_sources():
+    for path in scene_sources(builder):
         digest.update(path.relative_to(REPO).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]

@@ -31,10 +31,11 @@ def demo_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def test_the_scene_cache_key_hashes_every_module_the_scene_builder_imports() -> None:
+@pytest.mark.parametrize("builder", ["demo.scene", "bench.drape_scenes"])
+def test_the_scene_cache_key_hashes_every_module_the_scene_builder_imports(builder: str) -> None:
     from demo.__main__ import scene_sources
 
-    listing = ("import sys, demo.scene\n"
+    listing = (f"import sys, {builder}\n"
                "print(*(getattr(m, '__file__', None) for m in list(sys.modules.values())), sep=chr(10))")
     imported = subprocess.run([sys.executable, "-c", listing], cwd=REPO, capture_output=True, text=True,
                               check=True)
@@ -43,7 +44,7 @@ def test_the_scene_cache_key_hashes_every_module_the_scene_builder_imports() -> 
     # the repository's own modules, not those of a virtual environment kept in it (.venv)
     ours = {f for f in files if f.is_relative_to(REPO) and not f.relative_to(REPO).parts[0].startswith(".")}
     assert REPO / "demo" / "makehuman.py" in ours and REPO / "cloth_retarget" / "core" / "mesh.py" in ours
-    assert ours == set(scene_sources())
+    assert ours == set(scene_sources(REPO.joinpath(*builder.split(".")).with_suffix(".py")))
 
 
 def test_report_has_every_method_and_its_goals(demo_out: Path) -> None:
