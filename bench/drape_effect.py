@@ -182,7 +182,8 @@ def table(rows: list[dict]) -> str:
 
 def conclusions(rows: list[dict]) -> list[str]:
     """A line per kind of target cloth: is the drape closer to re-simulation on every garment of
-    that kind, and what it does to the rest frame; the default that follows."""
+    that kind, does it keep the rest frame (a cloth the user dressed: within :data:`REST_GOAL` of
+    it) and the layers apart; the default that follows."""
     lines = []
     for kind in dict.fromkeys(row["kind"] for row in rows):
         mine = [row for row in rows if row["kind"] == kind]
@@ -190,12 +191,24 @@ def conclusions(rows: list[dict]) -> list[str]:
         closer = sum(change < 0 for change in changes)
         rest_on = max(row["on"]["rest_mean"] for row in mine)
         rest_off = max(row["off"]["rest_mean"] for row in mine)
-        verdict = "helps on every one: on" if closer == len(mine) else "does not help on all: off"
-        lines.append(
-            f"{kind}: the drape is closer to re-simulation on {closer} of {len(mine)} garments (change "
-            f"{100 * min(changes):+.1f} to {100 * max(changes):+.1f} %, mean {100 * np.mean(changes):+.1f} %); "
-            f"rest frame from the cloth as dressed: at most {_mm(rest_off)} mm mean without it, {_mm(rest_on)} mm "
-            f"with it (goal {_mm(REST_GOAL)} mm) -> the drape {verdict}")
+        layers = [row["layers"] for row in mine if "layers" in row]
+        against = []
+        if closer < len(mine):
+            against.append(f"further from re-simulation on {len(mine) - closer} of {len(mine)}")
+        if kind == "user-dressed" and rest_on > REST_GOAL:
+            against.append(f"the rest frame up to {_mm(rest_on)} mm (mean) from the cloth as dressed, over the "
+                           f"{_mm(REST_GOAL)} mm goal")
+        if any(layer["on"] > layer["off"] for layer in layers):
+            against.append("more of the outer layer inside the inner")
+        text = (f"{kind}: the drape is closer to re-simulation on {closer} of {len(mine)} garments (change "
+                f"{100 * min(changes):+.1f} to {100 * max(changes):+.1f} %, mean {100 * np.mean(changes):+.1f} %); "
+                f"the rest frame from the cloth as dressed: up to {_mm(rest_off)} mm mean without it, "
+                f"{_mm(rest_on)} mm with it")
+        if layers:
+            text += "; outer inside the inner " + ", ".join(
+                f"{100 * layer['on']:.2f} % with it against {100 * layer['off']:.2f} without "
+                f"(source {100 * layer['source']:.2f}, re-simulation {100 * layer['resim']:.2f})" for layer in layers)
+        lines.append(text + (" -> on by default" if not against else " -> off by default: " + "; ".join(against)))
     return lines
 
 

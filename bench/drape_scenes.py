@@ -8,15 +8,18 @@ garment re-simulated directly on the target from that shape with the same settin
 reference, "<cloth> (simulated)"). A two-layer scene has an inner skirt and an outer one 1 cm
 outside it (its upper part), on both characters: the inner with a Collision modifier after its
 Cloth, so that the outer collides with it, and the inner baked first (the Collision modifier is
-removed once both are baked: the retarget's evaluation reads a baked cloth that has one through
-a copy of the object that simulates again, without its bake, and so not as the scene plays).
+removed once both are baked: the product's evaluation, a fit's or a retarget's, reads a baked
+cloth that has one through a copy of the object that simulates again without its bake, and so
+not as the scene plays it).
 
 The parts are the demo's: characters (:mod:`demo.makehuman`), garments (:mod:`demo.skirt`,
 :mod:`demo.top`, fitted by :mod:`demo.fitting`), the dance (:mod:`demo.dance`), the Blender
-objects (:mod:`demo.blender_objects`) and Fit Target Cloth as the demo calls it
-(:func:`demo.scene.fit_with_addon`). Built scenes are kept in ``~/.cache/cloth_retarget/drape_scenes``
-by a hash of this module's sources (and everything of the repository it imports), its
-parameters and Blender's version, as the demo's are.
+objects (:mod:`demo.blender_objects`); Fit Target Cloth is the product's, at the scene's rest
+frame (the source's cloths are baked first). The re-simulation starts at the rest frame from the
+dressed shape, but for a settled one, which is its own simulation from the first frame. Built
+scenes are kept in ``~/.cache/cloth_retarget/drape_scenes`` by a hash of this module's sources
+(and everything of the repository it imports), its parameters and Blender's version, as the
+demo's are.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
+from cloth_retarget.blender.fitting import fit_target_cloth
 from cloth_retarget.core.mesh import vertex_normals
 from demo import makehuman as mh
 from demo import skirt
@@ -36,7 +40,7 @@ from demo.blender_objects import (add_cloth, add_collision, add_pin_group, add_s
                                   new_mesh, new_object)
 from demo.dance import animate, dance_keys
 from demo.fitting import BodyDistance, FittedGarment, fit_skirt, fit_top
-from demo.scene import CHARACTERS, FPS, GAP, CharacterSpec, fit_with_addon
+from demo.scene import CHARACTERS, FPS, GAP, CharacterSpec
 from demo.top import top_topology
 
 #: How a scene's target garment is dressed at the rest frame: "hand" the garment's own shape
@@ -77,8 +81,8 @@ class DrapeScene:
         return "fitted" if self.dressing == "addon" else "user-dressed"
 
 
-#: The scenes of the drape's table (bench/drape_effect.py). None is the demo's Woman -> Man or
-#: Child with a Fit Target Cloth knee-length skirt or top.
+#: The scenes of the drape's table (bench/drape_effect.py), none of them the demo's (the woman to
+#: the man and the child, knee-length skirt and top fitted by Fit Target Cloth, rest frame 1).
 SCENES = (
     DrapeScene("first frame, hand-dressed skirt", "Teen", "Slim Man"),
     DrapeScene("settled at 30, settled skirt", "Old Woman", "Strong Man", dressing="settled", frames=72, hold=30,
@@ -90,6 +94,10 @@ SCENES = (
     DrapeScene("fitted skirt", "Heavy Woman", "Boy", dressing="addon"),
     DrapeScene("fitted skirt, tall target", "Petite Woman", "Tall Woman", dressing="addon", hem=0.62, flare=1.2),
     DrapeScene("fitted top", "Old Woman", "Slim Man", garment="top", dressing="addon", frames=48, quality=6),
+    DrapeScene("fitted at settled 30", "Heavy Woman", "Teen", dressing="addon", frames=72, hold=30, rest_frame=30,
+               hem=0.45),
+    DrapeScene("two layers, fitted", "Petite Woman", "Strong Man", dressing="addon", frames=48, flare=1.3,
+               layers=True),
 )
 
 
@@ -211,8 +219,8 @@ def build_scene(spec: DrapeScene, path: Path, progress=print) -> dict:
     (the objects of each garment's run by role, its reference, frames, seconds)."""
     if spec.dressing not in DRESSINGS:
         raise ValueError(f"unknown dressing {spec.dressing!r}; one of {DRESSINGS}")
-    if spec.layers and (spec.garment != "skirt" or spec.dressing == "addon"):
-        raise ValueError("two layers are hand-dressed skirts")
+    if spec.layers and spec.garment != "skirt":
+        raise ValueError("two layers are skirts")
     started = time.perf_counter()
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
@@ -229,13 +237,12 @@ def build_scene(spec: DrapeScene, path: Path, progress=print) -> dict:
 
     keys = to_local = None
     garments: dict[str, dict[str, str]] = {}
-    order: list[tuple[bpy.types.Object, list[bpy.types.Object]]] = []
-    bodies, rigs, source_cloths, dressed = {}, {}, {}, {}
+    bodies, source_cloths, dressed, seconds = {}, {}, {}, {}
     for role, name in (("source", spec.source), ("target", spec.target)):
         c = chars[role]
         coll = bpy.data.collections.new(name)
         scene.collection.children.link(coll)
-        rig = rigs[role] = new_armature(f"{name} Rig", c.skeleton, coll)
+        rig = new_armature(f"{name} Rig", c.skeleton, coll)
         rig.location = (*places[role], 0.0)
         body = bodies[role] = new_object(name, new_mesh(name, c.body.vertices, c.body.faces), coll)
         add_skinning(body, rig, c.body_weights)
@@ -248,11 +255,12 @@ def build_scene(spec: DrapeScene, path: Path, progress=print) -> dict:
             fits = {label: None for label in source_cloths}
         else:
             fits = hand_fits(spec, c, shape)
-        beneath: list[bpy.types.Object] = []
+        order: list[tuple[bpy.types.Object, list[bpy.types.Object]]] = []
         for label, fitted in fits.items():
             cloth_name = f"{name} {label.capitalize()}"
-            if fitted is None:  # Fit Target Cloth: the source's garment carried onto this body
-                obj = fit_with_addon(scene, bodies["source"], source_cloths[label], body, cloth_name)[0]
+            if fitted is None:  # Fit Target Cloth: the source's garment carried onto this body at rest
+                objects = {"source_body": bodies["source"], "source_cloth": source_cloths[label], "target_body": body}
+                obj = fit_target_cloth(scene, objects, spec.rest_frame, cloth_name, "pin")[0]
             else:
                 obj = garment_object(cloth_name, fitted, coll, rig)
             weights = fitted.weights if fitted is not None else {}
@@ -262,18 +270,20 @@ def build_scene(spec: DrapeScene, path: Path, progress=print) -> dict:
             else:
                 dressed[label] = obj
                 sim = simulated(obj, f"{cloth_name} (simulated)", coll, rig, weights, spec, collides)
+                if spec.dressing != "settled":  # from the dressed shape at the rest frame
+                    sim.modifiers["Cloth"].point_cache.frame_start = spec.rest_frame
                 garments[label] = {"source_body": bodies["source"].name, "source_cloth": source_cloths[label].name,
                                    "target_body": body.name, "target_cloth": obj.name, "resim": sim.name}
-            order.append((sim, list(beneath)))
-            beneath.append(sim)
+            order.append((sim, [beneath for beneath, _ in order]))
         progress(f"{spec.name}: {name}, {c.height_m:.2f} m, {role}, {len(fits)} garment(s) of "
                  f"{len(obj.data.vertices)} vertices")
-    seconds = bake_in_order(scene, order, list(bodies.values()), progress)
-    # the bakes stay without the inner layers' Collision modifiers, which a retarget must not meet
-    # (see the module's docstring)
-    for cloth, _ in order:
-        for modifier in [m for m in cloth.modifiers if m.type == "COLLISION"]:
-            cloth.modifiers.remove(modifier)
+        # baked before the target is dressed (a fit reads the source's cloths at the rest frame);
+        # the bakes stay without the inner layers' Collision modifiers, which neither a fit nor a
+        # retarget must meet (see the module's docstring)
+        seconds |= bake_in_order(scene, order, list(bodies.values()), progress)
+        for cloth, _ in order:
+            for modifier in [m for m in cloth.modifiers if m.type == "COLLISION"]:
+                cloth.modifiers.remove(modifier)
     if spec.dressing == "settled":  # the dressed cloth is its own simulation at the rest frame
         scene.frame_set(spec.rest_frame)
         depsgraph = bpy.context.evaluated_depsgraph_get()
