@@ -198,6 +198,9 @@ def test_a_cloth_played_from_alembic_has_no_pin_group_and_the_run_says_so(addon,
     report = pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
     assert f"source cloth '{cloth.name}' has no vertex group 'pin': its modifier" in " ".join(report.warnings)
     assert read_pc2(tmp_path / "skirt.pc2")[0].shape[0] == FRAMES[1] - FRAMES[0] + 1
+    bpy.context.scene.cloth_retarget.drape = True  # nothing pinned: nothing to hold it on the body
+    report = pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
+    assert report.drape == {"skipped": "nothing pinned"} and any("not draped" in line for line in report.warnings)
     objects["source_cloth"].modifiers.clear()  # a cloth that plays nothing: the name is a typo
     with pytest.raises(pipeline.RetargetError, match=f"source cloth '{cloth.name}' has no vertex group 'pin'$"):
         pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()

@@ -313,7 +313,7 @@ def drape_rest(target) -> dict:
     count = target.topology["source_cloth"].num_vertices
     group = settings.modifier.settings.vertex_group_mass if settings.modifier is not None else ""
     group = group if group in source_cloth.vertex_groups else job.pin_group
-    pin_weights = group_weights(source_cloth, group, count) if group else None
+    pin_weights = group_weights(source_cloth, group, count) if group in source_cloth.vertex_groups else None
     held = pin_weights > 0.5 if pin_weights is not None else None  # what the solver held stays put
     if pin_weights is None or not np.any(pin_weights > 0):  # it would slide down its body: left as it is
         target.warnings.append(f"not draped: nothing holds source cloth '{source_cloth.name}' on its body (no pin "
