@@ -65,7 +65,8 @@ def retarget(turn: np.ndarray, shift: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("degrees, shift", [(0, (3.0, 2.0, 0.0)), (90, (0.0, 0.0, 0.0)),
-                                            (37, (3.0, -1.0, 0.0)), (-120, (0.0, 3.0, 0.0))])
+                                            (37, (3.0, -1.0, 0.0)), (-120, (0.0, 3.0, 0.0))],
+                         ids=["moved", "turned 90", "turned 37 and moved", "turned -120 and moved"])
 def test_a_target_turned_about_the_vertical_and_moved_gets_its_cloth_turned_and_moved(degrees, shift):
     turn, shift = rotation([0, 0, 1], np.radians(degrees)), np.array(shift)
     home = retarget(np.eye(3), np.zeros(3))
