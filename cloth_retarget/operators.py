@@ -310,7 +310,9 @@ class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
             errors = [line.split(": error: ", 1)[1].strip() for line in self._lines if ": error: " in line]
             self.report({"ERROR"}, errors[-1] if errors else f"the headless run failed (exit {self._process.returncode})")
             return {"CANCELLED"}
-        pipeline.play_results(pipeline.crowd_of(self._work))
+        for notes in pipeline.play_results(pipeline.crowd_of(self._work)):
+            for note in notes:
+                self.report({"WARNING"}, note)
         report = json.loads(open(self._report_path).read())
         worst_frames_store.remember(context.scene, report)
         seconds = report.get("seconds", {}).get("total", 0.0)

@@ -58,8 +58,7 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
         if cache is not None:
             blocking = modifier_stack.blocking(target, cache)
             if blocking:  # the cache meets a mesh of other vertices and plays nothing
-                status.label(text=f"'{blocking[0].name}' changes the vertices before the Cloth Retarget cache: "
-                                  "move it below", icon="ERROR")
+                status.label(text=modifier_stack.blocking_note(f"'{target.name}'", blocking[0]), icon="ERROR")
             else:
                 status.label(text=f"Playing on '{target.name}'", icon="PLAY")
 

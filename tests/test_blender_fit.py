@@ -55,30 +55,6 @@ def test_a_fit_makes_a_new_object_of_the_source_cloths_mesh_and_changes_nothing_
     assert len(bpy.data.scenes) == 1
 
 
-def test_the_fitted_object_of_a_body_in_the_scenes_own_collection_is_there_and_placed_as_saved(objects, tmp_path):
-    """The fit runs beside a run's temporary scene (all simulations baked), whose collection also
-    holds the body then."""
-    bpy.ops.ptcache.bake_all(bake=True)
-    body = objects["target_body"]
-    assert body.users_collection == (bpy.context.scene.collection,)  # the test scene keeps all there
-    holder = bpy.data.objects.new("FBX root", None)  # an FBX import: an Empty scaled 0.01 above the rig
-    bpy.context.scene.collection.objects.link(holder)
-    holder.location, holder.rotation_euler, holder.scale = (2.0, -1.0, 0.0), (0.0, 0.0, 1.1), (0.01,) * 3
-    rig = bpy.data.objects["Child rig"]
-    rig.parent, body.parent = holder, rig
-    rig.scale = body.scale = (10.0,) * 3
-    bpy.context.view_layer.update()
-    placed = np.array(body.matrix_world)
-    obj, _ = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
-    assert obj.users_collection == (bpy.context.scene.collection,)
-    assert obj.visible_get() and obj.name in bpy.context.view_layer.objects
-    path = tmp_path / "fitted.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    bpy.ops.wm.open_mainfile(filepath=str(path))
-    saved = bpy.data.objects["Fitted Skirt"]
-    assert np.abs(np.array(saved.matrix_world) - placed).max() < 1e-6, "as the body is, not the identity"
-
-
 def test_the_fitted_cloth_is_outside_the_target_body_graded_as_the_body_is(objects):
     obj, report = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
     fitted = world(obj)

@@ -1,12 +1,13 @@
-"""Cloths are read as simulated, and the result plays under the artist's own modifiers
-(blender/modifier_stack.py, mesh_cache.py)."""
+"""A target cloth with render smoothing of its own, and its source smoothed after its simulation:
+both read as their cages, the result played under the smoothing, the user's modifiers switched
+on again (blender/modifier_stack.py, mesh_cache.py; more stacks in test_users_scenes_stacks.py)."""
 
 import bpy
 import numpy as np
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import fitting, mesh_cache, modifier_stack, pipeline
+from cloth_retarget.blender import mesh_cache, pipeline
 from cloth_retarget.core.pc2 import read_pc2
 
 
@@ -53,32 +54,3 @@ def test_a_cloth_smoothed_after_its_simulation_is_retargeted_as_its_cage(smoothe
     assert len(evaluated_positions(target, 7)) > 3 * len(target.data.vertices)
     assert np.abs(cage_positions(target, 7) - samples[6]).max() < 1e-6
     assert [m.show_viewport for m in source.modifiers] == [True, True], "switched on again"
-
-
-def test_modifiers_added_after_a_retarget_act_on_its_result(smoothed, tmp_path):
-    pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
-    target = smoothed["target_cloth"]
-    samples = read_pc2(tmp_path / "skirt.pc2")[0]
-    target.modifiers.new("Thickness", "SOLIDIFY")
-    displace = target.modifiers.new("Bumps", "DISPLACE")
-    displace.strength = 0.0
-    assert [m.name for m in target.modifiers] == ["Cloth Retarget", "Smooth Render", "Thickness", "Bumps"]
-    assert len(evaluated_positions(target, 9)) > 6 * len(target.data.vertices)
-    assert np.abs(cage_positions(target, 9) - samples[8]).max() < 1e-6
-    assert modifier_stack.blocking(target, mesh_cache.find_modifier(target)) == []
-
-
-def test_a_modifier_moved_above_the_cache_is_named_and_the_next_retarget_puts_the_cache_above_it(smoothed):
-    pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
-    target = smoothed["target_cloth"]
-    target.modifiers.move(1, 0)  # the artist drags the smoothing above the cache: it plays nothing
-    cache = mesh_cache.find_modifier(target)
-    assert [m.name for m in modifier_stack.blocking(target, cache)] == ["Smooth Render"]
-    pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
-    assert [m.name for m in target.modifiers] == ["Cloth Retarget", "Smooth Render"]
-
-
-def test_a_fit_of_a_smoothed_source_cloth_is_made_from_its_cage(smoothed):
-    objects = {role: smoothed[role] for role in fitting.FIT_ROLES}
-    obj, report = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
-    assert report.vertices == len(obj.data.vertices) == len(smoothed["source_cloth"].data.vertices)

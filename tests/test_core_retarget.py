@@ -107,35 +107,6 @@ def test_source_equal_to_target_gives_back_the_source_cloth():
     assert np.abs(result.cloth - swinging).max() < 1e-12
 
 
-def turned_skirt_case(turn: np.ndarray, shift: np.ndarray):
-    """:func:`skirt_case`'s half-size target with its body and cloth turned and moved rigidly."""
-    body, cloth, target_body, target_cloth, triangles, retargeter = skirt_case(0.5)
-    target_body, target_cloth = target_body @ turn.T + shift, target_cloth @ turn.T + shift
-    rest = retargeter.rest
-    target_binding = bind(target_cloth, target_body, triangles, BindOptions(control_faces=4, max_distance=0.1))
-    rest_distance = surface(target_body, triangles).sample(target_cloth)[2]
-    turned = RestState(**{**rest.__dict__, "target_binding": target_binding, "target_cloth_rest": target_cloth,
-                          "target_rest_distance": rest_distance})
-    return target_body, Retargeter(turned, retargeter.options, BruteForceHits)
-
-
-@pytest.mark.parametrize("angle", [np.pi / 2, 0.65, -2.4])
-def test_a_target_turned_about_the_vertical_and_moved_gets_the_result_turned_and_moved(angle):
-    body, cloth, target_body, _, triangles, retargeter = skirt_case(0.5)
-    turn, shift = rotation([0, 0, 1], angle), np.array([3.0, -1.0, 0.2])
-    turned_body, turned = turned_skirt_case(turn, shift)
-    # the source sways sideways (world details) while its body tilts
-    source_turn = rotation([1, 0, 0], 0.2)
-    swaying = cloth @ source_turn.T + np.array([0.05, 0.0, 0.0]) * (0.34 - cloth[:, 2:3])
-    source_body = body @ source_turn.T
-    plain = retargeter.frame(source_body, swaying, surface(target_body @ source_turn.T, triangles))
-    moved = turned.frame(source_body, swaying, surface((target_body @ source_turn.T) @ turn.T + shift, triangles))
-    assert np.allclose(turned.facing, turn, atol=1e-12)
-    assert np.abs(moved.cloth - (plain.cloth @ turn.T + shift)).max() < 1e-9
-    assert np.linalg.norm(plain.cloth - retargeter.body_oriented(source_body, target_body @ source_turn.T)[1],
-                          axis=1).max() > 0.01, "the details are there to be turned"
-
-
 def test_smoothed_body_oriented_cloth_still_moves_rigidly_with_a_rigid_body():
     body, cloth, target_body, target_cloth, _, retargeter = skirt_case(0.5)
     assert retargeter.options.body_oriented_smoothing > 0

@@ -168,8 +168,7 @@ def retarget_shared(job_or_crowd: Job | Crowd, workers: Workers, rebind: bool = 
             shutil.rmtree(folder.path, ignore_errors=True)
     if own_outputs:
         outputs.commit()
-    play_results(crowd)
-    return run.finish(records, is_new, processes)
+    return run.finish(records, is_new, processes, notes=play_results(crowd))
 
 
 def work(job_or_crowd: Job | Crowd, folder: ChunkFolder, only: Task | None = None) -> Generator[Progress, None, int]:
@@ -219,5 +218,4 @@ def join_run(job_or_crowd: Job | Crowd, folder: ChunkFolder, outputs: Outputs
             run.discard()
             raise
         yield Progress("join", 1, 1)
-    play_results(crowd)
-    return run.finish(records, is_new, processes=0)
+    return run.finish(records, is_new, processes=0, notes=play_results(crowd))

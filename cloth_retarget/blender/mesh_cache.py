@@ -31,16 +31,13 @@ def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
                      blend_path: str | None = None) -> bpy.types.Modifier:
     """Add, or update, the Mesh Cache modifier that plays ``filepath`` on ``obj``.
 
-    It overwrites what the stack made of the cloth where the retarget read it: just before the
-    modifiers left out of what is read (modifier_stack.py), else last; so those, and the ones
-    the artist adds later, act on its result. Scene frame ``start_frame`` plays the file's first
-    sample.
+    It overwrites what the stack made of the cloth where the retarget read it (see
+    modifier_stack.cache_place): the modifiers after it, and the ones the artist adds later, act
+    on its result. Scene frame ``start_frame`` plays the file's first sample.
     """
     modifier = find_modifier(obj) or obj.modifiers.new(MODIFIER_NAME, "MESH_CACHE")
     modifier.use_pin_to_last = False  # (made pinned before: what is added later went before it)
-    place = modifier_stack.first_left_out(obj, ignore=modifier)
-    position = list(obj.modifiers).index(modifier)
-    place = len(obj.modifiers) - 1 if place is None else place - (place > position)
+    position, place = list(obj.modifiers).index(modifier), modifier_stack.cache_place(obj, modifier)
     if place != position:
         obj.modifiers.move(position, place)
     modifier.cache_format = "PC2"

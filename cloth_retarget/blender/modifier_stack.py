@@ -23,6 +23,8 @@ KEEP_TOPOLOGY = {
     "VERTEX_WEIGHT_EDIT", "VERTEX_WEIGHT_MIX", "VERTEX_WEIGHT_PROXIMITY", "COLLISION", "DYNAMIC_PAINT",
     "PARTICLE_SYSTEM", "SURFACE", *MOTION,
 }
+#: Deformers that pose a cloth as a motion does: after the cache they would move its result again.
+POSING = {"ARMATURE", "MESH_DEFORM", "SURFACE_DEFORM", "LATTICE", "CURVE", "HOOK", "LAPLACIANDEFORM"}
 
 
 def _counted(modifier: bpy.types.Modifier, ignore: bpy.types.Modifier | None) -> bool:
@@ -56,6 +58,24 @@ def left_out_note(who: str, modifiers: list[bpy.types.Modifier]) -> str:
     names = ", ".join(f"'{modifier.name}'" for modifier in modifiers)
     return (f"{who}: modifier{'s' if len(modifiers) > 1 else ''} {names} left out of what is read (from "
             f"'{modifiers[0].name}' on, they change its vertices: the cage is what is retargeted)")
+
+
+def cache_place(obj: bpy.types.Object, cache: bpy.types.Modifier) -> int:
+    """Where in ``obj``'s stack the Mesh Cache ``cache`` plays the retarget (the index it should
+    have, the others keeping their order): just before what is left out of what is read, so that
+    those act on its result, but after every deformer that poses the cloth (which would move it
+    again); last when nothing is left out."""
+    others = [modifier for modifier in obj.modifiers if modifier != cache]
+    first = first_left_out(obj, ignore=cache)
+    place = len(others) if first is None else others.index(list(obj.modifiers)[first])
+    posing = [index for index, modifier in enumerate(others) if modifier.show_viewport and modifier.type in POSING]
+    return max(place, posing[-1] + 1) if posing else place
+
+
+def blocking_note(who: str, modifier: bpy.types.Modifier) -> str:
+    """The line for a cloth (``who``) whose Mesh Cache plays nothing because of ``modifier``."""
+    return (f"{who}: modifier '{modifier.name}' changes its vertices before the Cloth Retarget cache, which "
+            "then plays nothing: move it below the cache")
 
 
 def blocking(obj: bpy.types.Object, cache: bpy.types.Modifier) -> list[bpy.types.Modifier]:

@@ -34,11 +34,11 @@ from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
 from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
 from ..core.topology import Topology
-from . import binding_store, mesh_cache, worst_frames_store
+from . import binding_store, mesh_cache, modifier_stack, worst_frames_store
 from .binding_store import StoredBinding
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights, world_matrix, world_normals
-from .modifier_stack import left_out_note
+from .modifier_stack import blocking_note, left_out_note
 from .proximity import BVHFirstHits, BVHNearestTriangles, body_surface
 from .shape_key_cache import ShapeKeyCache
 
@@ -734,12 +734,15 @@ class Run:
             binding_store.save(self.inputs.job.scene, self.bindings[0])
         self.lap("finish", clock)
 
-    def finish(self, records: list[Records] | None, stored_is_new: bool, processes: int = 1) -> RunReport | CrowdReport:
-        """The reports, with each target's quality (``records``) and the seconds; the caches linked
-        and a job's new binding stored. A job's one report, or a crowd's."""
+    def finish(self, records: list[Records] | None, stored_is_new: bool, processes: int = 1,
+               notes: list[list[str]] | None = None) -> RunReport | CrowdReport:
+        """The reports, with each target's quality (``records``), the seconds and further warnings
+        (``notes``, per target); the caches linked and a job's new binding stored. A job's one
+        report, or a crowd's."""
         self.finish_caches(stored_is_new)
         self.timings["total"] = time.perf_counter() - self.started
         for index, report in enumerate(self.reports):
+            report.warnings += notes[index] if notes is not None else []
             if records is not None:
                 report.quality = quality_summary(records[index], self.vertices, self._heights(index))
                 report.per_frame = per_frame(records[index], self.vertices)
@@ -822,14 +825,19 @@ def retarget(work: Job | Crowd, rebind: bool = False, bake_caches: bool = False,
             raise
     if own_outputs:
         outputs.commit()
-    play_results(crowd)
-    return run.finish([quality.finish() for quality in qualities], is_new)
+    return run.finish([quality.finish() for quality in qualities], is_new, notes=play_results(crowd))
 
 
-def play_results(crowd: Crowd) -> None:
-    """Each target cloth plays its PC2 through its Mesh Cache modifier."""
+def play_results(crowd: Crowd) -> list[list[str]]:
+    """Each target cloth plays its PC2 through its Mesh Cache modifier; per target, the lines
+    naming the modifiers that keep it from playing (modifier_stack.blocking)."""
+    notes = []
     for job in crowd.jobs:
-        mesh_cache.apply_mesh_cache(job.objects["target_cloth"], job.output_path, job.frame_start)
+        cloth = job.objects["target_cloth"]
+        cache = mesh_cache.apply_mesh_cache(cloth, job.output_path, job.frame_start)
+        notes.append([blocking_note(job.name("target_cloth"), modifier)
+                      for modifier in modifier_stack.blocking(cloth, cache)[:1]])
+    return notes
 
 
 class Task:
