@@ -5,7 +5,7 @@ For the demo skirt and a 4x and 16x denser one, on the child target:
 - Blender's floor: a pass over the frames that only changes the frame and reads what the
   retarget reads (the lean evaluation, no compute);
 - the marginal cost per frame of a headless retarget in this process (the product's
-  ``pipeline.retarget``: every step, collision and quality passes included; Blender's start and
+  ``runs.retarget``: every step, collision and quality passes included; Blender's start and
   the file load excluded), from two runs of different lengths; our compute is that less the
   floor, per vertex and frame; the binding and setting up, in seconds;
 - the command (``python -m cloth_retarget``) with ``--jobs 1`` and ``--jobs 2`` on the same
@@ -202,34 +202,33 @@ def simulation_seconds_per_frame(cloth, frames: int) -> float:
 def job_for(scene, names: dict, frames: int, out: Path):
     import bpy
 
-    from cloth_retarget.blender import pipeline
-    from cloth_retarget.core.options import BindOptions, RetargetOptions
+    from cloth_retarget.blender.jobs import single_job
+    from cloth_retarget.core.options import RetargetOptions
 
     # the per-frame work without the drape: its one-time cost per target is timed apart (fit_drape.py)
-    return pipeline.Job(scene=scene, objects={role: bpy.data.objects[name] for role, name in names.items()},
-                        frame_start=1, frame_end=frames, rest_frame=1, bind_options=BindOptions(),
-                        options=dataclasses.replace(RetargetOptions(), drape=False), pin_group="",
-                        output_path=str(out))
+    return single_job(scene, {role: bpy.data.objects[name] for role, name in names.items()}, (1, frames), 1, str(out),
+                      dataclasses.replace(RetargetOptions(), drape=False))
 
 
 def retarget_seconds(scene, names: dict, frames: int, out: Path) -> tuple[float, dict]:
     """Wall seconds of one retarget of frames 1..``frames`` in this process (binding included),
     and its report."""
-    from cloth_retarget.blender import pipeline
+    from cloth_retarget.blender import runs
+    from cloth_retarget.blender.stages import Task
 
     job = job_for(scene, names, frames, out)
     started = time.perf_counter()
-    report = pipeline.Task(pipeline.retarget(job, rebind=True)).run()
+    report = Task(runs.retarget(job, rebind=True)).run()
     return time.perf_counter() - started, report
 
 
 def floor_seconds_per_frame(scene, names: dict, frames: int) -> float:
     """Blender's own work per frame: changing the frame and reading the inputs as the retarget
     does (the same lean evaluation and reads), with no compute."""
-    from cloth_retarget.blender import pipeline
+    from cloth_retarget.blender.inputs import Inputs
 
     job = job_for(scene, names, frames, Path("/nonexistent.pc2"))
-    with pipeline.Inputs(job, writes_output=False) as inputs:
+    with Inputs(job, writes_output=False) as inputs:
         started = time.perf_counter()
         for frame in job.frames:
             inputs.read_frame(frame)
@@ -368,7 +367,7 @@ def main(argv: list[str]) -> int:
                "setup_s": report.seconds["setup"], "body_oriented_ms": 1000 * ours,
                "surface_deform_ms": 1000 * surface_deform,
                "stages_ms": {k: 1000 * v / 97 for k, v in report.seconds.items()},
-               "queries_per_vertex_frame": report.counts["nearest_queries"] / 97 / case["vertices"],
+               "queries_per_vertex_frame": report.rows[0].counts["nearest_queries"] / 97 / case["vertices"],
                "commands": {f"jobs {jobs}, {frames} frames": {"seconds": run["seconds"], "processes": run["processes"]}
                             for (jobs, frames), run in runs.items()},
                "jobs_2_speedup": {frames: runs[(1, frames)]["seconds"] / runs[(2, frames)]["seconds"]

@@ -35,13 +35,14 @@ def in_process(facts: dict, names: tuple[str, ...], out: Path) -> float:
     """Wall seconds of one retarget run of ``names`` (a crowd, or one target) in this process."""
     import bpy
 
-    from cloth_retarget.blender import pipeline
-    from demo.crowd import jobs_for
+    from cloth_retarget.blender import runs
+    from cloth_retarget.blender.stages import Task
+    from demo.crowd import job_for
 
     out.mkdir(parents=True, exist_ok=True)
-    jobs = jobs_for(bpy.context.scene, facts, names, (facts["frame_start"], facts["frame_end"]), out)
+    job = job_for(bpy.context.scene, facts, names, (facts["frame_start"], facts["frame_end"]), out)
     started = time.perf_counter()
-    pipeline.Task(pipeline.retarget(pipeline.Crowd(tuple(jobs)) if len(jobs) > 1 else jobs[0], rebind=True)).run()
+    Task(runs.retarget(job, rebind=True)).run()
     return time.perf_counter() - started
 
 

@@ -3,7 +3,7 @@
 
 Each scene of bench/drape_scenes.py (built once and cached; SCENE: their numbers in the table,
 from 1) has each of its garments retargeted through the product's own path
-(``pipeline.retarget``: the PC2 and report a user's run makes) twice: with the default options
+(``runs.retarget``: the PC2 and report a user's run makes) twice: with the default options
 (the drape on) and with ``drape=False``, everything else default. A pass over the frames then
 reads the re-simulation and both PC2 files and measures the mean distance to the re-simulation
 over all vertex-frames, and how far each result's rest frame is from the target cloth as dressed
@@ -40,13 +40,14 @@ def run(scene, names: dict[str, str], frames: tuple[int, int], rest: int, drape:
     """The product's retarget of one garment, the drape on or off: the job and its report."""
     import bpy
 
-    from cloth_retarget.blender import pipeline
-    from cloth_retarget.core.options import ROLE_NAMES, BindOptions, RetargetOptions
+    from cloth_retarget.blender import runs
+    from cloth_retarget.blender.jobs import single_job
+    from cloth_retarget.blender.stages import Task
+    from cloth_retarget.core.options import ROLE_NAMES, RetargetOptions
 
-    job = pipeline.Job(scene=scene, objects={role: bpy.data.objects[names[role]] for role in ROLE_NAMES},
-                       frame_start=frames[0], frame_end=frames[1], rest_frame=rest, bind_options=BindOptions(),
-                       options=replace(RetargetOptions(), drape=drape), pin_group="", output_path=str(output))
-    return job, pipeline.Task(pipeline.retarget(job, rebind=True)).run()
+    job = single_job(scene, {role: bpy.data.objects[names[role]] for role in ROLE_NAMES}, frames, rest, str(output),
+                     replace(RetargetOptions(), drape=drape))
+    return job, Task(runs.retarget(job, rebind=True)).run()
 
 
 def read_frames(job, resim: str, outputs: dict[str, Path]) -> dict[str, np.ndarray]:
@@ -54,22 +55,23 @@ def read_frames(job, resim: str, outputs: dict[str, Path]) -> dict[str, np.ndarr
     ``outputs``' PC2 files; and "dressed" (N, 3), the target cloth as dressed at the rest frame."""
     import bpy
 
-    from cloth_retarget.blender import pipeline
+    from cloth_retarget.blender.inputs import Inputs
     from cloth_retarget.blender.mesh_io import MeshSample
     from cloth_retarget.core.mesh import to_world
     from cloth_retarget.core.pc2 import read_pc2
 
-    undraped = replace(job, options=replace(job.options, drape=False))  # the rest shapes as given
+    undraped = job.with_options(replace(job.options(job.cells[0]), drape=False))  # the rest shapes as given
     samples = {name: read_pc2(path)[0] for name, path in outputs.items()}
     frames: dict[str, list[np.ndarray]] = {name: [] for name in ("source", "resim", *outputs)}
-    with pipeline.Inputs(undraped, writes_output=False, extra={"resim": bpy.data.objects[resim]}) as inputs:
-        dressed = inputs.rest["target_cloth"].world.copy()
+    reference = bpy.data.objects[resim]
+    with Inputs(undraped, writes_output=False, extra=[reference]) as inputs:
+        dressed = inputs.cells[0].target_shapes.read.world
         for index, frame in enumerate(job.frames):
             meshes = inputs.read_frame(frame)
-            frames["source"].append(meshes.source_cloth)
-            frames["resim"].append(MeshSample.read(inputs.evaluation.object("resim"), meshes.depsgraph).world)
+            frames["source"].append(meshes.source_cloths[0])
+            frames["resim"].append(MeshSample.read(inputs.evaluated(reference), meshes.depsgraph).world)
             for name, pc2 in samples.items():
-                frames[name].append(to_world(pc2[index].astype(np.float64), meshes.target_cloth_matrix))
+                frames[name].append(to_world(pc2[index].astype(np.float64), meshes.targets[0].cloth_matrices[0]))
     return {"dressed": dressed, **{name: np.array(values) for name, values in frames.items()}}
 
 
@@ -133,12 +135,12 @@ def measure_scene(number: int, spec, progress) -> list[dict]:
                "source": spec.source, "target": spec.target, "vertices": data["dressed"].shape[0],
                "frames": list(frames), "rest_frame": rest, "scene_seconds": built}
         for state, report in reports.items():
-            quality = report.quality
+            quality = report.rows[0].quality
             distance = np.linalg.norm(data[state] - data["resim"], axis=2)
             offset = np.linalg.norm(data[state][rest - frames[0]] - data["dressed"], axis=1)
             row[state] = {"distance": float(distance.mean()), "rest_mean": float(offset.mean()),
                           "rest_max": float(offset.max()), "stretch": quality["stretch"] / quality["source_stretch"],
-                          "penetration": quality["penetration_rate"], "drape": report.drape,
+                          "penetration": quality["penetration_rate"], "drape": report.rows[0].drape,
                           "seconds": report.seconds["total"]}
         row["change"] = row["on"]["distance"] / row["off"]["distance"] - 1.0
         row["measure_seconds"] = time.perf_counter() - started

@@ -68,8 +68,10 @@ def measure_target(garment: str, facts: dict, target: str, first: bool) -> dict:
     by the ``first`` target's run."""
     import bpy
 
-    from cloth_retarget.blender import fitting, pipeline
-    from cloth_retarget.core.options import BindOptions, RetargetOptions
+    from cloth_retarget.blender import fitting
+    from cloth_retarget.blender.inputs import Inputs
+    from cloth_retarget.blender.jobs import single_job
+    from cloth_retarget.core.options import RetargetOptions
 
     scene = bpy.context.scene
     info = facts["characters"][target]
@@ -77,11 +79,10 @@ def measure_target(garment: str, facts: dict, target: str, first: bool) -> dict:
     started = time.perf_counter()
     fitted, report = fitting.fit_target_cloth(scene, objects, 1, f"{info['skirt']} (bench fit)", "pin")
     fit_seconds = time.perf_counter() - started
-    job = pipeline.Job(scene=scene, objects={**objects, "target_cloth": fitted}, frame_start=1, frame_end=97,
-                       rest_frame=1, bind_options=BindOptions(), options=replace(RetargetOptions(), drape=True),
-                       pin_group="", output_path=str(REPO / "out" / "bench" / "unused.pc2"))
-    with pipeline.Inputs(job, writes_output=False) as inputs:
-        draped = inputs.drape
+    job = single_job(scene, {**objects, "target_cloth": fitted}, (1, 97), 1, str(REPO / "out" / "bench" / "unused.pc2"),
+                     replace(RetargetOptions(), drape=True))
+    with Inputs(job, writes_output=False) as inputs:
+        draped = inputs.cells[0].drape
     bpy.data.objects.remove(fitted)
     return {"garment": garment, "target": target, "vertices": report.vertices, "fit_s": fit_seconds,
             "drape_s": draped["target_seconds"], "frames": draped["frames"],

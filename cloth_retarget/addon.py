@@ -1,12 +1,12 @@
-"""Registration: classes through ``register_classes_factory``, settings on the scene, the file
-handlers that keep a run safe (operators.py), the CLI command."""
+"""Registration: classes through ``register_classes_factory``, settings on the scene, the
+session's handlers that keep the user's file safe (blender/session.py), the CLI command."""
 
 from __future__ import annotations
 
 import bpy
 
 from . import cli, operators, panel, preview_ui, properties
-from .blender import preview
+from .blender import preview, session
 
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(
     (*operators.CLASSES, *panel.CLASSES, *preview_ui.CLASSES))
@@ -21,8 +21,8 @@ def register() -> None:
         bpy.utils.register_class(group)
     _register_classes()
     bpy.types.Scene.cloth_retarget = bpy.props.PointerProperty(type=_groups[-1])
-    operators.register_handlers()
-    preview.register_handlers()
+    session.register()
+    session.AFTER_RESTORE.append(preview.after_restore)
     _cli_handle = bpy.utils.register_cli_command(cli.PROG, cli.main)
 
 
@@ -31,8 +31,8 @@ def unregister() -> None:
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)
         _cli_handle = None
-    preview.unregister_handlers()  # turns the preview off first
-    operators.unregister_handlers()
+    session.unregister()  # turns the preview off and cancels what goes on first
+    session.AFTER_RESTORE.remove(preview.after_restore)
     del bpy.types.Scene.cloth_retarget
     _unregister_classes()
     for group in reversed(_groups):

@@ -3,41 +3,44 @@ Target Cloth.
 
 Bake and Retarget run frame by frame from a timer, with progress in the status bar and Esc to
 stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background mode.
-While one runs, the user's file stays safe: saving writes the scene as the user had it (the run's
-evaluation is suspended around the save), and an undo, or loading another file, first cancels
-the run cleanly. The buttons are greyed out while their inputs are missing or a run is going on.
+While one runs it is a participant of the session (blender/session.py), so the user's file stays
+safe: saving writes the scene as the user had it (the run's evaluation is suspended around the
+save), and an undo, or loading another file, first cancels the run cleanly. The buttons are
+greyed out while their inputs are missing or a run is going on.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
+import tempfile
 import threading
 import time
 
 import bpy
-from bpy.app.handlers import persistent
 
-from .blender import fitting, pipeline, worst_frames_store
-from .blender.pipeline import RetargetError, Task
+from .blender import bindings, fitting, runs, session, worst_frames_store
+from .blender.checks import check_job
+from .blender.errors import RetargetError, one_line
+from .blender.jobs import job_from_scene
+from .blender.reports import RunReport
+from .blender.stages import Task
 from .core.options import ROLE_NAMES
 
 #: Seconds of work per timer tick: keeps the UI responsive during a long bake.
 TICK_SECONDS = 0.1
 
-_running: list[_FrameByFrame] = []  # the modal runs in progress (at most one: see poll)
-
 
 def report_failure(operator: bpy.types.Operator, error: Exception) -> set[str]:
-    message = str(error) if isinstance(error, RetargetError) else f"{type(error).__name__}: {error}"
-    operator.report({"ERROR"}, message)
+    operator.report({"ERROR"}, one_line(error))
     return {"CANCELLED"}
 
 
 def run_going_on(cls) -> bool:
     """True (and the reason shown on the greyed-out button) while a run goes on."""
-    if _running:
+    if session.run_going_on():
         cls.poll_message_set("A Cloth Retarget run is going on: wait, or press Esc to stop it")
         return True
     return False
@@ -69,7 +72,7 @@ class CLOTHRETARGET_OT_bind(bpy.types.Operator):
     def execute(self, context: bpy.types.Context) -> set[str]:
         try:
             started = time.perf_counter()
-            stored = pipeline.bind(pipeline.job_from_scene(context.scene))
+            stored = bindings.bind(job_from_scene(context.scene))
         except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
             return report_failure(self, error)
         far = sum(stored.out_of_reach.values())
@@ -108,8 +111,8 @@ class CLOTHRETARGET_OT_fit(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class _FrameByFrame(bpy.types.Operator):
-    """Shared modal driver: subclasses say which pipeline stage to run and what to say after."""
+class _FrameByFrame(session.Participant, bpy.types.Operator):
+    """Shared modal driver: subclasses say which stage to run and what to say after."""
 
     bl_options = {"REGISTER", "UNDO"}
     _task: Task | None = None
@@ -123,7 +126,7 @@ class _FrameByFrame(bpy.types.Operator):
     def make_task(self, context: bpy.types.Context) -> Task:
         raise NotImplementedError
 
-    def done_message(self, report: pipeline.RunReport) -> str:
+    def done_message(self, report: RunReport) -> str:
         raise NotImplementedError
 
     def execute(self, context: bpy.types.Context) -> set[str]:
@@ -147,10 +150,10 @@ class _FrameByFrame(bpy.types.Operator):
         manager.progress_begin(0, self._task.progress.total)
         self._timer = manager.event_timer_add(0.01, window=context.window)
         manager.modal_handler_add(self)
-        _running.append(self)
+        session.track(self)
         return {"RUNNING_MODAL"}
 
-    def interrupt(self, why: str) -> None:
+    def cancel(self, why: str) -> None:
         """Cancel the run now, cleanly (before an undo or a file load changes the data under it)."""
         if self._task is not None and not self._interrupted:
             self._task.cancel()
@@ -184,8 +187,7 @@ class _FrameByFrame(bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def _stop(self, context: bpy.types.Context) -> None:
-        if self in _running:
-            _running.remove(self)
+        session.untrack(self)
         manager = context.window_manager
         if self._timer is not None:
             manager.event_timer_remove(self._timer)
@@ -194,7 +196,7 @@ class _FrameByFrame(bpy.types.Operator):
         if context.workspace is not None:
             context.workspace.status_text_set(None)
 
-    def _say_done(self, report: pipeline.RunReport) -> None:
+    def _say_done(self, report: RunReport) -> None:
         for warning in report.warnings:
             self.report({"WARNING"}, warning)
         self.report({"INFO"}, self.done_message(report))
@@ -213,9 +215,9 @@ class CLOTHRETARGET_OT_bake(_FrameByFrame):
     bl_label = "Bake Body-Oriented Cloth"
 
     def make_task(self, context: bpy.types.Context) -> Task:
-        return Task(pipeline.bake(pipeline.job_from_scene(context.scene)))
+        return Task(runs.bake(job_from_scene(context.scene)))
 
-    def done_message(self, report: pipeline.RunReport) -> str:
+    def done_message(self, report: RunReport) -> str:
         first, last = report.frames
         return f"Baked body-oriented cloth, frames {first}-{last}, in {report.seconds['total']:.1f} s"
 
@@ -227,25 +229,25 @@ class CLOTHRETARGET_OT_retarget(_FrameByFrame):
     bl_label = "Retarget"
 
     def make_task(self, context: bpy.types.Context) -> Task:
-        return Task(pipeline.retarget(pipeline.work_from_scene(context.scene)))
+        return Task(runs.retarget(job_from_scene(context.scene)))
 
-    def done_message(self, report: pipeline.RunReport | pipeline.CrowdReport) -> str:
+    def done_message(self, report: RunReport) -> str:
         return _retargeted(report)
 
-    def _say_done(self, report: pipeline.RunReport | pipeline.CrowdReport) -> None:
+    def _say_done(self, report: RunReport) -> None:
         worst_frames_store.remember(bpy.context.scene, report.as_dict())  # for the Worst Frames panel
         super()._say_done(report)
 
 
-def _retargeted(report: pipeline.RunReport | pipeline.CrowdReport) -> str:
-    targets = report.targets if isinstance(report, pipeline.CrowdReport) else [report]
-    inside = max(target.quality["penetration_rate"] for target in targets)
-    where = targets[0].output if len(targets) == 1 else f"{len(targets)} targets"
-    return (f"Retargeted {targets[0].frames[1] - targets[0].frames[0] + 1} frames to {where}: "
+def _retargeted(report: RunReport) -> str:
+    rows = report.rows
+    inside = max(row.quality["penetration_rate"] for row in rows)
+    where = rows[0].output if len(rows) == 1 else f"{len({row.target for row in rows})} targets"
+    return (f"Retargeted {rows[0].frames[1] - rows[0].frames[0] + 1} frames to {where}: "
             f"{100 * inside:.3f} % vertex-frames inside the body at most, {report.seconds['total']:.1f} s")
 
 
-class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
+class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operator):
     """Retarget in a headless Blender of its own, the frames shared among the Jobs setting's
     processes, while you go on working; the result plays here when it is done"""
 
@@ -268,27 +270,39 @@ class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
         return True
 
     def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
-        from . import cli
+        from . import cli_job
 
         try:
-            self._work = pipeline.work_from_scene(context.scene)
-            pipeline.check_crowd(pipeline.crowd_of(self._work), writes_output=True)
+            self._job = job_from_scene(context.scene)
+            check_job(self._job, writes_output=True)
         except RetargetError as error:
             return report_failure(self, error)
-        first = pipeline.crowd_of(self._work).first
-        self._report_path = os.path.splitext(first.output_path)[0] + ".json"
-        command = [bpy.app.binary_path, "-b", bpy.data.filepath, "-c", cli.PROG,
-                   *cli.flags_for(self._work, self._report_path)]
-        self._lines: list[str] = []
+        self._report_path = os.path.splitext(self._job.output(self._job.cells[0]))[0] + ".json"
+        self._folder = tempfile.mkdtemp(prefix="cloth_retarget_job_")  # the job as a file, for the run
+        job_file = os.path.join(self._folder, "job.toml")
+        cli_job.write_job_file(cli_job.spec_of_job(self._job, self._report_path), job_file)
+        command = [bpy.app.binary_path, "-b", bpy.data.filepath, "-c", cli_job.PROG, "--job", job_file,
+                   "--progress", "json"]
+        self._messages: list[dict] = []  # the run's JSON lines: progress, warnings, its error
         self._process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                          stdin=subprocess.DEVNULL)
-        threading.Thread(target=lambda: self._lines.extend(iter(self._process.stdout.readline, "")),
-                         daemon=True).start()
+        threading.Thread(target=self._read_messages, daemon=True).start()
         manager = context.window_manager
         self._timer = manager.event_timer_add(0.25, window=context.window)
         manager.modal_handler_add(self)
-        _running.append(self)
+        session.track(self)
         return {"RUNNING_MODAL"}
+
+    def _read_messages(self) -> None:
+        for line in iter(self._process.stdout.readline, ""):
+            if line.startswith("{"):  # Blender's own lines are not JSON
+                try:
+                    self._messages.append(json.loads(line))
+                except json.JSONDecodeError:
+                    pass
+
+    def _last(self, kind: str) -> dict | str | None:
+        return next((message[kind] for message in reversed(self._messages) if kind in message), None)
 
     def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
         if event.type == "ESC":
@@ -299,18 +313,18 @@ class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
             return {"CANCELLED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        progress = [line for line in self._lines if ": retarget " in line]
-        if progress:
-            context.workspace.status_text_set(f"Cloth Retarget in background: {progress[-1].split(': ', 1)[1].strip()}"
-                                              " (Esc to stop)")
+        progress = self._last("progress")
+        if progress is not None:
+            context.workspace.status_text_set(f"Cloth Retarget in background: {progress['stage']} {progress['unit']} "
+                                              f"{progress['done']}/{progress['total']} (Esc to stop)")
         if self._process.poll() is None:
             return {"RUNNING_MODAL"}
         self._stop(context)
         if self._process.returncode != 0:
-            errors = [line.split(": error: ", 1)[1].strip() for line in self._lines if ": error: " in line]
-            self.report({"ERROR"}, errors[-1] if errors else f"the headless run failed (exit {self._process.returncode})")
+            error = self._last("error")
+            self.report({"ERROR"}, error or f"the headless run failed (exit {self._process.returncode})")
             return {"CANCELLED"}
-        for notes in pipeline.play_results(pipeline.crowd_of(self._work)):
+        for notes in runs.play_results(self._job):
             for note in notes:
                 self.report({"WARNING"}, note)
         report = json.loads(open(self._report_path).read())
@@ -320,14 +334,11 @@ class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
         return {"FINISHED"}
 
     def _stop(self, context: bpy.types.Context) -> None:
-        if self in _running:
-            _running.remove(self)
+        session.untrack(self)
+        shutil.rmtree(self._folder, ignore_errors=True)
         context.window_manager.event_timer_remove(self._timer)
         if context.workspace is not None:
             context.workspace.status_text_set(None)
-
-    def interrupt(self, why: str) -> None:
-        """A background run reads the saved file and writes its own: nothing here to cancel."""
 
 
 class CLOTHRETARGET_OT_target_add(bpy.types.Operator):
@@ -375,51 +386,9 @@ class CLOTHRETARGET_OT_clear(bpy.types.Operator):
         return not run_going_on(cls)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
-        removed = pipeline.clear(pipeline.job_from_scene(context.scene))
+        removed = runs.clear(job_from_scene(context.scene))
         self.report({"INFO"}, "Removed " + ", ".join(removed) if removed else "Nothing to clear")
         return {"FINISHED"}
-
-
-# --- the user's file while a run goes on -----------------------------------------------------
-
-
-@persistent
-def _before_save(*_args) -> None:
-    pipeline.suspend_runs()
-
-
-@persistent
-def _after_save(*_args) -> None:
-    pipeline.resume_runs()  # had the save failed, the next frame of a run resumes it
-
-
-def _interrupter(why: str):
-    @persistent
-    def interrupt(*_args) -> None:
-        for operator in list(_running):
-            operator.interrupt(why)
-    return interrupt
-
-
-HANDLERS = {
-    "save_pre": _before_save,
-    "save_post": _after_save,
-    "undo_pre": _interrupter("undo"),
-    "redo_pre": _interrupter("redo"),
-    "load_pre": _interrupter("loading another file"),
-}
-
-
-def register_handlers() -> None:
-    for name, handler in HANDLERS.items():
-        getattr(bpy.app.handlers, name).append(handler)
-
-
-def unregister_handlers() -> None:
-    for name, handler in HANDLERS.items():
-        handlers = getattr(bpy.app.handlers, name)
-        if handler in handlers:
-            handlers.remove(handler)
 
 
 CLASSES = (CLOTHRETARGET_OT_bind, CLOTHRETARGET_OT_bake, CLOTHRETARGET_OT_retarget,

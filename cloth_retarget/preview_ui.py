@@ -11,7 +11,7 @@ from __future__ import annotations
 import bpy
 
 from .blender import preview, worst_frames_store
-from .blender.pipeline import RetargetError
+from .blender.errors import RetargetError
 from .core.vertex_quality import measure
 from .core.worst_frames import WORST_MEASURES
 from .operators import inputs_missing, report_failure, run_going_on

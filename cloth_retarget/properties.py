@@ -1,7 +1,9 @@
 """The settings, a PropertyGroup on the scene: saved in the .blend with everything else.
 
 The four objects come from ``core.options.ROLES`` and every option from ``core.options``'s
-definitions (label, description, default, range, unit): nothing here repeats them.
+definitions (label, description, default, range, unit): nothing here repeats them. Every
+setting's ``update`` tells the session (blender/session.py) that it changed: the live preview
+follows the settings so.
 """
 
 from __future__ import annotations
@@ -12,8 +14,12 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
+from .blender.session import settings_changed
 from .core.options import ROLES, OptionSpec, option_specs
 from .core.vertex_quality import MEASURES
+
+#: What every setting says when it changes.
+UPDATE = {"update": settings_changed}
 
 
 def _is_mesh(_self, obj: bpy.types.Object) -> bool:
@@ -22,7 +28,7 @@ def _is_mesh(_self, obj: bpy.types.Object) -> bool:
 
 def option_property(spec: OptionSpec):
     """The Blender property of one option, with the option's range as hard limits."""
-    common = {"name": spec.label, "description": spec.description}
+    common = {"name": spec.label, "description": spec.description, **UPDATE}
     if spec.kind is bool:
         return BoolProperty(default=spec.default, **common)
     if issubclass(spec.kind, Enum):
@@ -35,7 +41,7 @@ def option_property(spec: OptionSpec):
 
 
 def _mesh_pointer(name: str, description: str) -> PointerProperty:
-    return PointerProperty(name=name, description=description, type=bpy.types.Object, poll=_is_mesh)
+    return PointerProperty(name=name, description=description, type=bpy.types.Object, poll=_is_mesh, **UPDATE)
 
 
 def property_groups() -> tuple[type[bpy.types.PropertyGroup], ...]:
@@ -49,12 +55,12 @@ def property_groups() -> tuple[type[bpy.types.PropertyGroup], ...]:
     }})
     annotations = {role.name: _mesh_pointer(role.label, role.description) for role in ROLES}
     annotations.update(
-        frame_start=IntProperty(name="Start", description="First frame to retarget", default=1),
-        frame_end=IntProperty(name="End", description="Last frame to retarget (inclusive)", default=250),
-        rest_frame=IntProperty(name="Rest Frame", default=1,
+        frame_start=IntProperty(name="Start", description="First frame to retarget", default=1, **UPDATE),
+        frame_end=IntProperty(name="End", description="Last frame to retarget (inclusive)", default=250, **UPDATE),
+        rest_frame=IntProperty(name="Rest Frame", default=1, **UPDATE,
                                description="Frame where both cloths are in their corresponding, wrinkle-free shape"),
         pin_group=StringProperty(
-            name="Pin Group", default="",
+            name="Pin Group", default="", **UPDATE,
             description="Vertex group of the source cloth whose vertices stay where the binding puts them "
             "(e.g. the waistband pinned in the simulation)"),
         output_path=StringProperty(
@@ -75,10 +81,10 @@ def preview_properties() -> dict:
     """The live preview's measure and each measure's full colour scale (core/vertex_quality.py)."""
     properties = {"preview_measure": EnumProperty(
         name="Measure", description="What the previewed cloth's colours show",
-        items=[(item.name, item.label, item.description) for item in MEASURES], default=MEASURES[0].name)}
+        items=[(item.name, item.label, item.description) for item in MEASURES], default=MEASURES[0].name, **UPDATE)}
     for item in MEASURES:
         unit = {"subtype": "DISTANCE", "unit": "LENGTH"} if item.unit == "m" else {"subtype": "PERCENTAGE"}
         properties[item.setting] = FloatProperty(
             name="Scale", description=f"{item.label} at the end of the colour scale", default=item.scale,
-            min=1e-4, soft_max=0.5 if item.unit == "m" else 50.0, precision=3, **unit)
+            min=1e-4, soft_max=0.5 if item.unit == "m" else 50.0, precision=3, **unit, **UPDATE)
     return properties

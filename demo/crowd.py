@@ -1,6 +1,6 @@
 """The demo's crowd: the source's simulated skirt retargeted, in one run, to eight MakeHuman
 characters of other heights and builds (made from the CC0 macro targets), each frame evaluated
-once for all of them (``pipeline.Crowd``; the source's side is shared too without the drape).
+once for all of them (one job of many targets; the source's side is shared too without the drape).
 
 No target is simulated (nothing to compare with but the source itself): the table gives each
 target's penetration, stretch and jitter against the source's, and the run's cost per
@@ -14,23 +14,24 @@ from pathlib import Path
 
 import bpy
 
-from cloth_retarget.blender import pipeline
+from cloth_retarget.blender import runs
+from cloth_retarget.blender.jobs import Garment, Job, Target
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.options import BindOptions, RetargetOptions
 from demo import preview
 
 CROWD = ("Tall Woman", "Petite Woman", "Heavy Woman", "Old Woman", "Teen", "Boy", "Slim Man", "Strong Man")
 
 
-def jobs_for(scene: bpy.types.Scene, facts: dict, names: tuple[str, ...], frames: tuple[int, int],
-             folder: Path) -> list[pipeline.Job]:
-    source = facts["characters"][facts["source"]]
-    return [pipeline.Job(
-        scene=scene, objects={"source_body": bpy.data.objects[source["body"]],
-                              "source_cloth": bpy.data.objects[source["skirt"]],
-                              "target_body": bpy.data.objects[facts["characters"][name]["body"]],
-                              "target_cloth": bpy.data.objects[facts["characters"][name]["skirt"]]},
-        frame_start=frames[0], frame_end=frames[1], rest_frame=frames[0], bind_options=BindOptions(),
-        options=RetargetOptions(), pin_group="", output_path=str(folder / f"{name}.pc2")) for name in names]
+def job_for(scene: bpy.types.Scene, facts: dict, names: tuple[str, ...], frames: tuple[int, int],
+            folder: Path) -> Job:
+    """The source's skirt on the characters ``names``: one job, a target each."""
+    source, characters = facts["characters"][facts["source"]], facts["characters"]
+    targets = tuple(Target(bpy.data.objects[characters[name]["body"]], (bpy.data.objects[characters[name]["skirt"]],),
+                           (str(folder / f"{name}.pc2"),), RetargetOptions()) for name in names)
+    return Job(scene=scene, source_body=bpy.data.objects[source["body"]],
+               garments=(Garment(bpy.data.objects[source["skirt"]]),), targets=targets,
+               frame_start=frames[0], frame_end=frames[1], rest_frame=frames[0], bind_options=BindOptions())
 
 
 def run_crowd(scene: bpy.types.Scene, facts: dict, out: Path, preview_frames: list[int], tile: tuple[int, int],
@@ -41,14 +42,13 @@ def run_crowd(scene: bpy.types.Scene, facts: dict, out: Path, preview_frames: li
     frames = (facts["frame_start"], facts["frame_end"])
     folder = out / "pc2_crowd"
     folder.mkdir()
-    jobs = jobs_for(scene, facts, names, frames, folder)
     started = time.perf_counter()
-    crowd = pipeline.Task(pipeline.retarget(pipeline.Crowd(tuple(jobs)), rebind=True)).run()
+    crowd = Task(runs.retarget(job_for(scene, facts, names, frames, folder), rebind=True)).run()
     crowd_seconds = time.perf_counter() - started
-    alone_job = jobs_for(scene, facts, names[:1], frames, out / "alone")[0]
+    alone_job = job_for(scene, facts, names[:1], frames, out / "alone")
     (out / "alone").mkdir()
     started = time.perf_counter()
-    pipeline.Task(pipeline.retarget(alone_job, rebind=True)).run()
+    Task(runs.retarget(alone_job, rebind=True)).run()
     alone_seconds = time.perf_counter() - started
     count = frames[1] - frames[0] + 1
     progress(f"demo: the crowd of {len(names)}: {1000 * crowd_seconds / count / len(names):.1f} ms per target-frame, "
@@ -67,9 +67,8 @@ def run_crowd(scene: bpy.types.Scene, facts: dict, out: Path, preview_frames: li
                           "characters in one run")
     source_height = characters[facts["source"]]["height"]
     return {
-        "targets": {name: {"height_ratio": characters[name]["height"] / source_height,
-                           "quality": report.quality, "seconds": report.seconds}
-                    for name, report in zip(names, crowd.targets)},
+        "targets": {name: {"height_ratio": characters[name]["height"] / source_height, "quality": row.quality}
+                    for name, row in zip(names, crowd.rows)},
         "frames": list(frames), "seconds": crowd_seconds, "alone_seconds": alone_seconds,
         "target_frame_ms": 1000 * crowd_seconds / count / len(names), "alone_frame_ms": 1000 * alone_seconds / count,
     }

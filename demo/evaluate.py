@@ -1,6 +1,6 @@
 """Measures every method the demo compares, with the same code and on the same frames.
 
-Our default runs through the product's own path (``pipeline.retarget``: PC2 written, Mesh Cache
+Our default runs through the product's own path (``runs.retarget``: PC2 written, Mesh Cache
 modifier left on the target cloth, body-oriented shape-key caches baked), timed as a user would
 see it. Then one pass over the frames evaluates the scene once per frame and, on the same
 evaluated meshes and the same BVH tree, runs the core's retargeter with each variant's options
@@ -22,10 +22,13 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from cloth_retarget.blender import pipeline
+from cloth_retarget.blender import bindings, runs
+from cloth_retarget.blender.inputs import CellInputs, Inputs
+from cloth_retarget.blender.jobs import Job, single_job
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.mesh_io import MeshSample
 from cloth_retarget.core.mesh import to_world
-from cloth_retarget.core.options import BindOptions, DetailMode, RetargetOptions
+from cloth_retarget.core.options import DetailMode, RetargetOptions
 from cloth_retarget.core.pc2 import read_pc2
 from cloth_retarget.core.quality import QualityAccumulator, body_height, per_frame
 
@@ -39,7 +42,7 @@ DEFAULT = RetargetOptions()
 @dataclass(frozen=True)
 class Method:
     """One way of getting the target cloth: ``kind`` is product (our default through the add-on's
-    pipeline), variant (the core with other options), naive, body_oriented or resim."""
+    path), variant (the core with other options), naive, body_oriented or resim."""
 
     name: str
     kind: str
@@ -94,7 +97,7 @@ class MethodResult:
 @dataclass
 class TargetResult:
     methods: dict[str, MethodResult]
-    product_seconds_per_frame: float  #: our default through pipeline.retarget, everything included
+    product_seconds_per_frame: float  #: our default through runs.retarget, everything included
     evaluation_seconds_per_frame: float  #: evaluating and reading the scene, BVH tree included
     resimulation_seconds_per_frame: float
     bind: dict  #: what the binding says of itself (corresponding faces, out of reach, warnings)
@@ -103,12 +106,9 @@ class TargetResult:
 
 
 def job_for(scene: bpy.types.Scene, names: dict[str, str], frames: tuple[int, int], rest: int,
-            options: RetargetOptions, output: Path) -> pipeline.Job:
-    return pipeline.Job(
-        scene=scene, objects={role: bpy.data.objects[name] for role, name in names.items()},
-        frame_start=frames[0], frame_end=frames[1], rest_frame=rest, bind_options=BindOptions(),
-        options=options, pin_group="", output_path=str(output),
-    )
+            options: RetargetOptions, output: Path) -> Job:
+    return single_job(scene, {role: bpy.data.objects[name] for role, name in names.items()}, frames, rest, str(output),
+                      options)
 
 
 def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: str | None,
@@ -117,10 +117,10 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
                     ) -> TargetResult:
     """Run and measure ``methods`` for one target; our default's PC2 is left playing."""
     job = job_for(scene, names, frames, rest, DEFAULT, output)
-    stored = pipeline.bind(job)
+    stored = bindings.bind(job)
     bind = {"corresponding_faces": stored.corresponding_faces, "out_of_reach": stored.out_of_reach,
             "warnings": list(stored.warnings)}
-    report = pipeline.Task(pipeline.retarget(job, bake_caches=True)).run()
+    report = Task(runs.retarget(job, bake_caches=True)).run()
     count = len(job.frames)
     product = (report.seconds["total"] - report.seconds.get("setup", 0.0)
                - report.seconds.get("shape_keys", 0.0) - report.seconds.get("finish", 0.0)) / count
@@ -142,7 +142,7 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
                         bounds)
 
 
-def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resim_name: str | None,
+def measure(job: Job, methods: list[Method], product_output: Path, resim_name: str | None,
             regions: dict | None = None) -> tuple[dict, float, dict[str, float]]:
     """One pass over the frames: every method's cloth, computed and measured the same way.
 
@@ -155,27 +155,27 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
     regions = regions or {}
     product_samples = read_pc2(product_output)[0]
     resim = bpy.data.objects[resim_name] if resim_name else None
-    extra = {"resim": resim} if resim is not None else {}
-    undraped = replace(job, options=replace(job.options, drape=False))  # the variants' rest shapes
-    with pipeline.Inputs(undraped, writes_output=False, extra=extra) as inputs:
-        topology, rest = inputs.topology, inputs.rest
+    extra = [resim] if resim is not None else []
+    undraped = job.with_options(replace(job.options(job.cells[0]), drape=False))  # the variants' rest shapes
+    with Inputs(undraped, writes_output=False, extra=extra) as inputs:
+        (cell,) = inputs.cells
+        rest = {role: mesh.sample for role, mesh in cell.meshes.items()}
         masks = {name: pick(rest["source_cloth"].world, rest["source_body"].world) for name, pick in regions.items()}
-        stored = pipeline.make_binding(inputs)  # undraped, whatever our default does
-        variants = {m.name: pipeline.make_retargeter(inputs, stored, m.options)
-                    for m in methods if m.kind == "variant"}
-        base = pipeline.make_retargeter(inputs, stored, PAPER)  # unsmoothed body-oriented cloth
-        ours = pipeline.make_retargeter(inputs, stored, replace(DEFAULT, drape=False))  # its transfer, for the bounds
+        (stored,) = bindings.make_bindings(inputs)  # undraped, whatever our default does
+        variants = {m.name: runs.make_retargeter(cell, stored, m.options) for m in methods if m.kind == "variant"}
+        base = runs.make_retargeter(cell, stored, PAPER)  # unsmoothed body-oriented cloth
+        ours = runs.make_retargeter(cell, stored, replace(DEFAULT, drape=False))  # its transfer, for the bounds
         transfer: dict[str, list[np.ndarray]] = {"body_oriented_target": [], "details": [], "resim": []}
-        measures = {m.name: _Measures(inputs, masks) for m in methods
+        measures = {m.name: _Measures(cell, masks) for m in methods
                     if m.kind not in ("drape", "resim") or (m.kind == "resim" and resim is not None)}
         compute = {name: 0.0 for name in measures}
         evaluation_seconds = 0.0
         for index, frame in enumerate(job.frames):
             clock = time.perf_counter()
             meshes = inputs.read_frame(frame)
-            source_body, source_cloth, target_body = meshes.source_body, meshes.source_cloth, meshes.target_body
-            surface = inputs.body_surface(meshes)
-            reference = (MeshSample.read(inputs.evaluation.object("resim"), meshes.depsgraph).world
+            source_body, source_cloth, target_body = meshes.source_body, meshes.source_cloths[0], meshes.targets[0].body
+            surface = inputs.body_surface(meshes, 0)
+            reference = (MeshSample.read(inputs.evaluated(resim), meshes.depsgraph).world
                          if resim is not None else None)
             evaluation_seconds += time.perf_counter() - clock
             clock = time.perf_counter()
@@ -190,7 +190,8 @@ def measure(job: pipeline.Job, methods: list[Method], product_output: Path, resi
                 clock = time.perf_counter()
                 clothes[name] = retargeter.frame(source_body, source_cloth, surface).cloth
                 compute[name] += time.perf_counter() - clock
-            clothes["ours (default)"] = to_world(product_samples[index].astype(np.float64), meshes.target_cloth_matrix)
+            clothes["ours (default)"] = to_world(product_samples[index].astype(np.float64),
+                                                 meshes.targets[0].cloth_matrices[0])
             if reference is not None:
                 clothes["re-simulation"] = reference
                 # the paper's body-oriented cloths are the unsmoothed ones: smoothed, not computed again
@@ -214,10 +215,10 @@ class _Measures:
     """One method's measures, frame by frame: METHOD.md's (against the cloths' own rest lengths),
     the distance to the re-simulation, over the garment and each region."""
 
-    def __init__(self, inputs: pipeline.Inputs, masks: dict[str, np.ndarray]):
-        rest = {**inputs.rest, **inputs.undraped}
+    def __init__(self, cell: CellInputs, masks: dict[str, np.ndarray]):
+        rest = {role: mesh.sample for role, mesh in cell.meshes.items()}  # as read, not as draped
         self.accumulator = QualityAccumulator(
-            inputs.topology["source_cloth"].edges, rest["target_cloth"].world, rest["source_cloth"].world,
+            cell.meshes["source_cloth"].topology.edges, rest["target_cloth"].world, rest["source_cloth"].world,
             body_height(rest["target_body"].world), body_height(rest["source_body"].world))
         self.masks = masks
         self.distance = 0.0
@@ -245,22 +246,22 @@ class _Measures:
                 {name: value / frames if self.referenced else nan for name, value in self.regions.items()})
 
 
-def _measure_drape(job: pipeline.Job, options: RetargetOptions, resim, masks: dict[str, np.ndarray]) -> tuple:
+def _measure_drape(job: Job, options: RetargetOptions, resim, masks: dict[str, np.ndarray]) -> tuple:
     """Our default with the drape the other way: its own rest shapes, binding and pass."""
-    drape_job = replace(job, options=options)
-    with pipeline.Inputs(drape_job, writes_output=False, extra={"resim": resim} if resim is not None else {}) as inputs:
-        retargeter = pipeline.make_retargeter(inputs, pipeline.make_binding(inputs), options)
-        measures = _Measures(inputs, masks)
+    with Inputs(job.with_options(options), writes_output=False, extra=[resim] if resim is not None else []) as inputs:
+        (cell,) = inputs.cells
+        retargeter = runs.make_retargeter(cell, bindings.make_bindings(inputs)[0], options)
+        measures = _Measures(cell, masks)
         seconds = 0.0
         for frame in job.frames:
             meshes = inputs.read_frame(frame)
-            surface = inputs.body_surface(meshes)
-            reference = (MeshSample.read(inputs.evaluation.object("resim"), meshes.depsgraph).world
+            surface = inputs.body_surface(meshes, 0)
+            reference = (MeshSample.read(inputs.evaluated(resim), meshes.depsgraph).world
                          if resim is not None else None)
             clock = time.perf_counter()
-            result = retargeter.frame(meshes.source_body, meshes.source_cloth, surface)
+            result = retargeter.frame(meshes.source_body, meshes.source_cloths[0], surface)
             seconds += time.perf_counter() - clock
-            measures.add(frame, result.cloth, surface, result.body_oriented_target, meshes.source_cloth,
+            measures.add(frame, result.cloth, surface, result.body_oriented_target, meshes.source_cloths[0],
                          result.body_oriented_source, reference)
     return measures.result(seconds / len(job.frames))
 

@@ -51,8 +51,8 @@ def test_a_retarget_writes_pc2_report_and_blend(scene_file, tmp_path):
     report = json.loads((tmp_path / "report.json").read_text())
     for measure in ("penetration_rate", "worst_depth", "detail_ratio", "stretch", "source_stretch",
                     "jitter", "source_jitter"):
-        assert isinstance(report["quality"][measure], float), measure
-    assert report["quality"]["penetration_rate"] == 0.0
+        assert isinstance(report["rows"][0]["quality"][measure], float), measure
+    assert report["rows"][0]["quality"]["penetration_rate"] == 0.0
     assert {"evaluate", "body_oriented", "body_collision", "total"} <= set(report["seconds"])
     # the saved scene plays the PC2 on the target cloth through its Mesh Cache modifier
     bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "result.blend"))
@@ -111,7 +111,7 @@ def test_every_option_flag_reaches_the_retarget(scene_file, tmp_path):
                    "--strain-passes", "3", "--no-scale-details", "--self-collision", "--offset", "0.006",
                    "--detail-mode", "local")
     assert done.returncode == 0, done.stderr
-    options = json.loads((tmp_path / "report.json").read_text())["options"]
+    options = json.loads((tmp_path / "report.json").read_text())["rows"][0]["options"]
     assert options["collision_offset"] == pytest.approx(0.006)  # a float property: single precision
     assert options == {**options, "body_oriented_smoothing": 7, "smoothing_passes": 2, "strain_passes": 3,
                        "scale_details": False, "self_collision": True, "detail_mode": "LOCAL"}
@@ -165,8 +165,8 @@ def test_frames_shared_among_processes_give_the_same_result_bit_for_bit(long_sce
     (serial, serial_report), (shared, shared_report) = results[1], results[2]
     assert shared_report["processes"] == 2 and serial_report["processes"] == 1
     assert shared == serial
-    assert shared_report["quality"] == serial_report["quality"], "the very same measures"
-    assert shared_report["per_frame"] == serial_report["per_frame"]
+    assert shared_report["rows"][0]["quality"] == serial_report["rows"][0]["quality"], "the very same measures"
+    assert shared_report["rows"][0]["per_frame"] == serial_report["rows"][0]["per_frame"]
     caches = {}
     for jobs in (1, 2):  # and the same body-oriented shape-key caches
         bpy.ops.wm.open_mainfile(filepath=str(tmp_path / f"jobs{jobs}" / "result.blend"))

@@ -52,7 +52,7 @@ def alone(crowd_file, tmp_path_factory):
                        "--target-cloth", cloth, "--frames", *LONG, "--rest-frame", LONG[0], "--output",
                        out / "cloth.pc2", "--report", out / "report.json", "--jobs", 1)
         assert done.returncode == 0, done.stderr
-        cloths[cloth] = ((out / "cloth.pc2").read_bytes(), json.loads((out / "report.json").read_text()))
+        cloths[cloth] = ((out / "cloth.pc2").read_bytes(), json.loads((out / "report.json").read_text())["rows"][0])
     return cloths
 
 
@@ -61,8 +61,8 @@ def test_a_crowd_gives_each_target_what_it_would_get_alone(crowd_file, alone, tm
     done = command(scene, *crowd_flags(pairs, tmp_path), "--jobs", 1)
     assert done.returncode == 0, done.stderr
     report = json.loads((tmp_path / "report.json").read_text())
-    assert [row["objects"]["target_cloth"] for row in report["targets"]] == [cloth for _, cloth in pairs]
-    for row in report["targets"]:
+    assert [row["objects"]["target_cloth"] for row in report["rows"]] == [cloth for _, cloth in pairs]
+    for row in report["rows"]:
         cloth = row["objects"]["target_cloth"]
         assert Path(row["output"]) == tmp_path / f"{cloth}.pc2"
         assert (tmp_path / f"{cloth}.pc2").read_bytes() == alone[cloth][0], cloth
@@ -102,7 +102,7 @@ def test_the_join_refuses_a_missing_or_short_chunk(crowd_file, tmp_path):
     for task in plan["tasks"]:
         assert subprocess.run(task["command"], cwd=plan["cwd"], capture_output=True, timeout=600).returncode == 0
     folder = Path(plan["folder"])
-    pc2 = sorted(folder.glob("target1.*.pc2"))[0]
+    pc2 = sorted(folder.glob("cell1.*.pc2"))[0]
     pc2.write_bytes(pc2.read_bytes()[:-12])  # one point short
     joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
     errors = [line for line in joined.stderr.splitlines() if "cloth_retarget" in line]
@@ -123,7 +123,7 @@ def test_a_job_file_with_options_per_target(crowd_file, tmp_path):
     (tmp_path / "out").mkdir()
     done = command(scene, "--job", job)
     assert done.returncode == 0, done.stderr
-    rows = json.loads((tmp_path / "crowd.json").read_text())["targets"]
+    rows = json.loads((tmp_path / "crowd.json").read_text())["rows"]
     assert [row["options"]["strain_passes"] for row in rows] == [7] * len(pairs)
     assert [round(row["options"]["collision_offset"], 6) for row in rows] == [0.004] * (len(pairs) - 1) + [0.006]
     for _, cloth in pairs:

@@ -8,8 +8,11 @@ import numpy as np
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import binding_store, drape, pipeline
+from cloth_retarget.blender import binding_store, bindings, drape, runs
+from cloth_retarget.blender.inputs import Inputs
+from cloth_retarget.blender.jobs import Target, job_from_scene
 from cloth_retarget.blender.mesh_io import read_topology
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.options import RetargetOptions
 
 
@@ -93,28 +96,31 @@ def test_a_cloth_without_a_cloth_modifier_drapes_with_the_options(objects):
 
 def test_a_retarget_with_the_drape_binds_the_settled_shapes_and_reports_it(objects, tmp_path):
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=15)
-    job = pipeline.job_from_scene(bpy.context.scene)
+    job = job_from_scene(bpy.context.scene)
     before = everything()
-    with pipeline.Inputs(job, writes_output=False) as inputs:
-        settled = {role: inputs.rest[role].world.copy() for role in ("source_cloth", "target_cloth")}
-        undraped = {role: sample.world for role, sample in inputs.undraped.items()}
+    with Inputs(job, writes_output=False) as inputs:
+        (cell,) = inputs.cells
+        shapes = {"source_cloth": cell.source_shapes, "target_cloth": cell.target_shapes}
+        settled = {role: shape.draped.world for role, shape in shapes.items()}
+        undraped = {role: shape.read.world for role, shape in shapes.items()}
     assert everything() == before
     assert np.abs(undraped["target_cloth"] - positions(objects["target_cloth"])).max() < 1e-6
     assert np.abs(settled["source_cloth"] - undraped["source_cloth"]).max() > 1e-4, "the source settled"
-    report = pipeline.Task(pipeline.retarget(job)).run()
-    assert report.drape["frames"] == 15 and report.drape["settings"] == "source cloth's"
-    assert report.drape["pin_group"] == "pin"
-    assert report.quality["penetration_rate"] == 0.0
+    report = Task(runs.retarget(job)).run()
+    assert report.rows[0].drape["frames"] == 15 and report.rows[0].drape["settings"] == "source cloth's"
+    assert report.rows[0].drape["pin_group"] == "pin"
+    assert report.rows[0].quality["penetration_rate"] == 0.0
     assert everything()[2:] == before[2:]
 
 
 def test_a_cloth_that_nothing_holds_is_not_draped_and_that_is_said(objects, tmp_path):
     objects["source_cloth"].modifiers["Cloth"].settings.vertex_group_mass = ""
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=3)
-    with pipeline.Inputs(pipeline.job_from_scene(bpy.context.scene), writes_output=False) as inputs:
-        assert any(warning.startswith("not draped: nothing holds source cloth 'Skirt'") for warning in inputs.warnings)
-        assert inputs.drape == {"skipped": "nothing pinned"} and not inputs.undraped
-        assert np.abs(inputs.rest["target_cloth"].world - positions(objects["target_cloth"])).max() < 1e-6
+    with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
+        (cell,) = inputs.cells
+        assert any(warning.startswith("not draped: nothing holds source cloth 'Skirt'") for warning in cell.warnings)
+        assert cell.drape == {"skipped": "nothing pinned"} and not cell.draped
+        assert np.abs(cell.target_shapes.bound.world - positions(objects["target_cloth"])).max() < 1e-6
 
 
 @pytest.mark.skipif(bpy.app.version < (4, 3), reason="Blender 4.2's cloth ignores the rest shape key the drape "
@@ -129,8 +135,8 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
     settings.mass = 1.0
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=80, pin_group="pin",
                             drape_stiffness=2.0, drape_mass=1.0)  # the same, once the modifier is gone
-    with pipeline.Inputs(pipeline.job_from_scene(scene), writes_output=False) as inputs:
-        source_settled = inputs.rest["source_cloth"].world.copy()
+    with Inputs(job_from_scene(scene), writes_output=False) as inputs:
+        source_settled = inputs.cells[0].source_shapes.bound.world
     # the source cloth, captured: its rest frame the settled shape, then the simulation's motion
     frames = []
     for frame in range(*blender_scene.FRAMES):
@@ -142,14 +148,15 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
     objects["source_cloth"].modifiers.remove(objects["source_cloth"].modifiers["Cloth"])
     blender_scene.play_from_pc2(objects["source_cloth"], frames.astype(np.float32), str(tmp_path / "captured.pc2"))
     scene.frame_set(1)
-    job = pipeline.job_from_scene(scene)
-    with pipeline.Inputs(job, writes_output=False) as inputs:
-        draped_target = inputs.rest["target_cloth"].world.copy()
-        assert inputs.drape["pin_group"] == "pin" and not inputs.warnings
-    pipeline.Task(pipeline.retarget(job)).run()
+    job = job_from_scene(scene)
+    with Inputs(job, writes_output=False) as inputs:
+        (cell,) = inputs.cells
+        draped_target = cell.target_shapes.bound.world
+        assert cell.drape["pin_group"] == "pin" and not cell.warnings
+    Task(runs.retarget(job)).run()
     from cloth_retarget.core.pc2 import read_pc2
 
-    first = read_pc2(job.output_path)[0][0].astype(np.float64)
+    first = read_pc2(job.output(job.cells[0]))[0][0].astype(np.float64)
     target = positions(objects["target_cloth"])
     assert np.abs(draped_target - target).max() > 2e-3, "the drape moved the target"
     assert np.linalg.norm(first - draped_target, axis=1).mean() < 1e-3
@@ -158,17 +165,17 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
 
 def test_a_binding_of_draped_shapes_is_never_taken_for_one_of_the_cloths_own(objects, tmp_path):
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False)
-    own = pipeline.bind(pipeline.job_from_scene(bpy.context.scene))
+    own = bindings.bind(job_from_scene(bpy.context.scene))
     assert not own.draped
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=5)
-    with pipeline.Inputs(pipeline.job_from_scene(bpy.context.scene), writes_output=False) as inputs:
-        (draped,), is_new = pipeline.bindings_for(inputs, rebind=False)
+    with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
+        (draped,), is_new = bindings.bindings_for(inputs, rebind=False)
     assert is_new and draped.draped  # bound anew, to the settled shapes
     assert not np.array_equal(draped.target_rest_distance, own.target_rest_distance)
     binding_store.save(bpy.context.scene, draped)
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False)
-    with pipeline.Inputs(pipeline.job_from_scene(bpy.context.scene), writes_output=False) as inputs:
-        (again,), is_new = pipeline.bindings_for(inputs, rebind=False)
+    with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
+        (again,), is_new = bindings.bindings_for(inputs, rebind=False)
     assert is_new and not again.draped
     assert np.array_equal(again.target_rest_distance, own.target_rest_distance)
 
@@ -179,22 +186,25 @@ def test_a_crowd_with_the_drape_gives_each_target_what_it_gets_alone(objects, tm
 
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=5, pin_group="pin",
                             drape_hanging=0.0)
-    job = pipeline.job_from_scene(bpy.context.scene)
+    job = job_from_scene(bpy.context.scene)
     copies = {}
-    for role in ("target_body", "target_cloth"):
-        copies[role] = job.objects[role].copy()
-        copies[role].data = job.objects[role].data.copy()
-        bpy.context.scene.collection.objects.link(copies[role])
+    for role, obj in job.objects(job.cells[0]).items():
+        if role.startswith("target"):
+            copies[role] = obj.copy()
+            copies[role].data = obj.data.copy()
+            bpy.context.scene.collection.objects.link(copies[role])
     cloth = positions(copies["target_cloth"])  # its hem flared: it hangs there, so less of its drape is taken
     low = cloth[:, 2] < np.median(cloth[:, 2])
     cloth[low, :2] *= 1.8
     copies["target_cloth"].data.vertices.foreach_set("co", cloth.ravel())
-    other = replace(job, objects={**job.objects, **copies}, output_path=str(tmp_path / "other.pc2"))
-    crowd = pipeline.Task(pipeline.retarget(pipeline.Crowd((job, other)), rebind=True)).run()
-    together = [read_pc2(run.output_path)[0] for run in (job, other)]
-    assert all(row.drape["source_moved_max"] > 0 for row in crowd.targets)
-    for run, crowded in zip((job, other), together):
-        pipeline.Task(pipeline.retarget(run, rebind=True)).run()
-        assert np.array_equal(read_pc2(run.output_path)[0], crowded), run.output_path
-    fractions = [row.drape["fraction_mean"] for row in crowd.targets]
+    both = replace(job, targets=(*job.targets, Target(copies["target_body"], (copies["target_cloth"],),
+                                                      (str(tmp_path / "other.pc2"),), job.targets[0].options)))
+    crowd = Task(runs.retarget(both, rebind=True)).run()
+    alone = [both.of_target(index) for index in range(2)]
+    together = [read_pc2(run.output(run.cells[0]))[0] for run in alone]
+    assert all(row.drape["source_moved_max"] > 0 for row in crowd.rows)
+    for run, crowded in zip(alone, together):
+        Task(runs.retarget(run, rebind=True)).run()
+        assert np.array_equal(read_pc2(run.output(run.cells[0]))[0], crowded), run.output(run.cells[0])
+    fractions = [row.drape["fraction_mean"] for row in crowd.rows]
     assert fractions[1] < fractions[0] - 0.05, fractions

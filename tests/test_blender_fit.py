@@ -8,8 +8,8 @@ import pytest
 
 import blender_scene
 from cloth_retarget.blender import fitting
-from cloth_retarget.blender import pipeline
-from cloth_retarget.blender.pipeline import RetargetError
+from cloth_retarget.blender.checks import group_weights
+from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.core.mesh import edge_lengths, unique_edges
 
 #: The test scene's target capsule: radius and height (blender_scene.build).
@@ -77,7 +77,7 @@ def test_the_fitted_cloth_is_outside_the_target_body_graded_as_the_body_is(objec
     scene.frame_set(1)
     assert strain <= 2 * np.mean(own)
     # the pinned ring is on the body where the source's is: at the hips, the same share of the height up
-    pinned = pipeline.group_weights(source, "pin", len(fitted)) > 0.5
+    pinned = group_weights(source, "pin", len(fitted)) > 0.5
     assert np.allclose(fitted[pinned, 2] / CHILD_HEIGHT, world(source)[pinned, 2] / 1.6, atol=0.01)
 
 

@@ -25,9 +25,9 @@ def test_fit_makes_the_target_cloth_named_and_retargets_onto_it(scene_file, tmp_
     assert done.returncode == 0, done.stderr
     assert "fitted 'Fitted Skirt' (192 vertices, bones)" in done.stdout
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["fit"][0]["object"] == "Fitted Skirt" and report["objects"]["target_cloth"] == "Fitted Skirt"
+    assert report["fit"][0]["object"] == "Fitted Skirt" and report["rows"][0]["objects"]["target_cloth"] == "Fitted Skirt"
     assert report["fit"][0]["min_distance"] > 0 and report["fit"][0]["pinned"] == 24
-    assert report["quality"]["penetration_rate"] == 0.0
+    assert report["rows"][0]["quality"]["penetration_rate"] == 0.0
     assert read_pc2(tmp_path / "skirt.pc2")[0].shape == (12, 192, 3)
     bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "result.blend"))
     fitted = bpy.data.objects["Fitted Skirt"]
@@ -48,10 +48,10 @@ def test_drape_settles_both_cloths_first_and_says_so(scene_file, tmp_path):
                    **{"target-cloth": "Fitted Skirt"})
     assert done.returncode == 0, done.stderr
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["options"]["drape"] is True and report["options"]["drape_frames"] == 5
-    assert report["drape"]["frames"] == 5 and report["drape"]["settings"] == "source cloth's"
-    assert report["drape"]["source_moved_max"] > 0
-    assert report["quality"]["penetration_rate"] == 0.0
+    assert report["rows"][0]["options"]["drape"] is True and report["rows"][0]["options"]["drape_frames"] == 5
+    assert report["rows"][0]["drape"]["frames"] == 5 and report["rows"][0]["drape"]["settings"] == "source cloth's"
+    assert report["rows"][0]["drape"]["source_moved_max"] > 0
+    assert report["rows"][0]["quality"]["penetration_rate"] == 0.0
 
 
 def test_fit_and_drape_in_several_processes_give_the_same_result_bit_for_bit(long_scene_file, tmp_path):

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import mesh_cache, pipeline
+from cloth_retarget.blender import mesh_cache, runs
+from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.pc2 import read_pc2
 
 
@@ -43,7 +45,7 @@ def cage_positions(obj, frame):
 
 
 def test_a_cloth_smoothed_after_its_simulation_is_retargeted_as_its_cage(smoothed, tmp_path):
-    report = pipeline.Task(pipeline.retarget(pipeline.job_from_scene(bpy.context.scene))).run()
+    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
     source, target = smoothed["source_cloth"], smoothed["target_cloth"]
     samples = read_pc2(tmp_path / "skirt.pc2")[0]
     assert samples.shape[1] == len(source.data.vertices) == len(target.data.vertices)

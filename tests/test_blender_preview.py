@@ -12,7 +12,10 @@ from mathutils.bvhtree import BVHTree
 import blender_scene
 from blender_scene import FRAMES
 from cloth_retarget import cli
-from cloth_retarget.blender import pipeline, preview, worst_frames_store
+from cloth_retarget.blender import bindings, preview, preview_display, runs, session, worst_frames_store
+from cloth_retarget.blender.errors import RetargetError
+from cloth_retarget.blender.inputs import Inputs
+from cloth_retarget.blender.jobs import job_from_scene
 from cloth_retarget.blender.mesh_io import MeshSample, read_topology
 from cloth_retarget.core.body_oriented import body_oriented_cloth
 from cloth_retarget.core.vertex_quality import colours
@@ -82,16 +85,16 @@ def expected_frames(frames, **options) -> dict[int, np.ndarray]:
     preview's depsgraph reads); ``options`` set first."""
     for name, value in options.items():
         setattr(bpy.context.scene.cloth_retarget, name, value)
-    job = pipeline.job_from_scene(bpy.context.scene)
-    with pipeline.Inputs(job, writes_output=False) as inputs:
-        (binding,), _ = pipeline.bindings_for(inputs, rebind=False)
-        retargeter = pipeline.make_retargeter(inputs, binding)
+    job = job_from_scene(bpy.context.scene)
+    with Inputs(job, writes_output=False) as inputs:
+        (binding,), _ = bindings.bindings_for(inputs, rebind=False)
+        retargeter = runs.make_retargeter(inputs.cells[0], binding, job.targets[0].options)
         expected = {}
         for frame in range(FRAMES[0], max(frames) + 1):  # in order: the simulated skirt needs it
             meshes = inputs.read_frame(frame)
             if frame in frames:
-                expected[frame] = retargeter.frame(meshes.source_body, meshes.source_cloth,
-                                                   inputs.body_surface(meshes)).cloth
+                expected[frame] = retargeter.frame(meshes.source_body, meshes.source_cloths[0],
+                                                   inputs.body_surface(meshes, 0)).cloth
     return expected
 
 
@@ -111,15 +114,15 @@ def test_turning_it_on_and_off_leaves_the_scene_as_it_was(scene_objects):
     before = snapshot()
     target = scene_objects["target_cloth"]
     shown = preview.start(bpy.context.scene)
-    assert shown.object.name == preview.NAME and shown.object.hide_select and shown.object.hide_render
+    assert shown.object.name == preview_display.NAME and shown.object.hide_select and shown.object.hide_render
     assert target.hide_get() and not shown.object.hide_get(), "the preview stands in for the target cloth"
-    assert set(snapshot()["shading"]) == {preview.ATTRIBUTE_SHADING}
-    assert shown.object.data.color_attributes.active_color.name == preview.COLOUR_ATTRIBUTE
+    assert set(snapshot()["shading"]) == {preview_display.ATTRIBUTE_SHADING}
+    assert shown.object.data.color_attributes.active_color.name == preview_display.COLOUR_ATTRIBUTE
     bpy.context.scene.frame_set(9)
     preview.stop()
     bpy.context.scene.frame_set(5)
     assert snapshot() == before
-    assert preview.active() is None and not pipeline._ACTIVE
+    assert preview.active() is None and not session.participants()
 
 
 def test_each_frame_change_shows_what_the_retargeter_gives_for_that_frame(scene_objects):
@@ -165,26 +168,22 @@ def test_changing_an_option_updates_the_preview_at_the_current_frame(captured):
     first = preview.start(bpy.context.scene)
     assert np.abs(shown_positions() - expected[8]).max() > 1e-4
     settings.strain_passes, settings.collision_offset = 0, 0.01
-    preview.active().refresh()  # what the timer does every tenth of a second
     assert preview.active() is first, "other retarget options need no new start"
     assert np.abs(shown_positions() - expected[8]).max() < 1e-5
 
     result = first.result
-    distance_colours = shown_attribute(preview.COLOUR_ATTRIBUTE, 4)
+    distance_colours = shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4)
     settings.preview_measure = "PUSH"
-    first.refresh()
     assert first.result is result, "another measure is new colours of the same frame"
-    push = shown_attribute(preview.ATTRIBUTES["PUSH"])
-    assert np.allclose(shown_attribute(preview.COLOUR_ATTRIBUTE, 4), colours("PUSH", push, 0.01), atol=1e-5)
-    assert not np.array_equal(distance_colours, shown_attribute(preview.COLOUR_ATTRIBUTE, 4))
+    push = shown_attribute(preview_display.ATTRIBUTES["PUSH"])
+    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4), colours("PUSH", push, 0.01), atol=1e-5)
+    assert not np.array_equal(distance_colours, shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4))
     settings.preview_push_scale = 0.002
-    first.refresh()
-    assert np.allclose(shown_attribute(preview.COLOUR_ATTRIBUTE, 4), colours("PUSH", push, 0.002), atol=1e-5)
+    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4), colours("PUSH", push, 0.002), atol=1e-5)
 
     settings.rest_frame = 2  # frames 1 and 2 hold the rest pose: the same cloth, a new start
-    first.refresh()
     assert preview.active() is not first and preview.active().job.rest_frame == 2
-    assert len([obj for obj in bpy.data.objects if preview.MARKER in obj]) == 1
+    assert len([obj for obj in bpy.data.objects if preview_display.MARKER in obj]) == 1
 
 
 def test_turning_the_drape_on_starts_the_preview_anew_on_the_settled_shapes(addon, tmp_path):
@@ -192,10 +191,9 @@ def test_turning_the_drape_on_starts_the_preview_anew_on_the_settled_shapes(addo
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False, drape_frames=3)
     settings = bpy.context.scene.cloth_retarget
     first = preview.start(bpy.context.scene)
-    assert not first._binding.draped
+    assert not first.bindings[0].draped
     settings.drape = True
-    first.refresh()
-    assert preview.active() is not first and preview.active()._binding.draped, "bound to the drape's shapes"
+    assert preview.active() is not first and preview.active().bindings[0].draped, "bound to the drape's shapes"
     preview.stop()
 
 
@@ -209,7 +207,7 @@ def test_the_measures_hold_the_right_values(captured):
     depsgraph = bpy.context.evaluated_depsgraph_get()
     rest = {role: MeshSample.read(obj, depsgraph).world for role, obj in captured.items()}
     preview.start(scene)
-    binding = preview.active()._binding
+    binding = preview.active().bindings[0]
     scene.frame_set(frame)
     depsgraph = bpy.context.evaluated_depsgraph_get()
     now = {role: MeshSample.read(obj, depsgraph).world for role, obj in captured.items()}
@@ -218,7 +216,7 @@ def test_the_measures_hold_the_right_values(captured):
 
     body = BVHTree.FromPolygons(now["target_body"].tolist(), topology["target_body"].triangles.tolist())
     nearest = np.array([body.find_nearest(point)[3] for point in cloth.tolist()])
-    distance = shown_attribute(preview.ATTRIBUTES["DISTANCE"])
+    distance = shown_attribute(preview_display.ATTRIBUTES["DISTANCE"])
     assert np.allclose(np.abs(distance), nearest, atol=2e-5)
     assert distance.min() > -1e-3, "collision handling leaves no vertex inside"
 
@@ -231,15 +229,15 @@ def test_the_measures_hold_the_right_values(captured):
         for vertex in (a, b):
             sums[vertex] += strain
             counts[vertex] += 1
-    assert np.allclose(shown_attribute(preview.ATTRIBUTES["STRETCH"]), sums / counts, atol=1e-5)
+    assert np.allclose(shown_attribute(preview_display.ATTRIBUTES["STRETCH"]), sums / counts, atol=1e-5)
 
     triangles = {side: topology[f"{side}_body"].triangles for side in ("source", "target")}
     transferred = (body_oriented_cloth(binding.target, now["target_body"], triangles["target"]) + now["source_cloth"]
                    - body_oriented_cloth(binding.source, now["source_body"], triangles["source"]))
-    push = shown_attribute(preview.ATTRIBUTES["PUSH"])
+    push = shown_attribute(preview_display.ATTRIBUTES["PUSH"])
     assert np.allclose(push, np.linalg.norm(cloth - transferred, axis=1), atol=2e-5)
     assert push.max() > 1e-3, "something was pushed"
-    assert np.allclose(shown_attribute(preview.COLOUR_ATTRIBUTE, 4), colours("DISTANCE", distance, 0.03), atol=1e-5)
+    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4), colours("DISTANCE", distance, 0.03), atol=1e-5)
 
 
 def test_a_save_while_it_is_on_writes_no_preview_data(captured, tmp_path):
@@ -254,7 +252,7 @@ def test_a_save_while_it_is_on_writes_no_preview_data(captured, tmp_path):
     preview.stop()
     bpy.ops.wm.open_mainfile(filepath=path)
     assert not [block.name for collection in (bpy.data.objects, bpy.data.meshes, bpy.data.materials)
-                for block in collection if preview.MARKER in block]
+                for block in collection if preview_display.MARKER in block]
     saved = snapshot()
     before["scene"] = saved["scene"] = None  # the frame saved is the session's
     assert saved == before
@@ -263,20 +261,20 @@ def test_a_save_while_it_is_on_writes_no_preview_data(captured, tmp_path):
 def test_undo_and_loading_turn_it_off_and_leftovers_are_swept(captured, tmp_path):
     before = snapshot()
     preview.start(bpy.context.scene)
-    preview.HANDLERS["undo_pre"]()
+    session.HANDLERS["undo_pre"]()
     assert preview.active() is None and snapshot() == before
     assert "undo" in preview.problem()
 
     # An autosave or an undo step taken while it was on holds the preview: made here by a save
     # the preview is kept out of (autosaves do not run the save handlers).
     shown = preview.start(bpy.context.scene)
-    pipeline._ACTIVE.remove(shown)
+    session.untrack(shown)
     path = str(tmp_path / "autosave.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
-    pipeline._ACTIVE.append(shown)
+    session.track(shown)
     with bpy.data.libraries.load(path) as (saved, _):
-        assert preview.NAME in saved.objects and preview.NAME in saved.materials
-    preview.HANDLERS["load_pre"]()
+        assert preview_display.NAME in saved.objects and preview_display.NAME in saved.materials
+    session.HANDLERS["load_pre"]()
     assert preview.active() is None
     bpy.ops.wm.open_mainfile(filepath=path)  # load_post sweeps
     assert not preview.problem(), "another file: the last one's news is not shown"
@@ -312,13 +310,13 @@ def test_a_deleted_input_turns_it_off_cleanly(captured):
     bpy.data.objects.remove(captured["source_body"])
     bpy.context.scene.frame_set(4)
     assert preview.active() is None and "deleted" in preview.problem()
-    assert not [obj for obj in bpy.data.objects if preview.MARKER in obj] and not captured["target_cloth"].hide_get()
+    assert not [obj for obj in bpy.data.objects if preview_display.MARKER in obj] and not captured["target_cloth"].hide_get()
 
 
 def test_a_bad_input_is_refused_and_leaves_nothing(captured):
     bpy.context.scene.cloth_retarget.target_cloth = blender_scene.tube("Other", 0.135, 0.28, 0.5, segments=12, rings=4)
     before = snapshot()
-    with pytest.raises(pipeline.RetargetError, match="vertices"):
+    with pytest.raises(RetargetError, match="vertices"):
         preview.start(bpy.context.scene)
     assert preview.active() is None and "vertices" in preview.problem()
     assert snapshot() == before
@@ -346,8 +344,8 @@ def test_worst_frames_of_a_retarget_are_listed_and_jump_there(captured, tmp_path
     report = json.loads(report_path.read_text())
     bpy.ops.wm.open_mainfile(filepath=str(saved))
     found = worst_frames_store.load(bpy.context.scene)
-    for name, vertices in (("inside_before", report["vertices"]), ("stretch", 1), ("jitter", 1)):
-        assert [(w.frame, pytest.approx(w.value)) for w in found[name]] == ranked(report["per_frame"], name, vertices)
+    for name, vertices in (("inside_before", report["rows"][0]["vertices"]), ("stretch", 1), ("jitter", 1)):
+        assert [(w.frame, pytest.approx(w.value)) for w in found[name]] == ranked(report["rows"][0]["per_frame"], name, vertices)
     assert found["inside_before"] and found["stretch"] and found["jitter"]
     assert {w.target for ws in found.values() for w in ws} == {"Skirt.child"}
 
@@ -369,7 +367,7 @@ def test_frame_handlers_are_there_only_while_the_preview_is_on(captured):
     Blender would swallow in a handler, reaches the command)."""
     def ours():
         return [handler for name in ("frame_change_post", "depsgraph_update_post")
-                for handler in getattr(bpy.app.handlers, name) if handler.__module__ == preview.__name__]
+                for handler in getattr(bpy.app.handlers, name) if handler.__module__ == session.__name__]
     assert ours() == []
     preview.start(bpy.context.scene)
     assert len(ours()) == 2

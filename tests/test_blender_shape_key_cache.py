@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import pipeline
+from cloth_retarget.blender import bindings, runs
+from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.shape_key_cache import ShapeKeyCache, cache_objects
 
 FIRST, LAST = 3, 14  # not starting at 1: an offset between scene frames and keys would show
@@ -192,10 +194,10 @@ def test_a_bake_in_progress_has_nothing_in_blender_data(addon, tmp_path):
     """Mid-run (the GUI's modal bake between two frames) a save would find no half-made cache."""
     objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path))
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
-    job = pipeline.job_from_scene(bpy.context.scene)
-    pipeline.bind(job)
+    job = job_from_scene(bpy.context.scene)
+    bindings.bind(job)
     data = {name: set(getattr(bpy.data, name).keys()) for name in ("meshes", "shape_keys", "actions")}
-    task = pipeline.Task(pipeline.bake(job))
+    task = Task(runs.bake(job))
     for _ in range(3):
         assert task.step()
         assert {name: set(getattr(bpy.data, name).keys()) for name in data} == data

@@ -1,11 +1,15 @@
 """The fast paths give the same results as the plain ones (issue: speed)."""
 
+from dataclasses import replace
+
 import bpy
 import numpy as np
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import evaluation, pipeline
+from cloth_retarget.blender import bindings, evaluation, runs
+from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, local_positions, read_topology, world_matrix
 from cloth_retarget.blender.proximity import BVHNearestTriangles
 from cloth_retarget.core.mesh import to_world
@@ -21,11 +25,11 @@ def scene_objects(addon, tmp_path):
 
 
 def test_lean_evaluation_matches_the_users_scene(scene_objects, tmp_path, monkeypatch):
-    job = pipeline.job_from_scene(bpy.context.scene)
-    pipeline.bind(job)
-    with evaluation.Evaluation(job.scene, job.objects) as lean:
+    job = job_from_scene(bpy.context.scene)
+    bindings.bind(job)
+    with evaluation.Evaluation(job.scene, job.objects(job.cells[0]).values()) as lean:
         assert lean.lean
-    pipeline.Task(pipeline.retarget(job)).run()
+    Task(runs.retarget(job)).run()
     scenes_after = {scene.name for scene in bpy.data.scenes}
     assert scenes_after == {bpy.context.scene.name}, "the evaluation scene is gone"
     cloth_modifier = scene_objects["source_cloth"].modifiers["Cloth"]
@@ -33,8 +37,8 @@ def test_lean_evaluation_matches_the_users_scene(scene_objects, tmp_path, monkey
     assert [m.type for m in scene_objects["source_body"].modifiers] == ["ARMATURE", "COLLISION"]
 
     monkeypatch.setattr(evaluation, "unbaked_simulation_start", lambda objects: 1)  # as if unbaked
-    plain_job = pipeline.Job(**{**job.__dict__, "output_path": str(tmp_path / "plain.pc2")})
-    pipeline.Task(pipeline.retarget(plain_job)).run()
+    plain_job = replace(job, targets=(replace(job.targets[0], outputs=(str(tmp_path / "plain.pc2"),)),))
+    Task(runs.retarget(plain_job)).run()
     lean_samples, plain_samples = read_pc2(tmp_path / "lean.pc2")[0], read_pc2(tmp_path / "plain.pc2")[0]
     assert np.abs(lean_samples - plain_samples).max() < 1e-6
 
@@ -68,9 +72,9 @@ def test_a_baked_cloth_that_others_collide_with_is_read_as_baked_in_any_order(sc
         scene.frame_set(frame)
         baked[frame] = MeshSample.read(cloth, bpy.context.evaluated_depsgraph_get()).world
     for order in ((9, 4), (4, 9)):
-        with evaluation.Evaluation(scene, {"source_cloth": cloth}) as lean:
+        with evaluation.Evaluation(scene, [cloth]) as lean:
             assert lean.lean
             for frame in order:
-                read = MeshSample.read(lean.object("source_cloth"), lean.go(frame)).world
+                read = MeshSample.read(lean.object(cloth), lean.go(frame)).world
                 assert np.array_equal(read, baked[frame]), (order, frame)
     assert [m.type for m in cloth.modifiers] == ["CLOTH", "COLLISION"]

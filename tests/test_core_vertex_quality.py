@@ -93,26 +93,27 @@ def test_each_measure_has_a_legend_with_its_scale():
                                                    "preview_push_scale"}
 
 
-def report(cloth: str, inside_before, stretch, jitter, vertices: int = 10) -> dict:
+def row(cloth: str, inside_before, stretch, jitter, vertices: int = 10) -> dict:
+    """A report's row of one target cloth, with its per-frame measures."""
     frames = list(range(1, len(stretch) + 1))
     return {"objects": {"target_cloth": cloth}, "vertices": vertices,
             "per_frame": {"frames": frames, "inside_before": inside_before, "stretch": stretch, "jitter": jitter}}
 
 
 def test_worst_frames_are_the_largest_worst_first_ties_in_frame_order():
-    found = worst_frames(report("Skirt", [0, 5, 2, None, 5, 1], [0.1, 0.3, 0.2, 0.3, 0.05, 0.0],
-                                [None, 0.002, 0.001, 0.004, 0.003, None]))
+    found = worst_frames({"rows": [row("Skirt", [0, 5, 2, None, 5, 1], [0.1, 0.3, 0.2, 0.3, 0.05, 0.0],
+                                       [None, 0.002, 0.001, 0.004, 0.003, None])]})
     assert [(w.frame, w.value) for w in found["inside_before"]] == [(2, 0.5), (5, 0.5), (3, 0.2)]
     assert [w.frame for w in found["stretch"]] == [2, 4, 3]
     assert [w.frame for w in found["jitter"]] == [4, 5, 2]
     assert {w.target for ws in found.values() for w in ws} == {"Skirt"}
-    quiet = worst_frames(report("Skirt", [0, 0], [0.0, 0.0], [None, None]))
+    quiet = worst_frames({"rows": [row("Skirt", [0, 0], [0.0, 0.0], [None, None])]})
     assert quiet == {"inside_before": [], "stretch": [], "jitter": []}, "a frame where nothing is wrong is not listed"
 
 
 def test_a_crowds_worst_frames_name_the_target_worst_there():
-    crowd = {"targets": [report("Man Skirt", [1, 0, 3], [0.1, 0.2, 0.1], [None, 0.01, None]),
-                         report("Child Skirt", [2, 4, 0], [0.3, 0.1, 0.05], [None, 0.02, None], vertices=20)]}
+    crowd = {"rows": [row("Man Skirt", [1, 0, 3], [0.1, 0.2, 0.1], [None, 0.01, None]),
+                      row("Child Skirt", [2, 4, 0], [0.3, 0.1, 0.05], [None, 0.02, None], vertices=20)]}
     found = worst_frames(crowd, count=2)
     assert [(w.frame, w.target) for w in found["inside_before"]] == [(3, "Man Skirt"), (2, "Child Skirt")]
     assert [(w.frame, w.target) for w in found["stretch"]] == [(1, "Child Skirt"), (2, "Man Skirt")]

@@ -73,7 +73,7 @@ def test_a_crowd_on_dask_survives_a_killed_worker(crowd_file, alone, cluster, tm
     assert run.returncode == 0, stderr
     for _, cloth in pairs:
         assert (out / f"{cloth}.pc2").read_bytes() == alone[cloth][0], cloth
-    assert len(json.loads((out / "report.json").read_text())["targets"]) == len(pairs) >= 3
+    assert len(json.loads((out / "report.json").read_text())["rows"]) == len(pairs) >= 3
     assert sorted(p.name for p in out.iterdir()) == sorted([f"{cloth}.pc2" for _, cloth in pairs] + ["report.json"])
 
 

@@ -11,10 +11,10 @@ by everything it was made from (Blender's version included), in memory and on di
 (:func:`cache_folder`): a later run, session or process of the machine reads it instead of
 simulating again (each of ``--jobs``, a farm's tasks), and gets the same shape bit for bit.
 
-:func:`drape_rest` is the hook for a run: both cloths settled, source and target alike, and put
-in place of the rest shapes the binding and the retargeter use, so that the details carry only
-the source's motion and the target keeps its own drape (all of the drape where a cloth rests on
-its body, a part of it where it hangs: core/drape.py).
+:func:`settle_cell` is the step of reading a run's inputs (inputs.py): both cloths of a cell
+settled, source and target alike, as the rest shapes the binding and the retargeter start
+from, so that the details carry only the source's motion and the target keeps its own drape
+(all of the drape where a cloth rests on its body, a part of it where it hangs: core/drape.py).
 """
 
 from __future__ import annotations
@@ -32,6 +32,9 @@ import numpy as np
 from ..core.drape import blend_drape, drape_fractions
 from ..core.mesh import to_local, to_world
 from ..core.topology import Topology
+from .checks import group_weights
+from .jobs import Cell, Job
+from .mesh_io import MeshSample, RestMesh, new_mesh
 from .proximity import body_surface
 
 SCENE_NAME = ".Cloth Retarget drape"
@@ -227,16 +230,8 @@ def _key(*parts) -> str:
 def _object(scene: bpy.types.Scene, made: list, name: str, positions: np.ndarray, topology: Topology
             ) -> bpy.types.Object:
     """A mesh object of ``topology`` at ``positions`` (world space), linked into ``scene``."""
-    mesh = bpy.data.meshes.new(f"{SCENE_NAME} {name}")
+    mesh = new_mesh(f"{SCENE_NAME} {name}", topology, positions)
     made.append(mesh)
-    mesh.vertices.add(len(positions))
-    mesh.vertices.foreach_set("co", positions.astype(np.float32).ravel())
-    mesh.loops.add(len(topology.corner_vertices))
-    mesh.loops.foreach_set("vertex_index", topology.corner_vertices.astype(np.int32))
-    mesh.polygons.add(len(topology.polygon_sizes))
-    starts = np.concatenate([[0], np.cumsum(topology.polygon_sizes)[:-1]]).astype(np.int32)
-    mesh.polygons.foreach_set("loop_start", starts)
-    mesh.update(calc_edges=True)
     obj = bpy.data.objects.new(f"{SCENE_NAME} {name}", mesh)
     made.insert(0, obj)  # objects go before their meshes
     scene.collection.objects.link(obj)
@@ -295,56 +290,66 @@ def _configure(modifier: bpy.types.ClothModifier, settings: DrapeSettings, cloth
     modifier.point_cache.frame_end = settings.frames + 1
 
 
-def drape_rest(target) -> dict:
-    """Settle both cloths of a run's target (a :class:`~.pipeline.TargetInputs`) on their bodies at the rest frame, take as much of each drape as
-    core/drape.py says (all of it where the cloth rests on the body, the drape options' fraction
-    where it hangs), and put the results in place of the cloths' rest shapes (``target.rest``;
-    the shapes they replace go to ``target.undraped``).
-    Returns what it did, for the report: seconds, and how far the cloths moved (mean, max).
+@dataclass(frozen=True)
+class Settled:
+    """What the drape made of a cell's cloths: their settled rest shapes (None: not draped),
+    what it did (for the report) and its warnings."""
+
+    source: MeshSample | None
+    target: MeshSample | None
+    facts: dict
+    warnings: tuple[str, ...] = ()
+
+
+NOT_DRAPED = Settled(None, None, {})
+
+
+def settle_cell(job: Job, cell: Cell, meshes: dict[str, RestMesh]) -> Settled:
+    """Settle both cloths of ``cell`` (its ``meshes`` by role, read at the rest frame) on their
+    bodies, and take as much of each drape as core/drape.py says (all of it where the cloth rests
+    on the body, the drape options' fraction where it hangs): the shapes the binding and the
+    retarget start from. Its facts: seconds, and how far the cloths moved (mean, max).
 
     A cloth that nothing pins (no pin group on the source's cloth modifier, none in the
     settings) is not draped: it would slide down its body; a warning says so."""
-    from .pipeline import group_weights  # noqa: PLC0415 - the pipeline imports this module
-
-    job = target.job
     started = time.perf_counter()
-    source_cloth = job.objects["source_cloth"]
-    settings = settings_for(source_cloth, job.options)
-    count = target.topology["source_cloth"].num_vertices
+    options, garment = job.options(cell), job.garments[cell.garment]
+    source_cloth = garment.cloth
+    settings = settings_for(source_cloth, options)
+    count = meshes["source_cloth"].topology.num_vertices
     group = settings.modifier.settings.vertex_group_mass if settings.modifier is not None else ""
-    group = group if group in source_cloth.vertex_groups else job.pin_group
+    group = group if group in source_cloth.vertex_groups else garment.pin_group
     pin_weights = group_weights(source_cloth, group, count) if group in source_cloth.vertex_groups else None
     held = pin_weights > 0.5 if pin_weights is not None else None  # what the solver held stays put
     if pin_weights is None or not np.any(pin_weights > 0):  # it would slide down its body: left as it is
-        target.warnings.append(f"not draped: nothing holds source cloth '{source_cloth.name}' on its body (no pin "
-                               "group on its cloth modifier or in the settings)")
-        return {"skipped": "nothing pinned"}
+        return Settled(None, None, {"skipped": "nothing pinned"}, (
+            f"not draped: nothing holds source cloth '{source_cloth.name}' on its body (no pin group on its cloth "
+            "modifier or in the settings)",))
     facts = {"frames": settings.frames, "settings": "source cloth's" if settings.modifier is not None else "options",
-             "pin_group": group, "hanging": job.options.drape_hanging}
+             "pin_group": group, "hanging": options.drape_hanging}
+    objects = job.objects(cell)
     settled, bodies = {}, {}
     for side in ("source", "target"):
-        cloth, body = f"{side}_cloth", f"{side}_body"
-        user_body, user_cloth = job.objects[body], job.objects[cloth]
-        collision = collision_of(user_body)
+        cloth, body = meshes[f"{side}_cloth"], meshes[f"{side}_body"]
+        user_cloth = objects[f"{side}_cloth"]
         natural = None  # the cloth's mesh as made (the springs' rest lengths): when it has the vertices
         if len(user_cloth.data.vertices) == count:
-            natural = to_world(_mesh_positions(user_cloth.data), target.rest[cloth].matrix)
+            natural = to_world(_mesh_positions(user_cloth.data), cloth.sample.matrix)
         clock = time.perf_counter()
-        settled[side] = settle(job.scene, target.rest[cloth].world, target.topology[cloth], target.rest[body].world,
-                               target.topology[body], settings, pin_weights, collision, natural)
+        settled[side] = settle(job.scene, cloth.sample.world, cloth.topology, body.sample.world, body.topology, settings,
+                               pin_weights, collision_of(objects[f"{side}_body"]), natural)
         facts[f"{side}_seconds"] = time.perf_counter() - clock  # (none when remembered from before)
-        bodies[side] = body_surface(target.topology[body], target.rest[body])
+        bodies[side] = body_surface(body.topology, body.sample)
     fraction = drape_fractions(*(bodies[side].sample(settled[side])[2] for side in ("source", "target")),
-                               job.options.drape_hanging)
+                               options.drape_hanging)
     facts["fraction_mean"] = float(fraction.mean())
-    target.undraped.clear()
+    shapes = {}
     for side in ("source", "target"):
-        cloth = f"{side}_cloth"
-        sample = target.rest[cloth]
-        shape = blend_drape(sample.world, settled[side], fraction, target.topology[cloth].edges, bodies[side], held)
+        cloth = meshes[f"{side}_cloth"]
+        sample = cloth.sample
+        shape = blend_drape(sample.world, settled[side], fraction, cloth.topology.edges, bodies[side], held)
         moved = np.linalg.norm(shape - sample.world, axis=1)
         facts[f"{side}_moved_mean"], facts[f"{side}_moved_max"] = float(moved.mean()), float(moved.max())
-        target.undraped[cloth] = sample
-        target.rest[cloth] = type(sample)(to_local(shape, sample.matrix), sample.matrix, shape)
+        shapes[side] = MeshSample(to_local(shape, sample.matrix), sample.matrix, shape)
     facts["seconds"] = time.perf_counter() - started
-    return facts
+    return Settled(shapes["source"], shapes["target"], facts)

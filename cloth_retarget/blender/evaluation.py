@@ -27,9 +27,11 @@ the user saves the .blend, say) and :meth:`Evaluation.resume` sets it up again.
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import bpy
 
-from . import mesh_cache, modifier_stack
+from . import mesh_cache, modifier_stack, session
 
 SIMULATIONS = {"CLOTH", "SOFT_BODY"}
 #: Modifiers that only feed simulations (no effect on the evaluated mesh).
@@ -47,22 +49,23 @@ def unbaked_simulation_start(objects: list[bpy.types.Object]) -> int | None:
     return min(starts) if starts else None
 
 
-class Evaluation:
-    """Use as a context manager: :meth:`go` to a frame, then read :meth:`object` for a role.
+class Evaluation(session.Participant):
+    """Use as a context manager: :meth:`go` to a frame, then read :meth:`object` of an input.
 
-    ``objects`` by role; ``cloths`` those read as simulated (see the module's notes):
-    :attr:`left_out` names, by object name, the modifiers left out of what is read.
+    ``objects`` the inputs, each once; ``cloths`` those of them read as simulated (see the
+    module's notes): :attr:`left_out` names, by object name, their modifiers left out of what
+    is read.
     """
 
-    def __init__(self, scene: bpy.types.Scene, objects: dict[str, bpy.types.Object],
-                 cloths: tuple[bpy.types.Object, ...] = ()):
+    def __init__(self, scene: bpy.types.Scene, objects: Iterable[bpy.types.Object],
+                 cloths: Iterable[bpy.types.Object] = ()):
         self.user_scene = scene
-        self._objects = objects
-        self._cloths = cloths
+        self._objects = list(dict.fromkeys(objects))
+        self._cloths = tuple(cloths)
         self.left_out: dict[str, list[str]] = {}
-        self._simulation_start = unbaked_simulation_start(list(objects.values()))
+        self._simulation_start = unbaked_simulation_start(self._objects)
         self.lean = self._simulation_start is None
-        self._evaluated: dict[str, bpy.types.Object] = dict(objects)
+        self._evaluated: dict[str, bpy.types.Object] = {obj.name: obj for obj in self._objects}
         self._scene: bpy.types.Scene | None = None
         self._copies: list[bpy.types.Object] = []
         self._switched: list[bpy.types.ClothCollisionSettings] = []
@@ -118,7 +121,8 @@ class Evaluation:
         scene.frame_start, scene.frame_end = user.frame_start, user.frame_end
         scene.render.fps, scene.render.fps_base = user.render.fps, user.render.fps_base
         scene.render.frame_map_old, scene.render.frame_map_new = user.render.frame_map_old, user.render.frame_map_new
-        for role, obj in self._objects.items():
+        for user in self._objects:
+            obj = user
             if any(m.type in SIMULATION_ONLY for m in obj.modifiers) and not any(
                     m.type in SIMULATIONS for m in obj.modifiers):
                 copy = obj.copy()
@@ -127,7 +131,7 @@ class Evaluation:
                 self._copies.append(copy)
                 obj = copy
             scene.collection.objects.link(obj)
-            self._evaluated[role] = obj
+            self._evaluated[user.name] = obj
             for modifier in obj.modifiers:
                 if modifier.type == "CLOTH" and modifier.collision_settings.use_collision:
                     modifier.collision_settings.use_collision = False
@@ -143,15 +147,16 @@ class Evaluation:
         if self._scene is not None:
             bpy.data.scenes.remove(self._scene)
             self._scene = None
-        self._evaluated = dict(self._objects)
+        self._evaluated = {obj.name: obj for obj in self._objects}
         self._current = None
         for modifier in self._unmuted:
             modifier.show_viewport = True
         self._unmuted.clear()
 
-    def object(self, role: str) -> bpy.types.Object:
-        """The object to read for ``role`` at the current frame (maybe a copy: read, never edit)."""
-        return self._evaluated[role]
+    def object(self, user: bpy.types.Object) -> bpy.types.Object:
+        """The object to read for the input ``user`` at the current frame (maybe a copy: read,
+        never edit)."""
+        return self._evaluated[user.name]
 
     def go(self, frame: int) -> bpy.types.Depsgraph:
         """Evaluate ``frame``; returns the depsgraph to read the objects from."""

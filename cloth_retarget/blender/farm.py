@@ -3,7 +3,7 @@
 - ``--jobs N`` on one machine (:func:`retarget_shared`): this process and N - 1 worker processes
   of the same kind claim the tasks from a chunk folder beside the output; what a worker that
   stopped left, this process computes; then it joins.
-- A farm (:func:`run_task`, :func:`join_run`): each task is a plain command line (``--task``), the
+- A farm (:func:`work` on one task, :func:`join_run`): each task is a plain command line (``--task``), the
   join another (``--join``); ``--plan`` writes them out, ``--dask`` submits them to a Dask
   scheduler and joins.
 
@@ -19,17 +19,22 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Generator
+from typing import Callable
 
 from ..core.chunks import ChunkFolder, Plan, Task
 from ..core.files import Outputs
 from ..core.mesh import to_local
 from ..core.pc2 import PC2Writer, read_pc2
 from ..core.quality import Records, join
-from .pipeline import (Crowd, CrowdReport, Inputs, Job, Progress, RetargetError, Run, RunReport, bindings_for,
-                       crowd_of, play_results)
-from . import pipeline
+from .bindings import bindings_for
+from .checks import job_objects
+from .errors import RetargetError
 from .evaluation import unbaked_simulation_start
+from .inputs import Inputs
+from .jobs import Job
+from .reports import RunReport
+from .runs import Run, play_results, retarget
+from .stages import Progress, Steps
 
 
 @dataclass(frozen=True)
@@ -42,63 +47,69 @@ class Workers:
 
 
 def compute_tasks(run: Run, folder: ChunkFolder, tasks: list[Task], bake_caches: bool, claim: bool = True
-                  ) -> Generator[None, None, None]:
+                  ) -> Steps[None]:
     """Compute each of ``tasks`` into ``folder`` (``claim``: only those no other process claimed
     first) until any process failed; yields after each frame."""
+    cells = run.inputs.cells
     for task in tasks:
         if folder.failure() is not None:
             return
         if folder.done(task) or (claim and not folder.claim(task)):
             continue
-        chunk, targets = task.chunk, task.targets
+        chunk, indices = task.chunk, run.cell_indices(task.targets)
         seconds = dict(run.timings)
-        counts = [dict(run.counts[index]) for index in targets]
+        counts = [dict(run.counts[index]) for index in indices]
         with Outputs() as outputs:
-            writers = {(index, kind): PC2Writer(outputs.open(folder.pc2(index, chunk, kind)), run.vertices, chunk.first)
-                       for index in targets for kind in ("", *(("bo_target",) if bake_caches else ()))}
-            if bake_caches and 0 in targets:
-                writers[(0, "bo_source")] = PC2Writer(outputs.open(folder.pc2(0, chunk, "bo_source")), run.vertices,
-                                                      chunk.first)
-            qualities = run.qualities(targets)
+            def writer(index: int, kind: str) -> PC2Writer:
+                vertices = cells[index].meshes["source_cloth"].topology.num_vertices
+                return PC2Writer(outputs.open(folder.pc2(index, chunk, kind)), vertices, chunk.first)
+
+            kinds = ("", *(("bo_target",) if bake_caches else ()))
+            writers = {(index, kind): writer(index, kind) for index in indices for kind in kinds}
+            if bake_caches:  # each garment's source side, written by the task of the first target
+                writers.update({(index, "bo_source"): writer(index, "bo_source") for index in indices
+                                if cells[index].cell.target == 0})
+            qualities = run.qualities(indices)
             for frame in chunk.frames:
-                meshes, results = run.compute(frame, qualities, targets)
-                for index, result in zip(targets, results):
-                    writers[(index, "")].write(to_local(result.cloth, meshes.targets[index].cloth_matrix))
+                meshes, results = run.compute(frame, qualities, indices)
+                for index, result in zip(indices, results):
+                    cell = cells[index].cell
+                    writers[(index, "")].write(to_local(result.cloth, meshes.targets[cell.target].cloth_matrices[cell.garment]))
                     if bake_caches:
                         writers[(index, "bo_target")].write(result.body_oriented_target)
-                if (0, "bo_source") in writers:
-                    writers[(0, "bo_source")].write(results[0].body_oriented_source)
+                    if (index, "bo_source") in writers:
+                        writers[(index, "bo_source")].write(result.body_oriented_source)
                 yield
-            for writer in writers.values():
-                writer.finish()
+            for pc2 in writers.values():
+                pc2.finish()
             run.collect()
             spent = {name: value - seconds.get(name, 0.0) for name, value in run.timings.items()}
-            for position, (index, quality) in enumerate(zip(targets, qualities)):
+            for position, (index, quality) in enumerate(zip(indices, qualities)):
                 folder.write(index, chunk, quality.finish(), {
-                    # the task's shared seconds go with its first target, so that they add up once
+                    # the task's shared seconds go with its first cell, so that they add up once
                     "seconds": spent if position == 0 else {},
                     "counts": {name: value - counts[position].get(name, 0) for name, value in run.counts[index].items()},
                 }, outputs)
             folder.mark_done(task, outputs)
 
 
-def _frames_done(folder: ChunkFolder, tasks: list[Task]) -> int:
-    """Target-frames of the tasks done so far, by any process."""
-    return sum(len(task.chunk.frames) * len(task.targets) for task in tasks if folder.done(task))
+def _frames_done(folder: ChunkFolder, tasks: list[Task], garments: int) -> int:
+    """Cell-frames of the tasks done so far, by any process."""
+    return sum(len(task.chunk.frames) * len(task.targets) * garments for task in tasks if folder.done(task))
 
 
 def join_tasks(run: Run, folder: ChunkFolder, outputs: Outputs) -> list[Records]:
-    """The tasks' cloths as one PC2 per target (into ``outputs``), their body-oriented cloths
-    into the run's caches, their records joined per target, their seconds and counts added to
-    the run's. A chunk missing or of the wrong size is refused by name."""
-    plan = folder.plan
-    targets = run.inputs.targets
-    writers = [PC2Writer(outputs.open(target.job.output_path), run.vertices, target.job.frame_start)
-               for target in targets]
-    parts: list[list[Records]] = [[] for _ in targets]
+    """The tasks' cloths as one PC2 per cell (into ``outputs``), their body-oriented cloths into
+    the run's caches, their records joined per cell, their seconds and counts added to the
+    run's. A chunk missing or of the wrong size is refused by name."""
+    plan, job, cells = folder.plan, run.inputs.job, run.inputs.cells
+    indices = run.cell_indices()
+    writers = [PC2Writer(outputs.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
+                         job.frame_start) for cell in cells]
+    parts: list[list[Records]] = [[] for _ in cells]
     try:
         for chunk in plan.chunks:
-            for index in range(len(targets)):
+            for index in indices:
                 records, info = folder.read(index, chunk)
                 writers[index].append(folder.pc2(index, chunk), chunk.first, len(chunk.frames))
                 parts[index].append(records)
@@ -107,35 +118,38 @@ def join_tasks(run: Run, folder: ChunkFolder, outputs: Outputs) -> list[Records]
                 for name, count in info["counts"].items():
                     run.counts[index][name] += count
             if plan.bake_caches and run.caches:
-                cloths = [read_pc2(folder.pc2(0, chunk, "bo_source"))[0]]
-                cloths += [read_pc2(folder.pc2(index, chunk, "bo_target"))[0] for index in range(len(targets))]
+                targets = [read_pc2(folder.pc2(index, chunk, "bo_target"))[0] for index in indices]
+                on_first = {cells[index].cell.garment: index for index in indices if cells[index].cell.target == 0}
+                garment_sources = {garment: read_pc2(folder.pc2(index, chunk, "bo_source"))[0]
+                                   for garment, index in on_first.items()}
+                sources = [garment_sources[cells[index].cell.garment] for index in indices]
                 for offset, frame in enumerate(chunk.frames):
-                    run.add_to_caches(frame, cloths[0][offset], [cloth[offset] for cloth in cloths[1:]])
+                    run.add_to_caches(frame, indices, [source[offset] for source in sources],
+                                      [target[offset] for target in targets])
         for writer in writers:
             writer.finish()
-        return [join(target_parts) for target_parts in parts]
+        return [join(cell_parts) for cell_parts in parts]
     except ValueError as error:
         raise RetargetError(str(error)) from None
 
 
-def retarget_shared(job_or_crowd: Job | Crowd, workers: Workers, rebind: bool = False, bake_caches: bool = False,
-                    outputs: Outputs | None = None) -> Generator[Progress, None, RunReport | CrowdReport]:
-    """:func:`pipeline.retarget`, its frames shared with ``workers.processes - 1`` other
-    processes when that is worth it (enough frames, every simulation baked); else in order here.
-    Yields after each frame of this process, with the target-frames done by all."""
-    crowd = crowd_of(job_or_crowd)
-    plan = Plan.make(crowd.first.frame_start, crowd.first.frame_end, len(crowd.jobs), workers.processes, bake_caches)
+def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_caches: bool = False,
+                    outputs: Outputs | None = None) -> Steps[RunReport]:
+    """:func:`runs.retarget`, its frames shared with ``workers.processes - 1`` other processes
+    when that is worth it (enough frames, every simulation baked); else in order here. Yields
+    after each frame of this process, with the cell-frames done by all."""
+    plan = Plan.make(job.frame_start, job.frame_end, len(job.targets), workers.processes, bake_caches)
     processes = min(workers.processes, len(plan.tasks))
-    objects = [obj for job in crowd.jobs for obj in job.objects.values() if obj is not None]
+    objects = [obj for _, obj in job_objects(job)]
     if processes < 2 or unbaked_simulation_start(objects) is not None:  # an unbaked one: in order, here
-        return (yield from pipeline.retarget(job_or_crowd, rebind, bake_caches, outputs))
+        return (yield from retarget(job, rebind, bake_caches, outputs))
     started = time.perf_counter()
     own_outputs = outputs is None
     outputs = Outputs() if own_outputs else outputs
-    with Inputs(crowd, writes_output=True) as inputs:
+    with Inputs(job, writes_output=True) as inputs:
         bindings, is_new = bindings_for(inputs, rebind)
         run = Run("retarget", inputs, bindings, started)
-        output = Path(crowd.first.output_path)
+        output = Path(job.output(job.cells[0]))
         folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks", dir=output.parent))
         running: list[subprocess.Popen] = []
         try:
@@ -144,13 +158,14 @@ def retarget_shared(job_or_crowd: Job | Crowd, workers: Workers, rebind: bool = 
             folder.write_plan(plan)
             run.timings["setup"] = time.perf_counter() - started
             running = [workers.start(folder.path) for _ in range(processes - 1)]
-            total = sum(len(task.chunk.frames) * len(task.targets) for task in plan.tasks)
+            garments = len(job.garments)
+            total = sum(len(task.chunk.frames) * len(task.targets) * garments for task in plan.tasks)
             for _ in compute_tasks(run, folder, plan.tasks, bake_caches):
-                yield Progress("retarget", _frames_done(folder, plan.tasks), total)
+                yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)
             for process in running:
                 process.wait()
             for _ in compute_tasks(run, folder, folder.unfinished(plan.tasks), bake_caches, claim=False):
-                yield Progress("retarget", _frames_done(folder, plan.tasks), total)  # what a stopped worker left
+                yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)  # a stopped worker's
             failure = folder.failure()
             if failure is not None:
                 raise RetargetError(failure)
@@ -168,10 +183,10 @@ def retarget_shared(job_or_crowd: Job | Crowd, workers: Workers, rebind: bool = 
             shutil.rmtree(folder.path, ignore_errors=True)
     if own_outputs:
         outputs.commit()
-    return run.finish(records, is_new, processes, notes=play_results(crowd))
+    return run.finish(records, is_new, processes, notes=play_results(job))
 
 
-def work(job_or_crowd: Job | Crowd, folder: ChunkFolder, only: Task | None = None) -> Generator[Progress, None, int]:
+def work(job: Job, folder: ChunkFolder, only: Task | None = None) -> Steps[int]:
     """A worker process of a shared run: the tasks of ``folder``'s plan that no other process
     has claimed (or exactly ``only``, a farm's task), until none is left or any process failed.
     Binds anew (every worker binds alike). Yields after each frame; returns the frames computed.
@@ -180,7 +195,7 @@ def work(job_or_crowd: Job | Crowd, folder: ChunkFolder, only: Task | None = Non
     plan = folder.plan
     computed = 0
     try:
-        with Inputs(job_or_crowd, writes_output=False) as inputs:
+        with Inputs(job, writes_output=False) as inputs:
             bindings, _ = bindings_for(inputs, rebind=True)
             run = Run("retarget", inputs, bindings, time.perf_counter())
             tasks = [only] if only is not None else plan.tasks
@@ -194,10 +209,9 @@ def work(job_or_crowd: Job | Crowd, folder: ChunkFolder, only: Task | None = Non
     return computed
 
 
-def join_run(job_or_crowd: Job | Crowd, folder: ChunkFolder, outputs: Outputs
-             ) -> Generator[Progress, None, RunReport | CrowdReport]:
+def join_run(job: Job, folder: ChunkFolder, outputs: Outputs) -> Steps[RunReport]:
     """A farm's join step: every task of ``folder``'s plan must be done; their cloths joined
-    into each target's PC2 (into ``outputs``), played on the target cloths, with the report."""
+    into each cell's PC2 (into ``outputs``), played on the target cloths, with the report."""
     started = time.perf_counter()
     failure = folder.failure()
     if failure is not None:
@@ -206,8 +220,7 @@ def join_run(job_or_crowd: Job | Crowd, folder: ChunkFolder, outputs: Outputs
     if missing:
         raise RetargetError(f"task {missing[0].name} of {folder.path} is not done ({len(missing)} of "
                             f"{len(folder.plan.tasks)} are not)")
-    crowd = crowd_of(job_or_crowd)
-    with Inputs(crowd, writes_output=True) as inputs:
+    with Inputs(job, writes_output=True) as inputs:
         bindings, is_new = bindings_for(inputs, rebind=True)
         run = Run("retarget", inputs, bindings, started)
         try:
@@ -218,4 +231,4 @@ def join_run(job_or_crowd: Job | Crowd, folder: ChunkFolder, outputs: Outputs
             run.discard()
             raise
         yield Progress("join", 1, 1)
-    return run.finish(records, is_new, processes=0, notes=play_results(crowd))
+    return run.finish(records, is_new, processes=0, notes=play_results(job))

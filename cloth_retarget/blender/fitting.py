@@ -19,15 +19,17 @@ import numpy as np
 
 from ..core import fit
 from ..core.binding import bind
-from ..core.checks import first_non_finite
 from ..core.collision import BodySurface
 from ..core.mesh import to_local
 from ..core.options import BindOptions
 from ..core.topology import Topology
+from .checks import check_objects, check_pin_group, pinned_vertices
 from .drape import cloth_modifier, collision_of
+from .errors import RetargetError
 from .evaluation import Evaluation
-from .mesh_io import MeshSample, evaluated_mesh, read_topology
-from .pipeline import LABELS, RetargetError, check_objects, check_pin_group, pinned_vertices
+from .inputs import read_rest
+from .jobs import options_from_scene, who
+from .mesh_io import RestMesh
 from .proximity import body_surface
 
 #: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
@@ -54,13 +56,6 @@ class FitReport:
                 **self.facts}
 
 
-@dataclass
-class _Rest:
-    """One object's evaluated mesh at the rest frame."""
-
-    sample: MeshSample
-    topology: Topology
-    surface: BodySurface | None = None
 
 
 def default_name(source_cloth: bpy.types.Object, target_body: bpy.types.Object) -> str:
@@ -89,36 +84,38 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
     ``match_surfaces``: match the bodies by their surfaces even when they share their mesh (to
     see what a body of another mesh would get)."""
     started = time.perf_counter()
-    check_objects(objects, FIT_ROLES)
+    check_objects((role, objects[role]) for role in FIT_ROLES)
     check_name(name)
     source_cloth = objects["source_cloth"]
     warnings = check_pin_group(source_cloth, pin_group, f"source cloth '{source_cloth.name}'")
     # read before the evaluation, which switches the collisions off while it runs
     distance = solver_distance(source_cloth, objects["target_body"], objects["source_body"])
-    with Evaluation(scene, dict(objects), cloths=(source_cloth,)) as evaluation:
+    with Evaluation(scene, [objects[role] for role in FIT_ROLES], cloths=(source_cloth,)) as evaluation:
         depsgraph = evaluation.go(rest_frame)
-        rest = {role: _read(evaluation.object(role), depsgraph, role, rest_frame, objects[role]) for role in FIT_ROLES}
+        rest = {role: read_rest(evaluation.object(objects[role]), depsgraph, who(role, objects[role]), rest_frame)
+                for role in FIT_ROLES}
         source, target, cloth = rest["source_body"], rest["target_body"], rest["source_cloth"]
+        source_surface, target_surface = (body_surface(mesh.topology, mesh.sample) for mesh in (source, target))
         correspondence, facts = "same mesh", {}
         same_mesh = not match_surfaces and np.array_equal(source.topology.triangles, target.topology.triangles)
         if same_mesh:
             image = target.sample.world
         else:
-            image, correspondence, facts = _match(objects, evaluation, depsgraph, source, target)
+            image, correspondence, facts = _match(objects, depsgraph, source, target, target_surface)
         pinned = pinned_vertices(source_cloth, pin_group, len(cloth.sample.world))  # as the retarget takes them
         pin_binding = None
         if pinned is not None and pinned.any():
-            query = source.surface.nearest_triangles
+            query = source_surface.nearest_triangles
             candidates, _ = query.binding_candidates(cloth.sample.world[pinned], bind_options.control_faces,
                                                      bind_options.max_distance)
             pin_binding = bind(cloth.sample.world[pinned], source.sample.world, source.topology.triangles,
                                bind_options, candidates)
         result = fit.fit_cloth(cloth.sample.world, cloth.topology.edges, source.sample.world, image,
-                               source.topology.triangles, source.surface, target.surface, pinned, pin_binding,
+                               source.topology.triangles, source_surface, target_surface, pinned, pin_binding,
                                solver_distance=distance)
         # placed as the target body is: its vertices in the body's space at the rest frame
         local = to_local(result.cloth, target.sample.matrix)
-        obj = _make_object(scene, name, source_cloth, evaluation.object("source_cloth").evaluated_get(depsgraph),
+        obj = _make_object(scene, name, source_cloth, evaluation.object(source_cloth).evaluated_get(depsgraph),
                            depsgraph, objects["target_body"], local, cloth.topology, rest_frame)
     report = FitReport(obj.name, len(result.cloth), rest_frame, correspondence, time.perf_counter() - started,
                        {**result.facts, **facts}, warnings)
@@ -130,15 +127,10 @@ def fit_from_scene(scene: bpy.types.Scene) -> tuple[bpy.types.Object, FitReport]
     frame, pin group, binding options) and make the result the target cloth. A target cloth
     that a fit made is remade under its name; otherwise a new object is named after the source
     cloth and the target body."""
-    from ..core.options import option_specs, options_from  # noqa: PLC0415
-
     settings = scene.cloth_retarget
     objects = {role: getattr(settings, role) for role in FIT_ROLES}
-    check_objects(objects, FIT_ROLES)
-    try:
-        bind_options = options_from({spec.name: getattr(settings, spec.name) for spec in option_specs()})[0]
-    except ValueError as error:
-        raise RetargetError(str(error)) from None
+    check_objects((role, objects[role]) for role in FIT_ROLES)
+    bind_options = options_from_scene(scene)[0]
     current = settings.target_cloth
     name = current.name if is_fitted(current) else default_name(objects["source_cloth"], objects["target_body"])
     obj, report = fit_target_cloth(scene, objects, settings.rest_frame, name, settings.pin_group, bind_options)
@@ -158,21 +150,8 @@ def solver_distance(cloth: bpy.types.Object, *bodies: bpy.types.Object) -> float
     return float(modifier.collision_settings.distance_min + thickness)
 
 
-def _read(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, role: str, frame: int,
-          user_object: bpy.types.Object) -> _Rest:
-    mesh = evaluated_mesh(obj, depsgraph)
-    who = f"{LABELS[role]} '{user_object.name}'"
-    if not len(mesh.vertices) or not len(mesh.polygons):
-        raise RetargetError(f"{who} has no faces at the rest frame {frame}")
-    sample, topology = MeshSample.read(obj, depsgraph), read_topology(mesh)
-    bad = first_non_finite(sample.world)
-    if bad is not None:
-        raise RetargetError(f"{who} has a coordinate that is not a finite number at frame {frame} (vertex {bad})")
-    return _Rest(sample, topology, body_surface(topology, sample) if role != "source_cloth" else None)
-
-
-def _match(objects: dict[str, bpy.types.Object], evaluation: Evaluation, depsgraph: bpy.types.Depsgraph,
-           source: _Rest, target: _Rest) -> tuple[np.ndarray, str, dict]:
+def _match(objects: dict[str, bpy.types.Object], depsgraph: bpy.types.Depsgraph, source: RestMesh, target: RestMesh,
+           target_surface: BodySurface) -> tuple[np.ndarray, str, dict]:
     """Bodies with different meshes: the source body's image on the target's surface, aligned by
     the bones both armatures have (by name), or else by the bodies' extents."""
     bones = _bone_alignment(objects["source_body"], objects["target_body"], depsgraph, len(source.sample.world))
@@ -187,7 +166,7 @@ def _match(objects: dict[str, bpy.types.Object], evaluation: Evaluation, depsgra
     else:
         aligned = fit.align_by_extents(source.sample.world, source.sample.world, target.sample.world)
         how, facts = "extents", {}
-    image, trusted = fit.match_surface(aligned, source.topology.triangles, source.topology.edges, target.surface)
+    image, trusted = fit.match_surface(aligned, source.topology.triangles, source.topology.edges, target_surface)
     facts["matched"] = float(np.mean(trusted))
     return image, how, facts
 

@@ -36,7 +36,7 @@ def world_normals(mesh: bpy.types.Mesh, matrix: np.ndarray) -> np.ndarray:
     return normals_to_world(buffer.reshape(-1, 3).astype(np.float64), matrix)
 
 
-@dataclass
+@dataclass(frozen=True)
 class MeshSample:
     """One object's evaluated mesh at one frame."""
 
@@ -51,6 +51,14 @@ class MeshSample:
         return cls(local, matrix, to_world(local, matrix))
 
 
+@dataclass(frozen=True)
+class RestMesh:
+    """An input's evaluated mesh at the rest frame: its connectivity and its positions."""
+
+    topology: Topology
+    sample: MeshSample
+
+
 def read_topology(mesh: bpy.types.Mesh) -> Topology:
     """The connectivity of ``mesh`` (an evaluated mesh: see :func:`evaluated_mesh`)."""
     num_polygons = len(mesh.polygons)
@@ -63,6 +71,21 @@ def read_topology(mesh: bpy.types.Mesh) -> Topology:
     edges = np.empty(len(mesh.edges) * 2, dtype=np.int64)
     mesh.edges.foreach_get("vertices", edges)
     return Topology.from_polygons(len(mesh.vertices), sizes, starts, corners, edges)
+
+
+def new_mesh(name: str, topology: Topology, positions: np.ndarray | None = None) -> bpy.types.Mesh:
+    """A new mesh ``name`` of ``topology``, its vertices at ``positions`` (N, 3) where given."""
+    mesh = bpy.data.meshes.new(name)
+    sizes = topology.polygon_sizes
+    mesh.vertices.add(topology.num_vertices)
+    if positions is not None:
+        mesh.vertices.foreach_set("co", np.ascontiguousarray(positions, np.float32).ravel())
+    mesh.loops.add(len(topology.corner_vertices))
+    mesh.loops.foreach_set("vertex_index", topology.corner_vertices.astype(np.int32))
+    mesh.polygons.add(len(sizes))
+    mesh.polygons.foreach_set("loop_start", (np.cumsum(sizes) - sizes).astype(np.int32))
+    mesh.update(calc_edges=True)
+    return mesh
 
 
 def vertex_group_weights(obj: bpy.types.Object, group_name: str) -> np.ndarray:

@@ -2,8 +2,10 @@
 
 A retarget's frames are independent (nothing carried from one frame to the next changes a
 result), so a run can be cut into tasks, each a chunk of consecutive frames for a group of
-targets, computed by several processes or machines and joined. A task leaves, in the run's chunk
-folder, per target: its cloth as a PC2 from its chunk's first frame, its quality records
+targets (every garment of each: a garment is kept outside the ones beneath it), computed by
+several processes or machines and joined. A task leaves, in the run's chunk folder, per cell (a
+garment on a target, by its index in the run): its cloth as a PC2 from its chunk's first frame,
+its quality records
 (core/quality.py ``Records``) and its seconds; then a mark that it is done. Processes on one
 machine share the tasks by claiming them (a file created exclusively, so each task is computed
 once, by whichever process gets there first; a process that stops leaves its claim without the
@@ -106,17 +108,17 @@ class ChunkFolder:
     def write_plan(self, plan: Plan) -> None:
         (self.path / "plan.json").write_text(plan.to_json())
 
-    def pc2(self, target: int, chunk: Chunk, kind: str = "") -> Path:
-        """A target's cloth of a chunk (``kind`` "", in the target cloth's object space), or its
-        body-oriented target cloth ("bo_target", world space); the body-oriented source cloth is
-        ``kind`` "bo_source" of target 0."""
-        return self.path / f"target{target}.{chunk.name}{'.' + kind if kind else ''}.pc2"
+    def pc2(self, cell: int, chunk: Chunk, kind: str = "") -> Path:
+        """A cell's cloth of a chunk (``kind`` "", in the target cloth's object space), or its
+        body-oriented target cloth ("bo_target", world space); a garment's body-oriented source
+        cloth is ``kind`` "bo_source" of its cell on target 0."""
+        return self.path / f"cell{cell}.{chunk.name}{'.' + kind if kind else ''}.pc2"
 
-    def records(self, target: int, chunk: Chunk) -> Path:
-        return self.path / f"target{target}.{chunk.name}.json"
+    def records(self, cell: int, chunk: Chunk) -> Path:
+        return self.path / f"cell{cell}.{chunk.name}.json"
 
-    def ends(self, target: int, chunk: Chunk) -> Path:
-        return self.path / f"target{target}.{chunk.name}.npz"
+    def ends(self, cell: int, chunk: Chunk) -> Path:
+        return self.path / f"cell{cell}.{chunk.name}.npz"
 
     def claim(self, task: Task) -> bool:
         """True if this process gets ``task`` (no other has claimed it)."""
@@ -135,31 +137,31 @@ class ChunkFolder:
     def unfinished(self, tasks: list[Task]) -> list[Task]:
         return [task for task in tasks if not self.done(task)]
 
-    def write(self, target: int, chunk: Chunk, records: Records, info: dict, outputs: Outputs) -> None:
-        """A target's records of a chunk, their end frames and ``info`` (seconds, counts) into
+    def write(self, cell: int, chunk: Chunk, records: Records, info: dict, outputs: Outputs) -> None:
+        """A cell's records of a chunk, their end frames and ``info`` (seconds, counts) into
         ``outputs`` (its PC2 files are there already)."""
-        with open(outputs.reserve(self.ends(target, chunk), suffix=".npz"), "wb") as file:
+        with open(outputs.reserve(self.ends(cell, chunk), suffix=".npz"), "wb") as file:
             np.savez(file, frames=np.array(sorted(records.ends)),
                      **{f"{kind}_{frame}": cloths[index] for frame, cloths in records.ends.items()
                         for index, kind in enumerate(("result", "source"))})
-        outputs.write(self.records(target, chunk), json.dumps(
+        outputs.write(self.records(cell, chunk), json.dumps(
             {"frames": records.frames, "measures": records.measures, **info}).encode())
 
     def mark_done(self, task: Task, outputs: Outputs) -> None:
         """The task's mark, the last of its files that ``outputs`` renames into place."""
         outputs.write(self._mark(task), b"")
 
-    def read(self, target: int, chunk: Chunk) -> tuple[Records, dict]:
-        """A target's records and info of a chunk, refused with a message naming it if incomplete."""
+    def read(self, cell: int, chunk: Chunk) -> tuple[Records, dict]:
+        """A cell's records and info of a chunk, refused with a message naming it if incomplete."""
         try:
-            data = json.loads(self.records(target, chunk).read_text())
-            with np.load(self.ends(target, chunk)) as ends:
+            data = json.loads(self.records(cell, chunk).read_text())
+            with np.load(self.ends(cell, chunk)) as ends:
                 cloths = {int(frame): (ends[f"result_{frame}"], ends[f"source_{frame}"]) for frame in ends["frames"]}
         except (OSError, ValueError, KeyError) as error:
-            raise ValueError(f"chunk {chunk.name} of target {target} in {self.path} is missing or damaged: "
+            raise ValueError(f"chunk {chunk.name} of cell {cell} in {self.path} is missing or damaged: "
                              f"{error}") from None
         if data["frames"] != list(chunk.frames) or set(data["measures"]) != set(MEASURES):
-            raise ValueError(f"chunk {chunk.name} of target {target} in {self.path} holds frames "
+            raise ValueError(f"chunk {chunk.name} of cell {cell} in {self.path} holds frames "
                              f"{data['frames'][:1]}.. of {len(data['frames'])}, not {chunk.first}..{chunk.last}")
         info = {key: value for key, value in data.items() if key not in ("frames", "measures")}
         return Records(data["frames"], data["measures"], cloths), info

@@ -42,21 +42,21 @@ WORST_MEASURES = (
 class WorstFrame:
     frame: int
     value: float
-    target: str  #: the target cloth's name (a crowd's worst frame names its target)
+    target: str  #: the target cloth's name (the worst of several cloths names its own)
 
 
 def worst_frames(report: dict, count: int = 3) -> dict[str, list[WorstFrame]]:
     """For each of :data:`WORST_MEASURES`, the ``count`` frames where it is largest (and above
-    zero), worst first, ties in frame order; over all targets of a crowd's ``report`` (a run
-    report's ``as_dict()``, or the JSON the command writes), each frame once per measure."""
-    targets = report.get("targets", [report])
+    zero), worst first, ties in frame order; over all rows of ``report`` (a run report's
+    ``as_dict()``, or the JSON the command writes: a row per garment and target), each frame
+    once per measure."""
     found: dict[str, list[WorstFrame]] = {}
     for measure in WORST_MEASURES:
-        best: dict[int, WorstFrame] = {}  # the worst target at each frame
-        for target in targets:
-            per_frame, name = target.get("per_frame") or {}, target.get("objects", {}).get("target_cloth", "")
+        best: dict[int, WorstFrame] = {}  # the worst cloth at each frame
+        for row in report.get("rows", []):
+            per_frame, name = row.get("per_frame") or {}, row.get("objects", {}).get("target_cloth", "")
             for index, frame in enumerate(per_frame.get("frames", [])):
-                value = measure.value(per_frame, index, target.get("vertices", 1))
+                value = measure.value(per_frame, index, row.get("vertices", 1))
                 if value is not None and value > 0 and (frame not in best or value > best[frame].value):
                     best[frame] = WorstFrame(int(frame), value, name)
         found[measure.name] = sorted(best.values(), key=lambda worst: (-worst.value, worst.frame))[:count]

@@ -336,7 +336,7 @@ def op_preview_info() -> dict:
     points = [location_3d_to_region_2d(main, area.spaces.active.region_3d, mathutils.Vector(p)) for p in positions]
     xy = np.array([(main.x + p.x, window.height - (main.y + p.y)) for p in points if p is not None])
     linear = np.empty(4 * len(mesh.vertices), np.float32)
-    mesh.attributes[_preview().COLOUR_ATTRIBUTE].data.foreach_get("color", linear)
+    mesh.attributes[_preview().preview_display.COLOUR_ATTRIBUTE].data.foreach_get("color", linear)
     linear = linear.reshape(-1, 4)[:, :3]
     srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * np.power(np.maximum(linear, 0), 1 / 2.4) - 0.055)
     return {"on": True, "frame": shown.frame, "problem": shown.problem, "ms": 1000 * shown.seconds,

@@ -37,7 +37,7 @@ REQUIRED = [
     "cloth_retarget/operators.py",
     "cloth_retarget/properties.py",
     "cloth_retarget/core/pc2.py",
-    "cloth_retarget/blender/pipeline.py",
+    "cloth_retarget/blender/runs.py",
 ]
 QUALITY_KEYS = ["penetration_rate", "worst_depth", "detail_ratio", "stretch", "source_stretch",
                 "jitter", "source_jitter"]
@@ -78,7 +78,8 @@ def check_zip(path: str) -> None:
 
 def check_report(path: str, scene: str, pc2: str) -> None:
     with open(path) as file:
-        report = json.load(file)
+        whole = json.load(file)
+    report = {**whole, **whole["rows"][0]}  # the one row of a one-cloth run, beside the run's own facts
     quality = report.get("quality") or {}
     missing = [k for k in QUALITY_KEYS if not isinstance(quality.get(k), (int, float))]
     if missing:
@@ -131,7 +132,7 @@ def check_foreign(report_path: str, pc2: str, blend: str, target_cloth: str) -> 
     import numpy as np
 
     with open(report_path) as file:
-        quality = json.load(file)["quality"]
+        quality = json.load(file)["rows"][0]["quality"]
     if quality["penetration_rate"] > 0.0005:
         fail(f"{report_path}: penetration_rate {quality['penetration_rate']:.6f} > 0.05 %")
     bpy.ops.wm.open_mainfile(filepath=blend)

@@ -339,8 +339,9 @@ run_logged cli-fit blender_home -b "$SCENE" -c cloth_retarget --source-body Woma
 assert_clean cli-fit
 fit_facts=$("$PYTHON" - "$FITTED/report.json" <<'PY'
 import json, sys
-report = json.load(open(sys.argv[1]))
-fit, drape = report["fit"][0], report["drape"]
+whole = json.load(open(sys.argv[1]))
+report = whole["rows"][0]
+fit, drape = whole["fit"][0], report["drape"]
 assert fit["object"] == "Fitted Skirt" and report["objects"]["target_cloth"] == "Fitted Skirt", fit
 assert fit["min_distance"] > 0 and drape["frames"] == 5 and drape["target_moved_mean"] > 0, drape
 assert report["quality"]["penetration_rate"] == 0.0, report["quality"]

@@ -1,0 +1,106 @@
+"""What a job must be before anything is evaluated or written: each check raises a
+:class:`RetargetError` naming the first problem, and changes nothing."""
+
+from __future__ import annotations
+
+import os
+from typing import Iterable
+
+import bpy
+import numpy as np
+
+from .errors import RetargetError
+from .jobs import LABELS, Job, who
+from .mesh_io import vertex_group_weights
+
+
+def check_objects(named: Iterable[tuple[str, bpy.types.Object | None]]) -> None:
+    """Raise unless each (role name, object) has a mesh object, none of them in two roles."""
+    seen: dict[str, str] = {}
+    for role, obj in named:
+        if obj is None:
+            raise RetargetError(f"no {LABELS[role]} set")
+        if obj.type != "MESH":
+            raise RetargetError(f"{who(role, obj)} is not a mesh (it is a {obj.type.lower()})")
+        if obj.name in seen:
+            other = "another" if seen[obj.name] == LABELS[role] else "the"
+            raise RetargetError(f"'{obj.name}' is both the {seen[obj.name]} and {other} {LABELS[role]}")
+        seen[obj.name] = LABELS[role]
+
+
+def job_objects(job: Job) -> list[tuple[str, bpy.types.Object | None]]:
+    """Every object of ``job`` with its role, each once: the source's, then each target's."""
+    named = [("source_body", job.source_body), *(("source_cloth", garment.cloth) for garment in job.garments)]
+    for target in job.targets:
+        named += [("target_body", target.body), *(("target_cloth", cloth) for cloth in target.cloths)]
+    return named
+
+
+def check_job(job: Job, writes_output: bool) -> None:
+    """Raise naming the first problem of ``job`` that can be seen without evaluating the scene."""
+    check_objects(job_objects(job))
+    scene = job.scene
+    if job.frame_end < job.frame_start:
+        raise RetargetError(f"frame range {job.frame_start}..{job.frame_end} is empty")
+    if job.frame_start < scene.frame_start or job.frame_end > scene.frame_end:
+        raise RetargetError(f"frame range {job.frame_start}..{job.frame_end} is outside the scene's "
+                            f"{scene.frame_start}..{scene.frame_end}")
+    if not job.frame_start <= job.rest_frame <= job.frame_end:
+        raise RetargetError(f"rest frame {job.rest_frame} is outside the frame range {job.frame_start}..{job.frame_end}")
+    for garment in job.garments:
+        check_pin_group(garment.cloth, garment.pin_group, who("source_cloth", garment.cloth))
+    outputs: set[str] = set()
+    for target in job.targets:
+        if len(target.cloths) != len(job.garments) or len(target.outputs) != len(job.garments):
+            raise RetargetError(f"{who('target_body', target.body)} wears {len(target.cloths)} cloths, not one for "
+                                f"each of the {len(job.garments)} garments")
+        for cloth, output in zip(target.cloths, target.outputs):
+            if writes_output:
+                check_writable(output, "output")
+                if output in outputs:
+                    raise RetargetError(f"two target cloths write to '{output}'")
+            outputs.add(output)
+
+
+def check_pin_group(cloth: bpy.types.Object, group_name: str, name: str) -> list[str]:
+    """Raise unless ``cloth`` (``name`` in messages) has the vertex group ``group_name`` ("": no
+    pins); where it plays a cache that keeps no vertex groups (Alembic, USD: a Mesh Sequence
+    Cache), the warning that nothing is pinned instead."""
+    if not group_name or group_name in cloth.vertex_groups:
+        return []
+    cache = next((modifier for modifier in cloth.modifiers if modifier.type == "MESH_SEQUENCE_CACHE"), None)
+    if cache is None:
+        raise RetargetError(f"{name} has no vertex group '{group_name}'")
+    return [f"{name} has no vertex group '{group_name}': its modifier '{cache.name}' plays a cache, which keeps "
+            "no vertex groups, so none of its vertices is pinned"]
+
+
+def check_writable(path: str, what: str) -> None:
+    """Raise unless a file can be created at ``path`` (without creating it)."""
+    if not path or path.startswith("//"):
+        raise RetargetError(f"{what} path '{path}' is relative to an unsaved .blend: save it or give a full path")
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise RetargetError(f"{what} '{path}' is a folder, not a file")
+    if not os.path.isdir(folder):
+        raise RetargetError(f"{what} folder '{folder}' does not exist")
+    if not os.access(folder, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise RetargetError(f"{what} '{path}' is not writable")
+
+
+def group_weights(obj: bpy.types.Object, group_name: str, count: int, what: str = "vertex group") -> np.ndarray:
+    """The weights (N,) of ``obj``'s vertex group ``group_name`` (0 where a vertex is not in it),
+    for its evaluated mesh of ``count`` vertices; :class:`RetargetError` when modifiers changed
+    the vertices the group is on."""
+    if len(obj.data.vertices) != count:
+        raise RetargetError(f"{what} '{group_name}' of '{obj.name}' is on its mesh before modifiers, which has "
+                            f"{len(obj.data.vertices)} vertices, not the {count} its modifiers make")
+    return vertex_group_weights(obj, group_name)
+
+
+def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
+    """Vertices (N,) bool with more than half weight in ``cloth``'s pin group, if it has it ("": none;
+    see :func:`check_pin_group`)."""
+    if not group_name or group_name not in cloth.vertex_groups:
+        return None
+    return group_weights(cloth, group_name, count, "pin group") > 0.5

@@ -1,0 +1,157 @@
+"""The run model: what a run retargets, from the scene's settings (or the command's flags).
+
+A job is a source character and the targets that get what it wears: the source body, its
+garments (its cloths, inner to outer, each with its pin group) and, for each target, a body, a
+cloth per garment dressed on it, the PC2 file each cloth's result is written to, and the
+target's options. Each garment on each target is a :class:`Cell`. The panel's four objects are
+the job of one cell; a crowd has more targets, an outfit more garments: the code that reads,
+binds, runs and reports goes over the cells and never asks which kind of job it has.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, replace
+
+import bpy
+
+from ..core.options import (ROLE_NAMES, ROLES, BindOptions, OptionError, RetargetOptions, RunOptions,
+                            option_specs, options_from)
+from .errors import RetargetError
+
+LABELS = {role.name: role.label.lower() for role in ROLES}
+
+
+def who(role: str, obj: bpy.types.Object) -> str:
+    """``source body 'Woman'``: how messages name an object in its role."""
+    return f"{LABELS[role]} '{obj.name}'"
+
+
+@dataclass(frozen=True)
+class Garment:
+    """One garment the source wears: its cloth, and the vertex group of it held where the binding
+    puts it ("": none)."""
+
+    cloth: bpy.types.Object
+    pin_group: str = ""
+
+
+@dataclass(frozen=True)
+class Target:
+    """A character that gets the garments: its body, its cloth for each garment (in the garments'
+    order), the PC2 file each cloth's result goes to, and its options."""
+
+    body: bpy.types.Object
+    cloths: tuple[bpy.types.Object, ...]
+    outputs: tuple[str, ...]
+    options: RetargetOptions = RetargetOptions()
+
+
+@dataclass(frozen=True, order=True)
+class Cell:
+    """One garment (by index) on one target (by index)."""
+
+    target: int
+    garment: int
+
+
+@dataclass(frozen=True)
+class Job:
+    """Everything one run needs (see the module's notes)."""
+
+    scene: bpy.types.Scene
+    source_body: bpy.types.Object
+    garments: tuple[Garment, ...]
+    targets: tuple[Target, ...]
+    frame_start: int
+    frame_end: int
+    rest_frame: int
+    bind_options: BindOptions = BindOptions()
+    run_options: RunOptions = RunOptions()
+
+    @property
+    def frames(self) -> range:
+        return range(self.frame_start, self.frame_end + 1)
+
+    @property
+    def cells(self) -> tuple[Cell, ...]:
+        """Every garment on every target: a target's garments together, inner to outer."""
+        return tuple(Cell(t, g) for t in range(len(self.targets)) for g in range(len(self.garments)))
+
+    def objects(self, cell: Cell) -> dict[str, bpy.types.Object]:
+        """The method's four inputs of ``cell``, by role name (core.options.ROLE_NAMES)."""
+        target = self.targets[cell.target]
+        return {"source_body": self.source_body, "source_cloth": self.garments[cell.garment].cloth,
+                "target_body": target.body, "target_cloth": target.cloths[cell.garment]}
+
+    def name(self, cell: Cell, role: str) -> str:
+        """How messages name ``role``'s object of ``cell``: ``target cloth 'Man Skirt'``."""
+        return who(role, self.objects(cell)[role])
+
+    def of_cell(self, cell: Cell) -> Job:
+        """The job of ``cell`` alone."""
+        target = self.targets[cell.target]
+        only = replace(target, cloths=(target.cloths[cell.garment],), outputs=(target.outputs[cell.garment],))
+        return replace(self, garments=(self.garments[cell.garment],), targets=(only,))
+
+    def of_target(self, index: int) -> Job:
+        """The job of the target ``index`` alone, in all its garments."""
+        return replace(self, targets=(self.targets[index],))
+
+    def with_options(self, options: RetargetOptions) -> Job:
+        """The job with ``options`` for every target."""
+        return replace(self, targets=tuple(replace(target, options=options) for target in self.targets))
+
+    def output(self, cell: Cell) -> str:
+        return self.targets[cell.target].outputs[cell.garment]
+
+    def options(self, cell: Cell) -> RetargetOptions:
+        return self.targets[cell.target].options
+
+
+def single_job(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object], frames: tuple[int, int],
+               rest_frame: int, output: str, options: RetargetOptions = RetargetOptions(), pin_group: str = "",
+               bind_options: BindOptions = BindOptions()) -> Job:
+    """The job of one cell: the method's four ``objects`` (by role name), the PC2 at ``output``."""
+    target = Target(objects["target_body"], (objects["target_cloth"],), (output,), options)
+    return Job(scene, objects["source_body"], (Garment(objects["source_cloth"], pin_group),), (target,),
+               frames[0], frames[1], rest_frame, bind_options)
+
+
+def options_from_scene(scene: bpy.types.Scene) -> tuple[BindOptions, RetargetOptions, RunOptions]:
+    """The options as the scene's settings hold them, checked (:class:`RetargetError` names a
+    value out of its range)."""
+    settings = scene.cloth_retarget
+    try:
+        return options_from({spec.name: getattr(settings, spec.name) for spec in option_specs()})
+    except OptionError as error:
+        raise RetargetError(str(error)) from None
+
+
+def crowd_output(folder: str, cloth: bpy.types.Object | None) -> str:
+    """Where a target cloth's PC2 goes when a run writes several: ``<its name>.pc2`` in ``folder``."""
+    return os.path.join(folder, f"{cloth.name if cloth else 'cloth'}.pc2")
+
+
+def job_from_scene(scene: bpy.types.Scene) -> Job:
+    """The job the scene's Cloth Retarget settings describe (see properties.py): the four
+    objects, and the targets listed under More Targets. With more than one cell, each target
+    cloth's PC2 is ``<its name>.pc2`` in the Output's folder."""
+    settings = scene.cloth_retarget
+    bind_options, options, run_options = options_from_scene(scene)
+    objects = {role: getattr(settings, role) for role in ROLE_NAMES}
+    bodies = [(objects["target_body"], (objects["target_cloth"],))]
+    bodies += [(entry.body, (entry.cloth,)) for entry in settings.more_targets]
+    output = bpy.path.abspath(settings.output_path)
+    several = len(bodies) > 1
+
+    def outputs(cloths: tuple) -> tuple[str, ...]:
+        return tuple(crowd_output(os.path.dirname(output), cloth) for cloth in cloths) if several else (output,)
+
+    return Job(
+        scene=scene, source_body=objects["source_body"],
+        garments=(Garment(objects["source_cloth"], settings.pin_group),),
+        targets=tuple(Target(body, cloths, outputs(cloths), options) for body, cloths in bodies),
+        frame_start=settings.frame_start, frame_end=settings.frame_end, rest_frame=settings.rest_frame,
+        bind_options=bind_options, run_options=run_options,
+    )

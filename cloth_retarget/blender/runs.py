@@ -1,0 +1,315 @@
+"""Steps 2-7 for a job: bake the body-oriented cloths, or retarget, frame by frame.
+
+:func:`bake` and :func:`retarget` are stages (stages.py): generators yielding their progress
+after every frame, so that the panel can draw it and stop between frames. A :class:`Run` holds
+what they share: the inputs and bindings, a retargeter per cell (the cells of a garment share
+its source side, but for draped ones: a drape changes the source's rest shape), the quality
+measures, the clock and the shape-key caches. Each frame is evaluated once for the whole job.
+Whatever happens, the user's scene is left as it was (evaluation.py), files appear whole or not
+at all (core/files.py), and shape-key caches and a new binding are stored only once the run is
+complete. Frames shared among processes are farm.py's.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+import numpy as np
+
+from ..core.files import Outputs
+from ..core.mesh import to_local
+from ..core.options import RetargetOptions, as_plain
+from ..core.pc2 import PC2Writer
+from ..core.quality import QualityAccumulator, Records, body_height, per_frame
+from ..core.quality import summary as quality_summary
+from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
+from . import binding_store, mesh_cache, modifier_stack, worst_frames_store
+from .binding_store import StoredBinding
+from .bindings import bindings_for
+from .inputs import CellInputs, FrameMeshes, Inputs
+from .jobs import Cell, Job, who
+from .mesh_io import evaluated_mesh
+from .modifier_stack import blocking_note
+from .proximity import BVHFirstHits
+from .reports import RowReport, RunReport
+from .shape_key_cache import ShapeKeyCache, cache_objects, remove_object
+from .stages import Progress, Steps
+
+#: Detail vectors shorter than this cannot pierce anything but their own triangles (scene units).
+SELF_COLLISION_MIN_DETAIL = 1e-3
+
+
+def facing_degrees(turn: np.ndarray) -> float:
+    """The angle (degrees, counter-clockwise seen from above) of a turn (3, 3) about the vertical."""
+    return float(np.degrees(np.arctan2(turn[1, 0], turn[0, 0])))
+
+
+def make_retargeter(cell: CellInputs, binding: StoredBinding, options: RetargetOptions,
+                    source: SourceMotion | None = None) -> Retargeter:
+    """The core's retargeter for ``cell`` with ``options``, from its rest shapes as bound;
+    ``source`` a source side shared with other cells of its garment."""
+    meshes = cell.meshes
+    cloth_topology = meshes["source_cloth"].topology
+    own_triangles: dict[int, set[int]] = {}  # filled as rays need them, for all frames
+    return Retargeter(
+        RestState(
+            source_binding=binding.source, target_binding=binding.target,
+            source_body_triangles=meshes["source_body"].topology.triangles,
+            target_body_triangles=meshes["target_body"].topology.triangles,
+            cloth_triangles=cloth_topology.triangles, cloth_edges=cloth_topology.edges,
+            source_cloth_rest=cell.source_shapes.bound.world, target_cloth_rest=cell.target_shapes.bound.world,
+            target_rest_distance=binding.target_rest_distance, pinned=cell.pinned,
+            body_height_ratio=body_height(meshes["target_body"].sample.world) / body_height(
+                meshes["source_body"].sample.world),
+        ),
+        options,
+        make_hits=lambda positions, _: BVHFirstHits(positions, cloth_topology.triangle_list, SELF_COLLISION_MIN_DETAIL,
+                                                    own_triangles),
+        source=source,
+    )
+
+
+class Run:
+    """What a run of a job keeps (see the module's notes)."""
+
+    def __init__(self, mode: str, inputs: Inputs, bindings: tuple[StoredBinding, ...], started: float):
+        self.mode, self.inputs, self.bindings, self.started = mode, inputs, bindings, started
+        job = inputs.job
+        self.timings: defaultdict[str, float] = defaultdict(float)
+        sources: dict[tuple, SourceMotion] = {}
+        self.retargeters: list[Retargeter] = []
+        for cell, binding in zip(inputs.cells, bindings):
+            options = job.options(cell.cell)
+            key = (cell.cell.garment, SourceMotion.key(options), cell.cell.target if cell.draped else None)
+            retargeter = make_retargeter(cell, binding, options, source=sources.get(key))
+            sources.setdefault(key, retargeter.source)
+            self.retargeters.append(retargeter)
+        self.sources = list(sources.values())
+        self.rows = [RowReport(
+            target=cell.cell.target, garment=cell.cell.garment,
+            output=job.output(cell.cell) if mode == "retarget" else "",
+            objects={role: obj.name for role, obj in job.objects(cell.cell).items()},
+            frames=[job.frame_start, job.frame_end], rest_frame=binding.rest_frame,
+            vertices=binding.source.num_vertices,
+            options={**as_plain(binding.options), **as_plain(job.options(cell.cell)), **as_plain(job.run_options)},
+            bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach,
+                  "facing_degrees": facing_degrees(retargeter.facing)},
+            warnings=list(cell.warnings), drape=dict(cell.drape),
+        ) for cell, binding, retargeter in zip(inputs.cells, bindings, self.retargeters)]
+        self.counts = [defaultdict(int) for _ in inputs.cells]
+        self.caches: dict[tuple[str, int], ShapeKeyCache] = {}  #: by side and garment or cell index
+
+    def cell_indices(self, targets: tuple[int, ...] | None = None) -> list[int]:
+        """The indices of the cells of ``targets`` (all when None), in the job's order."""
+        return [index for index, cell in enumerate(self.inputs.cells) if targets is None or cell.cell.target in targets]
+
+    def lap(self, name: str, since: float) -> float:
+        now = time.perf_counter()
+        self.timings[name] += now - since
+        return now
+
+    def qualities(self, indices: list[int]) -> list[QualityAccumulator]:
+        """A fresh accumulator of the quality measures for each of the cells ``indices``: stretch
+        against the cloths' own lengths, as read (not as draped)."""
+        cells = [self.inputs.cells[index] for index in indices]
+        return [QualityAccumulator(
+            cell.meshes["source_cloth"].topology.edges, cell.target_shapes.read.world, cell.source_shapes.read.world,
+            body_height(cell.meshes["target_body"].sample.world), body_height(cell.meshes["source_body"].sample.world),
+        ) for cell in cells]
+
+    def compute(self, frame: int, qualities: list[QualityAccumulator], indices: list[int]
+                ) -> tuple[FrameMeshes, list[FrameResult]]:
+        """Retarget ``frame`` for the cells ``indices`` and account it in ``qualities``: the
+        frame evaluated once, each source side once, each target body's surface once."""
+        clock = time.perf_counter()
+        meshes = self.inputs.read_frame(frame)
+        self.lap("evaluate", clock)
+        shared: dict[int, SourceFrame] = {}
+        surfaces = {}
+        results = []
+        for quality, index in zip(qualities, indices):
+            cell, retargeter = self.inputs.cells[index].cell, self.retargeters[index]
+            source_cloth = meshes.source_cloths[cell.garment]
+            source = shared.get(id(retargeter.source))
+            if source is None:
+                source = shared[id(retargeter.source)] = retargeter.source.frame(meshes.source_body, source_cloth)
+            if cell.target not in surfaces:
+                clock = time.perf_counter()
+                surfaces[cell.target] = self.inputs.body_surface(meshes, cell.target)
+                self.lap("evaluate", clock)
+            result = retargeter.frame_from(source, surfaces[cell.target])
+            clock = time.perf_counter()
+            quality.add_frame(frame, result.cloth, result.signed_distance, result.body_oriented_target,
+                              source_cloth, result.body_oriented_source, result.inside_before)
+            self.lap("quality", clock)
+            results.append(result)
+        return meshes, results
+
+    def collect(self) -> None:
+        """Move the retargeters' own seconds and counts so far into the run's."""
+        for source in self.sources:
+            for name, seconds in source.timings.items():
+                self.timings[name] += seconds
+            source.timings.clear()
+        for counts, retargeter in zip(self.counts, self.retargeters):
+            for name, seconds in retargeter.timings.items():
+                self.timings[name] += seconds
+            counts["nearest_queries"] += retargeter.nearest_queries
+            retargeter.timings.clear()
+            retargeter.nearest_queries = 0
+
+    def start_caches(self) -> None:
+        """Shape-key caches of each garment's body-oriented source cloth and of each cell's
+        body-oriented target cloth (kept only if finished)."""
+        inputs, job = self.inputs, self.inputs.job
+        depsgraph = inputs.evaluation.go(job.rest_frame)
+        for index, cell in enumerate(inputs.cells):
+            sides = [("target", index, job.objects(cell.cell)["target_cloth"], cell.target_shapes)]
+            if ("source", cell.cell.garment) not in self.caches:
+                sides.append(("source", cell.cell.garment, job.objects(cell.cell)["source_cloth"], cell.source_shapes))
+            for side, key, cloth, shapes in sides:
+                self.caches[(side, key)] = ShapeKeyCache(
+                    job.scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
+                    evaluated_mesh(inputs.evaluated(cloth), depsgraph), shapes.bound.world)
+
+    def add_to_caches(self, frame: int, indices: list[int], sources: list[np.ndarray],
+                      targets: list[np.ndarray]) -> None:
+        """The body-oriented cloths of ``frame`` of the cells ``indices``: source (N, 3) and
+        target (N, 3) of each."""
+        clock = time.perf_counter()
+        done = set()
+        for index, source, target in zip(indices, sources, targets):
+            self.caches[("target", index)].add_frame(frame, target)
+            garment = self.inputs.cells[index].cell.garment
+            if garment not in done:
+                self.caches[("source", garment)].add_frame(frame, source)
+                done.add(garment)
+        self.lap("shape_keys", clock)
+
+    def discard(self) -> None:
+        for cache in self.caches.values():
+            cache.discard_unless_finished()
+
+    def finish(self, records: list[Records] | None, stored_is_new: bool, processes: int = 1,
+               notes: list[list[str]] | None = None) -> RunReport:
+        """The report, with each cell's quality (``records``), the seconds and further warnings
+        (``notes``, per cell); the caches linked and a one-cell job's new binding stored."""
+        clock = time.perf_counter()
+        for cache in self.caches.values():
+            cache.finish()
+        if stored_is_new:
+            binding_store.save(self.inputs.job.scene, self.bindings[0])
+        self.lap("finish", clock)
+        self.timings["total"] = time.perf_counter() - self.started
+        for index, (row, cell) in enumerate(zip(self.rows, self.inputs.cells)):
+            row.warnings += notes[index] if notes is not None else []
+            if records is not None:
+                heights = (body_height(cell.meshes["target_body"].sample.world),
+                           body_height(cell.meshes["source_body"].sample.world))
+                row.quality = quality_summary(records[index], row.vertices, heights)
+                row.per_frame = per_frame(records[index], row.vertices)
+            row.counts = dict(self.counts[index])
+        return RunReport(self.mode, self.rows, dict(self.timings), processes)
+
+
+def bake(job: Job, rebind: bool = False) -> Steps[RunReport]:
+    """Bake the body-oriented source and target cloths as shape-key caches, frame by frame."""
+    started = time.perf_counter()
+    with Inputs(job, writes_output=False) as inputs:
+        bindings, is_new = bindings_for(inputs, rebind)
+        run = Run("bake", inputs, bindings, started)
+        try:
+            run.start_caches()
+            run.timings["setup"] = time.perf_counter() - started
+            indices = run.cell_indices()
+            for done, frame in enumerate(job.frames, start=1):
+                clock = time.perf_counter()
+                meshes = inputs.read_frame(frame, cloths=False)
+                clock = run.lap("evaluate", clock)
+                pairs = [run.retargeters[index].body_oriented(meshes.source_body,
+                                                              meshes.targets[inputs.cells[index].cell.target].body.world)
+                         for index in indices]
+                run.lap("body_oriented", clock)
+                run.add_to_caches(frame, indices, [pair[0] for pair in pairs], [pair[1] for pair in pairs])
+                yield Progress("bake", done, len(job.frames))
+        except BaseException:
+            run.discard()
+            raise
+    return run.finish(None, is_new)
+
+
+def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None
+             ) -> Steps[RunReport]:
+    """Retarget frame by frame into the PC2 of each cell, played on its target cloth by its Mesh
+    Cache modifier; with ``bake_caches`` also the body-oriented shape-key caches.
+
+    The PC2 files go into ``outputs`` (committed by the caller, with its other files), or, without
+    them, into their own, committed at the end. Yields after each frame; the report is the
+    stage's result.
+    """
+    started = time.perf_counter()
+    own_outputs = outputs is None
+    outputs = Outputs() if own_outputs else outputs
+    with Inputs(job, writes_output=True) as inputs:
+        bindings, is_new = bindings_for(inputs, rebind)
+        run = Run("retarget", inputs, bindings, started)
+        try:
+            if bake_caches:
+                run.start_caches()
+            indices = run.cell_indices()
+            writers = [PC2Writer(outputs.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
+                                 job.frame_start) for cell in inputs.cells]
+            qualities = run.qualities(indices)
+            run.timings["setup"] = time.perf_counter() - started
+            for done, frame in enumerate(job.frames, start=1):
+                meshes, results = run.compute(frame, qualities, indices)
+                clock = time.perf_counter()
+                for writer, result, cell in zip(writers, results, inputs.cells):
+                    writer.write(to_local(result.cloth, meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]))
+                run.lap("write", clock)
+                if bake_caches:
+                    run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],
+                                      [result.body_oriented_target for result in results])
+                yield Progress("retarget", done, len(job.frames))
+            for writer in writers:
+                writer.finish()
+            run.collect()
+        except BaseException:
+            run.discard()
+            if own_outputs:
+                outputs.discard()
+            raise
+    if own_outputs:
+        outputs.commit()
+    return run.finish([quality.finish() for quality in qualities], is_new, notes=play_results(job))
+
+
+def play_results(job: Job) -> list[list[str]]:
+    """Each target cloth plays its PC2 through its Mesh Cache modifier; per cell, the lines
+    naming the modifiers that keep it from playing (modifier_stack.blocking)."""
+    notes = []
+    for cell in job.cells:
+        cloth = job.objects(cell)["target_cloth"]
+        cache = mesh_cache.apply_mesh_cache(cloth, job.output(cell), job.frame_start)
+        notes.append([blocking_note(who("target_cloth", cloth), modifier)
+                      for modifier in modifier_stack.blocking(cloth, cache)[:1]])
+    return notes
+
+
+def clear(job: Job) -> list[str]:
+    """Remove what Cloth Retarget added to the scene: modifiers, caches, binding, worst frames.
+    Files stay."""
+    removed = []
+    cloths = [garment.cloth for garment in job.garments] + [cloth for target in job.targets for cloth in target.cloths]
+    for cloth in dict.fromkeys(cloth for cloth in cloths if cloth is not None):
+        if mesh_cache.remove_mesh_cache(cloth):
+            removed.append(f"Mesh Cache modifier on '{cloth.name}'")
+        for obj in cache_objects(cloth):
+            removed.append(f"shape-key cache '{obj.name}'")
+            remove_object(obj)
+    if binding_store.clear(job.scene):
+        removed.append("binding")
+    if worst_frames_store.clear(job.scene):
+        removed.append("worst frames")
+    return removed

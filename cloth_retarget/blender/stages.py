@@ -1,0 +1,55 @@
+"""A long step as a generator that yields its progress: the modal UI runs it one step per timer
+tick (with Esc between steps), the command and the tests all at once, both through :class:`Task`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Generator, Generic, TypeVar
+
+Result = TypeVar("Result")
+
+
+@dataclass(frozen=True)
+class Progress:
+    stage: str  #: "retarget", "bake", "drape", "fit", ...
+    done: int
+    total: int
+    unit: str = "frame"
+
+    def as_dict(self) -> dict:
+        return {"stage": self.stage, "done": self.done, "total": self.total, "unit": self.unit}
+
+
+Steps = Generator[Progress, None, Result]
+
+
+class Task(Generic[Result]):
+    """Drives a stage generator: one step per :meth:`step`, or all of it with :meth:`run`."""
+
+    def __init__(self, steps: Steps):
+        self._steps = steps
+        self.progress: Progress | None = None
+        self.result: Result | None = None
+
+    def step(self) -> bool:
+        """Advance one step; False once finished (then :attr:`result` holds what it returned)."""
+        try:
+            self.progress = next(self._steps)
+            return True
+        except StopIteration as finished:
+            self.result = finished.value
+            return False
+
+    def run(self, on_progress: Callable[[Progress], None] | None = None) -> Result:
+        try:
+            while self.step():
+                if on_progress is not None:
+                    on_progress(self.progress)
+        except BaseException:
+            self.cancel()  # an interruption between two steps still cleans up now
+            raise
+        return self.result
+
+    def cancel(self) -> None:
+        """Stop between steps: nothing written is kept (the generator's cleanup runs)."""
+        self._steps.close()

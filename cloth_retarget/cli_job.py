@@ -1,0 +1,204 @@
+"""The command's job: what the flags and the job file (``--job JOB.toml``) name, as a
+:class:`JobSpec` of plain names and values, then the :class:`~.blender.jobs.Job` it is in the
+scene. A spec is also what a shared run gives its other processes: written as a job file
+(:func:`write_job_file`), so that every process reads the same job the same way.
+
+A job file::
+
+    source_body = "Woman"
+    source_cloth = "Woman Skirt"      # one garment (with pin_group = "..."), or garments:
+    # [[garment]]                     #   inner to outer
+    # cloth = "Woman Skirt"
+    # pin_group = "pin"
+    frames = [1, 97]
+    rest_frame = 1
+    output = "crowd"                  # a folder where the run writes several PC2 files
+    report = "crowd.json"             # paths relative to the file
+    [options]                         # any option by name, for every target
+    strain_passes = 20
+    [[target]]
+    body = "Man"
+    cloth = "Man Skirt"               # or cloths = [...], one per garment
+    [target.options]                  # optional, this target's own
+    collision_offset = 0.005
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import bpy
+
+from .blender import fitting
+from .blender.checks import check_objects
+from .blender.errors import RetargetError
+from .blender.jobs import Garment, Job, Target, crowd_output
+from .core.options import OptionError, as_plain, option_specs, options_from
+
+#: The command's name (``blender -c cloth_retarget``).
+PROG = "cloth_retarget"
+#: The keys a job file may have, at the top and in a [[target]] or a [[garment]].
+TOP_KEYS = {"source_body", "source_cloth", "pin_group", "garment", "frames", "rest_frame", "output", "report", "save",
+            "fit", "options", "target"}
+TARGET_KEYS = {"body", "cloth", "cloths", "output", "outputs", "options"}
+GARMENT_KEYS = {"cloth", "pin_group"}
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    body: str | None
+    cloths: tuple[str | None, ...]  #: one per garment
+    outputs: tuple[str, ...] = ()  #: given per cloth, else made from the job's output
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """A job as names and values (paths absolute)."""
+
+    source_body: str | None
+    garments: tuple[tuple[str | None, str], ...]  #: (source cloth, pin group), inner to outer
+    targets: tuple[TargetSpec, ...]
+    frames: tuple[int, int]
+    rest_frame: int
+    output: str
+    report: str
+    options: dict[str, Any] = field(default_factory=dict)
+    save: str = ""
+    fit: bool = False
+
+
+def read_job_file(path: str) -> dict[str, Any]:
+    """What the job file at ``path`` gives (see the module's notes): the values of a
+    :class:`JobSpec` by name, its paths made absolute; refused naming the file where wrong."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as file:
+            data = tomllib.load(file)
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise RetargetError(f"--job: cannot read '{path}': {error}") from None
+    folder = os.path.dirname(os.path.abspath(path))
+    targets = data.get("target", [])
+    if not isinstance(targets, list) or not targets or not all(isinstance(t, dict) for t in targets):
+        raise RetargetError(f"--job: '{path}' has no [[target]] tables")
+    for keys, allowed, where in [(data, TOP_KEYS, "")] + [(t, TARGET_KEYS, "[[target]] ") for t in targets] + [
+            (g, GARMENT_KEYS, "[[garment]] ") for g in data.get("garment", [])]:
+        unknown = sorted(set(keys) - allowed)
+        if unknown:
+            raise RetargetError(f"--job: '{path}' has unknown {where}keys: {', '.join(unknown)}")
+    values: dict[str, Any] = {key: data[key] for key in ("source_body", "rest_frame", "fit") if key in data}
+    values.update({key: os.path.join(folder, data[key]) for key in ("output", "report", "save") if key in data})
+    if "frames" in data:
+        values["frames"] = tuple(data["frames"])
+    if "garment" in data:
+        values["garments"] = tuple((garment.get("cloth"), garment.get("pin_group", "")) for garment in data["garment"])
+    elif "source_cloth" in data:
+        values["garments"] = ((data["source_cloth"], data.get("pin_group", "")),)
+    values["options"] = data.get("options", {})
+    values["targets"] = tuple(TargetSpec(
+        target.get("body"), tuple(target["cloths"]) if "cloths" in target else (target.get("cloth"),),
+        tuple(os.path.join(folder, out) for out in target.get("outputs", [target["output"]] if "output" in target else [])),
+        target.get("options", {})) for target in targets)
+    return values
+
+
+def write_job_file(spec: JobSpec, path: str) -> None:
+    """``spec`` as a job file at ``path`` (read back by :func:`read_job_file` as it is)."""
+    def value(item: Any) -> str:
+        return json.dumps(item)  # JSON strings, numbers, booleans and lists are TOML's too
+
+    lines = [f"source_body = {value(spec.source_body)}", f"frames = {value(list(spec.frames))}",
+             f"rest_frame = {value(spec.rest_frame)}", f"output = {value(spec.output)}",
+             f"report = {value(spec.report)}", f"fit = {value(spec.fit)}"]
+    if spec.save:
+        lines.append(f"save = {value(spec.save)}")
+    lines += ["[options]", *(f"{name} = {value(setting)}" for name, setting in spec.options.items())]
+    for cloth, pin_group in spec.garments:
+        lines += ["[[garment]]", f"cloth = {value(cloth)}", f"pin_group = {value(pin_group)}"]
+    for target in spec.targets:
+        lines += ["[[target]]", f"body = {value(target.body)}", f"cloths = {value(list(target.cloths))}"]
+        if target.outputs:
+            lines.append(f"outputs = {value(list(target.outputs))}")
+        lines += ["[target.options]", *(f"{name} = {value(setting)}" for name, setting in target.options.items())]
+    with open(path, "w") as file:
+        file.write("\n".join(lines) + "\n")
+
+
+def spec_of_job(job: Job, report: str) -> JobSpec:
+    """What a job of the scene's settings is as a spec (the panel's Retarget in Background):
+    every value explicit, the outputs the job's own."""
+    return JobSpec(
+        source_body=job.source_body.name, garments=tuple((g.cloth.name, g.pin_group) for g in job.garments),
+        targets=tuple(TargetSpec(t.body.name, tuple(c.name for c in t.cloths), t.outputs, as_plain(t.options))
+                      for t in job.targets),
+        frames=(job.frame_start, job.frame_end), rest_frame=job.rest_frame, output=job.targets[0].outputs[0],
+        report=report, options={**as_plain(job.bind_options), **as_plain(job.run_options)})
+
+
+def _object(flag: str, name: str | None, role: str) -> bpy.types.Object:
+    if not name:
+        raise RetargetError(f"{flag}: no object named")
+    obj = bpy.data.objects.get(name)
+    if obj is None:
+        raise RetargetError(f"{flag}: no object named '{name}' in the scene")
+    check_objects([(role, obj)])
+    return obj
+
+
+def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
+    """The job ``spec`` names in ``scene``, each target cloth made first where ``spec.fit`` says
+    (every process of a shared run fits alike: the same result); the scene's settings made the
+    job's (saved with --save; its first cell's); and what each fit did (for the report)."""
+    flags = {option.name: option.flag for option in option_specs()}
+    try:
+        bind_options, options, run_options = options_from(spec.options, who=flags)
+        per_target = [options_from({**spec.options, **target.options},
+                                   who={name: f"target {i + 1} option {name}" for name in flags})[1]
+                      for i, target in enumerate(spec.targets)]
+    except OptionError as error:
+        raise RetargetError(str(error)) from None
+    if any(len(target.cloths) != len(spec.garments) for target in spec.targets):
+        raise RetargetError(f"each target wears a cloth for each of the {len(spec.garments)} garments")
+    source_body = _object("--source-body", spec.source_body, "source_body")
+    garments = tuple(Garment(_object("--source-cloth", cloth, "source_cloth"), pin_group)
+                     for cloth, pin_group in spec.garments)
+    fits = []
+    if spec.fit:
+        for target in spec.targets:
+            body = _object("--target-body", target.body, "target_body")
+            for garment, cloth in zip(garments, target.cloths):
+                _, report = fitting.fit_target_cloth(
+                    scene, {"source_body": source_body, "source_cloth": garment.cloth, "target_body": body},
+                    spec.rest_frame, cloth, garment.pin_group, bind_options)
+                fits.append(report.as_dict())
+    several = len(spec.targets) * len(spec.garments) > 1
+    if several and not os.path.isdir(spec.output):
+        raise RetargetError(f"--output: a crowd's output is a folder (an outfit's too), and '{spec.output}' is none")
+    targets = []
+    for target, target_options in zip(spec.targets, per_target):
+        cloths = tuple(_object("--target-cloth", cloth, "target_cloth") for cloth in target.cloths)
+        outputs = target.outputs or tuple(crowd_output(spec.output, cloth) if several else spec.output
+                                          for cloth in cloths)
+        targets.append(Target(_object("--target-body", target.body, "target_body"), cloths, outputs, target_options))
+    job = Job(scene, source_body, garments, tuple(targets), spec.frames[0], spec.frames[1], spec.rest_frame,
+              bind_options, run_options)
+    _settle_settings(scene, job)
+    return job, fits
+
+
+def _settle_settings(scene: bpy.types.Scene, job: Job) -> None:
+    """The scene's Cloth Retarget settings made ``job``'s first cell's (what --save keeps)."""
+    settings = scene.cloth_retarget
+    first = job.cells[0]
+    for role, obj in job.objects(first).items():
+        setattr(settings, role, obj)
+    settings.frame_start, settings.frame_end, settings.rest_frame = job.frame_start, job.frame_end, job.rest_frame
+    for option_set in (job.bind_options, job.options(first), job.run_options):
+        for name, plain in as_plain(option_set).items():
+            setattr(settings, name, plain)
+    settings.pin_group = job.garments[0].pin_group
+    settings.output_path = job.output(first)
