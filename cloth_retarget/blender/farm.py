@@ -26,14 +26,12 @@ from ..core.files import Outputs
 from ..core.mesh import to_local
 from ..core.pc2 import PC2Writer, read_pc2
 from ..core.quality import Records, join
-from .bindings import bindings_for
 from .checks import job_objects
 from .errors import RetargetError
 from .evaluation import unbaked_simulation_start
-from .inputs import Inputs
 from .jobs import Job
 from .reports import RunReport
-from .runs import Run, play_results, retarget
+from .runs import Run, opened, play_results, retarget, written
 from .stages import Progress, Steps
 
 
@@ -143,12 +141,7 @@ def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_cache
     objects = [obj for _, obj in job_objects(job)]
     if processes < 2 or unbaked_simulation_start(objects) is not None:  # an unbaked one: in order, here
         return (yield from retarget(job, rebind, bake_caches, outputs))
-    started = time.perf_counter()
-    own_outputs = outputs is None
-    outputs = Outputs() if own_outputs else outputs
-    with Inputs(job, writes_output=True) as inputs:
-        bindings, is_new = bindings_for(inputs, rebind)
-        run = Run("retarget", inputs, bindings, started)
+    with written(outputs) as files, opened(job, "retarget", rebind, writes_output=True) as run:
         output = Path(job.output(job.cells[0]))
         folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks", dir=output.parent))
         running: list[subprocess.Popen] = []
@@ -156,7 +149,7 @@ def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_cache
             if bake_caches:
                 run.start_caches()
             folder.write_plan(plan)
-            run.timings["setup"] = time.perf_counter() - started
+            run.timings["setup"] = time.perf_counter() - run.started
             running = [workers.start(folder.path) for _ in range(processes - 1)]
             garments = len(job.garments)
             total = sum(len(task.chunk.frames) * len(task.targets) * garments for task in plan.tasks)
@@ -169,21 +162,14 @@ def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_cache
             failure = folder.failure()
             if failure is not None:
                 raise RetargetError(failure)
-            records = join_tasks(run, folder, outputs)
-        except BaseException:
-            run.discard()
-            if own_outputs:
-                outputs.discard()
-            raise
+            records = join_tasks(run, folder, files)
         finally:
             for process in running:
                 if process.poll() is None:
                     process.terminate()
                     process.wait()
             shutil.rmtree(folder.path, ignore_errors=True)
-    if own_outputs:
-        outputs.commit()
-    return run.finish(records, is_new, processes, notes=play_results(job))
+    return run.finish(records, processes, notes=play_results(job))
 
 
 def work(job: Job, folder: ChunkFolder, only: Task | None = None) -> Steps[int]:
@@ -195,9 +181,7 @@ def work(job: Job, folder: ChunkFolder, only: Task | None = None) -> Steps[int]:
     plan = folder.plan
     computed = 0
     try:
-        with Inputs(job, writes_output=False) as inputs:
-            bindings, _ = bindings_for(inputs, rebind=True)
-            run = Run("retarget", inputs, bindings, time.perf_counter())
+        with opened(job, "retarget", rebind=True, writes_output=False) as run:
             tasks = [only] if only is not None else plan.tasks
             total = sum(len(task.chunk.frames) for task in tasks)
             for _ in compute_tasks(run, folder, tasks, plan.bake_caches, claim=only is None):
@@ -212,7 +196,6 @@ def work(job: Job, folder: ChunkFolder, only: Task | None = None) -> Steps[int]:
 def join_run(job: Job, folder: ChunkFolder, outputs: Outputs) -> Steps[RunReport]:
     """A farm's join step: every task of ``folder``'s plan must be done; their cloths joined
     into each cell's PC2 (into ``outputs``), played on the target cloths, with the report."""
-    started = time.perf_counter()
     failure = folder.failure()
     if failure is not None:
         raise RetargetError(failure)
@@ -220,15 +203,9 @@ def join_run(job: Job, folder: ChunkFolder, outputs: Outputs) -> Steps[RunReport
     if missing:
         raise RetargetError(f"task {missing[0].name} of {folder.path} is not done ({len(missing)} of "
                             f"{len(folder.plan.tasks)} are not)")
-    with Inputs(job, writes_output=True) as inputs:
-        bindings, is_new = bindings_for(inputs, rebind=True)
-        run = Run("retarget", inputs, bindings, started)
-        try:
-            if folder.plan.bake_caches:
-                run.start_caches()
-            records = join_tasks(run, folder, outputs)
-        except BaseException:
-            run.discard()
-            raise
+    with opened(job, "retarget", rebind=True, writes_output=True) as run:
+        if folder.plan.bake_caches:
+            run.start_caches()
+        records = join_tasks(run, folder, outputs)
         yield Progress("join", 1, 1)
-    return run.finish(records, is_new, processes=0, notes=play_results(job))
+    return run.finish(records, processes=0, notes=play_results(job))

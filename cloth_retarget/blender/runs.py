@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from contextlib import contextmanager
+from typing import Iterator
 
 import numpy as np
 
@@ -73,8 +75,10 @@ def make_retargeter(cell: CellInputs, binding: StoredBinding, options: RetargetO
 class Run:
     """What a run of a job keeps (see the module's notes)."""
 
-    def __init__(self, mode: str, inputs: Inputs, bindings: tuple[StoredBinding, ...], started: float):
+    def __init__(self, mode: str, inputs: Inputs, bindings: tuple[StoredBinding, ...], started: float,
+                 new_binding: bool = False):
         self.mode, self.inputs, self.bindings, self.started = mode, inputs, bindings, started
+        self.new_binding = new_binding  #: a one-cell job's binding, to store once the run is complete
         job = inputs.job
         self.timings: defaultdict[str, float] = defaultdict(float)
         sources: dict[tuple, SourceMotion] = {}
@@ -191,14 +195,14 @@ class Run:
         for cache in self.caches.values():
             cache.discard_unless_finished()
 
-    def finish(self, records: list[Records] | None, stored_is_new: bool, processes: int = 1,
-               notes: list[list[str]] | None = None) -> RunReport:
+    def finish(self, records: list[Records] | None, processes: int = 1, notes: list[list[str]] | None = None
+               ) -> RunReport:
         """The report, with each cell's quality (``records``), the seconds and further warnings
         (``notes``, per cell); the caches linked and a one-cell job's new binding stored."""
         clock = time.perf_counter()
         for cache in self.caches.values():
             cache.finish()
-        if stored_is_new:
+        if self.new_binding:
             binding_store.save(self.inputs.job.scene, self.bindings[0])
         self.lap("finish", clock)
         self.timings["total"] = time.perf_counter() - self.started
@@ -213,30 +217,48 @@ class Run:
         return RunReport(self.mode, self.rows, dict(self.timings), processes)
 
 
-def bake(job: Job, rebind: bool = False) -> Steps[RunReport]:
-    """Bake the body-oriented source and target cloths as shape-key caches, frame by frame."""
+@contextmanager
+def opened(job: Job, mode: str, rebind: bool, writes_output: bool) -> Iterator[Run]:
+    """A run of ``job`` in ``mode``: its inputs checked and read, its cells bound, the clock
+    started; what it made is discarded on leaving with an error (its shape-key caches)."""
     started = time.perf_counter()
-    with Inputs(job, writes_output=False) as inputs:
+    with Inputs(job, writes_output=writes_output) as inputs:
         bindings, is_new = bindings_for(inputs, rebind)
-        run = Run("bake", inputs, bindings, started)
+        run = Run(mode, inputs, bindings, started, is_new)
         try:
-            run.start_caches()
-            run.timings["setup"] = time.perf_counter() - started
-            indices = run.cell_indices()
-            for done, frame in enumerate(job.frames, start=1):
-                clock = time.perf_counter()
-                meshes = inputs.read_frame(frame, cloths=False)
-                clock = run.lap("evaluate", clock)
-                pairs = [run.retargeters[index].body_oriented(meshes.source_body,
-                                                              meshes.targets[inputs.cells[index].cell.target].body.world)
-                         for index in indices]
-                run.lap("body_oriented", clock)
-                run.add_to_caches(frame, indices, [pair[0] for pair in pairs], [pair[1] for pair in pairs])
-                yield Progress("bake", done, len(job.frames))
+            yield run
         except BaseException:
             run.discard()
             raise
-    return run.finish(None, is_new)
+
+
+@contextmanager
+def written(outputs: Outputs | None) -> Iterator[Outputs]:
+    """``outputs`` (committed by their owner), else files of the run's own, committed on leaving
+    (all of them together) or discarded on an error."""
+    if outputs is not None:
+        yield outputs
+        return
+    with Outputs() as own:
+        yield own
+
+
+def bake(job: Job, rebind: bool = False) -> Steps[RunReport]:
+    """Bake the body-oriented source and target cloths as shape-key caches, frame by frame."""
+    with opened(job, "bake", rebind, writes_output=False) as run:
+        run.start_caches()
+        run.timings["setup"] = time.perf_counter() - run.started
+        indices, cells = run.cell_indices(), run.inputs.cells
+        for done, frame in enumerate(job.frames, start=1):
+            clock = time.perf_counter()
+            meshes = run.inputs.read_frame(frame, cloths=False)
+            clock = run.lap("evaluate", clock)
+            pairs = [run.retargeters[index].body_oriented(meshes.source_body, meshes.targets[cells[index].cell.target].body.world)
+                     for index in indices]
+            run.lap("body_oriented", clock)
+            run.add_to_caches(frame, indices, [pair[0] for pair in pairs], [pair[1] for pair in pairs])
+            yield Progress("bake", done, len(job.frames))
+    return run.finish(None)
 
 
 def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None
@@ -248,41 +270,29 @@ def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs:
     them, into their own, committed at the end. Yields after each frame; the report is the
     stage's result.
     """
-    started = time.perf_counter()
-    own_outputs = outputs is None
-    outputs = Outputs() if own_outputs else outputs
-    with Inputs(job, writes_output=True) as inputs:
-        bindings, is_new = bindings_for(inputs, rebind)
-        run = Run("retarget", inputs, bindings, started)
-        try:
+    with written(outputs) as files, opened(job, "retarget", rebind, writes_output=True) as run:
+        cells = run.inputs.cells
+        if bake_caches:
+            run.start_caches()
+        indices = run.cell_indices()
+        writers = [PC2Writer(files.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
+                             job.frame_start) for cell in cells]
+        qualities = run.qualities(indices)
+        run.timings["setup"] = time.perf_counter() - run.started
+        for done, frame in enumerate(job.frames, start=1):
+            meshes, results = run.compute(frame, qualities, indices)
+            clock = time.perf_counter()
+            for writer, result, cell in zip(writers, results, cells):
+                writer.write(to_local(result.cloth, meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]))
+            run.lap("write", clock)
             if bake_caches:
-                run.start_caches()
-            indices = run.cell_indices()
-            writers = [PC2Writer(outputs.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
-                                 job.frame_start) for cell in inputs.cells]
-            qualities = run.qualities(indices)
-            run.timings["setup"] = time.perf_counter() - started
-            for done, frame in enumerate(job.frames, start=1):
-                meshes, results = run.compute(frame, qualities, indices)
-                clock = time.perf_counter()
-                for writer, result, cell in zip(writers, results, inputs.cells):
-                    writer.write(to_local(result.cloth, meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]))
-                run.lap("write", clock)
-                if bake_caches:
-                    run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],
-                                      [result.body_oriented_target for result in results])
-                yield Progress("retarget", done, len(job.frames))
-            for writer in writers:
-                writer.finish()
-            run.collect()
-        except BaseException:
-            run.discard()
-            if own_outputs:
-                outputs.discard()
-            raise
-    if own_outputs:
-        outputs.commit()
-    return run.finish([quality.finish() for quality in qualities], is_new, notes=play_results(job))
+                run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],
+                                  [result.body_oriented_target for result in results])
+            yield Progress("retarget", done, len(job.frames))
+        for writer in writers:
+            writer.finish()
+        run.collect()
+    return run.finish([quality.finish() for quality in qualities], notes=play_results(job))
 
 
 def play_results(job: Job) -> list[list[str]]:
