@@ -74,3 +74,21 @@ def inside_rate(points: np.ndarray, surfaces: np.ndarray, triangles: np.ndarray,
     inside = [np.count_nonzero(signed_distances(frame, surface, triangles) < -tolerance)
               for frame, surface in zip(points, surfaces)]
     return sum(inside) / points.shape[0] / points.shape[1]
+
+
+def inside_by_parity(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Whether each point (P,) lies inside the closed surface (vertices (V, 3), triangles (T, 3)):
+    a ray from it crosses the surface an odd number of times, whichever way the faces are wound."""
+    direction = np.array([0.5773, 0.5774, 0.5774])  # off every axis: no ray along an edge of a grid
+    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    e1, e2 = b - a, c - a
+    p = np.cross(direction, e2)
+    det = np.einsum("ti,ti->t", e1, p)
+    s = points[:, None, :] - a[None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.einsum("pti,ti->pt", s, p) / det
+        q = np.cross(s, e1[None])
+        v = np.einsum("pti,i->pt", q, direction) / det
+        t = np.einsum("pti,ti->pt", q, e2) / det
+    crossing = (np.abs(det) > 1e-15) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+    return crossing.sum(axis=1) % 2 == 1

@@ -207,3 +207,33 @@ def test_a_cloth_played_from_alembic_has_no_pin_group_and_the_run_says_so(addon,
     objects["source_cloth"].modifiers.clear()  # a cloth that plays nothing: the name is a typo
     with pytest.raises(RetargetError, match=f"source cloth '{cloth.name}' has no vertex group 'pin'$"):
         Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+
+
+@pytest.mark.parametrize("made", ["inside out", "mirrored"])
+def test_a_body_made_inside_out_or_mirrored_keeps_the_cloth_outside_it(addon, tmp_path, made):
+    """Its normals point in (faces wound the other way, or a negative scale): the cloth is still
+    kept outside, as a test of which side a point is on that knows no normals says."""
+    import bmesh
+
+    from brute_force import fan_triangles, inside_by_parity
+
+    objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path))
+    body = objects["target_body"]
+    if made == "inside out":
+        mesh = bmesh.new()
+        mesh.from_mesh(body.data)
+        bmesh.ops.reverse_faces(mesh, faces=mesh.faces)
+        mesh.to_mesh(body.data)
+        mesh.free()
+    else:
+        body.scale.x = -1.0
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
+    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    assert report.rows[0].quality["penetration_rate"] == 0.0
+    triangles = fan_triangles([tuple(p.vertices) for p in body.data.polygons])
+    for frame in (3, 8, 12):
+        bpy.context.scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        world = MeshSample.read(body, depsgraph).world
+        cloth = MeshSample.read(objects["target_cloth"], depsgraph).world  # the PC2 playing
+        assert not inside_by_parity(cloth, world, triangles).any(), frame

@@ -23,3 +23,18 @@ def test_edges_of_pentagons_follow_their_corners():
     expected = {(0, 1), (1, 2), (2, 3), (3, 4), (0, 4), (3, 5), (5, 6), (6, 7), (4, 7)}
     assert {tuple(e) for e in unique_edges(pentagons).tolist()} == expected
     assert len(unique_edges(pentagons)) == len(expected)
+
+
+def test_a_body_with_faces_wound_both_ways_is_warned_about_and_one_wound_inside_out_is_not():
+    from cloth_retarget.core.checks import body_warnings, open_edges
+    from shapes import uv_sphere
+
+    positions, triangles = uv_sphere(1.0, rings=12, segments=24)
+    assert body_warnings("body 'B'", positions, triangles) == []
+    assert body_warnings("body 'B'", positions, triangles[:, ::-1]) == [], "inside out, but one way throughout"
+    mixed = triangles.copy()
+    mixed[:40] = mixed[:40, ::-1]
+    (warning,) = body_warnings("body 'B'", positions, mixed)
+    assert warning.startswith("body 'B' has faces wound both ways")
+    # three neighbouring fan triangles at the pole gone: the hole's rim is two spokes and three ring edges
+    assert open_edges(triangles[3:]) == 5 and open_edges(triangles) == 0

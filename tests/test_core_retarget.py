@@ -206,3 +206,13 @@ def test_accelerated_edge_passes_get_nearer_the_lengths_than_as_many_plain_ones(
     plain, accelerated = projection.project(crumpled, lengths, 10), projection.project_accelerated(crumpled, lengths, 10)
     assert error(accelerated) < 0.5 * error(plain) < 0.5 * error(crumpled)
     assert error(projection.project_accelerated(crumpled, lengths, 20)) < error(projection.project(crumpled, lengths, 50))
+
+
+def test_a_body_wound_inside_out_tells_inside_from_outside_as_the_right_one():
+    body, triangles = uv_sphere(1.0, rings=16, segments=32)
+    points = np.array([[0.0, 0.0, 0.5], [0.0, 1.5, 0.0]])
+    right = surface(body, triangles).sample(points)[2]
+    inside_out = surface(body, triangles[:, ::-1]).sample(points)[2]
+    mirrored = surface(body * [-1, 1, 1], triangles).sample(points * [-1, 1, 1])[2]  # a negative scale
+    assert right[0] < 0 < right[1]
+    assert np.allclose(inside_out, right) and np.allclose(mirrored, right)

@@ -2,7 +2,9 @@
 
 Errors (the run cannot go on): a coordinate that is not finite. Warnings (the run goes on, its
 results stay finite, but inside/outside may be wrong where they apply): body triangles of zero
-area, and bodies that are not closed (edges used by one triangle only).
+area, bodies that are not closed (edges used by one triangle only), and bodies whose faces wind
+both ways (trimesh's check of the normals' consistency; one winding throughout, either way, is
+fine: core/collision.py turns the normals out).
 """
 
 from __future__ import annotations
@@ -31,12 +33,19 @@ def zero_area_triangles(positions: np.ndarray, triangles: np.ndarray) -> int:
     return int(np.count_nonzero(doubled_area <= 2 * ZERO_AREA * scale))
 
 
-def open_edges(num_vertices: int, triangles: np.ndarray) -> int:
-    """Edges used by one triangle only: 0 for a closed surface (what inside/outside needs)."""
+def open_edges(triangles: np.ndarray) -> int:
+    """Edges used by one triangle (T, 3) only: 0 for a closed surface (what inside/outside needs)."""
+    edges = np.sort(triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, uses = np.unique(edges, axis=0, return_counts=True)
+    return int(np.count_nonzero(uses == 1))
+
+
+def winding_consistent(positions: np.ndarray, triangles: np.ndarray) -> bool:
+    """Whether every two triangles (T, 3) that share an edge wind the same way round it (trimesh's
+    check): where they do not, a vertex normal averages normals that point opposite ways."""
     import trimesh  # the bundled wheel; imported here so that the rest of the core needs numpy only
 
-    mesh = trimesh.Trimesh(np.zeros((num_vertices, 3)), triangles, process=False)
-    return int(len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)))
+    return bool(trimesh.Trimesh(positions, triangles, process=False).is_winding_consistent)
 
 
 def body_warnings(label: str, positions: np.ndarray, triangles: np.ndarray) -> list[str]:
@@ -46,8 +55,11 @@ def body_warnings(label: str, positions: np.ndarray, triangles: np.ndarray) -> l
     if flat:
         warnings.append(f"{label} has {flat} triangles of zero area: they have no normal and "
                         "cannot keep the cloth out")
-    holes = open_edges(len(positions), triangles)
+    holes = open_edges(triangles)
     if holes:
         warnings.append(f"{label} is not closed ({holes} open edges): near its holes the cloth may "
                         "be taken for inside or outside wrongly")
+    if not winding_consistent(positions, triangles):
+        warnings.append(f"{label} has faces wound both ways (some of its normals point in): near them "
+                        "the cloth may be taken for inside or outside wrongly (Recalculate Outside fixes it)")
     return warnings

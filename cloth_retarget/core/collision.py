@@ -40,16 +40,24 @@ class FirstHits(Protocol):
 @dataclass
 class BodySurface:
     """A body at one frame: positions (M, 3), triangles (T, 3), its nearest-point query, and unit
-    vertex normals (M, 3) (area-weighted ones are computed when none are given)."""
+    vertex normals (M, 3) (area-weighted ones are computed when none are given).
+
+    The normals are turned to point out of the body (``orient``) whichever way its faces are
+    wound: a body modelled inside out, or mirrored by a negative scale, would otherwise tell
+    inside from outside the other way round, and the cloth would be pushed into it.
+    """
 
     positions: np.ndarray
     triangles: np.ndarray
     nearest_triangles: NearestTriangles
     vertex_normals: np.ndarray | None = field(default=None, repr=False)
+    orient: bool = True
 
     def __post_init__(self) -> None:
         if self.vertex_normals is None:
             self.vertex_normals = vertex_normals(self.positions, self.triangles)
+        if self.orient and facing_in(self.positions, self.vertex_normals):
+            self.vertex_normals = -self.vertex_normals
 
     def sample(self, points: np.ndarray, hint: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -72,6 +80,13 @@ class BodySurface:
         distance = np.linalg.norm(offset, axis=1)
         sign = np.where(np.einsum("ij,ij->i", offset, normal) < 0, -1.0, 1.0)
         return nearest, normal, sign * distance, triangle, barycentric
+
+
+def facing_in(positions: np.ndarray, normals: np.ndarray) -> bool:
+    """Whether a body's vertex normals (M, 3) at ``positions`` (M, 3) point into it, on the
+    whole: away from its centre more often than towards it (a closed body's outward normals sum
+    up to its volume, and so do, near enough, those of a body with holes)."""
+    return float(np.einsum("ij,ij->", normals, positions - positions.mean(axis=0))) < 0.0
 
 
 class BruteForceSurface:

@@ -67,7 +67,7 @@ class LayerSurface(BodySurface):
 
     def __init__(self, positions: np.ndarray, triangles: np.ndarray, nearest_triangles: NearestTriangles,
                  layers: Layers):
-        super().__init__(positions, triangles, nearest_triangles)
+        super().__init__(positions, triangles, nearest_triangles, orient=False)  # each wound so already
         self._layers = layers
 
     def sample(self, points: np.ndarray, hint: np.ndarray | None = None
