@@ -16,17 +16,19 @@ $(TRIMESH_WHEEL):
 	echo "$(TRIMESH_SHA256)  $@" | sha256sum -c --quiet -
 wheels: $(TRIMESH_WHEEL)
 
-# Blender as a Python module, 5.0 and the 4.2 LTS, each with the bundled trimesh wheel;
+# Blender as a Python module, 5.0 and the 4.2 LTS, each with the bundled trimesh wheel and numba
+# (the compiled kernels; the extension bundles its wheels, see NUMBA_WHEELS);
 # matplotlib for the demo's pictures and Dask for the tests of runs on a cluster (tools of the demo
 # and the tests only, never bundled with the extension).
 TOOLS := matplotlib==3.9.2 dask==2026.8.0 distributed==2026.8.0
+NUMBA := numba==0.68.1 llvmlite==0.50.0
 $(BPY5)/.installed: $(TRIMESH_WHEEL)
 	$(PYTHON) -m venv $(BPY5)
-	$(BPY5)/bin/pip install -q bpy==5.0.1 pytest $(TOOLS) $(TRIMESH_WHEEL)
+	$(BPY5)/bin/pip install -q bpy==5.0.1 pytest $(NUMBA) $(TOOLS) $(TRIMESH_WHEEL)
 	touch $@
 $(BPY42)/.installed: $(TRIMESH_WHEEL)
 	$(PYTHON) -m venv $(BPY42)
-	$(BPY42)/bin/pip install -q bpy==4.2.23 "numpy<2" pytest $(TOOLS) $(TRIMESH_WHEEL)
+	$(BPY42)/bin/pip install -q bpy==4.2.23 "numpy<2" pytest $(NUMBA) $(TOOLS) $(TRIMESH_WHEEL)
 	touch $@
 
 demo: $(BPY5)/.installed

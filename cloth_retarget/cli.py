@@ -455,6 +455,6 @@ def _progress_printer() -> Callable[[pipeline.Progress], None]:
         tenth = 10 * progress.done // max(progress.total, 1)
         if tenth != printed.get(progress.stage):
             printed[progress.stage] = tenth
-            print(f"{PROG}: {progress.stage} {progress.done}/{progress.total} frames", flush=True)
+            print(f"{PROG}: {progress.stage} {progress.done}/{progress.total} {progress.unit}s", flush=True)
 
     return print_progress

@@ -178,7 +178,7 @@ class _FrameByFrame(bpy.types.Operator):
         progress = self._task.progress
         context.window_manager.progress_update(progress.done)
         context.workspace.status_text_set(
-            f"Cloth Retarget: {progress.stage} frame {progress.done}/{progress.total} (Esc to stop)")
+            f"Cloth Retarget: {progress.stage} {progress.unit} {progress.done}/{progress.total} (Esc to stop)")
         return {"RUNNING_MODAL"}
 
     def _stop(self, context: bpy.types.Context) -> None:

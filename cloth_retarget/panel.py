@@ -6,7 +6,7 @@ import itertools
 
 import bpy
 
-from .blender import binding_store, mesh_cache
+from .blender import binding_store, kernels, mesh_cache
 from .core.options import ROLE_NAMES, option_specs
 
 
@@ -53,6 +53,9 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
             status.label(text=f"Bound at frame {rest_frame}: {vertices} cloth vertices", icon="CHECKMARK")
             for warning in warnings:
                 status.label(text=warning, icon="ERROR")
+        slower = kernels.panel_line()
+        if slower is not None:
+            status.label(text=slower, icon="INFO")
         target = settings.target_cloth
         if target is not None and mesh_cache.find_modifier(target) is not None:
             status.label(text=f"Playing on '{target.name}'", icon="PLAY")

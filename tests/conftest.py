@@ -14,6 +14,9 @@ sys.path.insert(0, str(Path(__file__).parent))  # shapes.py, blender_scene.py
 # processes the tests start too: not the user's
 os.environ["CLOTH_RETARGET_DRAPE_CACHE"] = tempfile.mkdtemp(prefix="cloth_retarget_drapes_")
 atexit.register(shutil.rmtree, os.environ["CLOTH_RETARGET_DRAPE_CACHE"], ignore_errors=True)
+# the compiled kernels (core/compiled/), compiled once and kept for later test runs and the
+# processes the tests start (out/ is the checkout's, never committed)
+os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[1] / "out" / "numba-cache"))
 
 
 @pytest.fixture(scope="session")

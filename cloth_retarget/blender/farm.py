@@ -27,7 +27,7 @@ from ..core.mesh import to_local
 from ..core.pc2 import PC2Writer, read_pc2
 from ..core.quality import Records, join
 from .pipeline import (Crowd, CrowdReport, Inputs, Job, Progress, RetargetError, Run, RunReport, bindings_for,
-                       crowd_of, play_results)
+                       compile_kernels, crowd_of, play_results)
 from . import pipeline
 from .evaluation import unbaked_simulation_start
 
@@ -123,6 +123,7 @@ def retarget_shared(job_or_crowd: Job | Crowd, workers: Workers, rebind: bool = 
     """:func:`pipeline.retarget`, its frames shared with ``workers.processes - 1`` other
     processes when that is worth it (enough frames, every simulation baked); else in order here.
     Yields after each frame of this process, with the target-frames done by all."""
+    yield from compile_kernels()  # before the other processes start: they load what this compiled
     crowd = crowd_of(job_or_crowd)
     plan = Plan.make(crowd.first.frame_start, crowd.first.frame_end, len(crowd.jobs), workers.processes, bake_caches)
     processes = min(workers.processes, len(plan.tasks))

@@ -34,7 +34,7 @@ from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
 from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
 from ..core.topology import Topology
-from . import binding_store, mesh_cache, worst_frames_store
+from . import binding_store, kernels, mesh_cache, worst_frames_store
 from .binding_store import StoredBinding
 from .evaluation import Evaluation
 from .mesh_io import MeshSample, evaluated_mesh, read_topology, vertex_group_weights, world_matrix, world_normals
@@ -57,6 +57,7 @@ class Progress:
     stage: str
     done: int
     total: int
+    unit: str = "frame"
 
 
 @dataclass(frozen=True)
@@ -394,7 +395,7 @@ class Inputs:
         """A target body of this frame with its BVH tree, and Blender's vertex normals (computed in C)."""
         target = self.targets[index]
         obj, sample = self.evaluation.object(role_key("target_body", index)), meshes.targets[index].body
-        query = BVHNearestTriangles(obj, meshes.depsgraph, target.topology["target_body"], sample.local, sample.matrix)
+        query = kernels.nearest_query(obj, meshes.depsgraph, target.topology["target_body"], sample)
         normals = world_normals(evaluated_mesh(obj, meshes.depsgraph), sample.matrix)
         return BodySurface(sample.world, target.topology["target_body"].triangles, query, normals)
 
@@ -616,7 +617,7 @@ class Run:
             vertices=binding.source.num_vertices,
             options={**as_plain(binding.options), **as_plain(target.job.options), **as_plain(target.job.run_options)},
             bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach},
-            warnings=list(target.warnings), drape=dict(target.drape),
+            warnings=list(target.warnings) + kernels.warnings(), drape=dict(target.drape),
         ) for target, binding in zip(inputs.targets, bindings)]
         self.counts = [defaultdict(int) for _ in inputs.targets]
         self.caches: list[ShapeKeyCache] = []
@@ -731,8 +732,16 @@ class Run:
         return body_height(rest["target_body"].world), body_height(rest["source_body"].world)
 
 
+def compile_kernels() -> Generator[Progress, None, None]:
+    """The compiled kernels made ready, one at a time (compiled at a first run, then loaded from
+    numba's cache; nothing to do where numba is missing or in a process that did it already)."""
+    for done, total in kernels.compile_all():
+        yield Progress("compile", done, total, "kernel")
+
+
 def bake(job: Job, rebind: bool = False) -> Generator[Progress, None, RunReport]:
     """Bake the body-oriented source and target cloth as shape-key caches, frame by frame."""
+    yield from compile_kernels()
     started = time.perf_counter()
     with Inputs(job, writes_output=False) as inputs:
         bindings, is_new = bindings_for(inputs, rebind)
@@ -765,6 +774,7 @@ def retarget(work: Job | Crowd, rebind: bool = False, bake_caches: bool = False,
     a crowd's) is the generator's return value (see :class:`Task`). farm.py shares the frames
     among processes.
     """
+    yield from compile_kernels()
     started = time.perf_counter()
     own_outputs = outputs is None
     outputs = Outputs() if own_outputs else outputs

@@ -35,10 +35,9 @@ from ..core.options import ROLE_NAMES, RetargetOptions, option_specs
 from ..core.retarget import FrameResult, Retargeter
 from ..core.topology import Topology
 from ..core.vertex_quality import MEASURES, VertexQuality, colours, measure, rest_length_scale
-from . import pipeline
+from . import kernels, pipeline
 from .mesh_io import MeshSample, evaluated_mesh, world_normals
 from .pipeline import RetargetError
-from .proximity import BVHNearestTriangles
 
 NAME = "Cloth Retarget Preview"
 #: Custom property on the preview's object, mesh and material; on the object, what to put back.
@@ -256,7 +255,7 @@ class Preview:
             return
         obj, topology = self.job.objects["target_body"], self._target.topology["target_body"]
         surface = BodySurface(body.world, topology.triangles,
-                              BVHNearestTriangles(obj, depsgraph, topology, body.local, body.matrix),
+                              kernels.nearest_query(obj, depsgraph, topology, body),
                               world_normals(evaluated_mesh(obj, depsgraph), body.matrix))
         self.result = self.retargeter.frame(source_body.world, source_cloth.world, surface)
         # The run's distances are exact only near the body (lower bounds further out, which is all

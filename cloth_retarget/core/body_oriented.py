@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import compiled
 from .binding import Binding
 from .mesh import triangle_frames
 
@@ -19,6 +20,13 @@ BLOCK_ROWS = 1024
 
 def body_oriented_cloth(binding: Binding, positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Cloth positions (N, 3) that keep the binding's relation to the body at ``positions`` (M, 3)."""
+    kernels = compiled.load()
+    if kernels is not None:
+        return kernels.passes.body_oriented(np.ascontiguousarray(positions, dtype=np.float64),
+                                            np.ascontiguousarray(triangles, dtype=np.int64),
+                                            np.ascontiguousarray(binding.control_faces, dtype=np.int64),
+                                            np.ascontiguousarray(binding.slots, dtype=np.int64),
+                                            np.ascontiguousarray(binding.coefficients, dtype=np.float64))
     v0, e1, e2, normal = triangle_frames(positions, triangles[binding.control_faces])
     frames = np.stack([v0, e1, e2, normal], axis=1)  # (U, 4, 3): each control triangle once
     n, k = binding.slots.shape

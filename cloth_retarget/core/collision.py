@@ -17,6 +17,7 @@ from typing import Protocol
 
 import numpy as np
 
+from . import compiled
 from .mesh import closest_points_on_triangles, normalized, vertex_normals
 
 
@@ -59,6 +60,9 @@ class BodySurface:
         The normal interpolates the vertex normals, so it turns smoothly over edges; the sign
         says on which side of it the point lies (negative: inside the body).
         """
+        fused = getattr(self.nearest_triangles, "sample", None)  # a compiled query does it all in one call
+        if fused is not None:
+            return fused(points, hint, self.vertex_normals)
         triangle, barycentric = self.nearest_triangles(points, hint)
         corners = self.triangles.take(triangle, axis=0)
         nearest = np.einsum("nc,nci->ni", barycentric, self.positions.take(corners, axis=0))
@@ -109,6 +113,12 @@ class Proximity:
 
     def update(self, points: np.ndarray, threshold: np.ndarray | float) -> np.ndarray:
         """Distances of ``points`` (N, 3): exact where below ``threshold``, else lower bounds."""
+        fused = getattr(self.body.nearest_triangles, "update", None)  # a compiled query: one call
+        if fused is not None:
+            state = (self._reference, self.exact_distance, self.nearest, self.normal, self.triangle)
+            self.signed, queries = fused(points, threshold, state, self.body.vertex_normals)
+            self.queries += queries
+            return self.signed
         moved = np.linalg.norm(points - self._reference, axis=1)
         bound = self.exact_distance - moved
         stale = np.flatnonzero((bound < threshold) & (moved > 0))  # an unmoved vertex's is exact
@@ -132,6 +142,12 @@ def push_onto_contact_planes(points: np.ndarray, proximity: Proximity, clearance
     ``n`` until ``n . (x - q) >= clearance``. Exact on flat parts of the body; a final
     :func:`push_out_of_body` settles the rest.
     """
+    kernels = compiled.load()
+    if kernels is not None:
+        return kernels.passes.push_onto_contact_planes(
+            np.ascontiguousarray(points, dtype=np.float64), proximity.exact_distance, proximity.nearest,
+            proximity.normal, np.ascontiguousarray(np.broadcast_to(clearance, len(points)), dtype=np.float64),
+            float(margin))
     contact = np.flatnonzero(proximity.exact_distance < clearance + margin)
     if not len(contact):
         return points

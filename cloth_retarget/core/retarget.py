@@ -90,12 +90,8 @@ class MotionSmoothing:
             return cloth
         rigid = rigid_fit(self._rest, cloth)
         bent = cloth - rigid
-        smoothed = bent
-        for _ in range(self.passes):  # the mesh's diagonals keep the plain mean from oscillating,
-            smoothed = self._mean(smoothed)  # so no damping is needed
-            if self._pinned is not None:
-                smoothed[self._pinned] = bent[self._pinned]
-        return rigid + smoothed
+        # the mesh's diagonals keep the plain mean from oscillating, so no damping is needed
+        return rigid + self._mean.smooth(bent, self.passes, self._pinned)
 
 
 @dataclass(frozen=True)

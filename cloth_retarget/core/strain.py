@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import compiled
 
 #: Over-relaxation of the Jacobi passes: converges about twice as fast as 1.0, stable below 2.
 RELAXATION = 1.8
@@ -37,9 +38,15 @@ class EdgeLengths:
         gain = RELAXATION / degree
         self._gain = (np.where(fixed, 0.0, gain) if fixed is not None else gain)[:, None]
         self._size = 3 * num_vertices
+        self._kernels = compiled.load()
+        if self._kernels is not None:
+            self._edges = tuple(np.ascontiguousarray(end, dtype=np.int64) for end in (self._i, self._j))
+            self._vertex_gain = np.ascontiguousarray(self._gain[:, 0])
 
     def project(self, points: np.ndarray, lengths: np.ndarray, passes: int = 1) -> np.ndarray:
         """``passes`` Jacobi passes moving ``points`` (N, 3) towards edge ``lengths`` (E,)."""
+        if self._kernels is not None:
+            return self._kernels.passes.project(*self._compiled_arguments(points, lengths), passes)
         i, j = self._i, self._j
         for _ in range(passes):
             along = points.take(j, axis=0) - points.take(i, axis=0)  # take: 4x faster than [j]
@@ -51,6 +58,9 @@ class EdgeLengths:
 
     def project_accelerated(self, points: np.ndarray, lengths: np.ndarray, passes: int) -> np.ndarray:
         """``passes`` Chebyshev-accelerated passes (see the module's notes) from ``points`` (N, 3)."""
+        if self._kernels is not None:
+            return self._kernels.passes.project_accelerated(*self._compiled_arguments(points, lengths), passes,
+                                                            SPECTRAL_RADIUS)
         before, weight = points, 1.0
         for done in range(1, passes + 1):
             if done == 2:
@@ -59,6 +69,10 @@ class EdgeLengths:
                 weight = 4.0 / (4.0 - SPECTRAL_RADIUS**2 * weight)
             before, points = points, before + weight * (self.project(points, lengths) - before)
         return points
+
+    def _compiled_arguments(self, points: np.ndarray, lengths: np.ndarray) -> tuple:
+        return (np.ascontiguousarray(points, dtype=np.float64), *self._edges,
+                np.ascontiguousarray(lengths, dtype=np.float64), self._vertex_gain)
 
 
 class NeighborMean:
@@ -73,11 +87,32 @@ class NeighborMean:
         self._inverse_degree = (1.0 / np.maximum(degree, 1))[:, None]
         self._count = num_vertices
         self._slots: dict[int, np.ndarray] = {}
+        self._kernels = compiled.load()
+        if self._kernels is not None:
+            self._compiled = (np.ascontiguousarray(self._gather, dtype=np.int64),
+                              np.ascontiguousarray(self._scatter, dtype=np.int64),
+                              np.ascontiguousarray(self._inverse_degree[:, 0]))
 
     def __call__(self, values: np.ndarray) -> np.ndarray:
+        if self._kernels is not None:
+            return self._kernels.passes.neighbor_mean(np.ascontiguousarray(values, dtype=np.float64), *self._compiled)
         columns = values.shape[1]
         slots = self._slots.get(columns)
         if slots is None:
             slots = self._slots[columns] = (self._scatter[:, None] * columns + np.arange(columns)).ravel()
         summed = np.bincount(slots, values.take(self._gather, axis=0).ravel(), self._count * columns)
         return summed.reshape(self._count, columns) * self._inverse_degree
+
+    def smooth(self, values: np.ndarray, passes: int, kept: np.ndarray | None = None) -> np.ndarray:
+        """``passes`` means of ``values`` (N, C) in turn, the vertices ``kept`` (N,) bool put back
+        to their ``values`` after each."""
+        if self._kernels is not None:
+            kept = np.zeros(self._count, dtype=bool) if kept is None else np.ascontiguousarray(kept, dtype=bool)
+            return self._kernels.passes.smooth(np.ascontiguousarray(values, dtype=np.float64), passes, *self._compiled,
+                                               kept)
+        smoothed = values
+        for _ in range(passes):
+            smoothed = self(smoothed)
+            if kept is not None:
+                smoothed[kept] = values[kept]
+        return smoothed

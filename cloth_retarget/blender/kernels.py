@@ -1,0 +1,84 @@
+"""Which nearest-point query a frame gets: the compiled one (core/compiled/) on a tree of the
+body's own fan triangles, built once per body and refitted per frame, where numba loads; else
+Blender's BVH tree of the evaluated object (proximity.py). Also where numba keeps its cache (the
+extension's user folder, set before numba is imported), and the one line that says the slower
+path runs."""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import os
+from pathlib import Path
+from typing import Iterator
+
+import bpy
+import numpy as np
+
+from ..core import compiled
+from ..core.collision import NearestTriangles
+from ..core.compiled.surface import SurfaceTree
+from ..core.topology import Topology
+from .mesh_io import MeshSample
+from .proximity import BVHNearestTriangles
+
+#: Trees kept, by body topology (a crowd has one per target body); the oldest is let go first.
+KEPT_TREES = 32
+_trees: dict[int, tuple[np.ndarray, SurfaceTree]] = {}
+_compiled: list[bool] = []
+
+
+def cache_folder() -> str:
+    """numba's cache: the extension's user folder, else ``~/.cache/cloth_retarget/numba`` (run
+    from a checkout)."""
+    try:
+        return bpy.utils.extension_path_user(__package__.rsplit(".", 1)[0], path="numba", create=True)
+    except (ValueError, RuntimeError, TypeError, AttributeError):  # not installed as an extension
+        return str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "cloth_retarget" / "numba")
+
+
+compiled.cache_folder = cache_folder
+
+
+def nearest_query(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, topology: Topology,
+                  sample: MeshSample) -> NearestTriangles:
+    """The nearest-triangle query on body ``obj`` at this frame (``sample``, its mesh read)."""
+    kernels = compiled.load()
+    if kernels is None:
+        return BVHNearestTriangles(obj, depsgraph, topology, sample.local, sample.matrix)
+    key = id(topology.triangles)
+    kept = _trees.get(key)
+    if kept is None or kept[0] is not topology.triangles:  # (the array is kept, so its id is not reused)
+        if len(_trees) >= KEPT_TREES:
+            del _trees[next(iter(_trees))]
+        kept = _trees[key] = (topology.triangles, SurfaceTree(kernels, sample.world, topology.triangles))
+    return kept[1].at(sample.world)
+
+
+def compile_all() -> Iterator[tuple[int, int]]:
+    """The kernels compiled, or loaded from the cache, once per process: (done, total) after each."""
+    if not _compiled:
+        yield from compiled.compile_all()
+        _compiled.append(True)
+
+
+def warnings() -> list[str]:
+    """The line a run's report gives when the slower path runs (none with the kernels)."""
+    return [] if compiled.load() is not None else [f"Slower path (no compiled kernels): {compiled.reason()}"]
+
+
+def panel_line() -> str | None:
+    """What the panel says about the kernels, without importing numba: why the slower path runs,
+    or None (the kernels are used, or will be at the first run)."""
+    if compiled.tried():
+        return (warnings() or [None])[0]
+    if compiled.switched_off():
+        return f"Slower path (no compiled kernels): switched off by ${compiled.VARIABLE}"
+    if not _numba_installed():
+        return "Slower path (no compiled kernels): numba is not installed"
+    return None
+
+
+@functools.cache
+def _numba_installed() -> bool:
+    return importlib.util.find_spec("numba") is not None
