@@ -111,9 +111,9 @@ def _warm_ups(kernels: Kernels) -> list[Callable[[], object]]:
 
     def trees() -> None:
         order, first, start, count = bvh.build(positions, triangles)
-        low, high = np.empty((len(first), 3)), np.empty((len(first), 3))
-        bvh.refit(positions, triangles, order, first, start, count, low, high)
-        tree.extend([order, first, start, count, low, high])
+        low, high, corners = np.empty((len(first), 3)), np.empty((len(first), 3)), np.empty((len(order), 9))
+        bvh.refit(positions, triangles, order, first, start, count, low, high, corners)
+        tree.extend([order, first, start, count, np.argsort(order), low, high, corners])
 
     def sampled() -> None:
         nearest, normal, signed, triangle = bvh.sample(points, hint, positions, triangles, positions, *tree)
@@ -122,7 +122,7 @@ def _warm_ups(kernels: Kernels) -> list[Callable[[], object]]:
 
     return [
         trees,
-        lambda: bvh.nearest(points, hint, positions, triangles, *tree),
+        lambda: bvh.nearest(points, hint, *tree),
         sampled,
         lambda: passes.project(points, edges_i, edges_j, lengths, gain, 1),
         lambda: passes.project_accelerated(points, edges_i, edges_j, lengths, gain, 3, 0.9),

@@ -66,8 +66,13 @@ def build(positions, triangles):
 
 
 @njit(cache=True)
-def refit(positions, triangles, order, first, start, count, low, high):
-    """The nodes' boxes ``low``, ``high`` (K, 3), filled in, for ``positions`` (M, 3)."""
+def refit(positions, triangles, order, first, start, count, low, high, corners):
+    """The nodes' boxes ``low``, ``high`` (K, 3), filled in, for ``positions`` (M, 3), and the
+    ``corners`` (T, 9) of the triangles in leaf order (read in sequence by the queries)."""
+    for i in range(len(order)):
+        for corner in range(3):
+            for axis in range(3):
+                corners[i, 3 * corner + axis] = positions[triangles[order[i], corner], axis]
     for node in range(len(first) - 1, -1, -1):
         if first[node] < 0:
             for axis in range(3):
@@ -87,23 +92,25 @@ def refit(positions, triangles, order, first, start, count, low, high):
 
 
 @njit(cache=True, inline="always")
-def closest_on_triangle(px, py, pz, positions, a, b, c):
-    """Barycentric weights (v, w) of ``b``, ``c`` at the point of triangle ``abc`` (vertex
-    indices) nearest to ``p``, and its squared distance. Ericson, Real-Time Collision Detection,
-    5.1.5, as core.mesh.closest_points_on_triangles."""
-    ax, ay, az = positions[a, 0], positions[a, 1], positions[a, 2]
-    abx, aby, abz = positions[b, 0] - ax, positions[b, 1] - ay, positions[b, 2] - az
-    acx, acy, acz = positions[c, 0] - ax, positions[c, 1] - ay, positions[c, 2] - az
+def closest_on_triangle(px, py, pz, corners, i):
+    """Barycentric weights (v, w) of corners 1 and 2 at the point of triangle ``corners[i]``
+    (a, b, c: 9 coordinates) nearest to ``p``, and its squared distance. Ericson, Real-Time
+    Collision Detection, 5.1.5, as core.mesh.closest_points_on_triangles."""
+    ax, ay, az = corners[i, 0], corners[i, 1], corners[i, 2]
+    bx, by, bz = corners[i, 3], corners[i, 4], corners[i, 5]
+    cx, cy, cz = corners[i, 6], corners[i, 7], corners[i, 8]
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
     apx, apy, apz = px - ax, py - ay, pz - az
     d1 = abx * apx + aby * apy + abz * apz
     d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
         v, w = 0.0, 0.0
     else:
-        bpx, bpy, bpz = px - positions[b, 0], py - positions[b, 1], pz - positions[b, 2]
+        bpx, bpy, bpz = px - bx, py - by, pz - bz
         d3 = abx * bpx + aby * bpy + abz * bpz
         d4 = acx * bpx + acy * bpy + acz * bpz
-        cpx, cpy, cpz = px - positions[c, 0], py - positions[c, 1], pz - positions[c, 2]
+        cpx, cpy, cpz = px - cx, py - cy, pz - cz
         d5 = abx * cpx + aby * cpy + abz * cpz
         d6 = acx * cpx + acy * cpy + acz * cpz
         vc = d1 * d4 - d3 * d2
@@ -142,14 +149,14 @@ def _box_distance(px, py, pz, low, high, node):
 
 
 @njit(cache=True)
-def nearest_one(px, py, pz, hint, positions, triangles, order, first, start, count, low, high):
+def nearest_one(px, py, pz, hint, slot, order, first, start, count, low, high, corners):
     """The triangle nearest to ``p`` and the weights (v, w) of its corners 1 and 2 there;
-    ``hint`` (-1: none), any triangle, bounds the search by its distance."""
+    ``hint`` (-1: none), any triangle, bounds the search by its distance; ``slot`` (T,) is each
+    triangle's place in ``order``."""
     best, best_v, best_w, best_distance = -1, 0.0, 0.0, np.inf
     if hint >= 0:
         best = hint
-        best_v, best_w, best_distance = closest_on_triangle(px, py, pz, positions, triangles[hint, 0],
-                                                            triangles[hint, 1], triangles[hint, 2])
+        best_v, best_w, best_distance = closest_on_triangle(px, py, pz, corners, slot[hint])
     stack = np.empty(STACK_SIZE, dtype=np.int64)
     stack[0] = 0
     todo = 1
@@ -162,8 +169,7 @@ def nearest_one(px, py, pz, hint, positions, triangles, order, first, start, cou
         if child < 0:
             for i in range(start[node], start[node] + count[node]):
                 t = order[i]
-                v, w, distance = closest_on_triangle(px, py, pz, positions, triangles[t, 0], triangles[t, 1],
-                                                     triangles[t, 2])
+                v, w, distance = closest_on_triangle(px, py, pz, corners, i)
                 if distance < best_distance or (distance == best_distance and t < best):
                     best, best_v, best_w, best_distance = t, v, w, distance
             continue
@@ -187,26 +193,26 @@ def nearest_one(px, py, pz, hint, positions, triangles, order, first, start, cou
 
 
 @njit(cache=True)
-def nearest(points, hint, positions, triangles, order, first, start, count, low, high):
+def nearest(points, hint, order, first, start, count, slot, low, high, corners):
     """Nearest triangle (N,) of each of ``points`` (N, 3) and its barycentric weights (N, 3);
     ``hint`` (N,) a triangle near each (-1: none): speed only."""
     n = len(points)
     triangle = np.empty(n, dtype=np.int64)
     barycentric = np.empty((n, 3))
     for i in range(n):
-        t, v, w = nearest_one(points[i, 0], points[i, 1], points[i, 2], hint[i], positions, triangles, order,
-                              first, start, count, low, high)
+        t, v, w = nearest_one(points[i, 0], points[i, 1], points[i, 2], hint[i], slot, order, first, start, count,
+                              low, high, corners)
         triangle[i] = t
         barycentric[i, 0], barycentric[i, 1], barycentric[i, 2] = 1.0 - v - w, v, w
     return triangle, barycentric
 
 
 @njit(cache=True)
-def sample_one(i, points, hint, positions, triangles, normals, order, first, start, count, low, high,
-               nearest_out, normal_out, signed_out, triangle_out):
+def sample_one(i, points, hint, positions, triangles, normals, order, first, start, count, slot, low, high,
+               corners, nearest_out, normal_out, signed_out, triangle_out):
     """Row ``i`` of :func:`sample`, written into the four outputs at ``i``."""
     px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-    t, v, w = nearest_one(px, py, pz, hint, positions, triangles, order, first, start, count, low, high)
+    t, v, w = nearest_one(px, py, pz, hint, slot, order, first, start, count, low, high, corners)
     u = 1.0 - v - w
     a, b, c = triangles[t, 0], triangles[t, 1], triangles[t, 2]
     qx = u * positions[a, 0] + v * positions[b, 0] + w * positions[c, 0]
@@ -226,21 +232,21 @@ def sample_one(i, points, hint, positions, triangles, normals, order, first, sta
 
 
 @njit(cache=True)
-def sample(points, hint, positions, triangles, normals, order, first, start, count, low, high):
+def sample(points, hint, positions, triangles, normals, order, first, start, count, slot, low, high, corners):
     """Nearest body points (N, 3), unit normals there interpolated from vertex ``normals`` (M, 3),
     signed distances (N,) (negative inside) and nearest triangles (N,): BodySurface.sample."""
     n = len(points)
     nearest_out, normal_out = np.empty((n, 3)), np.empty((n, 3))
     signed_out, triangle_out = np.empty(n), np.empty(n, dtype=np.int64)
     for i in range(n):
-        sample_one(i, points, hint[i], positions, triangles, normals, order, first, start, count, low, high,
-                   nearest_out, normal_out, signed_out, triangle_out)
+        sample_one(i, points, hint[i], positions, triangles, normals, order, first, start, count, slot, low, high,
+                   corners, nearest_out, normal_out, signed_out, triangle_out)
     return nearest_out, normal_out, signed_out, triangle_out
 
 
 @njit(cache=True)
 def update(points, threshold, reference, exact_distance, nearest_points, normal, triangle, signed,
-           positions, triangles, normals, order, first, start, count, low, high):
+           positions, triangles, normals, order, first, start, count, slot, low, high, corners):
     """Proximity.update in place: a vertex of ``points`` (N, 3) whose last exact distance, less
     how far it moved since ``reference``, is below its ``threshold`` (N,) is queried again (its
     last triangle the hint); ``signed`` gets exact values there, lower bounds elsewhere. Returns
@@ -253,8 +259,8 @@ def update(points, threshold, reference, exact_distance, nearest_points, normal,
         moved = np.sqrt(dx * dx + dy * dy + dz * dz)
         bound = exact_distance[i] - moved
         if bound < threshold[i] and moved > 0.0:
-            sample_one(i, points, triangle[i], positions, triangles, normals, order, first, start, count, low,
-                       high, nearest_points, normal, exact_distance, triangle)
+            sample_one(i, points, triangle[i], positions, triangles, normals, order, first, start, count, slot,
+                       low, high, corners, nearest_points, normal, exact_distance, triangle)
             reference[i, 0], reference[i, 1], reference[i, 2] = points[i, 0], points[i, 1], points[i, 2]
             bound = exact_distance[i]
             queries += 1

@@ -15,15 +15,19 @@ class SurfaceTree:
     def __init__(self, kernels: Kernels, positions: np.ndarray, triangles: np.ndarray):
         self.kernels = kernels
         self.triangles = np.ascontiguousarray(triangles, dtype=np.int64)
-        self.nodes = kernels.bvh.build(np.ascontiguousarray(positions, dtype=np.float64), self.triangles)
+        order, first, start, count = kernels.bvh.build(np.ascontiguousarray(positions, dtype=np.float64),
+                                                       self.triangles)
+        slot = np.empty_like(order)
+        slot[order] = np.arange(len(order))
+        self.nodes = (order, first, start, count, slot)
 
     def at(self, positions: np.ndarray) -> CompiledNearest:
         """The nearest-triangle query on the body at ``positions`` (M, 3): the tree refitted."""
         positions = np.ascontiguousarray(positions, dtype=np.float64)
-        order, first, start, count = self.nodes
-        low, high = np.empty((len(first), 3)), np.empty((len(first), 3))
-        self.kernels.bvh.refit(positions, self.triangles, order, first, start, count, low, high)
-        return CompiledNearest(self, positions, (*self.nodes, low, high))
+        order, first, start, count, _ = self.nodes
+        low, high, corners = np.empty((len(first), 3)), np.empty((len(first), 3)), np.empty((len(order), 9))
+        self.kernels.bvh.refit(positions, self.triangles, order, first, start, count, low, high, corners)
+        return CompiledNearest(self, positions, (*self.nodes, low, high, corners))
 
 
 class CompiledNearest:
@@ -41,7 +45,7 @@ class CompiledNearest:
 
     def __call__(self, points: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         points = np.ascontiguousarray(points, dtype=np.float64)
-        return self._bvh.nearest(points, self._hint(points, hint), self._positions, self._triangles, *self._nodes)
+        return self._bvh.nearest(points, self._hint(points, hint), *self._nodes)
 
     def sample(self, points: np.ndarray, hint: np.ndarray | None, normals: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
