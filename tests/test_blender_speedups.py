@@ -1,5 +1,7 @@
 """The fast paths give the same results as the plain ones (issue: speed)."""
 
+import importlib.util
+
 import bpy
 import numpy as np
 import pytest
@@ -52,3 +54,34 @@ def test_hinted_nearest_queries_give_the_unhinted_answer(scene_objects):
     plain = query(points)
     hinted = query(points, hints)
     assert np.array_equal(plain[0], hinted[0]) and np.allclose(plain[1], hinted[1])
+
+
+@pytest.fixture
+def numpy_kernels(monkeypatch):
+    """Switches the compiled kernels off for what the test runs after calling it (the fallback,
+    as where numba cannot be imported), and back on afterwards."""
+    from cloth_retarget.core import compiled
+
+    def switch_off():
+        monkeypatch.setenv(compiled.VARIABLE, "numpy")
+        compiled.reset()
+
+    yield switch_off
+    monkeypatch.delenv(compiled.VARIABLE, raising=False)
+    compiled.reset()
+
+
+def test_the_compiled_kernels_give_the_mathutils_paths_cloth(scene_objects, tmp_path, numpy_kernels):
+    from cloth_retarget.core import compiled
+
+    job = pipeline.job_from_scene(bpy.context.scene)
+    fast = pipeline.Task(pipeline.retarget(job, rebind=True)).run()
+    numpy_kernels()
+    slow_job = pipeline.Job(**{**job.__dict__, "output_path": str(tmp_path / "mathutils.pc2")})
+    slow = pipeline.Task(pipeline.retarget(slow_job, rebind=True)).run()
+    if importlib.util.find_spec("numba") is not None:  # (both venvs of make test have it)
+        assert not [line for line in fast.warnings if line.startswith("Slower path")]
+    assert f"Slower path (no compiled kernels): switched off by ${compiled.VARIABLE}" in slow.warnings
+    fast_samples, slow_samples = read_pc2(job.output_path)[0], read_pc2(slow_job.output_path)[0]
+    assert np.abs(fast_samples - slow_samples).max() < 1e-5
+    assert fast.quality["penetration_rate"] == slow.quality["penetration_rate"]
