@@ -14,7 +14,19 @@ $(TRIMESH_WHEEL):
 	mkdir -p wheels
 	$(PYTHON) -m pip download -q --no-deps --only-binary=:all: trimesh==5.2.4 -d wheels
 	echo "$(TRIMESH_SHA256)  $@" | sha256sum -c --quiet -
-wheels: $(TRIMESH_WHEEL)
+# numba and llvmlite, the unmodified PyPI wheels for each platform and Python the manifest lists
+# (blender_manifest.toml), checked against wheels.sha256.
+NUMBA_WHEELS := wheels/.numba
+NUMBA_PYTHONS := 3.11 3.13 3.14
+NUMBA_PLATFORMS := manylinux_2_28_x86_64 macosx_15_0_arm64 win_amd64
+$(NUMBA_WHEELS): wheels.sha256
+	mkdir -p wheels
+	for python in $(NUMBA_PYTHONS); do for platform in $(NUMBA_PLATFORMS); do \
+		$(PYTHON) -m pip download -q --no-deps --only-binary=:all: --python-version=$$python \
+			--platform=$$platform $(NUMBA) -d wheels || exit 1; done; done
+	cd wheels && sha256sum -c --quiet ../wheels.sha256
+	touch $@
+wheels: $(TRIMESH_WHEEL) $(NUMBA_WHEELS)
 
 # Blender as a Python module, 5.0 and the 4.2 LTS, each with the bundled trimesh wheel and numba
 # (the compiled kernels; the extension bundles its wheels, see NUMBA_WHEELS);
@@ -46,15 +58,18 @@ test: test-5 test-4.2
 
 # Real Blender (5.2 LTS from Debian, provisioned and cached by tests/e2e/provision_blender.sh
 # unless $$BLENDER is set): validate, build, install, and drive the extension headless and in its GUI.
-e2e: $(TRIMESH_WHEEL) $(BPY5)/.installed
+e2e: $(TRIMESH_WHEEL) $(NUMBA_WHEELS) $(BPY5)/.installed
 	PYTHON=$(abspath $(BPY5))/bin/python tests/e2e/run.sh
 
-# The extension's zip for Install from Disk, built into dist/ by Blender's own `extension build`
-# (with the Blender make e2e provisions, or $$BLENDER).
-extension: $(TRIMESH_WHEEL)
+# The extension's zips for Install from Disk, one per platform (each with that platform's numba
+# wheels), built into dist/ by Blender's own `extension build --split-platforms` (with the Blender
+# make e2e provisions, or $$BLENDER); their sizes printed.
+extension: $(TRIMESH_WHEEL) $(NUMBA_WHEELS)
 	mkdir -p dist
 	blender="$${BLENDER:-$$(tests/e2e/provision_blender.sh | tail -n1)}" && \
-	"$$blender" -b --factory-startup -c extension build --source-dir "$(CURDIR)" --output-dir "$(CURDIR)/dist"
+	"$$blender" -b --factory-startup -c extension build --split-platforms --source-dir "$(CURDIR)" \
+		--output-dir "$(CURDIR)/dist"
+	for zip in dist/*.zip; do echo "$$zip: $$(( $$(stat -c %s "$$zip") / 1048576 )) MiB"; done
 
 clean:
 	rm -rf $(VENV) wheels out dist
