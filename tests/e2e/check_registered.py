@@ -6,10 +6,15 @@
 --in-prefs: also require MODULE among the user preferences' enabled add-ons (installed and
 enabled by `extension install-file -e`; --factory-startup ignores the preferences).
 --toggle: then disable it (everything unregistered, no error) and enable it again (all back).
+Also: registering imported no numba, and the bundled numba then loads the compiled kernels
+(compiled, or read from numba's cache in the extension's user folder) and runs them.
 Prints "E2E-REGISTERED: ok ..." or raises (exit code 1).
 """
 
+import importlib
+import os
 import sys
+import time
 
 import addon_utils
 import bpy
@@ -53,6 +58,37 @@ except ImportError as error:
     problems.append(f"the bundled trimesh wheel does not import: {error}")
     trimesh_version = None
 
+
+def check_kernels(problems: list[str]) -> str:
+    """numba from the bundled wheels: not imported by registering, then the kernels load and run."""
+    if "numba" in sys.modules:
+        problems.append("registering imported numba (it must wait for a run)")
+        return ""
+    compiled = importlib.import_module(f"{module}.cloth_retarget.core.compiled")
+    importlib.import_module(f"{module}.cloth_retarget.blender.kernels")  # numba's cache folder
+    started = time.perf_counter()
+    kernels = compiled.load()
+    if kernels is None:
+        problems.append(f"the compiled kernels do not load: {compiled.reason()}")
+        return ""
+    steps = list(compiled.compile_all())
+    seconds = time.perf_counter() - started
+    import numba
+    import numpy
+
+    cache = os.environ.get("NUMBA_CACHE_DIR", "")
+    if "extensions" not in cache or not any(name.endswith(".nbi") for _, _, names in os.walk(cache) for name in names):
+        problems.append(f"numba's cache is not in the extension's user folder: {cache!r}")
+    points = numpy.array([[0.0, 0.0, 1.0]])
+    mean = kernels.passes.neighbor_mean(points, numpy.zeros(1, dtype=numpy.int64), numpy.zeros(1, dtype=numpy.int64),
+                                        numpy.ones(1))
+    if not numpy.array_equal(mean, points):
+        problems.append(f"a compiled kernel gave {mean}")
+    return (f", numba {numba.__version__} from {os.path.dirname(os.path.dirname(numba.__file__))}: "
+            f"{len(steps)} kernels ready in {seconds:.1f} s (cache {cache})")
+
+
+kernels_line = check_kernels(problems)
 toggled = ""
 if "--toggle" in args and not problems:
     addon_utils.disable(module, default_set=False)
@@ -71,4 +107,4 @@ import numpy
 package = sys.modules[module]
 print(f"E2E-REGISTERED: ok {module} loaded from {package.__file__}, operators + panels + "
       f"Scene.cloth_retarget registered, trimesh {trimesh_version}, numpy {numpy.__version__}, "
-      f"Blender {bpy.app.version_string}, Python {sys.version.split()[0]}{toggled}", flush=True)
+      f"Blender {bpy.app.version_string}, Python {sys.version.split()[0]}{toggled}{kernels_line}", flush=True)

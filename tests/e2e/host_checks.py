@@ -3,6 +3,7 @@
     host_checks.py zip ZIP                       the built extension holds exactly what users need
     host_checks.py report REPORT.json SCENE PC2  the CLI's report names the scene it ran on, has quality
     host_checks.py pc2 PC2 POINTS SAMPLES START  a PC2 file's header and size
+    host_checks.py same PC2 OTHER TOLERANCE      two PC2 files of the same cloth agree within TOLERANCE
 
 Each prints one "ok: ..." line, or one "FAIL: ..." line and exits 1.
 """
@@ -23,6 +24,7 @@ ALLOWED = [
     r"LICENSE",
     r"README\.md",
     r"wheels/trimesh-5\.2\.4-py3-none-any\.whl",
+    r"wheels/(?:numba-0\.68\.1|llvmlite-0\.50\.0)-cp3\d+-cp3\d+-[A-Za-z0-9_.]+\.whl",
     r"cloth_retarget/(?:[A-Za-z0-9_]+/)*[A-Za-z0-9_]+\.py",
 ]
 REQUIRED = [
@@ -39,6 +41,7 @@ REQUIRED = [
     "cloth_retarget/core/pc2.py",
     "cloth_retarget/blender/pipeline.py",
 ]
+NUMBA_PYTHONS = ("cp311", "cp313", "cp314")
 QUALITY_KEYS = ["penetration_rate", "worst_depth", "detail_ratio", "stretch", "source_stretch",
                 "jitter", "source_jitter"]
 HEADER = struct.Struct("<12siiffi")
@@ -69,11 +72,27 @@ def check_zip(path: str) -> None:
         problems.append("missing: " + ", ".join(missing))
     if duplicates:
         problems.append("duplicated: " + ", ".join(duplicates))
+    problems += numba_wheel_problems(files)
     if problems:
         fail(f"{os.path.basename(path)}: " + "; ".join(problems))
     readme = "with" if "README.md" in files else "without"
     print(f"ok: {os.path.basename(path)} holds exactly the allow-list: {len(files)} files, "
           f"{sum(n.startswith('cloth_retarget/') for n in files)} under cloth_retarget/, {readme} README.md")
+
+
+def numba_wheel_problems(files: list[str]) -> list[str]:
+    """A zip of one platform (--split-platforms) holds numba and llvmlite for every Python the
+    manifest names, of that platform only."""
+    wheels = [re.match(r"wheels/(numba|llvmlite)-[^-]+-(cp3\d+)-cp3\d+-(.+)\.whl$", n) for n in files]
+    found = {(m.group(1), m.group(2)) for m in wheels if m}
+    platforms = {m.group(3) for m in wheels if m}
+    wanted = {(package, python) for package in ("numba", "llvmlite") for python in NUMBA_PYTHONS}
+    problems = []
+    if found != wanted:
+        problems.append(f"numba wheels for {sorted(found)}, not {sorted(wanted)}")
+    if len(platforms) != 1:
+        problems.append(f"numba wheels of {len(platforms)} platforms, not one: {sorted(platforms)}")
+    return problems
 
 
 def check_report(path: str, scene: str, pc2: str) -> None:
@@ -124,6 +143,25 @@ def check_pc2(path: str, points: int, samples: int, start: float) -> None:
     print(f"ok: {os.path.basename(path)}: {n_points} points x {n_samples} samples from frame {start_frame:g}")
 
 
+def check_same(path: str, other: str, tolerance: float) -> None:
+    import numpy as np
+
+    def samples(pc2: str) -> np.ndarray:
+        with open(pc2, "rb") as file:
+            data = file.read()
+        _, _, points, _, _, count = HEADER.unpack_from(data)
+        return np.frombuffer(data, "<f4", count=count * points * 3, offset=HEADER.size).reshape(count, points, 3)
+
+    mine, theirs = samples(path), samples(other)
+    if mine.shape != theirs.shape:
+        fail(f"{os.path.basename(path)} holds {mine.shape}, {os.path.basename(other)} {theirs.shape}")
+    difference = float(np.abs(mine.astype(np.float64) - theirs).max())
+    if not difference <= tolerance:
+        fail(f"{os.path.basename(path)} and {os.path.basename(other)} differ by up to {difference:.2e} (> {tolerance:g})")
+    print(f"ok: {os.path.basename(path)} and {os.path.basename(other)} agree within {difference:.1e} "
+          f"({mine.shape[0]} frames of {mine.shape[1]} points)")
+
+
 def check_foreign(report_path: str, pc2: str, blend: str, target_cloth: str) -> None:
     """The paper's own quality on a scene made elsewhere: at most 0.05 % of vertex-frames more
     than 1 mm inside the target body, and at the rest frame the target cloth as it was dressed."""
@@ -155,6 +193,8 @@ def main(argv: list[str]) -> None:
         check_report(*argv[1:])
     elif argv[:1] == ["foreign"] and len(argv) == 5:
         check_foreign(*argv[1:])
+    elif argv[:1] == ["same"] and len(argv) == 4:
+        check_same(argv[1], argv[2], float(argv[3]))
     elif argv[:1] == ["pc2"] and len(argv) == 5:
         check_pc2(argv[1], int(argv[2]), int(argv[3]), float(argv[4]))
     else:

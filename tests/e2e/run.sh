@@ -180,23 +180,25 @@ EOF
         || { show_log validate-staged; die "even the staged manifest is refused"; }
     say "building from the staged copy $SOURCE instead (manifest strings cut to 64 characters)"
 fi
-run_logged build blender_home -b --factory-startup -c extension build --source-dir "$SOURCE" \
+run_logged build blender_home -b --factory-startup -c extension build --split-platforms --source-dir "$SOURCE" \
     --output-dir "$OUT/build" || { show_log build; die "'extension build' failed (see above)"; }
 assert_clean build
 shopt -s nullglob
 zips=("$OUT"/build/*.zip)
 shopt -u nullglob
-[[ ${#zips[@]} -eq 1 ]] || { show_log build; die "expected one zip in $OUT/build, found ${#zips[@]}"; }
-ZIP="${zips[0]}"
-ok "built $(basename "$ZIP") ($(stat -c %s "$ZIP") bytes)"
-run_logged validate-zip blender_home -b --factory-startup -c extension validate "$ZIP" \
-    || { show_log validate-zip; check_failed "the built zip does not validate"; }
-if "$PYTHON" "$E2E/host_checks.py" zip "$ZIP" >"$LOGS/zip.log"; then
-    say "$(cat "$LOGS/zip.log")"
-else
-    zip_problem=$(cat "$LOGS/zip.log")
-    check_failed "the zip's contents are wrong (allow-list in tests/e2e/host_checks.py): ${zip_problem#FAIL: }"
-fi
+[[ ${#zips[@]} -eq 3 ]] || { show_log build; die "expected a zip per platform (3) in $OUT/build, found ${#zips[@]}"; }
+for zip in "${zips[@]}"; do
+    run_logged validate-zip blender_home -b --factory-startup -c extension validate "$zip" \
+        || { show_log validate-zip; check_failed "$(basename "$zip") does not validate"; }
+    if "$PYTHON" "$E2E/host_checks.py" zip "$zip" >"$LOGS/zip.log"; then
+        say "$(cat "$LOGS/zip.log")"
+    else
+        zip_problem=$(cat "$LOGS/zip.log")
+        check_failed "the zip's contents are wrong (allow-list in tests/e2e/host_checks.py): ${zip_problem#FAIL: }"
+    fi
+done
+ZIP=$(ls "$OUT"/build/*-linux_x64.zip)
+ok "built $(for zip in "${zips[@]}"; do printf '%s (%s MiB) ' "$(basename "$zip")" $(( $(stat -c %s "$zip") / 1048576 )); done); installing $(basename "$ZIP")"
 
 rm -rf "$REPO/dist"
 run_logged make-extension env BLENDER="$BLENDER" make -s -C "$REPO" extension \
@@ -269,6 +271,24 @@ ok "Blender loaded $SCENE before running the -c command (the report's scene is t
 say "$(cat "$LOGS/pc2-check.log")"
 check_mode "$OUT/skirt.pc2"
 check_mode "$OUT/report.json"
+
+# The bundled numba's kernels ran (no "Slower path" line) and give the numpy path's PC2 in this
+# Blender, and the PC2 of bpy from PyPI (its venv's numba) on the same scene.
+"$PYTHON" -c 'import json, sys
+slower = [w for w in json.load(open(sys.argv[1]))["warnings"] if w.startswith("Slower path")]
+sys.exit(f"the run took the slower path: {slower}" if slower else 0)' "$OUT/report.json" || die "no compiled kernels in the command"
+blender_numpy() { CLOTH_RETARGET_KERNELS=numpy blender_home "$@"; }
+run_logged cli-numpy blender_numpy -b "$SCENE" -c cloth_retarget "${CLI[@]}" --output "$OUT/skirt_numpy.pc2" \
+    --report "$OUT/report_numpy.json" || { show_log cli-numpy; die "the command on the numpy path failed"; }
+grep -q 'Slower path (no compiled kernels): switched off' "$LOGS/cli-numpy.log" \
+    || { show_log cli-numpy; die "the numpy path's run did not say it ran the slower path"; }
+run_logged cli-pypi "$PYTHON" -m cloth_retarget "$SCENE" "${CLI[@]}" --output "$OUT/skirt_pypi.pc2" \
+    --report "$OUT/report_pypi.json" || { show_log cli-pypi; die "the command with bpy from PyPI failed"; }
+for other in numpy pypi; do
+    "$PYTHON" "$E2E/host_checks.py" same "$OUT/skirt.pc2" "$OUT/skirt_$other.pc2" 1e-5 >"$LOGS/same-$other.log" \
+        || die "the compiled kernels against the $other run: $(cat "$LOGS/same-$other.log")"
+    say "$(cat "$LOGS/same-$other.log")"
+done
 
 # A bad input: non-zero exit, one line naming the problem, nothing written.
 mkdir -p "$OUT/bad"
