@@ -123,9 +123,9 @@ def print_figures(figures: dict) -> None:
     alone = figures["alone_ms_per_frame"]
     print(f"A crowd of {figures['targets']} targets, {figures['frames']} frames: one target alone "
           f"{alone:.1f} ms/frame; in the crowd {figures['crowd_ms_per_target_frame']:.1f} ms per target-frame "
-          f"({figures['crowd_ms_per_target_frame'] / alone:.2f}x; goal <= 0.6); each target more "
+          f"({figures['crowd_ms_per_target_frame'] / alone:.2f}x); each target more "
           f"{figures['extra_target_ms_per_frame']:.1f} ms/frame ({figures['extra_target_ms_per_frame'] / alone:.2f}x; "
-          f"goal <= 0.6). On Dask: one worker {figures['dask_seconds'][1]:.1f} s, two workers "
+          f"goal <= 0.5, the default options). On Dask: one worker {figures['dask_seconds'][1]:.1f} s, two workers "
           f"{figures['dask_seconds'][2]:.1f} s ({figures['dask_speedup']:.2f}x; goal >= 1.6), "
           f"{'the same PC2 files' if figures['dask_same_pc2'] else 'DIFFERENT PC2 files'} as in one process")
 

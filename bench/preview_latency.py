@@ -1,4 +1,4 @@
-"""``python -m bench.preview_latency``: the live preview's latency on the demo skirt (goal: 100 ms).
+"""``python -m bench.preview_latency``: the live preview's latency on the demo skirt (goal: 50 ms).
 
 The demo scene as the user has it (all three characters, their collision modifiers, the baked
 simulations of the references), the preview on for the woman's skirt on the man and on the child.
@@ -99,7 +99,7 @@ def print_figures(rows: list[dict]) -> None:
         print(f"Live preview, the demo skirt ({row['vertices']} vertices) on the {row['target'].lower()}: a frame "
               f"change shows the retargeted cloth in {row['in_order_ms']:.1f} ms playing (95th percentile "
               f"{row['in_order_p95_ms']:.1f}), {row['scrubbing_ms']:.1f} ms scrubbing, {row['jumping_ms']:.1f} ms "
-              f"jumping anywhere (at most {row['jumping_max_ms']:.1f}); goal <= 100. Of it Blender's own frame "
+              f"jumping anywhere (at most {row['jumping_max_ms']:.1f}); goal <= 50. Of it Blender's own frame "
               f"change {row['blender_ms']:.1f} ms, the preview's handler {row['handler_ms']:.1f} ms; turning it on "
               f"{row['setup_s']:.2f} s (medians; this machine's load average {row['load']:.1f} on "
               f"{os.cpu_count()} cores)")

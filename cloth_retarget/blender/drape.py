@@ -165,7 +165,7 @@ def cache_folder() -> Path | None:
     if override is not None:
         return Path(override) if override else None
     try:
-        return Path(bpy.utils.extension_path_user(__package__.rsplit(".", 1)[0], path="drape", create=True))
+        return Path(bpy.utils.extension_path_user(".".join(__package__.split(".")[:3]), path="drape", create=True))
     except (ValueError, RuntimeError, TypeError, AttributeError):  # not installed as an extension
         return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "cloth_retarget" / "drape"
 

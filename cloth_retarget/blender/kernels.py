@@ -32,7 +32,8 @@ def cache_folder() -> str:
     """numba's cache: the extension's user folder, else ``~/.cache/cloth_retarget/numba`` (run
     from a checkout)."""
     try:
-        return bpy.utils.extension_path_user(__package__.rsplit(".", 1)[0], path="numba", create=True)
+        # the extension's package is its first three components (bl_ext.REPOSITORY.cloth_retarget)
+        return bpy.utils.extension_path_user(".".join(__package__.split(".")[:3]), path="numba", create=True)
     except (ValueError, RuntimeError, TypeError, AttributeError):  # not installed as an extension
         return str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "cloth_retarget" / "numba")
 
