@@ -3,7 +3,8 @@
     host_checks.py zip ZIP                       the built extension holds exactly what users need
     host_checks.py report REPORT.json SCENE PC2  the CLI's report names the scene it ran on, has quality
     host_checks.py pc2 PC2 POINTS SAMPLES START  a PC2 file's header and size
-    host_checks.py same PC2 OTHER TOLERANCE      two PC2 files of the same cloth agree within TOLERANCE
+    host_checks.py kernels BLENDER NUMPY PYPI PYPI_NUMPY  the compiled kernels' PC2 files are the
+                                                 numpy path's, in real Blender and with bpy from PyPI
 
 Each prints one "ok: ..." line, or one "FAIL: ..." line and exits 1.
 """
@@ -143,23 +144,35 @@ def check_pc2(path: str, points: int, samples: int, start: float) -> None:
     print(f"ok: {os.path.basename(path)}: {n_points} points x {n_samples} samples from frame {start_frame:g}")
 
 
-def check_same(path: str, other: str, tolerance: float) -> None:
+def pc2_samples(path: str):
     import numpy as np
 
-    def samples(pc2: str) -> np.ndarray:
-        with open(pc2, "rb") as file:
-            data = file.read()
-        _, _, points, _, _, count = HEADER.unpack_from(data)
-        return np.frombuffer(data, "<f4", count=count * points * 3, offset=HEADER.size).reshape(count, points, 3)
+    with open(path, "rb") as file:
+        data = file.read()
+    _, _, points, _, _, count = HEADER.unpack_from(data)
+    return np.frombuffer(data, "<f4", count=count * points * 3, offset=HEADER.size).reshape(count, points, 3)
 
-    mine, theirs = samples(path), samples(other)
-    if mine.shape != theirs.shape:
-        fail(f"{os.path.basename(path)} holds {mine.shape}, {os.path.basename(other)} {theirs.shape}")
-    difference = float(np.abs(mine.astype(np.float64) - theirs).max())
-    if not difference <= tolerance:
-        fail(f"{os.path.basename(path)} and {os.path.basename(other)} differ by up to {difference:.2e} (> {tolerance:g})")
-    print(f"ok: {os.path.basename(path)} and {os.path.basename(other)} agree within {difference:.1e} "
-          f"({mine.shape[0]} frames of {mine.shape[1]} points)")
+
+def check_kernels(blender: str, numpy_path: str, pypi: str, pypi_numpy: str) -> None:
+    """Within 1e-5 m of the numpy path in each Blender; and Blender 5.2 against bpy from PyPI no
+    further apart with the kernels than on the numpy path (plus 1e-6 m)."""
+    import numpy as np
+
+    samples = {path: pc2_samples(path).astype(np.float64) for path in (blender, numpy_path, pypi, pypi_numpy)}
+    if len({array.shape for array in samples.values()}) != 1:
+        fail(f"the PC2 files hold different shapes: {[array.shape for array in samples.values()]}")
+    apart = {pair: float(np.abs(samples[pair[0]] - samples[pair[1]]).max())
+             for pair in ((blender, numpy_path), (pypi, pypi_numpy), (blender, pypi), (numpy_path, pypi_numpy))}
+    names = {path: os.path.basename(path) for path in samples}
+    problems = [f"{names[a]} and {names[b]} differ by {d:.2e} (> 1e-5)" for (a, b), d in list(apart.items())[:2] if d > 1e-5]
+    if apart[(blender, pypi)] > apart[(numpy_path, pypi_numpy)] + 1e-6:
+        problems.append(f"Blender and bpy from PyPI are {apart[(blender, pypi)]:.2e} apart with the kernels, "
+                        f"{apart[(numpy_path, pypi_numpy)]:.2e} on the numpy path")
+    if problems:
+        fail("; ".join(problems))
+    print(f"ok: the kernels' PC2 is the numpy path's within {apart[(blender, numpy_path)]:.1e} in Blender and "
+          f"{apart[(pypi, pypi_numpy)]:.1e} with bpy from PyPI; Blender and bpy from PyPI are "
+          f"{apart[(blender, pypi)]:.1e} apart with the kernels, {apart[(numpy_path, pypi_numpy)]:.1e} on the numpy path")
 
 
 def check_foreign(report_path: str, pc2: str, blend: str, target_cloth: str) -> None:
@@ -193,8 +206,8 @@ def main(argv: list[str]) -> None:
         check_report(*argv[1:])
     elif argv[:1] == ["foreign"] and len(argv) == 5:
         check_foreign(*argv[1:])
-    elif argv[:1] == ["same"] and len(argv) == 4:
-        check_same(argv[1], argv[2], float(argv[3]))
+    elif argv[:1] == ["kernels"] and len(argv) == 5:
+        check_kernels(*argv[1:])
     elif argv[:1] == ["pc2"] and len(argv) == 5:
         check_pc2(argv[1], int(argv[2]), int(argv[3]), float(argv[4]))
     else:

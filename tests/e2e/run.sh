@@ -273,22 +273,25 @@ check_mode "$OUT/skirt.pc2"
 check_mode "$OUT/report.json"
 
 # The bundled numba's kernels ran (no "Slower path" line) and give the numpy path's PC2 in this
-# Blender, and the PC2 of bpy from PyPI (its venv's numba) on the same scene.
+# Blender; with bpy from PyPI (its venv's numba) too, and what Blender 5.2 and bpy 5.0.1 give apart
+# (their evaluations differ) is no more with the kernels than on the numpy path.
 "$PYTHON" -c 'import json, sys
 slower = [w for w in json.load(open(sys.argv[1]))["warnings"] if w.startswith("Slower path")]
 sys.exit(f"the run took the slower path: {slower}" if slower else 0)' "$OUT/report.json" || die "no compiled kernels in the command"
 blender_numpy() { CLOTH_RETARGET_KERNELS=numpy blender_home "$@"; }
+pypi() { "$PYTHON" -m cloth_retarget "$@"; }
+pypi_numpy() { CLOTH_RETARGET_KERNELS=numpy "$PYTHON" -m cloth_retarget "$@"; }
 run_logged cli-numpy blender_numpy -b "$SCENE" -c cloth_retarget "${CLI[@]}" --output "$OUT/skirt_numpy.pc2" \
     --report "$OUT/report_numpy.json" || { show_log cli-numpy; die "the command on the numpy path failed"; }
 grep -q 'Slower path (no compiled kernels): switched off' "$LOGS/cli-numpy.log" \
     || { show_log cli-numpy; die "the numpy path's run did not say it ran the slower path"; }
-run_logged cli-pypi "$PYTHON" -m cloth_retarget "$SCENE" "${CLI[@]}" --output "$OUT/skirt_pypi.pc2" \
-    --report "$OUT/report_pypi.json" || { show_log cli-pypi; die "the command with bpy from PyPI failed"; }
-for other in numpy pypi; do
-    "$PYTHON" "$E2E/host_checks.py" same "$OUT/skirt.pc2" "$OUT/skirt_$other.pc2" 1e-5 >"$LOGS/same-$other.log" \
-        || die "the compiled kernels against the $other run: $(cat "$LOGS/same-$other.log")"
-    say "$(cat "$LOGS/same-$other.log")"
+for run in pypi pypi_numpy; do
+    run_logged "cli-$run" "$run" "$SCENE" "${CLI[@]}" --output "$OUT/skirt_$run.pc2" --report "$OUT/report_$run.json" \
+        || { show_log "cli-$run"; die "the command with bpy from PyPI failed ($run)"; }
 done
+"$PYTHON" "$E2E/host_checks.py" kernels "$OUT/skirt.pc2" "$OUT/skirt_numpy.pc2" "$OUT/skirt_pypi.pc2" \
+    "$OUT/skirt_pypi_numpy.pc2" >"$LOGS/kernels-check.log" || die "the compiled kernels: $(cat "$LOGS/kernels-check.log")"
+say "$(cat "$LOGS/kernels-check.log")"
 
 # A bad input: non-zero exit, one line naming the problem, nothing written.
 mkdir -p "$OUT/bad"
