@@ -113,6 +113,7 @@ class _FrameByFrame(bpy.types.Operator):
     _task: Task | None = None
     _timer = None
     _interrupted: str = ""
+    _total: int = 0  #: what the progress bar counts to now
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
@@ -143,6 +144,7 @@ class _FrameByFrame(bpy.types.Operator):
             return report_failure(self, error)
         manager = context.window_manager
         manager.progress_begin(0, self._task.progress.total)
+        self._total = self._task.progress.total
         self._timer = manager.event_timer_add(0.01, window=context.window)
         manager.modal_handler_add(self)
         _running.append(self)
@@ -176,6 +178,10 @@ class _FrameByFrame(bpy.types.Operator):
             self._stop(context)
             return report_failure(self, error)
         progress = self._task.progress
+        if progress.total != self._total:  # the kernels' compile first, then the frames
+            context.window_manager.progress_end()
+            context.window_manager.progress_begin(0, progress.total)
+            self._total = progress.total
         context.window_manager.progress_update(progress.done)
         context.workspace.status_text_set(
             f"Cloth Retarget: {progress.stage} {progress.unit} {progress.done}/{progress.total} (Esc to stop)")

@@ -174,6 +174,7 @@ def op_verify() -> dict:
         "has_modifier": modifier is not None,
         "output_path": bpy.path.abspath(settings.output_path),
         "last_operator": _last_operator(),
+        "kernels": importlib.import_module(f"{_package()}.core.compiled").status(),  # the run's, in this session
     }
     if modifier is None:
         return out
@@ -259,10 +260,14 @@ def op_widgets() -> dict:
     return {"widgets": _panel_widgets()}
 
 
+def _package() -> str:
+    """The installed extension's add-on package (the one the panels come from)."""
+    return bpy.types.CLOTHRETARGET_PT_main.__module__.rsplit(".", 1)[0]
+
+
 def _preview():
-    """The installed extension's blender/preview.py (the package the panels come from)."""
-    package = bpy.types.CLOTHRETARGET_PT_main.__module__.rsplit(".", 1)[0]
-    return importlib.import_module(f"{package}.blender.preview")
+    """The installed extension's blender/preview.py."""
+    return importlib.import_module(f"{_package()}.blender.preview")
 
 
 def _session() -> dict:

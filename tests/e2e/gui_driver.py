@@ -351,6 +351,8 @@ def drive() -> None:
         problems.append(f"the modifier's PC2 {verify.get('cache_file')} does not exist")
     elif os.path.abspath(verify["cache_file"]) != os.path.abspath(verify["output_path"]):
         problems.append(f"the modifier plays {verify['cache_file']}, the settings say {verify['output_path']}")
+    if not str(verify.get("kernels")).startswith("compiled kernels (numba"):
+        problems.append(f"the GUI's retarget did not run the bundled numba's kernels: {verify.get('kernels')}")
     if not verify.get("modifier_last", False):
         problems.append("the modifier is not last in the stack")
     errors = verify.get("playback_error", {})

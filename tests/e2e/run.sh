@@ -430,7 +430,7 @@ print(f"e2e: ok: clicked Retarget at {r['click']} (tabs via ctrl+Tab: {' > '.joi
       f"modal seen running: {r['seen_running']}, progress.png: {r['progress_shot']}; "
       f"'{v['target']}' plays {v['modifier_filepath']} "
       f"(matches within {max(v['playback_error'].values()):.1e}); "
-      f"GUI timings {', '.join(f'{k} {s:.1f} s' for k, s in r['timings'].items())}")
+      f"GUI timings {', '.join(f'{k} {s:.1f} s' for k, s in r['timings'].items())}; {v['kernels']}")
 p = r["preview"]
 print(f"e2e: ok: Live Preview clicked on; timeline clicks to frames {', '.join(map(str, p['frames']))}: the cloth moved "
       f"{100 * p['moved_m']:.1f} cm ({p['pixels_changed']} pixels), the distance colours on it "
