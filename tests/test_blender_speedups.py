@@ -85,3 +85,27 @@ def test_the_compiled_kernels_give_the_mathutils_paths_cloth(scene_objects, tmp_
     fast_samples, slow_samples = read_pc2(job.output_path)[0], read_pc2(slow_job.output_path)[0]
     assert np.abs(fast_samples - slow_samples).max() < 1e-5
     assert fast.quality["penetration_rate"] == slow.quality["penetration_rate"]
+
+
+def test_a_frames_compiled_query_is_exact_on_the_bodys_fan_triangles_and_blenders_without_numba(
+        scene_objects, numpy_kernels):
+    from cloth_retarget.blender import kernels
+    from cloth_retarget.blender.mesh_io import MeshSample
+    from cloth_retarget.core.collision import BodySurface, BruteForceSurface
+
+    body = scene_objects["target_body"]
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    rest = MeshSample.read(body, bpy.context.evaluated_depsgraph_get())
+    topology = read_topology(evaluated_mesh(body, bpy.context.evaluated_depsgraph_get()))
+    kernels.nearest_query(body, bpy.context.evaluated_depsgraph_get(), topology, rest)  # the tree, built at rest
+    scene.frame_set(8)  # the armature bent the body (and its quads) since
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    sample = MeshSample.read(body, depsgraph)
+    points = np.random.default_rng(7).uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 1.1], size=(500, 3))
+    query = kernels.nearest_query(body, depsgraph, topology, sample)
+    ours, exact = (BodySurface(sample.world, topology.triangles, nearest).sample(points)
+                   for nearest in (query, BruteForceSurface(sample.world, topology.triangles)))
+    assert np.abs(ours[0] - exact[0]).max() < 1e-12 and np.abs(ours[2] - exact[2]).max() < 1e-12
+    numpy_kernels()
+    assert isinstance(kernels.nearest_query(body, depsgraph, topology, sample), BVHNearestTriangles)
