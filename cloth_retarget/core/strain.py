@@ -88,9 +88,10 @@ class NeighborMean:
         self._count = num_vertices
         self._slots: dict[int, np.ndarray] = {}
         self._kernels = compiled.load()
-        if self._kernels is not None:
-            self._compiled = (np.ascontiguousarray(self._gather, dtype=np.int64),
-                              np.ascontiguousarray(self._scatter, dtype=np.int64),
+        if self._kernels is not None:  # each vertex's neighbours in a row, in the order bincount adds them
+            order = np.argsort(self._scatter, kind="stable")
+            offsets = np.concatenate([[0], np.cumsum(np.bincount(self._scatter, minlength=num_vertices))])
+            self._compiled = (offsets.astype(np.int64), np.ascontiguousarray(self._gather[order], dtype=np.int64),
                               np.ascontiguousarray(self._inverse_degree[:, 0]))
 
     def __call__(self, values: np.ndarray) -> np.ndarray:

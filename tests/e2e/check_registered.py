@@ -80,8 +80,8 @@ def check_kernels(problems: list[str]) -> str:
     if "extensions" not in cache or not any(name.endswith(".nbi") for _, _, names in os.walk(cache) for name in names):
         problems.append(f"numba's cache is not in the extension's user folder: {cache!r}")
     points = numpy.array([[0.0, 0.0, 1.0]])
-    mean = kernels.passes.neighbor_mean(points, numpy.zeros(1, dtype=numpy.int64), numpy.zeros(1, dtype=numpy.int64),
-                                        numpy.ones(1))
+    mean = kernels.passes.neighbor_mean(points, numpy.array([0, 1], dtype=numpy.int64),
+                                        numpy.zeros(1, dtype=numpy.int64), numpy.ones(1))
     if not numpy.array_equal(mean, points):
         problems.append(f"a compiled kernel gave {mean}")
     return (f", numba {numba.__version__} from {os.path.dirname(os.path.dirname(numba.__file__))}: "

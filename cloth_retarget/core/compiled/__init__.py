@@ -105,6 +105,7 @@ def _warm_ups(kernels: Kernels) -> list[Callable[[], object]]:
     tree: list = []
     edges_i, edges_j = np.array([0, 1, 1], dtype=np.int64), np.array([1, 2, 3], dtype=np.int64)
     gain, lengths, column = np.full(4, 0.5), np.ones(3), np.zeros(4)
+    offsets = np.array([0, 1, 2, 3, 3], dtype=np.int64)
     kept = np.zeros(4, dtype=bool)
     slots = np.zeros((4, 2), dtype=np.int64)
     coefficients = np.full((4, 2, 4), 0.25)
@@ -126,8 +127,8 @@ def _warm_ups(kernels: Kernels) -> list[Callable[[], object]]:
         sampled,
         lambda: passes.project(points, edges_i, edges_j, lengths, gain, 1),
         lambda: passes.project_accelerated(points, edges_i, edges_j, lengths, gain, 3, 0.9),
-        lambda: passes.neighbor_mean(points, edges_i, edges_j, gain),
-        lambda: passes.smooth(points, 2, edges_i, edges_j, gain, kept),
+        lambda: passes.neighbor_mean(points, offsets, edges_j, gain),
+        lambda: passes.smooth(points, 2, offsets, edges_j, gain, kept),
         lambda: passes.push_onto_contact_planes(points, column, positions, positions, column, 0.1),
         lambda: passes.body_oriented(positions, triangles, np.array([0, 1], dtype=np.int64), slots, coefficients),
     ]

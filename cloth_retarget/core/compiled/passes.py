@@ -70,33 +70,33 @@ def project_accelerated(points, i, j, lengths, gain, passes, spectral_radius):
 
 
 @njit(cache=True)
-def _neighbor_mean_into(values, gather, scatter, inverse_degree, out):
-    out[:] = 0.0
-    for k in range(len(gather)):
-        for column in range(values.shape[1]):
-            out[scatter[k], column] += values[gather[k], column]
+def _neighbor_mean_into(values, offsets, neighbors, inverse_degree, out):
     for v in range(len(out)):
         for column in range(values.shape[1]):
-            out[v, column] *= inverse_degree[v]
+            total = 0.0
+            for k in range(offsets[v], offsets[v + 1]):
+                total += values[neighbors[k], column]
+            out[v, column] = total * inverse_degree[v]
 
 
 @njit(cache=True)
-def neighbor_mean(values, gather, scatter, inverse_degree):
-    """NeighborMean: the mean (N, C) of each vertex's neighbours' ``values`` (N, C), each edge
-    feeding ``scatter[k]`` from ``gather[k]``, summed in that order."""
+def neighbor_mean(values, offsets, neighbors, inverse_degree):
+    """NeighborMean: the mean (N, C) of each vertex's neighbours' ``values`` (N, C); vertex v's
+    neighbours are ``neighbors[offsets[v]:offsets[v + 1]]``, summed in that order (the order
+    of NeighborMean's bincount: the same numbers)."""
     out = np.empty(values.shape)
-    _neighbor_mean_into(values, gather, scatter, inverse_degree, out)
+    _neighbor_mean_into(values, offsets, neighbors, inverse_degree, out)
     return out
 
 
 @njit(cache=True)
-def smooth(values, passes, gather, scatter, inverse_degree, kept):
+def smooth(values, passes, offsets, neighbors, inverse_degree, kept):
     """``passes`` neighbour means of ``values`` (N, C) in turn, the vertices ``kept`` (N,) bool
     put back to their ``values`` after each (MotionSmoothing's loop)."""
     current = values.copy()
     following = np.empty_like(current)
     for _ in range(passes):
-        _neighbor_mean_into(current, gather, scatter, inverse_degree, following)
+        _neighbor_mean_into(current, offsets, neighbors, inverse_degree, following)
         for v in range(len(values)):
             if kept[v]:
                 for column in range(values.shape[1]):
