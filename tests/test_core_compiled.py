@@ -73,6 +73,22 @@ def test_nearest_points_on_a_refitted_tree_are_the_brute_forces(seed):
 
 
 @needs_kernels
+def test_degenerate_triangles_give_finite_nearest_points_as_near_as_their_neighbours():
+    positions, triangles = bent_quads(seed=3)
+    quad = [[40, 41, 59, 58]]  # one quad collapsed onto its first corner: two triangles of zero area,
+    positions[quad[0]] = positions[40]  # their neighbours slivers with two equal corners
+    corners = positions[triangles]
+    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    proper = triangles[area > 1e-12]
+    points = np.random.default_rng(9).uniform([-0.2, -0.2, -0.3], [1.2, 1.0, 0.3], size=(800, 3))
+    triangle, barycentric = SurfaceTree(KERNELS, positions, triangles).at(positions)(points)
+    nearest = nearest_points(positions, triangles, triangle, barycentric)
+    expected = nearest_points(positions, proper, *BruteForceSurface(positions, proper)(points))
+    assert np.isfinite(nearest).all() and (area == 0).sum() >= 2
+    assert np.abs(np.linalg.norm(nearest - points, axis=1) - np.linalg.norm(expected - points, axis=1)).max() < 1e-12
+
+
+@needs_kernels
 def test_a_compiled_sample_is_body_surfaces_sample():
     body, triangles = uv_sphere(1.0, rings=16, segments=32)
     points = np.random.default_rng(2).normal(scale=0.8, size=(400, 3))

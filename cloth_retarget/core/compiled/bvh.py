@@ -19,7 +19,7 @@ STACK_SIZE = 128
 TINY = 1e-12  # as core.mesh.TINY: a zero normal stays zero
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build(positions, triangles):
     """The tree of ``triangles`` at ``positions``: ``order`` (T,) the triangles leaf by leaf, and
     per node (K,) its ``first`` child (-1 for a leaf; the second is ``first + 1``), its leaf's
@@ -65,7 +65,7 @@ def build(positions, triangles):
     return order, first[:nodes].copy(), start[:nodes].copy(), count[:nodes].copy()
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def refit(positions, triangles, order, first, start, count, low, high, corners):
     """The nodes' boxes ``low``, ``high`` (K, 3), filled in, for ``positions`` (M, 3), and the
     ``corners`` (T, 9) of the triangles in leaf order (read in sequence by the queries)."""
@@ -91,7 +91,12 @@ def refit(positions, triangles, order, first, start, count, low, high, corners):
                 high[node, axis] = max(high[left, axis], high[right, axis])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
+def _fraction(numerator, denominator):
+    return numerator / denominator if denominator != 0.0 else 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def closest_on_triangle(px, py, pz, corners, i):
     """Barycentric weights (v, w) of corners 1 and 2 at the point of triangle ``corners[i]``
     (a, b, c: 9 coordinates) nearest to ``p``, and its squared distance. Ericson, Real-Time
@@ -118,14 +123,14 @@ def closest_on_triangle(px, py, pz, corners, i):
         va = d3 * d6 - d5 * d4
         if d3 >= 0.0 and d4 <= d3:
             v, w = 1.0, 0.0
-        elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-            v, w = d1 / (d1 - d3), 0.0
+        elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # (a zero-length edge: its first end)
+            v, w = _fraction(d1, d1 - d3), 0.0
         elif d6 >= 0.0 and d5 <= d6:
             v, w = 0.0, 1.0
         elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-            v, w = 0.0, d2 / (d2 - d6)
+            v, w = 0.0, _fraction(d2, d2 - d6)
         elif va <= 0.0 and d4 - d3 >= 0.0 and d5 - d6 >= 0.0:
-            w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+            w = _fraction(d4 - d3, (d4 - d3) + (d5 - d6))
             v = 1.0 - w
         else:
             denominator = va + vb + vc
@@ -139,7 +144,7 @@ def closest_on_triangle(px, py, pz, corners, i):
     return v, w, dx * dx + dy * dy + dz * dz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _box_distance(px, py, pz, low, high, node):
     """Squared distance from ``p`` to ``node``'s box."""
     dx = max(low[node, 0] - px, 0.0, px - high[node, 0])
@@ -148,7 +153,7 @@ def _box_distance(px, py, pz, low, high, node):
     return dx * dx + dy * dy + dz * dz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def nearest_one(px, py, pz, hint, slot, order, first, start, count, low, high, corners):
     """The triangle nearest to ``p`` and the weights (v, w) of its corners 1 and 2 there;
     ``hint`` (-1: none), any triangle, bounds the search by its distance; ``slot`` (T,) is each
@@ -192,7 +197,7 @@ def nearest_one(px, py, pz, hint, slot, order, first, start, count, low, high, c
     return best, best_v, best_w
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def nearest(points, hint, order, first, start, count, slot, low, high, corners):
     """Nearest triangle (N,) of each of ``points`` (N, 3) and its barycentric weights (N, 3);
     ``hint`` (N,) a triangle near each (-1: none): speed only."""
@@ -207,7 +212,7 @@ def nearest(points, hint, order, first, start, count, slot, low, high, corners):
     return triangle, barycentric
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sample_one(i, points, hint, positions, triangles, normals, order, first, start, count, slot, low, high,
                corners, nearest_out, normal_out, signed_out, triangle_out):
     """Row ``i`` of :func:`sample`, written into the four outputs at ``i``."""
@@ -231,7 +236,7 @@ def sample_one(i, points, hint, positions, triangles, normals, order, first, sta
     triangle_out[i] = t
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sample(points, hint, positions, triangles, normals, order, first, start, count, slot, low, high, corners):
     """Nearest body points (N, 3), unit normals there interpolated from vertex ``normals`` (M, 3),
     signed distances (N,) (negative inside) and nearest triangles (N,): BodySurface.sample."""
@@ -244,7 +249,7 @@ def sample(points, hint, positions, triangles, normals, order, first, start, cou
     return nearest_out, normal_out, signed_out, triangle_out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def update(points, threshold, reference, exact_distance, nearest_points, normal, triangle, signed,
            positions, triangles, normals, order, first, start, count, slot, low, high, corners):
     """Proximity.update in place: a vertex of ``points`` (N, 3) whose last exact distance, less

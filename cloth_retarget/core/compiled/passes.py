@@ -11,7 +11,7 @@ from numba import njit
 TINY = 1e-12  # as core.mesh.TINY
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _project_once(points, i, j, lengths, gain, out):
     """One Jacobi pass of EdgeLengths.project from ``points`` into ``out`` (both (N, 3)); the
     moves are gathered as its bincount does: every edge's first end, then every second end."""
@@ -35,7 +35,7 @@ def _project_once(points, i, j, lengths, gain, out):
             out[v, axis] = points[v, axis] + gain[v] * total[v, axis]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def project(points, i, j, lengths, gain, passes):
     """``passes`` plain passes from ``points`` (N, 3) towards edge ``lengths`` (E,) of edges
     (``i``, ``j``) (E,), each vertex moved by its ``gain`` (N,): a new array."""
@@ -47,7 +47,7 @@ def project(points, i, j, lengths, gain, passes):
     return current
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def project_accelerated(points, i, j, lengths, gain, passes, spectral_radius):
     """EdgeLengths.project_accelerated: ``passes`` Chebyshev-accelerated passes (a new array)."""
     before = points.copy()
@@ -69,7 +69,7 @@ def project_accelerated(points, i, j, lengths, gain, passes, spectral_radius):
     return current
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _neighbor_mean_into(values, offsets, neighbors, inverse_degree, out):
     for v in range(len(out)):
         for column in range(values.shape[1]):
@@ -79,7 +79,7 @@ def _neighbor_mean_into(values, offsets, neighbors, inverse_degree, out):
             out[v, column] = total * inverse_degree[v]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def neighbor_mean(values, offsets, neighbors, inverse_degree):
     """NeighborMean: the mean (N, C) of each vertex's neighbours' ``values`` (N, C); vertex v's
     neighbours are ``neighbors[offsets[v]:offsets[v + 1]]``, summed in that order (the order
@@ -89,7 +89,7 @@ def neighbor_mean(values, offsets, neighbors, inverse_degree):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def smooth(values, passes, offsets, neighbors, inverse_degree, kept):
     """``passes`` neighbour means of ``values`` (N, C) in turn, the vertices ``kept`` (N,) bool
     put back to their ``values`` after each (MotionSmoothing's loop)."""
@@ -105,7 +105,7 @@ def smooth(values, passes, offsets, neighbors, inverse_degree, kept):
     return current
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def push_onto_contact_planes(points, exact_distance, nearest, normal, clearance, margin):
     """collision.push_onto_contact_planes on the arrays of a Proximity (a new array)."""
     out = points.copy()
@@ -120,7 +120,7 @@ def push_onto_contact_planes(points, exact_distance, nearest, normal, clearance,
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def body_oriented(positions, triangles, control_faces, slots, coefficients):
     """body_oriented_cloth: cloth (N, 3) from the body ``positions`` (M, 3), the binding's
     ``control_faces`` (U,) of ``triangles`` (T, 3), its ``slots`` (N, k) and ``coefficients``
