@@ -322,6 +322,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--out", type=Path, default=REPO / "out" / "bench")
     parser.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2],
                         help="extra subdivisions of the demo skirt: 0 = demo, 1 = 4x, 2 = 16x")
+    parser.add_argument("--rows-only", action="store_true",
+                        help="only the table's rows (a quick subset: no memory, playback, crowd, preview, fit)")
     args = parser.parse_args(argv)
     from bench.throughput import parallel_throughput
 
@@ -336,6 +338,10 @@ def main(argv: list[str]) -> int:
 
     import cloth_retarget
     from bench import crowd, fit_drape, preview_latency, shape_key_playback
+    from cloth_retarget.blender import pipeline
+
+    for _ in pipeline.compile_kernels():  # once per process, as every run does first: not a frame's cost
+        pass
     from demo.__main__ import cached_scene
     from demo.makehuman import default_cache_dir
 
@@ -392,6 +398,9 @@ def main(argv: list[str]) -> int:
                "jobs_2_marginal_ms": 1000 * two_marginal, "same_pc2": same}
         rows.append(row)
         print(json.dumps(row), flush=True)
+    if args.rows_only:
+        print_table(throughput, rows, None, [])
+        return 0
     memory = command(saved, {**bodies, "source_cloth": memory_case["source_cloth"],
                              "target_cloth": memory_case["target_cloth"]}, LONG_FRAMES, 2, out / "memory.pc2",
                      memory=True)
@@ -417,7 +426,7 @@ def main(argv: list[str]) -> int:
     return 0
 
 
-def print_table(throughput: float, rows: list[dict], memory: dict, playback: list[dict]) -> None:
+def print_table(throughput: float, rows: list[dict], memory: dict | None, playback: list[dict]) -> None:
     print()
     print(f"Two processes side by side do {throughput:.2f}x the work of one on this machine (a busy loop, no "
           "memory traffic): what any speed-up from --jobs 2 or two Dask workers is bounded by.")
@@ -443,6 +452,8 @@ def print_table(throughput: float, rows: list[dict], memory: dict, playback: lis
         f"{demo['queries_per_vertex_frame']:.2f}")
     print("Body-oriented step against Surface Deform (ms/frame): " + ", ".join(
         f"{row['garment']} {row['body_oriented_ms']:.3f} vs {row['surface_deform_ms']:.3f}" for row in rows))
+    if memory is None:
+        return
     print(f"{memory['frames']} frames of a {memory['vertices']}-vertex garment with --jobs 2 "
           f"({memory['processes']} processes): peak memory {memory['peak_mib']:.0f} MiB, all processes "
           f"together (goal < 2048), {memory['seconds']:.0f} s; on the numpy path ({memory['numpy_frames']} frames) "
