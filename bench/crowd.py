@@ -31,15 +31,19 @@ def crowd_scene(frames: int = 97):
     return blend, facts
 
 
-def in_process(facts: dict, names: tuple[str, ...], out: Path) -> float:
-    """Wall seconds of one retarget run of ``names`` (a crowd, or one target) in this process."""
+def in_process(facts: dict, names: tuple[str, ...], out: Path, drape: bool = True) -> float:
+    """Wall seconds of one retarget run of ``names`` (a crowd, or one target) in this process, with
+    the default options (the drape on) or without the drape."""
+    import dataclasses
+
     import bpy
 
     from cloth_retarget.blender import pipeline
     from demo.crowd import jobs_for
 
     out.mkdir(parents=True, exist_ok=True)
-    jobs = jobs_for(bpy.context.scene, facts, names, (facts["frame_start"], facts["frame_end"]), out)
+    jobs = [dataclasses.replace(job, options=dataclasses.replace(job.options, drape=drape))
+            for job in jobs_for(bpy.context.scene, facts, names, (facts["frame_start"], facts["frame_end"]), out)]
     started = time.perf_counter()
     pipeline.Task(pipeline.retarget(pipeline.Crowd(tuple(jobs)) if len(jobs) > 1 else jobs[0], rebind=True)).run()
     return time.perf_counter() - started
@@ -81,7 +85,7 @@ def on_dask(blend: Path, facts: dict, names: tuple[str, ...], address: str, out:
     args = [sys.executable, "-m", "cloth_retarget", str(blend), "--source-body", source["body"],
             "--source-cloth", source["skirt"], "--frames", str(facts["frame_start"]), str(facts["frame_end"]),
             "--rest-frame", str(facts["frame_start"]), "--output", str(out), "--report", str(out / "report.json"),
-            "--dask", address, "--no-drape"]  # the per-frame work: the drape's one-time cost is timed apart
+            "--dask", address]  # the default options, as the crowd in one process
     for name in names:
         info = facts["characters"][name]
         args += ["--target-body", info["body"], "--target-cloth", info["skirt"]]
@@ -100,6 +104,8 @@ def measure(out: Path) -> dict:
     alone = in_process(facts, CROWD[:1], out / "alone")
     two = in_process(facts, CROWD[:2], out / "two")
     crowd = in_process(facts, CROWD, out / "crowd")
+    undraped = {count: in_process(facts, CROWD[:count], out / f"undraped{count}", drape=False)
+                for count in (1, 2, len(CROWD))}  # the source's side shared by all targets
     clusters = {}
     with tempfile.TemporaryDirectory() as folder:
         for workers in (1, 2):
@@ -115,6 +121,8 @@ def measure(out: Path) -> dict:
         "targets": len(CROWD), "frames": frames, "alone_ms_per_frame": per_frame,
         "crowd_ms_per_target_frame": 1000 * crowd / frames / len(CROWD),
         "extra_target_ms_per_frame": 1000 * (crowd - two) / frames / (len(CROWD) - 2),
+        "undraped_alone_ms_per_frame": 1000 * undraped[1] / frames,
+        "undraped_extra_target_ms_per_frame": 1000 * (undraped[len(CROWD)] - undraped[2]) / frames / (len(CROWD) - 2),
         "dask_seconds": clusters, "dask_speedup": clusters[1] / clusters[2], "dask_same_pc2": same,
     }
 
@@ -125,7 +133,9 @@ def print_figures(figures: dict) -> None:
           f"{alone:.1f} ms/frame; in the crowd {figures['crowd_ms_per_target_frame']:.1f} ms per target-frame "
           f"({figures['crowd_ms_per_target_frame'] / alone:.2f}x); each target more "
           f"{figures['extra_target_ms_per_frame']:.1f} ms/frame ({figures['extra_target_ms_per_frame'] / alone:.2f}x; "
-          f"goal <= 0.5, the default options). On Dask: one worker {figures['dask_seconds'][1]:.1f} s, two workers "
+          f"goal <= 0.5, the default options; without the drape, which shares the source's side, "
+          f"{figures['undraped_extra_target_ms_per_frame']:.1f} ms of {figures['undraped_alone_ms_per_frame']:.1f}, "
+          f"{figures['undraped_extra_target_ms_per_frame'] / figures['undraped_alone_ms_per_frame']:.2f}x). On Dask: one worker {figures['dask_seconds'][1]:.1f} s, two workers "
           f"{figures['dask_seconds'][2]:.1f} s ({figures['dask_speedup']:.2f}x; goal >= 1.6), "
           f"{'the same PC2 files' if figures['dask_same_pc2'] else 'DIFFERENT PC2 files'} as in one process")
 
