@@ -32,7 +32,8 @@ def crowd_scene(frames: int = 97):
 
 
 def in_process(facts: dict, names: tuple[str, ...], out: Path) -> float:
-    """Wall seconds of one retarget run of ``names`` (a crowd, or one target) in this process."""
+    """Wall seconds of one retarget run of ``names`` (a crowd, or one target) in this process, with
+    the default options."""
     import bpy
 
     from cloth_retarget.blender import runs
@@ -82,7 +83,7 @@ def on_dask(blend: Path, facts: dict, names: tuple[str, ...], address: str, out:
     args = [sys.executable, "-m", "cloth_retarget", str(blend), "--source-body", source["body"],
             "--source-cloth", source["skirt"], "--frames", str(facts["frame_start"]), str(facts["frame_end"]),
             "--rest-frame", str(facts["frame_start"]), "--output", str(out), "--report", str(out / "report.json"),
-            "--dask", address, "--no-drape"]  # the per-frame work: the drape's one-time cost is timed apart
+            "--dask", address]  # the default options, as the crowd in one process
     for name in names:
         info = facts["characters"][name]
         args += ["--target-body", info["body"], "--target-cloth", info["skirt"]]
@@ -124,9 +125,9 @@ def print_figures(figures: dict) -> None:
     alone = figures["alone_ms_per_frame"]
     print(f"A crowd of {figures['targets']} targets, {figures['frames']} frames: one target alone "
           f"{alone:.1f} ms/frame; in the crowd {figures['crowd_ms_per_target_frame']:.1f} ms per target-frame "
-          f"({figures['crowd_ms_per_target_frame'] / alone:.2f}x; goal <= 0.6); each target more "
+          f"({figures['crowd_ms_per_target_frame'] / alone:.2f}x); each target more "
           f"{figures['extra_target_ms_per_frame']:.1f} ms/frame ({figures['extra_target_ms_per_frame'] / alone:.2f}x; "
-          f"goal <= 0.6). On Dask: one worker {figures['dask_seconds'][1]:.1f} s, two workers "
+          f"goal <= 0.5, the default options). On Dask: one worker {figures['dask_seconds'][1]:.1f} s, two workers "
           f"{figures['dask_seconds'][2]:.1f} s ({figures['dask_speedup']:.2f}x; goal >= 1.6), "
           f"{'the same PC2 files' if figures['dask_same_pc2'] else 'DIFFERENT PC2 files'} as in one process")
 

@@ -78,3 +78,56 @@ def test_a_baked_cloth_that_others_collide_with_is_read_as_baked_in_any_order(sc
                 read = MeshSample.read(lean.object(cloth), lean.go(frame)).world
                 assert np.array_equal(read, baked[frame]), (order, frame)
     assert [m.type for m in cloth.modifiers] == ["CLOTH", "COLLISION"]
+
+
+@pytest.fixture
+def numpy_kernels(monkeypatch):
+    """Switches the compiled kernels off for what the test runs after calling it (the fallback,
+    as where numba cannot be imported), and back on afterwards."""
+    from cloth_retarget.core import compiled
+
+    def switch_off():
+        monkeypatch.setenv(compiled.VARIABLE, "numpy")
+        compiled.reset()
+
+    yield switch_off
+    monkeypatch.delenv(compiled.VARIABLE, raising=False)
+    compiled.reset()
+
+
+def test_the_compiled_kernels_give_the_mathutils_paths_cloth(scene_objects, tmp_path, numpy_kernels):
+    from cloth_retarget.core import compiled
+
+    job = job_from_scene(bpy.context.scene)
+    fast = Task(runs.retarget(job, rebind=True)).run()
+    numpy_kernels()
+    slow_job = replace(job, targets=(replace(job.targets[0], outputs=(str(tmp_path / "mathutils.pc2"),)),))
+    slow = Task(runs.retarget(slow_job, rebind=True)).run()
+    assert not [line for line in fast.warnings if line.startswith("Slower path")]  # (make test installs numba)
+    assert f"Slower path (no compiled kernels): switched off by ${compiled.VARIABLE}" in slow.warnings
+    fast_samples, slow_samples = (read_pc2(run.output(run.cells[0]))[0] for run in (job, slow_job))
+    assert np.abs(fast_samples - slow_samples).max() < 1e-5
+    assert fast.rows[0].quality["penetration_rate"] == slow.rows[0].quality["penetration_rate"]
+
+
+def test_a_frames_compiled_query_is_exact_on_the_bodys_fan_triangles_and_blenders_without_numba(
+        scene_objects, numpy_kernels):
+    from cloth_retarget.blender.proximity import nearest_query
+    from cloth_retarget.core.collision import BodySurface, BruteForceSurface
+
+    body = scene_objects["target_body"]
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    rest = MeshSample.read(body, bpy.context.evaluated_depsgraph_get())
+    topology = read_topology(evaluated_mesh(body, bpy.context.evaluated_depsgraph_get()))
+    nearest_query(topology, rest)  # the tree, built at rest
+    scene.frame_set(8)  # the armature bent the body (and its quads) since
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    sample = MeshSample.read(body, depsgraph)
+    points = np.random.default_rng(7).uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 1.1], size=(500, 3))
+    query = nearest_query(topology, sample)
+    ours, exact = (BodySurface(sample.world, topology.triangles, nearest).sample(points)
+                   for nearest in (query, BruteForceSurface(sample.world, topology.triangles)))
+    assert np.abs(ours[0] - exact[0]).max() < 1e-12 and np.abs(ours[2] - exact[2]).max() < 1e-12
+    numpy_kernels()
+    assert isinstance(nearest_query(topology, sample), BVHNearestTriangles)

@@ -31,7 +31,7 @@ from .errors import RetargetError
 from .evaluation import unbaked_simulation_start
 from .jobs import Job
 from .reports import RunReport
-from .runs import Run, opened, play_results, retarget, written
+from .runs import Run, compile_kernels, opened, play_results, retarget, written
 from .stages import Progress, Steps
 
 
@@ -136,6 +136,7 @@ def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_cache
     """:func:`runs.retarget`, its frames shared with ``workers.processes - 1`` other processes
     when that is worth it (enough frames, every simulation baked); else in order here. Yields
     after each frame of this process, with the cell-frames done by all."""
+    yield from compile_kernels()  # before the other processes start: they load what this compiled
     plan = Plan.make(job.frame_start, job.frame_end, len(job.targets), workers.processes, bake_caches)
     processes = min(workers.processes, len(plan.tasks))
     objects = [obj for _, obj in job_objects(job)]

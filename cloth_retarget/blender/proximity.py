@@ -8,9 +8,10 @@ import numpy as np
 from mathutils.bvhtree import BVHTree
 
 from ..core.binding import Candidates, pair_distances
-from ..core.collision import BodySurface
+from ..core.collision import BodySurface, NearestTriangles
 from ..core.mesh import nearest_of_candidates
 from ..core.topology import Topology
+from . import kernels
 from .mesh_io import MeshSample
 
 
@@ -101,11 +102,17 @@ class BVHNearestTriangles:
         return pair_rows, faces, pair_distances(points, self._positions, self._topology.triangles, pair_rows, faces)
 
 
+def nearest_query(topology: Topology, sample: MeshSample) -> NearestTriangles:
+    """The nearest-triangle query on a body of one frame (``sample``, with ``topology``): the
+    compiled kernels' where numba loads (kernels.py), else Blender's BVH tree of it."""
+    return kernels.compiled_query(topology, sample) or BVHNearestTriangles(topology, sample.world)
+
+
 def body_surface(topology: Topology, sample: MeshSample, normals: np.ndarray | None = None) -> BodySurface:
     """A body of one frame (``sample``, with ``topology``) as the core's :class:`BodySurface`:
     its nearest-point query, and its vertex normals (M, 3) where given (Blender's, computed in C:
     :func:`~.mesh_io.world_normals`), else the core's."""
-    return BodySurface(sample.world, topology.triangles, BVHNearestTriangles(topology, sample.world), normals)
+    return BodySurface(sample.world, topology.triangles, nearest_query(topology, sample), normals)
 
 
 class BVHFirstHits:

@@ -26,7 +26,7 @@ from ..core.pc2 import PC2Writer
 from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
 from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
-from . import binding_store, mesh_cache, modifier_stack, worst_frames_store
+from . import binding_store, kernels, mesh_cache, modifier_stack, worst_frames_store
 from .binding_store import StoredBinding
 from .bindings import bindings_for
 from .inputs import CellInputs, FrameMeshes, Inputs
@@ -40,6 +40,13 @@ from .stages import Progress, Steps
 
 #: Detail vectors shorter than this cannot pierce anything but their own triangles (scene units).
 SELF_COLLISION_MIN_DETAIL = 1e-3
+
+
+def compile_kernels() -> Steps[None]:
+    """The compiled kernels made ready, one at a time (compiled at a first run, then loaded from
+    numba's cache; nothing to do where numba is missing or in a process that did it already)."""
+    for done, total in kernels.compile_all():
+        yield Progress("compile", done, total, "kernel")
 
 
 def facing_degrees(turn: np.ndarray) -> float:
@@ -99,7 +106,7 @@ class Run:
             options={**as_plain(binding.options), **as_plain(job.options(cell.cell)), **as_plain(job.run_options)},
             bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach,
                   "facing_degrees": facing_degrees(retargeter.facing)},
-            warnings=list(cell.warnings), drape=dict(cell.drape),
+            warnings=[*cell.warnings, *kernels.warnings()], drape=dict(cell.drape),
         ) for cell, binding, retargeter in zip(inputs.cells, bindings, self.retargeters)]
         self.counts = [defaultdict(int) for _ in inputs.cells]
         self.caches: dict[tuple[str, int], ShapeKeyCache] = {}  #: by side and garment or cell index
@@ -245,6 +252,7 @@ def written(outputs: Outputs | None) -> Iterator[Outputs]:
 
 def bake(job: Job, rebind: bool = False) -> Steps[RunReport]:
     """Bake the body-oriented source and target cloths as shape-key caches, frame by frame."""
+    yield from compile_kernels()
     with opened(job, "bake", rebind, writes_output=False) as run:
         run.start_caches()
         run.timings["setup"] = time.perf_counter() - run.started
@@ -270,6 +278,7 @@ def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs:
     them, into their own, committed at the end. Yields after each frame; the report is the
     stage's result.
     """
+    yield from compile_kernels()
     with written(outputs) as files, opened(job, "retarget", rebind, writes_output=True) as run:
         cells = run.inputs.cells
         if bake_caches:

@@ -70,6 +70,9 @@ class LayerSurface(BodySurface):
         super().__init__(positions, triangles, nearest_triangles, orient=False)  # each wound so already
         self._layers = layers
 
+    def fused(self, name: str):
+        return None  # a compiled sample or update would not know what is beside the garments
+
     def sample(self, points: np.ndarray, hint: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         nearest, normal, signed, triangle, weights = self.locate(points, hint)

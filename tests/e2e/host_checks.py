@@ -3,6 +3,8 @@
     host_checks.py zip ZIP                       the built extension holds exactly what users need
     host_checks.py report REPORT.json SCENE PC2  the CLI's report names the scene it ran on, has quality
     host_checks.py pc2 PC2 POINTS SAMPLES START  a PC2 file's header and size
+    host_checks.py kernels BLENDER NUMPY PYPI PYPI_NUMPY  the compiled kernels' PC2 files are the
+                                                 numpy path's, in real Blender and with bpy from PyPI
 
 Each prints one "ok: ..." line, or one "FAIL: ..." line and exits 1.
 """
@@ -23,6 +25,7 @@ ALLOWED = [
     r"LICENSE",
     r"README\.md",
     r"wheels/trimesh-5\.2\.4-py3-none-any\.whl",
+    r"wheels/(?:numba-0\.68\.1|llvmlite-0\.50\.0)-cp3\d+-cp3\d+-[A-Za-z0-9_.]+\.whl",
     r"cloth_retarget/(?:[A-Za-z0-9_]+/)*[A-Za-z0-9_]+\.py",
 ]
 REQUIRED = [
@@ -39,6 +42,7 @@ REQUIRED = [
     "cloth_retarget/core/pc2.py",
     "cloth_retarget/blender/runs.py",
 ]
+NUMBA_PYTHONS = ("cp311", "cp313", "cp314")
 QUALITY_KEYS = ["penetration_rate", "worst_depth", "detail_ratio", "stretch", "source_stretch",
                 "jitter", "source_jitter"]
 HEADER = struct.Struct("<12siiffi")
@@ -69,11 +73,27 @@ def check_zip(path: str) -> None:
         problems.append("missing: " + ", ".join(missing))
     if duplicates:
         problems.append("duplicated: " + ", ".join(duplicates))
+    problems += numba_wheel_problems(files)
     if problems:
         fail(f"{os.path.basename(path)}: " + "; ".join(problems))
     readme = "with" if "README.md" in files else "without"
     print(f"ok: {os.path.basename(path)} holds exactly the allow-list: {len(files)} files, "
           f"{sum(n.startswith('cloth_retarget/') for n in files)} under cloth_retarget/, {readme} README.md")
+
+
+def numba_wheel_problems(files: list[str]) -> list[str]:
+    """A zip of one platform (--split-platforms) holds numba and llvmlite for every Python the
+    manifest names, of that platform only."""
+    wheels = [re.match(r"wheels/(numba|llvmlite)-[^-]+-(cp3\d+)-cp3\d+-(.+)\.whl$", n) for n in files]
+    found = {(m.group(1), m.group(2)) for m in wheels if m}
+    platforms = {m.group(3) for m in wheels if m}
+    wanted = {(package, python) for package in ("numba", "llvmlite") for python in NUMBA_PYTHONS}
+    problems = []
+    if found != wanted:
+        problems.append(f"numba wheels for {sorted(found)}, not {sorted(wanted)}")
+    if len(platforms) != 1:
+        problems.append(f"numba wheels of {len(platforms)} platforms, not one: {sorted(platforms)}")
+    return problems
 
 
 def check_report(path: str, scene: str, pc2: str) -> None:
@@ -125,6 +145,37 @@ def check_pc2(path: str, points: int, samples: int, start: float) -> None:
     print(f"ok: {os.path.basename(path)}: {n_points} points x {n_samples} samples from frame {start_frame:g}")
 
 
+def pc2_samples(path: str):
+    import numpy as np
+
+    with open(path, "rb") as file:
+        data = file.read()
+    _, _, points, _, _, count = HEADER.unpack_from(data)
+    return np.frombuffer(data, "<f4", count=count * points * 3, offset=HEADER.size).reshape(count, points, 3)
+
+
+def check_kernels(blender: str, numpy_path: str, pypi: str, pypi_numpy: str) -> None:
+    """Within 1e-5 m of the numpy path in each Blender; and Blender 5.2 against bpy from PyPI no
+    further apart with the kernels than on the numpy path (plus 1e-6 m)."""
+    import numpy as np
+
+    samples = {path: pc2_samples(path).astype(np.float64) for path in (blender, numpy_path, pypi, pypi_numpy)}
+    if len({array.shape for array in samples.values()}) != 1:
+        fail(f"the PC2 files hold different shapes: {[array.shape for array in samples.values()]}")
+    apart = {pair: float(np.abs(samples[pair[0]] - samples[pair[1]]).max())
+             for pair in ((blender, numpy_path), (pypi, pypi_numpy), (blender, pypi), (numpy_path, pypi_numpy))}
+    names = {path: os.path.basename(path) for path in samples}
+    problems = [f"{names[a]} and {names[b]} differ by {d:.2e} (> 1e-5)" for (a, b), d in list(apart.items())[:2] if d > 1e-5]
+    if apart[(blender, pypi)] > apart[(numpy_path, pypi_numpy)] + 1e-6:
+        problems.append(f"Blender and bpy from PyPI are {apart[(blender, pypi)]:.2e} apart with the kernels, "
+                        f"{apart[(numpy_path, pypi_numpy)]:.2e} on the numpy path")
+    if problems:
+        fail("; ".join(problems))
+    print(f"ok: the kernels' PC2 is the numpy path's within {apart[(blender, numpy_path)]:.1e} in Blender and "
+          f"{apart[(pypi, pypi_numpy)]:.1e} with bpy from PyPI; Blender and bpy from PyPI are "
+          f"{apart[(blender, pypi)]:.1e} apart with the kernels, {apart[(numpy_path, pypi_numpy)]:.1e} on the numpy path")
+
+
 def check_foreign(report_path: str, pc2: str, blend: str, target_cloth: str) -> None:
     """The paper's own quality on a scene made elsewhere: at most 0.05 % of vertex-frames more
     than 1 mm inside the target body, and at the rest frame the target cloth as it was dressed."""
@@ -156,6 +207,8 @@ def main(argv: list[str]) -> None:
         check_report(*argv[1:])
     elif argv[:1] == ["foreign"] and len(argv) == 5:
         check_foreign(*argv[1:])
+    elif argv[:1] == ["kernels"] and len(argv) == 5:
+        check_kernels(*argv[1:])
     elif argv[:1] == ["pc2"] and len(argv) == 5:
         check_pc2(argv[1], int(argv[2]), int(argv[3]), float(argv[4]))
     else:
