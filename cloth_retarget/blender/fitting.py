@@ -30,7 +30,7 @@ from .evaluation import Evaluation
 from .inputs import read_rest
 from .jobs import options_from_scene, who
 from .mesh_io import RestMesh
-from .proximity import body_surface
+from .proximity import BVHNearestTriangles, body_surface
 
 #: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
 FITTED_KEY = "cloth_retarget_fitted"
@@ -105,7 +105,7 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
         pinned = pinned_vertices(source_cloth, pin_group, len(cloth.sample.world))  # as the retarget takes them
         pin_binding = None
         if pinned is not None and pinned.any():
-            query = source_surface.nearest_triangles
+            query = BVHNearestTriangles(source.topology, source.sample.world)  # the binding's own query
             candidates, _ = query.binding_candidates(cloth.sample.world[pinned], bind_options.control_faces,
                                                      bind_options.max_distance)
             pin_binding = bind(cloth.sample.world[pinned], source.sample.world, source.topology.triangles,
