@@ -185,3 +185,27 @@ def test_on_the_demos_bodies_a_remeshed_target_gives_the_same_cloth_within_3_mm(
     # the bodies' own correspondence (one mesh) places the skirt otherwise than matching their
     # surfaces does: MakeHuman slides the man's skin along his hips (see the README)
     assert np.linalg.norm(world(remeshed) - world(same), axis=1).mean() < 0.04
+
+
+def test_a_body_of_another_mesh_without_bones_turned_gets_the_fit_turned(addon):
+    """No bones to match (the rig taken off, the mesh decimated): the bodies are registered by
+    their surfaces, whichever way the target faces."""
+    import math
+
+    objects = makehuman_scene()
+    scene = bpy.context.scene
+    body = objects["target_body"]
+    plain = body.copy()
+    plain.data = body.data.copy()
+    scene.collection.objects.link(plain)
+    plain.modifiers.clear()
+    plain.modifiers.new("Decimate", "DECIMATE").ratio = 0.5
+    fitted = {}
+    for turn in (0, 90):
+        plain.rotation_euler.z = math.radians(turn)
+        bpy.context.view_layer.update()
+        obj, report = fitting.fit_target_cloth(scene, {**objects, "target_body": plain}, 1, f"Fit {turn}", "pin")
+        assert report.correspondence == "registration"
+        fitted[turn] = world(obj)
+    quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    assert np.linalg.norm(fitted[90] - fitted[0] @ quarter.T, axis=1).mean() < 0.003

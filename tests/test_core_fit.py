@@ -139,9 +139,29 @@ def test_bones_move_the_vertices_skinned_to_them():
     assert np.allclose(moved[3], points[3])  # no weight: stays for the caller to align
 
 
+def test_a_body_of_another_mesh_turned_scaled_and_moved_is_found_by_registering_its_surface():
+    """An egg with a nose (no turn of it is like another), against its image of another mesh."""
+    def egg(rings, segments):
+        positions, triangles = uv_sphere(1.0, rings=rings, segments=segments)
+        positions = positions * [0.6, 0.4, 1.0]
+        positions[:, 0] += 0.3 * np.exp(-((positions[:, 2] - 0.4) ** 2 + positions[:, 1] ** 2) / 0.02)  # the nose
+        return positions, triangles
+
+    source, _ = egg(16, 32)
+    target, target_triangles = egg(13, 27)
+    turn, shift = rotation([0, 0, 1], np.radians(125)), np.array([2.0, -1.0, 0.5])
+    target = 1.3 * target @ turn.T + shift
+    aligned = fit.align_by_registration(source, surface(target, target_triangles))
+    exact = 1.3 * source @ turn.T + shift
+    # turned as the target is (the nose where its nose is), to within the two meshes' facets
+    assert np.linalg.norm(aligned - exact, axis=1).mean() < 0.03 * np.ptp(target[:, 2])
+    nose = np.argmax(source[:, 0])
+    assert np.linalg.norm(aligned[nose] - exact[nose]) < 0.1  # (a wrong turn puts it a metre off)
+
+
 def test_a_body_of_another_mesh_is_matched_by_its_surface():
     target, target_triangles = uv_sphere(1.2, rings=17, segments=31, center=(0.3, 0.0, 0.0))
-    aligned = fit.align_by_extents(BODY, BODY, target)
+    aligned = 1.2 * BODY + [0.3, 0.0, 0.0]  # aligned already: a sphere's turn is any
     images, trusted = fit.match_surface(aligned, BODY_TRIANGLES, BODY_EDGES, surface(target, target_triangles))
     radial = images - np.array([0.3, 0.0, 0.0])
     used = np.unique(BODY_TRIANGLES)  # (shapes.uv_sphere leaves its last ring out of its triangles)

@@ -45,7 +45,7 @@ class FitReport:
     name: str  #: the fitted object
     vertices: int
     rest_frame: int
-    correspondence: str  #: "same mesh", "bones" or "extents" (see core/fit.py)
+    correspondence: str  #: "same mesh", "bones" or "registration" (see core/fit.py)
     seconds: float
     facts: dict = field(default_factory=dict)  #: core.fit.FitResult.facts, and matched bones
     warnings: list[str] = field(default_factory=list)
@@ -153,19 +153,18 @@ def solver_distance(cloth: bpy.types.Object, *bodies: bpy.types.Object) -> float
 def _match(objects: dict[str, bpy.types.Object], depsgraph: bpy.types.Depsgraph, source: RestMesh, target: RestMesh,
            target_surface: BodySurface) -> tuple[np.ndarray, str, dict]:
     """Bodies with different meshes: the source body's image on the target's surface, aligned by
-    the bones both armatures have (by name), or else by the bodies' extents."""
+    the bones both armatures have (by name), or else by registering the bodies' surfaces."""
     bones = _bone_alignment(objects["source_body"], objects["target_body"], depsgraph, len(source.sample.world))
     if bones is not None:
         weights, transforms, names = bones
         aligned = fit.align_by_bones(source.sample.world, weights, transforms)
         unweighted = weights.sum(axis=1) <= 0
-        if unweighted.any():  # vertices no shared bone moves: by the extents
-            aligned[unweighted] = fit.align_by_extents(source.sample.world[unweighted], source.sample.world,
-                                                       target.sample.world)
+        if unweighted.any():  # vertices no shared bone moves: as the whole body registers
+            aligned[unweighted] = fit.align_by_registration(source.sample.world, target_surface)[unweighted]
         how, facts = "bones", {"bones": len(names)}
     else:
-        aligned = fit.align_by_extents(source.sample.world, source.sample.world, target.sample.world)
-        how, facts = "extents", {}
+        aligned = fit.align_by_registration(source.sample.world, target_surface)
+        how, facts = "registration", {}
     image, trusted = fit.match_surface(aligned, source.topology.triangles, source.topology.edges, target_surface)
     facts["matched"] = float(np.mean(trusted))
     return image, how, facts

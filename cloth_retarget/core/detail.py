@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import edge_lengths
+from .mesh import axis_turn, edge_lengths
 from .options import DetailMode
 
 #: The direction against gravity (world space): details turn about it, never away from it.
@@ -80,8 +80,3 @@ def facing_turn(source_rest: np.ndarray, target_rest: np.ndarray, up: np.ndarray
                        float(np.sum(source_across * target_across)))
     return axis_turn(up, angle)
 
-
-def axis_turn(axis: np.ndarray, angle: float) -> np.ndarray:
-    """The rotation (3, 3) by ``angle`` (radians) about the unit ``axis`` (3,) (Rodrigues)."""
-    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * cross + (1.0 - np.cos(angle)) * cross @ cross

@@ -6,8 +6,8 @@ With no target cloth given, the garment is carried from the source body onto the
    (M_s, 3). Bodies with one mesh (one character reshaped): the target's own vertices. Bodies
    with different meshes: the source body is first aligned with the target (each vertex moved
    by the bones it is skinned to, from their source to their target rest frames, where both
-   have armatures with bones of the same names, :func:`align_by_bones`; else by the bodies'
-   extents, :func:`align_by_extents`), then moved onto the target's surface by nearest points
+   have armatures with bones of the same names, :func:`align_by_bones`; else by registering
+   their surfaces, :func:`align_by_registration`), then moved onto the target's surface by nearest points
    whose moves are smoothed over the source mesh (:func:`match_surface`).
 2. **Maps**: at each cloth vertex, the affine map that best takes the source body near it onto
    its image (moving least squares, :func:`local_maps`). Smooth; a body moved, scaled or turned
@@ -42,7 +42,7 @@ import numpy as np
 from .binding import Binding
 from .body_oriented import body_oriented_cloth
 from .collision import BodySurface, Proximity, push_onto_contact_planes, push_out_of_body
-from .mesh import edge_lengths, vertex_normals
+from .mesh import axis_turn, edge_lengths, vertex_normals
 from .strain import EdgeLengths, NeighborMean
 
 #: The fitted cloth keeps at least this distance from the target body (scene units), whatever
@@ -93,13 +93,41 @@ class FitResult:
 # --- 1. correspondence -------------------------------------------------------------------------
 
 
-def align_by_extents(points: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """``points`` (M, 3) moved and scaled, axis by axis, so that the bounding box of ``source``
-    (M_s, 3) lands on that of ``target`` (M_t, 3): for bodies standing the same way."""
-    low, high = source.min(axis=0), source.max(axis=0)
-    target_low, target_high = target.min(axis=0), target.max(axis=0)
-    scale = (target_high - target_low) / np.maximum(high - low, 1e-12)
-    return target_low + (points - low) * scale
+#: Turns about the up direction the registration starts from (bodies standing alike, facing any way).
+REGISTRATION_STARTS = 4
+#: Closest-point steps of the registration from each start.
+REGISTRATION_STEPS = 30
+#: Source body vertices the registration follows at most (evenly picked): enough to fix a turn.
+REGISTRATION_POINTS = 2000
+
+
+def align_by_registration(source: np.ndarray, target: BodySurface, up: np.ndarray = np.array([0.0, 0.0, 1.0]),
+                          starts: int = REGISTRATION_STARTS, steps: int = REGISTRATION_STEPS) -> np.ndarray:
+    """The source body's vertices (M, 3) moved, turned and scaled as a whole onto the ``target``
+    body: iterative closest points, each step the similarity (no mirror) that best takes the
+    points to their nearest points on the target (trimesh's Procrustes analysis), from
+    ``starts`` turns about ``up`` after matching the bodies' heights and centres; the start
+    that ends nearest to the target wins. For bodies of different meshes standing alike but
+    facing any way, moved and scaled (where no bones say how they correspond)."""
+    from trimesh.registration import procrustes  # the bundled wheel, numpy only
+
+    up = up / np.linalg.norm(up)
+    followed = source[::max(1, len(source) // REGISTRATION_POINTS)]
+    centre, target_centre = source.mean(axis=0), target.positions.mean(axis=0)
+    scale = np.ptp(target.positions @ up) / max(float(np.ptp(source @ up)), 1e-12)
+    best, best_cost = np.eye(4), np.inf
+    for start in range(starts):
+        transform = np.eye(4)  # centred, turned, scaled, placed on the target's centre
+        transform[:3, :3] = scale * axis_turn(up, 2.0 * np.pi * start / starts)
+        transform[:3, 3] = target_centre - transform[:3, :3] @ centre
+        points, hint = followed @ transform[:3, :3].T + transform[:3, 3], None
+        for _ in range(steps):
+            nearest, _, _, hint = target.sample(points, hint)
+            step, points, cost = procrustes(points, nearest, reflection=False, translation=True, scale=True)
+            transform = step @ transform
+        if cost < best_cost:
+            best, best_cost = transform, cost
+    return source @ best[:3, :3].T + best[:3, 3]
 
 
 def bone_transforms(source_frames: np.ndarray, target_frames: np.ndarray, source_lengths: np.ndarray,

@@ -194,3 +194,9 @@ def normals_to_world(normals: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     """Object-space normals (N, 3) as unit world-space normals (the inverse transpose keeps them
     perpendicular to a non-uniformly scaled surface)."""
     return normalized(normals @ np.linalg.inv(matrix[:3, :3]))
+
+
+def axis_turn(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation (3, 3) by ``angle`` (radians) about the unit ``axis`` (3,) (Rodrigues)."""
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * cross + (1.0 - np.cos(angle)) * cross @ cross
