@@ -15,11 +15,10 @@ def lower_shell(radius: float, flip: bool = False):
     """The lower half of a sphere of ``radius`` (an open shell, like a skirt around the body),
     its normals out (or in, ``flip``)."""
     positions, triangles = uv_sphere(radius, rings=16, segments=32)
-    keep = positions[:, 2] <= 1e-9
-    index = np.cumsum(keep) - 1
-    kept = triangles[keep[triangles].all(axis=1)]
-    kept = index[kept]
-    return positions[keep], kept[:, ::-1] if flip else kept
+    kept = triangles[(positions[triangles, 2] <= 1e-9).all(axis=1)]
+    used, kept = np.unique(kept, return_inverse=True)  # only the vertices of its triangles
+    kept = kept.reshape(-1, 3)
+    return positions[used], kept[:, ::-1] if flip else kept
 
 
 def layer_surface(garments, body):
@@ -51,3 +50,48 @@ def test_two_garments_beneath_are_one_surface_with_each_side_its_own():
 
 def test_the_layer_clearance_is_the_sources_where_less_than_the_offset_and_never_negative():
     assert np.allclose(layer_clearance(np.array([0.001, 0.02, -0.003, np.inf]), 0.004), [0.001, 0.004, 0.0, 0.004])
+
+
+def shell_retargeter(shell, body, body_triangles, layer_clearance=None):
+    """A retargeter of a garment ``shell`` (positions, triangles) onto the same body (source and
+    target alike: the result is the source's cloth, resolved)."""
+    from cloth_retarget.core.binding import bind
+    from cloth_retarget.core.mesh import unique_edges
+    from cloth_retarget.core.options import BindOptions, RetargetOptions
+    from cloth_retarget.core.retarget import RestState, Retargeter
+
+    positions, triangles = shell
+    binding = bind(positions, body, body_triangles, BindOptions(control_faces=4, max_distance=0.2))
+    rest_distance = surface(body, body_triangles).sample(positions)[2]
+    rest = RestState(binding, binding, body_triangles, body_triangles, triangles, unique_edges(triangles), positions,
+                     positions, rest_distance, layer_clearance=layer_clearance)
+    return Retargeter(rest, RetargetOptions(body_oriented_smoothing=0))
+
+
+def test_the_outer_of_two_shells_pushed_into_the_inner_comes_out_of_it_and_the_body_first():
+    from brute_force import inside_by_parity, signed_distances
+
+    body, body_triangles = uv_sphere(0.3, rings=16, segments=32)
+    inner, outer = lower_shell(0.34), lower_shell(0.37)
+    body_surface = surface(body, body_triangles)
+    layers = Layers.of([inner], body_surface)
+    source_layer = layers.surface(inner[0], BruteForceSurface(inner[0], layers.triangles))
+    clearance = layer_clearance(source_layer.sample(outer[0])[2], 0.004)  # the source keeps 3 cm: the offset
+    assert np.allclose(clearance[outer[0][:, 2] < -0.05], 0.004)
+    inner_retargeter = shell_retargeter(inner, body, body_triangles)
+    outer_retargeter = shell_retargeter(outer, body, body_triangles, clearance)
+    # a frame where the outer shell's lower half sags 5 cm in: through the inner one, into the body
+    sagging = outer[0].copy()
+    low = sagging[:, 2] < -0.2
+    sagging[low] *= (np.linalg.norm(sagging[low], axis=1, keepdims=True) - 0.1) / np.linalg.norm(sagging[low], axis=1,
+                                                                                             keepdims=True)
+    inner_result = inner_retargeter.frame(body, inner[0], body_surface).cloth
+    frame_layers = layers.surface(inner_result, BruteForceSurface(inner_result, layers.triangles))
+    plain = outer_retargeter.frame(body, sagging, body_surface)  # without the layer: out of the body only
+    result = outer_retargeter.frame_from(outer_retargeter.source.frame(body, sagging), body_surface, frame_layers)
+    beneath = signed_distances(result.cloth, inner_result, layers.triangles)  # the brute force's side: the normals
+    over = np.abs(result.cloth[:, 2]) > 0.05  # (near the rim the nearest point is the inner's border)
+    assert (beneath[over & low] > 0.004 - 5e-4).all(), beneath[over & low].min()
+    assert (signed_distances(plain.cloth, inner_result, layers.triangles)[over & low] < -0.01).any(), "it was inside"
+    assert not inside_by_parity(result.cloth, body, body_triangles).any(), "the body first"
+    assert layer_penetration(result.layer_distance) == 0

@@ -56,6 +56,8 @@ class RestState:
     pinned: np.ndarray | None = None  #: (N,) bool: vertices kept where the binding puts them
     #: target body height over source body height: caps the detail scale (see Retargeter)
     body_height_ratio: float = 1.0
+    #: (N,) the distance kept from the garments beneath, in an outfit (core/layers.py); None: none
+    layer_clearance: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,8 @@ class FrameResult:
     transferred: np.ndarray | None = None
     #: (N,) each vertex's nearest body triangle at its last exact query: a hint for more queries
     nearest_triangle: np.ndarray | None = None
+    #: (N,) its signed distance to the garments beneath it, in an outfit (+inf beside them)
+    layer_distance: np.ndarray | None = None
 
 
 class MotionSmoothing:
@@ -189,6 +193,7 @@ class Retargeter:
         self.timings: defaultdict[str, float] = defaultdict(float)
         self.nearest_queries = 0  #: nearest-point queries made, all frames
         self._hint: np.ndarray | None = None  # last frame's nearest triangles: speed only
+        self._layer_hint: np.ndarray | None = None  # and of the garments beneath
 
     def body_oriented_target(self, target_body: np.ndarray) -> np.ndarray:
         """Step 3 on the target body (M_t, 3): the target's body-oriented cloth (N, 3), unsmoothed."""
@@ -209,8 +214,11 @@ class Retargeter:
         """Source body (M_s, 3), source cloth (N, 3) and the target body of one frame."""
         return self.frame_from(self.source.frame(source_body, source_cloth), target_body)
 
-    def frame_from(self, source: SourceFrame, target_body: BodySurface) -> FrameResult:
-        """The target's side of one frame, from the source's side (:meth:`SourceMotion.frame`)."""
+    def frame_from(self, source: SourceFrame, target_body: BodySurface, layers: BodySurface | None = None
+                   ) -> FrameResult:
+        """The target's side of one frame, from the source's side (:meth:`SourceMotion.frame`);
+        in an outfit, ``layers`` are the garments beneath, retargeted at this frame
+        (:class:`~.layers.LayerSurface`)."""
         options = self.options
         clock = _Clock(self.timings)
         bo_target = self.body_oriented_target(target_body.positions)
@@ -229,9 +237,10 @@ class Retargeter:
             details = np.where(self._pinned[:, None], 0.0, details)
         lengths = source.edge_lengths * self._length_scale
         transferred = bo_target + details
-        cloth, signed, inside_before = self.resolve(transferred, target_body, lengths)
+        cloth, signed, inside_before, layer_distance = self.resolve(transferred, target_body, lengths, layers)
         clock.lap("body_collision")
-        return FrameResult(cloth, signed, inside_before, source.body_oriented, bo_target, transferred, self._hint)
+        return FrameResult(cloth, signed, inside_before, source.body_oriented, bo_target, transferred, self._hint,
+                           layer_distance)
 
     def details(self, source_cloth: np.ndarray, bo_source: np.ndarray, bo_target: np.ndarray) -> np.ndarray:
         """Steps 4-5: the source's detail vectors (N, 3) as the target gets them, before any
@@ -250,37 +259,50 @@ class Retargeter:
         return transfer_details(source.details, self.options.detail_mode, scale=self._scale, turn=self.facing,
                                 **frames)
 
-    def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, int]:
-        """Step 6 for the transferred cloth (N, 3): the cloth, its signed distances (N,), and how
-        many vertices were inside (by more than the penetration tolerance) before.
+    def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray,
+                layers: BodySurface | None = None) -> tuple[np.ndarray, np.ndarray, int, np.ndarray | None]:
+        """Step 6 for the transferred cloth (N, 3): the cloth, its signed distances (N,), how many
+        vertices were inside (by more than the penetration tolerance) before, and its signed
+        distances to the ``layers`` (the garments beneath, in an outfit; None without).
 
         ``lengths`` (E,) are the edge lengths the strain passes restore.
         The paper's push-out, then the optional rounds that smooth its correction over the cloth
         and restore edge lengths, each followed by a push onto the contact planes found by the
-        exact query; a last exact push-out makes sure none of them leaves a vertex inside.
+        exact query; a last exact push-out makes sure none of them leaves a vertex inside. The
+        garments beneath are kept out of as the body is, each time before it: the body wins.
         """
-        clearance, fixed = self.clearance, self._pinned
-        options = self.options
+        fixed, options = self._pinned, self.options
         margin = CONTACT_MARGIN * options.collision_offset
-        proximity = Proximity(body, transferred, self._hint)
-        inside_before = penetration(proximity.signed)[0]
-        cloth = push_out_of_body(transferred, proximity, clearance)
+        on_body = Proximity(body, transferred, self._hint)
+        obstacles = [(on_body, self.clearance)]
+        if layers is not None:
+            obstacles.insert(0, (Proximity(layers, transferred, self._layer_hint), self.rest.layer_clearance))
+        inside_before = penetration(on_body.signed)[0]
+
+        def push(cloth: np.ndarray, exactly: bool) -> np.ndarray:
+            for proximity, clearance in obstacles:
+                cloth = (push_out_of_body(cloth, proximity, clearance) if exactly
+                         else push_onto_contact_planes(cloth, proximity, clearance, margin))
+            return cloth
+
+        cloth = push(transferred, exactly=True)
         for _ in range(options.smoothing_passes):
             correction = cloth - transferred
             correction = 0.5 * (correction + self._neighbor_mean(correction))
             if fixed is not None:
                 correction[fixed] = 0.0
-            cloth = push_onto_contact_planes(transferred + correction, proximity, clearance, margin)
+            cloth = push(transferred + correction, exactly=False)
         for done in range(0, options.strain_passes, STRAIN_PASSES_PER_CONTACT):
-            cloth = self._edges.project_accelerated(
-                cloth, lengths, min(STRAIN_PASSES_PER_CONTACT, options.strain_passes - done))
-            cloth = push_onto_contact_planes(cloth, proximity, clearance, margin)
+            cloth = push(self._edges.project_accelerated(
+                cloth, lengths, min(STRAIN_PASSES_PER_CONTACT, options.strain_passes - done)), exactly=False)
         if options.smoothing_passes or options.strain_passes:
-            cloth = push_out_of_body(cloth, proximity, clearance)
-        self.nearest_queries += proximity.queries
-        self._hint = proximity.triangle
-        return cloth, proximity.signed, inside_before
+            cloth = push(cloth, exactly=True)
+        self.nearest_queries += sum(proximity.queries for proximity, _ in obstacles)
+        self._hint = on_body.triangle
+        if layers is None:
+            return cloth, on_body.signed, inside_before, None
+        self._layer_hint = obstacles[0][0].triangle
+        return cloth, on_body.signed, inside_before, obstacles[0][0].signed
 
 
 def rigid_fit(rest: np.ndarray, moved: np.ndarray) -> np.ndarray:
