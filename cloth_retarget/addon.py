@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import bpy
 
-from . import cli, operators, panel, preview_ui, properties
+from . import cli, lists_ui, operators, panel, preview_ui, properties
 from .blender import preview, session
 
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(
-    (*operators.CLASSES, *panel.CLASSES, *preview_ui.CLASSES))
+    (*operators.CLASSES, *lists_ui.OPERATORS, panel.CLOTHRETARGET_PT_main, *lists_ui.PANELS,
+     panel.CLOTHRETARGET_PT_options, *preview_ui.CLASSES))
 _groups: tuple[type[bpy.types.PropertyGroup], ...] = ()
 _cli_handle = None
 

@@ -95,6 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
         _add_option(parser, spec)
     parser.add_argument("--pin-group", metavar="GROUP",
                         help="vertex group of the source cloth kept where the binding puts it")
+    parser.add_argument("--garment", nargs="+", action="append", metavar="CLOTH",
+                        help="an outfit on the target body: repeat, inner to outer, with SOURCE_CLOTH TARGET_CLOTH "
+                        "[PIN_GROUP] each (instead of --source-cloth and --target-cloth)")
     parser.add_argument("--bake-body-oriented", action="store_true",
                         help="also bake the body-oriented shape-key caches (for --save)")
     parser.add_argument("--fit", action="store_true",
@@ -135,8 +138,15 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
                        ("report", "--report")):
         if getattr(args, name) is None and name not in given:
             raise RetargetError(f"{flag} is required (or in the --job file)")
-    targets = given["targets"]
-    if args.target_body is not None or args.target_cloth is not None:
+    targets, garments = given["targets"], given.get("garments", ((None, ""),))
+    if args.garment:
+        if args.source_cloth or args.target_cloth or len(args.target_body or []) != 1:
+            raise RetargetError("--garment dresses one --target-body, without --source-cloth and --target-cloth")
+        if any(len(garment) not in (2, 3) for garment in args.garment):
+            raise RetargetError("--garment takes SOURCE_CLOTH TARGET_CLOTH [PIN_GROUP]")
+        garments = tuple((garment[0], garment[2] if len(garment) == 3 else "") for garment in args.garment)
+        targets = (TargetSpec(args.target_body[0], tuple(garment[1] for garment in args.garment)),)
+    elif args.target_body is not None or args.target_cloth is not None:
         bodies, cloths = args.target_body or [], args.target_cloth or []
         if len(bodies) != len(cloths):
             raise RetargetError(f"--target-body and --target-cloth go in pairs: {len(bodies)} bodies, "
@@ -144,8 +154,7 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
         targets = tuple(TargetSpec(body, (cloth,)) for body, cloth in zip(bodies, cloths))
     if not targets:
         raise RetargetError("--target-body and --target-cloth go in pairs: 0 bodies, 0 cloths")
-    garments = given.get("garments", ((None, ""),))
-    if args.source_cloth is not None or args.pin_group is not None:
+    if not args.garment and (args.source_cloth is not None or args.pin_group is not None):
         garments = ((args.source_cloth or garments[0][0], args.pin_group or garments[0][1]),)
     options = {**given["options"],
                **{spec.name: getattr(args, spec.name) for spec in option_specs() if getattr(args, spec.name) is not None}}

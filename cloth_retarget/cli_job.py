@@ -191,7 +191,8 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
 
 
 def _settle_settings(scene: bpy.types.Scene, job: Job) -> None:
-    """The scene's Cloth Retarget settings made ``job``'s first cell's (what --save keeps)."""
+    """The scene's Cloth Retarget settings made ``job``'s (what --save keeps): its first cell's
+    four objects and options, its further garments and targets."""
     settings = scene.cloth_retarget
     first = job.cells[0]
     for role, obj in job.objects(first).items():
@@ -202,3 +203,13 @@ def _settle_settings(scene: bpy.types.Scene, job: Job) -> None:
             setattr(settings, name, plain)
     settings.pin_group = job.garments[0].pin_group
     settings.output_path = job.output(first)
+    settings.more_garments.clear()
+    for garment, cloth in zip(job.garments[1:], job.targets[0].cloths[1:]):
+        entry = settings.more_garments.add()
+        entry.source_cloth, entry.target_cloth, entry.pin_group = garment.cloth, cloth, garment.pin_group
+    settings.more_targets.clear()
+    for target in job.targets[1:]:
+        entry = settings.more_targets.add()
+        entry.body, entry.cloth = target.body, target.cloths[0]
+        for cloth in target.cloths[1:]:
+            entry.outfit.add().cloth = cloth

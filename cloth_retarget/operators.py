@@ -347,39 +347,6 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
             context.workspace.status_text_set(None)
 
 
-class CLOTHRETARGET_OT_target_add(bpy.types.Operator):
-    """Add a target to the crowd: another body wearing the same source cloth"""
-
-    bl_idname = "cloth_retarget.target_add"
-    bl_label = "Add Target"
-    bl_options = {"REGISTER", "UNDO"}
-
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        settings = context.scene.cloth_retarget
-        settings.more_targets.add()
-        settings.active_target = len(settings.more_targets) - 1
-        return {"FINISHED"}
-
-
-class CLOTHRETARGET_OT_target_remove(bpy.types.Operator):
-    """Remove the selected target from the crowd"""
-
-    bl_idname = "cloth_retarget.target_remove"
-    bl_label = "Remove Target"
-    bl_options = {"REGISTER", "UNDO"}
-
-    @classmethod
-    def poll(cls, context: bpy.types.Context) -> bool:
-        settings = context.scene.cloth_retarget
-        return 0 <= settings.active_target < len(settings.more_targets)
-
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        settings = context.scene.cloth_retarget
-        settings.more_targets.remove(settings.active_target)
-        settings.active_target = min(settings.active_target, max(len(settings.more_targets) - 1, 0))
-        return {"FINISHED"}
-
-
 class CLOTHRETARGET_OT_clear(bpy.types.Operator):
     """Remove the binding, shape-key caches and Mesh Cache modifier (the PC2 file stays on disk)"""
 
@@ -398,5 +365,5 @@ class CLOTHRETARGET_OT_clear(bpy.types.Operator):
 
 
 CLASSES = (CLOTHRETARGET_OT_bind, CLOTHRETARGET_OT_bake, CLOTHRETARGET_OT_retarget,
-           CLOTHRETARGET_OT_retarget_background, CLOTHRETARGET_OT_target_add, CLOTHRETARGET_OT_target_remove,
+           CLOTHRETARGET_OT_retarget_background,
            CLOTHRETARGET_OT_clear, CLOTHRETARGET_OT_fit)

@@ -66,34 +66,6 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
                 status.label(text=f"Playing on '{target.name}'", icon="PLAY")
 
 
-class CLOTHRETARGET_UL_targets(bpy.types.UIList):
-    """A crowd's further targets: a body and its cloth per row."""
-
-    def draw_item(self, context, layout, data, item, icon, active_data, active_property, index=0, flt_flag=0):
-        row = layout.row(align=True)
-        row.prop(item, "body", text="")
-        row.prop(item, "cloth", text="")
-
-
-class CLOTHRETARGET_PT_targets(_Sidebar, bpy.types.Panel):
-    """More targets wearing the same source cloth: Retarget then makes a PC2 per target."""
-
-    bl_idname = "CLOTHRETARGET_PT_targets"
-    bl_label = "More Targets"
-    bl_parent_id = "CLOTHRETARGET_PT_main"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    def draw(self, context: bpy.types.Context) -> None:
-        settings = context.scene.cloth_retarget
-        row = self.layout.row()
-        row.template_list("CLOTHRETARGET_UL_targets", "", settings, "more_targets", settings, "active_target", rows=3)
-        buttons = row.column(align=True)
-        buttons.operator("cloth_retarget.target_add", icon="ADD", text="")
-        buttons.operator("cloth_retarget.target_remove", icon="REMOVE", text="")
-        if len(settings.more_targets):
-            self.layout.label(text="Each target cloth's PC2: <its name>.pc2 beside the Output", icon="INFO")
-
-
 class CLOTHRETARGET_PT_options(_Sidebar, bpy.types.Panel):
     """Every option, in groups by the step it acts in (core/options.py)."""
 
@@ -116,5 +88,3 @@ class CLOTHRETARGET_PT_options(_Sidebar, bpy.types.Panel):
         else:
             layout.prop(settings, "pin_group")
 
-
-CLASSES = (CLOTHRETARGET_UL_targets, CLOTHRETARGET_PT_main, CLOTHRETARGET_PT_targets, CLOTHRETARGET_PT_options)

@@ -45,13 +45,26 @@ def _mesh_pointer(name: str, description: str) -> PointerProperty:
 
 
 def property_groups() -> tuple[type[bpy.types.PropertyGroup], ...]:
-    """New ``CLOTHRETARGET_PG_target`` and ``CLOTHRETARGET_PG_settings`` classes, in the order to
-    register them, made at each registration. Their annotations hold the property definitions
+    """New ``CLOTHRETARGET_PG_cloth``, ``_target``, ``_garment`` and ``_settings`` classes, in the
+    order to register them, made at each registration. Their annotations hold the property definitions
     themselves (not strings): they are cleared when unregistered, as bpy 4.2 crashes at exit when
     a pointer property with a poll function outlives its class's registration."""
+    cloth = type("CLOTHRETARGET_PG_cloth", (bpy.types.PropertyGroup,), {"__module__": __name__, "__annotations__": {
+        "cloth": _mesh_pointer("Cloth", "This target's cloth of the outfit's garment: the same garment dressed on "
+                                        "its body at the rest frame"),
+    }})
     target = type("CLOTHRETARGET_PG_target", (bpy.types.PropertyGroup,), {"__module__": __name__, "__annotations__": {
         "body": _mesh_pointer("Body", "Another target's body"),
         "cloth": _mesh_pointer("Cloth", "Another target's cloth: the same garment dressed on that body at the rest frame"),
+        "outfit": CollectionProperty(type=cloth, name="Outfit",
+                                     description="This target's cloths of the outfit's further garments, in their order"),
+    }})
+    garment = type("CLOTHRETARGET_PG_garment", (bpy.types.PropertyGroup,), {"__module__": __name__, "__annotations__": {
+        "source_cloth": _mesh_pointer("Source Cloth", "A garment the source wears over the ones before it"),
+        "target_cloth": _mesh_pointer("Target Cloth", "The same garment dressed on the target body at the rest frame"),
+        "pin_group": StringProperty(name="Pin Group", default="", **UPDATE,
+                                    description="Vertex group of this source cloth whose vertices stay where the "
+                                    "binding puts them"),
     }})
     annotations = {role.name: _mesh_pointer(role.label, role.description) for role in ROLES}
     annotations.update(
@@ -70,11 +83,15 @@ def property_groups() -> tuple[type[bpy.types.PropertyGroup], ...]:
         more_targets=CollectionProperty(type=target, name="More Targets",
                                         description="More targets wearing the same source cloth: a crowd"),
         active_target=IntProperty(name="Active Target", default=0, min=0),
+        more_garments=CollectionProperty(type=garment, name="Outfit",
+                                         description="Garments the source wears over the source cloth, inner to "
+                                         "outer: each is kept outside the ones before it"),
+        active_garment=IntProperty(name="Active Garment", default=0, min=0),
     )
     annotations.update({spec.name: option_property(spec) for spec in option_specs()})
     annotations.update(preview_properties())
-    return target, type("CLOTHRETARGET_PG_settings", (bpy.types.PropertyGroup,),
-                        {"__annotations__": annotations, "__module__": __name__})
+    return cloth, target, garment, type("CLOTHRETARGET_PG_settings", (bpy.types.PropertyGroup,),
+                                        {"__annotations__": annotations, "__module__": __name__})
 
 
 def preview_properties() -> dict:

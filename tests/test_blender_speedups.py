@@ -120,14 +120,14 @@ def test_a_frames_compiled_query_is_exact_on_the_bodys_fan_triangles_and_blender
     scene.frame_set(1)
     rest = MeshSample.read(body, bpy.context.evaluated_depsgraph_get())
     topology = read_topology(evaluated_mesh(body, bpy.context.evaluated_depsgraph_get()))
-    nearest_query(topology, rest)  # the tree, built at rest
+    nearest_query(topology, rest.world)  # the tree, built at rest
     scene.frame_set(8)  # the armature bent the body (and its quads) since
     depsgraph = bpy.context.evaluated_depsgraph_get()
     sample = MeshSample.read(body, depsgraph)
     points = np.random.default_rng(7).uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 1.1], size=(500, 3))
-    query = nearest_query(topology, sample)
+    query = nearest_query(topology, sample.world)
     ours, exact = (BodySurface(sample.world, topology.triangles, nearest).sample(points)
                    for nearest in (query, BruteForceSurface(sample.world, topology.triangles)))
     assert np.abs(ours[0] - exact[0]).max() < 1e-12 and np.abs(ours[2] - exact[2]).max() < 1e-12
     numpy_kernels()
-    assert isinstance(nearest_query(topology, sample), BVHNearestTriangles)
+    assert isinstance(nearest_query(topology, sample.world), BVHNearestTriangles)

@@ -135,22 +135,25 @@ def crowd_output(folder: str, cloth: bpy.types.Object | None) -> str:
 
 def job_from_scene(scene: bpy.types.Scene) -> Job:
     """The job the scene's Cloth Retarget settings describe (see properties.py): the four
-    objects, and the targets listed under More Targets. With more than one cell, each target
-    cloth's PC2 is ``<its name>.pc2`` in the Output's folder."""
+    objects, the garments of the outfit over the source cloth (each with its target cloth), and
+    the targets under More Targets (each with its cloth of every garment). With more than one
+    cell, each target cloth's PC2 is ``<its name>.pc2`` in the Output's folder."""
     settings = scene.cloth_retarget
     bind_options, options, run_options = options_from_scene(scene)
     objects = {role: getattr(settings, role) for role in ROLE_NAMES}
-    bodies = [(objects["target_body"], (objects["target_cloth"],))]
-    bodies += [(entry.body, (entry.cloth,)) for entry in settings.more_targets]
+    more = list(settings.more_garments)
+    garments = (Garment(objects["source_cloth"], settings.pin_group),
+                *(Garment(garment.source_cloth, garment.pin_group) for garment in more))
+    bodies = [(objects["target_body"], (objects["target_cloth"], *(garment.target_cloth for garment in more)))]
+    bodies += [(entry.body, (entry.cloth, *(worn.cloth for worn in entry.outfit))) for entry in settings.more_targets]
     output = bpy.path.abspath(settings.output_path)
-    several = len(bodies) > 1
+    several = len(bodies) * len(garments) > 1
 
     def outputs(cloths: tuple) -> tuple[str, ...]:
         return tuple(crowd_output(os.path.dirname(output), cloth) for cloth in cloths) if several else (output,)
 
     return Job(
-        scene=scene, source_body=objects["source_body"],
-        garments=(Garment(objects["source_cloth"], settings.pin_group),),
+        scene=scene, source_body=objects["source_body"], garments=garments,
         targets=tuple(Target(body, cloths, outputs(cloths), options) for body, cloths in bodies),
         frame_start=settings.frame_start, frame_end=settings.frame_end, rest_frame=settings.rest_frame,
         bind_options=bind_options, run_options=run_options,

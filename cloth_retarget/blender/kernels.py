@@ -19,7 +19,6 @@ from ..core import compiled
 from ..core.collision import NearestTriangles
 from ..core.compiled.surface import SurfaceTree
 from ..core.topology import Topology
-from .mesh_io import MeshSample
 
 #: Trees kept, by body topology (a crowd has one per target body); the oldest is let go first.
 KEPT_TREES = 32
@@ -40,9 +39,9 @@ def cache_folder() -> str:
 compiled.cache_folder = cache_folder
 
 
-def compiled_query(topology: Topology, sample: MeshSample) -> NearestTriangles | None:
-    """The compiled nearest-triangle query on a body of ``topology`` at this frame (``sample``,
-    its mesh read), on its tree built once and refitted; None where numba does not load."""
+def compiled_query(topology: Topology, positions: np.ndarray) -> NearestTriangles | None:
+    """The compiled nearest-triangle query on a mesh of ``topology`` at this frame's ``positions``
+    (M, 3), on its tree built once and refitted; None where numba does not load."""
     kernels = compiled.load()
     if kernels is None:
         return None
@@ -51,8 +50,8 @@ def compiled_query(topology: Topology, sample: MeshSample) -> NearestTriangles |
     if kept is None or kept[0] is not topology.triangles:  # (the array is kept, so its id is not reused)
         if len(_trees) >= KEPT_TREES:
             del _trees[next(iter(_trees))]
-        kept = _trees[key] = (topology.triangles, SurfaceTree(kernels, sample.world, topology.triangles))
-    return kept[1].at(sample.world)
+        kept = _trees[key] = (topology.triangles, SurfaceTree(kernels, positions, topology.triangles))
+    return kept[1].at(positions)
 
 
 def compile_all() -> Iterator[tuple[int, int]]:

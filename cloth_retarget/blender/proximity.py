@@ -102,17 +102,17 @@ class BVHNearestTriangles:
         return pair_rows, faces, pair_distances(points, self._positions, self._topology.triangles, pair_rows, faces)
 
 
-def nearest_query(topology: Topology, sample: MeshSample) -> NearestTriangles:
-    """The nearest-triangle query on a body of one frame (``sample``, with ``topology``): the
-    compiled kernels' where numba loads (kernels.py), else Blender's BVH tree of it."""
-    return kernels.compiled_query(topology, sample) or BVHNearestTriangles(topology, sample.world)
+def nearest_query(topology: Topology, positions: np.ndarray) -> NearestTriangles:
+    """The nearest-triangle query on a mesh of ``topology`` at one frame's ``positions`` (M, 3,
+    world space): the compiled kernels' where numba loads (kernels.py), else Blender's BVH tree."""
+    return kernels.compiled_query(topology, positions) or BVHNearestTriangles(topology, positions)
 
 
 def body_surface(topology: Topology, sample: MeshSample, normals: np.ndarray | None = None) -> BodySurface:
     """A body of one frame (``sample``, with ``topology``) as the core's :class:`BodySurface`:
     its nearest-point query, and its vertex normals (M, 3) where given (Blender's, computed in C:
     :func:`~.mesh_io.world_normals`), else the core's."""
-    return BodySurface(sample.world, topology.triangles, nearest_query(topology, sample), normals)
+    return BodySurface(sample.world, topology.triangles, nearest_query(topology, sample.world), normals)
 
 
 class BVHFirstHits:

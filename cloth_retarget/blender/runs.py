@@ -26,7 +26,7 @@ from ..core.pc2 import PC2Writer
 from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
 from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
-from . import binding_store, kernels, mesh_cache, modifier_stack, worst_frames_store
+from . import binding_store, kernels, mesh_cache, modifier_stack, outfits, worst_frames_store
 from .binding_store import StoredBinding
 from .bindings import bindings_for
 from .inputs import CellInputs, FrameMeshes, Inputs
@@ -55,9 +55,10 @@ def facing_degrees(turn: np.ndarray) -> float:
 
 
 def make_retargeter(cell: CellInputs, binding: StoredBinding, options: RetargetOptions,
-                    source: SourceMotion | None = None) -> Retargeter:
+                    source: SourceMotion | None = None, layer_clearance: np.ndarray | None = None) -> Retargeter:
     """The core's retargeter for ``cell`` with ``options``, from its rest shapes as bound;
-    ``source`` a source side shared with other cells of its garment."""
+    ``source`` a source side shared with other cells of its garment; ``layer_clearance`` (N,)
+    what it keeps from the garments beneath it (outfits.py)."""
     meshes = cell.meshes
     cloth_topology = meshes["source_cloth"].topology
     own_triangles: dict[int, set[int]] = {}  # filled as rays need them, for all frames
@@ -71,6 +72,7 @@ def make_retargeter(cell: CellInputs, binding: StoredBinding, options: RetargetO
             target_rest_distance=binding.target_rest_distance, pinned=cell.pinned,
             body_height_ratio=body_height(meshes["target_body"].sample.world) / body_height(
                 meshes["source_body"].sample.world),
+            layer_clearance=layer_clearance,
         ),
         options,
         make_hits=lambda positions, _: BVHFirstHits(positions, cloth_topology.triangle_list, SELF_COLLISION_MIN_DETAIL,
@@ -88,12 +90,14 @@ class Run:
         self.new_binding = new_binding  #: a one-cell job's binding, to store once the run is complete
         job = inputs.job
         self.timings: defaultdict[str, float] = defaultdict(float)
+        self.beneath, layered = outfits.beneath(job, inputs.cells)
         sources: dict[tuple, SourceMotion] = {}
         self.retargeters: list[Retargeter] = []
-        for cell, binding in zip(inputs.cells, bindings):
+        for index, (cell, binding) in enumerate(zip(inputs.cells, bindings)):
             options = job.options(cell.cell)
             key = (cell.cell.garment, SourceMotion.key(options), cell.cell.target if cell.draped else None)
-            retargeter = make_retargeter(cell, binding, options, source=sources.get(key))
+            clearance = self.beneath[index].clearance if index in self.beneath else None
+            retargeter = make_retargeter(cell, binding, options, source=sources.get(key), layer_clearance=clearance)
             sources.setdefault(key, retargeter.source)
             self.retargeters.append(retargeter)
         self.sources = list(sources.values())
@@ -106,8 +110,8 @@ class Run:
             options={**as_plain(binding.options), **as_plain(job.options(cell.cell)), **as_plain(job.run_options)},
             bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach,
                   "facing_degrees": facing_degrees(retargeter.facing)},
-            warnings=[*cell.warnings, *kernels.warnings()], drape=dict(cell.drape),
-        ) for cell, binding, retargeter in zip(inputs.cells, bindings, self.retargeters)]
+            warnings=[*cell.warnings, *layered.get(index, []), *kernels.warnings()], drape=dict(cell.drape),
+        ) for index, (cell, binding, retargeter) in enumerate(zip(inputs.cells, bindings, self.retargeters))]
         self.counts = [defaultdict(int) for _ in inputs.cells]
         self.caches: dict[tuple[str, int], ShapeKeyCache] = {}  #: by side and garment or cell index
 
@@ -131,13 +135,15 @@ class Run:
 
     def compute(self, frame: int, qualities: list[QualityAccumulator], indices: list[int]
                 ) -> tuple[FrameMeshes, list[FrameResult]]:
-        """Retarget ``frame`` for the cells ``indices`` and account it in ``qualities``: the
-        frame evaluated once, each source side once, each target body's surface once."""
+        """Retarget ``frame`` for the cells ``indices`` (every garment of their targets) and
+        account it in ``qualities``: the frame evaluated once, each source side once, each target
+        body's surface once, a target's garments inner to outer, each kept outside those beneath."""
         clock = time.perf_counter()
         meshes = self.inputs.read_frame(frame)
         self.lap("evaluate", clock)
         shared: dict[int, SourceFrame] = {}
         surfaces = {}
+        clothes: dict[int, np.ndarray] = {}  # by cell index: what the garments beneath are this frame
         results = []
         for quality, index in zip(qualities, indices):
             cell, retargeter = self.inputs.cells[index].cell, self.retargeters[index]
@@ -149,10 +155,12 @@ class Run:
                 clock = time.perf_counter()
                 surfaces[cell.target] = self.inputs.body_surface(meshes, cell.target)
                 self.lap("evaluate", clock)
-            result = retargeter.frame_from(source, surfaces[cell.target])
+            layers = self.beneath[index].surface(clothes) if index in self.beneath else None
+            result = retargeter.frame_from(source, surfaces[cell.target], layers)
+            clothes[index] = result.cloth
             clock = time.perf_counter()
             quality.add_frame(frame, result.cloth, result.signed_distance, result.body_oriented_target,
-                              source_cloth, result.body_oriented_source, result.inside_before)
+                              source_cloth, result.body_oriented_source, result.inside_before, result.layer_distance)
             self.lap("quality", clock)
             results.append(result)
         return meshes, results

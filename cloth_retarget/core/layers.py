@@ -16,12 +16,14 @@ garment's turned to point away from the body.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from .collision import BodySurface, NearestTriangles
 from .mesh import vertex_normals
 from .quality import PENETRATION_TOLERANCE
+from .topology import Topology
 
 #: A barycentric weight at most this is zero: the nearest point lies on the opposite edge.
 ON_EDGE = 1e-9
@@ -36,6 +38,11 @@ class Layers:
     triangles: np.ndarray
     border_edges: np.ndarray
     border_vertices: np.ndarray  #: (M,) bool
+
+    @cached_property
+    def topology(self) -> Topology:
+        """The triangles as a mesh (for the nearest-point queries on it)."""
+        return Topology.of_triangles(len(self.border_vertices), self.triangles)
 
     @classmethod
     def of(cls, garments: list[tuple[np.ndarray, np.ndarray]], body: BodySurface) -> Layers:

@@ -6,7 +6,9 @@ All distances in scene units (metres).
   the target body, and the worst depth;
 - detail ratio: per frame ``RMS|C_T - BO_T| / RMS|C_S - BO_S|``, median over frames;
 - stretch: mean over edges and frames of ``|len_t / len_t0 - 1|``, target and source;
-- jitter: mean over vertices and frames of ``|x(t+1) - 2 x(t) + x(t-1)|`` over body height.
+- jitter: mean over vertices and frames of ``|x(t+1) - 2 x(t) + x(t-1)|`` over body height;
+- layer penetration (an outfit's outer garments): fraction of (vertex, frame) pairs more than the
+  tolerance inside the garments beneath (core/layers.py), and the worst depth.
 
 Every measure is kept per frame, and the summary is made from those records in frame order, so
 the records of frame chunks computed apart (see :func:`join`) give the very same summary as one
@@ -26,7 +28,7 @@ PENETRATION_TOLERANCE = 1e-3
 #: The per-frame records (``None`` where a frame has no value: no detail at the rest frame, no
 #: second difference at either end of the range).
 MEASURES = ("inside", "inside_before", "worst_depth", "detail_ratio", "stretch", "source_stretch",
-            "jitter", "source_jitter")
+            "jitter", "source_jitter", "layer_inside", "layer_depth")
 
 
 def body_height(positions: np.ndarray) -> float:
@@ -81,10 +83,12 @@ class QualityAccumulator:
 
     def add_frame(self, frame: int, result: np.ndarray, signed_distance: np.ndarray,
                   body_oriented_target: np.ndarray, source_cloth: np.ndarray,
-                  body_oriented_source: np.ndarray, inside_before: int | None = None) -> None:
+                  body_oriented_source: np.ndarray, inside_before: int | None = None,
+                  layer_distance: np.ndarray | None = None) -> None:
         """Account ``frame``: the retargeted cloth (N, 3) and its signed distances (N,) to the
         target body, with the body-oriented target, the source cloth and its body-oriented cloth;
-        ``inside_before`` counts the vertices inside before collision handling."""
+        ``inside_before`` counts the vertices inside before collision handling; in an outfit,
+        ``layer_distance`` (N,) are its signed distances to the garments beneath it."""
         records = self.records
         if records.frames and frame != records.frames[-1] + 1:
             raise ValueError(f"frame {frame} does not follow frame {records.frames[-1]}")
@@ -101,6 +105,9 @@ class QualityAccumulator:
         measures["source_stretch"].append(float(strain(source_cloth, self._edges, self._source_rest_lengths).mean()))
         measures["jitter"].append(None)
         measures["source_jitter"].append(None)
+        layer_inside, layer_depth = penetration(layer_distance) if layer_distance is not None else (None, None)
+        measures["layer_inside"].append(layer_inside)
+        measures["layer_depth"].append(layer_depth)
         if len(self._last) == 2:  # the second difference of the frame before, now that this one is here
             (target_before, source_before), (target_current, source_current) = self._last
             measures["jitter"][-2] = second_difference(target_before, target_current, result)
@@ -154,7 +161,7 @@ def summary(records: Records, vertices: int, heights: tuple[float, float]) -> di
         values = [value for value in measures[name] if value is not None]
         return sum(values) / len(values) if values else 0.0
 
-    return {
+    measured = {
         "frames": frames,
         "vertices": vertices,
         "penetration_rate": inside / (max(frames, 1) * vertices),
@@ -166,6 +173,11 @@ def summary(records: Records, vertices: int, heights: tuple[float, float]) -> di
         "jitter": mean("jitter") / heights[0],
         "source_jitter": mean("source_jitter") / heights[1],
     }
+    layered = [value for value in measures["layer_inside"] if value is not None]
+    if layered:  # an outer garment of an outfit
+        measured["layer_penetration_rate"] = sum(layered) / (len(layered) * vertices)
+        measured["layer_worst_depth"] = max(value for value in measures["layer_depth"] if value is not None)
+    return measured
 
 
 def per_frame(records: Records, vertices: int) -> dict[str, list]:

@@ -38,6 +38,12 @@ class Topology:
         edges = np.unique(np.sort(np.asarray(edges).reshape(-1, 2), axis=1), axis=0)
         return cls(num_vertices, polygon_sizes, corner_vertices, triangles, edges)
 
+    @classmethod
+    def of_triangles(cls, num_vertices: int, triangles: np.ndarray) -> Topology:
+        """The connectivity of a mesh of ``triangles`` (T, 3) alone (each its own polygon)."""
+        return cls.from_polygons(num_vertices, np.full(len(triangles), 3), 3 * np.arange(len(triangles)),
+                                 triangles.ravel(), triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2))
+
     @cached_property
     def triangle_list(self) -> list[list[int]]:
         """``triangles`` as lists (what C functions taking sequences want, made once)."""

@@ -1,0 +1,158 @@
+"""Outfits (issue 20): a skirt and an overskirt over it, simulated together on the source and
+retargeted in one run: one frame evaluation, a PC2 and a report row per garment, the overskirt
+kept outside the skirt (measured by brute force, tests/brute_force.py) and both outside the body.
+"""
+
+import json
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+
+import blender_scene
+import user_scenes
+from brute_force import fan_triangles, inside_by_parity, inside_rate
+from cloth_retarget.blender import runs
+from cloth_retarget.blender.inputs import Inputs
+from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.stages import Task
+from cloth_retarget.core.pc2 import read_pc2
+from user_scenes import ADA, BO, FRAMES, LAYER_GAP, REST_FRAME, character, played_world, run_here
+
+GARMENTS = {"Skirt": 0.0, "Overskirt": LAYER_GAP}
+
+
+@pytest.fixture(scope="module")
+def outfit(addon, tmp_path_factory) -> Path:
+    """Ada in her skirt and overskirt (simulated together, baked), Bo and Cy dressed in theirs."""
+    user_scenes.empty_scene()
+    user_scenes.simulate(character("Ada", ADA, garments=GARMENTS))
+    character("Bo", BO, garments=GARMENTS)
+    character("Cy", BO, user_scenes.Placement(75, (2.0, 1.0), "rig"), garments=GARMENTS)
+    path = tmp_path_factory.mktemp("outfit") / "outfit.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+def outfit_flags(target: str, out: Path, *extra: str) -> list[str]:
+    return ["--source-body", "Ada", "--target-body", target, "--garment", "Ada Skirt", f"{target} Skirt", "pin",
+            "--garment", "Ada Overskirt", f"{target} Overskirt", "pin", "--frames", *map(str, FRAMES),
+            "--rest-frame", str(REST_FRAME), "--output", str(out), "--report", str(out / "report.json"), *extra]
+
+
+def rate_inside(outer: np.ndarray, inner: np.ndarray) -> float:
+    """The outer garment's vertex-frames more than 1 mm inside the inner (both (F, N, 3), the
+    skirts' one mesh), by brute force."""
+    return inside_rate(outer, inner, fan_triangles(user_scenes.polygons(bpy.data.objects["Bo Skirt"])))
+
+
+def test_an_outfit_is_one_run_with_a_pc2_and_a_row_per_garment_the_outer_kept_outside_the_inner(outfit, tmp_path):
+    run = run_here(outfit, outfit_flags("Bo", tmp_path))
+    assert run.code == 0, run.lines
+    rows = run.report["rows"]
+    assert [(row["objects"]["source_cloth"], row["objects"]["target_cloth"]) for row in rows] == [
+        ("Ada Skirt", "Bo Skirt"), ("Ada Overskirt", "Bo Overskirt")]
+    assert [Path(row["output"]).name for row in rows] == ["Bo Skirt.pc2", "Bo Overskirt.pc2"]
+    played = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"]) for name in GARMENTS}
+    source = rate_inside(user_scenes.motion(bpy.data.objects["Ada Overskirt"]),
+                         user_scenes.motion(bpy.data.objects["Ada Skirt"]))
+    assert rate_inside(played["Overskirt"], played["Skirt"]) <= source
+    assert rows[1]["quality"]["layer_penetration_rate"] <= source and "layer_penetration_rate" not in rows[0]["quality"]
+    body = bpy.data.objects["Bo"]
+    triangles = fan_triangles(user_scenes.polygons(body))
+    for index, frame in enumerate(range(FRAMES[0], FRAMES[1] + 1)):  # the body first: no garment inside it
+        skin = user_scenes.world_positions(body, frame)
+        assert not any(inside_by_parity(played[name][index], skin, triangles).any() for name in GARMENTS), frame
+
+
+def test_each_frame_is_evaluated_once_for_the_whole_outfit(outfit, tmp_path, monkeypatch):
+    bpy.ops.wm.open_mainfile(filepath=str(outfit))
+    read = []
+    frame_reader = Inputs.read_frame
+    monkeypatch.setattr(Inputs, "read_frame", lambda inputs, frame, cloths=True: read.append(frame) or
+                        frame_reader(inputs, frame, cloths))
+    objects = {"source_body": "Ada", "source_cloth": "Ada Skirt", "target_body": "Bo", "target_cloth": "Bo Skirt"}
+    blender_scene.configure({role: bpy.data.objects[name] for role, name in objects.items()}, str(tmp_path / "x.pc2"),
+                            pin_group="pin", frame_end=FRAMES[1])
+    settings = bpy.context.scene.cloth_retarget
+    assert bpy.ops.cloth_retarget.garment_add() == {"FINISHED"}
+    garment = settings.more_garments[0]
+    garment.source_cloth, garment.target_cloth = bpy.data.objects["Ada Overskirt"], bpy.data.objects["Bo Overskirt"]
+    garment.pin_group = "pin"
+    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    assert read == list(range(FRAMES[0], FRAMES[1] + 1)), "one read of each frame, for both garments"
+    assert len(report.rows) == 2
+    for name in ("Bo Skirt", "Bo Overskirt"):  # each target cloth plays its own PC2
+        modifier = bpy.data.objects[name].modifiers["Cloth Retarget"]
+        assert Path(bpy.path.abspath(modifier.filepath)).resolve() == tmp_path / f"{name}.pc2"
+
+
+def test_a_crowd_of_outfits_gives_each_target_what_it_gets_alone(outfit, tmp_path):
+    alone = {}
+    for target in ("Bo", "Cy"):
+        out = tmp_path / target
+        out.mkdir()
+        assert run_here(outfit, outfit_flags(target, out)).code == 0
+        alone[target] = {name: (out / f"{target} {name}.pc2").read_bytes() for name in GARMENTS}
+    job = tmp_path / "crowd.toml"
+    job.write_text("\n".join([
+        'source_body = "Ada"', f"frames = [{FRAMES[0]}, {FRAMES[1]}]", f"rest_frame = {REST_FRAME}",
+        'output = "crowd"', 'report = "crowd.json"',
+        '[[garment]]', 'cloth = "Ada Skirt"', 'pin_group = "pin"', '[[garment]]', 'cloth = "Ada Overskirt"',
+        'pin_group = "pin"', '[[target]]', 'body = "Bo"', 'cloths = ["Bo Skirt", "Bo Overskirt"]',
+        '[[target]]', 'body = "Cy"', 'cloths = ["Cy Skirt", "Cy Overskirt"]']))
+    (tmp_path / "crowd").mkdir()
+    bpy.ops.wm.open_mainfile(filepath=str(outfit))
+    from cloth_retarget import cli
+
+    assert cli.main(["--job", str(job), "--jobs", "1"]) == 0
+    rows = json.loads((tmp_path / "crowd.json").read_text())["rows"]
+    assert [(row["target"], row["garment"]) for row in rows] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    for target in ("Bo", "Cy"):
+        for name in GARMENTS:
+            assert (tmp_path / "crowd" / f"{target} {name}.pc2").read_bytes() == alone[target][name], (target, name)
+
+
+def test_garments_that_start_inside_each_other_are_named_and_kept_in_order_from_the_first_frame(outfit, tmp_path):
+    """A hand-dressed target whose overskirt pokes through its skirt at rest."""
+    scene = tmp_path / "poking.blend"
+    bpy.ops.wm.open_mainfile(filepath=str(outfit))
+    over = bpy.data.objects["Bo Overskirt"]
+    positions = np.array([v.co[:] for v in over.data.vertices])
+    low = positions[:, 2] < np.percentile(positions[:, 2], 30)
+    positions[low, :2] *= 0.9  # its hem 10 % in: inside the skirt
+    over.data.vertices.foreach_set("co", positions.ravel())
+    over.data.update()
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene))
+    run = run_here(scene, outfit_flags("Bo", tmp_path))
+    assert run.code == 0, run.lines
+    (warning,) = [line for line in run.report["warnings"] if "starts inside" in line]
+    inside = int(warning.split("(")[1].split(" ")[0])
+    assert "'Bo Overskirt' starts inside 'Bo Skirt'" in warning and inside >= np.count_nonzero(low) // 2
+    played = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"]) for name in GARMENTS}
+    assert rate_inside(played["Overskirt"][:1], played["Skirt"][:1]) == 0.0, "outside from the first frame on"
+
+
+def test_the_outfits_list_keeps_every_targets_cloth_of_each_garment_in_its_order(addon):
+    blender_scene.empty_scene()
+    settings = bpy.context.scene.cloth_retarget
+    for _ in range(2):
+        bpy.ops.cloth_retarget.target_add()
+    meshes = [blender_scene.tube(f"Cloth {i}", 0.1, 0.0, 0.2, 8, 3) for i in range(6)]
+    for _ in range(3):
+        bpy.ops.cloth_retarget.garment_add()
+    assert [len(target.outfit) for target in settings.more_targets] == [3, 3]
+    for target, base in zip(settings.more_targets, (0, 3)):
+        for slot, mesh in zip(target.outfit, meshes[base:]):
+            slot.cloth = mesh
+    for garment, mesh in zip(settings.more_garments, meshes):
+        garment.source_cloth = mesh
+    settings.active_garment = 0
+    bpy.ops.cloth_retarget.garment_move(direction="DOWN")  # garment 0 one place out
+    assert [g.source_cloth.name for g in settings.more_garments] == ["Cloth 1", "Cloth 0", "Cloth 2"]
+    assert [s.cloth.name for s in settings.more_targets[1].outfit] == ["Cloth 4", "Cloth 3", "Cloth 5"]
+    settings.active_garment = 2
+    bpy.ops.cloth_retarget.garment_remove()
+    assert [[s.cloth.name for s in target.outfit] for target in settings.more_targets] == [
+        ["Cloth 1", "Cloth 0"], ["Cloth 4", "Cloth 3"]]
