@@ -156,3 +156,40 @@ def test_the_outfits_list_keeps_every_targets_cloth_of_each_garment_in_its_order
     bpy.ops.cloth_retarget.garment_remove()
     assert [[s.cloth.name for s in target.outfit] for target in settings.more_targets] == [
         ["Cloth 1", "Cloth 0"], ["Cloth 4", "Cloth 3"]]
+
+
+def configure_outfit(out: Path) -> None:
+    """The outfit on Bo in the scene's settings: the skirt as the main garment, the overskirt over it."""
+    objects = {"source_body": "Ada", "source_cloth": "Ada Skirt", "target_body": "Bo", "target_cloth": "Bo Skirt"}
+    blender_scene.configure({role: bpy.data.objects[name] for role, name in objects.items()}, str(out / "x.pc2"),
+                            pin_group="pin", frame_end=FRAMES[1])
+    settings = bpy.context.scene.cloth_retarget
+    settings.frame_start, settings.rest_frame = FRAMES[0], REST_FRAME
+    assert bpy.ops.cloth_retarget.garment_add() == {"FINISHED"}
+    garment = settings.more_garments[0]
+    garment.source_cloth, garment.target_cloth = bpy.data.objects["Ada Overskirt"], bpy.data.objects["Bo Overskirt"]
+    garment.pin_group = "pin"
+
+
+def test_the_preview_of_an_outfit_shows_each_garment_as_the_run_writes_it(outfit, tmp_path):
+    from cloth_retarget.blender import preview
+
+    bpy.ops.wm.open_mainfile(filepath=str(outfit))
+    configure_outfit(tmp_path)
+    Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    written = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"]) for name in GARMENTS}
+    for name in GARMENTS:  # the preview stands in for the target cloths, not for their PC2s
+        bpy.data.objects[f"Bo {name}"].modifiers.remove(bpy.data.objects[f"Bo {name}"].modifiers["Cloth Retarget"])
+    bpy.context.scene.frame_set(FRAMES[0])
+    try:
+        shown = preview.start(bpy.context.scene)
+        for frame in range(FRAMES[0], FRAMES[1] + 1):
+            bpy.context.scene.frame_set(frame)
+            assert not preview.problem() and shown.frame == frame
+            for name, display in zip(GARMENTS, shown._displays):
+                mesh = display.object.data
+                positions = np.empty(3 * len(mesh.vertices), np.float32)
+                mesh.attributes["position"].data.foreach_get("vector", positions)
+                assert np.abs(positions.reshape(-1, 3) - written[name][frame - FRAMES[0]]).max() < 1e-4, (name, frame)
+    finally:
+        preview.stop()

@@ -1,7 +1,8 @@
 """The live preview: the main target shows the retarget of the current frame, with its quality.
 
 Turning it on does the rest frame's work once, as a run would (inputs.Inputs at the rest frame,
-the scene's binding or new ones kept in memory, the core's Retargeter per garment), and releases
+the scene's binding or new ones kept in memory, the core's Retargeter per garment, each kept
+outside the garments beneath it as a run keeps it, outfits.py), and releases
 the evaluation. From then on every frame change (scrubbing, playback, a jump) reads the source
 body, the source cloths and the target body from the user's own evaluated depsgraph (a frame
 handler may not change the user's frame) and retargets that frame onto the preview objects
@@ -25,7 +26,7 @@ import bpy
 from ..core.options import RetargetOptions, option_specs
 from ..core.retarget import FrameResult, Retargeter
 from ..core.vertex_quality import VertexQuality, measure, rest_length_scale
-from . import preview_display, session
+from . import outfits, preview_display, session
 from .bindings import bindings_for
 from .errors import RetargetError
 from .inputs import CellInputs, Inputs, read_checked
@@ -77,6 +78,7 @@ class Preview(session.Participant):
         with Inputs(self.job, writes_output=False) as inputs:
             self.bindings, _ = bindings_for(inputs, rebind=False)  # new ones are not stored
             self.cells: tuple[CellInputs, ...] = inputs.cells
+            self.beneath, _ = outfits.beneath(self.job, self.cells)
         self.retargeters = self._retargeters(self.key.options)
         self._length_scales = [rest_length_scale(cell.source_shapes.read.world, cell.target_shapes.read.world,
                                                  cell.meshes["target_cloth"].topology.edges) for cell in self.cells]
@@ -103,7 +105,9 @@ class Preview(session.Participant):
         return self.qualities[0]
 
     def _retargeters(self, options: RetargetOptions) -> list[Retargeter]:
-        return [make_retargeter(cell, binding, options) for cell, binding in zip(self.cells, self.bindings)]
+        return [make_retargeter(cell, binding, options, layer_clearance=self.beneath[index].clearance
+                                if index in self.beneath else None)
+                for index, (cell, binding) in enumerate(zip(self.cells, self.bindings))]
 
     def _show_on(self, scene: bpy.types.Scene) -> None:
         target = self.job.targets[0]
@@ -139,8 +143,12 @@ class Preview(session.Participant):
             return
         surface = body_surface(first.meshes["target_body"].topology, body,
                                world_normals(evaluated_mesh(job.targets[0].body, depsgraph), body.matrix))
+        clothes = {}  # by cell index, inner garments first: what the garments beneath are this frame
         for index, (retargeter, source_cloth) in enumerate(zip(self.retargeters, source_cloths)):
-            result = self.results[index] = retargeter.frame(source_body.world, source_cloth.world, surface)
+            layers = self.beneath[index].surface(clothes) if index in self.beneath else None
+            source = retargeter.source.frame(source_body.world, source_cloth.world)
+            result = self.results[index] = retargeter.frame_from(source, surface, layers)
+            clothes[index] = result.cloth
             # The run's distances are exact only near the body (lower bounds further out, which is
             # all penetration needs): the colours need them all.
             distance = surface.sample(result.cloth, result.nearest_triangle)[2]
