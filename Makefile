@@ -7,7 +7,7 @@ BPY42 := $(VENV)/bpy-4.2
 TRIMESH_WHEEL := wheels/trimesh-5.2.4-py3-none-any.whl
 TRIMESH_SHA256 := 7df0c41da5733bc55b701d2ad5a22f2100733c006d6a2a83177c39264d0d1b03
 
-.PHONY: test test-5 test-4.2 demo bench e2e extension wheels clean
+.PHONY: test test-5 test-4.2 demo demo-full bench e2e extension wheels clean
 
 # The unmodified PyPI wheel the extension bundles, checked against its known hash.
 $(TRIMESH_WHEEL):
@@ -43,8 +43,11 @@ $(BPY42)/.installed: $(TRIMESH_WHEEL)
 	$(BPY42)/bin/pip install -q bpy==4.2.23 "numpy<2" pytest $(NUMBA) $(TOOLS) $(TRIMESH_WHEEL)
 	touch $@
 
+# The demo's main job, quick: the outfit (demo/outfit.py); and everything it measures.
 demo: $(BPY5)/.installed
-	$(BPY5)/bin/python -m demo --compare-fitting
+	$(BPY5)/bin/python -m demo
+demo-full: $(BPY5)/.installed
+	$(BPY5)/bin/python -m demo --full
 
 # Speed, side by side in one run (see bench/__main__.py); prints its table. Not part of CI.
 bench: $(BPY5)/.installed

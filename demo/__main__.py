@@ -1,9 +1,14 @@
 """``python -m demo``: the main job on the built-in demo scene (what ``make demo`` runs).
 
-Builds (or reuses from the cache) MakeHuman characters dancing in a simulated skirt, retargets
-the skirt from the woman to every target with each method, and writes into ``out/demo/``:
-``demo.blend`` (the skirt) and ``demo_top.blend`` (a loose top), the PC2 files, ``report.json``,
-``report.md``, ``preview.png``/``preview_top.png`` (contact sheets) and ``per_frame*.png`` (plots).
+Builds (or reuses from the cache) MakeHuman characters dancing in a top over a skirt, simulated
+together, dresses the man and the child in them with Fit Target Cloth and retargets the outfit
+(demo/outfit.py), and writes into ``out/demo/``: ``demo_outfit.blend`` playing the result, the
+PC2 files, ``report.json``, ``report.md`` and ``preview_outfit.png`` (contact sheet).
+
+``--full`` (``make demo-full``) also measures each garment alone with every method and each
+addition to the paper on its own (``demo.blend``, the skirt; ``demo_top.blend``, a loose top;
+``preview*.png``, ``per_frame*.png``), the Fit Target Cloth against the hand fitting, the
+transfer's bounds, and the skirt on a crowd (``demo_crowd.blend``).
 """
 
 from __future__ import annotations
@@ -115,11 +120,22 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--compare-fitting", action="store_true",
                         help="also retarget onto the other fitting's scene (our default only; built once and "
                              "cached) and compare the two in the report")
-    parser.add_argument("--garments", nargs="+", default=["skirt", "top"], choices=["skirt", "top"])
+    parser.add_argument("--full", action="store_true",
+                        help="everything: each garment alone with every method (--garments skirt top), the "
+                             "fitting comparison (--compare-fitting) and the crowd (--crowd 8) besides the outfit")
+    parser.add_argument("--garments", nargs="+", choices=["skirt", "top"],
+                        help="garments measured alone with every method (default: none; both with --full)")
+    parser.add_argument("--no-outfit", dest="outfit", action="store_false", help="leave the outfit out")
     parser.add_argument("--preview-frames", type=int, nargs="+")
     parser.add_argument("--tile", type=int, nargs=2, default=(1120, 630), help="preview tile size")
-    parser.add_argument("--crowd", type=int, default=8, help="characters in the crowd wearing the skirt (0: none)")
+    parser.add_argument("--crowd", type=int,
+                        help="characters in the crowd wearing the skirt (default: none; 8 with --full)")
     args = parser.parse_args(argv)
+    if args.garments is None:
+        args.garments = ["skirt", "top"] if args.full else []
+    if args.crowd is None:
+        args.crowd = 8 if args.full else 0
+    args.compare_fitting = args.compare_fitting or args.full
 
     import bpy
 
@@ -136,22 +152,61 @@ def main(argv: list[str]) -> int:
         shutil.rmtree(out)
     out.mkdir(parents=True)
     cloth_retarget.register()
-    garments, scenes = {}, {}
+    garments, scenes, outfit = {}, {}, None
     try:
+        if args.outfit:
+            outfit, scenes["outfit"] = run_outfit(out, args, progress)
         for garment in args.garments:
             garments[garment], scenes[garment] = run_garment(garment, out, args, progress)
         crowd = run_crowd(out, args, progress) if args.crowd else None
     finally:
         cloth_retarget.unregister()  # bpy 4.2 crashes at exit with the add-on still registered
-    first = scenes[args.garments[0]]
     data = {"blender_version": bpy.app.version_string, "cloth_retarget": cloth_retarget.__version__,
-            "scene": first, "scenes": scenes, "garments": garments, "crowd": crowd,
-            "seconds": time.perf_counter() - started}
+            "scenes": scenes, "outfit": outfit, "garments": garments, "crowd": crowd,
+            "pictures": sorted(path.name for path in out.glob("*.png")), "seconds": time.perf_counter() - started}
     (out / "report.json").write_text(json.dumps(data, indent=2, default=float))
     (out / "report.md").write_text(report.write_markdown(data))
     progress(f"demo: wrote {out} in {time.perf_counter() - started:.0f} s")
     print((out / "report.md").read_text())
     return 0
+
+
+def run_outfit(out: Path, args: argparse.Namespace, progress) -> tuple[dict, dict]:
+    """The outfit (demo/outfit.py) in a scene of its own: measured, its contact sheet rendered,
+    saved as demo_outfit.blend with the outfit playing on every target."""
+    import bpy
+
+    from demo import outfit, preview
+    from demo.makehuman import default_cache_dir
+
+    blend, facts = cached_scene(default_cache_dir().parent, progress, frames=args.frames,
+                                subdivisions=args.subdivisions, targets=tuple(args.targets),
+                                quality=tuple(args.quality), garment="outfit", fitting=args.fitting)
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo_outfit.blend"))  # PC2 paths relative to out/
+    result = outfit.run_outfit(facts, out, progress)
+    progress("demo: rendering the outfit's preview")
+    characters = facts["characters"]
+    ours = {name for t in facts["targets"] for name in characters[t]["worn"].values()}
+    resim = {name for t in facts["targets"] for name in characters[t]["worn_simulated"].values()}
+    hidden = {o.name for o in bpy.data.objects if o.get("cloth_retarget_role")}
+    garments = ours | resim | set(characters[facts["source"]]["worn"].values())
+    columns = {"retargeted (ours)": (ours, resim | hidden), "simulated on each body": (resim, ours | hidden)}
+    frames = args.preview_frames or [facts["frame_start"], *range(facts["frame_start"] + 32, facts["frame_end"] + 1, 32)]
+    tiles = {(frame, label): preview.render_frame(bpy.context.scene, frame, show, hide, tuple(args.tile), garments)
+             for frame in frames for label, (show, hide) in columns.items()}
+    preview.contact_sheet(out / "preview_outfit.png", tiles, frames, list(columns),
+                          f"The outfit: {facts['source']} (simulated, left) and its targets; "
+                          "retargeted by Cloth Retarget vs simulated on each body")
+    for name in hidden | resim:  # in the saved scene: the retargeted outfit plays, the rest is tidy
+        bpy.data.objects[name].hide_set(True)
+    bpy.context.scene.frame_set(facts["frame_start"])
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo_outfit.blend"))
+    scene_facts = {"source": facts["source"], "targets": facts["targets"],
+                   "frames": [facts["frame_start"], facts["frame_end"]], "rest_frame": facts["frame_start"],
+                   "garment_vertices": facts["garment_vertices"], "build_seconds": facts["build_seconds"],
+                   "fitting": args.fitting, "simulation_seconds_per_frame": facts["sim_seconds_per_frame"]}
+    return result, scene_facts
 
 
 def run_crowd(out: Path, args: argparse.Namespace, progress) -> dict:

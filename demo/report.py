@@ -202,6 +202,7 @@ def write_markdown(report: dict) -> str:
         "collision correction, strain passes, no self-collision cut (README, Quality).",
         "",
     ]
+    lines += outfit_tables(report.get("outfit"))
     for garment, targets in report["garments"].items():
         scene = report["scenes"][garment]
         lines += [f"## The {garment}", "",
@@ -235,6 +236,65 @@ def write_markdown(report: dict) -> str:
                 "",
             ]
     lines += crowd_table(report.get("crowd"))
-    lines += ["Pictures: `preview.png`, `preview_top.png`, `preview_crowd.png` (contact sheets), `per_frame.png`, "
-              "`per_frame_top.png` (penetration and stretch per frame).", ""]
+    lines += ["Pictures: " + ", ".join(f"`{name}`" for name in report.get("pictures", [])) + " (contact sheets: "
+              "`preview*.png`; penetration and stretch per frame: `per_frame*.png`).", ""]
     return "\n".join(lines)
+
+
+#: Issue 20's goals for the outfit, against each garment retargeted on its own.
+OUTFIT_GOALS = {"distance_within": 0.03}
+
+
+def outfit_tables(outfit: dict | None) -> list[str]:
+    """The outfit (demo/outfit.py): each garment's quality, and the top inside the skirt."""
+    if not outfit:
+        return []
+    first, last = outfit["frames"]
+    lines = ["## The outfit", "",
+             f"The top over the skirt, simulated together on the source (the skirt a collider of the top), frames "
+             f"{first}-{last}; each target's garments made by Fit Target Cloth, the outfit re-simulated on each "
+             f"target as the reference. The outfit is retargeted in one run of every target "
+             f"({_number(outfit['seconds'])} s); each garment on its own with the paper's method and ours.", "",
+             "| target, garment | method | inside the body > 1 mm (% vertex-frames) | stretch / source's "
+             "| jitter / re-sim's | distance to re-sim (cm) |", "| --- | --- | ---: | ---: | ---: | ---: |"]
+    for target, data in outfit["targets"].items():
+        for garment, measured in data["garments"].items():
+            resim_jitter = measured["methods"]["re-simulation"]["quality"]["jitter"]
+            rows = [(name, measured["methods"][name]) for name in ("paper", "ours (default)")]
+            rows.append(("ours, the outfit", {"quality": measured["outfit"]["quality"],
+                                              "distance_to_resim": measured["outfit"]["distance_to_resim"]}))
+            for name, result in rows:
+                quality = result["quality"]
+                lines.append(f"| {target}, {garment.lower()} | {name} | {_number(100 * quality['penetration_rate'])} "
+                             f"| {_number(quality['stretch'] / max(quality['source_stretch'], 1e-12))} "
+                             f"| {_number(quality['jitter'] / resim_jitter)} "
+                             f"| {_number(100 * result['distance_to_resim'])} |")
+    lines += ["", "The top more than 1 mm inside the skirt (% of vertex-frames, and the deepest in mm), measured "
+              "on Blender's BVH tree of the skirt at each frame (beside its rim counts as outside):", "",
+              "| target | source | re-simulation | retargeted on their own | the outfit |",
+              "| --- | ---: | ---: | ---: | ---: |"]
+    for target, data in outfit["targets"].items():
+        cells = [f"{_number(100 * data['layers'][key]['rate'])} ({_number(1000 * data['layers'][key]['worst_depth'])})"
+                 for key in ("source", "re-simulation", "on their own", "outfit")]
+        lines.append(f"| {target} | " + " | ".join(cells) + " |")
+    lines += ["", "Goals for the outfit:"]
+    for target, data in outfit["targets"].items():
+        layers = data["layers"]
+        checks = [("top inside the skirt <= the source's", 100 * layers["outfit"]["rate"],
+                   layers["outfit"]["rate"] <= layers["source"]["rate"])]
+        for garment, measured in data["garments"].items():
+            ours, own = measured["outfit"], measured["methods"]["ours (default)"]
+            quality, resim_jitter = ours["quality"], measured["methods"]["re-simulation"]["quality"]["jitter"]
+            checks += [
+                (f"{garment.lower()} inside the body = 0", 100 * quality["penetration_rate"],
+                 quality["penetration_rate"] == 0.0),
+                (f"{garment.lower()} distance to re-sim within 3 % of its own retarget's (cm)",
+                 100 * ours["distance_to_resim"],
+                 ours["distance_to_resim"] <= (1 + OUTFIT_GOALS["distance_within"]) * own["distance_to_resim"]),
+                (f"{garment.lower()} stretch <= 3x source's", quality["stretch"] / quality["source_stretch"],
+                 quality["stretch"] <= GOALS["stretch_ratio"] * quality["source_stretch"]),
+                (f"{garment.lower()} jitter <= 1.2x re-sim's", quality["jitter"] / resim_jitter,
+                 quality["jitter"] <= GOALS["jitter_vs_resim"] * resim_jitter),
+            ]
+        lines += [f"- {target}, {label}: {_number(value)} ({'met' if ok else 'NOT met'})" for label, value, ok in checks]
+    return lines + [""]

@@ -75,6 +75,9 @@ FPS = 24
 GAP = 0.3
 #: The garments :func:`build_demo_scene` makes -> the object name's word.
 GARMENTS = {"skirt": "Skirt", "top": "Top"}
+#: What each ``garment`` of :func:`build_demo_scene` dresses the characters in, inner to outer:
+#: the outfit is the top over the skirt, its hem over the skirt's waistband.
+WORN = {"skirt": ("skirt",), "top": ("top",), "outfit": ("skirt", "top")}
 
 Progress = Callable[[str], object]
 
@@ -82,7 +85,9 @@ Progress = Callable[[str], object]
 @dataclass
 class CharacterInfo:
     """Object names and facts of one character (metres). ``skirt`` / ``skirt_simulated`` name the
-    garment whichever it is (the top too); ``garment`` / ``garment_simulated`` are aliases."""
+    (first) garment whichever it is (the top too); ``garment`` / ``garment_simulated`` are
+    aliases; ``worn`` / ``worn_simulated`` name each garment of an outfit by its word
+    (:data:`GARMENTS`), inner to outer. ``rest_clearance``: the least of the garments'."""
 
     name: str
     collection: str
@@ -94,6 +99,8 @@ class CharacterInfo:
     body_vertices: int
     location_x: float
     rest_clearance: float
+    worn: dict[str, str] = field(default_factory=dict)
+    worn_simulated: dict[str, str | None] = field(default_factory=dict)
 
     @property
     def garment(self) -> str:
@@ -165,18 +172,21 @@ def build_demo_scene(
     subdivisions: int = 1,
     targets: tuple[str, ...] = ("Man", "Child"),
     simulate_targets: bool = True,
-    quality: int = 10,
+    quality: int | tuple[int, ...] = 10,
     fitting: str = "addon",
     progress: Progress = print,
 ) -> DemoScene:
-    """Reset the file, build the source and ``targets`` wearing ``garment`` ("skirt" or "top",
-    see :data:`GARMENTS`), each target's garment made as ``fitting`` says (:data:`FITTINGS`),
-    bake the cloth, save to ``path`` if given."""
+    """Reset the file, build the source and ``targets`` wearing ``garment`` ("skirt", "top" or
+    "outfit", see :data:`WORN`), each target's garments made as ``fitting`` says
+    (:data:`FITTINGS`), bake the cloth (``quality``: the cloth solver's quality steps, of every
+    garment or one per garment worn), save to ``path`` if given. In the outfit, each top is
+    simulated after the skirt beneath it, the skirt a collider of the top."""
     if fitting not in FITTINGS:
         raise ValueError(f"unknown fitting {fitting!r}; one of {FITTINGS}")
-    if garment not in GARMENTS:
-        raise ValueError(f"unknown garment {garment!r}; one of {sorted(GARMENTS)}")
-    label = GARMENTS[garment]
+    if garment not in WORN:
+        raise ValueError(f"unknown garment {garment!r}; one of {sorted(WORN)}")
+    kinds = WORN[garment]
+    steps = dict(zip(kinds, quality if isinstance(quality, (tuple, list)) else [quality] * len(kinds), strict=True))
     t_start = time.perf_counter()
     stages: dict[str, float] = {}
     names = (SOURCE, *[t for t in targets if t != SOURCE])
@@ -190,10 +200,8 @@ def build_demo_scene(
     chars = {n: mh.build_character(**vars(CHARACTERS[n])) for n in names}
     src = chars[SOURCE]
     knee = float(np.mean([src.skeleton.head(f"lowerleg01.{s}")[2] for s in "LR"]))
-    if garment == "skirt":
-        topology = skirt_topology(src.skirt, knee)
-    else:
-        top = top_topology(src)
+    shapes = {"skirt": skirt_topology(src.skirt, knee) if "skirt" in kinds else None,
+              "top": top_topology(src) if "top" in kinds else None}
     half = {n: float(np.abs(c.body.vertices[:, 0]).max()) for n, c in chars.items()}
     xs, x = {}, 0.0
     for i, n in enumerate(names):
@@ -202,17 +210,15 @@ def build_demo_scene(
     shift = (xs[names[0]] - half[names[0]] + xs[names[-1]] + half[names[-1]]) / 2
     xs = {n: v - shift for n, v in xs.items()}
     stages["characters (numpy)"] = time.perf_counter() - t0
-    if garment == "skirt":
-        progress(f"demo: {len(names)} MakeHuman characters, garment {topology.shape[0]} helper rings "
-                 f"x {topology.shape[1]} ({time.perf_counter() - t0:.1f} s)")
-    else:
-        progress(f"demo: {len(names)} MakeHuman characters, top of {len(top.vertices)} tights helper "
-                 f"vertices ({time.perf_counter() - t0:.1f} s)")
+    made = [f"skirt of {shapes['skirt'].shape[0]} helper rings x {shapes['skirt'].shape[1]}"] if "skirt" in kinds else []
+    made += [f"top of {len(shapes['top'].vertices)} tights helper vertices"] if "top" in kinds else []
+    progress(f"demo: {len(names)} MakeHuman characters, {' and '.join(made)} ({time.perf_counter() - t0:.1f} s)")
 
     infos: dict[str, CharacterInfo] = {}
     bodies: dict[str, bpy.types.Object] = {}
-    cloths: list[bpy.types.Object] = []
-    garment_counts: set[tuple[int, int]] = set()
+    cloths: list[tuple[bpy.types.Object, str, str]] = []  # (cloth, its character, its garment) to bake, in order
+    garment_counts: dict[str, set[tuple[int, int]]] = {kind: set() for kind in kinds}
+    source_garments: dict[str, bpy.types.Object] = {}
     keys = None
     colours = {"body": (0.80, 0.62, 0.52, 1.0), "source": (0.75, 0.12, 0.15, 1.0),
                "target": (0.15, 0.35, 0.75, 1.0), "simulated": (0.20, 0.60, 0.30, 1.0)}
@@ -232,68 +238,79 @@ def build_demo_scene(
             keys = dance_keys(c.skeleton, rest, frames)
             to_local = rig.data.bones["root"].matrix_local.to_3x3().inverted()
         animate(rig, keys, c.height_m / src.height_m, to_local)
-        skirt_name = f"{n} {label}"
-        simulated = None
-        if n == SOURCE or fitting == "hand":
-            body_distance = BodyDistance(c.body.vertices, c.body.faces)
-            if garment == "skirt":
-                fitted = fit_skirt(c, topology, subdivisions, body_distance)
+        worn, worn_simulated, clearances = {}, {}, []
+        body_distance = BodyDistance(c.body.vertices, c.body.faces) if n == SOURCE or fitting == "hand" else None
+        for kind in kinds:
+            name = f"{n} {GARMENTS[kind]}"
+            if body_distance is not None:
+                fit = fit_skirt if kind == "skirt" else fit_top  # the top: the same ease (cm) on every body
+                fitted = fit(c, shapes[kind], subdivisions, body_distance)
+                cloth = new_object(name, new_mesh(name, fitted.vertices, fitted.faces), coll)
+                cloth.parent = rig
+                add_pin_group(cloth, fitted.pin)
+                weights, clearance = fitted.weights, float(fitted.clearance.min())
+            else:  # Cloth Retarget's Fit Target Cloth: the source's garment carried onto this body
+                cloth, clearance = fit_with_addon(scene, bodies[SOURCE], source_garments[kind], body, name)
+                weights = {}  # the fitted mesh carries the source garment's skin weights and pin group
+            garment_counts[kind].add((len(cloth.data.vertices), len(cloth.data.polygons)))
+            clearances.append(clearance)
+            simulated = None
+            if n == SOURCE:
+                cloth.color = colours["source"]
+                add_skinning(cloth, rig, weights)
+                add_cloth(cloth, coll, frames, steps[kind])
+                cloths.append((cloth, n, kind))
+                source_garments[kind] = cloth
             else:
-                fitted = fit_top(c, top, subdivisions, body_distance)  # the same ease (cm) on every body
-            skirt = new_object(skirt_name, new_mesh(skirt_name, fitted.vertices, fitted.faces), coll)
-            skirt.parent = rig
-            add_pin_group(skirt, fitted.pin)
-            weights, clearance = fitted.weights, float(fitted.clearance.min())
-        else:  # Cloth Retarget's Fit Target Cloth: the source's garment carried onto this body
-            skirt, clearance = fit_with_addon(scene, bodies[SOURCE], source_garment, body, skirt_name)
-            weights = {}  # the fitted mesh carries the source garment's skin weights and pin group
-        garment_counts.add((len(skirt.data.vertices), len(skirt.data.polygons)))
-        if n == SOURCE:
-            skirt.color = colours["source"]
-            add_skinning(skirt, rig, weights)
-            add_cloth(skirt, coll, frames, quality)
-            cloths.append(skirt)
-            source_garment = skirt
-        else:
-            skirt.color = colours["target"]
-            if simulate_targets:
-                sim_name = f"{n} {label} (simulated)"
-                sim = new_object(sim_name, skirt.data.copy(), coll)
-                sim.data.name = sim_name
-                sim.color = colours["simulated"]
-                sim.hide_render = True
-                add_skinning(sim, rig, weights)  # the copy of the garment's mesh brings its pin group
-                add_cloth(sim, coll, frames, quality)
-                cloths.append(sim)
-                simulated = sim.name
+                cloth.color = colours["target"]
+                if simulate_targets:
+                    sim = new_object(f"{name} (simulated)", cloth.data.copy(), coll)
+                    sim.data.name = sim.name
+                    sim.color = colours["simulated"]
+                    sim.hide_render = True
+                    add_skinning(sim, rig, weights)  # the copy of the garment's mesh brings its pin group
+                    add_cloth(sim, coll, frames, steps[kind])
+                    cloths.append((sim, n, kind))
+                    simulated = sim.name
+            worn[GARMENTS[kind]], worn_simulated[GARMENTS[kind]] = cloth.name, simulated
+        if len(kinds) > 1:  # the garments beneath collide with the ones over them
+            for obj in [bpy.data.objects[worn[GARMENTS[k]]] for k in kinds[:-1]]:
+                if obj.modifiers.get("Cloth"):
+                    add_collision(obj)
+            for obj in [bpy.data.objects[o] for o in list(worn_simulated.values())[:-1] if o]:
+                add_collision(obj)
         bodies[n] = body
+        first = GARMENTS[kinds[0]]
         infos[n] = CharacterInfo(
-            name=n, collection=coll.name, body=body.name, rig=rig.name, skirt=skirt.name,
-            skirt_simulated=simulated, height=c.height_m, body_vertices=c.body.n_verts,
-            location_x=xs[n], rest_clearance=clearance,
+            name=n, collection=coll.name, body=body.name, rig=rig.name, skirt=worn[first],
+            skirt_simulated=worn_simulated[first], height=c.height_m, body_vertices=c.body.n_verts,
+            location_x=xs[n], rest_clearance=min(clearances), worn=worn, worn_simulated=worn_simulated,
         )
         stages[f"build {n}"] = time.perf_counter() - t0
+        vertices = " + ".join(str(len(bpy.data.objects[o].data.vertices)) for o in worn.values())
         progress(f"demo: {n}: height {c.height_m:.3f} m, body {c.body.n_verts} verts, garment "
-                 f"{len(skirt.data.vertices)} verts ({'source' if n == SOURCE else fitting + ' fitted'}), "
-                 f"rest clearance >= {clearance * 1000:.1f} mm ({time.perf_counter() - t0:.1f} s)")
-    if len(garment_counts) != 1:
-        raise RuntimeError(f"garments differ between characters: {garment_counts}")
-    (n_verts, n_faces), = garment_counts
+                 f"{vertices} verts ({'source' if n == SOURCE else fitting + ' fitted'}), "
+                 f"rest clearance >= {min(clearances) * 1000:.1f} mm ({time.perf_counter() - t0:.1f} s)")
+    for kind, counts in garment_counts.items():
+        if len(counts) != 1:
+            raise RuntimeError(f"the {kind} differs between characters: {counts}")
+    (n_verts, n_faces), = garment_counts[kinds[0]]
 
     xmin = min(xs[n] - half[n] for n in names)
     xmax = max(xs[n] + half[n] for n in names)
     _camera_and_light(scene, xmin, xmax, max(c.height_m for c in chars.values()))
 
-    # bake each cloth alone (the others' cloth and the other bodies' collisions switched off)
+    # bake each cloth alone: only its own cloth modifier on, and only the collisions of its body
+    # and of the garments beneath it (baked before it) on
     sim_spf: dict[str, float] = {}
-    switchable = [m for o in cloths for m in o.modifiers if m.type == "CLOTH"]
+    switchable = [m for o, _, _ in cloths for m in o.modifiers if m.type in ("CLOTH", "COLLISION")]
     switchable += [m for o in bodies.values() for m in o.modifiers if m.type == "COLLISION"]
-    for obj in cloths:
-        owner = next(n for n, i in infos.items() if obj.name in (i.skirt, i.skirt_simulated))
-        mine = {obj.modifiers["Cloth"].name: obj, "Collision": bodies[owner]}
+    for obj, owner, kind in cloths:
+        beneath = [o for o, who, k in cloths if who == owner and kinds.index(k) < kinds.index(kind)
+                   and (o.name in infos[owner].worn_simulated.values()) == (obj.name in infos[owner].worn_simulated.values())]
+        on = {obj.modifiers["Cloth"], bodies[owner].modifiers["Collision"], *(o.modifiers["Collision"] for o in beneath)}
         for m in switchable:
-            on = mine.get(m.name) is m.id_data
-            m.show_viewport = m.show_render = on
+            m.show_viewport = m.show_render = m in on
         t = bake(scene, obj)
         sim_spf[obj.name] = t / frames
         stages[f"simulate {obj.name}"] = t

@@ -193,3 +193,33 @@ def test_the_preview_of_an_outfit_shows_each_garment_as_the_run_writes_it(outfit
                 assert np.abs(positions.reshape(-1, 3) - written[name][frame - FRAMES[0]]).max() < 1e-4, (name, frame)
     finally:
         preview.stop()
+
+
+def test_an_outfit_in_processes_and_as_a_farms_tasks_gives_what_one_process_gives(outfit, tmp_path):
+    import random
+    import subprocess
+
+    from user_scenes import run_process
+
+    one = tmp_path / "one"
+    one.mkdir()
+    assert run_here(outfit, outfit_flags("Bo", one)).code == 0
+    expected = {name: (one / f"Bo {name}.pc2").read_bytes() for name in GARMENTS}
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    run = run_process(outfit, [*outfit_flags("Bo", shared), "--jobs", "2"])
+    assert run.code == 0, run.lines[-5:]
+    assert run.report["processes"] == 2 and len(run.report["rows"]) == 2
+    farmed = tmp_path / "farmed"
+    farmed.mkdir()
+    plan_file = tmp_path / "tasks.json"
+    assert run_process(outfit, [*outfit_flags("Bo", farmed), "--plan", str(plan_file)]).code == 0
+    plan = json.loads(plan_file.read_text())
+    for task in random.Random(3).sample(plan["tasks"], len(plan["tasks"])):
+        ran = subprocess.run(task["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
+        assert ran.returncode == 0, ran.stderr
+    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
+    assert joined.returncode == 0, joined.stderr
+    for name in GARMENTS:
+        assert (shared / f"Bo {name}.pc2").read_bytes() == expected[name], name
+        assert (farmed / f"Bo {name}.pc2").read_bytes() == expected[name], name

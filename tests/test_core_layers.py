@@ -95,3 +95,46 @@ def test_the_outer_of_two_shells_pushed_into_the_inner_comes_out_of_it_and_the_b
     assert (signed_distances(plain.cloth, inner_result, layers.triangles)[over & low] < -0.01).any(), "it was inside"
     assert not inside_by_parity(result.cloth, body, body_triangles).any(), "the body first"
     assert layer_penetration(result.layer_distance) == 0
+
+
+def test_the_frames_layer_distances_are_those_of_the_resolved_cloth():
+    """A folded inner shell close to the body, the outer sagging through both: the distances the
+    frame reports are those of where each vertex ended, pushed by the garment beneath and then
+    by the body (against the brute force's), exact within the clearance, lower bounds beyond."""
+    from brute_force import signed_distances
+
+    body, body_triangles = uv_sphere(0.3, rings=16, segments=32)
+    body_surface = surface(body, body_triangles)
+    inner_positions, inner_triangles = lower_shell(0.32)
+    height = inner_positions[:, 2]
+    wrinkled = inner_positions * (1 + 0.04 * np.sin(80 * height) * (height < -0.05))[:, None]  # steep folds
+    outer = lower_shell(0.33)
+    layers = Layers.of([(wrinkled, inner_triangles)], body_surface)
+    frame_layers = layers.surface(wrinkled, BruteForceSurface(wrinkled, layers.triangles))
+    clearance = np.full(len(outer[0]), 0.004)
+    retargeter = shell_retargeter(outer, body, body_triangles, clearance)
+    sagging = outer[0] * np.where(outer[0][:, 2] < -0.1, 0.9, 1.0)[:, None]  # 3 cm in: into the body
+    result = retargeter.frame_from(retargeter.source.frame(body, sagging), body_surface, frame_layers)
+    exact = signed_distances(result.cloth, wrinkled, layers.triangles)
+    near = result.layer_distance < 0.004 - 1e-6  # where the frame's distances are exact (else lower bounds)
+    assert near.any()
+    np.testing.assert_allclose(result.layer_distance[near], exact[near], atol=1e-6)
+    assert (result.layer_distance <= exact + 1e-6)[np.isfinite(result.layer_distance)].all(), "lower bounds elsewhere"
+
+
+def test_a_vertex_beside_the_garment_beneath_is_measured_again_wherever_it_moves():
+    """Beside the rim there is no distance to bound a move by: a vertex 2 cm above the inner
+    shell's rim moved 3 cm down, to 2 cm behind the shell, is found inside it."""
+    from brute_force import signed_distances
+    from cloth_retarget.core.collision import Proximity
+
+    body = surface(*uv_sphere(0.3, rings=16, segments=32))
+    positions, triangles = lower_shell(0.35)
+    inner = layer_surface([(positions, triangles)], body)
+    beside = np.array([[0.33, 0.0, 0.02]])
+    proximity = Proximity(inner, beside)
+    assert np.isinf(proximity.signed).all()
+    behind = np.array([[0.33, 0.0, -0.01]])
+    signed = proximity.update(behind, np.array([0.004]))
+    expected = signed_distances(behind, positions, Layers.of([(positions, triangles)], body).triangles)
+    assert signed[0] < -0.01 and abs(signed[0] - expected[0]) < 1e-9

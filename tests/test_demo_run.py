@@ -1,5 +1,6 @@
-"""``python -m demo`` on a reduced scene (9 frames, coarse skirt, one target): the demo's whole
-path, from building the MakeHuman scene to the report, the pictures and a .blend that plays."""
+"""``python -m demo`` on reduced scenes (9 frames, coarse garments, one target): the demo's whole
+path (the outfit, the skirt with every method, the fitting comparison and the crowd), from
+building the MakeHuman scenes to the report, the pictures and .blend files that play."""
 
 from __future__ import annotations
 
@@ -75,8 +76,27 @@ def test_the_crowd_is_retargeted_in_one_run(demo_out: Path) -> None:
     assert "## The crowd" in (demo_out / "report.md").read_text()
 
 
+def test_the_outfit_is_measured_against_each_garment_alone_and_plays(demo_out: Path) -> None:
+    report = json.loads((demo_out / "report.json").read_text())
+    child = report["outfit"]["targets"]["Child"]
+    assert set(child["garments"]) == {"Skirt", "Top"}
+    assert set(child["layers"]) == {"source", "re-simulation", "on their own", "outfit"}
+    for garment, measured in child["garments"].items():
+        assert {"paper", "ours (default)", "re-simulation"} <= set(measured["methods"]), garment
+        assert measured["outfit"]["quality"]["frames"] == FRAMES and np.isfinite(measured["outfit"]["distance_to_resim"])
+    assert "layer_penetration_rate" in child["garments"]["Top"]["outfit"]["quality"]
+    markdown = (demo_out / "report.md").read_text()
+    assert "## The outfit" in markdown and "Goals for the outfit:" in markdown
+    bpy.ops.wm.open_mainfile(filepath=str(demo_out / "demo_outfit.blend"))
+    for name in ("Child Skirt", "Child Top"):
+        modifier = bpy.data.objects[name].modifiers["Cloth Retarget"]
+        assert modifier.filepath == f"//pc2_outfit/{name}.pc2"
+        samples, _, _ = read_pc2(demo_out / "pc2_outfit" / f"{name}.pc2")
+        assert len(samples) == FRAMES and np.isfinite(samples).all()
+
+
 def test_pictures_are_written(demo_out: Path) -> None:
-    for name in ("preview.png", "per_frame.png", "preview_crowd.png"):
+    for name in ("preview.png", "per_frame.png", "preview_crowd.png", "preview_outfit.png"):
         assert (demo_out / name).stat().st_size > 10_000, name
 
 

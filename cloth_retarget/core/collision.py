@@ -124,8 +124,9 @@ class Proximity:
 
     The distance to a fixed surface changes no faster than the point moves (it is 1-Lipschitz),
     so a vertex whose last exact distance, less how far it has moved since, still clears a
-    threshold needs no new query: :meth:`update` gives exact values wherever they could be below
-    the threshold and certified lower bounds elsewhere. ``nearest``, ``normal`` and
+    threshold needs no new query (but for one beside a garment, which has no distance):
+    :meth:`update` gives exact values wherever they could be below the threshold and certified
+    lower bounds elsewhere. ``nearest``, ``normal`` and
     ``exact_distance`` (N,) hold each vertex's last exact query.
     """
 
@@ -146,7 +147,9 @@ class Proximity:
             return self.signed
         moved = np.linalg.norm(points - self._reference, axis=1)
         bound = self.exact_distance - moved
-        stale = np.flatnonzero((bound < threshold) & (moved > 0))  # an unmoved vertex's is exact
+        # an unmoved vertex's is exact; one beside a garment (+inf, layers.py) has no bound: any
+        # move may take it behind the garment
+        stale = np.flatnonzero(((bound < threshold) | np.isinf(bound)) & (moved > 0))
         if len(stale):
             nearest, normal, exact, triangle = self.body.sample(points[stale], self.triangle[stale])
             self._reference[stale] = points[stale]

@@ -301,8 +301,11 @@ class Retargeter:
         self._hint = on_body.triangle
         if layers is None:
             return cloth, on_body.signed, inside_before, None
-        self._layer_hint = obstacles[0][0].triangle
-        return cloth, on_body.signed, inside_before, obstacles[0][0].signed
+        # the body's push came after the layers' own: their distances again, where it moved a vertex
+        on_layers = obstacles[0][0]
+        on_layers.update(cloth, self.rest.layer_clearance)
+        self._layer_hint = on_layers.triangle
+        return cloth, on_body.signed, inside_before, on_layers.signed
 
 
 def rigid_fit(rest: np.ndarray, moved: np.ndarray) -> np.ndarray:

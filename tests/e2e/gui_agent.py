@@ -366,6 +366,51 @@ def op_preview_done() -> dict:
     return {}
 
 
+def op_outfit_scene() -> dict:
+    """The window shows the scene "Outfit" (an outfit in its settings: two garments); its panel."""
+    window, area, ui, main = _view3d()
+    window.scene = bpy.data.scenes["Outfit"]
+    with bpy.context.temp_override(window=window, area=area, region=main):
+        if area.spaces.active.local_view:  # left on by op_targets
+            bpy.ops.view3d.localview()
+        bpy.ops.view3d.view_all(center=False)
+    area.tag_redraw()
+    settings = _settings()
+    return {"scene": bpy.context.scene.name, "widgets": _panel_widgets(),
+            "garments": [settings.target_cloth.name, *(g.target_cloth.name for g in settings.more_garments)]}
+
+
+def op_outfit_verify() -> dict:
+    """After the Retarget click on the outfit: each target cloth plays its own PC2 (object
+    space, at three frames) through its Mesh Cache modifier."""
+    settings = _settings()
+    folder = os.path.dirname(bpy.path.abspath(settings.output_path))
+    out = {}
+    for cloth in (settings.target_cloth, *(g.target_cloth for g in settings.more_garments)):
+        modifier = cloth.modifiers.get("Cloth Retarget")
+        expected = os.path.join(folder, f"{cloth.name}.pc2")
+        found = {"modifier": modifier is not None and modifier.type == "MESH_CACHE",
+                 "plays": os.path.abspath(bpy.path.abspath(modifier.filepath)) if modifier else None,
+                 "expected": expected}
+        if modifier is not None and os.path.isfile(expected):
+            data = open(expected, "rb").read()
+            points, count = np.frombuffer(data[16:20], "<i4")[0], np.frombuffer(data[28:32], "<i4")[0]
+            samples = np.frombuffer(data, "<f4", offset=32, count=count * points * 3).reshape(count, points, 3)
+            errors = {}
+            for frame in (1, 8, 16):
+                bpy.context.scene.frame_set(frame)
+                evaluated = cloth.evaluated_get(bpy.context.evaluated_depsgraph_get())
+                mesh = evaluated.to_mesh()
+                co = np.empty(len(mesh.vertices) * 3, np.float32)
+                mesh.vertices.foreach_get("co", co)
+                evaluated.to_mesh_clear()
+                errors[frame] = float(np.abs(co.reshape(-1, 3) - samples[frame - 1]).max())
+            found["playback_error"] = errors
+            found["moved"] = float(np.abs(samples[-1] - samples[0]).max())
+        out[cloth.name] = found
+    return {"cloths": out, "last_operator": _last_operator()}
+
+
 def _last_operator():
     operators = bpy.context.window_manager.operators
     return operators[-1].bl_idname if len(operators) else None
@@ -374,7 +419,7 @@ def _last_operator():
 OPS = {"setup": op_setup, "geometry": op_geometry, "verify": op_verify, "targets": op_targets,
        "long_run": op_long_run, "inspect": op_inspect, "widgets": op_widgets, "preview_view": op_preview_view,
        "timeline": op_timeline, "preview_info": op_preview_info, "preview_inspect": op_preview_inspect,
-       "preview_done": op_preview_done}
+       "preview_done": op_preview_done, "outfit_scene": op_outfit_scene, "outfit_verify": op_outfit_verify}
 
 
 def tick():

@@ -24,7 +24,10 @@ Runs INSIDE the Blender chroot, under xvfb-run (see run.sh), with its python3 an
    and the preview go there), off by a click and by ctrl+z with it on (the session as before);
    OUT_DIR/preview_readme.png is the README's picture;
 8. ctrl+s and ctrl+z during long runs; selects and isolates the target objects at frame 8;
-   screenshot OUT_DIR/after.png. Writes OUT_DIR/gui_result.json; exit 0 only if all passed.
+   screenshot OUT_DIR/after.png;
+9. the scene "Outfit" shown, Retarget clicked there: both garments of the outfit retargeted in
+   one run, each target cloth playing its PC2 (OUT_DIR/outfit.png).
+Writes OUT_DIR/gui_result.json; exit 0 only if all passed.
 """
 
 from __future__ import annotations
@@ -376,8 +379,46 @@ def drive() -> None:
     save_png(after, os.path.join(OUT, "after.png"))
     if np.array_equal(after, panel):
         raise Failure("after.png is identical to panel.png")
-    mark("verify_and_after", t)
+    t = mark("verify_and_after", t)
     log(f"after.png: {targets}")
+
+    outfit(setup, ui, park)
+    mark("outfit", t)
+
+
+def outfit(setup: dict, ui: dict, park: tuple[int, int]) -> None:
+    """The scene "Outfit" shown, a real click on Retarget there: both garments retargeted in one
+    run, each target cloth playing its own PC2 (screenshot OUT_DIR/outfit.png)."""
+    shown = ask("outfit_scene")
+    xdo("mousemove", str(park[0]), str(park[1]))
+    wait_stable("the outfit's scene shown")
+    located, _ = locate(ui, setup, shown["widgets"], "the outfit's panel")
+    button = next(box for widget, box in located if widget.get("name") == RETARGET)
+    x, y = centre(button)
+    xdo("mousemove", str(x), str(y))
+    time.sleep(0.4)
+    xdo("click", "1")
+    clicked = time.monotonic()
+    current = wait_for("the outfit's retarget to finish", lambda s: s.get("has_modifier")
+                       and "CLOTH_RETARGET_OT_retarget" not in s.get("modal", [])
+                       and s.get("last_operator") == "CLOTH_RETARGET_OT_retarget", 180)
+    timings["outfit_click_to_done"] = round(time.monotonic() - clicked, 2)
+    verify = ask("outfit_verify")
+    result["outfit"] = verify
+    problems = []
+    for name, found in verify["cloths"].items():
+        errors = found.get("playback_error", {})
+        if not found["modifier"] or found["plays"] != found["expected"]:
+            problems.append(f"'{name}' plays {found['plays']}, not {found['expected']}")
+        elif not errors or max(errors.values()) > 1e-5 or found["moved"] < 1e-3:
+            problems.append(f"'{name}' does not play its PC2: {found}")
+    if sorted(verify["cloths"]) != sorted(shown["garments"]) or len(shown["garments"]) != 2:
+        problems.append(f"the outfit's cloths {sorted(verify['cloths'])}, expected {shown['garments']}")
+    if problems:
+        raise Failure("; ".join(problems))
+    xdo("mousemove", str(park[0]), str(park[1]))
+    save_png(wait_stable("the outfit retargeted"), os.path.join(OUT, "outfit.png"))
+    log(f"outfit retargeted by a click at {x},{y} in {timings['outfit_click_to_done']} s: {verify} ({current})")
 
 
 def hsv(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -5,6 +5,9 @@
 - OUT_DIR/long.blend: the captured skirt scene over 400 frames (a run long enough to stop).
 - OUT_DIR/gui.blend: the same scene with the add-on registered and its settings configured
   (output OUT_DIR/gui.pc2), so the panel's Retarget button works as it is.
+- OUT_DIR/outfit.blend: an outfit, tests/user_scenes.py's: Ada in a skirt and an overskirt
+  simulated together, Bo dressed in his; in gui.blend too, as its scene "Outfit", configured
+  (the overskirt in the Outfit list; the PC2s in OUT_DIR/outfit_gui/).
 """
 
 import os
@@ -18,6 +21,7 @@ import bpy  # noqa: E402
 
 import blender_scene  # noqa: E402
 import cloth_retarget  # noqa: E402
+import user_scenes  # noqa: E402
 
 
 def main(out: str) -> None:
@@ -32,14 +36,37 @@ def main(out: str) -> None:
     bpy.context.scene.frame_end = 400
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "long.blend"))
 
+    user_scenes.empty_scene()
+    outfit = {"Skirt": 0.0, "Overskirt": user_scenes.LAYER_GAP}
+    user_scenes.simulate(user_scenes.character("Ada", user_scenes.ADA, garments=outfit))
+    user_scenes.character("Bo", user_scenes.BO, garments=outfit)
+    outfit_file = os.path.join(out, "outfit.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=outfit_file)
+
     cloth_retarget.register()
     try:
         objects = blender_scene.build(simulated=True)
         blender_scene.configure(objects, os.path.join(out, "gui.pc2"))
+        main = bpy.context.scene
+        with bpy.data.libraries.load(outfit_file, link=False) as (_, appended):
+            appended.scenes = ["Scene"]
+        scene = appended.scenes[0]
+        scene.name = "Outfit"
+        settings, objects = scene.cloth_retarget, bpy.data.objects
+        settings.source_body, settings.source_cloth = objects["Ada"], objects["Ada Skirt"]
+        settings.target_body, settings.target_cloth = objects["Bo"], objects["Bo Skirt"]
+        settings.pin_group, settings.rest_frame = "pin", 1
+        settings.frame_start, settings.frame_end = user_scenes.FRAMES
+        settings.output_path = os.path.join(out, "outfit_gui", "outfit.pc2")
+        garment = settings.more_garments.add()
+        garment.source_cloth, garment.target_cloth, garment.pin_group = (objects["Ada Overskirt"],
+                                                                         objects["Bo Overskirt"], "pin")
+        assert bpy.context.scene == main
         bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "gui.blend"))
     finally:
         cloth_retarget.unregister()
-    print(f"make_scenes: wrote {out}/scene.blend, long.blend and gui.blend with bpy {bpy.app.version_string}")
+    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend and outfit.blend with bpy "
+          f"{bpy.app.version_string}")
 
 
 if __name__ == "__main__":

@@ -384,6 +384,33 @@ run_logged playback blender_home -b "$OUT/result.blend" --python-exit-code 1 \
 assert_clean playback
 say "$(grep -h 'E2E-PLAYBACK' "$LOGS/playback.log")"
 
+# An outfit: the overskirt over the skirt in one run, a PC2 and a Mesh Cache per target cloth,
+# the overskirt kept outside the skirt.
+OUTFIT="$OUT/outfit"
+mkdir -p "$OUTFIT"
+run_logged cli-outfit blender_home -b "$OUT/outfit.blend" -c cloth_retarget --source-body Ada --target-body Bo \
+    --garment "Ada Skirt" "Bo Skirt" pin --garment "Ada Overskirt" "Bo Overskirt" pin --frames 1 16 \
+    --rest-frame 1 --output "$OUTFIT" --report "$OUTFIT/report.json" --save "$OUTFIT/result.blend" \
+    || { show_log cli-outfit; die "the outfit's run failed"; }
+assert_clean cli-outfit
+outfit_facts=$("$PYTHON" - "$OUTFIT/report.json" <<'PY'
+import json, sys
+rows = json.load(open(sys.argv[1]))["rows"]
+assert [r["objects"]["target_cloth"] for r in rows] == ["Bo Skirt", "Bo Overskirt"], rows
+assert all(r["quality"]["penetration_rate"] == 0.0 for r in rows), [r["quality"] for r in rows]
+layered = rows[1]["quality"]
+assert "layer_penetration_rate" not in rows[0]["quality"] and layered["layer_penetration_rate"] == 0.0, layered
+print(f"2 rows, the overskirt inside the skirt in {layered['layer_penetration_rate']} of its vertex-frames "
+      f"(deepest {1000 * layered['layer_worst_depth']:.2f} mm), both outside the body")
+PY
+) || die "the outfit's report: $outfit_facts"
+for cloth in "Bo Skirt" "Bo Overskirt"; do
+    run_logged "outfit-playback" blender_home -b "$OUTFIT/result.blend" --python-exit-code 1 \
+        --python "$E2E/check_playback.py" -- "$cloth" "$OUTFIT/$cloth.pc2" 1 8 16 \
+        || { show_log outfit-playback; die "the outfit's result.blend does not play $cloth.pc2"; }
+done
+ok "an outfit in real Blender: $outfit_facts; each target cloth plays its PC2"
+
 # --------------------------------------------------------------------------------------------
 step "3b. headless on a scene made elsewhere: MakeHuman characters as point caches"
 FOREIGN="$OUT/foreign"
