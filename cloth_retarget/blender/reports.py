@@ -30,12 +30,16 @@ class RowReport:
 @dataclass
 class RunReport:
     """What a run did (``mode`` "bake" or "retarget"): a row per cell, in the job's order, and
-    the seconds per stage of the whole run, in ``processes`` processes (0: a farm's join)."""
+    the seconds per stage of the whole run, in ``processes`` processes (0: a farm's join). A run
+    of characters named by a selection or a collection (dressing.py) says how each came by its
+    cloths, and which objects were skipped and why."""
 
     mode: str
     rows: list[RowReport]
     seconds: dict = field(default_factory=dict)
     processes: int = 1
+    characters: list[dict] = field(default_factory=list)  #: dressing.Dressing.as_dict of each
+    skipped: list[dict] = field(default_factory=list)  #: selection.Skipped.as_dict of each
 
     @property
     def warnings(self) -> list[str]:
@@ -50,4 +54,4 @@ class RunReport:
         """The report as plain data (the command's JSON): its rows, the frames and every warning once."""
         return {"mode": self.mode, "frames": self.frames, "warnings": self.warnings,
                 "rows": [dataclasses.asdict(row) for row in self.rows], "seconds": self.seconds,
-                "processes": self.processes}
+                "processes": self.processes, "characters": self.characters, "skipped": self.skipped}
