@@ -1,5 +1,5 @@
-"""Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Clear, and Fit
-Target Cloth.
+"""Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Retarget to
+Selected, Clear, and Fit Target Cloth.
 
 Bake and Retarget run frame by frame from a timer, with progress in the status bar and Esc to
 stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background mode.
@@ -21,7 +21,7 @@ import time
 
 import bpy
 
-from .blender import bindings, fitting, runs, session, worst_frames_store
+from .blender import bindings, dressing, fitting, runs, session, worst_frames_store
 from .blender.checks import check_job
 from .blender.errors import RetargetError, one_line
 from .blender.jobs import job_from_scene
@@ -253,6 +253,39 @@ def _retargeted(report: RunReport) -> str:
             f"{100 * inside:.3f} % vertex-frames inside the body at most, {report.seconds['total']:.1f} s")
 
 
+class CLOTHRETARGET_OT_retarget_selected(_FrameByFrame):
+    """Retarget the source cloth to every selected character (its body or armature) in one run, first fitting a target cloth to each that has none (Fit Target Cloth)"""
+
+    bl_idname = "cloth_retarget.retarget_selected"
+    bl_label = "Retarget to Selected"
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        if inputs_missing(cls, context, ("source_body", "source_cloth")):
+            return False
+        resolution = dressing.resolve_selected(context.scene, getattr(context, "selected_objects", []))
+        if not resolution.characters:
+            cls.poll_message_set(dressing.nothing_to_retarget(resolution.skipped))
+            return False
+        return True
+
+    def make_task(self, context: bpy.types.Context) -> Task:
+        return Task(dressing.retarget_selected(context.scene, context.selected_objects))
+
+    def done_message(self, report: RunReport) -> str:
+        hows = [worn["how"] for character in report.characters for worn in character["cloths"]]
+        fitted = hows.count(dressing.FITTED)
+        skipped = f"; {len(report.skipped)} skipped (see the warnings)" if report.skipped else ""
+        return (f"{_retargeted(report)}; {len(report.characters)} characters: {fitted} cloths fitted, "
+                f"{len(hows) - fitted} reused{skipped}")
+
+    def _say_done(self, report: RunReport) -> None:
+        worst_frames_store.remember(bpy.context.scene, report.as_dict())
+        for skipped in report.skipped:
+            self.report({"WARNING"}, f"skipped '{skipped['object']}': {skipped['reason']}")
+        super()._say_done(report)
+
+
 class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operator):
     """Retarget in a headless Blender of its own, the frames shared among the Jobs setting's
     processes, while you go on working; the result plays here when it is done"""
@@ -365,5 +398,5 @@ class CLOTHRETARGET_OT_clear(bpy.types.Operator):
 
 
 CLASSES = (CLOTHRETARGET_OT_bind, CLOTHRETARGET_OT_bake, CLOTHRETARGET_OT_retarget,
-           CLOTHRETARGET_OT_retarget_background,
+           CLOTHRETARGET_OT_retarget_selected, CLOTHRETARGET_OT_retarget_background,
            CLOTHRETARGET_OT_clear, CLOTHRETARGET_OT_fit)

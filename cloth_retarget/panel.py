@@ -6,7 +6,7 @@ import itertools
 
 import bpy
 
-from .blender import binding_store, kernels, mesh_cache, modifier_stack
+from .blender import binding_store, dressing, kernels, mesh_cache, modifier_stack
 from .core.options import ROLE_NAMES, option_specs
 
 
@@ -41,6 +41,8 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
         layout.operator("cloth_retarget.bind", icon="CONSTRAINT")
         layout.operator("cloth_retarget.bake", icon="SHAPEKEY_DATA")
         layout.operator("cloth_retarget.retarget", icon="MOD_CLOTH")
+        layout.operator("cloth_retarget.retarget_selected", icon="COMMUNITY")
+        _draw_selection(layout, context)
         layout.operator("cloth_retarget.retarget_background", icon="CONSOLE")
         layout.operator("cloth_retarget.clear", icon="TRASH")
 
@@ -64,6 +66,28 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
                 status.label(text=modifier_stack.blocking_note(f"'{target.name}'", blocking[0]), icon="ERROR")
             else:
                 status.label(text=f"Playing on '{target.name}'", icon="PLAY")
+
+
+#: Skipped objects the panel names under Retarget to Selected (the rest counted).
+SKIPPED_SHOWN = 3
+
+
+def _draw_selection(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
+    """What Retarget to Selected would take from the selection: the characters, and each object
+    skipped with the reason."""
+    settings = context.scene.cloth_retarget
+    selected = getattr(context, "selected_objects", [])
+    if settings.source_body is None or settings.source_cloth is None or not selected:
+        return
+    resolution = dressing.resolve_selected(context.scene, selected)
+    column = layout.column(align=True)
+    if resolution.characters:
+        names = ", ".join(character.body.name for character in resolution.characters)
+        column.label(text=f"Selected characters: {names}", icon="OUTLINER_OB_ARMATURE")
+    for skipped in resolution.skipped[:SKIPPED_SHOWN]:
+        column.label(text=skipped.line, icon="ERROR")
+    if len(resolution.skipped) > SKIPPED_SHOWN:
+        column.label(text=f"... and {len(resolution.skipped) - SKIPPED_SHOWN} more skipped", icon="ERROR")
 
 
 class CLOTHRETARGET_PT_options(_Sidebar, bpy.types.Panel):
