@@ -23,6 +23,7 @@ import json
 import os
 import signal
 import sys
+from dataclasses import replace
 from enum import Enum
 from typing import Callable
 
@@ -100,6 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "[PIN_GROUP] each (instead of --source-cloth and --target-cloth)")
     parser.add_argument("--bake-body-oriented", action="store_true",
                         help="also bake the body-oriented shape-key caches (for --save)")
+    parser.add_argument("--target-collection", metavar="COLLECTION",
+                        help="every character in this collection (and the ones in it) a target: each body, or "
+                        "the mesh its armature deforms; a target cloth fitted to each that has none")
     parser.add_argument("--fit", action="store_true",
                         help="make each target cloth first: a new object named by --target-cloth, fitted from "
                              "the source cloth and both bodies at the rest frame")
@@ -139,9 +143,11 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
         if getattr(args, name) is None and name not in given:
             raise RetargetError(f"{flag} is required (or in the --job file)")
     targets, garments = given["targets"], given.get("garments", ((None, ""),))
+    collection = args.target_collection or given.get("target_collection", "")
     if args.garment:
         if args.source_cloth or args.target_cloth or len(args.target_body or []) != 1:
-            raise RetargetError("--garment dresses one --target-body, without --source-cloth and --target-cloth")
+            raise RetargetError("--garment dresses one --target-body, without --source-cloth and --target-cloth "
+                                "(an outfit on --target-collection: its garments in a --job file)")
         if any(len(garment) not in (2, 3) for garment in args.garment):
             raise RetargetError("--garment takes SOURCE_CLOTH TARGET_CLOTH [PIN_GROUP]")
         garments = tuple((garment[0], garment[2] if len(garment) == 3 else "") for garment in args.garment)
@@ -152,7 +158,7 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
             raise RetargetError(f"--target-body and --target-cloth go in pairs: {len(bodies)} bodies, "
                                 f"{len(cloths)} cloths")
         targets = tuple(TargetSpec(body, (cloth,)) for body, cloth in zip(bodies, cloths))
-    if not targets:
+    if not targets and not collection:
         raise RetargetError("--target-body and --target-cloth go in pairs: 0 bodies, 0 cloths")
     if not args.garment and (args.source_cloth is not None or args.pin_group is not None):
         garments = ((args.source_cloth or garments[0][0], args.pin_group or garments[0][1]),)
@@ -164,7 +170,7 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
         rest_frame=args.rest_frame if args.rest_frame is not None else given["rest_frame"],
         output=os.path.abspath(args.output or given["output"]), report=os.path.abspath(args.report or given["report"]),
         options=options, save=os.path.abspath(args.save) if args.save else given.get("save", ""),
-        fit=args.fit or given.get("fit", False),
+        fit=args.fit or given.get("fit", False), target_collection=collection,
     )
 
 
@@ -196,7 +202,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
     args = build_parser().parse_args(argv)
     say.json_lines = args.progress == "json"
     spec = spec_from(args)
-    job, fitted = job_of(bpy.context.scene, spec)
+    built = job_of(bpy.context.scene, spec)
+    job = built.job
     if args.worker:  # one of the processes of a --jobs run: its share of the tasks
         Task(farm.work(job, ChunkFolder(args.worker))).run()
         return 0
@@ -221,21 +228,26 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
             steps = farm.retarget_shared(job, cli_farm.workers_for(job, spec), rebind=True,
                                          bake_caches=args.bake_body_oriented, outputs=outputs)
         report: RunReport = Task(steps).run(say.progress_printer())
+        report = replace(report, characters=list(built.characters), skipped=[skip.as_dict() for skip in built.skipped])
         data = report.as_dict()
         data["blender_version"] = bpy.app.version_string
         data["scene"] = bpy.data.filepath
-        if fitted:
-            data["fit"] = fitted  #: one per target cloth fitted
+        if built.fits:
+            data["fit"] = list(built.fits)  #: one per target cloth fitted
         outputs.write(spec.report, json.dumps(data, indent=2).encode())
         worst_frames_store.remember(job.scene, data)  # for the panel, in --save's file
         if spec.save:  # saved once the PC2 files are in place: the Mesh Cache modifiers read them
             outputs.at_commit(spec.save, lambda blend: bpy.ops.wm.save_as_mainfile(
                 filepath=str(blend), copy=True, relative_remap=True), suffix=".blend")
-    for warning in [*(w for fit in fitted for w in fit["warnings"]), *report.warnings]:
+    for warning in [*(skip.line for skip in built.skipped), *(w for fit in built.fits for w in fit["warnings"]),
+                    *report.warnings]:
         say.warning(warning)
-    for fit in fitted:
+    for fit in built.fits:
         say.line(f"fitted '{fit['object']}' ({fit['vertices']} vertices, {fit['correspondence']}) "
                  f"in {fit['seconds']:.2f} s")
+    for character in built.characters:
+        say.line(f"character '{character['body']}' (from '{character['picked']}'): " + ", ".join(
+            f"'{worn['cloth']}' {worn['how']}" for worn in character["cloths"]))
     for row in report.rows:
         say.line(f"wrote {row.output} ({row.frames[1] - row.frames[0] + 1} frames), "
                  f"penetration {100 * row.quality['penetration_rate']:.4f} %")

@@ -21,6 +21,10 @@ A job file::
     cloth = "Man Skirt"               # or cloths = [...], one per garment
     [target.options]                  # optional, this target's own
     collision_offset = 0.005
+
+``target_collection = "Crowd"`` makes every character in that collection a target as well (the
+[[target]] tables are then optional): each resolved as the panel's Retarget to Selected resolves
+a selection (blender/selection.py), dressed in the cloth it has or one fitted now (dressing.py).
 """
 
 from __future__ import annotations
@@ -32,17 +36,18 @@ from typing import Any
 
 import bpy
 
-from .blender import fitting
+from .blender import dressing, fitting, selection
 from .blender.checks import check_objects
 from .blender.errors import RetargetError
 from .blender.jobs import Garment, Job, Target, crowd_output
+from .blender.stages import Task
 from .core.options import OptionError, as_plain, option_specs, options_from
 
 #: The command's name (``blender -c cloth_retarget``).
 PROG = "cloth_retarget"
 #: The keys a job file may have, at the top and in a [[target]] or a [[garment]].
 TOP_KEYS = {"source_body", "source_cloth", "pin_group", "garment", "frames", "rest_frame", "output", "report", "save",
-            "fit", "options", "target"}
+            "fit", "options", "target", "target_collection"}
 TARGET_KEYS = {"body", "cloth", "cloths", "output", "outputs", "options"}
 GARMENT_KEYS = {"cloth", "pin_group"}
 
@@ -69,6 +74,19 @@ class JobSpec:
     options: dict[str, Any] = field(default_factory=dict)
     save: str = ""
     fit: bool = False
+    target_collection: str = ""  #: every character in it a target too ("": none)
+
+
+@dataclass(frozen=True)
+class BuiltJob:
+    """The job a spec names, and what making it did: each fit (fitting.FitReport.as_dict), and,
+    for a target collection, its characters (dressing.Dressing.as_dict) and the objects skipped
+    (selection.Skipped)."""
+
+    job: Job
+    fits: tuple[dict, ...] = ()
+    characters: tuple[dict, ...] = ()
+    skipped: tuple[selection.Skipped, ...] = ()
 
 
 def read_job_file(path: str) -> dict[str, Any]:
@@ -83,14 +101,16 @@ def read_job_file(path: str) -> dict[str, Any]:
         raise RetargetError(f"--job: cannot read '{path}': {error}") from None
     folder = os.path.dirname(os.path.abspath(path))
     targets = data.get("target", [])
-    if not isinstance(targets, list) or not targets or not all(isinstance(t, dict) for t in targets):
-        raise RetargetError(f"--job: '{path}' has no [[target]] tables")
+    if not isinstance(targets, list) or not all(isinstance(t, dict) for t in targets) or (
+            not targets and "target_collection" not in data):
+        raise RetargetError(f"--job: '{path}' has no [[target]] tables (nor a target_collection)")
     for keys, allowed, where in [(data, TOP_KEYS, "")] + [(t, TARGET_KEYS, "[[target]] ") for t in targets] + [
             (g, GARMENT_KEYS, "[[garment]] ") for g in data.get("garment", [])]:
         unknown = sorted(set(keys) - allowed)
         if unknown:
             raise RetargetError(f"--job: '{path}' has unknown {where}keys: {', '.join(unknown)}")
-    values: dict[str, Any] = {key: data[key] for key in ("source_body", "rest_frame", "fit") if key in data}
+    values: dict[str, Any] = {key: data[key] for key in ("source_body", "rest_frame", "fit", "target_collection")
+                              if key in data}
     values.update({key: os.path.join(folder, data[key]) for key in ("output", "report", "save") if key in data})
     if "frames" in data:
         values["frames"] = tuple(data["frames"])
@@ -116,6 +136,8 @@ def write_job_file(spec: JobSpec, path: str) -> None:
              f"report = {value(spec.report)}", f"fit = {value(spec.fit)}"]
     if spec.save:
         lines.append(f"save = {value(spec.save)}")
+    if spec.target_collection:
+        lines.append(f"target_collection = {value(spec.target_collection)}")
     lines += ["[options]", *(f"{name} = {value(setting)}" for name, setting in spec.options.items())]
     for cloth, pin_group in spec.garments:
         lines += ["[[garment]]", f"cloth = {value(cloth)}", f"pin_group = {value(pin_group)}"]
@@ -149,10 +171,11 @@ def _object(flag: str, name: str | None, role: str) -> bpy.types.Object:
     return obj
 
 
-def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
-    """The job ``spec`` names in ``scene``, each target cloth made first where ``spec.fit`` says
-    (every process of a shared run fits alike: the same result); the scene's settings made the
-    job's (saved with --save; its first cell's); and what each fit did (for the report)."""
+def job_of(scene: bpy.types.Scene, spec: JobSpec) -> BuiltJob:
+    """The job ``spec`` names in ``scene``, each target cloth made first where ``spec.fit`` says,
+    and the characters of its target collection after its targets, each dressed in the cloth it
+    has or one fitted now (every process of a shared run resolves and fits alike: the same
+    result); the scene's settings made the job's (saved with --save; its first cell's)."""
     flags = {option.name: option.flag for option in option_specs()}
     try:
         bind_options, options, run_options = options_from(spec.options, who=flags)
@@ -175,7 +198,7 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
                     scene, {"source_body": source_body, "source_cloth": garment.cloth, "target_body": body},
                     spec.rest_frame, cloth, garment.pin_group, bind_options)
                 fits.append(report.as_dict())
-    several = len(spec.targets) * len(spec.garments) > 1
+    several = len(spec.targets) * len(spec.garments) > 1 or bool(spec.target_collection)
     if several and not os.path.isdir(spec.output):
         raise RetargetError(f"--output: a crowd's output is a folder (an outfit's too), and '{spec.output}' is none")
     targets = []
@@ -186,8 +209,33 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
         targets.append(Target(_object("--target-body", target.body, "target_body"), cloths, outputs, target_options))
     job = Job(scene, source_body, garments, tuple(targets), spec.frames[0], spec.frames[1], spec.rest_frame,
               bind_options, run_options)
-    _settle_settings(scene, job)
-    return job, fits
+    built = BuiltJob(job, tuple(fits))
+    if spec.target_collection:
+        built = _with_collection(built, spec.target_collection, spec.output, options)
+    _settle_settings(scene, built.job)
+    return built
+
+
+def _with_collection(built: BuiltJob, name: str, folder: str, options) -> BuiltJob:
+    """``built`` with a target for each character of the collection ``name`` that is not one of
+    its targets already, dressed (dressing.py: the cloth it has, or one fitted now)."""
+    job = built.job
+    try:
+        objects = selection.in_collection(job.scene, name)
+    except RetargetError as error:
+        raise RetargetError(f"--target-collection: {error}") from None
+    listed = dressing.listed_cloths(job.scene)
+    listed.update({(target.body, garment.cloth): cloth for target in job.targets
+                   for garment, cloth in zip(job.garments, target.cloths)})
+    resolution = selection.resolve(objects, job.scene, dressing.source_of(job, listed))
+    bodies = {target.body for target in job.targets}
+    characters = [character for character in resolution.characters if character.body not in bodies]
+    dressings, unnamed = dressing.plan(job.scene, job.garments, characters, listed)
+    skipped = tuple(sorted(resolution.skipped + unnamed, key=lambda skip: skip.name))
+    if not dressings and not job.targets:
+        raise RetargetError(f"--target-collection: {dressing.nothing_to_retarget(skipped, f'in collection {name!r}')}")
+    job, dressed, fits = Task(dressing.dress(job, dressings, folder, options)).run()
+    return BuiltJob(job, built.fits + tuple(fits), tuple(d.as_dict() for d in dressed), skipped)
 
 
 def _settle_settings(scene: bpy.types.Scene, job: Job) -> None:
