@@ -5,7 +5,6 @@ or dragged in its stack (acting on its result, or named in the panel); an Alembi
 simulation; a decimated body."""
 
 from pathlib import Path
-from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -14,7 +13,7 @@ import pytest
 import user_scenes
 from brute_force import fan_triangles, inside_rate
 from cloth_retarget.core.pc2 import read_pc2
-from user_scenes import ADA, BO, FRAMES, Placement, character, flags, played_world, run_here
+from user_scenes import ADA, BO, FRAMES, Placement, character, flags, panel_texts, played_world, run_here
 
 BO_SKIRT = [("Bo", "Bo Skirt")]
 
@@ -129,27 +128,6 @@ def test_a_modifier_added_after_a_retarget_acts_on_the_retargeted_cloth(dance, t
     cloth = bpy.data.objects["Bo Skirt"]
     add(cloth, kind)
     assert_acts_on_the_pc2(cloth, kind, tmp_path / "skirt.pc2")
-
-
-class Layout:
-    """A panel's layout that keeps the texts it is asked to show (and ignores the rest)."""
-
-    def __init__(self):
-        self.texts: list[str] = []
-
-    def label(self, text: str = "", **_) -> None:
-        self.texts.append(text)
-
-    def __getattr__(self, name: str):
-        return lambda *args, **kwargs: self  # column(), prop(), operator(), ...
-
-
-def panel_texts() -> list[str]:
-    from cloth_retarget.panel import CLOTHRETARGET_PT_main
-
-    layout = Layout()
-    CLOTHRETARGET_PT_main.draw(SimpleNamespace(layout=layout), bpy.context)
-    return layout.texts
 
 
 def retarget_with_the_smoothing_moved(dance: Path, folder: Path, place: int) -> bpy.types.Object:

@@ -19,6 +19,7 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -128,12 +129,13 @@ def skirt(name: str, figure: Figure, outside: float = 0.0, scale: float = 1.0) -
 def character(name: str, figure: Figure, placement: Placement = HOME,
               garments: dict[str, float] | None = None, frames: tuple[int, int] = FRAMES) -> Character:
     """A skinned capsule ``name`` dancing over ``frames``, dressed in ``garments`` (name: how
-    far outside the skirt; "<name> <garment>" objects), placed as ``placement`` says."""
+    far outside the skirt; "<name> <garment>" objects; by default a skirt, ``{}`` for none),
+    placed as ``placement`` says."""
     scale = 100.0 if placement.how == "fbx" else 1.0
     body = capsule(name, figure.radius * scale, figure.height * scale, figure.segments, figure.rings)
     armature = rig(body, figure.height * scale, frames=frames)
     cloths = {garment: skirt(f"{name} {garment}", figure, outside, scale)
-              for garment, outside in (garments or {"Skirt": 0.0}).items()}
+              for garment, outside in ({"Skirt": 0.0} if garments is None else garments).items()}
     for cloth in cloths.values():  # skinned to the hips, so that a simulation's pins follow them
         cloth.vertex_groups.new(name="hips").add(list(range(len(cloth.data.vertices))), 1.0, "REPLACE")
         cloth.modifiers.new("Armature", "ARMATURE").object = armature
@@ -288,3 +290,25 @@ def played_world(pc2: Path, cloth: bpy.types.Object) -> np.ndarray:
     placed in the open scene."""
     samples, _, _ = read_pc2(pc2)
     return transformed(samples.astype(np.float64), np.array(cloth.matrix_world))
+
+
+class Layout:
+    """A panel's layout that keeps the texts it is asked to show (and ignores the rest)."""
+
+    def __init__(self):
+        self.texts: list[str] = []
+
+    def label(self, text: str = "", **_) -> None:
+        self.texts.append(text)
+
+    def __getattr__(self, name: str):
+        return lambda *args, **kwargs: self  # column(), prop(), operator(), ...
+
+
+def panel_texts() -> list[str]:
+    """The texts the add-on's main panel shows now."""
+    from cloth_retarget.panel import CLOTHRETARGET_PT_main
+
+    layout = Layout()
+    CLOTHRETARGET_PT_main.draw(SimpleNamespace(layout=layout), bpy.context)
+    return layout.texts
