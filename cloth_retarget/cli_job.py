@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import bpy
@@ -229,9 +229,8 @@ def _with_collection(built: BuiltJob, name: str, folder: str, options) -> BuiltJ
                    for garment, cloth in zip(job.garments, target.cloths)})
     resolution = selection.resolve(objects, job.scene, dressing.source_of(job, listed))
     bodies = {target.body for target in job.targets}
-    characters = [character for character in resolution.characters if character.body not in bodies]
-    dressings, unnamed = dressing.plan(job.scene, job.garments, characters, listed)
-    skipped = tuple(sorted(resolution.skipped + unnamed, key=lambda skip: skip.name))
+    resolution = replace(resolution, characters=tuple(c for c in resolution.characters if c.body not in bodies))
+    dressings, skipped = dressing.plan(job.scene, job.garments, resolution, listed)
     if not dressings and not job.targets:
         raise RetargetError(f"--target-collection: {dressing.nothing_to_retarget(skipped, f'in collection {name!r}')}")
     job, dressed, fits = Task(dressing.dress(job, dressings, folder, options)).run()

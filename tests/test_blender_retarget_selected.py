@@ -17,7 +17,8 @@ from cloth_retarget.blender.mesh_io import local_positions
 from cloth_retarget.blender.selection import Character, Skipped
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.pc2 import read_pc2
-from user_scenes import ADA, BO, FRAMES, LAYER_GAP, REST_FRAME, Placement, character, panel_texts, run_here
+from user_scenes import (ADA, BO, FRAMES, LAYER_GAP, REST_FRAME, Placement, character, panel_texts, run_here,
+                         run_process)
 
 #: The undressed characters (placed in a row) and the one dressed in its own skirt.
 UNDRESSED, DRESSED = ("Bo", "Cy", "Ev"), "Di"
@@ -220,6 +221,20 @@ def test_the_crowd_run_gives_each_target_bit_for_bit_what_it_gets_alone(dance, t
         assert (alone / f"{cloth}.pc2").read_bytes() == Path(row.output).read_bytes(), cloth
 
 
+def test_clicked_again_it_reuses_its_fits_and_skips_no_cloth_it_retargets(dance, tmp_path):
+    open_and_configure(dance, tmp_path)
+    select("Bo", "Cy rig", "Lamp")
+    first = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
+    written = [Path(row.output).read_bytes() for row in first.rows]
+    select("Bo", "Cy rig", "Lamp", "Ada Skirt on Bo", "Ada Skirt on Cy")  # a box around them takes their cloths
+
+    again = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
+
+    assert [worn["how"] for character in again.characters for worn in character["cloths"]] == ["fitted before"] * 2
+    assert again.skipped == first.skipped == [{"object": "Lamp", "reason": "it is a light, not a body mesh or an armature"}]
+    assert [Path(row.output).read_bytes() for row in again.rows] == written
+
+
 def test_an_outfit_fits_each_garment_on_each_character(outfit, tmp_path):
     open_and_configure(outfit, tmp_path, ("Skirt", "Overskirt"))
     select("Bo", "Cy rig")
@@ -286,6 +301,32 @@ def test_the_command_with_a_target_collection_gives_what_the_button_gives(dance,
     assert [fit["object"] for fit in run.report["fit"]] == ["Ada Skirt on Bo", "Ada Skirt on Cy"]
     for name in ("Ada Skirt on Bo", "Ada Skirt on Cy"):
         assert (typed / f"{name}.pc2").read_bytes() == (clicked / f"{name}.pc2").read_bytes(), name
+
+
+def test_a_job_file_may_name_a_target_collection_instead_of_targets(dance, tmp_path):
+    job = tmp_path / "crowd.toml"
+    job.write_text('source_body = "Ada"\nsource_cloth = "Ada Skirt"\npin_group = "pin"\ntarget_collection = "Crowd"\n'
+                   f'frames = [{FRAMES[0]}, {FRAMES[1]}]\nrest_frame = {REST_FRAME}\noutput = "."\n'
+                   'report = "report.json"\n')
+    run = run_here(dance, ["--job", str(job), "--report", str(tmp_path / "report.json")])
+    assert run.code == 0, run.lines
+    assert [row["objects"]["target_cloth"] for row in run.report["rows"]] == ["Ada Skirt on Bo", "Ada Skirt on Cy"]
+    assert [path.name for path in sorted(tmp_path.glob("*.pc2"))] == ["Ada Skirt on Bo.pc2", "Ada Skirt on Cy.pc2"]
+
+
+def test_a_target_collection_shared_among_processes_gives_the_bits_of_one(dance, tmp_path):
+    """Each process of a --jobs run reads the collection from the job file and dresses alike."""
+    folders = {jobs: tmp_path / f"jobs{jobs}" for jobs in (1, 2)}
+    for jobs, folder in folders.items():
+        folder.mkdir()
+        run = run_process(dance, ["--source-body", "Ada", "--source-cloth", "Ada Skirt", "--pin-group", "pin",
+                                  "--target-collection", "Crowd", "--frames", *map(str, FRAMES), "--rest-frame",
+                                  str(REST_FRAME), "--output", str(folder), "--report", str(folder / "report.json"),
+                                  "--jobs", str(jobs)])
+        assert run.code == 0, run.lines
+        assert run.report["processes"] == jobs
+    for name in ("Ada Skirt on Bo", "Ada Skirt on Cy"):
+        assert (folders[2] / f"{name}.pc2").read_bytes() == (folders[1] / f"{name}.pc2").read_bytes(), name
 
 
 @pytest.mark.parametrize("collection, line", [

@@ -88,12 +88,14 @@ def source_of(job: Job, listed: Listed) -> Source:
                   frozenset(given | set(listed.values())))
 
 
-def plan(scene: bpy.types.Scene, garments: tuple[Garment, ...], characters: Iterable[Character], listed: Listed
+def plan(scene: bpy.types.Scene, garments: tuple[Garment, ...], resolution: Resolution, listed: Listed
          ) -> tuple[tuple[Dressing, ...], tuple[Skipped, ...]]:
     """Each character's cloth of each garment as the module's notes say (the fits still to
-    make), and the characters skipped because another object has their fit's name."""
+    make), and the objects skipped: those ``resolution`` skips but for the cloths the characters
+    wear in the run (a fitted cloth in a collection, say), and the characters whose fit's name
+    another object has, in name order."""
     dressings, skipped = [], []
-    for character in characters:
+    for character in resolution.characters:
         worn = []
         for garment in garments:
             cloth, how = listed.get((character.body, garment.cloth)), LISTED
@@ -110,7 +112,9 @@ def plan(scene: bpy.types.Scene, garments: tuple[Garment, ...], characters: Iter
             worn.append(Worn(name, FITTED))
         else:
             dressings.append(Dressing(character, tuple(worn)))
-    return tuple(dressings), tuple(skipped)
+    worn = {item.name for dressing in dressings for item in dressing.worn}
+    skipped += [skip for skip in resolution.skipped if skip.name not in worn]
+    return tuple(dressings), tuple(sorted(skipped, key=lambda skip: skip.name))
 
 
 def remove_fitted(dressings: Iterable[Dressing]) -> None:
@@ -174,8 +178,7 @@ def retarget_selected(scene: bpy.types.Scene, objects: Iterable[bpy.types.Object
     check_writable(crowd_output(folder, base.garments[0].cloth), "output")
     listed = listed_cloths(scene)
     resolution = resolve(objects, scene, source_of(base, listed))
-    dressings, unnamed = plan(scene, base.garments, resolution.characters, listed)
-    skipped = tuple(sorted(resolution.skipped + unnamed, key=lambda skip: skip.name))
+    dressings, skipped = plan(scene, base.garments, resolution, listed)
     if not dressings:
         raise RetargetError(nothing_to_retarget(skipped))
     job, dressed, _ = yield from dress(base, dressings, folder, options_from_scene(scene)[1])
