@@ -366,6 +366,107 @@ def op_preview_done() -> dict:
     return {}
 
 
+def _window_point(main, view, world) -> list[int] | None:
+    """Where the world point ``world`` is in the window (pixels, top-left origin), or None."""
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+
+    point = location_3d_to_region_2d(main, view, mathutils.Vector(world))
+    if point is None:
+        return None
+    return [int(round(main.x + point.x)), int(round(_window().height - (main.y + point.y)))]
+
+
+def op_frame_characters(names: list[str]) -> dict:
+    """A front orthographic view of the objects ``names`` (to click), nothing selected: they
+    stand in a row along x, framed in the half of the viewport left of the sidebar."""
+    window, area, ui, main = _view3d()
+    view = area.spaces.active.region_3d
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(False)
+    corners = np.array([obj.matrix_world @ mathutils.Vector(corner) for name in names
+                        for obj in [bpy.data.objects[name]] for corner in obj.bound_box])
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    view.view_perspective = "ORTHO"
+    view.view_rotation = mathutils.Euler((np.pi / 2, 0.0, 0.0)).to_quaternion()  # looking along +y
+    view.view_location = mathutils.Vector((low + high) / 2)
+    view.view_distance = 1.6 * float(max(high[0] - low[0], high[2] - low[2]))
+    bpy.context.scene.frame_set(1)
+    area.tag_redraw()
+    return {"region": _rect(window, main), "ui": _rect(window, ui)}
+
+
+def op_character_points(names: list[str]) -> dict:
+    """Where to click each of ``names`` in the view op_frame_characters made (once drawn): a body
+    at its chest, an armature on its upper bone, a fifth of the way from its head (where it is
+    widest; the armature is drawn in front of its body)."""
+    window, area, ui, main = _view3d()
+    view = area.spaces.active.region_3d
+    points = {}
+    for name in names:
+        obj = bpy.data.objects[name]
+        if obj.type == "ARMATURE":
+            bone = obj.pose.bones["chest"]
+            local = bone.head + 0.2 * (bone.tail - bone.head)
+        else:
+            box = np.array(obj.bound_box)
+            low, high = box.min(axis=0), box.max(axis=0)
+            local = mathutils.Vector(((low[0] + high[0]) / 2, (low[1] + high[1]) / 2, low[2] + 0.7 * (high[2] - low[2])))
+        points[name] = _window_point(main, view, obj.matrix_world @ local)
+    return {"points": points, "region": _rect(window, main), "ui": _rect(window, ui)}
+
+
+def _mesh_cache(obj):
+    modifier = obj.modifiers.get(MODIFIER)
+    return modifier if modifier is not None and modifier.type == "MESH_CACHE" else None
+
+
+def _samples(path: str) -> tuple[np.ndarray, float]:
+    data = open(path, "rb").read()
+    points, start, count = (np.frombuffer(data[16:20], "<i4")[0], np.frombuffer(data[20:24], "<f4")[0],
+                            np.frombuffer(data[28:32], "<i4")[0])
+    return np.frombuffer(data, "<f4", offset=32, count=count * points * 3).reshape(count, points, 3), float(start)
+
+
+def op_verify_selected(save_as: str) -> dict:
+    """After the Retarget to Selected click: each cloth that plays our Mesh Cache, fitted or not,
+    its PC2, and how its evaluated vertices compare with the PC2's and move over frames; the
+    session saved (a copy) to ``save_as`` for the headless playback check."""
+    scene = bpy.context.scene
+    cloths = {}
+    for obj in sorted((o for o in bpy.data.objects if _mesh_cache(o) is not None), key=lambda o: o.name):
+        path = os.path.abspath(bpy.path.abspath(_mesh_cache(obj).filepath))
+        entry = {"pc2": path, "exists": os.path.isfile(path), "fitted": "cloth_retarget_fitted" in obj.keys(),
+                 "parent": obj.parent.name if obj.parent else None}
+        if entry["exists"]:
+            samples, start = _samples(path)
+            errors, played = {}, {}
+            for frame in (1, AFTER_FRAME, scene.frame_end):
+                scene.frame_set(frame)
+                depsgraph = bpy.context.evaluated_depsgraph_get()
+                mesh = obj.evaluated_get(depsgraph).to_mesh()
+                co = np.empty(len(mesh.vertices) * 3, np.float32)
+                mesh.vertices.foreach_get("co", co)
+                obj.evaluated_get(depsgraph).to_mesh_clear()
+                played[frame] = co.reshape(-1, 3)
+                errors[frame] = float(np.abs(played[frame] - samples[int(frame - start)]).max())
+            entry.update(playback_error=errors, samples=len(samples),
+                         moved=float(np.abs(played[scene.frame_end] - played[1]).max()))
+        cloths[obj.name] = entry
+    scene.frame_set(AFTER_FRAME)
+    bpy.ops.wm.save_as_mainfile(filepath=save_as, copy=True)
+    return {"cloths": cloths, "last_operator": _last_operator(), "selected": _selected()}
+
+
+def op_leftovers() -> dict:
+    """What of a Retarget to Selected the session holds: fitted objects, our Mesh Caches."""
+    return {"fitted": sorted(o.name for o in bpy.data.objects if "cloth_retarget_fitted" in o.keys()),
+            "playing": sorted(o.name for o in bpy.data.objects if _mesh_cache(o) is not None)}
+
+
+def _selected() -> list[str]:
+    return sorted(obj.name for obj in bpy.context.view_layer.objects if obj.select_get())
+
+
 def _last_operator():
     operators = bpy.context.window_manager.operators
     return operators[-1].bl_idname if len(operators) else None
@@ -374,7 +475,8 @@ def _last_operator():
 OPS = {"setup": op_setup, "geometry": op_geometry, "verify": op_verify, "targets": op_targets,
        "long_run": op_long_run, "inspect": op_inspect, "widgets": op_widgets, "preview_view": op_preview_view,
        "timeline": op_timeline, "preview_info": op_preview_info, "preview_inspect": op_preview_inspect,
-       "preview_done": op_preview_done}
+       "preview_done": op_preview_done, "frame_characters": op_frame_characters,
+       "character_points": op_character_points, "verify_selected": op_verify_selected, "leftovers": op_leftovers}
 
 
 def tick():
@@ -389,6 +491,7 @@ def tick():
         state["frame"] = bpy.context.scene.frame_current
         state["scenes"] = len(bpy.data.scenes)
         state["retarget_enabled"] = bpy.ops.cloth_retarget.retarget.poll()
+        state["selected"] = _selected()
         shown = _preview().active()
         state["preview"] = None if shown is None else {"frame": shown.frame, "problem": shown.problem,
                                                        "measure": _settings().preview_measure,

@@ -41,7 +41,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCENE, OUT = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
-AGENT_DIR = os.path.join(OUT, "gui")
+AGENT_DIR = ""  #: the agent's folder, OUT_DIR/<name> (main)
 CATEGORY = "Cloth Retarget"
 RETARGET = "cloth_retarget.retarget"
 PREVIEW = "cloth_retarget.preview"
@@ -203,12 +203,15 @@ def locate(ui: dict, setup: dict, widgets: list[dict], what: str) -> tuple[list[
                   f"draw {len(widgets)} widgets {widgets}: {boxes} (the screen: widgets_not_found.png)")
 
 
-def main() -> None:
-    global SCREEN, BLENDER
+def main(drive, name: str = "gui") -> None:
+    """Start Blender on SCENE with the agent in OUT_DIR/NAME, run ``drive`` against it, and write
+    OUT_DIR/NAME.log (Blender's output) and OUT_DIR/NAME_result.json; exit 0 only if it passed."""
+    global SCREEN, BLENDER, AGENT_DIR
+    AGENT_DIR = os.path.join(OUT, name)
     os.makedirs(AGENT_DIR, exist_ok=True)
     SCREEN = tuple(int(v) for v in run("xdotool", "getdisplaygeometry").split())
     log(f"display {os.environ.get('DISPLAY')} {SCREEN[0]}x{SCREEN[1]}, HOME={os.environ.get('HOME')}")
-    gui_log = open(os.path.join(OUT, "gui.log"), "w")
+    gui_log = open(os.path.join(OUT, f"{name}.log"), "w")
     BLENDER = subprocess.Popen(
         [os.environ.get("E2E_BLENDER_EXE", "blender"), SCENE,
          "--python", os.path.join(HERE, "gui_agent.py"), "--", AGENT_DIR],
@@ -234,7 +237,7 @@ def main() -> None:
                 BLENDER.wait()
         gui_log.close()
         timings["total"] = round(time.monotonic() - T0, 2)
-        with open(os.path.join(OUT, "gui_result.json"), "w") as file:
+        with open(os.path.join(OUT, f"{name}_result.json"), "w") as file:
             json.dump(result, file, indent=1)
     sys.exit(0 if result["ok"] else 1)
 
@@ -245,7 +248,10 @@ def mark(name: str, since: float) -> float:
     return now
 
 
-def drive() -> None:
+def open_tab() -> tuple[dict, dict, tuple[int, int]]:
+    """Wait for Blender's first draw, wake it with a click, show the sidebar and make "Cloth
+    Retarget" its tab with ctrl+Tab: the agent's setup, the sidebar's box (screen pixels) and a
+    place to park the pointer over the viewport, away from every button."""
     t = time.monotonic()
     try:
         window = subprocess.run(["xdotool", "search", "--sync", "--onlyvisible", "--name", "Blender"],
@@ -256,7 +262,7 @@ def drive() -> None:
     wx, wy = (int(line.split("=")[1]) for line in geometry.splitlines() if line[:2] in ("X=", "Y="))
     wait_for("the agent's first tick", lambda s: "t" in s, 60)
     wait_stable("first draw", timeout=90)
-    t = mark("start_to_first_draw", t)
+    mark("start_to_first_draw", t)
     log(f"Blender window {window} at {wx},{wy}; first full draw")
 
     # Blender ignores key presses until a first click, which it swallows: click the status bar.
@@ -290,6 +296,13 @@ def drive() -> None:
     result["tabs_seen"] = seen
     log(f"sidebar tabs seen with ctrl+Tab: {seen}")
     xdo("mousemove", str(park[0]), str(park[1]))  # not hovering any button
+    mark("show_tab", t)
+    return setup, ui, park
+
+
+def drive() -> None:
+    setup, ui, park = open_tab()
+    t = time.monotonic()
     located, panel = locate(ui, setup, setup["widgets"], "Cloth Retarget tab")
     save_png(panel, os.path.join(OUT, "panel.png"))
     t = mark("show_panel", t)
@@ -633,4 +646,4 @@ def save_and_undo_during_a_run(x: int, y: int, park: tuple[int, int]) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(drive)

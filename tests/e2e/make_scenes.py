@@ -5,6 +5,10 @@
 - OUT_DIR/long.blend: the captured skirt scene over 400 frames (a run long enough to stop).
 - OUT_DIR/gui.blend: the same scene with the add-on registered and its settings configured
   (output OUT_DIR/gui.pc2), so the panel's Retarget button works as it is.
+- OUT_DIR/selected.blend: tests/user_scenes.py's Ada dancing in her simulated skirt (the source,
+  picked in the settings, output OUT_DIR/selected/) and three characters in a row beside her for
+  Retarget to Selected: Bo and Cy undressed (Cy's armature drawn in front, to be clicked), Di in
+  her own skirt, listed under More Targets.
 """
 
 import os
@@ -18,6 +22,33 @@ import bpy  # noqa: E402
 
 import blender_scene  # noqa: E402
 import cloth_retarget  # noqa: E402
+import user_scenes  # noqa: E402
+from user_scenes import ADA, BO, Placement, character  # noqa: E402
+
+#: Retarget to Selected's characters, and the objects clicked to select them.
+SELECTED = ("Bo", "Cy", "Di")
+CLICKED = ("Bo", "Cy rig", "Di")
+
+
+def selected_scene(out: str) -> None:
+    """OUT_DIR/selected.blend (see the module's notes); the add-on is registered."""
+    user_scenes.empty_scene()
+    ada = character("Ada", ADA)
+    user_scenes.simulate(ada)
+    for index, name in enumerate(SELECTED):
+        character(name, BO, Placement(20 * index, (1.2 * (index + 1), 0.0)), garments=None if name == "Di" else {})
+    bpy.data.objects["Cy rig"].show_in_front = True
+    settings = bpy.context.scene.cloth_retarget
+    settings.source_body, settings.source_cloth, settings.pin_group = ada.body, ada.cloth, "pin"
+    settings.frame_start, settings.frame_end = user_scenes.FRAMES
+    settings.rest_frame = user_scenes.REST_FRAME
+    os.makedirs(os.path.join(out, "selected"), exist_ok=True)
+    settings.output_path = os.path.join(out, "selected", "skirt.pc2")
+    listed = settings.more_targets.add()
+    listed.body, listed.cloth = bpy.data.objects["Di"], bpy.data.objects["Di Skirt"]
+    for obj in bpy.context.scene.objects:
+        obj.select_set(False)
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "selected.blend"))
 
 
 def main(out: str) -> None:
@@ -37,9 +68,11 @@ def main(out: str) -> None:
         objects = blender_scene.build(simulated=True)
         blender_scene.configure(objects, os.path.join(out, "gui.pc2"))
         bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "gui.blend"))
+        selected_scene(out)
     finally:
         cloth_retarget.unregister()
-    print(f"make_scenes: wrote {out}/scene.blend, long.blend and gui.blend with bpy {bpy.app.version_string}")
+    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend and selected.blend with bpy "
+          f"{bpy.app.version_string}")
 
 
 if __name__ == "__main__":

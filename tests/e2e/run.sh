@@ -13,13 +13,17 @@
 #      clicked (the frame changes), off by a click and by ctrl+z (the session as before); ctrl+s
 #      during a long run saves the user's scene (checked headless) and the run goes on; ctrl+z
 #      during a run cancels it, leaving nothing
+#   4b. GUI: three characters selected by real clicks (two bodies, an armature), Retarget to
+#      Selected clicked: two fitted, one reusing its own cloth, each playing its PC2 (in the GUI
+#      and headless from the saved copy); ctrl+z takes the run away
 #
 #   PYTHON=/abs/python-with-bpy-5.0.1 tests/e2e/run.sh        (make e2e sets PYTHON)
 #
 # Outputs in out/e2e/ (cleaned first): logs/, build/*.zip, home/ (the isolated HOME), scene.blend,
 # skirt.pc2, report.json, result.blend, gui.blend, gui.pc2, panel.png, panel_click.png, after.png,
 # progress.png (best effort), preview_frame{3,7,11}.png, preview_{scale,stretch,push,worst_frame}.png,
-# preview_readme.png (the README's picture), gui_result.json.
+# preview_readme.png (the README's picture), gui_result.json; selected.blend, selected/*.pc2,
+# selected_result.blend, selected_{panel,after,progress}.png, gui_selected_result.json.
 # Exit 0 only if every check passed; otherwise "e2e: FAIL: ..." and exit 1.
 #
 # Environment:
@@ -444,3 +448,38 @@ print(f"e2e: ok: Live Preview clicked on; timeline clicks to frames {', '.join(m
 EOF
 ok "screenshots: $OUT/panel.png, $OUT/panel_click.png (the button found), $OUT/after.png, $OUT/preview_*.png$(
     [[ -f "$OUT/progress.png" ]] && printf ', %s (status bar while running)' "$OUT/progress.png")"
+
+# --------------------------------------------------------------------------------------------
+step "4b. GUI: three characters selected by clicks, Retarget to Selected clicked, each cloth plays"
+rc=0
+HOME="$E2E_HOME" "$CHROOT_RUN" env LIBGL_ALWAYS_SOFTWARE=1 \
+    xvfb-run -a -s '-screen 0 1280x1200x24 -nolisten tcp' \
+    python3 "$E2E/gui_selected.py" "$OUT/selected.blend" "$OUT" 2>&1 | tee "$LOGS/gui-selected-driver.log" || rc=$?
+[[ -f "$OUT/gui_selected.log" ]] && cp "$OUT/gui_selected.log" "$LOGS/gui-selected.log"
+[[ $rc -eq 0 ]] || { [[ -f "$LOGS/gui-selected.log" ]] && show_log gui-selected
+    die "the Retarget to Selected GUI run failed (exit $rc; $OUT/failure.png shows the screen)"; }
+assert_clean gui-selected
+assert_clean gui-selected-driver
+for cloth in "Ada Skirt on Bo" "Ada Skirt on Cy" "Di Skirt"; do
+    log_name="selected-playback-${cloth// /-}"
+    run_logged "$log_name" blender_home -b "$OUT/selected_result.blend" --python-exit-code 1 \
+        --python "$E2E/check_playback.py" -- "$cloth" "$OUT/selected/$cloth.pc2" 1 2 8 16 \
+        || { show_log "$log_name"; die "selected_result.blend: '$cloth' does not play its PC2 (see above)"; }
+    assert_clean "$log_name"
+    say "$(grep -h 'E2E-PLAYBACK' "$LOGS/$log_name.log")"
+done
+for png in selected_panel.png selected_after.png; do
+    [[ "$(head -c 8 "$OUT/$png" | od -An -tx1 | tr -d ' \n')" == 89504e470d0a1a0a ]] || die "$OUT/$png is not a PNG"
+done
+"$PYTHON" - "$OUT/gui_selected_result.json" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+run, cloths = r["run"], r["verify"]["cloths"]
+print(f"e2e: ok: Bo's body, Cy's armature and Di's body selected by clicks at {r['points']}; Retarget to Selected "
+      f"clicked at {r['click']}, done in {run['seconds']} s (seen running: {run['seen_running']}); "
+      + "; ".join(f"'{name}' ({'fitted' if c['fitted'] else 'its own'}) plays its PC2 within "
+                  f"{max(c['playback_error'].values()):.1e}, moving {100 * c['moved']:.1f} cm" for name, c in cloths.items())
+      + f"; ctrl+z left {r['undone']}")
+PY
+ok "screenshots: $OUT/selected_panel.png, $OUT/selected_after.png$(
+    [[ -f "$OUT/selected_progress.png" ]] && printf ', %s (status bar while running)' "$OUT/selected_progress.png")"
