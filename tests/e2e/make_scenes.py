@@ -8,6 +8,10 @@
 - OUT_DIR/outfit.blend: an outfit, tests/user_scenes.py's: Ada in a skirt and an overskirt
   simulated together, Bo dressed in his; in gui.blend too, as its scene "Outfit", configured
   (the overskirt in the Outfit list; the PC2s in OUT_DIR/outfit_gui/).
+- OUT_DIR/selected.blend: tests/user_scenes.py's Ada dancing in her simulated skirt (the source,
+  picked in the settings, output OUT_DIR/selected/) and three characters in a row beside her for
+  Retarget to Selected: Bo and Cy undressed (Cy's armature drawn in front, to be clicked), Di in
+  her own skirt, listed under More Targets.
 """
 
 import os
@@ -22,6 +26,32 @@ import bpy  # noqa: E402
 import blender_scene  # noqa: E402
 import cloth_retarget  # noqa: E402
 import user_scenes  # noqa: E402
+from user_scenes import ADA, BO, Placement, character  # noqa: E402
+
+#: Retarget to Selected's characters, and the objects clicked to select them.
+SELECTED = ("Bo", "Cy", "Di")
+CLICKED = ("Bo", "Cy rig", "Di")
+
+
+def selected_scene(out: str) -> None:
+    """OUT_DIR/selected.blend (see the module's notes); the add-on is registered."""
+    user_scenes.empty_scene()
+    ada = character("Ada", ADA)
+    user_scenes.simulate(ada)
+    for index, name in enumerate(SELECTED):
+        character(name, BO, Placement(20 * index, (1.2 * (index + 1), 0.0)), garments=None if name == "Di" else {})
+    bpy.data.objects["Cy rig"].show_in_front = True
+    settings = bpy.context.scene.cloth_retarget
+    settings.source_body, settings.source_cloth, settings.pin_group = ada.body, ada.cloth, "pin"
+    settings.frame_start, settings.frame_end = user_scenes.FRAMES
+    settings.rest_frame = user_scenes.REST_FRAME
+    os.makedirs(os.path.join(out, "selected"), exist_ok=True)
+    settings.output_path = os.path.join(out, "selected", "skirt.pc2")
+    listed = settings.more_targets.add()
+    listed.body, listed.cloth = bpy.data.objects["Di"], bpy.data.objects["Di Skirt"]
+    for obj in bpy.context.scene.objects:
+        obj.select_set(False)
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "selected.blend"))
 
 
 def main(out: str) -> None:
@@ -63,9 +93,10 @@ def main(out: str) -> None:
                                                                          objects["Bo Overskirt"], "pin")
         assert bpy.context.scene == main
         bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "gui.blend"))
+        selected_scene(out)
     finally:
         cloth_retarget.unregister()
-    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend and outfit.blend with bpy "
+    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend, outfit.blend and selected.blend with bpy "
           f"{bpy.app.version_string}")
 
 
