@@ -29,7 +29,7 @@ from typing import Callable
 import bpy
 
 from . import cli_farm
-from .blender import farm, worst_frames_store
+from .blender import export, farm, worst_frames_store
 from .blender.checks import check_writable
 from .blender.errors import RetargetError
 from .blender.reports import RunReport
@@ -91,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="PC2 file to write (a folder for a crowd: <target cloth name>.pc2 in it)")
     parser.add_argument("--report", metavar="OUT.json", help="quality and timing report (a row per target cloth)")
     parser.add_argument("--save", metavar="OUT.blend", help="save the scene with the result here")
+    parser.add_argument("--alembic", metavar="OUT.abc", help="also write every target cloth, as it plays the "
+                        "result, over the frames to this Alembic file (one file for all)")
+    parser.add_argument("--usd", metavar="OUT.usd", help="the same to this USD file (.usd, .usda or .usdc)")
     for spec in option_specs():
         _add_option(parser, spec)
     parser.add_argument("--pin-group", metavar="GROUP",
@@ -165,6 +168,8 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
         output=os.path.abspath(args.output or given["output"]), report=os.path.abspath(args.report or given["report"]),
         options=options, save=os.path.abspath(args.save) if args.save else given.get("save", ""),
         fit=args.fit or given.get("fit", False),
+        alembic=os.path.abspath(args.alembic) if args.alembic else given.get("alembic", ""),
+        usd=os.path.abspath(args.usd) if args.usd else given.get("usd", ""),
     )
 
 
@@ -208,6 +213,7 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
     if spec.save:
         check_writable(spec.save, "save")
     if args.plan:
+        export.check(job)  # the join writes them: refused now, not on the farm
         path = os.path.abspath(args.plan)
         tasks = cli_farm.write_plan(job, spec, path, args.bake_body_oriented)
         say.line(f"wrote {tasks} tasks and the join to {path}")
@@ -226,6 +232,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
         data["scene"] = bpy.data.filepath
         if fitted:
             data["fit"] = fitted  #: one per target cloth fitted
+        if job.exports.items():
+            data["exports"] = dict(job.exports.items())
         outputs.write(spec.report, json.dumps(data, indent=2).encode())
         worst_frames_store.remember(job.scene, data)  # for the panel, in --save's file
         if spec.save:  # saved once the PC2 files are in place: the Mesh Cache modifiers read them
@@ -239,6 +247,9 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
     for row in report.rows:
         say.line(f"wrote {row.output} ({row.frames[1] - row.frames[0] + 1} frames), "
                  f"penetration {100 * row.quality['penetration_rate']:.4f} %")
+    for _, path in job.exports.items():
+        say.line(f"wrote {path} ({len(job.cells)} target cloth{'s' if len(job.cells) > 1 else ''}, "
+                 f"{len(job.frames)} frames)")
     say.line(f"done in {report.seconds['total']:.2f} s")
     return 0
 

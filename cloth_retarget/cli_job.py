@@ -14,6 +14,8 @@ A job file::
     rest_frame = 1
     output = "crowd"                  # a folder where the run writes several PC2 files
     report = "crowd.json"             # paths relative to the file
+    alembic = "crowd.abc"             # optional: every target cloth in one Alembic file
+    usd = "crowd.usd"                 # and in one USD file
     [options]                         # any option by name, for every target
     strain_passes = 20
     [[target]]
@@ -35,14 +37,14 @@ import bpy
 from .blender import fitting
 from .blender.checks import check_objects
 from .blender.errors import RetargetError
-from .blender.jobs import Garment, Job, Target, crowd_output
+from .blender.jobs import Exports, Garment, Job, Target, crowd_output
 from .core.options import OptionError, as_plain, option_specs, options_from
 
 #: The command's name (``blender -c cloth_retarget``).
 PROG = "cloth_retarget"
 #: The keys a job file may have, at the top and in a [[target]] or a [[garment]].
 TOP_KEYS = {"source_body", "source_cloth", "pin_group", "garment", "frames", "rest_frame", "output", "report", "save",
-            "fit", "options", "target"}
+            "alembic", "usd", "fit", "options", "target"}
 TARGET_KEYS = {"body", "cloth", "cloths", "output", "outputs", "options"}
 GARMENT_KEYS = {"cloth", "pin_group"}
 
@@ -69,6 +71,8 @@ class JobSpec:
     options: dict[str, Any] = field(default_factory=dict)
     save: str = ""
     fit: bool = False
+    alembic: str = ""  #: the Alembic file of every target cloth ("": none)
+    usd: str = ""  #: the USD file of every target cloth ("": none)
 
 
 def read_job_file(path: str) -> dict[str, Any]:
@@ -91,7 +95,8 @@ def read_job_file(path: str) -> dict[str, Any]:
         if unknown:
             raise RetargetError(f"--job: '{path}' has unknown {where}keys: {', '.join(unknown)}")
     values: dict[str, Any] = {key: data[key] for key in ("source_body", "rest_frame", "fit") if key in data}
-    values.update({key: os.path.join(folder, data[key]) for key in ("output", "report", "save") if key in data})
+    values.update({key: os.path.join(folder, data[key]) for key in ("output", "report", "save", "alembic", "usd")
+                   if key in data})
     if "frames" in data:
         values["frames"] = tuple(data["frames"])
     if "garment" in data:
@@ -114,8 +119,8 @@ def write_job_file(spec: JobSpec, path: str) -> None:
     lines = [f"source_body = {value(spec.source_body)}", f"frames = {value(list(spec.frames))}",
              f"rest_frame = {value(spec.rest_frame)}", f"output = {value(spec.output)}",
              f"report = {value(spec.report)}", f"fit = {value(spec.fit)}"]
-    if spec.save:
-        lines.append(f"save = {value(spec.save)}")
+    lines += [f"{key} = {value(path)}" for key, path in (("save", spec.save), ("alembic", spec.alembic),
+                                                          ("usd", spec.usd)) if path]
     lines += ["[options]", *(f"{name} = {value(setting)}" for name, setting in spec.options.items())]
     for cloth, pin_group in spec.garments:
         lines += ["[[garment]]", f"cloth = {value(cloth)}", f"pin_group = {value(pin_group)}"]
@@ -136,7 +141,8 @@ def spec_of_job(job: Job, report: str) -> JobSpec:
         targets=tuple(TargetSpec(t.body.name, tuple(c.name for c in t.cloths), t.outputs, as_plain(t.options))
                       for t in job.targets),
         frames=(job.frame_start, job.frame_end), rest_frame=job.rest_frame, output=job.targets[0].outputs[0],
-        report=report, options={**as_plain(job.bind_options), **as_plain(job.run_options)})
+        report=report, options={**as_plain(job.bind_options), **as_plain(job.run_options)},
+        alembic=job.exports.alembic, usd=job.exports.usd)
 
 
 def _object(flag: str, name: str | None, role: str) -> bpy.types.Object:
@@ -185,7 +191,7 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
                                           for cloth in cloths)
         targets.append(Target(_object("--target-body", target.body, "target_body"), cloths, outputs, target_options))
     job = Job(scene, source_body, garments, tuple(targets), spec.frames[0], spec.frames[1], spec.rest_frame,
-              bind_options, run_options)
+              bind_options, run_options, Exports(spec.alembic, spec.usd))
     _settle_settings(scene, job)
     return job, fits
 
@@ -203,6 +209,7 @@ def _settle_settings(scene: bpy.types.Scene, job: Job) -> None:
             setattr(settings, name, plain)
     settings.pin_group = job.garments[0].pin_group
     settings.output_path = job.output(first)
+    settings.alembic_path, settings.usd_path = job.exports.alembic, job.exports.usd
     settings.more_garments.clear()
     for garment, cloth in zip(job.garments[1:], job.targets[0].cloths[1:]):
         entry = settings.more_garments.add()

@@ -1,5 +1,5 @@
-"""Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Clear, and Fit
-Target Cloth.
+"""Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget (also in the
+background), Export Alembic / USD, Clear, and Fit Target Cloth.
 
 Bake and Retarget run frame by frame from a timer, with progress in the status bar and Esc to
 stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background mode.
@@ -21,7 +21,7 @@ import time
 
 import bpy
 
-from .blender import bindings, fitting, runs, session, worst_frames_store
+from .blender import bindings, export, fitting, mesh_cache, runs, session, worst_frames_store
 from .blender.checks import check_job
 from .blender.errors import RetargetError, one_line
 from .blender.jobs import job_from_scene
@@ -347,6 +347,37 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
             context.workspace.status_text_set(None)
 
 
+class CLOTHRETARGET_OT_export(bpy.types.Operator):
+    """Write the Alembic and USD files of the result every target cloth plays now, without retargeting again"""
+
+    bl_idname = "cloth_retarget.export"
+    bl_label = "Export Alembic / USD"
+    bl_options = {"REGISTER"}  # writes files only: the scene is as it was (nothing to undo)
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        if run_going_on(cls):
+            return False
+        settings = context.scene.cloth_retarget
+        if not (settings.alembic_path or settings.usd_path):
+            cls.poll_message_set("Set the Alembic or USD file first")
+            return False
+        if settings.target_cloth is None or mesh_cache.find_modifier(settings.target_cloth) is None:
+            cls.poll_message_set("Retarget first: the target cloth plays no result")
+            return False
+        return True
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        try:
+            job = job_from_scene(context.scene)
+            export.export_played(job)
+        except Exception as error:  # noqa: BLE001 - reported to the user, nothing written
+            return report_failure(self, error)
+        self.report({"INFO"}, f"Wrote {' and '.join(path for _, path in job.exports.items())}: "
+                              f"{len(job.cells)} target cloths, frames {job.frame_start}-{job.frame_end}")
+        return {"FINISHED"}
+
+
 class CLOTHRETARGET_OT_clear(bpy.types.Operator):
     """Remove the binding, shape-key caches and Mesh Cache modifier (the PC2 file stays on disk)"""
 
@@ -365,5 +396,5 @@ class CLOTHRETARGET_OT_clear(bpy.types.Operator):
 
 
 CLASSES = (CLOTHRETARGET_OT_bind, CLOTHRETARGET_OT_bake, CLOTHRETARGET_OT_retarget,
-           CLOTHRETARGET_OT_retarget_background,
+           CLOTHRETARGET_OT_retarget_background, CLOTHRETARGET_OT_export,
            CLOTHRETARGET_OT_clear, CLOTHRETARGET_OT_fit)

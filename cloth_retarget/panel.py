@@ -36,12 +36,16 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
         frames.prop(settings, "frame_end", text="End")
         frames.prop(settings, "rest_frame")
 
-        layout.prop(settings, "output_path")
+        files = layout.column(align=True)
+        files.prop(settings, "output_path")
+        files.prop(settings, "alembic_path")  # every target cloth in one file each (blender/export.py)
+        files.prop(settings, "usd_path")
 
         layout.operator("cloth_retarget.bind", icon="CONSTRAINT")
         layout.operator("cloth_retarget.bake", icon="SHAPEKEY_DATA")
         layout.operator("cloth_retarget.retarget", icon="MOD_CLOTH")
         layout.operator("cloth_retarget.retarget_background", icon="CONSOLE")
+        layout.operator("cloth_retarget.export", icon="EXPORT")
         layout.operator("cloth_retarget.clear", icon="TRASH")
 
         bound = binding_store.describe(context.scene)

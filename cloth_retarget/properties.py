@@ -80,6 +80,13 @@ def property_groups() -> tuple[type[bpy.types.PropertyGroup], ...]:
             name="Output", default="//cloth_retarget.pc2", subtype="FILE_PATH",
             description="PC2 file the retargeted cloth is written to (with more targets, each target "
             "cloth's is <its name>.pc2 in this file's folder)"),
+        alembic_path=StringProperty(
+            name="Alembic", default="", subtype="FILE_PATH",
+            description="Alembic file a Retarget also writes: every target cloth as it plays the result, over the "
+            "frames, with its UVs and materials, where it stands (empty: none)"),
+        usd_path=StringProperty(
+            name="USD", default="", subtype="FILE_PATH",
+            description="USD file (.usd, .usda or .usdc) a Retarget also writes, as the Alembic one (empty: none)"),
         more_targets=CollectionProperty(type=target, name="More Targets",
                                         description="More targets wearing the same source cloth: a crowd"),
         active_target=IntProperty(name="Active Target", default=0, min=0),

@@ -31,7 +31,7 @@ from .errors import RetargetError
 from .evaluation import unbaked_simulation_start
 from .jobs import Job
 from .reports import RunReport
-from .runs import Run, compile_kernels, opened, play_results, retarget, written
+from .runs import Run, compile_kernels, opened, play_and_export, retarget, written
 from .stages import Progress, Steps
 
 
@@ -142,35 +142,39 @@ def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_cache
     objects = [obj for _, obj in job_objects(job)]
     if processes < 2 or unbaked_simulation_start(objects) is not None:  # an unbaked one: in order, here
         return (yield from retarget(job, rebind, bake_caches, outputs))
-    with written(outputs) as files, opened(job, "retarget", rebind, writes_output=True) as run:
-        output = Path(job.output(job.cells[0]))
-        folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks", dir=output.parent))
-        running: list[subprocess.Popen] = []
-        try:
-            if bake_caches:
-                run.start_caches()
-            folder.write_plan(plan)
-            run.timings["setup"] = time.perf_counter() - run.started
-            running = [workers.start(folder.path) for _ in range(processes - 1)]
-            garments = len(job.garments)
-            total = sum(len(task.chunk.frames) * len(task.targets) * garments for task in plan.tasks)
-            for _ in compute_tasks(run, folder, plan.tasks, bake_caches):
-                yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)
-            for process in running:
-                process.wait()
-            for _ in compute_tasks(run, folder, folder.unfinished(plan.tasks), bake_caches, claim=False):
-                yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)  # a stopped worker's
-            failure = folder.failure()
-            if failure is not None:
-                raise RetargetError(failure)
-            records = join_tasks(run, folder, files)
-        finally:
-            for process in running:
-                if process.poll() is None:
-                    process.terminate()
+    with written(outputs) as files:
+        with opened(job, "retarget", rebind, writes_output=True) as run:
+            output = Path(job.output(job.cells[0]))
+            folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks",
+                                                  dir=output.parent))
+            running: list[subprocess.Popen] = []
+            try:
+                if bake_caches:
+                    run.start_caches()
+                folder.write_plan(plan)
+                run.timings["setup"] = time.perf_counter() - run.started
+                running = [workers.start(folder.path) for _ in range(processes - 1)]
+                garments = len(job.garments)
+                total = sum(len(task.chunk.frames) * len(task.targets) * garments for task in plan.tasks)
+                for _ in compute_tasks(run, folder, plan.tasks, bake_caches):
+                    yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)
+                for process in running:
                     process.wait()
-            shutil.rmtree(folder.path, ignore_errors=True)
-    return run.finish(records, processes, notes=play_results(job))
+                # a stopped worker's tasks
+                for _ in compute_tasks(run, folder, folder.unfinished(plan.tasks), bake_caches, claim=False):
+                    yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)
+                failure = folder.failure()
+                if failure is not None:
+                    raise RetargetError(failure)
+                records = join_tasks(run, folder, files)
+            finally:
+                for process in running:
+                    if process.poll() is None:
+                        process.terminate()
+                        process.wait()
+                shutil.rmtree(folder.path, ignore_errors=True)
+        notes = play_and_export(job, files)
+    return run.finish(records, processes, notes=notes)
 
 
 def work(job: Job, folder: ChunkFolder, only: Task | None = None) -> Steps[int]:
@@ -209,4 +213,4 @@ def join_run(job: Job, folder: ChunkFolder, outputs: Outputs) -> Steps[RunReport
             run.start_caches()
         records = join_tasks(run, folder, outputs)
         yield Progress("join", 1, 1)
-    return run.finish(records, processes=0, notes=play_results(job))
+    return run.finish(records, processes=0, notes=play_and_export(job, outputs))

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..core.checks import body_warnings, first_non_finite
 from ..core.collision import BodySurface
-from . import drape, session
+from . import drape, export, session
 from .checks import check_job, check_pin_group, pinned_vertices
 from .errors import RetargetError
 from .evaluation import Evaluation
@@ -107,6 +107,8 @@ class Inputs:
 
     def __init__(self, job: Job, writes_output: bool, extra: Iterable[bpy.types.Object] = ()):
         check_job(job, writes_output)
+        if writes_output:
+            export.check(job)
         self.job = job
         self._extra = tuple(extra)
         self.evaluation: Evaluation | None = None

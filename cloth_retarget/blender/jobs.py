@@ -3,7 +3,8 @@
 A job is a source character and the targets that get what it wears: the source body, its
 garments (its cloths, inner to outer, each with its pin group) and, for each target, a body, a
 cloth per garment dressed on it, the PC2 file each cloth's result is written to, and the
-target's options. Each garment on each target is a :class:`Cell`. The panel's four objects are
+target's options; and the Alembic and USD files that also get every target cloth
+(:class:`Exports`). Each garment on each target is a :class:`Cell`. The panel's four objects are
 the job of one cell; a crowd has more targets, an outfit more garments: the code that reads,
 binds, runs and reports goes over the cells and never asks which kind of job it has.
 """
@@ -47,6 +48,19 @@ class Target:
     options: RetargetOptions = RetargetOptions()
 
 
+@dataclass(frozen=True)
+class Exports:
+    """The files a run also writes, each holding every target cloth of the job as it plays the
+    run's result (export.py): an Alembic and a USD file ("": none)."""
+
+    alembic: str = ""
+    usd: str = ""
+
+    def items(self) -> list[tuple[str, str]]:
+        """(format, path) of each file to write: "alembic" before "usd"."""
+        return [(kind, path) for kind, path in (("alembic", self.alembic), ("usd", self.usd)) if path]
+
+
 @dataclass(frozen=True, order=True)
 class Cell:
     """One garment (by index) on one target (by index)."""
@@ -68,6 +82,7 @@ class Job:
     rest_frame: int
     bind_options: BindOptions = BindOptions()
     run_options: RunOptions = RunOptions()
+    exports: Exports = Exports()
 
     @property
     def frames(self) -> range:
@@ -89,14 +104,14 @@ class Job:
         return who(role, self.objects(cell)[role])
 
     def of_cell(self, cell: Cell) -> Job:
-        """The job of ``cell`` alone."""
+        """The job of ``cell`` alone (exporting nothing: the job's files hold all of its cells)."""
         target = self.targets[cell.target]
         only = replace(target, cloths=(target.cloths[cell.garment],), outputs=(target.outputs[cell.garment],))
-        return replace(self, garments=(self.garments[cell.garment],), targets=(only,))
+        return replace(self, garments=(self.garments[cell.garment],), targets=(only,), exports=Exports())
 
     def of_target(self, index: int) -> Job:
-        """The job of the target ``index`` alone, in all its garments."""
-        return replace(self, targets=(self.targets[index],))
+        """The job of the target ``index`` alone, in all its garments (exporting nothing)."""
+        return replace(self, targets=(self.targets[index],), exports=Exports())
 
     def with_options(self, options: RetargetOptions) -> Job:
         """The job with ``options`` for every target."""
@@ -137,7 +152,8 @@ def job_from_scene(scene: bpy.types.Scene) -> Job:
     """The job the scene's Cloth Retarget settings describe (see properties.py): the four
     objects, the garments of the outfit over the source cloth (each with its target cloth), and
     the targets under More Targets (each with its cloth of every garment). With more than one
-    cell, each target cloth's PC2 is ``<its name>.pc2`` in the Output's folder."""
+    cell, each target cloth's PC2 is ``<its name>.pc2`` in the Output's folder. The Alembic and
+    USD settings name the files that also get every target cloth ("": none)."""
     settings = scene.cloth_retarget
     bind_options, options, run_options = options_from_scene(scene)
     objects = {role: getattr(settings, role) for role in ROLE_NAMES}
@@ -157,4 +173,6 @@ def job_from_scene(scene: bpy.types.Scene) -> Job:
         targets=tuple(Target(body, cloths, outputs(cloths), options) for body, cloths in bodies),
         frame_start=settings.frame_start, frame_end=settings.frame_end, rest_frame=settings.rest_frame,
         bind_options=bind_options, run_options=run_options,
+        exports=Exports(*(bpy.path.abspath(path) if path else ""
+                          for path in (settings.alembic_path, settings.usd_path))),
     )

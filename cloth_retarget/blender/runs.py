@@ -26,7 +26,7 @@ from ..core.pc2 import PC2Writer
 from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
 from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
-from . import binding_store, kernels, mesh_cache, modifier_stack, outfits, worst_frames_store
+from . import binding_store, export, kernels, mesh_cache, modifier_stack, outfits, worst_frames_store
 from .binding_store import StoredBinding
 from .bindings import bindings_for
 from .inputs import CellInputs, FrameMeshes, Inputs
@@ -282,34 +282,45 @@ def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs:
     """Retarget frame by frame into the PC2 of each cell, played on its target cloth by its Mesh
     Cache modifier; with ``bake_caches`` also the body-oriented shape-key caches.
 
-    The PC2 files go into ``outputs`` (committed by the caller, with its other files), or, without
-    them, into their own, committed at the end. Yields after each frame; the report is the
-    stage's result.
+    The PC2 files, and the job's Alembic and USD files after them, go into ``outputs``
+    (committed by the caller, with its other files), or, without them, into their own, committed
+    at the end. Yields after each frame; the report is the stage's result.
     """
     yield from compile_kernels()
-    with written(outputs) as files, opened(job, "retarget", rebind, writes_output=True) as run:
-        cells = run.inputs.cells
-        if bake_caches:
-            run.start_caches()
-        indices = run.cell_indices()
-        writers = [PC2Writer(files.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
-                             job.frame_start) for cell in cells]
-        qualities = run.qualities(indices)
-        run.timings["setup"] = time.perf_counter() - run.started
-        for done, frame in enumerate(job.frames, start=1):
-            meshes, results = run.compute(frame, qualities, indices)
-            clock = time.perf_counter()
-            for writer, result, cell in zip(writers, results, cells):
-                writer.write(to_local(result.cloth, meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]))
-            run.lap("write", clock)
+    with written(outputs) as files:
+        with opened(job, "retarget", rebind, writes_output=True) as run:
+            cells = run.inputs.cells
             if bake_caches:
-                run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],
-                                  [result.body_oriented_target for result in results])
-            yield Progress("retarget", done, len(job.frames))
-        for writer in writers:
-            writer.finish()
-        run.collect()
-    return run.finish([quality.finish() for quality in qualities], notes=play_results(job))
+                run.start_caches()
+            indices = run.cell_indices()
+            writers = [PC2Writer(files.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
+                                 job.frame_start) for cell in cells]
+            qualities = run.qualities(indices)
+            run.timings["setup"] = time.perf_counter() - run.started
+            for done, frame in enumerate(job.frames, start=1):
+                meshes, results = run.compute(frame, qualities, indices)
+                clock = time.perf_counter()
+                for writer, result, cell in zip(writers, results, cells):
+                    writer.write(to_local(result.cloth,
+                                          meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]))
+                run.lap("write", clock)
+                if bake_caches:
+                    run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],
+                                      [result.body_oriented_target for result in results])
+                yield Progress("retarget", done, len(job.frames))
+            for writer in writers:
+                writer.finish()
+            run.collect()
+        notes = play_and_export(job, files)
+    return run.finish([quality.finish() for quality in qualities], notes=notes)
+
+
+def play_and_export(job: Job, files: Outputs) -> list[list[str]]:
+    """The results played (:func:`play_results`), and the job's Alembic and USD files written
+    from them at ``files``' commit, once the PC2 files they play are in place (export.py)."""
+    notes = play_results(job)
+    export.schedule(files, job)
+    return notes
 
 
 def play_results(job: Job) -> list[list[str]]:

@@ -21,7 +21,8 @@ step or an autosaved file brought back of a participant (the preview's leftovers
 
 from __future__ import annotations
 
-from typing import Callable
+from contextlib import contextmanager
+from typing import Callable, Iterator
 
 import bpy
 from bpy.app.handlers import persistent
@@ -75,6 +76,21 @@ def participants() -> list[Participant]:
 def run_going_on(besides: Participant | None = None) -> bool:
     """Whether a run goes on (other than ``besides``)."""
     return any(participant.is_run and participant is not besides for participant in _participants)
+
+
+@contextmanager
+def set_aside() -> Iterator[None]:
+    """The user's data as the user has it while something else reads it (an exporter): every
+    participant suspended, as around a save, and counted as a run meanwhile, so that the frames
+    the reader steps through are not followed (the preview would put itself back)."""
+    reader = Participant()
+    _each(lambda participant: participant.suspend())
+    track(reader)
+    try:
+        yield
+    finally:
+        untrack(reader)
+        _each(lambda participant: participant.resume())
 
 
 def _each(call: Callable[[Participant], None]) -> None:

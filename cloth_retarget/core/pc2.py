@@ -92,3 +92,12 @@ def read_pc2(path: str | os.PathLike) -> tuple[np.ndarray, float, float]:
         raise ValueError(f"{path}: {len(data)} bytes, the header promises {expected}")
     samples = np.frombuffer(data, dtype="<f4", offset=HEADER.size).reshape(count, points, 3)
     return samples, start, sampling
+
+
+def read_header(path: str | os.PathLike) -> tuple[int, float, float, int]:
+    """Points, start frame, sampling and samples of the PC2 file at ``path`` (its header only)."""
+    with open(path, "rb") as file:
+        header = file.read(HEADER.size)
+    if len(header) != HEADER.size or HEADER.unpack(header)[0] != SIGNATURE:
+        raise ValueError(f"{path} is not a PC2 file")
+    return HEADER.unpack(header)[2:]
