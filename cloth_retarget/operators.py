@@ -235,10 +235,12 @@ class CLOTHRETARGET_OT_retarget(_FrameByFrame):
     bl_label = "Retarget"
 
     def make_task(self, context: bpy.types.Context) -> Task:
-        return Task(runs.retarget(job_from_scene(context.scene)))
+        job = job_from_scene(context.scene)
+        self._exported = [path for _, path in job.exports.items()]
+        return Task(runs.retarget(job))
 
     def done_message(self, report: RunReport) -> str:
-        return _retargeted(report)
+        return _retargeted(report) + (f"; wrote {' and '.join(self._exported)}" if self._exported else "")
 
     def _say_done(self, report: RunReport) -> None:
         worst_frames_store.remember(bpy.context.scene, report.as_dict())  # for the Worst Frames panel

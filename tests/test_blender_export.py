@@ -26,6 +26,7 @@ import blender_scene
 import user_scenes
 from cloth_retarget import cli_job
 from cloth_retarget.blender import export
+from cloth_retarget.blender.jobs import job_from_scene
 from cloth_retarget.core.pc2 import read_pc2
 from user_scenes import ADA, BO, REPO, Placement, character, run_here, run_process, transformed
 
@@ -359,6 +360,8 @@ def test_the_panels_retarget_and_export_write_the_files_with_the_preview_on(crow
                              "target_body": bpy.data.objects["Bo"], "target_cloth": bpy.data.objects["Bo Skirt"]},
                             str(tmp_path / "bo.pc2"), alembic_path=str(tmp_path / "bo.abc"))
     settings.frame_start, settings.frame_end = FRAMES
+    background = cli_job.spec_of_job(job_from_scene(bpy.context.scene), str(tmp_path / "bo.json"))
+    assert (background.alembic, background.usd) == (str(tmp_path / "bo.abc"), ""), "Retarget in Background's job"
     assert not bpy.ops.cloth_retarget.export.poll(), "nothing plays yet"
     assert bpy.ops.cloth_retarget.retarget() == {"FINISHED"}
     assert (tmp_path / "bo.abc").exists()
