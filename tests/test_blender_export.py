@@ -34,7 +34,7 @@ FRAMES = (1, 14)  #: of the scene's 1..16: the USD exporter is given the run's r
 FPS = 30  #: not Blender's default: the Alembic file keeps its time in seconds
 TOLERANCE = 1e-5  #: metres
 #: The crowd: Bo turned, moved and FBX-scaled under an Empty that walks; Cy turned and moved,
-#: its cloth's name with a dot (the exporters write it with an underscore).
+#: its cloth's name with a dot (the exporters write it with an underscore), smoothed last.
 TARGETS = {"Bo": "Bo Skirt", "Cy": "Cy Skirt.v2"}
 MESHES = {"Bo Skirt": "Bo Skirt", "Cy Skirt.v2": "Cy Skirt"}  #: the names of their meshes
 
@@ -56,8 +56,9 @@ def valid_name(name: str) -> str:
 
 def imported_name(path: Path, cloth: str) -> str:
     """The name Blender's importer gives the target cloth ``cloth`` from the file at ``path``:
-    the object's, but from USD files of Blender's before 4.4, which write the object as an Xform
-    holding a Mesh named after its mesh, the mesh's (which the importer names the object after)."""
+    the object's, but from USD files of exporters that cannot merge an object's Xform with its Mesh
+    (4.2's: an Xform holding a Mesh named after the cloth's mesh), the mesh's (which the importer
+    names the object after)."""
     merged = "merge_parent_xform" in bpy.ops.wm.usd_export.get_rna_type().properties.keys()
     return valid_name(cloth if path.suffix == ".abc" or merged else MESHES[cloth])
 
@@ -84,6 +85,7 @@ def crowd(addon, tmp_path_factory) -> Path:
     bo = character("Bo", BO, Placement(37, (3, 3), "fbx"))
     cy = character("Cy", BO, Placement(-90, (-3, 1)))
     cy.cloth.name = TARGETS["Cy"]
+    cy.cloth.modifiers.new("Subdivision", "SUBSURF")  # render smoothing: the files hold the cage
     root = bpy.data.objects["Bo root"]
     for frame, x in ((1, 3.0), (16, 4.0)):  # Bo's whole character walks 1 m
         root.location.x = x

@@ -57,8 +57,8 @@ FORMATS = {
         "USD", (".usd", ".usda", ".usdc"), lambda: bpy.app.build_options.usd,
         # the cloth as played, not as skinned at rest or by shape keys; the UV maps' own names;
         # textures left where they are (nothing written beside the file but the file); where it
-        # can (4.4 on), one Mesh prim named after the object, not an Xform of its name holding a
-        # Mesh of its mesh's name (which Blender's importer names the object after)
+        # can (5.0, not 4.2), one Mesh prim named after the object, not an Xform of its name
+        # holding a Mesh of its mesh's name (which Blender's importer names the object after)
         {"selected_objects_only": True, "export_animation": True, "export_uvmaps": True, "rename_uvmaps": False,
          "export_normals": True, "export_materials": True, "export_armatures": False, "export_shapekeys": False,
          "export_hair": False, "evaluation_mode": "VIEWPORT", "visible_objects_only": False,
