@@ -4,7 +4,8 @@
 #   1. validate + build the extension; the zip holds exactly what users need
 #   2. install it in an isolated HOME; it is enabled and registered (prefs and --factory-startup --addons)
 #   3. headless: the `-c cloth_retarget` command on a generated scene (PC2, report, saved .blend),
-#      a bad input, and the saved .blend playing the PC2 through its Mesh Cache modifier
+#      a bad input, and the saved .blend playing the PC2 through its Mesh Cache modifier; --alembic
+#      and --usd read back by Blender's importers (or, where Blender lacks one, refused in one line)
 #   3b. headless on a scene made elsewhere (MakeHuman bodies and cloth as point caches): the
 #      paper's quality (<= 0.05 % of vertex-frames more than 1 mm inside), rest frame exact
 #   4. GUI under Xvfb: the sidebar tab, a real click on Retarget, the result; screenshots; Live
@@ -19,7 +20,7 @@
 # Outputs in out/e2e/ (cleaned first): logs/, build/*.zip, home/ (the isolated HOME), scene.blend,
 # skirt.pc2, report.json, result.blend, gui.blend, gui.pc2, panel.png, panel_click.png, after.png,
 # progress.png (best effort), preview_frame{3,7,11}.png, preview_{scale,stretch,push,worst_frame}.png,
-# preview_readme.png (the README's picture), gui_result.json.
+# preview_readme.png (the README's picture), gui_result.json, exports/ (the Alembic and USD run).
 # Exit 0 only if every check passed; otherwise "e2e: FAIL: ..." and exit 1.
 #
 # Environment:
@@ -383,6 +384,39 @@ run_logged playback blender_home -b "$OUT/result.blend" --python-exit-code 1 \
     || { show_log playback; die "result.blend does not play skirt.pc2 (see above)"; }
 assert_clean playback
 say "$(grep -h 'E2E-PLAYBACK' "$LOGS/playback.log")"
+
+# Alembic and USD out: the formats this Blender was built with are written and read back by its
+# own importers (the PC2 placed as the target cloth stands); one it lacks is refused in one line,
+# with nothing written (Debian's 5.2 has neither).
+EXPORTS="$OUT/exports"
+mkdir -p "$EXPORTS/refused"
+read -r has_abc has_usd < <(blender_home -b --factory-startup --python-expr \
+    'import bpy; print("E2E-FORMATS", int(bpy.app.build_options.alembic), int(bpy.app.build_options.usd))' \
+    2>/dev/null | sed -n 's/^E2E-FORMATS //p') || die "could not ask Blender which exporters it was built with"
+built=() missing=()
+[[ "$has_abc" == 1 ]] && built+=(--alembic "$EXPORTS/skirt.abc") || missing+=(--alembic "$EXPORTS/refused/skirt.abc")
+[[ "$has_usd" == 1 ]] && built+=(--usd "$EXPORTS/skirt.usd") || missing+=(--usd "$EXPORTS/refused/skirt.usd")
+if [[ ${#missing[@]} -gt 0 ]]; then
+    rc=0
+    run_logged cli-export-refused blender_home -b "$SCENE" -c cloth_retarget "${CLI[@]}" \
+        --output "$EXPORTS/refused/skirt.pc2" --report "$EXPORTS/refused/report.json" "${missing[@]}" || rc=$?
+    mapfile -t err_lines < <(grep 'cloth_retarget' "$LOGS/cli-export-refused.err" || true)
+    [[ $rc -eq 2 && ${#err_lines[@]} -eq 1 && "${err_lines[0]}" == *"this Blender was built without"* ]] \
+        || { show_log cli-export-refused; die "${missing[0]} in a Blender without it: exit $rc, not one line saying so"; }
+    [[ -z "$(find "$EXPORTS/refused" -mindepth 1 | head -n 1)" ]] || die "${missing[0]} refused but wrote files"
+    ok "${missing[0]} ${missing[2]:-} refused: exit 2, '${err_lines[0]}', nothing written"
+    warn "this Blender ($VERSION) has no ${missing[0]#--} ${missing[2]:+and no ${missing[2]#--}} exporter: their round trip is checked with bpy from PyPI (tests/test_blender_export.py)"
+fi
+if [[ ${#built[@]} -gt 0 ]]; then
+    run_logged cli-export blender_home -b "$SCENE" -c cloth_retarget "${CLI[@]}" --output "$EXPORTS/skirt.pc2" \
+        --report "$EXPORTS/report.json" --save "$EXPORTS/result.blend" "${built[@]}" \
+        || { show_log cli-export; die "the command with ${built[*]} failed"; }
+    assert_clean cli-export
+    run_logged exports blender_home -b --python-exit-code 1 --python "$E2E/check_exports.py" -- \
+        "$EXPORTS/result.blend" Skirt.child "$EXPORTS/skirt.pc2" "${built[1]}" ${built[3]:+"${built[3]}"} \
+        || { show_log exports; die "the exported files do not give the PC2 back (see above)"; }
+    say "$(grep -h 'E2E-EXPORTS' "$LOGS/exports.log")"
+fi
 
 # --------------------------------------------------------------------------------------------
 step "3b. headless on a scene made elsewhere: MakeHuman characters as point caches"
