@@ -9,7 +9,7 @@ import bpy
 
 problems = []
 scenes = sorted(scene.name for scene in bpy.data.scenes)
-if scenes != ["Scene"]:
+if scenes != ["Outfit", "Scene"]:  # gui.blend's own (make_scenes.py)
     problems.append(f"scenes {scenes}: the run's evaluation scene was saved")
 cloth = bpy.data.objects["Skirt"].modifiers["Cloth"]
 if not cloth.collision_settings.use_collision:

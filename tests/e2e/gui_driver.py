@@ -47,6 +47,8 @@ SCENE, OUT = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
 AGENT_DIR = ""  #: the agent's folder, OUT_DIR/<name> (main)
 CATEGORY = "Cloth Retarget"
 RETARGET = "cloth_retarget.retarget"
+#: The scenes gui.blend holds (make_scenes.py): no run may leave another behind.
+GUI_SCENES = ["Outfit", "Scene"]
 PREVIEW = "cloth_retarget.preview"
 JUMP = "cloth_retarget.jump_to_frame"
 T0 = time.monotonic()
@@ -671,7 +673,7 @@ def save_and_undo_during_a_run(x: int, y: int, park: tuple[int, int]) -> None:
     wait_for("the long retarget to finish", lambda s: "CLOTH_RETARGET_OT_retarget" not in s.get("modal", []), 300)
     after_save = ask("inspect")
     samples = np.frombuffer(open(os.path.join(OUT, "long.pc2"), "rb").read()[28:32], "<i4")[0]
-    if samples != 240 or after_save["scenes"] != ["Scene"] or not after_save["collision"]:
+    if samples != 240 or after_save["scenes"] != GUI_SCENES or not after_save["collision"]:
         raise Failure(f"after the run that was saved in the middle: {samples} samples, {after_save}")
     result["save_during_run"] = {"samples": int(samples), **after_save}
 
@@ -680,7 +682,7 @@ def save_and_undo_during_a_run(x: int, y: int, park: tuple[int, int]) -> None:
     wait_for("ctrl+z to cancel the run", lambda s: "CLOTH_RETARGET_OT_retarget" not in s.get("modal", []), 20)
     undone = ask("inspect")
     leftovers = [name for name in os.listdir(OUT) if name.startswith(".") or name == "undone.pc2"]
-    if undone["scenes"] != ["Scene"] or leftovers or not undone["collision"] or undone["caches"]:
+    if undone["scenes"] != GUI_SCENES or leftovers or not undone["collision"] or undone["caches"]:
         raise Failure(f"ctrl+z during a run left {leftovers} on disk and {undone} in the session")
     result["undo_during_run"] = undone
     log("ctrl+z during the run cancelled it: nothing written, nothing left in the session")
