@@ -87,6 +87,7 @@ def main(out: str) -> None:
         settings.target_body, settings.target_cloth = objects["Bo"], objects["Bo Skirt"]
         settings.pin_group, settings.rest_frame = "pin", 1
         settings.frame_start, settings.frame_end = user_scenes.FRAMES
+        os.makedirs(os.path.join(out, "outfit_gui"), exist_ok=True)
         settings.output_path = os.path.join(out, "outfit_gui", "outfit.pc2")
         garment = settings.more_garments.add()
         garment.source_cloth, garment.target_cloth, garment.pin_group = (objects["Ada Overskirt"],
