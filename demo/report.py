@@ -236,8 +236,12 @@ def write_markdown(report: dict) -> str:
                 "",
             ]
     lines += crowd_table(report.get("crowd"))
-    lines += ["Pictures: " + ", ".join(f"`{name}`" for name in report.get("pictures", [])) + " (contact sheets: "
-              "`preview*.png`; penetration and stretch per frame: `per_frame*.png`).", ""]
+    pictures = report.get("pictures", [])
+    kinds = [kind for prefix, kind in (("preview", "contact sheets: `preview*.png`"),
+                                       ("per_frame", "penetration and stretch per frame: `per_frame*.png`"))
+             if any(name.startswith(prefix) for name in pictures)]
+    lines += ["Pictures: " + ", ".join(f"`{name}`" for name in pictures) + (f" ({'; '.join(kinds)})" if kinds else "")
+              + ".", ""]
     return "\n".join(lines)
 
 
