@@ -337,9 +337,9 @@ def main(argv: list[str]) -> int:
 
     import cloth_retarget
     from bench import crowd, fit_drape, preview_latency, shape_key_playback
-    from cloth_retarget.blender import runs
+    from cloth_retarget.blender import kernels
 
-    for _ in runs.compile_kernels():  # once per process, as every run does first: not a frame's cost
+    for _ in kernels.compile_kernels():  # once per process, as every run does first: not a frame's cost
         pass
     from demo.__main__ import cached_scene
     from demo.makehuman import default_cache_dir

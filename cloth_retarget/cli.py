@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dask", metavar="ADDRESS", help="run the tasks on the Dask scheduler at ADDRESS "
                         "(tcp://HOST:PORT; needs the dask and distributed packages), then join them")
     parser.add_argument("--progress", choices=("lines", "json"), default="lines",
-                        help="progress as a line per tenth of the frames (default), or as JSON lines")
+                        help="progress as a line per tenth of each stage (default), or as JSON lines")
     # the processes a shared run starts: the worker of --jobs, a farm's task and its join step
     parser.add_argument("--worker", metavar="FOLDER", help=argparse.SUPPRESS)
     parser.add_argument("--task", nargs=2, metavar=("FOLDER", "INDEX"), help=argparse.SUPPRESS)
@@ -269,16 +269,17 @@ class _Say:
         print(f"{PROG}: {plain_prefix}{text}", file=sys.stderr, flush=True)
 
     def progress_printer(self) -> Callable[[Progress], None]:
-        """Each progress as a JSON line, or a line each time another tenth of a stage is done."""
-        printed: dict[str, int] = {}
+        """Each progress as a JSON line, or a line each time another tenth of a stage (of each
+        of its subjects: each cloth's drape, each fit) is done."""
+        printed: dict[tuple[str, str], int] = {}
 
         def print_progress(progress: Progress) -> None:
             if self.json_lines:
                 self._json("progress", progress.as_dict())
                 return
             tenth = 10 * progress.done // max(progress.total, 1)
-            if tenth != printed.get(progress.stage):
-                printed[progress.stage] = tenth
-                print(f"{PROG}: {progress.stage} {progress.done}/{progress.total} {progress.unit}s", flush=True)
+            if tenth != printed.get((progress.stage, progress.subject)):
+                printed[(progress.stage, progress.subject)] = tenth
+                print(f"{PROG}: {progress.line()}", flush=True)
 
         return print_progress

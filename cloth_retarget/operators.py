@@ -26,7 +26,7 @@ from .blender.checks import check_job
 from .blender.errors import RetargetError, one_line
 from .blender.jobs import job_from_scene
 from .blender.reports import RunReport
-from .blender.stages import Task
+from .blender.stages import Progress, Task
 from .core.options import ROLE_NAMES
 
 #: Seconds of work per timer tick: keeps the UI responsive during a long bake.
@@ -188,8 +188,7 @@ class _FrameByFrame(session.Participant, bpy.types.Operator):
             context.window_manager.progress_begin(0, progress.total)
             self._total = progress.total
         context.window_manager.progress_update(progress.done)
-        context.workspace.status_text_set(
-            f"Cloth Retarget: {progress.stage} {progress.unit} {progress.done}/{progress.total} (Esc to stop)")
+        context.workspace.status_text_set(f"Cloth Retarget: {progress.text()} (Esc to stop)")
         return {"RUNNING_MODAL"}
 
     def _stop(self, context: bpy.types.Context) -> None:
@@ -321,8 +320,8 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
             return {"PASS_THROUGH"}
         progress = self._last("progress")
         if progress is not None:
-            context.workspace.status_text_set(f"Cloth Retarget in background: {progress['stage']} {progress['unit']} "
-                                              f"{progress['done']}/{progress['total']} (Esc to stop)")
+            context.workspace.status_text_set(f"Cloth Retarget in background: {Progress(**progress).text()} "
+                                              "(Esc to stop)")
         if self._process.poll() is None:
             return {"RUNNING_MODAL"}
         self._stop(context)

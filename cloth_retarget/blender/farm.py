@@ -31,7 +31,8 @@ from .errors import RetargetError
 from .evaluation import unbaked_simulation_start
 from .jobs import Job
 from .reports import RunReport
-from .runs import Run, compile_kernels, opened, play_results, retarget, written
+from .kernels import compile_kernels
+from .runs import Run, opened, play_results, retarget, written
 from .stages import Progress, Steps
 
 

@@ -10,7 +10,6 @@ import functools
 import importlib.util
 import os
 from pathlib import Path
-from typing import Iterator
 
 import bpy
 import numpy as np
@@ -19,6 +18,7 @@ from ..core import compiled
 from ..core.collision import NearestTriangles
 from ..core.compiled.surface import SurfaceTree
 from ..core.topology import Topology
+from .stages import Progress, Steps
 
 #: Trees kept, by body topology (a crowd has one per target body); the oldest is let go first.
 KEPT_TREES = 32
@@ -54,10 +54,13 @@ def compiled_query(topology: Topology, positions: np.ndarray) -> NearestTriangle
     return kept[1].at(positions)
 
 
-def compile_all() -> Iterator[tuple[int, int]]:
-    """The kernels compiled, or loaded from the cache, once per process: (done, total) after each."""
+def compile_kernels() -> Steps[None]:
+    """The kernels made ready as a stage, one at a time (compiled at a first run, then loaded from
+    numba's cache; nothing to do where numba is missing or in a process that did it already):
+    the first stage of every run."""
     if not _compiled:
-        yield from compiled.compile_all()
+        for done, total in compiled.compile_all():
+            yield Progress("compile", done, total, "kernel")
         _compiled.append(True)
 
 

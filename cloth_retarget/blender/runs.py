@@ -30,7 +30,8 @@ from . import binding_store, kernels, mesh_cache, modifier_stack, outfits, worst
 from .binding_store import StoredBinding
 from .bindings import bindings_for
 from .inputs import CellInputs, FrameMeshes, Inputs
-from .jobs import Cell, Job, who
+from .jobs import Job, who
+from .kernels import compile_kernels
 from .mesh_io import evaluated_mesh
 from .modifier_stack import blocking_note
 from .proximity import BVHFirstHits
@@ -40,13 +41,6 @@ from .stages import Progress, Steps
 
 #: Detail vectors shorter than this cannot pierce anything but their own triangles (scene units).
 SELF_COLLISION_MIN_DETAIL = 1e-3
-
-
-def compile_kernels() -> Steps[None]:
-    """The compiled kernels made ready, one at a time (compiled at a first run, then loaded from
-    numba's cache; nothing to do where numba is missing or in a process that did it already)."""
-    for done, total in kernels.compile_all():
-        yield Progress("compile", done, total, "kernel")
 
 
 def facing_degrees(turn: np.ndarray) -> float:

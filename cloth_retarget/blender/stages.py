@@ -11,13 +11,30 @@ Result = TypeVar("Result")
 
 @dataclass(frozen=True)
 class Progress:
-    stage: str  #: "retarget", "bake", "drape", "fit", ...
+    stage: str  #: "compile", "drape", "fit", "bake", "retarget", ...
     done: int
     total: int
     unit: str = "frame"
+    subject: str = ""  #: the object the stage works on, where it is one of several ("Man Skirt")
+    detail: str = ""  #: what the step just done was, where the unit does not say ("register the bodies")
+
+    def text(self) -> str:
+        """For the status bar: ``drape 'Man Skirt' frame 12/40``."""
+        return f"{self.stage}{self._subject()} {self.unit} {self.done}/{self.total}{self._detail()}"
+
+    def line(self) -> str:
+        """For the command's output: ``drape 'Man Skirt' 12/40 frames``."""
+        return f"{self.stage}{self._subject()} {self.done}/{self.total} {self.unit}s{self._detail()}"
+
+    def _subject(self) -> str:
+        return f" '{self.subject}'" if self.subject else ""
+
+    def _detail(self) -> str:
+        return f": {self.detail}" if self.detail else ""
 
     def as_dict(self) -> dict:
-        return {"stage": self.stage, "done": self.done, "total": self.total, "unit": self.unit}
+        return {"stage": self.stage, "done": self.done, "total": self.total, "unit": self.unit,
+                "subject": self.subject, "detail": self.detail}
 
 
 Steps = Generator[Progress, None, Result]
