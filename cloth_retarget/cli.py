@@ -34,7 +34,7 @@ from .blender.checks import check_writable
 from .blender.errors import RetargetError
 from .blender.reports import RunReport
 from .blender.stages import Progress, Task
-from .cli_job import PROG, JobSpec, TargetSpec, job_of, read_job_file
+from .cli_job import PROG, JobSpec, TargetSpec, fit_cloths, job_of, read_job_file
 from .core.chunks import ChunkFolder
 from .core.files import Outputs
 from .core.options import ROLES, OptionSpec, option_specs
@@ -196,7 +196,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
     args = build_parser().parse_args(argv)
     say.json_lines = args.progress == "json"
     spec = spec_from(args)
-    job, fitted = job_of(bpy.context.scene, spec)
+    fitted = Task(fit_cloths(bpy.context.scene, spec)).run(say.progress_printer())
+    job = job_of(bpy.context.scene, spec)
     if args.worker:  # one of the processes of a --jobs run: its share of the tasks
         Task(farm.work(job, ChunkFolder(args.worker))).run()
         return 0

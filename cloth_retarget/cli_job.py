@@ -36,7 +36,9 @@ from .blender import fitting
 from .blender.checks import check_objects
 from .blender.errors import RetargetError
 from .blender.jobs import Garment, Job, Target, crowd_output
-from .core.options import OptionError, as_plain, option_specs, options_from
+from .blender.stages import Steps
+from .core.options import (BindOptions, OptionError, RetargetOptions, RunOptions, as_plain, option_specs,
+                           options_from)
 
 #: The command's name (``blender -c cloth_retarget``).
 PROG = "cloth_retarget"
@@ -149,10 +151,8 @@ def _object(flag: str, name: str | None, role: str) -> bpy.types.Object:
     return obj
 
 
-def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
-    """The job ``spec`` names in ``scene``, each target cloth made first where ``spec.fit`` says
-    (every process of a shared run fits alike: the same result); the scene's settings made the
-    job's (saved with --save; its first cell's); and what each fit did (for the report)."""
+def _options(spec: JobSpec) -> tuple[BindOptions, RetargetOptions, RunOptions, list[RetargetOptions]]:
+    """The job's options (bind, retarget, run) and each target's retarget options."""
     flags = {option.name: option.flag for option in option_specs()}
     try:
         bind_options, options, run_options = options_from(spec.options, who=flags)
@@ -163,18 +163,37 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
         raise RetargetError(str(error)) from None
     if any(len(target.cloths) != len(spec.garments) for target in spec.targets):
         raise RetargetError(f"each target wears a cloth for each of the {len(spec.garments)} garments")
+    return bind_options, options, run_options, per_target
+
+
+def fit_cloths(scene: bpy.types.Scene, spec: JobSpec) -> Steps[list[dict]]:
+    """Each target cloth made first where ``spec.fit`` says, as a stage (each fit's steps are its
+    progress; every process of a shared run fits alike: the same result); what each fit did
+    (for the report)."""
+    if not spec.fit:
+        return []
+    bind_options = _options(spec)[0]
+    source_body = _object("--source-body", spec.source_body, "source_body")
+    garments = [(_object("--source-cloth", cloth, "source_cloth"), pin_group) for cloth, pin_group in spec.garments]
+    fits = []
+    for target in spec.targets:
+        body = _object("--target-body", target.body, "target_body")
+        for (source_cloth, pin_group), cloth in zip(garments, target.cloths):
+            _, report = yield from fitting.fit_target_cloth(
+                scene, {"source_body": source_body, "source_cloth": source_cloth, "target_body": body},
+                spec.rest_frame, cloth, pin_group, bind_options)
+            fits.append(report.as_dict())
+    return fits
+
+
+def job_of(scene: bpy.types.Scene, spec: JobSpec) -> Job:
+    """The job ``spec`` names in ``scene`` (its target cloths made first by :func:`fit_cloths`
+    where it fits them); the scene's settings made the job's (saved with --save; its first
+    cell's)."""
+    bind_options, _, run_options, per_target = _options(spec)
     source_body = _object("--source-body", spec.source_body, "source_body")
     garments = tuple(Garment(_object("--source-cloth", cloth, "source_cloth"), pin_group)
                      for cloth, pin_group in spec.garments)
-    fits = []
-    if spec.fit:
-        for target in spec.targets:
-            body = _object("--target-body", target.body, "target_body")
-            for garment, cloth in zip(garments, target.cloths):
-                _, report = fitting.fit_target_cloth(
-                    scene, {"source_body": source_body, "source_cloth": garment.cloth, "target_body": body},
-                    spec.rest_frame, cloth, garment.pin_group, bind_options)
-                fits.append(report.as_dict())
     several = len(spec.targets) * len(spec.garments) > 1
     if several and not os.path.isdir(spec.output):
         raise RetargetError(f"--output: a crowd's output is a folder (an outfit's too), and '{spec.output}' is none")
@@ -187,7 +206,7 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> tuple[Job, list[dict]]:
     job = Job(scene, source_body, garments, tuple(targets), spec.frames[0], spec.frames[1], spec.rest_frame,
               bind_options, run_options)
     _settle_settings(scene, job)
-    return job, fits
+    return job
 
 
 def _settle_settings(scene: bpy.types.Scene, job: Job) -> None:

@@ -1,10 +1,11 @@
 """Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Clear, and Fit
 Target Cloth.
 
-Bake and Retarget run frame by frame from a timer, with progress in the status bar and Esc to
-stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background mode.
-While one runs it is a participant of the session (blender/session.py), so the user's file stays
-safe: saving writes the scene as the user had it (the run's evaluation is suspended around the
+Bake, Retarget and Fit Target Cloth run their stage (blender/stages.py) a step at a time from a
+timer: the kernels' compile, a fit's steps, the run's frames, with progress in the status bar
+and Esc to stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background
+mode. While one runs it is a participant of the session (blender/session.py), so the user's file
+stays safe: saving writes the scene as the user had it (the evaluation is suspended around the
 save), and an undo, or loading another file, first cancels the run cleanly. The buttons are
 greyed out while their inputs are missing or a run is going on.
 """
@@ -86,33 +87,8 @@ class CLOTHRETARGET_OT_bind(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class CLOTHRETARGET_OT_fit(bpy.types.Operator):
-    """Make the target cloth from the source cloth, the source body and the target body at the rest frame (a new object, or the fitted one remade)"""
-
-    bl_idname = "cloth_retarget.fit"
-    bl_label = "Fit Target Cloth"
-    bl_options = {"REGISTER", "UNDO"}
-
-    @classmethod
-    def poll(cls, context: bpy.types.Context) -> bool:
-        return not inputs_missing(cls, context, fitting.FIT_ROLES)
-
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        try:
-            obj, report = fitting.fit_from_scene(context.scene)
-        except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
-            return report_failure(self, error)
-        facts = report.facts
-        for warning in report.warnings:
-            self.report({"WARNING"}, warning)
-        self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
-                              f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from the body, "
-                              f"stretch {100 * facts['stretch']:.2f} %")
-        return {"FINISHED"}
-
-
-class _FrameByFrame(session.Participant, bpy.types.Operator):
-    """Shared modal driver: subclasses say which stage to run and what to say after."""
+class _Stepped(session.Participant, bpy.types.Operator):
+    """Shared modal driver of a stage: subclasses say which stage to run and what to say after."""
 
     bl_options = {"REGISTER", "UNDO"}
     _task: Task | None = None
@@ -127,15 +103,16 @@ class _FrameByFrame(session.Participant, bpy.types.Operator):
     def make_task(self, context: bpy.types.Context) -> Task:
         raise NotImplementedError
 
-    def done_message(self, report: RunReport) -> str:
+    def say_done(self, context: bpy.types.Context, result: object) -> None:
+        """Report what the stage's ``result`` is (its warnings, then one line)."""
         raise NotImplementedError
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         try:
-            report = self.make_task(context).run()
+            result = self.make_task(context).run()
         except Exception as error:  # noqa: BLE001
             return report_failure(self, error)
-        self._say_done(report)
+        self.say_done(context, result)
         return {"FINISHED"}
 
     def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
@@ -201,19 +178,43 @@ class _FrameByFrame(session.Participant, bpy.types.Operator):
         if context.workspace is not None:
             context.workspace.status_text_set(None)
 
-    def _say_done(self, report: RunReport) -> None:
-        for warning in report.warnings:
-            self.report({"WARNING"}, warning)
-        self.report({"INFO"}, self.done_message(report))
-
     def _finish(self, context: bpy.types.Context) -> set[str]:
-        self._say_done(self._task.result)
+        self.say_done(context, self._task.result)
         for area in context.screen.areas if context.screen else ():
             area.tag_redraw()
         return {"FINISHED"}
 
 
-class CLOTHRETARGET_OT_bake(_FrameByFrame):
+class CLOTHRETARGET_OT_fit(_Stepped):
+    """Make the target cloth from the source cloth, the source body and the target body at the rest frame (a new object, or the fitted one remade)"""
+
+    bl_idname = "cloth_retarget.fit"
+    bl_label = "Fit Target Cloth"
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        return not inputs_missing(cls, context, fitting.FIT_ROLES)
+
+    def make_task(self, context: bpy.types.Context) -> Task:
+        return Task(fitting.fit_from_scene(context.scene))
+
+    def say_done(self, context: bpy.types.Context, fitted: tuple[bpy.types.Object, fitting.FitReport]) -> None:
+        obj, report = fitted
+        facts = report.facts
+        for warning in report.warnings:
+            self.report({"WARNING"}, warning)
+        self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
+                              f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from the body, "
+                              f"stretch {100 * facts['stretch']:.2f} %")
+
+
+def _say_run_done(operator: bpy.types.Operator, report: RunReport, message: str) -> None:
+    for warning in report.warnings:
+        operator.report({"WARNING"}, warning)
+    operator.report({"INFO"}, message)
+
+
+class CLOTHRETARGET_OT_bake(_Stepped):
     """Bake the body-oriented source and target cloth as shape-key caches, to scrub and inspect"""
 
     bl_idname = "cloth_retarget.bake"
@@ -222,12 +223,13 @@ class CLOTHRETARGET_OT_bake(_FrameByFrame):
     def make_task(self, context: bpy.types.Context) -> Task:
         return Task(runs.bake(job_from_scene(context.scene)))
 
-    def done_message(self, report: RunReport) -> str:
+    def say_done(self, context: bpy.types.Context, report: RunReport) -> None:
         first, last = report.frames
-        return f"Baked body-oriented cloth, frames {first}-{last}, in {report.seconds['total']:.1f} s"
+        _say_run_done(self, report, f"Baked body-oriented cloth, frames {first}-{last}, in "
+                                    f"{report.seconds['total']:.1f} s")
 
 
-class CLOTHRETARGET_OT_retarget(_FrameByFrame):
+class CLOTHRETARGET_OT_retarget(_Stepped):
     """Retarget the source cloth's motion onto the target cloth (PC2 + Mesh Cache modifier)"""
 
     bl_idname = "cloth_retarget.retarget"
@@ -236,12 +238,9 @@ class CLOTHRETARGET_OT_retarget(_FrameByFrame):
     def make_task(self, context: bpy.types.Context) -> Task:
         return Task(runs.retarget(job_from_scene(context.scene)))
 
-    def done_message(self, report: RunReport) -> str:
-        return _retargeted(report)
-
-    def _say_done(self, report: RunReport) -> None:
-        worst_frames_store.remember(bpy.context.scene, report.as_dict())  # for the Worst Frames panel
-        super()._say_done(report)
+    def say_done(self, context: bpy.types.Context, report: RunReport) -> None:
+        worst_frames_store.remember(context.scene, report.as_dict())  # for the Worst Frames panel
+        _say_run_done(self, report, _retargeted(report))
 
 
 def _retargeted(report: RunReport) -> str:

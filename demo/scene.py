@@ -33,6 +33,7 @@ import numpy as np
 from mathutils import Vector
 
 from cloth_retarget.blender.fitting import fit_target_cloth
+from cloth_retarget.blender.stages import Task
 from demo import makehuman as mh
 from demo.blender_objects import (add_cloth, add_collision, add_pin_group, add_skinning, bake, new_armature,
                                   new_mesh, new_object)
@@ -128,7 +129,7 @@ def fit_with_addon(scene: bpy.types.Scene, source_body: bpy.types.Object, source
     """The target's garment made by Cloth Retarget's Fit Target Cloth from the source's at the
     rest frame (1), pinned where the source's is: the object and its clearance from the body."""
     objects = {"source_body": source_body, "source_cloth": source_garment, "target_body": target_body}
-    obj, report = fit_target_cloth(scene, objects, 1, name, "pin")
+    obj, report = Task(fit_target_cloth(scene, objects, 1, name, "pin")).run()
     return obj, report.facts["min_distance"]
 
 

@@ -7,9 +7,10 @@ from mathutils.bvhtree import BVHTree
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import fitting
+from cloth_retarget.blender import fitting, session
 from cloth_retarget.blender.checks import group_weights
 from cloth_retarget.blender.errors import RetargetError
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.mesh import edge_lengths, unique_edges
 
 #: The test scene's target capsule: radius and height (blender_scene.build).
@@ -20,6 +21,30 @@ CHILD_RADIUS, CHILD_HEIGHT = 0.11, 1.0
 def objects(addon):
     built = blender_scene.build(simulated=True)
     return {role: built[role] for role in fitting.FIT_ROLES}
+
+
+def fit_now(*args, **options):
+    """A fit run to the end (the stage all at once, as a command does), its progress checked on
+    the way: the fit's steps counted one by one up to the total it announced."""
+    seen = []
+    result = Task(fitting.fit_target_cloth(*args, **options)).run(seen.append)
+    fits = [progress for progress in seen if progress.stage == "fit"]
+    assert [progress.done for progress in fits] == list(range(1, len(fits) + 1))
+    assert {progress.total for progress in fits} == {len(fits)}, "the total is right from the first step"
+    return result
+
+
+def user_data():
+    """What the user's file holds: the names of its objects, meshes, collections and scenes."""
+    return {kind: sorted(getattr(bpy.data, kind).keys()) for kind in ("objects", "meshes", "collections", "scenes")}
+
+
+def fit_until(objects, name, stage, done):
+    """A fit of ``name`` stepped until its progress is ``done`` steps of ``stage``."""
+    task = Task(fitting.fit_target_cloth(bpy.context.scene, objects, 1, name, "pin"))
+    while not (task.progress is not None and task.progress.stage == stage and task.progress.done == done):
+        assert task.step(), f"the fit ended before {done} steps of {stage}"
+    return task
 
 
 def coordinates(obj):
@@ -41,7 +66,7 @@ def test_a_fit_makes_a_new_object_of_the_source_cloths_mesh_and_changes_nothing_
     before = {obj.name: (coordinates(obj).tobytes() if obj.type == "MESH" else None, len(obj.modifiers))
               for obj in bpy.data.objects}
     frame = bpy.context.scene.frame_current
-    obj, report = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
+    obj, report = fit_now(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
     assert obj.name == "Fitted Skirt" and report.vertices == len(source.data.vertices)
     assert polygons(obj) == polygons(source), "the same mesh: vertex for vertex, face for face"
     assert [g.name for g in obj.vertex_groups] == [g.name for g in source.vertex_groups]
@@ -55,8 +80,59 @@ def test_a_fit_makes_a_new_object_of_the_source_cloths_mesh_and_changes_nothing_
     assert len(bpy.data.scenes) == 1
 
 
+def test_a_fit_shows_what_it_reads_and_each_of_its_steps(objects):
+    seen = []
+    Task(fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")).run(seen.append)
+    stages = [progress.stage for progress in seen]
+    assert set(stages) <= {"compile", "read", "fit"} and stages[-1] == "fit"
+    reads = [(progress.done, progress.total, progress.detail) for progress in seen if progress.stage == "read"]
+    assert reads == [(1, 3, "Woman"), (2, 3, "Skirt"), (3, 3, "Child")]
+    fits = [progress for progress in seen if progress.stage == "fit"]
+    assert {(progress.subject, progress.unit) for progress in fits} == {("Fitted Skirt", "step")}
+    assert fits[0].detail == "the bodies' surfaces" and fits[-1].detail == "push out of the body, edge lengths"
+    assert "match the surfaces" in {progress.detail for progress in fits}, "bodies of two meshes"
+    assert fits[-1].text() == f"fit 'Fitted Skirt' step {len(fits)}/{len(fits)}: push out of the body, edge lengths"
+
+
+@pytest.mark.parametrize("baked", [False, True], ids=["in the user's scene", "in a scene of its own"])
+@pytest.mark.parametrize("stage", ["read", "fit"])
+def test_a_fit_stopped_midway_leaves_nothing_behind(objects, baked, stage):
+    scene = bpy.context.scene
+    if baked:  # every simulation baked: the rest frame is evaluated in a scene of the fit's own
+        bpy.ops.ptcache.bake_all(bake=True)
+    first, _ = fit_now(scene, objects, 1, "Fitted Skirt", "pin")
+    mesh = coordinates(first).tobytes()
+    scene.frame_set(7)
+    before = user_data()
+    task = fit_until(objects, "Fitted Skirt", stage, 2)  # fitting it again, from frame 1
+    assert (user_data() != before) == baked, "the evaluation's own scene is there midway"
+    task.cancel()
+    assert user_data() == before and scene.frame_current == 7
+    assert coordinates(first).tobytes() == mesh, "the earlier fit is as it was"
+    assert objects["source_cloth"].modifiers["Cloth"].collision_settings.use_collision
+    assert not session.participants()
+
+
+def test_a_save_in_the_middle_of_a_fit_writes_the_users_scene_and_changes_no_result(objects, tmp_path):
+    scene = bpy.context.scene
+    bpy.ops.ptcache.bake_all(bake=True)  # the fit evaluates in a scene of its own
+    at_once, _ = fit_now(scene, objects, 1, "At once", "pin")
+    saved = user_data()
+    task = fit_until(objects, "Stepped", "fit", 3)
+    assert user_data() != saved
+    assert not objects["source_cloth"].modifiers["Cloth"].collision_settings.use_collision, "switched off meanwhile"
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "mid-fit.blend"), copy=True)
+    stepped, _ = task.run()  # the fit goes on after the save
+    assert coordinates(stepped).tobytes() == coordinates(at_once).tobytes()
+    assert np.array_equal(np.array(stepped.matrix_world), np.array(at_once.matrix_world))
+
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "mid-fit.blend"))
+    assert user_data() == saved, "no fitted object, no evaluation scene"
+    assert bpy.data.objects["Skirt"].modifiers["Cloth"].collision_settings.use_collision
+
+
 def test_the_fitted_cloth_is_outside_the_target_body_graded_as_the_body_is(objects):
-    obj, report = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
+    obj, report = fit_now(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
     fitted = world(obj)
     # the capsule is an ellipsoid (its equation; its facets lie within 1 % of it)
     half = CHILD_HEIGHT / 2
@@ -87,7 +163,7 @@ def test_the_fit_keeps_the_source_cloth_solvers_collision_distance_from_the_targ
     cloth.collision_settings.distance_min = 0.02
     objects["target_body"].modifiers.new("Collision", "COLLISION")
     objects["target_body"].collision.thickness_outer = 0.01
-    obj, report = fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
+    obj, report = fit_now(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")
     assert report.facts["clearance"] == pytest.approx(0.03)
     body = objects["target_body"]
     mesh = body.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
@@ -99,7 +175,7 @@ def test_the_fit_keeps_the_source_cloth_solvers_collision_distance_from_the_targ
 @pytest.mark.parametrize("remesh", ["REMESH", "DECIMATE", "SUBSURF"])
 def test_a_remeshed_target_body_gives_the_same_cloth_within_3_mm(objects, remesh):
     scene = bpy.context.scene
-    original, _ = fitting.fit_target_cloth(scene, objects, 1, "Fitted Skirt", "pin")
+    original, _ = fit_now(scene, objects, 1, "Fitted Skirt", "pin")
     body = objects["target_body"]
     copy = body.copy()
     copy.data = body.data.copy()
@@ -112,22 +188,22 @@ def test_a_remeshed_target_body_gives_the_same_cloth_within_3_mm(objects, remesh
         modifier.ratio = 0.5
     evaluated = copy.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
     assert len(evaluated.vertices) != len(body.data.vertices)
-    remeshed, report = fitting.fit_target_cloth(scene, {**objects, "target_body": copy}, 1, "Fitted again", "pin")
+    remeshed, report = fit_now(scene, {**objects, "target_body": copy}, 1, "Fitted again", "pin")
     assert np.linalg.norm(world(remeshed) - world(original), axis=1).mean() < 0.003
 
 
 def test_fitting_again_remakes_the_fitted_object_but_never_a_users_own(objects):
     scene = bpy.context.scene
-    first, _ = fitting.fit_target_cloth(scene, objects, 1, "Fitted Skirt", "pin")
+    first, _ = fit_now(scene, objects, 1, "Fitted Skirt", "pin")
     old_mesh, meshes = first.data.as_pointer(), len(bpy.data.meshes)
-    again, _ = fitting.fit_target_cloth(scene, objects, 2, "Fitted Skirt", "pin")
+    again, _ = fit_now(scene, objects, 2, "Fitted Skirt", "pin")
     assert again == first and again.data.as_pointer() != old_mesh, "the same object, a new mesh"
     assert len(bpy.data.meshes) == meshes, "the old mesh is gone"
     assert len([o for o in bpy.data.objects if o.name.startswith("Fitted Skirt")]) == 1
     with pytest.raises(RetargetError, match="'Skirt.child' exists and was not made by a fit"):
-        fitting.fit_target_cloth(scene, objects, 1, "Skirt.child", "pin")
+        fit_now(scene, objects, 1, "Skirt.child", "pin")
     with pytest.raises(RetargetError, match="has no vertex group 'belt'"):
-        fitting.fit_target_cloth(scene, objects, 1, "Fitted Skirt", "belt")
+        fit_now(scene, objects, 1, "Fitted Skirt", "belt")
 
 
 def test_the_panels_button_fits_and_picks_the_result_as_target_cloth(objects, tmp_path):
@@ -177,9 +253,9 @@ def test_on_the_demos_bodies_a_remeshed_target_gives_the_same_cloth_within_3_mm(
     copy.data = body.data.copy()
     scene.collection.objects.link(copy)
     copy.modifiers.new("Decimate", "DECIMATE").ratio = 0.3
-    same, same_report = fitting.fit_target_cloth(scene, objects, 1, "Fit by mesh", "pin")
-    surfaces, _ = fitting.fit_target_cloth(scene, objects, 1, "Fit by surface", "pin", match_surfaces=True)
-    remeshed, report = fitting.fit_target_cloth(scene, {**objects, "target_body": copy}, 1, "Fit remeshed", "pin")
+    same, same_report = fit_now(scene, objects, 1, "Fit by mesh", "pin")
+    surfaces, _ = fit_now(scene, objects, 1, "Fit by surface", "pin", match_surfaces=True)
+    remeshed, report = fit_now(scene, {**objects, "target_body": copy}, 1, "Fit remeshed", "pin")
     assert same_report.correspondence == "same mesh" and report.correspondence == "bones"
     assert np.linalg.norm(world(remeshed) - world(surfaces), axis=1).mean() < 0.003
     # the bodies' own correspondence (one mesh) places the skirt otherwise than matching their
@@ -204,7 +280,7 @@ def test_a_body_of_another_mesh_without_bones_turned_gets_the_fit_turned(addon):
     for turn in (0, 90):
         plain.rotation_euler.z = math.radians(turn)
         bpy.context.view_layer.update()
-        obj, report = fitting.fit_target_cloth(scene, {**objects, "target_body": plain}, 1, f"Fit {turn}", "pin")
+        obj, report = fit_now(scene, {**objects, "target_body": plain}, 1, f"Fit {turn}", "pin")
         assert report.correspondence == "registration"
         fitted[turn] = world(obj)
     quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])

@@ -6,11 +6,12 @@ affine map applied to the source cloth, inside-outside of an ellipsoid from its 
 import numpy as np
 import pytest
 
-from cloth_retarget.core import fit
+from cloth_retarget.core import correspondence, fit
 from cloth_retarget.core.binding import bind
 from cloth_retarget.core.collision import BodySurface, BruteForceSurface
 from cloth_retarget.core.mesh import edge_lengths, unique_edges
 from cloth_retarget.core.options import BindOptions
+from cloth_retarget.core.steps import finished
 from shapes import cylinder_sleeve, rotation, uv_sphere
 
 BODY, BODY_TRIANGLES = uv_sphere(1.0, rings=24, segments=48)
@@ -33,8 +34,8 @@ def garment():
 def fit_onto(image, cloth, edges, pinned=None, target_triangles=BODY_TRIANGLES, target=None, solver_distance=0.0):
     pin_binding = bind(cloth[pinned], BODY, BODY_TRIANGLES, BindOptions()) if pinned is not None else None
     target = target if target is not None else surface(image)
-    return fit.fit_cloth(cloth, edges, BODY, image, BODY_TRIANGLES, surface(BODY), target, pinned, pin_binding,
-                         solver_distance=solver_distance)
+    return finished(fit.fit_cloth(cloth, edges, BODY, image, BODY_TRIANGLES, surface(BODY), target, pinned,
+                                  pin_binding, solver_distance=solver_distance))
 
 
 def similarity(points, scale, turn, move):
@@ -129,10 +130,10 @@ def test_bones_move_the_vertices_skinned_to_them():
     target[0, :3, :3] = rotation([0, 0, 1], np.pi / 2)
     target[0, :3, 3] = [1.0, 0.0, 0.0]  # bone 0: turned a quarter about z, moved along x
     target[1, :3, 3] = [0.0, 0.0, 2.0]  # bone 1: moved up, twice as long
-    transforms = fit.bone_transforms(source, target, np.array([1.0, 1.0]), np.array([1.0, 2.0]))
+    transforms = correspondence.bone_transforms(source, target, np.array([1.0, 1.0]), np.array([1.0, 2.0]))
     points = np.array([[1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0], [5.0, 5.0, 5.0]])
     weights = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.0]])
-    moved = fit.align_by_bones(points, weights, transforms)
+    moved = correspondence.align_by_bones(points, weights, transforms)
     assert np.allclose(moved[0], [1.0, 1.0, 0.0])
     assert np.allclose(moved[1], [2.0, 0.0, 2.0])
     assert np.allclose(moved[2], (moved[0] + moved[1]) / 2)
@@ -151,7 +152,7 @@ def test_a_body_of_another_mesh_turned_scaled_and_moved_is_found_by_registering_
     target, target_triangles = egg(13, 27)
     turn, shift = rotation([0, 0, 1], np.radians(125)), np.array([2.0, -1.0, 0.5])
     target = 1.3 * target @ turn.T + shift
-    aligned = fit.align_by_registration(source, surface(target, target_triangles))
+    aligned = finished(correspondence.align_by_registration(source, surface(target, target_triangles)))
     exact = 1.3 * source @ turn.T + shift
     # turned as the target is (the nose where its nose is), to within the two meshes' facets
     assert np.linalg.norm(aligned - exact, axis=1).mean() < 0.03 * np.ptp(target[:, 2])
@@ -162,7 +163,8 @@ def test_a_body_of_another_mesh_turned_scaled_and_moved_is_found_by_registering_
 def test_a_body_of_another_mesh_is_matched_by_its_surface():
     target, target_triangles = uv_sphere(1.2, rings=17, segments=31, center=(0.3, 0.0, 0.0))
     aligned = 1.2 * BODY + [0.3, 0.0, 0.0]  # aligned already: a sphere's turn is any
-    images, trusted = fit.match_surface(aligned, BODY_TRIANGLES, BODY_EDGES, surface(target, target_triangles))
+    images, trusted = finished(correspondence.match_surface(aligned, BODY_TRIANGLES, BODY_EDGES,
+                                                           surface(target, target_triangles)))
     radial = images - np.array([0.3, 0.0, 0.0])
     used = np.unique(BODY_TRIANGLES)  # (shapes.uv_sphere leaves its last ring out of its triangles)
     assert trusted[used].all()
@@ -183,7 +185,7 @@ def test_positions_are_solved_from_edge_vectors_and_anchors():
 def test_the_nearest_vertices_are_found_in_order():
     rng = np.random.default_rng(2)
     positions, points = rng.normal(size=(300, 3)), rng.normal(size=(40, 3))
-    index, distance = fit.nearest_vertices(points, positions, 5)
+    index, distance = finished(fit.nearest_vertices(points, positions, 5))
     brute = np.linalg.norm(points[:, None] - positions[None], axis=2)
     assert np.array_equal(index, np.argsort(brute, axis=1)[:, :5])
     assert np.allclose(distance, np.sort(brute, axis=1)[:, :5])

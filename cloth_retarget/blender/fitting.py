@@ -1,6 +1,12 @@
 """Fit Target Cloth: a target cloth made from the source cloth and both bodies at the rest frame
 (the geometry is core/fit.py's), as a new object dressed on the target body.
 
+A fit is a stage (stages.py): it yields its progress after each of its steps (the kernels'
+compile first, then reading the rest frame, the bodies' surfaces, their correspondence, the
+pins, the fit's own steps), so that the panel shows it and Esc stops it; the object is made in
+its last step, so a fit stopped before leaves nothing, and the rest frame's evaluation is a
+session participant (a save in the middle writes the user's scene as it was).
+
 The new object is a copy of the source cloth's mesh (its UVs, materials and vertex groups, so a
 pin group or skin weights carry over), without modifiers, shape keys or animation, placed as the
 target body is (same parent, same transform) and linked into the target body's collection. It is
@@ -13,24 +19,31 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import bpy
 import numpy as np
 
-from ..core import fit
+from ..core import correspondence, fit
 from ..core.binding import bind
 from ..core.collision import BodySurface
 from ..core.mesh import to_local
 from ..core.options import BindOptions
+from ..core.steps import Stepwise
 from ..core.topology import Topology
+from . import session
 from .checks import check_objects, check_pin_group, pinned_vertices
 from .drape import cloth_modifier, collision_of
 from .errors import RetargetError
 from .evaluation import Evaluation
-from .inputs import read_rest
-from .jobs import options_from_scene, who
+from .inputs import read_rest_meshes
+from .jobs import options_from_scene
+from .kernels import compile_kernels
 from .mesh_io import RestMesh
 from .proximity import BVHNearestTriangles, body_surface
+from .stages import Progress, Steps
+
+Result = TypeVar("Result")
 
 #: Custom property on a fitted object: what it was fitted from (and that a fit may replace it).
 FITTED_KEY = "cloth_retarget_fitted"
@@ -56,6 +69,24 @@ class FitReport:
                 **self.facts}
 
 
+class _Counted:
+    """The fit's progress: one count for all its steps, ``total`` of them, as the fit of ``name``."""
+
+    def __init__(self, name: str, total: int):
+        self.name, self.total, self.done = name, total, 0
+
+    def step(self, detail: str) -> Progress:
+        self.done += 1
+        return Progress("fit", self.done, self.total, "step", self.name, detail)
+
+    def each(self, steps: Stepwise[Result]) -> Steps[Result]:
+        """A progress for each step of the core's ``steps``; their result."""
+        while True:
+            try:
+                detail = next(steps)
+            except StopIteration as finished:
+                return finished.value
+            yield self.step(detail)
 
 
 def default_name(source_cloth: bpy.types.Object, target_body: bpy.types.Object) -> str:
@@ -78,11 +109,11 @@ def check_name(name: str) -> None:
 
 def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object], rest_frame: int, name: str,
                      pin_group: str = "", bind_options: BindOptions = BindOptions(), match_surfaces: bool = False
-                     ) -> tuple[bpy.types.Object, FitReport]:
+                     ) -> Steps[tuple[bpy.types.Object, FitReport]]:
     """Make (or remake) the fitted target cloth ``name`` from ``objects`` (by role: source body,
-    source cloth, target body) at ``rest_frame``; :class:`RetargetError` names a bad input.
-    ``match_surfaces``: match the bodies by their surfaces even when they share their mesh (to
-    see what a body of another mesh would get)."""
+    source cloth, target body) at ``rest_frame``, as a stage (see the module's notes);
+    :class:`RetargetError` names a bad input. ``match_surfaces``: match the bodies by their
+    surfaces even when they share their mesh (to see what a body of another mesh would get)."""
     started = time.perf_counter()
     check_objects((role, objects[role]) for role in FIT_ROLES)
     check_name(name)
@@ -90,19 +121,21 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
     warnings = check_pin_group(source_cloth, pin_group, f"source cloth '{source_cloth.name}'")
     # read before the evaluation, which switches the collisions off while it runs
     distance = solver_distance(source_cloth, objects["target_body"], objects["source_body"])
-    with Evaluation(scene, [objects[role] for role in FIT_ROLES], cloths=(source_cloth,)) as evaluation:
-        depsgraph = evaluation.go(rest_frame)
-        rest = {role: read_rest(evaluation.object(objects[role]), depsgraph, who(role, objects[role]), rest_frame)
-                for role in FIT_ROLES}
+    yield from compile_kernels()
+    evaluation = Evaluation(scene, [objects[role] for role in FIT_ROLES], cloths=(source_cloth,))
+    with evaluation, session.tracked(evaluation):
+        rest = yield from read_rest_meshes(evaluation, {role: (role, objects[role]) for role in FIT_ROLES}, rest_frame)
         source, target, cloth = rest["source_body"], rest["target_body"], rest["source_cloth"]
-        source_surface, target_surface = (body_surface(mesh.topology, mesh.sample) for mesh in (source, target))
-        correspondence, facts = "same mesh", {}
         same_mesh = not match_surfaces and np.array_equal(source.topology.triangles, target.topology.triangles)
-        if same_mesh:
-            image = target.sample.world
-        else:
-            image, correspondence, facts = _match(objects, depsgraph, source, target, target_surface)
+        bones = None if same_mesh else _bone_alignment(objects["source_body"], objects["target_body"],
+                                                       evaluation.go(rest_frame), len(source.sample.world))
         pinned = pinned_vertices(source_cloth, pin_group, len(cloth.sample.world))  # as the retarget takes them
+        progress = _Counted(name, _steps(same_mesh, bones, pinned, len(cloth.sample.world), len(source.sample.world)))
+        source_surface, target_surface = (body_surface(mesh.topology, mesh.sample) for mesh in (source, target))
+        yield progress.step("the bodies' surfaces")
+        how, facts, image = "same mesh", {}, target.sample.world
+        if not same_mesh:
+            image, how, facts = yield from _match(bones, source, target, target_surface, progress)
         pin_binding = None
         if pinned is not None and pinned.any():
             query = BVHNearestTriangles(source.topology, source.sample.world)  # the binding's own query
@@ -110,21 +143,34 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
                                                      bind_options.max_distance)
             pin_binding = bind(cloth.sample.world[pinned], source.sample.world, source.topology.triangles,
                                bind_options, candidates)
-        result = fit.fit_cloth(cloth.sample.world, cloth.topology.edges, source.sample.world, image,
-                               source.topology.triangles, source_surface, target_surface, pinned, pin_binding,
-                               solver_distance=distance)
+            yield progress.step("bind the pins")
+        result = yield from progress.each(fit.fit_cloth(
+            cloth.sample.world, cloth.topology.edges, source.sample.world, image, source.topology.triangles,
+            source_surface, target_surface, pinned, pin_binding, solver_distance=distance))
         # placed as the target body is: its vertices in the body's space at the rest frame
         local = to_local(result.cloth, target.sample.matrix)
+        check_name(name)  # (the panel went on meanwhile: an object of the user's may have taken the name)
+        depsgraph = evaluation.go(rest_frame)  # (evaluated anew if a save came in between)
         obj = _make_object(scene, name, source_cloth, evaluation.object(source_cloth).evaluated_get(depsgraph),
                            depsgraph, objects["target_body"], local, cloth.topology, rest_frame)
-    report = FitReport(obj.name, len(result.cloth), rest_frame, correspondence, time.perf_counter() - started,
+    report = FitReport(obj.name, len(result.cloth), rest_frame, how, time.perf_counter() - started,
                        {**result.facts, **facts}, warnings)
     return obj, report
 
 
-def fit_from_scene(scene: bpy.types.Scene) -> tuple[bpy.types.Object, FitReport]:
-    """The panel's Fit Target Cloth: fit from the scene's Cloth Retarget settings (objects, rest
-    frame, pin group, binding options) and make the result the target cloth. A target cloth
+def _steps(same_mesh: bool, bones: tuple | None, pinned: np.ndarray | None, cloth_vertices: int,
+           body_vertices: int) -> int:
+    """The fit's steps (as :func:`fit_target_cloth` and :func:`_match` count them)."""
+    steps = 1 + fit.fit_steps(cloth_vertices, body_vertices)  # the surfaces, the fit itself
+    if not same_mesh:
+        registered = bones is None or bool((bones[0].sum(axis=1) <= 0).any())
+        steps += correspondence.match_steps() + (correspondence.registration_steps() if registered else 0)
+    return steps + (1 if pinned is not None and pinned.any() else 0)
+
+
+def fit_from_scene(scene: bpy.types.Scene) -> Steps[tuple[bpy.types.Object, FitReport]]:
+    """The panel's Fit Target Cloth, as a stage: fit from the scene's Cloth Retarget settings
+    (objects, rest frame, pin group, binding options) and make the result the target cloth. A target cloth
     that a fit made is remade under its name; otherwise a new object is named after the source
     cloth and the target body."""
     settings = scene.cloth_retarget
@@ -133,7 +179,8 @@ def fit_from_scene(scene: bpy.types.Scene) -> tuple[bpy.types.Object, FitReport]
     bind_options = options_from_scene(scene)[0]
     current = settings.target_cloth
     name = current.name if is_fitted(current) else default_name(objects["source_cloth"], objects["target_body"])
-    obj, report = fit_target_cloth(scene, objects, settings.rest_frame, name, settings.pin_group, bind_options)
+    obj, report = yield from fit_target_cloth(scene, objects, settings.rest_frame, name, settings.pin_group,
+                                              bind_options)
     settings.target_cloth = obj
     return obj, report
 
@@ -150,22 +197,25 @@ def solver_distance(cloth: bpy.types.Object, *bodies: bpy.types.Object) -> float
     return float(modifier.collision_settings.distance_min + thickness)
 
 
-def _match(objects: dict[str, bpy.types.Object], depsgraph: bpy.types.Depsgraph, source: RestMesh, target: RestMesh,
-           target_surface: BodySurface) -> tuple[np.ndarray, str, dict]:
+def _match(bones: tuple[np.ndarray, np.ndarray, list[str]] | None, source: RestMesh, target: RestMesh,
+           target_surface: BodySurface, progress: _Counted) -> Steps[tuple[np.ndarray, str, dict]]:
     """Bodies with different meshes: the source body's image on the target's surface, aligned by
-    the bones both armatures have (by name), or else by registering the bodies' surfaces."""
-    bones = _bone_alignment(objects["source_body"], objects["target_body"], depsgraph, len(source.sample.world))
+    the ``bones`` both armatures have (:func:`_bone_alignment`), or else by registering the
+    bodies' surfaces."""
     if bones is not None:
         weights, transforms, names = bones
-        aligned = fit.align_by_bones(source.sample.world, weights, transforms)
+        aligned = correspondence.align_by_bones(source.sample.world, weights, transforms)
         unweighted = weights.sum(axis=1) <= 0
         if unweighted.any():  # vertices no shared bone moves: as the whole body registers
-            aligned[unweighted] = fit.align_by_registration(source.sample.world, target_surface)[unweighted]
+            registered = yield from progress.each(correspondence.align_by_registration(source.sample.world,
+                                                                                      target_surface))
+            aligned[unweighted] = registered[unweighted]
         how, facts = "bones", {"bones": len(names)}
     else:
-        aligned = fit.align_by_registration(source.sample.world, target_surface)
+        aligned = yield from progress.each(correspondence.align_by_registration(source.sample.world, target_surface))
         how, facts = "registration", {}
-    image, trusted = fit.match_surface(aligned, source.topology.triangles, source.topology.edges, target_surface)
+    image, trusted = yield from progress.each(correspondence.match_surface(
+        aligned, source.topology.triangles, source.topology.edges, target_surface))
     facts["matched"] = float(np.mean(trusted))
     return image, how, facts
 
@@ -227,8 +277,7 @@ def _bone_alignment(source_body: bpy.types.Object, target_body: bpy.types.Object
                 weights[vertex.index, column[element.group]] = element.weight
     source_frames, source_lengths = _bone_frames(source_rig, depsgraph, names)
     target_frames, target_lengths = _bone_frames(target_rig, depsgraph, names)
-    return weights, fit.bone_transforms(source_frames, target_frames, source_lengths, target_lengths), names
-
+    return weights, correspondence.bone_transforms(source_frames, target_frames, source_lengths, target_lengths), names
 
 
 def _make_object(scene: bpy.types.Scene, name: str, source_cloth: bpy.types.Object, evaluated: bpy.types.Object,

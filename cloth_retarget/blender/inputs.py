@@ -26,6 +26,7 @@ from .jobs import Cell, Job, who
 from .mesh_io import MeshSample, RestMesh, evaluated_mesh, read_topology, world_matrix, world_normals
 from .modifier_stack import left_out_note
 from .proximity import body_surface
+from .stages import Progress, Steps
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,18 @@ def read_rest(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, name: str, 
     if not len(mesh.polygons):
         raise RetargetError(f"{name} has no faces at the rest frame {frame}")
     return RestMesh(read_topology(mesh), read_checked(obj, depsgraph, name, frame))
+
+
+def read_rest_meshes(evaluation: Evaluation, objects: dict[str, tuple[str, bpy.types.Object]], frame: int
+                     ) -> Steps[dict[str, RestMesh]]:
+    """Each of ``objects`` (by key: its role, the object) read at the rest ``frame`` as
+    :func:`read_rest` reads it, by key; yields after each."""
+    read = {}
+    for done, (key, (role, obj)) in enumerate(objects.items(), start=1):
+        depsgraph = evaluation.go(frame)  # (anew where a save in between suspended the evaluation)
+        read[key] = read_rest(evaluation.object(obj), depsgraph, who(role, obj), frame)
+        yield Progress("read", done, len(objects), "object", detail=obj.name)
+    return read
 
 
 class Inputs:

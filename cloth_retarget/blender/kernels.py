@@ -57,7 +57,7 @@ def compiled_query(topology: Topology, positions: np.ndarray) -> NearestTriangle
 def compile_kernels() -> Steps[None]:
     """The kernels made ready as a stage, one at a time (compiled at a first run, then loaded from
     numba's cache; nothing to do where numba is missing or in a process that did it already):
-    the first stage of every run."""
+    the first stage of every run and fit."""
     if not _compiled:
         for done, total in compiled.compile_all():
             yield Progress("compile", done, total, "kernel")

@@ -21,7 +21,8 @@ step or an autosaved file brought back of a participant (the preview's leftovers
 
 from __future__ import annotations
 
-from typing import Callable
+from contextlib import contextmanager
+from typing import Callable, Iterator
 
 import bpy
 from bpy.app.handlers import persistent
@@ -66,6 +67,16 @@ def untrack(participant: Participant) -> None:
     if participant in _participants:
         _participants.remove(participant)
     _follow_frames()
+
+
+@contextmanager
+def tracked(participant: Participant) -> Iterator[Participant]:
+    """``participant`` tracked for the time of a ``with``."""
+    track(participant)
+    try:
+        yield participant
+    finally:
+        untrack(participant)
 
 
 def participants() -> list[Participant]:

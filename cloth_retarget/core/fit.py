@@ -4,11 +4,8 @@ With no target cloth given, the garment is carried from the source body onto the
 
 1. **Correspondence**: where each source body vertex lies on the target body, its *image*
    (M_s, 3). Bodies with one mesh (one character reshaped): the target's own vertices. Bodies
-   with different meshes: the source body is first aligned with the target (each vertex moved
-   by the bones it is skinned to, from their source to their target rest frames, where both
-   have armatures with bones of the same names, :func:`align_by_bones`; else by registering
-   their surfaces, :func:`align_by_registration`), then moved onto the target's surface by nearest points
-   whose moves are smoothed over the source mesh (:func:`match_surface`).
+   with different meshes: the source body aligned with the target by their bones or their
+   surfaces, then moved onto the target's surface (core/correspondence.py).
 2. **Maps**: at each cloth vertex, the affine map that best takes the source body near it onto
    its image (moving least squares, :func:`local_maps`). Smooth; a body moved, scaled or turned
    about the up direction gives the cloth moved, scaled or turned alike; and the ease between
@@ -31,6 +28,8 @@ With no target cloth given, the garment is carried from the source body onto the
 
 All positions in world space, scene units. Nearest-point queries come from outside (Blender's
 BVH tree in the add-on, the exact brute force in tests) through :class:`~.collision.BodySurface`.
+:func:`fit_cloth` is stepwise (core/steps.py): it yields between its steps, :func:`fit_steps`
+times, so that the add-on shows its progress and can stop it.
 """
 
 from __future__ import annotations
@@ -42,8 +41,9 @@ import numpy as np
 from .binding import Binding
 from .body_oriented import body_oriented_cloth
 from .collision import BodySurface, Proximity, push_onto_contact_planes, push_out_of_body
-from .mesh import axis_turn, edge_lengths, vertex_normals
-from .strain import EdgeLengths, NeighborMean
+from .mesh import edge_lengths
+from .steps import Stepwise, finished
+from .strain import EdgeLengths
 
 #: The fitted cloth keeps at least this distance from the target body (scene units), whatever
 #: the source cloth's own smallest distance to its body is.
@@ -69,11 +69,6 @@ RELAX_ROUNDS = 12
 RELAX_PASSES = 10
 #: Vertices within this many clearances of the body get a contact plane in the passes.
 CONTACT_MARGIN = 2.0
-#: Nearest-point steps of the surface matching, each with the smoothing passes of its move.
-MATCH_SMOOTHING = (40, 20, 10, 5, 2)
-#: A match whose normals differ by more than this (cosine below) is not trusted: its move comes
-#: from its neighbours' (it found the wrong side of a thin part, say).
-MATCH_NORMAL_AGREEMENT = 0.3
 #: Bytes of the (rows, body vertices) distance blocks of the neighbour search.
 _CHUNK_BYTES = 32 * 2**20
 
@@ -90,103 +85,28 @@ class FitResult:
     facts: dict = field(default_factory=dict)
 
 
-# --- 1. correspondence -------------------------------------------------------------------------
-
-
-#: Turns about the up direction the registration starts from (bodies standing alike, facing any way).
-REGISTRATION_STARTS = 4
-#: Closest-point steps of the registration from each start.
-REGISTRATION_STEPS = 30
-#: Source body vertices the registration follows at most (evenly picked): enough to fix a turn.
-REGISTRATION_POINTS = 2000
-
-
-def align_by_registration(source: np.ndarray, target: BodySurface, up: np.ndarray = np.array([0.0, 0.0, 1.0]),
-                          starts: int = REGISTRATION_STARTS, steps: int = REGISTRATION_STEPS) -> np.ndarray:
-    """The source body's vertices (M, 3) moved, turned and scaled as a whole onto the ``target``
-    body: iterative closest points, each step the similarity (no mirror) that best takes the
-    points to their nearest points on the target (trimesh's Procrustes analysis), from
-    ``starts`` turns about ``up`` after matching the bodies' heights and centres; the start
-    that ends nearest to the target wins. For bodies of different meshes standing alike but
-    facing any way, moved and scaled (where no bones say how they correspond)."""
-    from trimesh.registration import procrustes  # the bundled wheel, numpy only
-
-    up = up / np.linalg.norm(up)
-    followed = source[::max(1, len(source) // REGISTRATION_POINTS)]
-    centre, target_centre = source.mean(axis=0), target.positions.mean(axis=0)
-    scale = np.ptp(target.positions @ up) / max(float(np.ptp(source @ up)), 1e-12)
-    best, best_cost = np.eye(4), np.inf
-    for start in range(starts):
-        transform = np.eye(4)  # centred, turned, scaled, placed on the target's centre
-        transform[:3, :3] = scale * axis_turn(up, 2.0 * np.pi * start / starts)
-        transform[:3, 3] = target_centre - transform[:3, :3] @ centre
-        points, hint = followed @ transform[:3, :3].T + transform[:3, 3], None
-        for _ in range(steps):
-            nearest, _, _, hint = target.sample(points, hint)
-            step, points, cost = procrustes(points, nearest, reflection=False, translation=True, scale=True)
-            transform = step @ transform
-        if cost < best_cost:
-            best, best_cost = transform, cost
-    return source @ best[:3, :3].T + best[:3, 3]
-
-
-def bone_transforms(source_frames: np.ndarray, target_frames: np.ndarray, source_lengths: np.ndarray,
-                    target_lengths: np.ndarray) -> np.ndarray:
-    """(B, 4, 4): for each bone, the map from its source frame to its target frame, scaled by
-    the ratio of its lengths. Frames (B, 4, 4) are rigid (a rotation, and the bone's head as
-    origin) in world space; lengths (B,) in scene units."""
-    scale = target_lengths / np.maximum(source_lengths, 1e-12)
-    scaled = target_frames.copy()
-    scaled[:, :3, :3] *= scale[:, None, None]
-    return scaled @ np.linalg.inv(source_frames)
-
-
-def align_by_bones(points: np.ndarray, weights: np.ndarray, transforms: np.ndarray) -> np.ndarray:
-    """``points`` (M, 3) moved by the blend (linear blend skinning) of the bone ``transforms``
-    (B, 4, 4) with their skin ``weights`` (M, B); rows are normalised, a row without weight
-    keeps its point (the caller aligns those otherwise)."""
-    total = weights.sum(axis=1)
-    blend = (weights / np.maximum(total, 1e-12)[:, None]) @ transforms[:, :3, :].reshape(len(transforms), 12)
-    blend = blend.reshape(-1, 3, 4)
-    moved = np.einsum("mij,mj->mi", blend[:, :, :3], points) + blend[:, :, 3]
-    return np.where((total > 0)[:, None], moved, points)
-
-
-def match_surface(aligned: np.ndarray, triangles: np.ndarray, edges: np.ndarray, target: BodySurface,
-                  smoothing: tuple[int, ...] = MATCH_SMOOTHING) -> tuple[np.ndarray, np.ndarray]:
-    """The image on the ``target`` surface of each vertex of a mesh (``triangles`` (T, 3),
-    ``edges`` (E, 2)) already ``aligned`` (M, 3) with it.
-
-    Each step moves every vertex towards its nearest target point, the moves smoothed over the
-    mesh in ``smoothing[i]`` passes (a non-rigid registration, from coarse to fine), trusting
-    only matches whose normals agree; a last step lands every trusted vertex on its nearest
-    point. Returns the images (M, 3) and which vertices were trusted (M,) bool.
-    """
-    mean = NeighborMean(edges, len(aligned))
-    points = aligned.copy()
-    hint = None
-    trusted = np.ones(len(points), dtype=bool)
-    for passes in (*smoothing, 0):
-        nearest, normal, _, hint = target.sample(points, hint)
-        trusted = np.einsum("ij,ij->i", vertex_normals(points, triangles), normal) > MATCH_NORMAL_AGREEMENT
-        move = np.concatenate([(nearest - points) * trusted[:, None], trusted[:, None].astype(float)], axis=1)
-        for _ in range(passes):  # (move, weight) together: an untrusted vertex takes its neighbours'
-            move = 0.5 * (move + mean(move))
-        points = points + (move[:, :3] / np.maximum(move[:, 3:], 1e-6) if passes else move[:, :3])
-    return points, trusted
-
-
 # --- 2. maps -----------------------------------------------------------------------------------
 
 
-def nearest_vertices(points: np.ndarray, positions: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+def _chunk_rows(positions: int) -> int:
+    """Points per block of the neighbour search among ``positions`` vertices."""
+    return max(1, _CHUNK_BYTES // (8 * max(positions, 1)))
+
+
+def neighbour_steps(points: int, positions: int) -> int:
+    """How many times :func:`nearest_vertices` yields for ``points`` among ``positions`` vertices."""
+    return -(-points // _chunk_rows(positions))
+
+
+def nearest_vertices(points: np.ndarray, positions: np.ndarray, count: int
+                     ) -> Stepwise[tuple[np.ndarray, np.ndarray]]:
     """The ``count`` vertices of ``positions`` (M, 3) nearest to each point (N, 3), nearest first:
-    indices (N, count) and distances (N, count)."""
+    indices (N, count) and distances (N, count); yields after each block of points."""
     count = min(count, len(positions))
     indices = np.empty((len(points), count), dtype=np.int64)
     distances = np.empty((len(points), count))
     squared = np.einsum("ij,ij->i", positions, positions)
-    rows = max(1, _CHUNK_BYTES // (8 * max(len(positions), 1)))
+    rows = _chunk_rows(len(positions))
     for start in range(0, len(points), rows):
         block = points[start:start + rows]
         # |p - q|^2 from one matrix product: no (rows, M, 3) temporary
@@ -198,14 +118,15 @@ def nearest_vertices(points: np.ndarray, positions: np.ndarray, count: int) -> t
         order = np.argsort(near, axis=1, kind="stable")
         indices[start:start + rows] = np.take_along_axis(part, order, axis=1)
         distances[start:start + rows] = np.sqrt(np.take_along_axis(near, order, axis=1))
+        yield "find the nearest body vertices"
     return indices, distances
 
 
 def map_neighbours(points: np.ndarray, anchors: np.ndarray, neighbours: int = MAP_NEIGHBOURS
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   ) -> Stepwise[tuple[np.ndarray, np.ndarray]]:
     """The anchors (N, K) that define the map at each point, and their weights (N, K) (see
-    :func:`local_maps`)."""
-    index, distance = nearest_vertices(points, anchors, neighbours + 1)
+    :func:`local_maps`); yields as :func:`nearest_vertices` does."""
+    index, distance = yield from nearest_vertices(points, anchors, neighbours + 1)
     far = distance[:, -1:]
     index, distance = index[:, :-1], distance[:, :-1]
     weight = (1.0 - (distance / np.maximum(far, 1e-12)) ** 2) ** 2
@@ -227,7 +148,7 @@ def local_maps(points: np.ndarray, anchors: np.ndarray, images: np.ndarray, neig
     scale, move) of the anchors is reproduced exactly, any other affine map up to the
     regularisation. ``near``: :func:`map_neighbours`, when already known.
     """
-    index, weight = near if near is not None else map_neighbours(points, anchors, neighbours)
+    index, weight = near if near is not None else finished(map_neighbours(points, anchors, neighbours))
     source, target = anchors[index], images[index]  # (N, K, 3)
     source_mean = np.einsum("nk,nki->ni", weight, source)
     target_mean = np.einsum("nk,nki->ni", weight, target)
@@ -364,11 +285,16 @@ def rest_clearance(source_signed_distance: np.ndarray, size_ratio: float = 1.0, 
     return max(float(np.min(source_signed_distance, initial=np.inf)) * size_ratio, solver_distance, MIN_CLEARANCE)
 
 
+def fit_steps(cloth_vertices: int, body_vertices: int) -> int:
+    """How many times :func:`fit_cloth` yields for a cloth and a source body of these sizes."""
+    return neighbour_steps(cloth_vertices, body_vertices) + 3
+
+
 def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np.ndarray,
               body_image: np.ndarray, body_triangles: np.ndarray, source_surface: BodySurface,
               target: BodySurface, pinned: np.ndarray | None = None, pin_binding: Binding | None = None,
               clearance: float | None = None, solver_distance: float = 0.0,
-              up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> FitResult:
+              up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> Stepwise[FitResult]:
     """The target cloth for ``source_cloth`` (N, 3) with ``cloth_edges`` (E, 2).
 
     ``source_body`` (M, 3) and ``body_image`` (M, 3): the source body's vertices and where they
@@ -379,12 +305,14 @@ def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np
     source body) put the pinned vertices where the source's are on the body. ``clearance``:
     the distance kept from the target body (default :func:`rest_clearance`, at least
     ``solver_distance``, the cloth solver's collision distance); ``up`` (3,) the
-    direction against gravity, along which hanging cloth hangs.
+    direction against gravity, along which hanging cloth hangs. Yields after each block of the
+    maps' neighbour search, after the maps, after placing the cloth and after the push-out.
     """
     count = len(source_cloth)
     fixed = pinned if pinned is not None and pinned.any() else None
-    near = map_neighbours(source_cloth, source_body)
+    near = yield from map_neighbours(source_cloth, source_body)
     maps = local_maps(source_cloth, source_body, body_image, near=near)
+    yield "map the body near each cloth vertex"
     distance = source_surface.sample(source_cloth)[2]
     closest = max(float(np.min(distance, initial=np.inf)), MIN_CLEARANCE)
     supported = support(distance, *(closest * factor for factor in SUPPORT_DISTANCES))
@@ -402,6 +330,7 @@ def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np
     under = np.bincount(index.ravel(), (weight * rests[:, None]).ravel(), len(source_body))
     hanging = upright(affine_fit(source_body, body_image, under), up)
     carried, vectors = carry(source_cloth, cloth_edges, maps, supported, hanging, anchored)
+    yield "place the cloth, resting and hanging"
     graded = np.linalg.norm(vectors, axis=1)
     if fixed is not None:  # between two pinned vertices: the lengths the body gives them
         both = fixed[cloth_edges].all(axis=1)
@@ -421,6 +350,7 @@ def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np
         cloth = push_onto_contact_planes(cloth, proximity, clearances, margin)
         cloth = push_out_of_body(cloth, proximity, clearances)
     signed = proximity.update(cloth, np.inf)  # exact everywhere
+    yield "push out of the body, edge lengths"
     facts = {
         "clearance": clearance,
         "stretch": float(np.mean(np.abs(edge_lengths(cloth, cloth_edges) / np.maximum(graded, 1e-12) - 1.0))),
