@@ -109,7 +109,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dask", metavar="ADDRESS", help="run the tasks on the Dask scheduler at ADDRESS "
                         "(tcp://HOST:PORT; needs the dask and distributed packages), then join them")
     parser.add_argument("--progress", choices=("lines", "json"), default="lines",
-                        help="progress as a line per tenth of each stage (default), or as JSON lines")
+                        help="progress as a line per tenth of each stage (default: the kernels' compile, each "
+                        "fit, each drape, the frames), or as JSON lines")
     # the processes a shared run starts: the worker of --jobs, a farm's task and its join step
     parser.add_argument("--worker", metavar="FOLDER", help=argparse.SUPPRESS)
     parser.add_argument("--task", nargs=2, metavar=("FOLDER", "INDEX"), help=argparse.SUPPRESS)

@@ -1,13 +1,14 @@
 """Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Clear, and Fit
 Target Cloth.
 
-Bake, Retarget and Fit Target Cloth run their stage (blender/stages.py) a step at a time from a
-timer: the kernels' compile, a fit's steps, the run's frames, with progress in the status bar
-and Esc to stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background
-mode. While one runs it is a participant of the session (blender/session.py), so the user's file
-stays safe: saving writes the scene as the user had it (the evaluation is suspended around the
-save), and an undo, or loading another file, first cancels the run cleanly. The buttons are
-greyed out while their inputs are missing or a run is going on.
+Bind, Bake, Retarget and Fit Target Cloth run their stage (blender/stages.py) a step at a time
+from a timer: the kernels' compile, the drape's frames, a fit's steps, the run's frames, with
+progress in the status bar and Esc to stop (nothing half-made is kept); ``execute()`` runs them
+to the end, as in background mode. While one runs it is a participant of the session
+(blender/session.py), so the user's file stays safe: saving writes the scene as the user had it
+(the run's evaluation and the drape's scene are suspended around the save), and an undo, or
+loading another file, first cancels the run cleanly. The buttons are greyed out while their
+inputs are missing or a run is going on.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import time
 import bpy
 
 from .blender import bindings, fitting, runs, session, worst_frames_store
+from .blender.binding_store import StoredBinding
 from .blender.checks import check_job
 from .blender.errors import RetargetError, one_line
 from .blender.jobs import job_from_scene
@@ -57,34 +59,6 @@ def inputs_missing(cls, context: bpy.types.Context, roles: tuple[str, ...] = ROL
         cls.poll_message_set(f"Pick the {', '.join(missing)} first")
         return True
     return False
-
-
-class CLOTHRETARGET_OT_bind(bpy.types.Operator):
-    """Register both cloths to their bodies at the rest frame (stored in the .blend)"""
-
-    bl_idname = "cloth_retarget.bind"
-    bl_label = "Bind"
-    bl_options = {"REGISTER", "UNDO"}
-
-    @classmethod
-    def poll(cls, context: bpy.types.Context) -> bool:
-        return not inputs_missing(cls, context)
-
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        try:
-            started = time.perf_counter()
-            stored = bindings.bind(job_from_scene(context.scene))
-        except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
-            return report_failure(self, error)
-        far = sum(stored.out_of_reach.values())
-        note = f", {far} vertices beyond max distance use their nearest face" if far else ""
-        if stored.corresponding_faces:
-            note += "; the bodies share their mesh: the target follows the source's triangles"
-        for warning in stored.warnings:
-            self.report({"WARNING"}, warning)
-        self.report({"INFO"}, f"Bound {stored.source.num_vertices} cloth vertices at frame "
-                              f"{stored.rest_frame} in {time.perf_counter() - started:.2f} s{note}")
-        return {"FINISHED"}
 
 
 class _Stepped(session.Participant, bpy.types.Operator):
@@ -183,6 +157,28 @@ class _Stepped(session.Participant, bpy.types.Operator):
         for area in context.screen.areas if context.screen else ():
             area.tag_redraw()
         return {"FINISHED"}
+
+
+class CLOTHRETARGET_OT_bind(_Stepped):
+    """Register both cloths to their bodies at the rest frame (stored in the .blend)"""
+
+    bl_idname = "cloth_retarget.bind"
+    bl_label = "Bind"
+    _started: float = 0.0  #: when the bind started (the report says how long it took)
+
+    def make_task(self, context: bpy.types.Context) -> Task:
+        self._started = time.perf_counter()
+        return Task(bindings.bind(job_from_scene(context.scene)))
+
+    def say_done(self, context: bpy.types.Context, stored: StoredBinding) -> None:
+        far = sum(stored.out_of_reach.values())
+        note = f", {far} vertices beyond max distance use their nearest face" if far else ""
+        if stored.corresponding_faces:
+            note += "; the bodies share their mesh: the target follows the source's triangles"
+        for warning in stored.warnings:
+            self.report({"WARNING"}, warning)
+        self.report({"INFO"}, f"Bound {stored.source.num_vertices} cloth vertices at frame "
+                              f"{stored.rest_frame} in {time.perf_counter() - self._started:.2f} s{note}")
 
 
 class CLOTHRETARGET_OT_fit(_Stepped):

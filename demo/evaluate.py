@@ -117,7 +117,7 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
                     ) -> TargetResult:
     """Run and measure ``methods`` for one target; our default's PC2 is left playing."""
     job = job_for(scene, names, frames, rest, DEFAULT, output)
-    stored = bindings.bind(job)
+    stored = Task(bindings.bind(job)).run()
     bind = {"corresponding_faces": stored.corresponding_faces, "out_of_reach": stored.out_of_reach,
             "warnings": list(stored.warnings)}
     report = Task(runs.retarget(job, bake_caches=True)).run()
@@ -161,7 +161,7 @@ def measure(job: Job, methods: list[Method], product_output: Path, resim_name: s
         (cell,) = inputs.cells
         rest = {role: mesh.sample for role, mesh in cell.meshes.items()}
         masks = {name: pick(rest["source_cloth"].world, rest["source_body"].world) for name, pick in regions.items()}
-        (stored,) = bindings.make_bindings(inputs)  # undraped, whatever our default does
+        (stored,) = Task(bindings.make_bindings(inputs)).run()  # undraped, whatever our default does
         variants = {m.name: runs.make_retargeter(cell, stored, m.options) for m in methods if m.kind == "variant"}
         base = runs.make_retargeter(cell, stored, PAPER)  # unsmoothed body-oriented cloth
         ours = runs.make_retargeter(cell, stored, replace(DEFAULT, drape=False))  # its transfer, for the bounds
@@ -250,7 +250,7 @@ def _measure_drape(job: Job, options: RetargetOptions, resim, masks: dict[str, n
     """Our default with the drape the other way: its own rest shapes, binding and pass."""
     with Inputs(job.with_options(options), writes_output=False, extra=[resim] if resim is not None else []) as inputs:
         (cell,) = inputs.cells
-        retargeter = runs.make_retargeter(cell, bindings.make_bindings(inputs)[0], options)
+        retargeter = runs.make_retargeter(cell, Task(bindings.make_bindings(inputs)).run()[0], options)
         measures = _Measures(cell, masks)
         seconds = 0.0
         for frame in job.frames:

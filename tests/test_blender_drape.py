@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import binding_store, bindings, drape, runs
+from cloth_retarget.blender import binding_store, bindings, drape, runs, session
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.jobs import Target, job_from_scene
 from cloth_retarget.blender.mesh_io import read_topology
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Progress, Task
 from cloth_retarget.core.options import RetargetOptions
 
 
@@ -27,11 +27,13 @@ def positions(obj):
 
 def everything():
     return (sorted(o.name for o in bpy.data.objects), sorted(m.name for m in bpy.data.meshes),
-            sorted(s.name for s in bpy.data.scenes), bpy.context.scene.frame_current)
+            sorted(s.name for s in bpy.data.scenes), bpy.context.scene.frame_current,
+            sorted(c.name for c in bpy.data.collections))
 
 
-def settle_target(objects, frames=20, **changes):
-    """The test's child skirt settled on the child, pinned by the source's pin group."""
+def target_drape(objects, frames=20, **changes):
+    """The test's child skirt settled on the child, pinned by the source's pin group: the stage,
+    and the pinned weights."""
     cloth, body = objects["target_cloth"], objects["target_body"]
     bpy.context.scene.frame_set(1)  # the rest pose
     settings = replace(drape.settings_for(cloth, replace(RetargetOptions(), drape_frames=frames)), **changes)
@@ -40,7 +42,13 @@ def settle_target(objects, frames=20, **changes):
     evaluated = body.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
     body_positions = np.array([v.co[:] for v in evaluated.vertices])
     return drape.settle(bpy.context.scene, positions(cloth), read_topology(cloth.data), body_positions,
-                        read_topology(evaluated), settings, pin), pin
+                        read_topology(evaluated), settings, pin, name=cloth.name), pin
+
+
+def settle_target(objects, frames=20, **changes):
+    """:func:`target_drape` run to the end: the settled cloth and the pinned weights."""
+    steps, pin = target_drape(objects, frames, **changes)
+    return Task(steps).run(), pin
 
 
 def test_a_settled_cloth_fell_where_free_kept_its_pins_and_left_the_scene_as_it_was(objects):
@@ -60,6 +68,37 @@ def forget_drapes(monkeypatch, tmp_path):
     """Nothing remembered in this process, and another folder of settled shapes on disk."""
     drape._SETTLED.clear()
     monkeypatch.setenv(drape.CACHE_VARIABLE, str(tmp_path / "drapes"))
+
+
+def test_a_drape_steps_frame_by_frame_and_stopped_leaves_nothing(objects, monkeypatch, tmp_path):
+    forget_drapes(monkeypatch, tmp_path)
+    before = everything()
+    task = Task(target_drape(objects, frames=10)[0])
+    for frame in range(1, 5):
+        assert task.step()
+        assert task.progress == Progress("drape", frame, 10, "frame", "Skirt.child")
+    assert everything()[2] != before[2], "the drape's own scene is there meanwhile"
+    task.cancel()
+    assert everything() == before
+    assert not drape._SETTLED and not list(tmp_path.glob("drapes/*")), "nothing kept of it"
+
+
+def test_a_save_in_the_middle_of_a_drape_writes_the_users_scene_and_changes_no_result(objects, monkeypatch,
+                                                                                       tmp_path):
+    forget_drapes(monkeypatch, tmp_path)
+    at_once, _ = settle_target(objects, frames=10)
+    forget_drapes(monkeypatch, tmp_path / "again")
+    before = everything()
+    task = Task(target_drape(objects, frames=10)[0])
+    for _ in range(6):
+        assert task.step()
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "mid-drape.blend"), copy=True)
+    assert task.step() and task.progress.done == 1, "the solver starts again from its first frame"
+    assert np.array_equal(task.run(), at_once)
+    assert everything() == before
+
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "mid-drape.blend"))
+    assert everything() == before, "no scene, object or mesh of the drape's in the file"
 
 
 def test_a_drape_is_the_same_each_time_and_its_settings_count(objects, monkeypatch, tmp_path):
@@ -111,6 +150,27 @@ def test_a_retarget_with_the_drape_binds_the_settled_shapes_and_reports_it(objec
     assert report.rows[0].drape["pin_group"] == "pin"
     assert report.rows[0].quality["penetration_rate"] == 0.0
     assert everything()[2:] == before[2:]
+
+
+def test_a_run_shows_each_drape_and_stopped_in_one_leaves_nothing(objects, monkeypatch, tmp_path):
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=6, pin_group="pin")
+    job = job_from_scene(bpy.context.scene)
+    forget_drapes(monkeypatch, tmp_path)
+    before, collision = everything(), objects["source_cloth"].modifiers["Cloth"].collision_settings
+    task = Task(runs.retarget(job))
+    while not (task.progress is not None and task.progress.stage == "drape" and task.progress.subject == "Skirt.child"
+               and task.progress.done == 3):
+        assert task.step()
+    task.cancel()
+    assert everything() == before and collision.use_collision
+    assert not list(tmp_path.glob("*.pc2")) and not session.participants()
+
+    forget_drapes(monkeypatch, tmp_path / "again")
+    seen = []
+    Task(runs.retarget(job)).run(seen.append)
+    drapes = [(progress.subject, progress.done, progress.total) for progress in seen if progress.stage == "drape"]
+    assert drapes == [(cloth, frame, 6) for cloth in ("Skirt", "Skirt.child") for frame in range(1, 7)]
+    assert seen[-1] == Progress("retarget", 12, 12)
 
 
 def test_a_cloth_that_nothing_holds_is_not_draped_and_that_is_said(objects, tmp_path):
@@ -165,17 +225,17 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
 
 def test_a_binding_of_draped_shapes_is_never_taken_for_one_of_the_cloths_own(objects, tmp_path):
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False)
-    own = bindings.bind(job_from_scene(bpy.context.scene))
+    own = Task(bindings.bind(job_from_scene(bpy.context.scene))).run()
     assert not own.draped
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=5)
     with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
-        (draped,), is_new = bindings.bindings_for(inputs, rebind=False)
+        (draped,), is_new = Task(bindings.bindings_for(inputs, rebind=False)).run()
     assert is_new and draped.draped  # bound anew, to the settled shapes
     assert not np.array_equal(draped.target_rest_distance, own.target_rest_distance)
     binding_store.save(bpy.context.scene, draped)
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False)
     with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
-        (again,), is_new = bindings.bindings_for(inputs, rebind=False)
+        (again,), is_new = Task(bindings.bindings_for(inputs, rebind=False)).run()
     assert is_new and not again.draped
     assert np.array_equal(again.target_rest_distance, own.target_rest_distance)
 

@@ -1,6 +1,8 @@
 """The headless command's --fit and --drape (python -m cloth_retarget, a new process)."""
 
+import itertools
 import json
+import re
 
 import bpy
 import pytest
@@ -43,7 +45,8 @@ def test_fit_refuses_to_replace_an_object_it_did_not_make(scene_file, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_drape_settles_both_cloths_first_and_says_so(scene_file, tmp_path):
+def test_drape_settles_both_cloths_first_and_says_so(scene_file, tmp_path, monkeypatch):
+    monkeypatch.setenv("CLOTH_RETARGET_DRAPE_CACHE", "")  # each drape simulated (none read from the disk)
     done = command(scene_file, tmp_path, "--fit", "--drape", "--drape-frames", "5", "--pin-group", "pin",
                    **{"target-cloth": "Fitted Skirt"})
     assert done.returncode == 0, done.stderr
@@ -52,6 +55,28 @@ def test_drape_settles_both_cloths_first_and_says_so(scene_file, tmp_path):
     assert report["rows"][0]["drape"]["frames"] == 5 and report["rows"][0]["drape"]["settings"] == "source cloth's"
     assert report["rows"][0]["drape"]["source_moved_max"] > 0
     assert report["rows"][0]["quality"]["penetration_rate"] == 0.0
+    # the progress of each fit and each drape, a line per tenth: the fit's steps, each cloth's frames
+    lines = done.stdout.splitlines()
+    fit = [line for line in lines if line.startswith("cloth_retarget: fit 'Fitted Skirt' ")]
+    assert re.fullmatch(r"cloth_retarget: fit 'Fitted Skirt' (\d+)/\1 steps: push out of the body, edge lengths",
+                        fit[-1]), fit
+    for cloth in ("Skirt", "Fitted Skirt"):
+        drape = [line for line in lines if line.startswith(f"cloth_retarget: drape '{cloth}' ")]
+        assert drape == [f"cloth_retarget: drape '{cloth}' {frame}/5 frames" for frame in range(1, 6)], lines
+
+
+def test_the_progress_as_json_lines_names_what_each_step_works_on(scene_file, tmp_path, monkeypatch):
+    monkeypatch.setenv("CLOTH_RETARGET_DRAPE_CACHE", "")
+    done = command(scene_file, tmp_path, "--fit", "--drape", "--drape-frames", "3", "--pin-group", "pin",
+                   "--progress", "json", **{"target-cloth": "Fitted Skirt"})
+    assert done.returncode == 0, done.stderr
+    progress = [json.loads(line)["progress"] for line in done.stdout.splitlines() if line.startswith('{"progress"')]
+    stages = [stage for stage, _ in itertools.groupby(step["stage"] for step in progress) if stage != "compile"]
+    assert stages == ["read", "fit", "read", "drape", "bind", "retarget"], "the fit's reading, then the run's"
+    last_drape = {"stage": "drape", "done": 3, "total": 3, "unit": "frame", "subject": "Fitted Skirt", "detail": ""}
+    assert last_drape in progress
+    fits = [step for step in progress if step["stage"] == "fit"]
+    assert [step["done"] for step in fits] == list(range(1, len(fits) + 1)) and fits[-1]["total"] == len(fits)
 
 
 def test_fit_and_drape_in_several_processes_give_the_same_result_bit_for_bit(long_scene_file, tmp_path):

@@ -126,7 +126,7 @@ def test_a_moved_and_scaled_target_still_lines_up(scene_objects, tmp_path):
 
 def test_cancelling_leaves_nothing_behind(scene_objects, tmp_path):
     job = job_from_scene(bpy.context.scene)
-    bindings.bind(job)
+    Task(bindings.bind(job)).run()
     objects_before = {obj.name for obj in bpy.data.objects}
     meshes_before = {mesh.name for mesh in bpy.data.meshes}
     task = Task(runs.retarget(job, bake_caches=True))
@@ -151,7 +151,7 @@ def test_a_target_body_with_the_source_mesh_is_bound_to_the_same_triangles(addon
     objects["target_body"] = twin
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
     job = job_from_scene(bpy.context.scene)
-    assert bindings.bind(job).corresponding_faces
+    assert Task(bindings.bind(job)).run().corresponding_faces
     stored = binding_store.load(bpy.context.scene)
     assert np.array_equal(stored.target.faces, stored.source.faces)
     report = Task(runs.retarget(job)).run()
@@ -162,7 +162,7 @@ def test_a_target_body_with_the_source_mesh_is_bound_to_the_same_triangles(addon
 
 
 def test_bodies_with_different_meshes_are_bound_each_to_its_nearest(scene_objects):
-    assert not bindings.bind(job_from_scene(bpy.context.scene)).corresponding_faces
+    assert not Task(bindings.bind(job_from_scene(bpy.context.scene))).run().corresponding_faces
 
 
 def test_saving_in_the_middle_of_a_run_saves_the_scene_as_the_user_had_it(addon, tmp_path):

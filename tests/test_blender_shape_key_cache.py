@@ -195,7 +195,7 @@ def test_a_bake_in_progress_has_nothing_in_blender_data(addon, tmp_path):
     objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path))
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
     job = job_from_scene(bpy.context.scene)
-    bindings.bind(job)
+    Task(bindings.bind(job)).run()
     data = {name: set(getattr(bpy.data, name).keys()) for name in ("meshes", "shape_keys", "actions")}
     task = Task(runs.bake(job))
     for _ in range(3):

@@ -26,7 +26,7 @@ def scene_objects(addon, tmp_path):
 
 def test_lean_evaluation_matches_the_users_scene(scene_objects, tmp_path, monkeypatch):
     job = job_from_scene(bpy.context.scene)
-    bindings.bind(job)
+    Task(bindings.bind(job)).run()
     with evaluation.Evaluation(job.scene, job.objects(job.cells[0]).values()) as lean:
         assert lean.lean
     Task(runs.retarget(job)).run()

@@ -19,6 +19,7 @@ from .inputs import CellInputs, Inputs
 from .jobs import Job
 from .mesh_io import MeshSample
 from .proximity import BVHNearestTriangles, body_surface
+from .stages import Progress, Steps
 
 
 def _bind(cloth: MeshSample, body: MeshSample, cell: CellInputs, side: str, job: Job) -> tuple[Binding, int]:
@@ -31,12 +32,13 @@ def _bind(cloth: MeshSample, body: MeshSample, cell: CellInputs, side: str, job:
             int(np.count_nonzero(~in_reach)))
 
 
-def make_bindings(inputs: Inputs) -> tuple[StoredBinding, ...]:
-    """Each cell's binding at the rest frame, in the cells' order (not stored: see :func:`bind`)."""
+def make_bindings(inputs: Inputs) -> Steps[tuple[StoredBinding, ...]]:
+    """Each cell's binding at the rest frame, in the cells' order (not stored: see :func:`bind`);
+    yields after each cell."""
     job = inputs.job
     shared: dict[int, tuple[Binding, int]] = {}  # a garment's source binding, undraped
     bindings = []
-    for cell in inputs.cells:
+    for done, cell in enumerate(inputs.cells, start=1):
         source_body = cell.meshes["source_body"].sample
         if cell.draped:
             source, source_out = _bind(cell.source_shapes.bound, source_body, cell, "source", job)
@@ -60,12 +62,13 @@ def make_bindings(inputs: Inputs) -> tuple[StoredBinding, ...]:
                           "target": int(np.count_nonzero(np.abs(rest_distance) > job.bind_options.max_distance))},
             warnings=cell.warnings, draped=cell.draped,
         ))
+        yield Progress("bind", done, len(inputs.cells), "cloth", detail=job.objects(cell.cell)["target_cloth"].name)
     return tuple(bindings)
 
 
-def bindings_for(inputs: Inputs, rebind: bool) -> tuple[tuple[StoredBinding, ...], bool]:
+def bindings_for(inputs: Inputs, rebind: bool) -> Steps[tuple[tuple[StoredBinding, ...], bool]]:
     """The bindings to run with, and whether they are new (to store once a one-cell run is
-    complete).
+    complete); yields after each cell bound.
 
     A one-cell job's is the scene's unless ``rebind``, it was made for other objects, or either
     was draped (the drape's shapes follow its options: made anew each time); one made for these
@@ -77,7 +80,7 @@ def bindings_for(inputs: Inputs, rebind: bool) -> tuple[tuple[StoredBinding, ...
     cell = inputs.cells[0]
     if (stored is None or stored.draped or cell.draped
             or any(stored.objects[role] != obj for role, obj in job.objects(cell.cell).items())):
-        return make_bindings(inputs), one
+        return (yield from make_bindings(inputs)), one
     for role, mesh in cell.meshes.items():
         if len(mesh.sample.world) != stored.vertex_counts[role]:
             raise RetargetError(f"{job.name(cell.cell, role)} has {len(mesh.sample.world)} vertices at the rest frame "
@@ -85,10 +88,11 @@ def bindings_for(inputs: Inputs, rebind: bool) -> tuple[tuple[StoredBinding, ...
     return (stored,), False
 
 
-def bind(job: Job) -> StoredBinding:
-    """The Bind command: register the first cell's cloths to their bodies at the rest frame,
-    and store that binding in the .blend."""
-    with Inputs(job.of_cell(job.cells[0]), writes_output=False) as inputs:
-        (stored,) = make_bindings(inputs)
+def bind(job: Job) -> Steps[StoredBinding]:
+    """The Bind command as a stage (the drape's frames are its progress): register the first
+    cell's cloths to their bodies at the rest frame, and store that binding in the .blend."""
+    inputs = yield from Inputs(job.of_cell(job.cells[0]), writes_output=False).opening()
+    with inputs:
+        (stored,) = yield from make_bindings(inputs)
     binding_store.save(job.scene, stored)
     return stored

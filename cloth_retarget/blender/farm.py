@@ -143,35 +143,46 @@ def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_cache
     objects = [obj for _, obj in job_objects(job)]
     if processes < 2 or unbaked_simulation_start(objects) is not None:  # an unbaked one: in order, here
         return (yield from retarget(job, rebind, bake_caches, outputs))
-    with written(outputs) as files, opened(job, "retarget", rebind, writes_output=True) as run:
-        output = Path(job.output(job.cells[0]))
-        folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks", dir=output.parent))
-        running: list[subprocess.Popen] = []
-        try:
-            if bake_caches:
-                run.start_caches()
-            folder.write_plan(plan)
-            run.timings["setup"] = time.perf_counter() - run.started
-            running = [workers.start(folder.path) for _ in range(processes - 1)]
-            garments = len(job.garments)
-            total = sum(len(task.chunk.frames) * len(task.targets) * garments for task in plan.tasks)
-            for _ in compute_tasks(run, folder, plan.tasks, bake_caches):
-                yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)
-            for process in running:
-                process.wait()
-            for _ in compute_tasks(run, folder, folder.unfinished(plan.tasks), bake_caches, claim=False):
-                yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)  # a stopped worker's
-            failure = folder.failure()
-            if failure is not None:
-                raise RetargetError(failure)
-            records = join_tasks(run, folder, files)
-        finally:
-            for process in running:
-                if process.poll() is None:
-                    process.terminate()
-                    process.wait()
-            shutil.rmtree(folder.path, ignore_errors=True)
+    with written(outputs) as files:
+        run = yield from opened(job, "retarget", rebind, writes_output=True)
+        with run:
+            records = yield from _computed_apart(run, plan, processes, workers, bake_caches, files)
     return run.finish(records, processes, notes=play_results(job))
+
+
+def _computed_apart(run: Run, plan: Plan, processes: int, workers: Workers, bake_caches: bool, files: Outputs
+                    ) -> Steps[list[Records]]:
+    """``run``'s tasks computed by this process and ``processes - 1`` workers, in a chunk folder
+    beside the output, then joined into ``files``; yields after each frame of this process, with
+    the cell-frames done by all."""
+    job = run.inputs.job
+    output = Path(job.output(job.cells[0]))
+    folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks", dir=output.parent))
+    running: list[subprocess.Popen] = []
+    try:
+        if bake_caches:
+            run.start_caches()
+        folder.write_plan(plan)
+        run.timings["setup"] = time.perf_counter() - run.started
+        running = [workers.start(folder.path) for _ in range(processes - 1)]
+        garments = len(job.garments)
+        total = sum(len(task.chunk.frames) * len(task.targets) * garments for task in plan.tasks)
+        for _ in compute_tasks(run, folder, plan.tasks, bake_caches):
+            yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)
+        for process in running:
+            process.wait()
+        for _ in compute_tasks(run, folder, folder.unfinished(plan.tasks), bake_caches, claim=False):
+            yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)  # a stopped worker's
+        failure = folder.failure()
+        if failure is not None:
+            raise RetargetError(failure)
+        return join_tasks(run, folder, files)
+    finally:
+        for process in running:
+            if process.poll() is None:
+                process.terminate()
+                process.wait()
+        shutil.rmtree(folder.path, ignore_errors=True)
 
 
 def work(job: Job, folder: ChunkFolder, only: Task | None = None) -> Steps[int]:
@@ -183,7 +194,8 @@ def work(job: Job, folder: ChunkFolder, only: Task | None = None) -> Steps[int]:
     plan = folder.plan
     computed = 0
     try:
-        with opened(job, "retarget", rebind=True, writes_output=False) as run:
+        run = yield from opened(job, "retarget", rebind=True, writes_output=False)
+        with run:
             tasks = [only] if only is not None else plan.tasks
             total = sum(len(task.chunk.frames) for task in tasks)
             for _ in compute_tasks(run, folder, tasks, plan.bake_caches, claim=only is None):
@@ -205,7 +217,8 @@ def join_run(job: Job, folder: ChunkFolder, outputs: Outputs) -> Steps[RunReport
     if missing:
         raise RetargetError(f"task {missing[0].name} of {folder.path} is not done ({len(missing)} of "
                             f"{len(folder.plan.tasks)} are not)")
-    with opened(job, "retarget", rebind=True, writes_output=True) as run:
+    run = yield from opened(job, "retarget", rebind=True, writes_output=True)
+    with run:
         if folder.plan.bake_caches:
             run.start_caches()
         records = join_tasks(run, folder, outputs)

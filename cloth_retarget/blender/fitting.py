@@ -33,7 +33,7 @@ from ..core.steps import Stepwise
 from ..core.topology import Topology
 from . import session
 from .checks import check_objects, check_pin_group, pinned_vertices
-from .drape import cloth_modifier, collision_of
+from .drape_scene import cloth_modifier, collision_of
 from .errors import RetargetError
 from .evaluation import Evaluation
 from .inputs import read_rest_meshes

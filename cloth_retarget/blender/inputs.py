@@ -1,11 +1,12 @@
 """A job's inputs, checked and read: at the rest frame once, then frame by frame.
 
-:class:`Inputs` owns the evaluation (evaluation.py) for the time of a run. Entering it checks the
+:class:`Inputs` owns the evaluation (evaluation.py) for the time of a run. Opening it checks the
 job, reads every object at the rest frame (each once, whichever cells share it) and, where a
 target's options ask for the drape, settles the cloths of each of its cells first (drape.py):
 each cell's rest shapes are then values, :class:`RestShapes`, the cloth as read and as draped,
-and whoever uses one says which. Every later frame's meshes come checked too: finite, with the
-vertices they had at rest.
+and whoever uses one says which. A run opens it as a stage (:meth:`Inputs.opening`: the drape's
+frames are its progress, and it can stop between them); ``with Inputs(...)`` opens it all at once.
+Every later frame's meshes come checked too: finite, with the vertices they had at rest.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from .jobs import Cell, Job, who
 from .mesh_io import MeshSample, RestMesh, evaluated_mesh, read_topology, world_matrix, world_normals
 from .modifier_stack import left_out_note
 from .proximity import body_surface
-from .stages import Progress, Steps
+from .stages import Progress, Steps, Task
 
 
 @dataclass(frozen=True)
@@ -115,8 +116,9 @@ def read_rest_meshes(evaluation: Evaluation, objects: dict[str, tuple[str, bpy.t
 
 class Inputs:
     """The checked job with its meshes read at the rest frame (:attr:`cells`), a context
-    manager that owns the frame-by-frame evaluation. ``extra`` objects are evaluated alongside,
-    unchecked (the demo's references: :meth:`evaluated`)."""
+    manager that owns the frame-by-frame evaluation (opened at once, or by :meth:`opening`).
+    ``extra`` objects are evaluated alongside, unchecked (the demo's references:
+    :meth:`evaluated`)."""
 
     def __init__(self, job: Job, writes_output: bool, extra: Iterable[bpy.types.Object] = ()):
         check_job(job, writes_output)
@@ -126,6 +128,12 @@ class Inputs:
         self.cells: tuple[CellInputs, ...] = ()
 
     def __enter__(self) -> Inputs:
+        """Open the inputs all at once, unless :meth:`opening` did."""
+        return self if self.evaluation is not None else Task(self.opening()).run()
+
+    def opening(self) -> Steps[Inputs]:
+        """Open the inputs as a stage: yields after each frame of each drape; left open on
+        returning (leave them with ``with``), closed on an error or when stopped."""
         job = self.job
         inputs = [job.source_body, *(garment.cloth for garment in job.garments)]
         cloths = [garment.cloth for garment in job.garments]
@@ -136,7 +144,7 @@ class Inputs:
         self.evaluation.__enter__()
         session.track(self.evaluation)
         try:
-            self.cells = self._read_rest()
+            self.cells = yield from self._read_rest()
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -150,23 +158,20 @@ class Inputs:
         """The object to read for ``obj`` at the current frame (see Evaluation.object)."""
         return self.evaluation.object(obj)
 
-    def _read_rest(self) -> tuple[CellInputs, ...]:
-        job, frame = self.job, self.job.rest_frame
-        depsgraph = self.evaluation.go(frame)
-        read: dict[str, RestMesh] = {}
-
-        def rest(role: str, obj: bpy.types.Object) -> RestMesh:
-            if obj.name not in read:
-                read[obj.name] = read_rest(self.evaluated(obj), depsgraph, who(role, obj), frame)
-            return read[obj.name]
-
-        source_body = rest("source_body", job.source_body)
+    def _read_rest(self) -> Steps[tuple[CellInputs, ...]]:
+        job = self.job
+        roles = {job.source_body.name: ("source_body", job.source_body)}  # each object once, by its first role
+        for cell in job.cells:
+            for role, obj in job.objects(cell).items():
+                roles.setdefault(obj.name, (role, obj))
+        read = yield from read_rest_meshes(self.evaluation, roles, job.rest_frame)
+        source_body = read[job.source_body.name]
         warnings = body_warnings(who("source_body", job.source_body), source_body.sample.world,
                                  source_body.topology.triangles)
         cells = []
         for cell in job.cells:
             objects = job.objects(cell)
-            meshes = {role: rest(role, obj) for role, obj in objects.items()}
+            meshes = {role: read[obj.name] for role, obj in objects.items()}
             source, target = meshes["source_cloth"].topology, meshes["target_cloth"].topology
             if source.num_vertices != target.num_vertices:
                 raise RetargetError(f"{job.name(cell, 'source_cloth')} has {source.num_vertices} vertices, "
@@ -182,7 +187,9 @@ class Inputs:
                      *body_warnings(job.name(cell, "target_body"), body.sample.world, body.topology.triangles),
                      *self._left_out(cell, "target_cloth")]
             pinned = pinned_vertices(garment.cloth, garment.pin_group, source.num_vertices)
-            settled = drape.settle_cell(job, cell, meshes) if job.options(cell).drape else drape.NOT_DRAPED
+            settled = drape.NOT_DRAPED
+            if job.options(cell).drape:
+                settled = yield from drape.settle_cell(job, cell, meshes)
             cells.append(CellInputs(
                 cell, meshes, RestShapes(meshes["source_cloth"].sample, settled.source),
                 RestShapes(meshes["target_cloth"].sample, settled.target), pinned,

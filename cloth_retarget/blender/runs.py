@@ -76,7 +76,9 @@ def make_retargeter(cell: CellInputs, binding: StoredBinding, options: RetargetO
 
 
 class Run:
-    """What a run of a job keeps (see the module's notes)."""
+    """What a run of a job keeps (see the module's notes); made by :func:`opened`, left with
+    ``with``: what it made is discarded on leaving with an error or stopped (its shape-key
+    caches), and the inputs are closed."""
 
     def __init__(self, mode: str, inputs: Inputs, bindings: tuple[StoredBinding, ...], started: float,
                  new_binding: bool = False):
@@ -108,6 +110,16 @@ class Run:
         ) for index, (cell, binding, retargeter) in enumerate(zip(inputs.cells, bindings, self.retargeters))]
         self.counts = [defaultdict(int) for _ in inputs.cells]
         self.caches: dict[tuple[str, int], ShapeKeyCache] = {}  #: by side and garment or cell index
+
+    def __enter__(self) -> Run:
+        return self
+
+    def __exit__(self, exc_type, *exc_info) -> None:
+        try:
+            if exc_type is not None:
+                self.discard()
+        finally:
+            self.inputs.__exit__(exc_type, *exc_info)
 
     def cell_indices(self, targets: tuple[int, ...] | None = None) -> list[int]:
         """The indices of the cells of ``targets`` (all when None), in the job's order."""
@@ -226,19 +238,18 @@ class Run:
         return RunReport(self.mode, self.rows, dict(self.timings), processes)
 
 
-@contextmanager
-def opened(job: Job, mode: str, rebind: bool, writes_output: bool) -> Iterator[Run]:
-    """A run of ``job`` in ``mode``: its inputs checked and read, its cells bound, the clock
-    started; what it made is discarded on leaving with an error (its shape-key caches)."""
+def opened(job: Job, mode: str, rebind: bool, writes_output: bool) -> Steps[Run]:
+    """A run of ``job`` in ``mode`` as a stage: its inputs checked and read (each object, the
+    drape's frames and each cell's binding are its progress), its cells bound, the clock
+    started. Leave the run with ``with``."""
     started = time.perf_counter()
-    with Inputs(job, writes_output=writes_output) as inputs:
-        bindings, is_new = bindings_for(inputs, rebind)
-        run = Run(mode, inputs, bindings, started, is_new)
-        try:
-            yield run
-        except BaseException:
-            run.discard()
-            raise
+    inputs = yield from Inputs(job, writes_output=writes_output).opening()
+    try:
+        bindings, is_new = yield from bindings_for(inputs, rebind)
+        return Run(mode, inputs, bindings, started, is_new)
+    except BaseException:
+        inputs.__exit__(None, None, None)
+        raise
 
 
 @contextmanager
@@ -255,7 +266,8 @@ def written(outputs: Outputs | None) -> Iterator[Outputs]:
 def bake(job: Job, rebind: bool = False) -> Steps[RunReport]:
     """Bake the body-oriented source and target cloths as shape-key caches, frame by frame."""
     yield from compile_kernels()
-    with opened(job, "bake", rebind, writes_output=False) as run:
+    run = yield from opened(job, "bake", rebind, writes_output=False)
+    with run:
         run.start_caches()
         run.timings["setup"] = time.perf_counter() - run.started
         indices, cells = run.cell_indices(), run.inputs.cells
@@ -281,28 +293,31 @@ def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs:
     stage's result.
     """
     yield from compile_kernels()
-    with written(outputs) as files, opened(job, "retarget", rebind, writes_output=True) as run:
-        cells = run.inputs.cells
-        if bake_caches:
-            run.start_caches()
-        indices = run.cell_indices()
-        writers = [PC2Writer(files.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
-                             job.frame_start) for cell in cells]
-        qualities = run.qualities(indices)
-        run.timings["setup"] = time.perf_counter() - run.started
-        for done, frame in enumerate(job.frames, start=1):
-            meshes, results = run.compute(frame, qualities, indices)
-            clock = time.perf_counter()
-            for writer, result, cell in zip(writers, results, cells):
-                writer.write(to_local(result.cloth, meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]))
-            run.lap("write", clock)
+    with written(outputs) as files:
+        run = yield from opened(job, "retarget", rebind, writes_output=True)
+        with run:
+            cells = run.inputs.cells
             if bake_caches:
-                run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],
-                                  [result.body_oriented_target for result in results])
-            yield Progress("retarget", done, len(job.frames))
-        for writer in writers:
-            writer.finish()
-        run.collect()
+                run.start_caches()
+            indices = run.cell_indices()
+            writers = [PC2Writer(files.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
+                                 job.frame_start) for cell in cells]
+            qualities = run.qualities(indices)
+            run.timings["setup"] = time.perf_counter() - run.started
+            for done, frame in enumerate(job.frames, start=1):
+                meshes, results = run.compute(frame, qualities, indices)
+                clock = time.perf_counter()
+                for writer, result, cell in zip(writers, results, cells):
+                    matrix = meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]
+                    writer.write(to_local(result.cloth, matrix))
+                run.lap("write", clock)
+                if bake_caches:
+                    run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],
+                                      [result.body_oriented_target for result in results])
+                yield Progress("retarget", done, len(job.frames))
+            for writer in writers:
+                writer.finish()
+            run.collect()
     return run.finish([quality.finish() for quality in qualities], notes=play_results(job))
 
 
