@@ -6,7 +6,7 @@ from __future__ import annotations
 import bpy
 
 from . import cli, lists_ui, operators, panel, preview_ui, properties
-from .blender import preview, session
+from .blender import drape_scene, preview, session
 
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(
     (*operators.CLASSES, *lists_ui.OPERATORS, panel.CLOTHRETARGET_PT_main, *lists_ui.PANELS,
@@ -24,6 +24,7 @@ def register() -> None:
     bpy.types.Scene.cloth_retarget = bpy.props.PointerProperty(type=_groups[-1])
     session.register()
     session.AFTER_RESTORE.append(preview.after_restore)
+    session.AFTER_RESTORE.append(drape_scene.sweep)
     _cli_handle = bpy.utils.register_cli_command(cli.PROG, cli.main)
 
 
@@ -34,6 +35,7 @@ def unregister() -> None:
         _cli_handle = None
     session.unregister()  # turns the preview off and cancels what goes on first
     session.AFTER_RESTORE.remove(preview.after_restore)
+    session.AFTER_RESTORE.remove(drape_scene.sweep)
     del bpy.types.Scene.cloth_retarget
     _unregister_classes()
     for group in reversed(_groups):

@@ -111,6 +111,7 @@ class _Stepped(session.Participant, bpy.types.Operator):
         if self._task is not None and not self._interrupted:
             self._task.cancel()
             self._interrupted = why
+        session.untrack(self)  # at once: after the undo, what its step holds of a drape is swept
 
     def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
         if self._interrupted:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import blender_scene
-from cloth_retarget.blender import binding_store, bindings, drape, runs, session
+from cloth_retarget.blender import binding_store, bindings, drape, drape_scene, runs, session
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.jobs import Target, job_from_scene
 from cloth_retarget.blender.mesh_io import read_topology
@@ -150,6 +150,24 @@ def test_a_retarget_with_the_drape_binds_the_settled_shapes_and_reports_it(objec
     assert report.rows[0].drape["pin_group"] == "pin"
     assert report.rows[0].quality["penetration_rate"] == 0.0
     assert everything()[2:] == before[2:]
+
+
+def test_what_an_undo_step_or_an_autosave_holds_of_a_drape_is_swept(objects, monkeypatch, tmp_path):
+    forget_drapes(monkeypatch, tmp_path)
+    before = everything()
+    task = Task(target_drape(objects, frames=10)[0])
+    for _ in range(3):
+        assert task.step()
+    (solver,) = session.participants()
+    session.untrack(solver)  # an autosave, or an undo step: no save handler takes the drape out of it
+    path = str(tmp_path / "autosave.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
+    session.track(solver)
+    with bpy.data.libraries.load(path) as (saved, _):
+        assert drape_scene.SCENE_NAME in saved.scenes
+    task.cancel()  # (the modal operator's, before the load)
+    bpy.ops.wm.open_mainfile(filepath=path)  # load_post sweeps
+    assert everything() == before
 
 
 def test_a_run_shows_each_drape_and_stopped_in_one_leaves_nothing(objects, monkeypatch, tmp_path):

@@ -11,7 +11,9 @@ It is a session participant while it is there: a save in the middle takes all of
 user's data (the file holds the user's scene as it was), and the next step makes it anew and
 steps the solver from its start again (new objects: a freed cache would keep serving its old
 frames from memory; the solver gives the same frames again). Leaving it removes everything it
-made, whatever happened; the user's scene is not touched.
+made, whatever happened; the user's scene is not touched. What an undo step taken, or a file
+autosaved, in the middle of a drape brings back of it is swept after the undo or the load
+(:func:`sweep`).
 """
 
 from __future__ import annotations
@@ -179,6 +181,18 @@ class DrapeScene(session.Participant):
         if self._scene is not None:
             bpy.data.scenes.remove(self._scene)
             self._scene = None
+
+
+def sweep(_why: str = "") -> list[str]:
+    """Remove what a drape left in the data (an undo step or an autosave taken in the middle of
+    one holds its scene: none goes on after an undo or a load, session.AFTER_RESTORE); the names
+    removed."""
+    removed = []
+    for collection in (bpy.data.scenes, bpy.data.objects, bpy.data.meshes):  # the scene before what it holds
+        for block in [block for block in collection if block.name.startswith(SCENE_NAME)]:
+            removed.append(block.name)
+            collection.remove(block)
+    return removed
 
 
 def _copy(source: bpy.types.bpy_struct, target: bpy.types.bpy_struct) -> None:
