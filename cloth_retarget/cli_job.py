@@ -42,8 +42,9 @@ from .blender import dressing, fitting, selection
 from .blender.checks import check_objects
 from .blender.errors import RetargetError
 from .blender.jobs import Exports, Garment, Job, Target, crowd_output
-from .blender.stages import Task
-from .core.options import OptionError, as_plain, option_specs, options_from
+from .blender.stages import Steps
+from .core.options import (BindOptions, OptionError, RetargetOptions, RunOptions, as_plain, option_specs,
+                           options_from)
 
 #: The command's name (``blender -c cloth_retarget``).
 PROG = "cloth_retarget"
@@ -177,11 +178,8 @@ def _object(flag: str, name: str | None, role: str) -> bpy.types.Object:
     return obj
 
 
-def job_of(scene: bpy.types.Scene, spec: JobSpec) -> BuiltJob:
-    """The job ``spec`` names in ``scene``, each target cloth made first where ``spec.fit`` says,
-    and the characters of its target collection after its targets, each dressed in the cloth it
-    has or one fitted now (every process of a shared run resolves and fits alike: the same
-    result); the scene's settings made the job's (saved with --save; its first cell's)."""
+def _options(spec: JobSpec) -> tuple[BindOptions, RetargetOptions, RunOptions, list[RetargetOptions]]:
+    """The job's options (bind, retarget, run) and each target's retarget options."""
     flags = {option.name: option.flag for option in option_specs()}
     try:
         bind_options, options, run_options = options_from(spec.options, who=flags)
@@ -192,18 +190,40 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> BuiltJob:
         raise RetargetError(str(error)) from None
     if any(len(target.cloths) != len(spec.garments) for target in spec.targets):
         raise RetargetError(f"each target wears a cloth for each of the {len(spec.garments)} garments")
+    return bind_options, options, run_options, per_target
+
+
+def fit_cloths(scene: bpy.types.Scene, spec: JobSpec) -> Steps[list[dict]]:
+    """Each target cloth made first where ``spec.fit`` says, as a stage (each fit's steps are its
+    progress; every process of a shared run fits alike: the same result); what each fit did
+    (for the report)."""
+    if not spec.fit:
+        return []
+    bind_options = _options(spec)[0]
+    source_body = _object("--source-body", spec.source_body, "source_body")
+    garments = [(_object("--source-cloth", cloth, "source_cloth"), pin_group) for cloth, pin_group in spec.garments]
+    fits = []
+    for target in spec.targets:
+        body = _object("--target-body", target.body, "target_body")
+        for (source_cloth, pin_group), cloth in zip(garments, target.cloths):
+            _, report = yield from fitting.fit_target_cloth(
+                scene, {"source_body": source_body, "source_cloth": source_cloth, "target_body": body},
+                spec.rest_frame, cloth, pin_group, bind_options)
+            fits.append(report.as_dict())
+    return fits
+
+
+def job_of(scene: bpy.types.Scene, spec: JobSpec) -> Steps[BuiltJob]:
+    """The job ``spec`` names in ``scene``, as a stage: its target cloths made first where
+    ``spec.fit`` says (:func:`fit_cloths`), and the characters of its target collection after its
+    targets, each dressed in the cloth it has or one fitted now (every process of a shared run
+    resolves and fits alike: the same result); the scene's settings made the job's (saved with
+    --save; its first cell's)."""
+    fits = yield from fit_cloths(scene, spec)
+    bind_options, options, run_options, per_target = _options(spec)
     source_body = _object("--source-body", spec.source_body, "source_body")
     garments = tuple(Garment(_object("--source-cloth", cloth, "source_cloth"), pin_group)
                      for cloth, pin_group in spec.garments)
-    fits = []
-    if spec.fit:
-        for target in spec.targets:
-            body = _object("--target-body", target.body, "target_body")
-            for garment, cloth in zip(garments, target.cloths):
-                _, report = fitting.fit_target_cloth(
-                    scene, {"source_body": source_body, "source_cloth": garment.cloth, "target_body": body},
-                    spec.rest_frame, cloth, garment.pin_group, bind_options)
-                fits.append(report.as_dict())
     several = len(spec.targets) * len(spec.garments) > 1 or bool(spec.target_collection)
     if several and not os.path.isdir(spec.output):
         raise RetargetError(f"--output: a crowd's output is a folder (an outfit's too), and '{spec.output}' is none")
@@ -217,12 +237,13 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> BuiltJob:
               bind_options, run_options, Exports(spec.alembic, spec.usd))
     built = BuiltJob(job, tuple(fits))
     if spec.target_collection:
-        built = _with_collection(built, spec.target_collection, spec.output, options)
+        built = yield from _with_collection(built, spec.target_collection, spec.output, options)
     _settle_settings(scene, built.job)
     return built
 
 
-def _with_collection(built: BuiltJob, name: str, folder: str, options) -> BuiltJob:
+def _with_collection(built: BuiltJob, name: str, folder: str, options: RetargetOptions
+                     ) -> Steps[BuiltJob]:
     """``built`` with a target for each character of the collection ``name`` that is not one of
     its targets already, dressed (dressing.py: the cloth it has, or one fitted now)."""
     job = built.job
@@ -239,7 +260,7 @@ def _with_collection(built: BuiltJob, name: str, folder: str, options) -> BuiltJ
     dressings, skipped = dressing.plan(job.scene, job.garments, resolution, listed)
     if not dressings and not job.targets:
         raise RetargetError(f"--target-collection: {dressing.nothing_to_retarget(skipped, f'in collection {name!r}')}")
-    job, dressed, fits = Task(dressing.dress(job, dressings, folder, options)).run()
+    job, dressed, fits = yield from dressing.dress(job, dressings, folder, options)
     return BuiltJob(job, built.fits + tuple(fits), tuple(d.as_dict() for d in dressed), skipped)
 
 

@@ -1,12 +1,14 @@
 """Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget (also in the
 background), Retarget to Selected, Export Alembic / USD, Clear, and Fit Target Cloth.
 
-Bake and Retarget run frame by frame from a timer, with progress in the status bar and Esc to
-stop (nothing half-made is kept); ``execute()`` runs them to the end, as in background mode.
-While one runs it is a participant of the session (blender/session.py), so the user's file stays
-safe: saving writes the scene as the user had it (the run's evaluation is suspended around the
-save), and an undo, or loading another file, first cancels the run cleanly. The buttons are
-greyed out while their inputs are missing or a run is going on.
+Bind, Bake, Retarget and Fit Target Cloth run their stage (blender/stages.py) a step at a time
+from a timer: the kernels' compile, the drape's frames, a fit's steps, the run's frames, with
+progress in the status bar and Esc to stop (nothing half-made is kept); ``execute()`` runs them
+to the end, as in background mode. While one runs it is a participant of the session
+(blender/session.py), so the user's file stays safe: saving writes the scene as the user had it
+(the run's evaluation and the drape's scene are suspended around the save), and an undo, or
+loading another file, first cancels the run cleanly. The buttons are greyed out while their
+inputs are missing or a run is going on.
 """
 
 from __future__ import annotations
@@ -22,11 +24,12 @@ import time
 import bpy
 
 from .blender import bindings, dressing, export, fitting, mesh_cache, runs, session, worst_frames_store
+from .blender.binding_store import StoredBinding
 from .blender.checks import check_job
 from .blender.errors import RetargetError, one_line
 from .blender.jobs import job_from_scene
 from .blender.reports import RunReport
-from .blender.stages import Task
+from .blender.stages import Progress, Task
 from .core.options import ROLE_NAMES
 
 #: Seconds of work per timer tick: keeps the UI responsive during a long bake.
@@ -58,61 +61,8 @@ def inputs_missing(cls, context: bpy.types.Context, roles: tuple[str, ...] = ROL
     return False
 
 
-class CLOTHRETARGET_OT_bind(bpy.types.Operator):
-    """Register both cloths to their bodies at the rest frame (stored in the .blend)"""
-
-    bl_idname = "cloth_retarget.bind"
-    bl_label = "Bind"
-    bl_options = {"REGISTER", "UNDO"}
-
-    @classmethod
-    def poll(cls, context: bpy.types.Context) -> bool:
-        return not inputs_missing(cls, context)
-
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        try:
-            started = time.perf_counter()
-            stored = bindings.bind(job_from_scene(context.scene))
-        except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
-            return report_failure(self, error)
-        far = sum(stored.out_of_reach.values())
-        note = f", {far} vertices beyond max distance use their nearest face" if far else ""
-        if stored.corresponding_faces:
-            note += "; the bodies share their mesh: the target follows the source's triangles"
-        for warning in stored.warnings:
-            self.report({"WARNING"}, warning)
-        self.report({"INFO"}, f"Bound {stored.source.num_vertices} cloth vertices at frame "
-                              f"{stored.rest_frame} in {time.perf_counter() - started:.2f} s{note}")
-        return {"FINISHED"}
-
-
-class CLOTHRETARGET_OT_fit(bpy.types.Operator):
-    """Make the target cloth from the source cloth, the source body and the target body at the rest frame (a new object, or the fitted one remade)"""
-
-    bl_idname = "cloth_retarget.fit"
-    bl_label = "Fit Target Cloth"
-    bl_options = {"REGISTER", "UNDO"}
-
-    @classmethod
-    def poll(cls, context: bpy.types.Context) -> bool:
-        return not inputs_missing(cls, context, fitting.FIT_ROLES)
-
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        try:
-            obj, report = fitting.fit_from_scene(context.scene)
-        except Exception as error:  # noqa: BLE001 - reported to the user, nothing changed
-            return report_failure(self, error)
-        facts = report.facts
-        for warning in report.warnings:
-            self.report({"WARNING"}, warning)
-        self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
-                              f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from the body, "
-                              f"stretch {100 * facts['stretch']:.2f} %")
-        return {"FINISHED"}
-
-
-class _FrameByFrame(session.Participant, bpy.types.Operator):
-    """Shared modal driver: subclasses say which stage to run and what to say after."""
+class _Stepped(session.Participant, bpy.types.Operator):
+    """Shared modal driver of a stage: subclasses say which stage to run and what to say after."""
 
     bl_options = {"REGISTER", "UNDO"}
     _task: Task | None = None
@@ -127,15 +77,16 @@ class _FrameByFrame(session.Participant, bpy.types.Operator):
     def make_task(self, context: bpy.types.Context) -> Task:
         raise NotImplementedError
 
-    def done_message(self, report: RunReport) -> str:
+    def say_done(self, context: bpy.types.Context, result: object) -> None:
+        """Report what the stage's ``result`` is (its warnings, then one line)."""
         raise NotImplementedError
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         try:
-            report = self.make_task(context).run()
+            result = self.make_task(context).run()
         except Exception as error:  # noqa: BLE001
             return report_failure(self, error)
-        self._say_done(report)
+        self.say_done(context, result)
         return {"FINISHED"}
 
     def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
@@ -160,6 +111,7 @@ class _FrameByFrame(session.Participant, bpy.types.Operator):
         if self._task is not None and not self._interrupted:
             self._task.cancel()
             self._interrupted = why
+        session.untrack(self)  # at once: after the undo, what its step holds of a drape is swept
 
     def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
         if self._interrupted:
@@ -188,8 +140,7 @@ class _FrameByFrame(session.Participant, bpy.types.Operator):
             context.window_manager.progress_begin(0, progress.total)
             self._total = progress.total
         context.window_manager.progress_update(progress.done)
-        context.workspace.status_text_set(
-            f"Cloth Retarget: {progress.stage} {progress.unit} {progress.done}/{progress.total} (Esc to stop)")
+        context.workspace.status_text_set(f"Cloth Retarget: {progress.text()} (Esc to stop)")
         return {"RUNNING_MODAL"}
 
     def _stop(self, context: bpy.types.Context) -> None:
@@ -202,19 +153,65 @@ class _FrameByFrame(session.Participant, bpy.types.Operator):
         if context.workspace is not None:
             context.workspace.status_text_set(None)
 
-    def _say_done(self, report: RunReport) -> None:
-        for warning in report.warnings:
-            self.report({"WARNING"}, warning)
-        self.report({"INFO"}, self.done_message(report))
-
     def _finish(self, context: bpy.types.Context) -> set[str]:
-        self._say_done(self._task.result)
+        self.say_done(context, self._task.result)
         for area in context.screen.areas if context.screen else ():
             area.tag_redraw()
         return {"FINISHED"}
 
 
-class CLOTHRETARGET_OT_bake(_FrameByFrame):
+class CLOTHRETARGET_OT_bind(_Stepped):
+    """Register both cloths to their bodies at the rest frame (stored in the .blend)"""
+
+    bl_idname = "cloth_retarget.bind"
+    bl_label = "Bind"
+    _started: float = 0.0  #: when the bind started (the report says how long it took)
+
+    def make_task(self, context: bpy.types.Context) -> Task:
+        self._started = time.perf_counter()
+        return Task(bindings.bind(job_from_scene(context.scene)))
+
+    def say_done(self, context: bpy.types.Context, stored: StoredBinding) -> None:
+        far = sum(stored.out_of_reach.values())
+        note = f", {far} vertices beyond max distance use their nearest face" if far else ""
+        if stored.corresponding_faces:
+            note += "; the bodies share their mesh: the target follows the source's triangles"
+        for warning in stored.warnings:
+            self.report({"WARNING"}, warning)
+        self.report({"INFO"}, f"Bound {stored.source.num_vertices} cloth vertices at frame "
+                              f"{stored.rest_frame} in {time.perf_counter() - self._started:.2f} s{note}")
+
+
+class CLOTHRETARGET_OT_fit(_Stepped):
+    """Make the target cloth from the source cloth, the source body and the target body at the rest frame (a new object, or the fitted one remade)"""
+
+    bl_idname = "cloth_retarget.fit"
+    bl_label = "Fit Target Cloth"
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        return not inputs_missing(cls, context, fitting.FIT_ROLES)
+
+    def make_task(self, context: bpy.types.Context) -> Task:
+        return Task(fitting.fit_from_scene(context.scene))
+
+    def say_done(self, context: bpy.types.Context, fitted: tuple[bpy.types.Object, fitting.FitReport]) -> None:
+        obj, report = fitted
+        facts = report.facts
+        for warning in report.warnings:
+            self.report({"WARNING"}, warning)
+        self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
+                              f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from the body, "
+                              f"stretch {100 * facts['stretch']:.2f} %")
+
+
+def _say_run_done(operator: bpy.types.Operator, report: RunReport, message: str) -> None:
+    for warning in report.warnings:
+        operator.report({"WARNING"}, warning)
+    operator.report({"INFO"}, message)
+
+
+class CLOTHRETARGET_OT_bake(_Stepped):
     """Bake the body-oriented source and target cloth as shape-key caches, to scrub and inspect"""
 
     bl_idname = "cloth_retarget.bake"
@@ -223,12 +220,13 @@ class CLOTHRETARGET_OT_bake(_FrameByFrame):
     def make_task(self, context: bpy.types.Context) -> Task:
         return Task(runs.bake(job_from_scene(context.scene)))
 
-    def done_message(self, report: RunReport) -> str:
+    def say_done(self, context: bpy.types.Context, report: RunReport) -> None:
         first, last = report.frames
-        return f"Baked body-oriented cloth, frames {first}-{last}, in {report.seconds['total']:.1f} s"
+        _say_run_done(self, report, f"Baked body-oriented cloth, frames {first}-{last}, in "
+                                    f"{report.seconds['total']:.1f} s")
 
 
-class CLOTHRETARGET_OT_retarget(_FrameByFrame):
+class CLOTHRETARGET_OT_retarget(_Stepped):
     """Retarget the source cloth's motion onto the target cloth (PC2 + Mesh Cache modifier)"""
 
     bl_idname = "cloth_retarget.retarget"
@@ -239,12 +237,10 @@ class CLOTHRETARGET_OT_retarget(_FrameByFrame):
         self._exported = [path for _, path in job.exports.items()]
         return Task(runs.retarget(job))
 
-    def done_message(self, report: RunReport) -> str:
-        return _retargeted(report) + (f"; wrote {' and '.join(self._exported)}" if self._exported else "")
-
-    def _say_done(self, report: RunReport) -> None:
-        worst_frames_store.remember(bpy.context.scene, report.as_dict())  # for the Worst Frames panel
-        super()._say_done(report)
+    def say_done(self, context: bpy.types.Context, report: RunReport) -> None:
+        worst_frames_store.remember(context.scene, report.as_dict())  # for the Worst Frames panel
+        exported = f"; wrote {' and '.join(self._exported)}" if self._exported else ""
+        _say_run_done(self, report, _retargeted(report) + exported)
 
 
 def _retargeted(report: RunReport) -> str:
@@ -255,7 +251,7 @@ def _retargeted(report: RunReport) -> str:
             f"{100 * inside:.3f} % vertex-frames inside the body at most, {report.seconds['total']:.1f} s")
 
 
-class CLOTHRETARGET_OT_retarget_selected(_FrameByFrame):
+class CLOTHRETARGET_OT_retarget_selected(_Stepped):
     """Retarget the source cloth to every selected character (its body or armature) in one run, first fitting a target cloth to each that has none (Fit Target Cloth)"""
 
     bl_idname = "cloth_retarget.retarget_selected"
@@ -274,18 +270,15 @@ class CLOTHRETARGET_OT_retarget_selected(_FrameByFrame):
     def make_task(self, context: bpy.types.Context) -> Task:
         return Task(dressing.retarget_selected(context.scene, context.selected_objects))
 
-    def done_message(self, report: RunReport) -> str:
+    def say_done(self, context: bpy.types.Context, report: RunReport) -> None:
+        worst_frames_store.remember(context.scene, report.as_dict())
+        for skipped in report.skipped:
+            self.report({"WARNING"}, f"skipped '{skipped['object']}': {skipped['reason']}")
         hows = [worn["how"] for character in report.characters for worn in character["cloths"]]
         fitted = hows.count(dressing.FITTED)
         skipped = f"; {len(report.skipped)} skipped (see the warnings)" if report.skipped else ""
-        return (f"{_retargeted(report)}; {len(report.characters)} characters: {fitted} cloths fitted, "
-                f"{len(hows) - fitted} reused{skipped}")
-
-    def _say_done(self, report: RunReport) -> None:
-        worst_frames_store.remember(bpy.context.scene, report.as_dict())
-        for skipped in report.skipped:
-            self.report({"WARNING"}, f"skipped '{skipped['object']}': {skipped['reason']}")
-        super()._say_done(report)
+        _say_run_done(self, report, f"{_retargeted(report)}; {len(report.characters)} characters: {fitted} cloths "
+                                    f"fitted, {len(hows) - fitted} reused{skipped}")
 
 
 class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operator):
@@ -356,8 +349,8 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
             return {"PASS_THROUGH"}
         progress = self._last("progress")
         if progress is not None:
-            context.workspace.status_text_set(f"Cloth Retarget in background: {progress['stage']} {progress['unit']} "
-                                              f"{progress['done']}/{progress['total']} (Esc to stop)")
+            context.workspace.status_text_set(f"Cloth Retarget in background: {Progress(**progress).text()} "
+                                              "(Esc to stop)")
         if self._process.poll() is None:
             return {"RUNNING_MODAL"}
         self._stop(context)

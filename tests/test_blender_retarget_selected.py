@@ -102,8 +102,8 @@ def test_a_selection_names_each_character_by_its_body_or_its_armature_and_skips_
     bpy.context.scene.collection.objects.link(marker)
     mesh("Gown", cloth=True)
     mesh("Dress", like=objects["Ada Skirt"])  # the source cloth's mesh: a garment, dressed on someone
-    fitted, _ = fitting.fit_target_cloth(bpy.context.scene, {"source_body": objects["Ada"], "source_cloth": objects[
-        "Ada Skirt"], "target_body": objects["Cy"]}, REST_FRAME, "Ada Skirt on Cy", "pin")
+    fitted, _ = Task(fitting.fit_target_cloth(bpy.context.scene, {"source_body": objects["Ada"], "source_cloth": objects[
+        "Ada Skirt"], "target_body": objects["Cy"]}, REST_FRAME, "Ada Skirt on Cy", "pin")).run()
     select("Ada", "Ada Skirt", "Ada rig", "Bo", "Bo rig", "Cy rig", "Di rig", "Di Skirt", "Ev rig", "Bones",
            "Lamp", "Marker", "Gown", "Dress", fitted.name)
 
@@ -169,7 +169,7 @@ def dress_di_and_ev(folder: Path) -> tuple[bpy.types.Object, np.ndarray]:
     settings.more_targets[-1].body, settings.more_targets[-1].cloth = bpy.data.objects["Di"], bpy.data.objects["Di Skirt"]
     objects = {"source_body": bpy.data.objects["Ada"], "source_cloth": bpy.data.objects["Ada Skirt"],
                "target_body": bpy.data.objects["Ev"]}
-    ev, _ = fitting.fit_target_cloth(bpy.context.scene, objects, REST_FRAME, "Ada Skirt on Ev", "pin")
+    ev, _ = Task(fitting.fit_target_cloth(bpy.context.scene, objects, REST_FRAME, "Ada Skirt on Ev", "pin")).run()
     return ev, coordinates(ev)
 
 
@@ -257,11 +257,15 @@ def test_esc_during_the_fits_or_the_run_leaves_nothing(dance, tmp_path):
     open_and_configure(dance, tmp_path)
     select("Bo", "Cy")
     before = {obj.name for obj in bpy.data.objects}, {mesh.name for mesh in bpy.data.meshes}
-    for stage in ("fit", "retarget"):
+    stops = {"fit": lambda progress: progress.subject == "Ada Skirt on Cy",  # Bo's cloth is fitted by then
+             "retarget": lambda progress: progress.done == 1}
+    for stage, stop in stops.items():
         task = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects))
-        while task.step() and not (task.progress.stage == stage and task.progress.done == 1):
+        while task.step() and not (task.progress.stage == stage and stop(task.progress)):
             pass
         assert task.progress.stage == stage
+        if stage == "fit":
+            assert "Ada Skirt on Bo" in bpy.data.objects
         task.cancel()
         assert ({obj.name for obj in bpy.data.objects}, {mesh.name for mesh in bpy.data.meshes}) == before, stage
         assert list(tmp_path.iterdir()) == [], stage

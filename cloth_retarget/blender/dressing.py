@@ -27,7 +27,7 @@ from .jobs import Garment, Job, Target, crowd_output, job_from_scene, options_fr
 from .reports import RunReport
 from .selection import Character, Resolution, Skipped, Source, resolve
 from .shape_key_cache import remove_object
-from .stages import Progress, Steps
+from .stages import Steps
 
 #: How a character came by its cloth of a garment.
 LISTED, FITTED_BEFORE, FITTED = "listed", "fitted before", "fitted"
@@ -127,28 +127,25 @@ def remove_fitted(dressings: Iterable[Dressing]) -> None:
 
 def dress(job: Job, dressings: tuple[Dressing, ...], folder: str, options: RetargetOptions
           ) -> Steps[tuple[Job, tuple[Dressing, ...], list[dict]]]:
-    """Fit each cloth ``dressings`` still lack (progress after each), and return ``job`` with a
-    target per dressing after its own (their PC2 files in ``folder``, with ``options``), the
-    dressings with their cloths, and what each fit did (fitting.FitReport.as_dict)."""
-    total = sum(worn.cloth is None for dressing in dressings for worn in dressing.worn)
+    """Fit each cloth ``dressings`` still lack (each fit's steps its progress, naming the cloth it
+    makes), and return ``job`` with a target per dressing after its own (their PC2 files in
+    ``folder``, with ``options``), the dressings with their cloths, and what each fit did
+    (fitting.FitReport.as_dict)."""
     dressed: list[Dressing] = []
     fits: list[dict] = []
     made: list[bpy.types.Object] = []
     try:
-        if total:
-            yield Progress("fit", 0, total, "cloth")
         for dressing in dressings:
             worn = []
             for garment, item in zip(job.garments, dressing.worn):
                 if item.cloth is None:
                     objects = {"source_body": job.source_body, "source_cloth": garment.cloth,
                                "target_body": dressing.character.body}
-                    cloth, report = fitting.fit_target_cloth(job.scene, objects, job.rest_frame, item.name,
-                                                             garment.pin_group, job.bind_options)
+                    cloth, report = yield from fitting.fit_target_cloth(job.scene, objects, job.rest_frame, item.name,
+                                                                        garment.pin_group, job.bind_options)
                     made.append(cloth)
                     fits.append(report.as_dict())
                     item = replace(item, cloth=cloth)
-                    yield Progress("fit", len(made), total, "cloth")
                 worn.append(item)
             dressed.append(Dressing(dressing.character, tuple(worn)))
     except BaseException:  # a fit that failed, Esc, an undo: none of this call's fits is kept

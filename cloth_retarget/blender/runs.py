@@ -30,7 +30,8 @@ from . import binding_store, export, kernels, mesh_cache, modifier_stack, outfit
 from .binding_store import StoredBinding
 from .bindings import bindings_for
 from .inputs import CellInputs, FrameMeshes, Inputs
-from .jobs import Cell, Job, who
+from .jobs import Job, who
+from .kernels import compile_kernels
 from .mesh_io import evaluated_mesh
 from .modifier_stack import blocking_note
 from .proximity import BVHFirstHits
@@ -40,13 +41,6 @@ from .stages import Progress, Steps
 
 #: Detail vectors shorter than this cannot pierce anything but their own triangles (scene units).
 SELF_COLLISION_MIN_DETAIL = 1e-3
-
-
-def compile_kernels() -> Steps[None]:
-    """The compiled kernels made ready, one at a time (compiled at a first run, then loaded from
-    numba's cache; nothing to do where numba is missing or in a process that did it already)."""
-    for done, total in kernels.compile_all():
-        yield Progress("compile", done, total, "kernel")
 
 
 def facing_degrees(turn: np.ndarray) -> float:
@@ -82,7 +76,9 @@ def make_retargeter(cell: CellInputs, binding: StoredBinding, options: RetargetO
 
 
 class Run:
-    """What a run of a job keeps (see the module's notes)."""
+    """What a run of a job keeps (see the module's notes); made by :func:`opened`, left with
+    ``with``: what it made is discarded on leaving with an error or stopped (its shape-key
+    caches), and the inputs are closed."""
 
     def __init__(self, mode: str, inputs: Inputs, bindings: tuple[StoredBinding, ...], started: float,
                  new_binding: bool = False):
@@ -114,6 +110,16 @@ class Run:
         ) for index, (cell, binding, retargeter) in enumerate(zip(inputs.cells, bindings, self.retargeters))]
         self.counts = [defaultdict(int) for _ in inputs.cells]
         self.caches: dict[tuple[str, int], ShapeKeyCache] = {}  #: by side and garment or cell index
+
+    def __enter__(self) -> Run:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, *exc_info: object) -> None:
+        try:
+            if exc_type is not None:
+                self.discard()
+        finally:
+            self.inputs.__exit__(exc_type, *exc_info)
 
     def cell_indices(self, targets: tuple[int, ...] | None = None) -> list[int]:
         """The indices of the cells of ``targets`` (all when None), in the job's order."""
@@ -232,19 +238,18 @@ class Run:
         return RunReport(self.mode, self.rows, dict(self.timings), processes)
 
 
-@contextmanager
-def opened(job: Job, mode: str, rebind: bool, writes_output: bool) -> Iterator[Run]:
-    """A run of ``job`` in ``mode``: its inputs checked and read, its cells bound, the clock
-    started; what it made is discarded on leaving with an error (its shape-key caches)."""
+def opened(job: Job, mode: str, rebind: bool, writes_output: bool) -> Steps[Run]:
+    """A run of ``job`` in ``mode`` as a stage: its inputs checked and read (each object, the
+    drape's frames and each cell's binding are its progress), its cells bound, the clock
+    started. Leave the run with ``with``."""
     started = time.perf_counter()
-    with Inputs(job, writes_output=writes_output) as inputs:
-        bindings, is_new = bindings_for(inputs, rebind)
-        run = Run(mode, inputs, bindings, started, is_new)
-        try:
-            yield run
-        except BaseException:
-            run.discard()
-            raise
+    inputs = yield from Inputs(job, writes_output=writes_output).opening()
+    try:
+        bindings, is_new = yield from bindings_for(inputs, rebind)
+        return Run(mode, inputs, bindings, started, is_new)
+    except BaseException:
+        inputs.__exit__(None, None, None)
+        raise
 
 
 @contextmanager
@@ -261,7 +266,8 @@ def written(outputs: Outputs | None) -> Iterator[Outputs]:
 def bake(job: Job, rebind: bool = False) -> Steps[RunReport]:
     """Bake the body-oriented source and target cloths as shape-key caches, frame by frame."""
     yield from compile_kernels()
-    with opened(job, "bake", rebind, writes_output=False) as run:
+    run = yield from opened(job, "bake", rebind, writes_output=False)
+    with run:
         run.start_caches()
         run.timings["setup"] = time.perf_counter() - run.started
         indices, cells = run.cell_indices(), run.inputs.cells
@@ -288,7 +294,8 @@ def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs:
     """
     yield from compile_kernels()
     with written(outputs) as files:
-        with opened(job, "retarget", rebind, writes_output=True) as run:
+        run = yield from opened(job, "retarget", rebind, writes_output=True)
+        with run:
             cells = run.inputs.cells
             if bake_caches:
                 run.start_caches()
@@ -301,8 +308,8 @@ def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs:
                 meshes, results = run.compute(frame, qualities, indices)
                 clock = time.perf_counter()
                 for writer, result, cell in zip(writers, results, cells):
-                    writer.write(to_local(result.cloth,
-                                          meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]))
+                    matrix = meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]
+                    writer.write(to_local(result.cloth, matrix))
                 run.lap("write", clock)
                 if bake_caches:
                     run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],

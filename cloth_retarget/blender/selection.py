@@ -22,7 +22,7 @@ import bpy
 import numpy as np
 
 from . import mesh_cache
-from .drape import cloth_modifier
+from .drape_scene import cloth_modifier
 from .errors import RetargetError
 from .fitting import FITTED_KEY
 from .preview_display import MARKER as PREVIEW_KEY

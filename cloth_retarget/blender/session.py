@@ -69,6 +69,16 @@ def untrack(participant: Participant) -> None:
     _follow_frames()
 
 
+@contextmanager
+def tracked(participant: Participant) -> Iterator[Participant]:
+    """``participant`` tracked for the time of a ``with``."""
+    track(participant)
+    try:
+        yield participant
+    finally:
+        untrack(participant)
+
+
 def participants() -> list[Participant]:
     return list(_participants)
 
