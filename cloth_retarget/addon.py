@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import bpy
 
-from . import cli, lists_ui, operators, panel, preview_ui, properties
+from . import background_ui, cli, lists_ui, operators, panel, preview_ui, properties
 from .blender import drape_scene, preview, session
 
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(
-    (*operators.CLASSES, *lists_ui.OPERATORS, panel.CLOTHRETARGET_PT_main, *lists_ui.PANELS,
+    (*operators.CLASSES, *background_ui.CLASSES, *lists_ui.OPERATORS, panel.CLOTHRETARGET_PT_main, *lists_ui.PANELS,
      panel.CLOTHRETARGET_PT_options, *preview_ui.CLASSES))
 _groups: tuple[type[bpy.types.PropertyGroup], ...] = ()
 _cli_handle = None

@@ -1,5 +1,6 @@
-"""Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget (also in the
-background), Retarget to Selected, Export Alembic / USD, Clear, and Fit Target Cloth.
+"""Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Retarget to
+Selected, Export Alembic / USD, Clear, and Fit Target Cloth (Retarget in Background is
+background_ui.py's).
 
 Bind, Bake, Retarget and Fit Target Cloth run their stage (blender/stages.py) a step at a time
 from a timer: the kernels' compile, the drape's frames, a fit's steps, the run's frames, with
@@ -13,23 +14,16 @@ inputs are missing or a run is going on.
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
-import subprocess
-import tempfile
-import threading
 import time
 
 import bpy
 
 from .blender import bindings, dressing, export, fitting, mesh_cache, runs, session, worst_frames_store
 from .blender.binding_store import StoredBinding
-from .blender.checks import check_job
-from .blender.errors import RetargetError, one_line
+from .blender.errors import one_line
 from .blender.jobs import job_from_scene
 from .blender.reports import RunReport
-from .blender.stages import Progress, Task
+from .blender.stages import Task
 from .core.options import ROLE_NAMES
 
 #: Seconds of work per timer tick: keeps the UI responsive during a long bake.
@@ -281,100 +275,6 @@ class CLOTHRETARGET_OT_retarget_selected(_Stepped):
                                     f"fitted, {len(hows) - fitted} reused{skipped}")
 
 
-class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operator):
-    """Retarget in a headless Blender of its own, the frames shared among the Jobs setting's
-    processes, while you go on working; the result plays here when it is done"""
-
-    bl_idname = "cloth_retarget.retarget_background"
-    bl_label = "Retarget in Background"
-    bl_options = {"REGISTER"}
-    _process: subprocess.Popen | None = None
-    _timer = None
-
-    @classmethod
-    def poll(cls, context: bpy.types.Context) -> bool:
-        if inputs_missing(cls, context):
-            return False
-        if not bpy.app.binary_path:
-            cls.poll_message_set("Only in Blender itself: it runs another Blender")
-            return False
-        if not bpy.data.filepath or bpy.data.is_dirty:
-            cls.poll_message_set("Save the .blend first: the headless run reads it from disk")
-            return False
-        return True
-
-    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
-        from . import cli_job
-
-        try:
-            self._job = job_from_scene(context.scene)
-            check_job(self._job, writes_output=True)
-        except RetargetError as error:
-            return report_failure(self, error)
-        self._report_path = os.path.splitext(self._job.output(self._job.cells[0]))[0] + ".json"
-        self._folder = tempfile.mkdtemp(prefix="cloth_retarget_job_")  # the job as a file, for the run
-        job_file = os.path.join(self._folder, "job.toml")
-        cli_job.write_job_file(cli_job.spec_of_job(self._job, self._report_path), job_file)
-        command = [bpy.app.binary_path, "-b", bpy.data.filepath, "-c", cli_job.PROG, "--job", job_file,
-                   "--progress", "json"]
-        self._messages: list[dict] = []  # the run's JSON lines: progress, warnings, its error
-        self._process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                         stdin=subprocess.DEVNULL)
-        threading.Thread(target=self._read_messages, daemon=True).start()
-        manager = context.window_manager
-        self._timer = manager.event_timer_add(0.25, window=context.window)
-        manager.modal_handler_add(self)
-        session.track(self)
-        return {"RUNNING_MODAL"}
-
-    def _read_messages(self) -> None:
-        for line in iter(self._process.stdout.readline, ""):
-            if line.startswith("{"):  # Blender's own lines are not JSON
-                try:
-                    self._messages.append(json.loads(line))
-                except json.JSONDecodeError:
-                    pass
-
-    def _last(self, kind: str) -> dict | str | None:
-        return next((message[kind] for message in reversed(self._messages) if kind in message), None)
-
-    def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
-        if event.type == "ESC":
-            self._process.terminate()  # the command stops cleanly on SIGTERM: nothing written
-            self._process.wait()
-            self._stop(context)
-            self.report({"WARNING"}, "Cancelled: nothing was written")
-            return {"CANCELLED"}
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
-        progress = self._last("progress")
-        if progress is not None:
-            context.workspace.status_text_set(f"Cloth Retarget in background: {Progress(**progress).text()} "
-                                              "(Esc to stop)")
-        if self._process.poll() is None:
-            return {"RUNNING_MODAL"}
-        self._stop(context)
-        if self._process.returncode != 0:
-            error = self._last("error")
-            self.report({"ERROR"}, error or f"the headless run failed (exit {self._process.returncode})")
-            return {"CANCELLED"}
-        for notes in runs.play_results(self._job):
-            for note in notes:
-                self.report({"WARNING"}, note)
-        report = json.loads(open(self._report_path).read())
-        worst_frames_store.remember(context.scene, report)
-        seconds = report.get("seconds", {}).get("total", 0.0)
-        self.report({"INFO"}, f"Retargeted in the background in {seconds:.1f} s; the result plays")
-        return {"FINISHED"}
-
-    def _stop(self, context: bpy.types.Context) -> None:
-        session.untrack(self)
-        shutil.rmtree(self._folder, ignore_errors=True)
-        context.window_manager.event_timer_remove(self._timer)
-        if context.workspace is not None:
-            context.workspace.status_text_set(None)
-
-
 class CLOTHRETARGET_OT_export(bpy.types.Operator):
     """Write the Alembic and USD files of the result every target cloth plays now, without retargeting again"""
 
@@ -424,5 +324,5 @@ class CLOTHRETARGET_OT_clear(bpy.types.Operator):
 
 
 CLASSES = (CLOTHRETARGET_OT_bind, CLOTHRETARGET_OT_bake, CLOTHRETARGET_OT_retarget,
-           CLOTHRETARGET_OT_retarget_selected, CLOTHRETARGET_OT_retarget_background, CLOTHRETARGET_OT_export,
+           CLOTHRETARGET_OT_retarget_selected, CLOTHRETARGET_OT_export,
            CLOTHRETARGET_OT_clear, CLOTHRETARGET_OT_fit)
