@@ -193,37 +193,36 @@ def _options(spec: JobSpec) -> tuple[BindOptions, RetargetOptions, RunOptions, l
     return bind_options, options, run_options, per_target
 
 
-def fit_cloths(scene: bpy.types.Scene, spec: JobSpec) -> Steps[list[dict]]:
+def _fit_cloths(scene: bpy.types.Scene, spec: JobSpec, source_body: bpy.types.Object,
+                garments: tuple[Garment, ...], bind_options: BindOptions) -> Steps[list[dict]]:
     """Each target cloth made first where ``spec.fit`` says, as a stage (each fit's steps are its
     progress; every process of a shared run fits alike: the same result); what each fit did
     (for the report)."""
     if not spec.fit:
         return []
-    bind_options = _options(spec)[0]
-    source_body = _object("--source-body", spec.source_body, "source_body")
-    garments = [(_object("--source-cloth", cloth, "source_cloth"), pin_group) for cloth, pin_group in spec.garments]
     fits = []
     for target in spec.targets:
         body = _object("--target-body", target.body, "target_body")
-        for (source_cloth, pin_group), cloth in zip(garments, target.cloths):
+        for garment, cloth in zip(garments, target.cloths):
             _, report = yield from fitting.fit_target_cloth(
-                scene, {"source_body": source_body, "source_cloth": source_cloth, "target_body": body},
-                spec.rest_frame, cloth, pin_group, bind_options)
+                scene, {"source_body": source_body, "source_cloth": garment.cloth, "target_body": body},
+                spec.rest_frame, cloth, garment.pin_group, bind_options)
             fits.append(report.as_dict())
     return fits
 
 
 def job_of(scene: bpy.types.Scene, spec: JobSpec) -> Steps[BuiltJob]:
     """The job ``spec`` names in ``scene``, as a stage: its target cloths made first where
-    ``spec.fit`` says (:func:`fit_cloths`), and the characters of its target collection after its
+    ``spec.fit`` says, and the characters of its target collection after its
     targets, each dressed in the cloth it has or one fitted now (every process of a shared run
     resolves and fits alike: the same result); the scene's settings made the job's (saved with
     --save; its first cell's)."""
-    fits = yield from fit_cloths(scene, spec)
     bind_options, options, run_options, per_target = _options(spec)
     source_body = _object("--source-body", spec.source_body, "source_body")
     garments = tuple(Garment(_object("--source-cloth", cloth, "source_cloth"), pin_group)
                      for cloth, pin_group in spec.garments)
+    # fitted before the target cloths are looked up: --fit makes them
+    fits = yield from _fit_cloths(scene, spec, source_body, garments, bind_options)
     several = len(spec.targets) * len(spec.garments) > 1 or bool(spec.target_collection)
     if several and not os.path.isdir(spec.output):
         raise RetargetError(f"--output: a crowd's output is a folder (an outfit's too), and '{spec.output}' is none")
