@@ -47,6 +47,16 @@ def fit_until(objects, name, stage, done):
     return task
 
 
+def linked_copy(scene, body, name: str | None = None):
+    """A copy of ``body`` with a mesh of its own (its modifiers, parent and rig alike), in ``scene``."""
+    copy = body.copy()
+    copy.data = body.data.copy()
+    if name is not None:
+        copy.name = name
+    scene.collection.objects.link(copy)
+    return copy
+
+
 def coordinates(obj):
     return np.array([vertex.co[:] for vertex in obj.data.vertices])
 
@@ -177,10 +187,7 @@ def test_a_remeshed_target_body_gives_the_same_cloth_within_3_mm(objects, remesh
     scene = bpy.context.scene
     original, _ = fit_now(scene, objects, 1, "Fitted Skirt", "pin")
     body = objects["target_body"]
-    copy = body.copy()
-    copy.data = body.data.copy()
-    copy.name = f"{body.name} {remesh.lower()}"
-    scene.collection.objects.link(copy)
+    copy = linked_copy(scene, body, f"{body.name} {remesh.lower()}")
     modifier = copy.modifiers.new(remesh, remesh)  # after the Armature: the posed body remeshed
     if remesh == "REMESH":
         modifier.mode, modifier.voxel_size = "VOXEL", 0.01
@@ -249,9 +256,7 @@ def test_on_the_demos_bodies_a_remeshed_target_gives_the_same_cloth_within_3_mm(
     objects = makehuman_scene()
     scene = bpy.context.scene
     body = objects["target_body"]
-    copy = body.copy()
-    copy.data = body.data.copy()
-    scene.collection.objects.link(copy)
+    copy = linked_copy(scene, body)
     copy.modifiers.new("Decimate", "DECIMATE").ratio = 0.3
     same, same_report = fit_now(scene, objects, 1, "Fit by mesh", "pin")
     surfaces, _ = fit_now(scene, objects, 1, "Fit by surface", "pin", match_surfaces=True)
@@ -271,9 +276,7 @@ def test_a_body_of_another_mesh_without_bones_turned_gets_the_fit_turned(addon):
     objects = makehuman_scene()
     scene = bpy.context.scene
     body = objects["target_body"]
-    plain = body.copy()
-    plain.data = body.data.copy()
-    scene.collection.objects.link(plain)
+    plain = linked_copy(scene, body)
     plain.modifiers.clear()
     plain.modifiers.new("Decimate", "DECIMATE").ratio = 0.5
     fitted = {}
