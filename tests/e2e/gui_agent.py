@@ -58,12 +58,34 @@ def _settings():
     return bpy.context.scene.cloth_retarget
 
 
+def _mesh_cache(obj):
+    """``obj``'s Cloth Retarget Mesh Cache modifier, or None."""
+    modifier = obj.modifiers.get(MODIFIER)
+    return modifier if modifier is not None and modifier.type == "MESH_CACHE" else None
+
+
 def _target_modifier():
     target = _settings().target_cloth
-    if target is None:
-        return None
-    modifier = target.modifiers.get(MODIFIER)
-    return modifier if modifier is not None and modifier.type == "MESH_CACHE" else None
+    return None if target is None else _mesh_cache(target)
+
+
+def _pc2(path: str) -> tuple[np.ndarray, float]:
+    """The PC2 file's samples (S, N, 3) and its start frame, read here (not by the add-on's code)."""
+    data = open(path, "rb").read()
+    points, start, count = (np.frombuffer(data[16:20], "<i4")[0], np.frombuffer(data[20:24], "<f4")[0],
+                            np.frombuffer(data[28:32], "<i4")[0])
+    return np.frombuffer(data, "<f4", offset=32, count=count * points * 3).reshape(count, points, 3), float(start)
+
+
+def _played(obj, frame: int) -> np.ndarray:
+    """``obj``'s evaluated vertices (N, 3, object space) at ``frame``: what the viewport plays."""
+    bpy.context.scene.frame_set(frame)
+    evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = evaluated.to_mesh()
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    evaluated.to_mesh_clear()
+    return co.reshape(-1, 3)
 
 
 #: The tab's panels in the order Blender draws them (the order they are registered in).
@@ -183,21 +205,10 @@ def op_verify() -> dict:
                modifier_last=target.modifiers[-1] == modifier)
     if not out["cache_exists"]:
         return out
-    data = open(cache, "rb").read()
-    points, start, count = np.frombuffer(data[16:20], "<i4")[0], np.frombuffer(data[20:24], "<f4")[0], \
-        np.frombuffer(data[28:32], "<i4")[0]
-    samples = np.frombuffer(data, "<f4", offset=32, count=count * points * 3).reshape(count, points, 3)
-    errors = {}
-    scene = bpy.context.scene
-    for frame in (1, AFTER_FRAME, 12):
-        scene.frame_set(frame)
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-        mesh = target.evaluated_get(depsgraph).to_mesh()
-        co = np.empty(len(mesh.vertices) * 3, np.float32)
-        mesh.vertices.foreach_get("co", co)
-        target.evaluated_get(depsgraph).to_mesh_clear()
-        errors[frame] = float(np.abs(co.reshape(-1, 3) - samples[int(frame - start)]).max())
-    out.update(pc2_points=int(points), pc2_samples=int(count), pc2_start=float(start), playback_error=errors)
+    samples, start = _pc2(cache)
+    errors = {frame: float(np.abs(_played(target, frame) - samples[int(frame - start)]).max())
+              for frame in (1, AFTER_FRAME, 12)}
+    out.update(pc2_points=samples.shape[1], pc2_samples=len(samples), pc2_start=start, playback_error=errors)
     return out
 
 
@@ -387,25 +398,15 @@ def op_outfit_verify() -> dict:
     folder = os.path.dirname(bpy.path.abspath(settings.output_path))
     out = {}
     for cloth in (settings.target_cloth, *(g.target_cloth for g in settings.more_garments)):
-        modifier = cloth.modifiers.get("Cloth Retarget")
+        modifier = _mesh_cache(cloth)
         expected = os.path.join(folder, f"{cloth.name}.pc2")
-        found = {"modifier": modifier is not None and modifier.type == "MESH_CACHE",
+        found = {"modifier": modifier is not None,
                  "plays": os.path.abspath(bpy.path.abspath(modifier.filepath)) if modifier else None,
                  "expected": expected}
         if modifier is not None and os.path.isfile(expected):
-            data = open(expected, "rb").read()
-            points, count = np.frombuffer(data[16:20], "<i4")[0], np.frombuffer(data[28:32], "<i4")[0]
-            samples = np.frombuffer(data, "<f4", offset=32, count=count * points * 3).reshape(count, points, 3)
-            errors = {}
-            for frame in (1, 8, 16):
-                bpy.context.scene.frame_set(frame)
-                evaluated = cloth.evaluated_get(bpy.context.evaluated_depsgraph_get())
-                mesh = evaluated.to_mesh()
-                co = np.empty(len(mesh.vertices) * 3, np.float32)
-                mesh.vertices.foreach_get("co", co)
-                evaluated.to_mesh_clear()
-                errors[frame] = float(np.abs(co.reshape(-1, 3) - samples[frame - 1]).max())
-            found["playback_error"] = errors
+            samples, start = _pc2(expected)
+            found["playback_error"] = {frame: float(np.abs(_played(cloth, frame) - samples[int(frame - start)]).max())
+                                       for frame in (1, 8, 16)}
             found["moved"] = float(np.abs(samples[-1] - samples[0]).max())
         out[cloth.name] = found
     return {"cloths": out, "last_operator": _last_operator()}
@@ -460,18 +461,6 @@ def op_character_points(names: list[str]) -> dict:
     return {"points": points, "region": _rect(window, main), "ui": _rect(window, ui)}
 
 
-def _mesh_cache(obj):
-    modifier = obj.modifiers.get(MODIFIER)
-    return modifier if modifier is not None and modifier.type == "MESH_CACHE" else None
-
-
-def _samples(path: str) -> tuple[np.ndarray, float]:
-    data = open(path, "rb").read()
-    points, start, count = (np.frombuffer(data[16:20], "<i4")[0], np.frombuffer(data[20:24], "<f4")[0],
-                            np.frombuffer(data[28:32], "<i4")[0])
-    return np.frombuffer(data, "<f4", offset=32, count=count * points * 3).reshape(count, points, 3), float(start)
-
-
 def op_verify_selected(save_as: str) -> dict:
     """After the Retarget to Selected click: each cloth that plays our Mesh Cache, fitted or not,
     its PC2, and how its evaluated vertices compare with the PC2's and move over frames; the
@@ -483,17 +472,9 @@ def op_verify_selected(save_as: str) -> dict:
         entry = {"pc2": path, "exists": os.path.isfile(path), "fitted": "cloth_retarget_fitted" in obj.keys(),
                  "parent": obj.parent.name if obj.parent else None}
         if entry["exists"]:
-            samples, start = _samples(path)
-            errors, played = {}, {}
-            for frame in (1, AFTER_FRAME, scene.frame_end):
-                scene.frame_set(frame)
-                depsgraph = bpy.context.evaluated_depsgraph_get()
-                mesh = obj.evaluated_get(depsgraph).to_mesh()
-                co = np.empty(len(mesh.vertices) * 3, np.float32)
-                mesh.vertices.foreach_get("co", co)
-                obj.evaluated_get(depsgraph).to_mesh_clear()
-                played[frame] = co.reshape(-1, 3)
-                errors[frame] = float(np.abs(played[frame] - samples[int(frame - start)]).max())
+            samples, start = _pc2(path)
+            played = {frame: _played(obj, frame) for frame in (1, AFTER_FRAME, scene.frame_end)}
+            errors = {frame: float(np.abs(co - samples[int(frame - start)]).max()) for frame, co in played.items()}
             entry.update(playback_error=errors, samples=len(samples),
                          moved=float(np.abs(played[scene.frame_end] - played[1]).max()))
         cloths[obj.name] = entry

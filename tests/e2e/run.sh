@@ -140,6 +140,21 @@ run_logged() {
 }
 show_log() { sed 's/^/    | /' "$LOGS/$1.log" >&2; }
 
+# gui_run DRIVER BLEND OUT_NAME LOG_NAME WHAT: tests/e2e/DRIVER.py driving Blender on $OUT/BLEND in
+# its GUI under Xvfb (it writes $OUT/OUT_NAME.log, Blender's output); the driver's lines in
+# $LOGS/LOG_NAME-driver.log, Blender's in $LOGS/LOG_NAME.log, both clean, or dies saying WHAT failed.
+gui_run() {
+    local driver=$1 blend=$2 out_name=$3 log_name=$4 what=$5 rc=0
+    HOME="$E2E_HOME" "$CHROOT_RUN" env LIBGL_ALWAYS_SOFTWARE=1 \
+        xvfb-run -a -s '-screen 0 1280x1200x24 -nolisten tcp' \
+        python3 "$E2E/$driver.py" "$OUT/$blend" "$OUT" 2>&1 | tee "$LOGS/$log_name-driver.log" || rc=$?
+    [[ -f "$OUT/$out_name.log" ]] && cp "$OUT/$out_name.log" "$LOGS/$log_name.log"
+    [[ $rc -eq 0 ]] || { [[ -f "$LOGS/$log_name.log" ]] && show_log "$log_name"
+        die "$what failed (exit $rc; $OUT/failure.png shows the screen)"; }
+    assert_clean "$log_name"
+    assert_clean "$log_name-driver"
+}
+
 # Headless Blender runs in the isolated HOME, each stopped after E2E_TIMEOUT seconds (default 300).
 blender_home() { HOME="$E2E_HOME" timeout -k 10 "${E2E_TIMEOUT:-300}" "$BLENDER" "$@"; }
 
@@ -466,14 +481,7 @@ assert_clean cli-foreign
 say "$(grep -h '^ok:' "$LOGS/foreign-check.log")"
 
 step "4. GUI under Xvfb: sidebar tab, a real click on Retarget, screenshots"
-rc=0
-HOME="$E2E_HOME" "$CHROOT_RUN" env LIBGL_ALWAYS_SOFTWARE=1 \
-    xvfb-run -a -s '-screen 0 1280x1200x24 -nolisten tcp' \
-    python3 "$E2E/gui_driver.py" "$OUT/gui.blend" "$OUT" 2>&1 | tee "$LOGS/gui-driver.log" || rc=$?
-[[ -f "$OUT/gui.log" ]] && cp "$OUT/gui.log" "$LOGS/gui.log"
-[[ $rc -eq 0 ]] || { [[ -f "$LOGS/gui.log" ]] && show_log gui; die "the GUI run failed (exit $rc; $OUT/failure.png shows the screen)"; }
-assert_clean gui
-assert_clean gui-driver
+gui_run gui_driver gui.blend gui gui "the GUI run"
 "$PYTHON" "$E2E/host_checks.py" pc2 "$OUT/gui.pc2" 192 12 1 >"$LOGS/gui-pc2-check.log" \
     || die "gui.pc2: $(cat "$LOGS/gui-pc2-check.log")"
 say "$(cat "$LOGS/gui-pc2-check.log")"
@@ -513,15 +521,7 @@ ok "screenshots: $OUT/panel.png, $OUT/panel_click.png (the button found), $OUT/a
 
 # --------------------------------------------------------------------------------------------
 step "4b. GUI: three characters selected by clicks, Retarget to Selected clicked, each cloth plays"
-rc=0
-HOME="$E2E_HOME" "$CHROOT_RUN" env LIBGL_ALWAYS_SOFTWARE=1 \
-    xvfb-run -a -s '-screen 0 1280x1200x24 -nolisten tcp' \
-    python3 "$E2E/gui_selected.py" "$OUT/selected.blend" "$OUT" 2>&1 | tee "$LOGS/gui-selected-driver.log" || rc=$?
-[[ -f "$OUT/gui_selected.log" ]] && cp "$OUT/gui_selected.log" "$LOGS/gui-selected.log"
-[[ $rc -eq 0 ]] || { [[ -f "$LOGS/gui-selected.log" ]] && show_log gui-selected
-    die "the Retarget to Selected GUI run failed (exit $rc; $OUT/failure.png shows the screen)"; }
-assert_clean gui-selected
-assert_clean gui-selected-driver
+gui_run gui_selected selected.blend gui_selected gui-selected "the Retarget to Selected GUI run"
 for cloth in "Ada Skirt on Bo" "Ada Skirt on Cy" "Di Skirt"; do
     log_name="selected-playback-${cloth// /-}"
     run_logged "$log_name" blender_home -b "$OUT/selected_result.blend" --python-exit-code 1 \
