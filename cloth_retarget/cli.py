@@ -194,14 +194,36 @@ def main(argv: list[str]) -> int:
         say.error(str(error))
         return 2
     except Stopped as stopped:
-        name = signal.Signals(stopped.signum).name
-        written = f"after writing {', '.join(map(str, outputs.committed))}" if outputs.committed else "nothing was written"
-        say.error(f"stopped by {name}: {written}", plain_prefix="")
-        return 128 + stopped.signum
+        return _say_stopped(stopped, outputs, say)
+    except Exception as error:
+        stopped = _stop_behind(error)
+        if stopped is None:
+            raise
+        return _say_stopped(stopped, outputs, say)
     finally:
         for signum, handler in previous.items():
             if handler is not None:  # None: Blender's own C handler, which Python cannot put back
                 signal.signal(signum, handler)
+
+
+def _stop_behind(error: BaseException) -> Stopped | None:
+    """The stop behind ``error``: a signal handled while compiled code (numba's dispatcher) was
+    calling back into Python reaches us wrapped in the SystemError that code raises."""
+    seen: set[int] = set()
+    cause: BaseException | None = error
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, Stopped):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
+
+
+def _say_stopped(stopped: Stopped, outputs: Outputs, say: _Say) -> int:
+    name = signal.Signals(stopped.signum).name
+    written = f"after writing {', '.join(map(str, outputs.committed))}" if outputs.committed else "nothing was written"
+    say.error(f"stopped by {name}: {written}", plain_prefix="")
+    return 128 + stopped.signum
 
 
 def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:

@@ -1,5 +1,7 @@
 """The headless command, run as a new process: ``python -m cloth_retarget SCENE.blend ...``."""
 
+import contextlib
+import io
 import json
 import os
 import re
@@ -15,7 +17,9 @@ import pytest
 import blender_scene
 from blender_scene import FRAMES
 from processes import arguments, children
+from cloth_retarget import cli
 from cloth_retarget.core.pc2 import read_pc2
+from cloth_retarget.core.retarget import Retargeter
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -148,6 +152,37 @@ def test_a_stopped_run_leaves_the_earlier_results_as_they_were(long_scene_file, 
     errors = [line for line in stderr.splitlines() if "cloth_retarget" in line]
     assert process.returncode == 128 + signum
     assert len(errors) == 1 and f"stopped by {signal.Signals(signum).name}" in errors[0], stderr
+    assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"
+
+
+def test_a_stop_wrapped_by_compiled_code_still_stops_the_run(scene_file, tmp_path, monkeypatch):
+    """A signal handled while numba's dispatcher calls back into Python reaches the command as the
+    SystemError the dispatcher raises from it (seen in make e2e): it is still a stop."""
+    out = tmp_path / "out"
+    out.mkdir()
+    assert command(scene_file, out, frames=(1, 12)).returncode == 0
+    before = {path.name: path.read_bytes() for path in out.iterdir()}
+    frames_done = []
+
+    def frame_then_stopped(self, *args, **kwargs):
+        if len(frames_done) == 3:
+            try:
+                raise cli.Stopped(signal.SIGTERM)
+            except cli.Stopped as stopped:
+                raise SystemError("CPUDispatcher(<function sample>) returned a result with an exception set") \
+                    from stopped
+        frames_done.append(True)
+        return real_frame_from(self, *args, **kwargs)
+
+    real_frame_from = Retargeter.frame_from
+    monkeypatch.setattr(Retargeter, "frame_from", frame_then_stopped)
+    bpy.ops.wm.open_mainfile(filepath=str(scene_file))
+    errors = io.StringIO()
+    with contextlib.redirect_stderr(errors):
+        code = cli.main(command(scene_file, out, "--jobs", "1", frames=(1, 12), dry=True)[4:])
+    lines = [line for line in errors.getvalue().splitlines() if "cloth_retarget" in line]
+    assert code == 128 + signal.SIGTERM and len(frames_done) == 3
+    assert lines == ["cloth_retarget: stopped by SIGTERM: nothing was written"], errors.getvalue()
     assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"
 
 
