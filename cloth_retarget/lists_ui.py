@@ -21,6 +21,14 @@ def _entries_fit(settings) -> None:
             target.outfit.remove(len(target.outfit) - 1)
 
 
+def _selected(operator: type[bpy.types.Operator], index: int, entries, what: str) -> bool:
+    """Whether ``index`` picks one of ``entries``; if not, the greyed-out button says why."""
+    if 0 <= index < len(entries):
+        return True
+    operator.poll_message_set(f"Select a {what} in the list first")
+    return False
+
+
 class CLOTHRETARGET_OT_garment_add(bpy.types.Operator):
     """Add a garment to the outfit, over the ones before it (kept outside them)"""
 
@@ -46,7 +54,7 @@ class CLOTHRETARGET_OT_garment_remove(bpy.types.Operator):
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
         settings = context.scene.cloth_retarget
-        return 0 <= settings.active_garment < len(settings.more_garments)
+        return _selected(cls, settings.active_garment, settings.more_garments, "garment")
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         settings = context.scene.cloth_retarget
@@ -72,7 +80,12 @@ class CLOTHRETARGET_OT_garment_move(bpy.types.Operator):
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
         settings = context.scene.cloth_retarget
-        return 0 <= settings.active_garment < len(settings.more_garments) and len(settings.more_garments) > 1
+        if not _selected(cls, settings.active_garment, settings.more_garments, "garment"):
+            return False
+        if len(settings.more_garments) < 2:
+            cls.poll_message_set("One garment over the source cloth has no other to move past")
+            return False
+        return True
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         settings = context.scene.cloth_retarget
@@ -113,7 +126,7 @@ class CLOTHRETARGET_OT_target_remove(bpy.types.Operator):
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
         settings = context.scene.cloth_retarget
-        return 0 <= settings.active_target < len(settings.more_targets)
+        return _selected(cls, settings.active_target, settings.more_targets, "target")
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         settings = context.scene.cloth_retarget

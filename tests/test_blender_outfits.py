@@ -158,6 +158,26 @@ def test_the_outfits_list_keeps_every_targets_cloth_of_each_garment_in_its_order
         ["Cloth 1", "Cloth 0"], ["Cloth 4", "Cloth 3"]]
 
 
+def test_the_lists_buttons_are_greyed_out_saying_why_while_they_have_nothing_to_act_on(addon):
+    blender_scene.empty_scene()
+    settings = bpy.context.scene.cloth_retarget
+    refused = {
+        "garment_remove": "Select a garment in the list first",
+        "garment_move": "Select a garment in the list first",
+        "target_remove": "Select a target in the list first",
+    }
+    for name, reason in refused.items():
+        with pytest.raises(RuntimeError, match=reason):
+            getattr(bpy.ops.cloth_retarget, name)()
+    bpy.ops.cloth_retarget.garment_add()
+    with pytest.raises(RuntimeError, match="no other to move past"):
+        bpy.ops.cloth_retarget.garment_move(direction="DOWN")
+    bpy.ops.cloth_retarget.garment_add()
+    assert bpy.ops.cloth_retarget.garment_move(direction="UP") == {"FINISHED"}
+    assert settings.active_garment == 0
+    assert bpy.ops.cloth_retarget.garment_remove() == {"FINISHED"}
+
+
 def configure_outfit(out: Path) -> None:
     """The outfit on Bo in the scene's settings: the skirt as the main garment, the overskirt over it."""
     objects = {"source_body": "Ada", "source_cloth": "Ada Skirt", "target_body": "Bo", "target_cloth": "Bo Skirt"}
