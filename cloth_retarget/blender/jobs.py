@@ -144,8 +144,10 @@ def options_from_scene(scene: bpy.types.Scene) -> tuple[BindOptions, RetargetOpt
 
 
 def crowd_output(folder: str, cloth: bpy.types.Object | None) -> str:
-    """Where a target cloth's PC2 goes when a run writes several: ``<its name>.pc2`` in ``folder``."""
-    return os.path.join(folder, f"{cloth.name if cloth else 'cloth'}.pc2")
+    """Where a target cloth's PC2 goes when a run writes several: ``<its name>.pc2`` in ``folder``
+    (a path separator in the name made "_": an object "Bo/Skirt" or "../Skirt" writes in it too)."""
+    name = (cloth.name if cloth else "cloth").replace("/", "_").replace("\\", "_")
+    return os.path.join(folder, f"{name}.pc2")
 
 
 def job_from_scene(scene: bpy.types.Scene) -> Job:
