@@ -184,7 +184,7 @@ class Inputs:
                                     "same vertex count but different connectivity")
             garment = job.garments[cell.garment]
             body = meshes["target_body"]
-            notes = [*warnings, *self._left_out(cell, "source_cloth"),
+            notes = [*warnings, *unit_scale_note(job, cell), *self._left_out(cell, "source_cloth"),
                      *check_pin_group(garment.cloth, garment.pin_group, job.name(cell, "source_cloth")),
                      *body_warnings(job.name(cell, "target_body"), body.sample.world, body.topology.triangles),
                      *self._left_out(cell, "target_cloth")]
@@ -240,3 +240,20 @@ class Inputs:
         normals = world_normals(evaluated_mesh(self.evaluated(body), meshes.depsgraph), sample.matrix)
         topology = next(cell for cell in self.cells if cell.cell.target == target).meshes["target_body"].topology
         return body_surface(topology, sample, normals)
+
+
+def unit_scale_note(job: Job, cell: Cell) -> list[str]:
+    """The line saying what the options' lengths are in a scene whose Unit Scale is not 1: Blender
+    units, as Blender's own lengths are (a scene modelled in centimetres wants them 100x)."""
+    scale = job.scene.unit_settings.scale_length
+    if scale == 1.0:
+        return []
+    offset, reach = job.options(cell).collision_offset, job.bind_options.max_distance
+
+    def metric(length: float) -> str:
+        return f"{1000 * length * scale:.3g} mm"
+
+    return [f"scene '{job.scene.name}' has a Unit Scale of {scale:g}: Cloth Retarget's lengths are Blender units, "
+            f"as Blender's own are, so the offset {offset:g} keeps {metric(offset)} from the body and the max "
+            f"distance {reach:g} reaches {metric(reach)}; the panel's Options show them in the scene's units, and "
+            f"on the command line --offset {0.004 / scale:g} keeps 4 mm"]

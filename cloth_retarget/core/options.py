@@ -29,7 +29,8 @@ class DetailMode(str, Enum):
 @dataclass(frozen=True)
 class OptionSpec:
     """How one option is shown and checked. ``kind`` is bool, int, float or an Enum subclass;
-    ``minimum``/``maximum`` are inclusive; ``unit`` is "m" for lengths in scene units."""
+    ``minimum``/``maximum`` are inclusive; ``unit`` is "m" for lengths in Blender units, as
+    Blender's own are (metres at a Unit Scale of 1; the panel shows them in the scene's units)."""
 
     name: str
     label: str
@@ -95,7 +96,7 @@ class BindOptions:
     max_distance: float = option(
         0.1, "Max Distance", "Body triangles farther than this from a cloth vertex do not control "
         "it (a vertex with none that close uses its single nearest one)",
-        step="bind", minimum=1e-4, maximum=10.0, unit="m")
+        step="bind", minimum=1e-4, maximum=1000.0, unit="m")
 
 
 @dataclass(frozen=True)
@@ -120,7 +121,7 @@ class RetargetOptions:
     collision_offset: float = option(
         0.004, "Collision Offset", "Distance kept between the cloth and the target body (never more "
         "than the target cloth's own distance at rest)",
-        step="collision", minimum=0.0, maximum=0.1, unit="m", flag="--offset")
+        step="collision", minimum=0.0, maximum=10.0, unit="m", flag="--offset")
     self_collision: bool = option(
         False, "Self Collision", "Shorten detail vectors that would pierce the body-oriented target "
         "cloth (the paper's step)", step="collision")
@@ -161,7 +162,7 @@ class RetargetOptions:
         "modifier", step="drape", minimum=0.0, maximum=10000.0)
     drape_distance: float = option(
         0.004, "Drape Distance", "Collision distance of the cloth in the drape, where the source cloth "
-        "has no cloth modifier", step="drape", minimum=0.0001, maximum=1.0, unit="m")
+        "has no cloth modifier", step="drape", minimum=0.0001, maximum=100.0, unit="m")
 
 
 @dataclass(frozen=True)
