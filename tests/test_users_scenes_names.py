@@ -55,3 +55,19 @@ def test_a_crowd_cloth_named_with_a_path_separator_gets_its_pc2_in_the_output_fo
     frame = 9
     played = user_scenes.world_positions(cloth, frame)
     assert np.abs(played - user_scenes.played_world(named / file, cloth)[frame - user_scenes.FRAMES[0]]).max() < 1e-5
+
+
+@pytest.mark.parametrize("bo_skirt, cy_skirt", [("Bo Skirt", "bo skirt"), ("Bo/Skirt", "Bo_Skirt")])
+def test_two_crowd_cloths_whose_files_would_be_one_are_refused_naming_both(dance, tmp_path, bo_skirt, cy_skirt):
+    """"Skirt" and "skirt" are two files here but one on macOS and Windows, where the .blend and
+    its farm may go; "Bo/Skirt" is written as "Bo_Skirt"."""
+    bpy.ops.wm.open_mainfile(filepath=str(dance))
+    bpy.data.objects["Bo Skirt"].name, bpy.data.objects["Cy Skirt"].name = bo_skirt, cy_skirt
+    renamed = tmp_path / "renamed.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(renamed))
+    out = tmp_path / "out"
+    out.mkdir()
+    run = run_here(renamed, flags("Ada Skirt", [("Bo", bo_skirt), ("Cy", cy_skirt)], out))
+    assert run.code == 2 and len(run.lines) == 1, run.lines
+    assert f"target cloth '{bo_skirt}' and target cloth '{cy_skirt}' would write one file" in run.lines[0], run.lines
+    assert list(out.iterdir()) == []

@@ -49,17 +49,21 @@ def check_job(job: Job, writes_output: bool) -> None:
         raise RetargetError(f"rest frame {job.rest_frame} is outside the frame range {job.frame_start}..{job.frame_end}")
     for garment in job.garments:
         check_pin_group(garment.cloth, garment.pin_group, who("source_cloth", garment.cloth))
-    outputs: set[str] = set()
+    writers: dict[str, bpy.types.Object] = {}  # by the file as a disk that ignores case names it
     for target in job.targets:
         if len(target.cloths) != len(job.garments) or len(target.outputs) != len(job.garments):
             raise RetargetError(f"{who('target_body', target.body)} wears {len(target.cloths)} cloths, not one for "
                                 f"each of the {len(job.garments)} garments")
         for cloth, output in zip(target.cloths, target.outputs):
-            if writes_output:
-                check_writable(output, "output")
-                if output in outputs:
-                    raise RetargetError(f"two target cloths write to '{output}'")
-            outputs.add(output)
+            if not writes_output:
+                continue
+            check_writable(output, "output")
+            file = os.path.abspath(output).casefold()
+            if file in writers:
+                raise RetargetError(f"{who('target_cloth', writers[file])} and {who('target_cloth', cloth)} would "
+                                    f"write one file, '{output}' (names that differ only in case are one file on "
+                                    "macOS and Windows): rename one")
+            writers[file] = cloth
 
 
 def check_pin_group(cloth: bpy.types.Object, group_name: str, name: str) -> list[str]:
