@@ -220,15 +220,23 @@ def _match(bones: tuple[np.ndarray, np.ndarray, list[str]] | None, source: RestM
     return image, how, facts
 
 
+def _takes_objects(collection: bpy.types.Collection) -> bool:
+    """Whether a new object may be linked into ``collection``: Blender refuses a collection
+    linked from a library or a library override of one (a character linked into a shot)."""
+    return collection.library is None and collection.override_library is None
+
+
 def collections_of(obj: bpy.types.Object, scene: bpy.types.Scene) -> list[bpy.types.Collection]:
     """The collections of ``scene`` that hold ``obj`` (not those of a run's temporary scenes),
-    else the collection active in the scene's view layer."""
+    else the collection active in the scene's view layer; of those, the ones a new object may
+    be linked into, else the scene's own collection (``obj`` linked, or overridden, from a
+    library)."""
     own = {scene.collection, *scene.collection.children_recursive}
     held = [collection for collection in obj.users_collection if collection in own]
-    if held:
-        return held
-    layer = bpy.context.view_layer if bpy.context.scene == scene else scene.view_layers[0]
-    return [layer.active_layer_collection.collection]
+    if not held:
+        layer = bpy.context.view_layer if bpy.context.scene == scene else scene.view_layers[0]
+        held = [layer.active_layer_collection.collection]
+    return [collection for collection in held if _takes_objects(collection)] or [scene.collection]
 
 
 def armature_of(body: bpy.types.Object) -> bpy.types.Object | None:
