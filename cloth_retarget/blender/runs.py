@@ -339,6 +339,10 @@ def play_results(job: Job) -> list[list[str]]:
         cache = mesh_cache.apply_mesh_cache(cloth, job.output(cell), job.frame_start)
         notes.append([blocking_note(who("target_cloth", cloth), modifier)
                       for modifier in modifier_stack.blocking(cloth, cache)[:1]])
+        if cloth.library is not None:  # linked, not overridden: Blender saves none of its changes
+            notes[-1].append(f"{who('target_cloth', cloth)} is linked from '{cloth.library.filepath}' without a "
+                             "library override: its Cloth Retarget Mesh Cache plays the PC2 in this session only "
+                             "and is not saved with the .blend (make a library override of it)")
     return notes
 
 
