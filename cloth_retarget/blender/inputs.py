@@ -76,6 +76,7 @@ class FrameMeshes:
     source_body: np.ndarray  #: (M_s, 3)
     source_cloths: tuple[np.ndarray, ...]  #: (N_g, 3) per garment (none when not read)
     targets: tuple[TargetFrame, ...]
+    source_body_matrix: np.ndarray | None = None  #: (4, 4) the source body's world matrix
 
 
 def read_checked(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, name: str, frame: int,
@@ -229,8 +230,8 @@ class Inputs:
             for index, garment in enumerate(job.garments):
                 rest = next(cell for cell in self.cells if cell.cell.garment == index).meshes["source_cloth"]
                 garments.append(sample("source_cloth", garment.cloth, rest).world)
-        return FrameMeshes(frame, depsgraph, sample("source_body", job.source_body, first["source_body"]).world,
-                           tuple(garments), tuple(targets))
+        source_body = sample("source_body", job.source_body, first["source_body"])
+        return FrameMeshes(frame, depsgraph, source_body.world, tuple(garments), tuple(targets), source_body.matrix)
 
     def body_surface(self, meshes: FrameMeshes, target: int) -> BodySurface:
         """A target body of this frame with its nearest-point query, and Blender's vertex normals

@@ -19,6 +19,7 @@ from typing import Iterator
 
 import numpy as np
 
+from ..core.detail import character_turn
 from ..core.files import Outputs
 from ..core.mesh import to_local
 from ..core.options import RetargetOptions, as_plain
@@ -162,7 +163,10 @@ class Run:
                 surfaces[cell.target] = self.inputs.body_surface(meshes, cell.target)
                 self.lap("evaluate", clock)
             layers = self.beneath[index].surface(clothes) if index in self.beneath else None
-            result = retargeter.frame_from(source, surfaces[cell.target], layers)
+            rest = self.inputs.cells[index].meshes
+            turn = character_turn(rest["source_body"].sample.matrix, meshes.source_body_matrix,
+                                  rest["target_body"].sample.matrix, meshes.targets[cell.target].body.matrix)
+            result = retargeter.frame_from(source, surfaces[cell.target], layers, turn)
             clothes[index] = result.cloth
             clock = time.perf_counter()
             quality.add_frame(frame, result.cloth, result.signed_distance, result.body_oriented_target,

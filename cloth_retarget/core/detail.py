@@ -65,6 +65,31 @@ def size_ratio(source_rest: np.ndarray, target_rest: np.ndarray, edges: np.ndarr
     return np.where(degree > 0, total / np.maximum(degree, 1), 1.0)
 
 
+def turned_since(rest_matrix: np.ndarray, matrix: np.ndarray, up: np.ndarray = UP) -> float:
+    """The angle (radians) an object turned about ``up`` (3,) from its world matrix at rest
+    (4, 4) to ``matrix`` (4, 4): the 2D Procrustes angle of the relative linear part across
+    ``up`` (a scale or a lean leaves it alone)."""
+    up = up / np.linalg.norm(up)
+    relative = matrix[:3, :3] @ np.linalg.inv(rest_matrix[:3, :3])
+    first = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    first /= np.linalg.norm(first)
+    second = np.cross(up, first)
+    cos = first @ relative @ first + second @ relative @ second
+    sin = second @ relative @ first - first @ relative @ second
+    return float(np.arctan2(sin, cos))
+
+
+def character_turn(source_rest: np.ndarray, source: np.ndarray, target_rest: np.ndarray, target: np.ndarray,
+                   up: np.ndarray = UP) -> np.ndarray | None:
+    """The turn (3, 3) about ``up`` that world details take at a frame where the source and the
+    target characters' objects (their bodies' world matrices (4, 4) at rest and at the frame)
+    turned at object level since the rest frame (root motion keyed on the armature object or a
+    parent): the target's turn less the source's. None where neither object moved."""
+    if np.array_equal(source_rest, source) and np.array_equal(target_rest, target):
+        return None
+    return axis_turn(up, turned_since(target_rest, target, up) - turned_since(source_rest, source, up))
+
+
 def facing_turn(source_rest: np.ndarray, target_rest: np.ndarray, up: np.ndarray = UP) -> np.ndarray:
     """The turn (3, 3) about ``up`` (3,) that best takes the source garment at rest (N, 3) onto
     the target garment at rest (N, 3), vertex by vertex, each about its own centre (least

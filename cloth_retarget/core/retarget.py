@@ -214,18 +214,20 @@ class Retargeter:
         """Source body (M_s, 3), source cloth (N, 3) and the target body of one frame."""
         return self.frame_from(self.source.frame(source_body, source_cloth), target_body)
 
-    def frame_from(self, source: SourceFrame, target_body: BodySurface, layers: BodySurface | None = None
-                   ) -> FrameResult:
+    def frame_from(self, source: SourceFrame, target_body: BodySurface, layers: BodySurface | None = None,
+                   turn: np.ndarray | None = None) -> FrameResult:
         """The target's side of one frame, from the source's side (:meth:`SourceMotion.frame`);
         in an outfit, ``layers`` are the garments beneath, retargeted at this frame
-        (:class:`~.layers.LayerSurface`)."""
+        (:class:`~.layers.LayerSurface`). ``turn`` (3, 3), how far the target character turned
+        at object level since the rest frame relative to the source
+        (:func:`~.detail.character_turn`), turns world details further than the rest's facing."""
         options = self.options
         clock = _Clock(self.timings)
         bo_target = self.body_oriented_target(target_body.positions)
         clock.lap("body_oriented")
         bo_target = self._smoothing(bo_target)
         clock.lap("body_oriented_smoothing")
-        details = self._transfer(source, bo_target)
+        details = self._transfer(source, bo_target, turn)
         clock.lap("detail")
         if options.self_collision:
             hits = self._make_hits(bo_target, self.rest.cloth_triangles)
@@ -251,12 +253,13 @@ class Retargeter:
                              edge_lengths(source_cloth, self.rest.cloth_edges), frames)
         return self._transfer(source, bo_target)
 
-    def _transfer(self, source: SourceFrame, bo_target: np.ndarray) -> np.ndarray:
+    def _transfer(self, source: SourceFrame, bo_target: np.ndarray, turn: np.ndarray | None = None) -> np.ndarray:
         frames = {}
         if self.options.detail_mode is DetailMode.LOCAL:
             frames = {"source_frames": source.local_frames,
                       "target_frames": local_frames(bo_target, self.rest.cloth_triangles, self._neighbors)}
-        return transfer_details(source.details, self.options.detail_mode, scale=self._scale, turn=self.facing,
+        facing = self.facing if turn is None else turn @ self.facing
+        return transfer_details(source.details, self.options.detail_mode, scale=self._scale, turn=facing,
                                 **frames)
 
     def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray,
