@@ -139,6 +139,14 @@ def option_list_markdown() -> str:
     return "\n".join(lines)
 
 
+def flag_path(path: str) -> str:
+    """A path given on the command line, absolute: ``//`` is next to the open .blend, as in
+    Blender (an unsaved .blend keeps it, to be refused by name), else from the working folder."""
+    if path.startswith("//") and bpy.data.filepath:
+        path = bpy.path.abspath(path)
+    return path if path.startswith("//") else os.path.abspath(path)
+
+
 def spec_from(args: argparse.Namespace) -> JobSpec:
     """The job the flags name, over what the job file (``--job``) gives: flags win."""
     given = read_job_file(args.job) if args.job else {"options": {}, "targets": ()}
@@ -172,11 +180,11 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
         source_body=args.source_body or given.get("source_body"), garments=garments, targets=targets,
         frames=tuple(args.frames or given["frames"]),
         rest_frame=args.rest_frame if args.rest_frame is not None else given["rest_frame"],
-        output=os.path.abspath(args.output or given["output"]), report=os.path.abspath(args.report or given["report"]),
-        options=options, save=os.path.abspath(args.save) if args.save else given.get("save", ""),
+        output=flag_path(args.output or given["output"]), report=flag_path(args.report or given["report"]),
+        options=options, save=flag_path(args.save) if args.save else given.get("save", ""),
         fit=args.fit or given.get("fit", False), target_collection=collection,
-        alembic=os.path.abspath(args.alembic) if args.alembic else given.get("alembic", ""),
-        usd=os.path.abspath(args.usd) if args.usd else given.get("usd", ""),
+        alembic=flag_path(args.alembic) if args.alembic else given.get("alembic", ""),
+        usd=flag_path(args.usd) if args.usd else given.get("usd", ""),
     )
 
 
