@@ -28,12 +28,14 @@ def cache_path_for_blend(filepath: str, blend_path: str) -> str:
 
 
 def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
-                     blend_path: str | None = None) -> bpy.types.Modifier:
+                     blend_path: str | None = None, scene: bpy.types.Scene | None = None) -> bpy.types.Modifier:
     """Add, or update, the Mesh Cache modifier that plays ``filepath`` on ``obj``.
 
     It overwrites what the stack made of the cloth where the retarget read it (see
     modifier_stack.cache_place): the modifiers after it, and the ones the artist adds later, act
-    on its result. Scene frame ``start_frame`` plays the file's first sample.
+    on its result. Scene frame ``start_frame`` plays the file's first sample, and each later
+    frame of ``scene`` the next one, also where its Time Stretching (frame_map_old/new) remaps
+    the time the Mesh Cache reads: its frame scale undoes the remapping.
     """
     modifier = find_modifier(obj) or obj.modifiers.new(MODIFIER_NAME, "MESH_CACHE")
     modifier.use_pin_to_last = False  # (made pinned before: what is added later went before it)
@@ -47,7 +49,9 @@ def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
     modifier.play_mode = "SCENE"
     modifier.time_mode = "FRAME"
     modifier.frame_start = float(start_frame)
-    modifier.frame_scale = 1.0
+    render = scene.render if scene is not None else None
+    modifier.frame_scale = 1.0 if render is None or render.frame_map_old == render.frame_map_new else (
+        render.frame_map_new / render.frame_map_old)
     modifier.deform_mode = "OVERWRITE"
     modifier.interpolation = "LINEAR"
     modifier.forward_axis = "POS_Y"

@@ -340,7 +340,7 @@ def play_results(job: Job) -> list[list[str]]:
     notes = []
     for cell in job.cells:
         cloth = job.objects(cell)["target_cloth"]
-        cache = mesh_cache.apply_mesh_cache(cloth, job.output(cell), job.frame_start)
+        cache = mesh_cache.apply_mesh_cache(cloth, job.output(cell), job.frame_start, scene=job.scene)
         notes.append([blocking_note(who("target_cloth", cloth), modifier)
                       for modifier in modifier_stack.blocking(cloth, cache)[:1]])
         if cloth.library is not None:  # linked, not overridden: Blender saves none of its changes
