@@ -20,6 +20,7 @@ import numpy as np
 from ..core.checks import body_warnings, first_non_finite
 from ..core.collision import BodySurface
 from . import drape, export, session
+from .mesh_cache import check_inputs_keep_their_files
 from .checks import check_job, check_pin_group, pinned_vertices
 from .errors import RetargetError
 from .evaluation import Evaluation
@@ -124,6 +125,7 @@ class Inputs:
     def __init__(self, job: Job, writes_output: bool, extra: Iterable[bpy.types.Object] = ()):
         check_job(job, writes_output)
         if writes_output:
+            check_inputs_keep_their_files(job)
             export.check(job)
         self.job = job
         self._extra = tuple(extra)

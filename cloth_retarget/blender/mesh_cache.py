@@ -7,6 +7,9 @@ import os
 import bpy
 
 from . import modifier_stack
+from .checks import job_objects
+from .errors import RetargetError
+from .jobs import Job, who
 
 MODIFIER_NAME = "Cloth Retarget"
 
@@ -70,3 +73,32 @@ def remove_mesh_cache(obj: bpy.types.Object) -> bool:
         return False
     obj.modifiers.remove(modifier)
     return True
+
+
+def check_inputs_keep_their_files(job: Job) -> None:
+    """Raise if a file the run writes (a PC2, the Alembic or USD file) is one an input plays: a
+    Mesh Cache's PC2, or the file of a Mesh Sequence Cache. Writing it would change that input;
+    a cloth retargeted before, made the source of the next run, plays the default Output too.
+    A target cloth's own Cloth Retarget cache plays what the run replaces, as it should."""
+    played: dict[str, str] = {}
+    for role, obj in job_objects(job):
+        for modifier in obj.modifiers:
+            if role == "target_cloth" and modifier == find_modifier(obj):
+                continue
+            if modifier.type == "MESH_CACHE" and modifier.filepath:
+                path = bpy.path.abspath(modifier.filepath, library=obj.library)
+            elif modifier.type == "MESH_SEQUENCE_CACHE" and modifier.cache_file is not None:
+                path = bpy.path.abspath(modifier.cache_file.filepath, library=modifier.cache_file.library)
+            else:
+                continue
+            played.setdefault(_same_file(path), f"{who(role, obj)}'s modifier '{modifier.name}'")
+    for path in [*(job.output(cell) for cell in job.cells), *(path for _, path in job.exports.items())]:
+        player = played.get(_same_file(bpy.path.abspath(path)))
+        if player is not None:
+            raise RetargetError(f"'{path}' is the file {player} plays: writing it would change that input; "
+                                "choose another path")
+
+
+def _same_file(path: str) -> str:
+    return os.path.normcase(os.path.abspath(path))
+
