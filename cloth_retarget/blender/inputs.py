@@ -19,12 +19,14 @@ import numpy as np
 
 from ..core.checks import body_warnings, first_non_finite
 from ..core.collision import BodySurface
+from ..core.detail import character_turn
+from ..core.options import RetargetOptions
 from . import drape, export, session
-from .mesh_cache import check_inputs_keep_their_files
 from .checks import check_job, check_pin_group, pinned_vertices
 from .errors import RetargetError
 from .evaluation import Evaluation
 from .jobs import Cell, Job, who
+from .mesh_cache import check_inputs_keep_their_files
 from .mesh_io import MeshSample, RestMesh, evaluated_mesh, read_topology, world_matrix, world_normals
 from .modifier_stack import left_out_note
 from .proximity import body_surface
@@ -61,6 +63,13 @@ class CellInputs:
     def draped(self) -> bool:
         return self.target_shapes.draped is not None
 
+    def turn_at(self, source_body: np.ndarray, target_body: np.ndarray) -> np.ndarray | None:
+        """The turn (3, 3) world details take at a frame whose source and target bodies' world
+        matrices (4, 4) these are: how far the target character turned at object level since the
+        rest frame, less the source (:func:`~..core.detail.character_turn`); None where neither moved."""
+        return character_turn(self.meshes["source_body"].sample.matrix, source_body,
+                              self.meshes["target_body"].sample.matrix, target_body)
+
 
 @dataclass(frozen=True)
 class TargetFrame:
@@ -77,7 +86,7 @@ class FrameMeshes:
     source_body: np.ndarray  #: (M_s, 3)
     source_cloths: tuple[np.ndarray, ...]  #: (N_g, 3) per garment (none when not read)
     targets: tuple[TargetFrame, ...]
-    source_body_matrix: np.ndarray | None = None  #: (4, 4) the source body's world matrix
+    source_body_matrix: np.ndarray  #: (4, 4) the source body's world matrix
 
 
 def read_checked(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, name: str, frame: int,
@@ -252,6 +261,7 @@ def unit_scale_note(job: Job, cell: Cell) -> list[str]:
     if scale == 1.0:
         return []
     offset, reach = job.options(cell).collision_offset, job.bind_options.max_distance
+    default = RetargetOptions().collision_offset  # in metres, as meant at a Unit Scale of 1
 
     def metric(length: float) -> str:
         return f"{1000 * length * scale:.3g} mm"
@@ -259,4 +269,4 @@ def unit_scale_note(job: Job, cell: Cell) -> list[str]:
     return [f"scene '{job.scene.name}' has a Unit Scale of {scale:g}: Cloth Retarget's lengths are Blender units, "
             f"as Blender's own are, so the offset {offset:g} keeps {metric(offset)} from the body and the max "
             f"distance {reach:g} reaches {metric(reach)}; the panel's Options show them in the scene's units, and "
-            f"on the command line --offset {0.004 / scale:g} keeps 4 mm"]
+            f"on the command line --offset {default / scale:g} keeps {metric(default / scale)}"]

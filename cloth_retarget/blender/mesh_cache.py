@@ -52,9 +52,7 @@ def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
     modifier.play_mode = "SCENE"
     modifier.time_mode = "FRAME"
     modifier.frame_start = float(start_frame)
-    render = scene.render if scene is not None else None
-    modifier.frame_scale = 1.0 if render is None or render.frame_map_old == render.frame_map_new else (
-        render.frame_map_new / render.frame_map_old)
+    modifier.frame_scale = 1.0 if scene is None else scene.render.frame_map_new / scene.render.frame_map_old
     modifier.deform_mode = "OVERWRITE"
     modifier.interpolation = "LINEAR"
     modifier.forward_axis = "POS_Y"
@@ -101,4 +99,3 @@ def check_inputs_keep_their_files(job: Job) -> None:
 
 def _same_file(path: str) -> str:
     return os.path.normcase(os.path.abspath(path))
-

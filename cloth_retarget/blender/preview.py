@@ -23,7 +23,6 @@ from typing import NamedTuple
 
 import bpy
 
-from ..core.detail import character_turn
 from ..core.options import RetargetOptions, option_specs
 from ..core.retarget import FrameResult, Retargeter
 from ..core.vertex_quality import VertexQuality, measure, rest_length_scale
@@ -145,13 +144,11 @@ class Preview(session.Participant):
             return
         surface = body_surface(first.meshes["target_body"].topology, body,
                                world_normals(evaluated_mesh(job.targets[0].body, depsgraph), body.matrix))
+        turn = first.turn_at(source_body.matrix, body.matrix)  # one target: every garment's
         clothes = {}  # by cell index, inner garments first: what the garments beneath are this frame
         for index, (retargeter, source_cloth) in enumerate(zip(self.retargeters, source_cloths)):
             layers = self.beneath[index].surface(clothes) if index in self.beneath else None
             source = retargeter.source.frame(source_body.world, source_cloth.world)
-            rest = self.cells[index].meshes
-            turn = character_turn(rest["source_body"].sample.matrix, source_body.matrix,
-                                  rest["target_body"].sample.matrix, body.matrix)
             result = self.results[index] = retargeter.frame_from(source, surface, layers, turn)
             clothes[index] = result.cloth
             # The run's distances are exact only near the body (lower bounds further out, which is

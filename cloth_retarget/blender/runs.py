@@ -19,7 +19,6 @@ from typing import Iterator
 
 import numpy as np
 
-from ..core.detail import character_turn
 from ..core.files import Outputs
 from ..core.mesh import to_local
 from ..core.options import RetargetOptions, as_plain
@@ -163,9 +162,7 @@ class Run:
                 surfaces[cell.target] = self.inputs.body_surface(meshes, cell.target)
                 self.lap("evaluate", clock)
             layers = self.beneath[index].surface(clothes) if index in self.beneath else None
-            rest = self.inputs.cells[index].meshes
-            turn = character_turn(rest["source_body"].sample.matrix, meshes.source_body_matrix,
-                                  rest["target_body"].sample.matrix, meshes.targets[cell.target].body.matrix)
+            turn = self.inputs.cells[index].turn_at(meshes.source_body_matrix, meshes.targets[cell.target].body.matrix)
             result = retargeter.frame_from(source, surfaces[cell.target], layers, turn)
             clothes[index] = result.cloth
             clock = time.perf_counter()
