@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import bpy
 
-from . import background_ui, cli, lists_ui, operators, panel, preview_ui, properties
+from . import cli
 from .blender import drape_scene, preview, session
+from .ui import background, lists, operators, panel, properties
+from .ui import preview as preview_ui
 
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(
-    (*operators.CLASSES, *background_ui.CLASSES, *lists_ui.OPERATORS, panel.CLOTHRETARGET_PT_main, *lists_ui.PANELS,
+    (*operators.CLASSES, *background.CLASSES, *lists.OPERATORS, panel.CLOTHRETARGET_PT_main, *lists.PANELS,
      panel.CLOTHRETARGET_PT_options, *preview_ui.CLASSES))
 _groups: tuple[type[bpy.types.PropertyGroup], ...] = ()
 _cli_handle = None

@@ -1,15 +1,13 @@
-"""Shared fixtures. The Blender tests (test_blender_*) need bpy; the core tests do not."""
+"""Shared fixtures. The tests under core/ need no bpy; the others do."""
 
 import atexit
 import os
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))  # shapes.py, blender_scene.py
 # settled drapes kept on disk (blender/drape.py) in a folder of the test run's own, for the
 # processes the tests start too: not the user's
 os.environ["CLOTH_RETARGET_DRAPE_CACHE"] = tempfile.mkdtemp(prefix="cloth_retarget_drapes_")

@@ -25,7 +25,7 @@ import bpy
 import numpy as np
 
 from blender_scene import capsule, play_from_pc2, rig
-from cloth_retarget import cli
+from cloth_retarget.cli import command as cli
 from cloth_retarget.core.pc2 import read_pc2
 
 FRAMES = (1, 16)
@@ -307,7 +307,7 @@ class Layout:
 
 def panel_texts() -> list[str]:
     """The texts the add-on's main panel shows now."""
-    from cloth_retarget.panel import CLOTHRETARGET_PT_main
+    from cloth_retarget.ui.panel import CLOTHRETARGET_PT_main
 
     layout = Layout()
     CLOTHRETARGET_PT_main.draw(SimpleNamespace(layout=layout), bpy.context)

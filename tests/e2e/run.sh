@@ -452,7 +452,7 @@ if [[ ${#missing[@]} -gt 0 ]]; then
         || { show_log cli-export-refused; die "${missing[0]} in a Blender without it: exit $rc, not one line saying so"; }
     [[ -z "$(find "$EXPORTS/refused" -mindepth 1 | head -n 1)" ]] || die "${missing[0]} refused but wrote files"
     ok "${missing[0]} ${missing[2]:-} refused: exit 2, '${err_lines[0]}', nothing written"
-    warn "this Blender ($VERSION) has no ${missing[0]#--} ${missing[2]:+and no ${missing[2]#--}} exporter: their round trip is checked with bpy from PyPI (tests/test_blender_export.py)"
+    warn "this Blender ($VERSION) has no ${missing[0]#--} ${missing[2]:+and no ${missing[2]#--}} exporter: their round trip is checked with bpy from PyPI (tests/blender/test_export.py)"
 fi
 if [[ ${#built[@]} -gt 0 ]]; then
     run_logged cli-export blender_home -b "$SCENE" -c cloth_retarget "${CLI[@]}" --output "$EXPORTS/skirt.pc2" \

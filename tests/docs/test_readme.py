@@ -4,9 +4,9 @@ names every module of the add-on, and its two commands exist in the Makefile."""
 import re
 from pathlib import Path
 
-from cloth_retarget import cli
+from cloth_retarget.cli import command as cli
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 README = (REPO / "README.md").read_text()
 
 
@@ -15,7 +15,7 @@ def section(title: str) -> str:
 
 
 def test_the_option_list_is_made_from_the_option_definitions():
-    listed = README.split("tests/test_readme.py checks it -->\n", 1)[1].split("<!-- end of options -->", 1)[0]
+    listed = README.split("tests/docs/test_readme.py checks it -->\n", 1)[1].split("<!-- end of options -->", 1)[0]
     assert listed.strip() == cli.option_list_markdown()
 
 

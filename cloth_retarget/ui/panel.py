@@ -6,8 +6,8 @@ import itertools
 
 import bpy
 
-from .blender import binding_store, dressing, kernels, mesh_cache, modifier_stack
-from .core.options import ROLE_NAMES, option_specs
+from ..blender import binding_store, dressing, kernels, mesh_cache, modifier_stack
+from ..core.options import ROLE_NAMES, option_specs
 
 
 class _Sidebar:

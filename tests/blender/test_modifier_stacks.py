@@ -1,6 +1,6 @@
 """A target cloth with render smoothing of its own, and its source smoothed after its simulation:
 both read as their cages, the result played under the smoothing, the user's modifiers switched
-on again (blender/modifier_stack.py, mesh_cache.py; more stacks in test_users_scenes_stacks.py)."""
+on again (blender/modifier_stack.py, mesh_cache.py; more stacks in tests/users_scenes/test_stacks.py)."""
 
 import bpy
 import numpy as np

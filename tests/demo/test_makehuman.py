@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from demo import makehuman as mh  # noqa: E402
 
 WOMAN = dict(gender=0.0, age=0.5, muscle=0.5, weight=0.5)

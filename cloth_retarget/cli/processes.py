@@ -1,6 +1,6 @@
 """The command's other processes: the workers of ``--jobs``, a farm's tasks (``--plan``) and the
 Dask cluster's (``--dask``). Each is this command again, on the same scene file, reading the run's
-job from a job file written into its chunk folder (cli_job.py): every process reads the same job
+job from a job file written into its chunk folder (job_file.py): every process reads the same job
 the same way, whatever flags the first was given."""
 
 from __future__ import annotations
@@ -16,14 +16,14 @@ from pathlib import Path
 
 import bpy
 
-from .blender import farm
-from .blender.errors import RetargetError
-from .blender.jobs import Job
-from .blender.reports import RunReport
-from .blender.stages import Steps
-from .cli_job import PROG, JobSpec, write_job_file
-from .core.chunks import ChunkFolder, Plan
-from .core.files import Outputs
+from ..blender import farm
+from ..blender.errors import RetargetError
+from ..blender.jobs import Job
+from ..blender.reports import RunReport
+from ..blender.stages import Steps
+from .job_file import PROG, JobSpec, write_job_file
+from ..core.chunks import ChunkFolder, Plan
+from ..core.files import Outputs
 
 #: The job file every process of a shared run reads, in its chunk folder.
 JOB_FILE = "job.toml"

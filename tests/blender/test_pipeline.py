@@ -66,7 +66,7 @@ def test_mesh_cache_playback_equals_the_pc2_written(scene_objects, tmp_path):
 
 
 def test_without_the_drape_the_rest_frame_reproduces_the_target_cloth(scene_objects, tmp_path):
-    # (with it, the draped target: test_blender_drape.py)
+    # (with it, the draped target: tests/blender/test_drape.py)
     bpy.context.scene.cloth_retarget.drape = False
     target = scene_objects["target_cloth"]
     rest = np.array([v.co for v in target.data.vertices])

@@ -10,7 +10,7 @@ import pytest
 
 import blender_scene
 from blender_scene import FRAMES
-from cloth_retarget import cli
+from cloth_retarget.cli import command as cli
 from cloth_retarget.blender import binding_store, mesh_cache, runs
 from cloth_retarget.blender.jobs import job_from_scene
 from cloth_retarget.blender.stages import Task
@@ -223,7 +223,7 @@ def test_the_command_refuses_an_option_outside_its_range(scene_objects, tmp_path
 
 
 def test_only_meshes_can_be_picked_and_others_are_refused(scene_objects):
-    from cloth_retarget.properties import _is_mesh
+    from cloth_retarget.ui.properties import _is_mesh
 
     curve = make_curve()
     assert not _is_mesh(None, curve) and _is_mesh(None, scene_objects["source_body"])

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import bpy
 
-from .blender import preview, worst_frames_store
-from .blender.errors import RetargetError
-from .core.vertex_quality import measure
-from .core.worst_frames import WORST_MEASURES
+from ..blender import preview, worst_frames_store
+from ..blender.errors import RetargetError
+from ..core.vertex_quality import measure
+from ..core.worst_frames import WORST_MEASURES
 from .operators import inputs_missing, report_failure, run_going_on
 from .panel import _Sidebar
 

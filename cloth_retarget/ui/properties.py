@@ -14,9 +14,9 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from .blender.session import settings_changed
-from .core.options import ROLES, OptionSpec, option_specs
-from .core.vertex_quality import MEASURES
+from ..blender.session import settings_changed
+from ..core.options import ROLES, OptionSpec, option_specs
+from ..core.vertex_quality import MEASURES
 
 #: What every setting says when it changes.
 UPDATE = {"update": settings_changed}

@@ -7,9 +7,10 @@ import re
 import bpy
 import pytest
 
-import blender_scene
 from cloth_retarget.core.pc2 import read_pc2
-from test_blender_cli import command, long_scene_file  # noqa: F401 - a fixture
+
+import blender_scene
+from commands import skirt_command
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +23,7 @@ def scene_file(addon, tmp_path_factory):
 
 
 def test_fit_makes_the_target_cloth_named_and_retargets_onto_it(scene_file, tmp_path):
-    done = command(scene_file, tmp_path, "--fit", "--pin-group", "pin", "--save", str(tmp_path / "result.blend"),
+    done = skirt_command(scene_file, tmp_path, "--fit", "--pin-group", "pin", "--save", str(tmp_path / "result.blend"),
                    **{"target-cloth": "Fitted Skirt"})
     assert done.returncode == 0, done.stderr
     assert "fitted 'Fitted Skirt' (192 vertices, bones)" in done.stdout
@@ -38,7 +39,7 @@ def test_fit_makes_the_target_cloth_named_and_retargets_onto_it(scene_file, tmp_
 
 
 def test_fit_refuses_to_replace_an_object_it_did_not_make(scene_file, tmp_path):
-    done = command(scene_file, tmp_path, "--fit")  # --target-cloth Skirt.child: the user's
+    done = skirt_command(scene_file, tmp_path, "--fit")  # --target-cloth Skirt.child: the user's
     errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
     assert done.returncode == 2 and len(errors) == 1, done.stderr
     assert "'Skirt.child' exists and was not made by a fit" in errors[0]
@@ -47,7 +48,7 @@ def test_fit_refuses_to_replace_an_object_it_did_not_make(scene_file, tmp_path):
 
 def test_drape_settles_both_cloths_first_and_says_so(scene_file, tmp_path, monkeypatch):
     monkeypatch.setenv("CLOTH_RETARGET_DRAPE_CACHE", "")  # each drape simulated (none read from the disk)
-    done = command(scene_file, tmp_path, "--fit", "--drape", "--drape-frames", "5", "--pin-group", "pin",
+    done = skirt_command(scene_file, tmp_path, "--fit", "--drape", "--drape-frames", "5", "--pin-group", "pin",
                    **{"target-cloth": "Fitted Skirt"})
     assert done.returncode == 0, done.stderr
     report = json.loads((tmp_path / "report.json").read_text())
@@ -67,7 +68,7 @@ def test_drape_settles_both_cloths_first_and_says_so(scene_file, tmp_path, monke
 
 def test_the_progress_as_json_lines_names_what_each_step_works_on(scene_file, tmp_path, monkeypatch):
     monkeypatch.setenv("CLOTH_RETARGET_DRAPE_CACHE", "")
-    done = command(scene_file, tmp_path, "--fit", "--drape", "--drape-frames", "3", "--pin-group", "pin",
+    done = skirt_command(scene_file, tmp_path, "--fit", "--drape", "--drape-frames", "3", "--pin-group", "pin",
                    "--progress", "json", **{"target-cloth": "Fitted Skirt"})
     assert done.returncode == 0, done.stderr
     progress = [json.loads(line)["progress"] for line in done.stdout.splitlines() if line.startswith('{"progress"')]
@@ -84,7 +85,7 @@ def test_fit_and_drape_in_several_processes_give_the_same_result_bit_for_bit(lon
     for jobs in (1, 2):
         out = tmp_path / f"jobs{jobs}"
         out.mkdir()
-        done = command(long_scene_file, out, "--fit", "--drape", "--drape-frames", "5", "--jobs", str(jobs),
+        done = skirt_command(long_scene_file, out, "--fit", "--drape", "--drape-frames", "5", "--jobs", str(jobs),
                        frames=(1, 120), **{"target-cloth": "Fitted Skirt"})
         assert done.returncode == 0, done.stderr
         results[jobs] = ((out / "skirt.pc2").read_bytes(), json.loads((out / "report.json").read_text()))

@@ -5,9 +5,9 @@
 
 ``--target-body`` and ``--target-cloth`` may repeat (paired in order): a crowd, one source worn by
 many targets, whose ``--output`` is a folder receiving ``<target cloth name>.pc2`` for each; or
-give the whole job as a file, ``--job JOB.toml`` (cli_job.py). The frames are shared among
+give the whole job as a file, ``--job JOB.toml`` (job_file.py). The frames are shared among
 ``--jobs`` processes; ``--plan TASKS.json`` writes the run out as tasks any farm can run, ``--dask
-ADDRESS`` runs them on a Dask cluster (cli_farm.py).
+ADDRESS`` runs them on a Dask cluster (processes.py).
 
 Exit 0 on success. On bad input: exit 2 with one line naming the problem, and nothing written.
 Stopped by SIGINT or SIGTERM: exit 130 or 143 with one line, and the PC2 files, report and saved
@@ -29,16 +29,16 @@ from typing import Callable
 
 import bpy
 
-from . import cli_farm
-from .blender import export, farm, worst_frames_store
-from .blender.checks import check_writable
-from .blender.errors import RetargetError
-from .blender.reports import RunReport
-from .blender.stages import Progress, Task
-from .cli_job import PROG, JobSpec, TargetSpec, job_of, read_job_file
-from .core.chunks import ChunkFolder
-from .core.files import Outputs
-from .core.options import ROLES, OptionSpec, option_specs
+from . import processes
+from ..blender import export, farm, worst_frames_store
+from ..blender.checks import check_writable
+from ..blender.errors import RetargetError
+from ..blender.reports import RunReport
+from ..blender.stages import Progress, Task
+from .job_file import PROG, JobSpec, TargetSpec, job_of, read_job_file
+from ..core.chunks import ChunkFolder
+from ..core.files import Outputs
+from ..core.options import ROLES, OptionSpec, option_specs
 
 
 
@@ -253,16 +253,16 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
     if args.plan:
         export.check(job)  # the join writes them: refused now, not on the farm
         path = os.path.abspath(args.plan)
-        tasks = cli_farm.write_plan(job, spec, path, args.bake_body_oriented)
+        tasks = processes.write_plan(job, spec, path, args.bake_body_oriented)
         say.line(f"wrote {tasks} tasks and the join to {path}")
         return 0
     with outputs:
         if args.join:
             steps = farm.join_run(job, ChunkFolder(args.join), outputs)
         elif args.dask:
-            steps = cli_farm.on_dask(job, spec, args.dask, args.bake_body_oriented, outputs)
+            steps = processes.on_dask(job, spec, args.dask, args.bake_body_oriented, outputs)
         else:
-            steps = farm.retarget_shared(job, cli_farm.workers_for(job, spec), rebind=True,
+            steps = farm.retarget_shared(job, processes.workers_for(job, spec), rebind=True,
                                          bake_caches=args.bake_body_oriented, outputs=outputs)
         report: RunReport = Task(steps).run(say.progress_printer())
         report = replace(report, characters=list(built.characters), skipped=[skip.as_dict() for skip in built.skipped])

@@ -7,21 +7,20 @@ import os
 import re
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import bpy
 import numpy as np
 import pytest
 
-import blender_scene
-from blender_scene import FRAMES
-from processes import arguments, children
-from cloth_retarget import cli
+from cloth_retarget.cli import command as cli
 from cloth_retarget.core.pc2 import read_pc2
 from cloth_retarget.core.retarget import Retargeter
 
-REPO = Path(__file__).resolve().parents[1]
+import blender_scene
+from blender_scene import FRAMES
+from commands import REPO, skirt_command
+from processes import arguments, children
 
 
 @pytest.fixture(scope="module")
@@ -34,20 +33,8 @@ def scene_file(addon, tmp_path_factory):
     return path
 
 
-def command(scene, out, *extra, frames=FRAMES, rest=FRAMES[0], dry=False, **overrides):
-    """Run the command on ``scene`` writing into ``out`` (``dry``: only return its arguments)."""
-    flags = {"source-body": "Woman", "source-cloth": "Skirt", "target-body": "Child",
-             "target-cloth": "Skirt.child", **overrides}
-    args = [sys.executable, "-m", "cloth_retarget", str(scene)]
-    for flag, value in flags.items():
-        args += [f"--{flag}", value]
-    args += ["--frames", str(frames[0]), str(frames[1]), "--rest-frame", str(rest),
-             "--output", str(out / "skirt.pc2"), "--report", str(out / "report.json"), *extra]
-    return args if dry else subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
-
-
 def test_a_retarget_writes_pc2_report_and_blend(scene_file, tmp_path):
-    done = command(scene_file, tmp_path, "--save", str(tmp_path / "result.blend"),
+    done = skirt_command(scene_file, tmp_path, "--save", str(tmp_path / "result.blend"),
                    "--bake-body-oriented", frames=(2, 11), rest=2)
     assert done.returncode == 0, done.stderr
     samples, start, _ = read_pc2(tmp_path / "skirt.pc2")
@@ -90,7 +77,7 @@ def test_bad_input_exits_non_zero_with_one_line_and_writes_nothing(scene_file, t
     overrides = dict(overrides)
     frames = overrides.pop("frames", FRAMES)
     rest = overrides.pop("rest", FRAMES[0])
-    done = command(scene_file, tmp_path, frames=frames, rest=rest, **overrides)
+    done = skirt_command(scene_file, tmp_path, frames=frames, rest=rest, **overrides)
     errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
     assert done.returncode == 2
     assert len(errors) == 1 and message in errors[0], done.stderr
@@ -100,18 +87,18 @@ def test_bad_input_exits_non_zero_with_one_line_and_writes_nothing(scene_file, t
 def test_an_unwritable_output_is_refused(scene_file, tmp_path):
     locked = tmp_path / "locked"
     locked.mkdir()
-    done = command(scene_file, locked / "missing")
+    done = skirt_command(scene_file, locked / "missing")
     assert done.returncode == 2 and "does not exist" in done.stderr
     assert list(locked.iterdir()) == []
 
 
 def test_a_missing_scene_file_is_refused(tmp_path):
-    done = command(tmp_path / "nothing.blend", tmp_path)
+    done = skirt_command(tmp_path / "nothing.blend", tmp_path)
     assert done.returncode == 2 and "no .blend file at" in done.stderr
 
 
 def test_every_option_flag_reaches_the_retarget(scene_file, tmp_path):
-    done = command(scene_file, tmp_path, "--body-oriented-smoothing", "7", "--smoothing-passes", "2",
+    done = skirt_command(scene_file, tmp_path, "--body-oriented-smoothing", "7", "--smoothing-passes", "2",
                    "--strain-passes", "3", "--no-scale-details", "--self-collision", "--offset", "0.006",
                    "--detail-mode", "local")
     assert done.returncode == 0, done.stderr
@@ -121,25 +108,15 @@ def test_every_option_flag_reaches_the_retarget(scene_file, tmp_path):
                        "scale_details": False, "self_collision": True, "detail_mode": "LOCAL"}
 
 
-@pytest.fixture(scope="module")
-def long_scene_file(addon, tmp_path_factory):
-    """The captured skirt dancing over 400 frames: a run of seconds."""
-    folder = tmp_path_factory.mktemp("long")
-    blender_scene.build(simulated=False, cache_dir=str(folder), frames=(1, 400))
-    path = folder / "long.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    return path
-
-
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_stopped_run_leaves_the_earlier_results_as_they_were(long_scene_file, tmp_path, signum):
     out = tmp_path / "out"
     out.mkdir()
-    earlier = command(long_scene_file, out, "--save", str(out / "result.blend"), frames=(1, 12))
+    earlier = skirt_command(long_scene_file, out, "--save", str(out / "result.blend"), frames=(1, 12))
     assert earlier.returncode == 0, earlier.stderr
     before = {path.name: path.read_bytes() for path in out.iterdir()}
     assert set(before) == {"skirt.pc2", "report.json", "result.blend"}
-    args = command(long_scene_file, out, "--save", str(out / "result.blend"), frames=(1, 400), dry=True)
+    args = skirt_command(long_scene_file, out, "--save", str(out / "result.blend"), frames=(1, 400), dry=True)
     process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for line in process.stdout:  # stop it in the middle of the frames
         done = re.search(r"retarget (\d+)/400", line)
@@ -160,7 +137,7 @@ def test_a_stop_wrapped_by_compiled_code_still_stops_the_run(scene_file, tmp_pat
     SystemError the dispatcher raises from it (seen in make e2e): it is still a stop."""
     out = tmp_path / "out"
     out.mkdir()
-    assert command(scene_file, out, frames=(1, 12)).returncode == 0
+    assert skirt_command(scene_file, out, frames=(1, 12)).returncode == 0
     before = {path.name: path.read_bytes() for path in out.iterdir()}
     frames_done = []
 
@@ -179,7 +156,7 @@ def test_a_stop_wrapped_by_compiled_code_still_stops_the_run(scene_file, tmp_pat
     bpy.ops.wm.open_mainfile(filepath=str(scene_file))
     errors = io.StringIO()
     with contextlib.redirect_stderr(errors):
-        code = cli.main(command(scene_file, out, "--jobs", "1", frames=(1, 12), dry=True)[4:])
+        code = cli.main(skirt_command(scene_file, out, "--jobs", "1", frames=(1, 12), dry=True)[4:])
     lines = [line for line in errors.getvalue().splitlines() if "cloth_retarget" in line]
     assert code == 128 + signal.SIGTERM and len(frames_done) == 3
     assert lines == ["cloth_retarget: stopped by SIGTERM: nothing was written"], errors.getvalue()
@@ -191,7 +168,7 @@ def test_frames_shared_among_processes_give_the_same_result_bit_for_bit(long_sce
     for jobs in (1, 2):
         out = tmp_path / f"jobs{jobs}"
         out.mkdir()
-        done = command(long_scene_file, out, "--jobs", str(jobs), "--bake-body-oriented", "--save",
+        done = skirt_command(long_scene_file, out, "--jobs", str(jobs), "--bake-body-oriented", "--save",
                        str(out / "result.blend"), frames=(1, 120))
         assert done.returncode == 0, done.stderr
         assert sorted(p.name for p in out.iterdir()) == ["report.json", "result.blend", "skirt.pc2"], \
@@ -213,10 +190,10 @@ def test_frames_shared_among_processes_give_the_same_result_bit_for_bit(long_sce
 def test_a_worker_killed_in_the_middle_leaves_its_chunks_to_the_others(long_scene_file, tmp_path):
     serial = tmp_path / "serial"
     serial.mkdir()
-    assert command(long_scene_file, serial, "--jobs", "1", frames=(1, 200)).returncode == 0
+    assert skirt_command(long_scene_file, serial, "--jobs", "1", frames=(1, 200)).returncode == 0
     out = tmp_path / "shared"
     out.mkdir()
-    args = command(long_scene_file, out, "--jobs", "2", frames=(1, 200), dry=True)
+    args = skirt_command(long_scene_file, out, "--jobs", "2", frames=(1, 200), dry=True)
     process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     killed = None
     for line in process.stdout:
@@ -252,7 +229,7 @@ def test_a_bad_frame_in_a_workers_chunk_fails_the_run_with_its_line(addon, tmp_p
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "broken.blend"))
     out = tmp_path / "out"
     out.mkdir()
-    done = command(tmp_path / "broken.blend", out, "--jobs", "2", frames=(1, 160))
+    done = skirt_command(tmp_path / "broken.blend", out, "--jobs", "2", frames=(1, 160))
     errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
     assert done.returncode == 2 and len(errors) == 1, done.stderr
     assert "source cloth 'Skirt' has a coordinate that is not a finite number at frame 150 (vertex 7)" in errors[0]

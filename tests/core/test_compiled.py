@@ -22,7 +22,7 @@ from cloth_retarget.core.retarget import RestState, Retargeter
 from cloth_retarget.core.strain import EdgeLengths, NeighborMean
 from shapes import cylinder_sleeve, uv_sphere
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 KERNELS = compiled.load()
 needs_kernels = pytest.mark.skipif(KERNELS is None, reason=f"numba is not installed here: {compiled.reason()}")
 

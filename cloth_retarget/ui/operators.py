@@ -1,6 +1,6 @@
 """Operators behind the N-panel buttons: Bind, Bake body-oriented cloth, Retarget, Retarget to
 Selected, Export Alembic / USD, Clear, and Fit Target Cloth (Retarget in Background is
-background_ui.py's).
+background.py's).
 
 Bind, Bake, Retarget and Fit Target Cloth run their stage (blender/stages.py) a step at a time
 from a timer: the kernels' compile, the drape's frames, a fit's steps, the run's frames, with
@@ -18,13 +18,13 @@ import time
 
 import bpy
 
-from .blender import bindings, dressing, export, fitting, mesh_cache, runs, session, worst_frames_store
-from .blender.binding_store import StoredBinding
-from .blender.errors import one_line
-from .blender.jobs import job_from_scene
-from .blender.reports import RunReport
-from .blender.stages import Task
-from .core.options import ROLE_NAMES
+from ..blender import bindings, dressing, export, fitting, mesh_cache, runs, session, worst_frames_store
+from ..blender.binding_store import StoredBinding
+from ..blender.errors import one_line
+from ..blender.jobs import job_from_scene
+from ..blender.reports import RunReport
+from ..blender.stages import Task
+from ..core.options import ROLE_NAMES
 
 #: Seconds of work per timer tick: keeps the UI responsive during a long bake.
 TICK_SECONDS = 0.1

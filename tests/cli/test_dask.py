@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from commands import LONG, command, crowd_flags
 from processes import arguments, parent, running
-from test_blender_crowd import LONG, command, crowd_file, crowd_flags, alone  # noqa: F401 (fixtures)
 
 DASK = Path(sys.executable).with_name("dask")
 
@@ -57,7 +57,7 @@ def test_a_crowd_on_dask_survives_a_killed_worker(crowd_file, alone, cluster, tm
     out.mkdir()
     args = [sys.executable, "-m", "cloth_retarget", str(scene),
             *map(str, crowd_flags(pairs, out)), "--dask", cluster]
-    run = subprocess.Popen(args, cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
+    run = subprocess.Popen(args, cwd=Path(__file__).resolve().parents[2], stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)
     killed = None
     deadline = time.monotonic() + 300
@@ -81,8 +81,9 @@ def test_a_task_failing_on_bad_input_fails_the_run_in_one_line(addon, cluster, t
     import bpy
     import numpy as np
 
-    import blender_scene
     from cloth_retarget.core.pc2 import read_pc2, write_pc2
+
+    import blender_scene
 
     pairs = blender_scene.crowd(str(tmp_path), frames=LONG)
     cloth = bpy.data.objects["Skirt"]

@@ -17,7 +17,6 @@ from cloth_retarget.blender import runs
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.jobs import job_from_scene
 from cloth_retarget.blender.stages import Task
-from cloth_retarget.core.pc2 import read_pc2
 from user_scenes import ADA, BO, FRAMES, LAYER_GAP, REST_FRAME, character, played_world, run_here
 
 GARMENTS = {"Skirt": 0.0, "Overskirt": LAYER_GAP}
@@ -104,7 +103,7 @@ def test_a_crowd_of_outfits_gives_each_target_what_it_gets_alone(outfit, tmp_pat
         '[[target]]', 'body = "Cy"', 'cloths = ["Cy Skirt", "Cy Overskirt"]']))
     (tmp_path / "crowd").mkdir()
     bpy.ops.wm.open_mainfile(filepath=str(outfit))
-    from cloth_retarget import cli
+    from cloth_retarget.cli import command as cli
 
     assert cli.main(["--job", str(job), "--jobs", "1"]) == 0
     rows = json.loads((tmp_path / "crowd.json").read_text())["rows"]

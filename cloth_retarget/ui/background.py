@@ -1,4 +1,4 @@
-"""Retarget in Background: the command (cli.py) run on the saved .blend in a headless Blender of
+"""Retarget in Background: the command (cli/command.py) run on the saved .blend in a headless Blender of
 its own, the frames shared among the Jobs setting's processes, while the artist goes on working.
 Its progress, warnings and error arrive as JSON lines (``--progress json``); when it is done, the
 result plays here. Esc stops it (the command stops cleanly on SIGTERM: nothing written)."""
@@ -14,11 +14,11 @@ import threading
 
 import bpy
 
-from .blender import runs, session, worst_frames_store
-from .blender.checks import check_job
-from .blender.errors import RetargetError
-from .blender.jobs import job_from_scene
-from .blender.stages import Progress
+from ..blender import runs, session, worst_frames_store
+from ..blender.checks import check_job
+from ..blender.errors import RetargetError
+from ..blender.jobs import job_from_scene
+from ..blender.stages import Progress
 from .operators import inputs_missing, report_failure
 
 
@@ -45,7 +45,7 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
         return True
 
     def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
-        from . import cli_job
+        from ..cli import job_file as cli_job
 
         try:
             self._job = job_from_scene(context.scene)

@@ -5,55 +5,16 @@ target's cloth is bit for bit what a run for that target alone gives."""
 import json
 import random
 import subprocess
-import sys
 from pathlib import Path
 
 import bpy
 import pytest
 
-import blender_scene
-from blender_scene import FRAMES
 from cloth_retarget.core.pc2 import read_pc2
 
-REPO = Path(__file__).resolve().parents[1]
-LONG = (1, 60)
-
-
-@pytest.fixture(scope="module")
-def crowd_file(addon, tmp_path_factory):
-    folder = tmp_path_factory.mktemp("crowd")
-    pairs = blender_scene.crowd(str(folder), frames=LONG)
-    path = folder / "crowd.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    return path, [(body.name, cloth.name) for body, cloth in pairs]
-
-
-def command(scene, *flags, cwd=REPO):
-    args = [sys.executable, "-m", "cloth_retarget", str(scene), *map(str, flags)]
-    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600)
-
-
-def crowd_flags(pairs, out: Path, frames=LONG):
-    flags = ["--source-body", "Woman", "--source-cloth", "Skirt", "--frames", *frames, "--rest-frame", frames[0],
-             "--output", out, "--report", out / "report.json"]
-    for body, cloth in pairs:
-        flags += ["--target-body", body, "--target-cloth", cloth]
-    return flags
-
-
-@pytest.fixture(scope="module")
-def alone(crowd_file, tmp_path_factory):
-    """Each target retargeted on its own, in one process: what every crowd run must give."""
-    scene, pairs = crowd_file
-    cloths = {}
-    for body, cloth in pairs:
-        out = tmp_path_factory.mktemp("alone")
-        done = command(scene, "--source-body", "Woman", "--source-cloth", "Skirt", "--target-body", body,
-                       "--target-cloth", cloth, "--frames", *LONG, "--rest-frame", LONG[0], "--output",
-                       out / "cloth.pc2", "--report", out / "report.json", "--jobs", 1)
-        assert done.returncode == 0, done.stderr
-        cloths[cloth] = ((out / "cloth.pc2").read_bytes(), json.loads((out / "report.json").read_text())["rows"][0])
-    return cloths
+import blender_scene
+from blender_scene import FRAMES
+from commands import command, crowd_flags
 
 
 def test_a_crowd_gives_each_target_what_it_would_get_alone(crowd_file, alone, tmp_path):

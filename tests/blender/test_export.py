@@ -24,7 +24,7 @@ import pytest
 
 import blender_scene
 import user_scenes
-from cloth_retarget import cli_job
+from cloth_retarget.cli import job_file as cli_job
 from cloth_retarget.blender import export
 from cloth_retarget.blender.jobs import job_from_scene
 from cloth_retarget.core.pc2 import read_pc2

@@ -38,12 +38,12 @@ from typing import Any
 
 import bpy
 
-from .blender import dressing, fitting, selection
-from .blender.checks import check_objects
-from .blender.errors import RetargetError
-from .blender.jobs import Exports, Garment, Job, Target, crowd_output
-from .blender.stages import Steps
-from .core.options import (BindOptions, OptionError, RetargetOptions, RunOptions, as_plain, option_specs,
+from ..blender import dressing, fitting, selection
+from ..blender.checks import check_objects
+from ..blender.errors import RetargetError
+from ..blender.jobs import Exports, Garment, Job, Target, crowd_output
+from ..blender.stages import Steps
+from ..core.options import (BindOptions, OptionError, RetargetOptions, RunOptions, as_plain, option_specs,
                            options_from)
 
 #: The command's name (``blender -c cloth_retarget``).

@@ -11,7 +11,7 @@ from mathutils.bvhtree import BVHTree
 
 import blender_scene
 from blender_scene import FRAMES
-from cloth_retarget import cli
+from cloth_retarget.cli import command as cli
 from cloth_retarget.blender import bindings, preview, preview_display, runs, session, worst_frames_store
 from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.blender.inputs import Inputs

@@ -15,7 +15,7 @@ import pytest
 
 from cloth_retarget.core.pc2 import read_pc2
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 FRAMES = 9
 
 
