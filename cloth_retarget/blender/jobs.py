@@ -16,7 +16,8 @@ from dataclasses import dataclass, replace
 
 import bpy
 
-from ..core.options import (ROLE_NAMES, ROLES, BindOptions, OptionError, RetargetOptions, RunOptions,
+from ..core.job_file import JobSpec, TargetSpec
+from ..core.options import (ROLE_NAMES, ROLES, BindOptions, OptionError, RetargetOptions, RunOptions, as_plain,
                             option_specs, options_from)
 from .errors import RetargetError
 
@@ -178,3 +179,15 @@ def job_from_scene(scene: bpy.types.Scene) -> Job:
         exports=Exports(*(bpy.path.abspath(path) if path else ""
                           for path in (settings.alembic_path, settings.usd_path))),
     )
+
+
+def spec_of_job(job: Job, report: str) -> JobSpec:
+    """What ``job`` is as names and values (the panel's Retarget in Background writes it as a job
+    file): every value explicit, the outputs the job's own, the report at ``report``."""
+    return JobSpec(
+        source_body=job.source_body.name, garments=tuple((g.cloth.name, g.pin_group) for g in job.garments),
+        targets=tuple(TargetSpec(t.body.name, tuple(c.name for c in t.cloths), t.outputs, as_plain(t.options))
+                      for t in job.targets),
+        frames=(job.frame_start, job.frame_end), rest_frame=job.rest_frame, output=job.targets[0].outputs[0],
+        report=report, options={**as_plain(job.bind_options), **as_plain(job.run_options)},
+        alembic=job.exports.alembic, usd=job.exports.usd)

@@ -3,6 +3,9 @@
 and job files (job_file.py), and the other processes a run shares its frames with (processes.py).
 Only calls the Blender layer (``..blender``)."""
 
-from .command import PROG, main
+#: The command's name (``blender -c cloth_retarget``), defined before the modules that print it.
+PROG = "cloth_retarget"
+
+from .command import main  # noqa: E402
 
 __all__ = ["PROG", "main"]

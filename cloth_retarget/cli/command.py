@@ -35,7 +35,9 @@ from ..blender.checks import check_writable
 from ..blender.errors import RetargetError
 from ..blender.reports import RunReport
 from ..blender.stages import Progress, Task
-from .job_file import PROG, JobSpec, TargetSpec, job_of, read_job_file
+from ..core.job_file import JobFileError, JobSpec, TargetSpec, read_job_file
+from . import PROG
+from .job_file import job_of
 from ..core.chunks import ChunkFolder
 from ..core.files import Outputs
 from ..core.options import ROLES, OptionSpec, option_specs
@@ -149,7 +151,10 @@ def flag_path(path: str) -> str:
 
 def spec_from(args: argparse.Namespace) -> JobSpec:
     """The job the flags name, over what the job file (``--job``) gives: flags win."""
-    given = read_job_file(args.job) if args.job else {"options": {}, "targets": ()}
+    try:
+        given = read_job_file(args.job) if args.job else {"options": {}, "targets": ()}
+    except JobFileError as error:
+        raise RetargetError(str(error)) from None
     for name, flag in (("frames", "--frames"), ("rest_frame", "--rest-frame"), ("output", "--output"),
                        ("report", "--report")):
         if getattr(args, name) is None and name not in given:

@@ -1,40 +1,15 @@
-"""The command's job: what the flags and the job file (``--job JOB.toml``) name, as a
-:class:`JobSpec` of plain names and values, then the :class:`~.blender.jobs.Job` it is in the
-scene. A spec is also what a shared run gives its other processes: written as a job file
-(:func:`write_job_file`), so that every process reads the same job the same way.
+"""The command's job: what the flags and the job file name (a :class:`~..core.job_file.JobSpec`
+of plain names and values), then the :class:`~..blender.jobs.Job` it is in the scene.
 
-A job file::
-
-    source_body = "Woman"
-    source_cloth = "Woman Skirt"      # one garment (with pin_group = "..."), or garments:
-    # [[garment]]                     #   inner to outer
-    # cloth = "Woman Skirt"
-    # pin_group = "pin"
-    frames = [1, 97]
-    rest_frame = 1
-    output = "crowd"                  # a folder where the run writes several PC2 files
-    report = "crowd.json"             # paths relative to the file
-    alembic = "crowd.abc"             # optional: every target cloth in one Alembic file
-    usd = "crowd.usd"                 # and in one USD file
-    [options]                         # any option by name, for every target
-    strain_passes = 20
-    [[target]]
-    body = "Man"
-    cloth = "Man Skirt"               # or cloths = [...], one per garment
-    [target.options]                  # optional, this target's own
-    collision_offset = 0.005
-
-``target_collection = "Crowd"`` makes every character in that collection a target as well (the
-[[target]] tables are then optional): each resolved as the panel's Retarget to Selected resolves
-a selection (blender/selection.py), dressed in the cloth it has or one fitted now (dressing.py).
+``target_collection`` makes every character in that collection a target as well: each resolved
+as the panel's Retarget to Selected resolves a selection (blender/selection.py), dressed in the
+cloth it has or one fitted now (dressing.py).
 """
 
 from __future__ import annotations
 
-import json
 import os
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import dataclass, replace
 
 import bpy
 
@@ -43,44 +18,9 @@ from ..blender.checks import check_objects
 from ..blender.errors import RetargetError
 from ..blender.jobs import Exports, Garment, Job, Target, crowd_output
 from ..blender.stages import Steps
+from ..core.job_file import JobSpec
 from ..core.options import (BindOptions, OptionError, RetargetOptions, RunOptions, as_plain, option_specs,
                            options_from)
-
-#: The command's name (``blender -c cloth_retarget``).
-PROG = "cloth_retarget"
-#: The keys a job file may have, at the top and in a [[target]] or a [[garment]].
-TOP_KEYS = {"source_body", "source_cloth", "pin_group", "garment", "frames", "rest_frame", "output", "report", "save",
-            "alembic", "usd", "fit", "options", "target", "target_collection"}
-TARGET_KEYS = {"body", "cloth", "cloths", "output", "outputs", "options"}
-GARMENT_KEYS = {"cloth", "pin_group"}
-
-
-@dataclass(frozen=True)
-class TargetSpec:
-    body: str | None
-    cloths: tuple[str | None, ...]  #: one per garment
-    outputs: tuple[str, ...] = ()  #: given per cloth, else made from the job's output
-    options: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class JobSpec:
-    """A job as names and values (paths absolute)."""
-
-    source_body: str | None
-    garments: tuple[tuple[str | None, str], ...]  #: (source cloth, pin group), inner to outer
-    targets: tuple[TargetSpec, ...]
-    frames: tuple[int, int]
-    rest_frame: int
-    output: str
-    report: str
-    options: dict[str, Any] = field(default_factory=dict)
-    save: str = ""
-    fit: bool = False
-    target_collection: str = ""  #: every character in it a target too ("": none)
-    alembic: str = ""  #: the Alembic file of every target cloth ("": none)
-    usd: str = ""  #: the USD file of every target cloth ("": none)
-
 
 @dataclass(frozen=True)
 class BuiltJob:
@@ -92,80 +32,6 @@ class BuiltJob:
     fits: tuple[dict, ...] = ()
     characters: tuple[dict, ...] = ()
     skipped: tuple[selection.Skipped, ...] = ()
-
-
-def read_job_file(path: str) -> dict[str, Any]:
-    """What the job file at ``path`` gives (see the module's notes): the values of a
-    :class:`JobSpec` by name, its paths made absolute; refused naming the file where wrong."""
-    import tomllib
-
-    try:
-        with open(path, "rb") as file:
-            data = tomllib.load(file)
-    except (OSError, tomllib.TOMLDecodeError) as error:
-        raise RetargetError(f"--job: cannot read '{path}': {error}") from None
-    folder = os.path.dirname(os.path.abspath(path))
-    targets = data.get("target", [])
-    if not isinstance(targets, list) or not all(isinstance(t, dict) for t in targets) or (
-            not targets and "target_collection" not in data):
-        raise RetargetError(f"--job: '{path}' has no [[target]] tables (nor a target_collection)")
-    for keys, allowed, where in [(data, TOP_KEYS, "")] + [(t, TARGET_KEYS, "[[target]] ") for t in targets] + [
-            (g, GARMENT_KEYS, "[[garment]] ") for g in data.get("garment", [])]:
-        unknown = sorted(set(keys) - allowed)
-        if unknown:
-            raise RetargetError(f"--job: '{path}' has unknown {where}keys: {', '.join(unknown)}")
-    values: dict[str, Any] = {key: data[key] for key in ("source_body", "rest_frame", "fit", "target_collection")
-                              if key in data}
-    values.update({key: os.path.join(folder, data[key]) for key in ("output", "report", "save", "alembic", "usd")
-                   if key in data})
-    if "frames" in data:
-        values["frames"] = tuple(data["frames"])
-    if "garment" in data:
-        values["garments"] = tuple((garment.get("cloth"), garment.get("pin_group", "")) for garment in data["garment"])
-    elif "source_cloth" in data:
-        values["garments"] = ((data["source_cloth"], data.get("pin_group", "")),)
-    values["options"] = data.get("options", {})
-    values["targets"] = tuple(TargetSpec(
-        target.get("body"), tuple(target["cloths"]) if "cloths" in target else (target.get("cloth"),),
-        tuple(os.path.join(folder, out) for out in target.get("outputs", [target["output"]] if "output" in target else [])),
-        target.get("options", {})) for target in targets)
-    return values
-
-
-def write_job_file(spec: JobSpec, path: str) -> None:
-    """``spec`` as a job file at ``path`` (read back by :func:`read_job_file` as it is)."""
-    def value(item: Any) -> str:
-        return json.dumps(item)  # JSON strings, numbers, booleans and lists are TOML's too
-
-    lines = [f"source_body = {value(spec.source_body)}", f"frames = {value(list(spec.frames))}",
-             f"rest_frame = {value(spec.rest_frame)}", f"output = {value(spec.output)}",
-             f"report = {value(spec.report)}", f"fit = {value(spec.fit)}"]
-    lines += [f"{key} = {value(path)}" for key, path in (("save", spec.save), ("alembic", spec.alembic),
-                                                          ("usd", spec.usd)) if path]
-    if spec.target_collection:
-        lines.append(f"target_collection = {value(spec.target_collection)}")
-    lines += ["[options]", *(f"{name} = {value(setting)}" for name, setting in spec.options.items())]
-    for cloth, pin_group in spec.garments:
-        lines += ["[[garment]]", f"cloth = {value(cloth)}", f"pin_group = {value(pin_group)}"]
-    for target in spec.targets:
-        lines += ["[[target]]", f"body = {value(target.body)}", f"cloths = {value(list(target.cloths))}"]
-        if target.outputs:
-            lines.append(f"outputs = {value(list(target.outputs))}")
-        lines += ["[target.options]", *(f"{name} = {value(setting)}" for name, setting in target.options.items())]
-    with open(path, "w") as file:
-        file.write("\n".join(lines) + "\n")
-
-
-def spec_of_job(job: Job, report: str) -> JobSpec:
-    """What a job of the scene's settings is as a spec (the panel's Retarget in Background):
-    every value explicit, the outputs the job's own."""
-    return JobSpec(
-        source_body=job.source_body.name, garments=tuple((g.cloth.name, g.pin_group) for g in job.garments),
-        targets=tuple(TargetSpec(t.body.name, tuple(c.name for c in t.cloths), t.outputs, as_plain(t.options))
-                      for t in job.targets),
-        frames=(job.frame_start, job.frame_end), rest_frame=job.rest_frame, output=job.targets[0].outputs[0],
-        report=report, options={**as_plain(job.bind_options), **as_plain(job.run_options)},
-        alembic=job.exports.alembic, usd=job.exports.usd)
 
 
 def _object(flag: str, name: str | None, role: str) -> bpy.types.Object:

@@ -21,7 +21,8 @@ from ..blender.errors import RetargetError
 from ..blender.jobs import Job
 from ..blender.reports import RunReport
 from ..blender.stages import Steps
-from .job_file import PROG, JobSpec, write_job_file
+from ..core.job_file import JobSpec, write_job_file
+from . import PROG
 from ..core.chunks import ChunkFolder, Plan
 from ..core.files import Outputs
 

@@ -17,8 +17,10 @@ import bpy
 from ..blender import runs, session, worst_frames_store
 from ..blender.checks import check_job
 from ..blender.errors import RetargetError
-from ..blender.jobs import job_from_scene
+from ..blender.jobs import job_from_scene, spec_of_job
 from ..blender.stages import Progress
+from ..cli import PROG
+from ..core.job_file import write_job_file
 from .operators import inputs_missing, report_failure
 
 
@@ -45,8 +47,6 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
         return True
 
     def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
-        from ..cli import job_file as cli_job
-
         try:
             self._job = job_from_scene(context.scene)
             check_job(self._job, writes_output=True)
@@ -55,8 +55,8 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
         self._report_path = os.path.splitext(self._job.output(self._job.cells[0]))[0] + ".json"
         self._folder = tempfile.mkdtemp(prefix="cloth_retarget_job_")  # the job as a file, for the run
         job_file = os.path.join(self._folder, "job.toml")
-        cli_job.write_job_file(cli_job.spec_of_job(self._job, self._report_path), job_file)
-        command = [bpy.app.binary_path, "-b", bpy.data.filepath, "-c", cli_job.PROG, "--job", job_file,
+        write_job_file(spec_of_job(self._job, self._report_path), job_file)
+        command = [bpy.app.binary_path, "-b", bpy.data.filepath, "-c", PROG, "--job", job_file,
                    "--progress", "json"]
         self._messages: list[dict] = []  # the run's JSON lines: progress, warnings, its error
         self._process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

@@ -24,9 +24,8 @@ import pytest
 
 import blender_scene
 import user_scenes
-from cloth_retarget.cli import job_file as cli_job
 from cloth_retarget.blender import export
-from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.jobs import job_from_scene, spec_of_job
 from cloth_retarget.core.pc2 import read_pc2
 from user_scenes import ADA, BO, REPO, Placement, character, run_here, run_process, transformed
 
@@ -341,18 +340,6 @@ def test_a_stopped_run_leaves_the_earlier_exports_as_they_were(long_scene, tmp_p
     assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"
 
 
-def test_a_job_file_keeps_the_exports(tmp_path):
-    spec = cli_job.JobSpec("Ada", (("Ada Skirt", ""),), (cli_job.TargetSpec("Bo", ("Bo Skirt",)),), (1, 16), 1,
-                           str(tmp_path / "a.pc2"), str(tmp_path / "a.json"), alembic=str(tmp_path / "a.abc"),
-                           usd=str(tmp_path / "a.usd"))
-    cli_job.write_job_file(spec, str(tmp_path / "job.toml"))
-    read = cli_job.read_job_file(str(tmp_path / "job.toml"))
-    assert (read["alembic"], read["usd"]) == (spec.alembic, spec.usd)
-    (tmp_path / "relative.toml").write_text('alembic = "out/x.abc"\nusd = "x.usda"\n[[target]]\nbody = "Bo"\n')
-    read = cli_job.read_job_file(str(tmp_path / "relative.toml"))
-    assert (read["alembic"], read["usd"]) == (str(tmp_path / "out" / "x.abc"), str(tmp_path / "x.usda"))
-
-
 def test_the_panels_retarget_and_export_write_the_files_with_the_preview_on(crowd, tmp_path):
     from cloth_retarget.blender import preview
 
@@ -362,7 +349,7 @@ def test_the_panels_retarget_and_export_write_the_files_with_the_preview_on(crow
                              "target_body": bpy.data.objects["Bo"], "target_cloth": bpy.data.objects["Bo Skirt"]},
                             str(tmp_path / "bo.pc2"), alembic_path=str(tmp_path / "bo.abc"))
     settings.frame_start, settings.frame_end = FRAMES
-    background = cli_job.spec_of_job(job_from_scene(bpy.context.scene), str(tmp_path / "bo.json"))
+    background = spec_of_job(job_from_scene(bpy.context.scene), str(tmp_path / "bo.json"))
     assert (background.alembic, background.usd) == (str(tmp_path / "bo.abc"), ""), "Retarget in Background's job"
     assert not bpy.ops.cloth_retarget.export.poll(), "nothing plays yet"
     assert bpy.ops.cloth_retarget.retarget() == {"FINISHED"}

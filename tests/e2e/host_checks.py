@@ -25,6 +25,7 @@ ALLOWED = [
     r"LICENSE",
     r"README\.md",
     r"wheels/trimesh-5\.2\.4-py3-none-any\.whl",
+    r"wheels/tomli_w-1\.2\.0-py3-none-any\.whl",
     r"wheels/(?:numba-0\.68\.1|llvmlite-0\.50\.0)-cp3\d+-cp3\d+-[A-Za-z0-9_.]+\.whl",
     r"cloth_retarget/(?:[A-Za-z0-9_]+/)*[A-Za-z0-9_]+\.py",
 ]
@@ -33,6 +34,7 @@ REQUIRED = [
     "__init__.py",
     "LICENSE",
     "wheels/trimesh-5.2.4-py3-none-any.whl",
+    "wheels/tomli_w-1.2.0-py3-none-any.whl",
     "cloth_retarget/__init__.py",
     "cloth_retarget/addon.py",
     "cloth_retarget/cli/command.py",
