@@ -53,7 +53,9 @@ def imports(path: Path) -> list[tuple[str, bool]]:
 
 def _is_module(name: str) -> bool:
     relative = Path(*name.split("."))
-    return (PACKAGE.parent / relative).with_suffix(".py").exists() or (PACKAGE.parent / relative / "__init__.py").exists()
+    return (PACKAGE.parent / relative).with_suffix(".py").exists() or (
+        PACKAGE.parent / relative / "__init__.py"
+    ).exists()
 
 
 def sources() -> list[Path]:
@@ -65,29 +67,44 @@ def test_each_layer_imports_only_the_layers_beneath_it():
     for path in sources():
         module = module_name(path)
         for imported, _ in imports(path):
-            if imported.split(".")[0] == "cloth_retarget" and layer(imported) not in MAY_IMPORT[layer(module)]:
+            if (
+                imported.split(".")[0] == "cloth_retarget"
+                and layer(imported) not in MAY_IMPORT[layer(module)]
+            ):
                 wrong.append(f"{module} imports {imported}")
     assert not wrong, wrong
 
 
 def test_the_core_never_imports_blender():
-    wrong = [f"{module_name(path)} imports {imported}" for path in sources() if layer(module_name(path)) == "core"
-             for imported, _ in imports(path) if imported.split(".")[0] in BLENDER_MODULES]
+    wrong = [
+        f"{module_name(path)} imports {imported}"
+        for path in sources()
+        if layer(module_name(path)) == "core"
+        for imported, _ in imports(path)
+        if imported.split(".")[0] in BLENDER_MODULES
+    ]
     assert not wrong, wrong
 
 
 def test_no_module_imports_go_round_in_a_circle():
-    graph = {module_name(path): {imported for imported, top in imports(path)
-                                 if top and imported.startswith("cloth_retarget") and imported != module_name(path)}
-             for path in sources()}
+    graph = {
+        module_name(path): {
+            imported
+            for imported, top in imports(path)
+            if top and imported.startswith("cloth_retarget") and imported != module_name(path)
+        }
+        for path in sources()
+    }
     # a package's __init__ importing its own modules is how Python packages work, not a cycle
-    graph = {module: {other for other in targets if not module.startswith(other + ".")}
-             for module, targets in graph.items()}
+    graph = {
+        module: {other for other in targets if not module.startswith(other + ".")}
+        for module, targets in graph.items()
+    }
     cycles, done, path = [], set(), []
 
     def visit(module: str) -> None:
         if module in path:
-            cycles.append(" -> ".join(path[path.index(module):] + [module]))
+            cycles.append(" -> ".join(path[path.index(module) :] + [module]))
             return
         if module in done or module not in graph:
             return

@@ -38,8 +38,23 @@ from typing import Any
 import tomli_w
 
 #: The keys a job file may have, at the top and in a [[target]] or a [[garment]].
-TOP_KEYS = {"source_body", "source_cloth", "pin_group", "garment", "frames", "rest_frame", "output", "report", "save",
-            "alembic", "usd", "fit", "options", "target", "target_collection"}
+TOP_KEYS = {
+    "source_body",
+    "source_cloth",
+    "pin_group",
+    "garment",
+    "frames",
+    "rest_frame",
+    "output",
+    "report",
+    "save",
+    "alembic",
+    "usd",
+    "fit",
+    "options",
+    "target",
+    "target_collection",
+}
 TARGET_KEYS = {"body", "cloth", "cloths", "output", "outputs", "options"}
 GARMENT_KEYS = {"cloth", "pin_group"}
 
@@ -86,44 +101,87 @@ def read_job_file(path: str) -> dict[str, Any]:
         raise JobFileError(f"--job: cannot read '{path}': {error}") from None
     folder = os.path.dirname(os.path.abspath(path))
     targets = data.get("target", [])
-    if not isinstance(targets, list) or not all(isinstance(t, dict) for t in targets) or (
-            not targets and "target_collection" not in data):
+    if (
+        not isinstance(targets, list)
+        or not all(isinstance(t, dict) for t in targets)
+        or (not targets and "target_collection" not in data)
+    ):
         raise JobFileError(f"--job: '{path}' has no [[target]] tables (nor a target_collection)")
-    for keys, allowed, where in [(data, TOP_KEYS, "")] + [(t, TARGET_KEYS, "[[target]] ") for t in targets] + [
-            (g, GARMENT_KEYS, "[[garment]] ") for g in data.get("garment", [])]:
+    for keys, allowed, where in (
+        [(data, TOP_KEYS, "")]
+        + [(t, TARGET_KEYS, "[[target]] ") for t in targets]
+        + [(g, GARMENT_KEYS, "[[garment]] ") for g in data.get("garment", [])]
+    ):
         unknown = sorted(set(keys) - allowed)
         if unknown:
             raise JobFileError(f"--job: '{path}' has unknown {where}keys: {', '.join(unknown)}")
-    values: dict[str, Any] = {key: data[key] for key in ("source_body", "rest_frame", "fit", "target_collection")
-                              if key in data}
-    values.update({key: os.path.join(folder, data[key]) for key in ("output", "report", "save", "alembic", "usd")
-                   if key in data})
+    values: dict[str, Any] = {
+        key: data[key] for key in ("source_body", "rest_frame", "fit", "target_collection") if key in data
+    }
+    values.update(
+        {
+            key: os.path.join(folder, data[key])
+            for key in ("output", "report", "save", "alembic", "usd")
+            if key in data
+        }
+    )
     if "frames" in data:
         values["frames"] = tuple(data["frames"])
     if "garment" in data:
-        values["garments"] = tuple((garment.get("cloth"), garment.get("pin_group", "")) for garment in data["garment"])
+        values["garments"] = tuple(
+            (garment.get("cloth"), garment.get("pin_group", "")) for garment in data["garment"]
+        )
     elif "source_cloth" in data:
         values["garments"] = ((data["source_cloth"], data.get("pin_group", "")),)
     values["options"] = data.get("options", {})
-    values["targets"] = tuple(TargetSpec(
-        target.get("body"), tuple(target["cloths"]) if "cloths" in target else (target.get("cloth"),),
-        tuple(os.path.join(folder, out) for out in target.get("outputs", [target["output"]] if "output" in target else [])),
-        target.get("options", {})) for target in targets)
+    values["targets"] = tuple(
+        TargetSpec(
+            target.get("body"),
+            tuple(target["cloths"]) if "cloths" in target else (target.get("cloth"),),
+            tuple(
+                os.path.join(folder, out)
+                for out in target.get("outputs", [target["output"]] if "output" in target else [])
+            ),
+            target.get("options", {}),
+        )
+        for target in targets
+    )
     return values
 
 
 def job_file_text(spec: JobSpec) -> str:
     """``spec`` as the text of a job file (read back by :func:`read_job_file` as it is)."""
-    top: dict[str, Any] = {"source_body": spec.source_body, "frames": list(spec.frames), "rest_frame": spec.rest_frame,
-                           "output": spec.output, "fit": spec.fit}
-    top.update({key: value for key, value in (("report", spec.report), ("save", spec.save), ("alembic", spec.alembic),
-                                              ("usd", spec.usd), ("target_collection", spec.target_collection))
-                if value})
+    top: dict[str, Any] = {
+        "source_body": spec.source_body,
+        "frames": list(spec.frames),
+        "rest_frame": spec.rest_frame,
+        "output": spec.output,
+        "fit": spec.fit,
+    }
+    top.update(
+        {
+            key: value
+            for key, value in (
+                ("report", spec.report),
+                ("save", spec.save),
+                ("alembic", spec.alembic),
+                ("usd", spec.usd),
+                ("target_collection", spec.target_collection),
+            )
+            if value
+        }
+    )
     top["options"] = dict(spec.options)
     top["garment"] = [{"cloth": cloth, "pin_group": pin_group} for cloth, pin_group in spec.garments]
-    top["target"] = [{"body": target.body, "cloths": list(target.cloths),
-                      **({"outputs": list(target.outputs)} if target.outputs else {}),
-                      "options": dict(target.options)} for target in spec.targets]
+    top["target"] = [
+        {
+            "body": target.body,
+            "cloths": list(target.cloths),
+            **({"outputs": list(target.outputs)} if target.outputs else {}),
+            "options": dict(target.options),
+        }
+        for target in spec.targets
+    ]
     return tomli_w.dumps(top)
 
 

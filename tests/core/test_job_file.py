@@ -11,13 +11,28 @@ from cloth_retarget.core.job_file import JobFileError, JobSpec, TargetSpec, job_
 
 def every_field(tmp_path) -> JobSpec:
     return JobSpec(
-        source_body='Ada "the source"', garments=(("Ada Skirt", "pin"), ("Ada\\Top ü", "")),
-        targets=(TargetSpec("Bo", ("Bo Skirt", "Bo Top"), (str(tmp_path / "a.pc2"), str(tmp_path / "b.pc2")),
-                            {"collision_offset": 0.005}),
-                 TargetSpec("Cy", ("Cy Skirt", "Cy Top"))),
-        frames=(3, 40), rest_frame=3, output=str(tmp_path / "out"), report=str(tmp_path / "r.json"),
-        options={"strain_passes": 7, "self_collision": True, "detail_mode": "LOCAL"}, save=str(tmp_path / "s.blend"),
-        fit=True, target_collection="Crowd", alembic=str(tmp_path / "x.abc"), usd=str(tmp_path / "x.usda"))
+        source_body='Ada "the source"',
+        garments=(("Ada Skirt", "pin"), ("Ada\\Top ü", "")),
+        targets=(
+            TargetSpec(
+                "Bo",
+                ("Bo Skirt", "Bo Top"),
+                (str(tmp_path / "a.pc2"), str(tmp_path / "b.pc2")),
+                {"collision_offset": 0.005},
+            ),
+            TargetSpec("Cy", ("Cy Skirt", "Cy Top")),
+        ),
+        frames=(3, 40),
+        rest_frame=3,
+        output=str(tmp_path / "out"),
+        report=str(tmp_path / "r.json"),
+        options={"strain_passes": 7, "self_collision": True, "detail_mode": "LOCAL"},
+        save=str(tmp_path / "s.blend"),
+        fit=True,
+        target_collection="Crowd",
+        alembic=str(tmp_path / "x.abc"),
+        usd=str(tmp_path / "x.usda"),
+    )
 
 
 def test_a_written_job_file_is_read_back_as_it_was(tmp_path):
@@ -27,26 +42,41 @@ def test_a_written_job_file_is_read_back_as_it_was(tmp_path):
 
 
 def test_a_value_that_is_not_a_number_survives_the_file(tmp_path):
-    spec = JobSpec("Ada", (("Ada Skirt", ""),), (TargetSpec("Bo", ("Bo Skirt",), (), {"offset": math.nan}),),
-                   (1, 2), 1, str(tmp_path / "o.pc2"))
+    spec = JobSpec(
+        "Ada",
+        (("Ada Skirt", ""),),
+        (TargetSpec("Bo", ("Bo Skirt",), (), {"offset": math.nan}),),
+        (1, 2),
+        1,
+        str(tmp_path / "o.pc2"),
+    )
     (tmp_path / "job.toml").write_text(job_file_text(spec), encoding="utf-8")
     assert math.isnan(read_job_file(str(tmp_path / "job.toml"))["targets"][0].options["offset"])
 
 
 def test_paths_in_a_job_file_are_relative_to_it(tmp_path):
-    (tmp_path / "relative.toml").write_text('alembic = "out/x.abc"\nusd = "x.usda"\n[[target]]\nbody = "Bo"\n')
+    (tmp_path / "relative.toml").write_text(
+        'alembic = "out/x.abc"\nusd = "x.usda"\n[[target]]\nbody = "Bo"\n'
+    )
     read = read_job_file(str(tmp_path / "relative.toml"))
     assert (read["alembic"], read["usd"]) == (str(tmp_path / "out" / "x.abc"), str(tmp_path / "x.usda"))
 
 
-@pytest.mark.parametrize("text, says", [
-    ("frames = [1, 2", "cannot read"),
-    ('source_body = "Ada"\n', "has no [[target]] tables"),
-    ('colour = "red"\n[[target]]\nbody = "Bo"\n', "unknown keys: colour"),
-    ('[[target]]\nbody = "Bo"\nsize = 2\n', "unknown [[target]] keys: size"),
-])
+@pytest.mark.parametrize(
+    "text, says",
+    [
+        ("frames = [1, 2", "cannot read"),
+        ('source_body = "Ada"\n', "has no [[target]] tables"),
+        ('colour = "red"\n[[target]]\nbody = "Bo"\n', "unknown keys: colour"),
+        ('[[target]]\nbody = "Bo"\nsize = 2\n', "unknown [[target]] keys: size"),
+    ],
+)
 def test_a_bad_job_file_is_refused_naming_it(tmp_path, text, says):
     (tmp_path / "bad.toml").write_text(text)
     with pytest.raises(JobFileError) as refused:
         read_job_file(str(tmp_path / "bad.toml"))
-    assert str(refused.value).startswith("--job: ") and "bad.toml" in str(refused.value) and says in str(refused.value)
+    assert (
+        str(refused.value).startswith("--job: ")
+        and "bad.toml" in str(refused.value)
+        and says in str(refused.value)
+    )
