@@ -51,7 +51,8 @@ def floor() -> BodySurface:
 def guide(frame: int) -> np.ndarray:
     """Three vertices swinging sideways, faster and faster: a guide whose motion never repeats."""
     phase = 0.002 * frame * frame
-    return np.array([[np.sin(phase), 0.0, 0.0], [np.sin(phase + 1.0), 0.5, 0.2], [0.3 * np.cos(phase), 1.0, 0.4]])
+    return np.array([[np.sin(phase), 0.0, 0.0], [np.sin(phase + 1.0), 0.5, 0.2],
+                     [0.3 * np.cos(phase), 1.0, 0.4]])
 
 
 class Unfaded(Segments):
@@ -78,7 +79,8 @@ def written(first: int, last: int, chunks: list[tuple[int, int]], rest: int, seg
 def test_segments_cover_the_range_in_order_from_its_own_first_frame():
     segments = Segments(5, 5 + 3 * SEGMENT_FRAMES + SEGMENT_FRAMES // 3).all
     assert [s.first for s in segments] == [5 + i * SEGMENT_FRAMES for i in range(3)]
-    assert segments[-1].last == 5 + 3 * SEGMENT_FRAMES + SEGMENT_FRAMES // 3, "a short remainder joins the last"
+    last = 5 + 3 * SEGMENT_FRAMES + SEGMENT_FRAMES // 3
+    assert segments[-1].last == last, "a short remainder joins the last segment"
     assert [s.start for s in segments] == [5] + [s.first - WARM_UP_FRAMES for s in segments[1:]]
     assert all(a.last + 1 == b.first for a, b in zip(segments, segments[1:]))
 
@@ -99,8 +101,9 @@ def test_the_seams_between_segments_move_no_more_than_an_ordinary_frame():
             for frame in range(first + 1, last)}
     seams = [s.first for s in Segments(first, last).all[1:]]
     near_seams = [jerk[f] for seam in seams for f in range(seam - FADE_FRAMES - 1, seam + 2)]
+    far = FADE_FRAMES + 2
     elsewhere = [value for frame, value in jerk.items()
-                 if all(abs(frame - seam) > FADE_FRAMES + 2 for seam in seams) and frame > first + FADE_FRAMES]
+                 if frame > first + FADE_FRAMES and all(abs(frame - seam) > far for seam in seams)]
     assert max(near_seams) <= 1.1 * max(elsewhere)
     # the fade is what makes it so: switching from one segment's simulation to the next at once jumps
     switched = written(first, last, [(first, last)], rest=first, segments=Unfaded(first, last))
