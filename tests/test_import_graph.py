@@ -117,3 +117,13 @@ def test_no_module_imports_go_round_in_a_circle():
     for module in sorted(graph):
         visit(module)
     assert not cycles, cycles
+
+
+def test_the_scene_settings_are_read_in_one_module_of_the_blender_layer_and_the_ui():
+    """``scene.cloth_retarget`` (the PropertyGroup) is read by blender/settings.py, which makes
+    the frozen options and the job of it, and by the user interface; nowhere else."""
+    readers = sorted(module_name(path) for path in sources()
+                     if any(isinstance(node, ast.Attribute) and node.attr == "cloth_retarget"
+                            for node in ast.walk(ast.parse(path.read_text()))))
+    allowed = {"cloth_retarget.blender.settings", "cloth_retarget.addon"}  # addon: registers it on the scene
+    assert [module for module in readers if module not in allowed and layer(module) != "ui"] == []

@@ -20,12 +20,13 @@ from typing import Iterable
 import bpy
 
 from ..core.options import RetargetOptions
-from . import fitting, runs
+from . import fitting, runs, settings
 from .checks import check_job, check_writable
 from .errors import RetargetError
-from .jobs import Garment, Job, Target, crowd_output, job_from_scene, options_from_scene
+from .jobs import Garment, Job, Target, crowd_output
 from .reports import RunReport
 from .selection import Character, Resolution, Skipped, Source, resolve
+from .settings import Listed
 from .shape_key_cache import remove_object
 from .stages import Steps
 
@@ -53,20 +54,6 @@ class Dressing:
     def as_dict(self) -> dict:
         return {"body": self.character.body.name, "picked": self.character.picked.name,
                 "cloths": [{"cloth": worn.name, "how": worn.how} for worn in self.worn]}
-
-
-Listed = dict[tuple[bpy.types.Object, bpy.types.Object], bpy.types.Object]
-
-
-def listed_cloths(scene: bpy.types.Scene) -> Listed:
-    """The target cloths the scene's settings give, by (body, source cloth): the target's and
-    each More Targets entry's, of the source cloth and of each garment of the outfit."""
-    settings = scene.cloth_retarget
-    sources = [settings.source_cloth, *(garment.source_cloth for garment in settings.more_garments)]
-    entries = [(settings.target_body, [settings.target_cloth, *(g.target_cloth for g in settings.more_garments)])]
-    entries += [(entry.body, [entry.cloth, *(worn.cloth for worn in entry.outfit)]) for entry in settings.more_targets]
-    return {(body, source): cloth for body, cloths in entries for source, cloth in zip(sources, cloths)
-            if body is not None and source is not None and cloth is not None}
 
 
 def fitted_cloths(scene: bpy.types.Scene, source_cloth: bpy.types.Object, body: bpy.types.Object
@@ -161,7 +148,8 @@ def dress(job: Job, dressings: tuple[Dressing, ...], folder: str, options: Retar
 
 def resolve_selected(scene: bpy.types.Scene, objects: Iterable[bpy.types.Object]) -> Resolution:
     """The characters ``objects`` name for the scene's settings' source (the panel's button)."""
-    return resolve(objects, scene, source_of(job_from_scene(scene), listed_cloths(scene)))
+    scene_settings = settings.read(scene)
+    return resolve(objects, scene, source_of(settings.job_of(scene, scene_settings), scene_settings.listed()))
 
 
 def retarget_selected(scene: bpy.types.Scene, objects: Iterable[bpy.types.Object]) -> Steps[RunReport]:
@@ -169,16 +157,17 @@ def retarget_selected(scene: bpy.types.Scene, objects: Iterable[bpy.types.Object
     step each), retargeted in one run with the scene's settings' source, garments, frames and
     options; each target cloth's PC2 ``<its name>.pc2`` beside the Output. The report says how
     each character came by its cloths and which objects were skipped, and why."""
-    base = replace(job_from_scene(scene), targets=())
+    scene_settings = settings.read(scene)
+    base = replace(settings.job_of(scene, scene_settings), targets=())
     check_job(base, writes_output=False)
-    folder = os.path.dirname(bpy.path.abspath(scene.cloth_retarget.output_path))
+    folder = os.path.dirname(scene_settings.output)
     check_writable(crowd_output(folder, base.garments[0].cloth), "output")
-    listed = listed_cloths(scene)
+    listed = scene_settings.listed()
     resolution = resolve(objects, scene, source_of(base, listed))
     dressings, skipped = plan(scene, base.garments, resolution, listed)
     if not dressings:
         raise RetargetError(nothing_to_retarget(skipped))
-    job, dressed, _ = yield from dress(base, dressings, folder, options_from_scene(scene)[1])
+    job, dressed, _ = yield from dress(base, dressings, folder, scene_settings.options)
     try:
         report = yield from runs.retarget(job)
     except BaseException:

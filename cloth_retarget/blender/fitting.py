@@ -31,13 +31,12 @@ from ..core.mesh import to_local
 from ..core.options import BindOptions
 from ..core.steps import Stepwise
 from ..core.topology import Topology
-from . import session
+from . import session, settings
 from .checks import check_objects, check_pin_group, pinned_vertices
 from .drape_scene import cloth_modifier, collision_of
 from .errors import RetargetError
 from .evaluation import Evaluation
 from .inputs import read_rest_meshes
-from .jobs import options_from_scene
 from .kernels import compile_kernels
 from .mesh_io import RestMesh
 from .proximity import BVHNearestTriangles, body_surface
@@ -173,15 +172,14 @@ def fit_from_scene(scene: bpy.types.Scene) -> Steps[tuple[bpy.types.Object, FitR
     (objects, rest frame, pin group, binding options) and make the result the target cloth. A target cloth
     that a fit made is remade under its name; otherwise a new object is named after the source
     cloth and the target body."""
-    settings = scene.cloth_retarget
-    objects = {role: getattr(settings, role) for role in FIT_ROLES}
+    given = settings.read(scene)
+    objects = {role: given.objects[role] for role in FIT_ROLES}
     check_objects((role, objects[role]) for role in FIT_ROLES)
-    bind_options = options_from_scene(scene)[0]
-    current = settings.target_cloth
+    current = given.objects["target_cloth"]
     name = current.name if is_fitted(current) else default_name(objects["source_cloth"], objects["target_body"])
-    obj, report = yield from fit_target_cloth(scene, objects, settings.rest_frame, name, settings.pin_group,
-                                              bind_options)
-    settings.target_cloth = obj
+    obj, report = yield from fit_target_cloth(scene, objects, given.rest_frame, name, given.pin_group,
+                                              given.bind_options)
+    settings.set_target_cloth(scene, obj)
     return obj, report
 
 

@@ -17,9 +17,7 @@ from dataclasses import dataclass, replace
 import bpy
 
 from ..core.job_file import JobSpec, TargetSpec
-from ..core.options import (ROLE_NAMES, ROLES, BindOptions, OptionError, RetargetOptions, RunOptions, as_plain,
-                            option_specs, options_from)
-from .errors import RetargetError
+from ..core.options import ROLES, BindOptions, RetargetOptions, RunOptions, as_plain
 
 LABELS = {role.name: role.label.lower() for role in ROLES}
 
@@ -134,51 +132,11 @@ def single_job(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object], fra
                frames[0], frames[1], rest_frame, bind_options)
 
 
-def options_from_scene(scene: bpy.types.Scene) -> tuple[BindOptions, RetargetOptions, RunOptions]:
-    """The options as the scene's settings hold them, checked (:class:`RetargetError` names a
-    value out of its range)."""
-    settings = scene.cloth_retarget
-    try:
-        return options_from({spec.name: getattr(settings, spec.name) for spec in option_specs()})
-    except OptionError as error:
-        raise RetargetError(str(error)) from None
-
-
 def crowd_output(folder: str, cloth: bpy.types.Object | None) -> str:
     """Where a target cloth's PC2 goes when a run writes several: ``<its name>.pc2`` in ``folder``
     (a path separator in the name made "_": an object "Bo/Skirt" or "../Skirt" writes in it too)."""
     name = (cloth.name if cloth else "cloth").replace("/", "_").replace("\\", "_")
     return os.path.join(folder, f"{name}.pc2")
-
-
-def job_from_scene(scene: bpy.types.Scene) -> Job:
-    """The job the scene's Cloth Retarget settings describe (see properties.py): the four
-    objects, the garments of the outfit over the source cloth (each with its target cloth), and
-    the targets under More Targets (each with its cloth of every garment). With more than one
-    cell, each target cloth's PC2 is ``<its name>.pc2`` in the Output's folder. The Alembic and
-    USD settings name the files that also get every target cloth ("": none)."""
-    settings = scene.cloth_retarget
-    bind_options, options, run_options = options_from_scene(scene)
-    objects = {role: getattr(settings, role) for role in ROLE_NAMES}
-    more = list(settings.more_garments)
-    garments = (Garment(objects["source_cloth"], settings.pin_group),
-                *(Garment(garment.source_cloth, garment.pin_group) for garment in more))
-    bodies = [(objects["target_body"], (objects["target_cloth"], *(garment.target_cloth for garment in more)))]
-    bodies += [(entry.body, (entry.cloth, *(worn.cloth for worn in entry.outfit))) for entry in settings.more_targets]
-    output = bpy.path.abspath(settings.output_path)
-    several = len(bodies) * len(garments) > 1
-
-    def outputs(cloths: tuple) -> tuple[str, ...]:
-        return tuple(crowd_output(os.path.dirname(output), cloth) for cloth in cloths) if several else (output,)
-
-    return Job(
-        scene=scene, source_body=objects["source_body"], garments=garments,
-        targets=tuple(Target(body, cloths, outputs(cloths), options) for body, cloths in bodies),
-        frame_start=settings.frame_start, frame_end=settings.frame_end, rest_frame=settings.rest_frame,
-        bind_options=bind_options, run_options=run_options,
-        exports=Exports(*(bpy.path.abspath(path) if path else ""
-                          for path in (settings.alembic_path, settings.usd_path))),
-    )
 
 
 def spec_of_job(job: Job, report: str) -> JobSpec:

@@ -25,12 +25,12 @@ import bpy
 
 from ..core.options import RetargetOptions, option_specs
 from ..core.retarget import FrameResult, Retargeter
-from ..core.vertex_quality import VertexQuality, measure, rest_length_scale
-from . import outfits, preview_display, session
+from ..core.vertex_quality import VertexQuality, rest_length_scale
+from . import outfits, preview_display, session, settings
 from .bindings import bindings_for
 from .errors import RetargetError
 from .inputs import CellInputs, Inputs, read_checked
-from .jobs import Job, job_from_scene, who
+from .jobs import Job, who
 from .mesh_io import MeshSample, evaluated_mesh, world_normals
 from .preview_display import NAME, Display, evaluated_in
 from .proximity import body_surface
@@ -48,18 +48,17 @@ class SettingsKey(NamedTuple):
 
 def main_target_job(scene: bpy.types.Scene) -> Job:
     """The job the preview shows: the scene's settings, on the main target."""
-    return job_from_scene(scene).of_target(0)
+    return settings.job_from_scene(scene).of_target(0)
 
 
 def settings_key(scene: bpy.types.Scene) -> SettingsKey:
-    job = main_target_job(scene)  # checks the options' values
-    settings = scene.cloth_retarget
-    shown = measure(settings.preview_measure)
+    given = settings.read(scene)  # checks the options' values
+    job = settings.job_of(scene, given).of_target(0)
     options = job.targets[0].options
     drape = tuple(getattr(options, spec.name) for spec in option_specs() if spec.step == "drape")
     objects = (job.source_body, job.garments, job.targets[0].body, job.targets[0].cloths)
     return SettingsKey((objects, job.rest_frame, job.bind_options, drape), options,
-                       (shown.name, shown.scale_in_values(getattr(settings, shown.setting))))
+                       (given.preview_measure, given.preview_scale))
 
 
 class Preview(session.Participant):

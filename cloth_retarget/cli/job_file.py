@@ -13,14 +13,21 @@ from dataclasses import dataclass, replace
 
 import bpy
 
-from ..blender import dressing, fitting, selection
+from ..blender import dressing, fitting, selection, settings
 from ..blender.checks import check_objects
 from ..blender.errors import RetargetError
 from ..blender.jobs import Exports, Garment, Job, Target, crowd_output
 from ..blender.stages import Steps
 from ..core.job_file import JobSpec
-from ..core.options import (BindOptions, OptionError, RetargetOptions, RunOptions, as_plain, option_specs,
-                           options_from)
+from ..core.options import (
+    BindOptions,
+    OptionError,
+    RetargetOptions,
+    RunOptions,
+    option_specs,
+    options_from,
+)
+
 
 @dataclass(frozen=True)
 class BuiltJob:
@@ -103,7 +110,7 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> Steps[BuiltJob]:
     built = BuiltJob(job, tuple(fits))
     if spec.target_collection:
         built = yield from _with_collection(built, spec.target_collection, spec.output, options)
-    _settle_settings(scene, built.job)
+    settings.write_job(scene, built.job)
     return built
 
 
@@ -116,7 +123,7 @@ def _with_collection(built: BuiltJob, name: str, folder: str, options: RetargetO
         objects = selection.in_collection(job.scene, name)
     except RetargetError as error:
         raise RetargetError(f"--target-collection: {error}") from None
-    listed = dressing.listed_cloths(job.scene)
+    listed = settings.read(job.scene).listed()
     listed.update({(target.body, garment.cloth): cloth for target in job.targets
                    for garment, cloth in zip(job.garments, target.cloths)})
     resolution = selection.resolve(objects, job.scene, dressing.source_of(job, listed))
@@ -127,29 +134,3 @@ def _with_collection(built: BuiltJob, name: str, folder: str, options: RetargetO
         raise RetargetError(f"--target-collection: {dressing.nothing_to_retarget(skipped, f'in collection {name!r}')}")
     job, dressed, fits = yield from dressing.dress(job, dressings, folder, options)
     return BuiltJob(job, built.fits + tuple(fits), tuple(d.as_dict() for d in dressed), skipped)
-
-
-def _settle_settings(scene: bpy.types.Scene, job: Job) -> None:
-    """The scene's Cloth Retarget settings made ``job``'s (what --save keeps): its first cell's
-    four objects and options, its further garments and targets."""
-    settings = scene.cloth_retarget
-    first = job.cells[0]
-    for role, obj in job.objects(first).items():
-        setattr(settings, role, obj)
-    settings.frame_start, settings.frame_end, settings.rest_frame = job.frame_start, job.frame_end, job.rest_frame
-    for option_set in (job.bind_options, job.options(first), job.run_options):
-        for name, plain in as_plain(option_set).items():
-            setattr(settings, name, plain)
-    settings.pin_group = job.garments[0].pin_group
-    settings.output_path = job.output(first)
-    settings.alembic_path, settings.usd_path = job.exports.alembic, job.exports.usd
-    settings.more_garments.clear()
-    for garment, cloth in zip(job.garments[1:], job.targets[0].cloths[1:]):
-        entry = settings.more_garments.add()
-        entry.source_cloth, entry.target_cloth, entry.pin_group = garment.cloth, cloth, garment.pin_group
-    settings.more_targets.clear()
-    for target in job.targets[1:]:
-        entry = settings.more_targets.add()
-        entry.body, entry.cloth = target.body, target.cloths[0]
-        for cloth in target.cloths[1:]:
-            entry.outfit.add().cloth = cloth

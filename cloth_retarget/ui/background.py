@@ -17,7 +17,8 @@ import bpy
 from ..blender import runs, session, worst_frames_store
 from ..blender.checks import check_job
 from ..blender.errors import RetargetError
-from ..blender.jobs import job_from_scene, spec_of_job
+from ..blender.jobs import spec_of_job
+from ..blender.settings import job_from_scene
 from ..blender.stages import Progress
 from ..cli import PROG
 from ..core.job_file import write_job_file

@@ -21,7 +21,7 @@ import bpy
 from ..blender import bindings, dressing, export, fitting, mesh_cache, runs, session, worst_frames_store
 from ..blender.binding_store import StoredBinding
 from ..blender.errors import one_line
-from ..blender.jobs import job_from_scene
+from ..blender.settings import job_from_scene
 from ..blender.reports import RunReport
 from ..blender.stages import Task
 from ..core.options import ROLE_NAMES

@@ -10,7 +10,8 @@ import pytest
 import blender_scene
 from cloth_retarget.blender import binding_store, bindings, drape, drape_scene, runs, session
 from cloth_retarget.blender.inputs import Inputs
-from cloth_retarget.blender.jobs import Target, job_from_scene
+from cloth_retarget.blender.jobs import Target
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.mesh_io import read_topology
 from cloth_retarget.blender.stages import Progress, Task
 from cloth_retarget.core.options import RetargetOptions

@@ -25,7 +25,8 @@ import pytest
 import blender_scene
 import user_scenes
 from cloth_retarget.blender import export
-from cloth_retarget.blender.jobs import job_from_scene, spec_of_job
+from cloth_retarget.blender.jobs import spec_of_job
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.core.pc2 import read_pc2
 from user_scenes import ADA, BO, REPO, Placement, character, run_here, run_process, transformed
 

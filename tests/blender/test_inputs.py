@@ -12,7 +12,7 @@ import blender_scene
 from blender_scene import FRAMES
 from cloth_retarget.cli import command as cli
 from cloth_retarget.blender import binding_store, mesh_cache, runs
-from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.shape_key_cache import cache_objects
 from cloth_retarget.core.options import option_specs

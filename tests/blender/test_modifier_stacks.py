@@ -8,7 +8,7 @@ import pytest
 
 import blender_scene
 from cloth_retarget.blender import mesh_cache, runs
-from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.pc2 import read_pc2
 

@@ -15,7 +15,7 @@ import user_scenes
 from brute_force import fan_triangles, inside_by_parity, inside_rate
 from cloth_retarget.blender import runs
 from cloth_retarget.blender.inputs import Inputs
-from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.stages import Task
 from user_scenes import ADA, BO, FRAMES, LAYER_GAP, REST_FRAME, character, played_world, run_here
 

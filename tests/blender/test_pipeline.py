@@ -8,7 +8,7 @@ import blender_scene
 from blender_scene import FRAMES
 from cloth_retarget.blender import binding_store, bindings, mesh_cache, runs
 from cloth_retarget.blender.errors import RetargetError
-from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.mesh_io import MeshSample, local_positions
 from cloth_retarget.blender.shape_key_cache import cache_objects

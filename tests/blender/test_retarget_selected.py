@@ -12,7 +12,9 @@ import pytest
 
 import user_scenes
 from cloth_retarget.blender import dressing, fitting, runs
-from cloth_retarget.blender.jobs import Target, job_from_scene, options_from_scene
+from cloth_retarget.blender import settings
+from cloth_retarget.blender.jobs import Target
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.mesh_io import local_positions
 from cloth_retarget.blender.selection import Character, Skipped
 from cloth_retarget.blender.stages import Task
@@ -209,7 +211,7 @@ def test_the_crowd_run_gives_each_target_bit_for_bit_what_it_gets_alone(dance, t
         {"body": "Ev", "picked": "Ev", "cloths": [{"cloth": "Ada Skirt on Ev", "how": "fitted before"}]}]
     assert report.as_dict()["skipped"] == [{"object": "Lamp", "reason": "it is a light, not a body mesh or an armature"}]
     assert len(report.rows) == 4 and all(row.quality["penetration_rate"] == 0.0 for row in report.rows)
-    scene, options = bpy.context.scene, options_from_scene(bpy.context.scene)[1]
+    scene, options = bpy.context.scene, settings.read(bpy.context.scene).options
     base = job_from_scene(scene)
     alone = tmp_path / "alone"
     alone.mkdir()

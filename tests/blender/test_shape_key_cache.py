@@ -14,7 +14,7 @@ import pytest
 
 import blender_scene
 from cloth_retarget.blender import bindings, runs
-from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.shape_key_cache import ShapeKeyCache, cache_objects
 

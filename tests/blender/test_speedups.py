@@ -8,7 +8,7 @@ import pytest
 
 import blender_scene
 from cloth_retarget.blender import bindings, evaluation, runs
-from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, local_positions, read_topology, world_matrix
 from cloth_retarget.blender.proximity import BVHNearestTriangles

@@ -15,7 +15,7 @@ from cloth_retarget.cli import command as cli
 from cloth_retarget.blender import bindings, preview, preview_display, runs, session, worst_frames_store
 from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.blender.inputs import Inputs
-from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.mesh_io import MeshSample, read_topology
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.body_oriented import body_oriented_cloth
