@@ -215,8 +215,8 @@ def job_for(scene, names: dict, frames: int, out: Path):
     from cloth_retarget.core.options import RetargetOptions
 
     # the per-frame work without the drape: its one-time cost per target is timed apart (fit_drape.py)
-    return single_job(scene, {role: bpy.data.objects[name] for role, name in names.items()}, (1, frames), 1, str(out),
-                      dataclasses.replace(RetargetOptions(), drape=False))
+    return single_job(scene, {role: bpy.data.objects[name] for role, name in names.items()}, (1, frames), 1,
+                      str(out), dataclasses.replace(RetargetOptions(), drape=False))
 
 
 def retarget_seconds(scene, names: dict, frames: int, out: Path) -> tuple[float, dict]:
@@ -311,7 +311,8 @@ def body_oriented_and_surface_deform(scene, names: dict, frames: int) -> tuple[f
     for frame_positions in positions:
         body_oriented_cloth(stored.target, frame_positions, triangles)
     ours = (time.perf_counter() - started) / frames
-    theirs = surface_deform_seconds_per_frame(scene, names["target_cloth"], names["target_body"], (1, frames), 1)
+    theirs = surface_deform_seconds_per_frame(scene, names["target_cloth"], names["target_body"], (1, frames),
+                                              1)
     return ours, theirs
 
 
@@ -322,12 +323,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2],
                         help="extra subdivisions of the demo skirt: 0 = demo, 1 = 4x, 2 = 16x")
     parser.add_argument("--rows-only", action="store_true",
-                        help="only the table's rows (a quick subset: no memory, playback, crowd, preview, fit)")
+                        help="only the table's rows (a quick subset: no memory, playback, crowd, preview, "
+                        "fit)")
     args = parser.parse_args(argv)
     from bench.throughput import parallel_throughput
 
     throughput = parallel_throughput()
-    print(f"bench: this machine does {throughput:.2f}x the work of one process with two side by side", flush=True)
+    print(f"bench: this machine does {throughput:.2f}x the work of one process with two side by side",
+          flush=True)
     from bench import kernels as kernel_bench
 
     compiling = kernel_bench.measure()
@@ -355,10 +358,12 @@ def main(argv: list[str]) -> int:
     for info in facts["characters"].values():
         make_cyclic(bpy.data.objects[info["rig"]])
     source_motion = world_frames(bpy.data.objects[facts["characters"][SOURCE]["skirt"]], range(1, 98))
-    bodies = {"source_body": facts["characters"][SOURCE]["body"], "target_body": facts["characters"][TARGET]["body"]}
+    bodies = {"source_body": facts["characters"][SOURCE]["body"],
+              "target_body": facts["characters"][TARGET]["body"]}
     cases = []
     for level in args.levels:
-        case = dense_case(scene, facts, level, None, source_motion, LONG_FRAMES, out, {0: 24, 1: 8}.get(level, 3))
+        case = dense_case(scene, facts, level, None, source_motion, LONG_FRAMES, out,
+                          {0: 24, 1: 8}.get(level, 3))
         cases.append({**case, "level": level, "names": {**bodies, "source_cloth": case["source_cloth"],
                                                          "target_cloth": case["target_cloth"]}})
     columns = grid_shape(bpy.data.objects[facts["characters"][TARGET]["skirt"]])[1] * 4
@@ -390,7 +395,8 @@ def main(argv: list[str]) -> int:
                "surface_deform_ms": 1000 * surface_deform,
                "stages_ms": {k: 1000 * v / 97 for k, v in report.seconds.items()},
                "queries_per_vertex_frame": report.rows[0].counts["nearest_queries"] / 97 / case["vertices"],
-               "commands": {f"jobs {jobs}, {frames} frames": {"seconds": run["seconds"], "processes": run["processes"]}
+               "commands": {f"jobs {jobs}, {frames} frames": {"seconds": run["seconds"],
+                                                              "processes": run["processes"]}
                             for (jobs, frames), run in runs.items()},
                "jobs_2_speedup": {frames: runs[(1, frames)]["seconds"] / runs[(2, frames)]["seconds"]
                                   for _, frames in runs if _ == 2},
@@ -405,17 +411,22 @@ def main(argv: list[str]) -> int:
                      memory=True)
     numpy_memory = command(saved, {**bodies, "source_cloth": memory_case["source_cloth"],
                                    "target_cloth": memory_case["target_cloth"]}, NUMPY_MEMORY_FRAMES, 2,
-                           out / "memory_numpy.pc2", memory=True, environment={"CLOTH_RETARGET_KERNELS": "numpy"})
+                           out / "memory_numpy.pc2", memory=True,
+                           environment={"CLOTH_RETARGET_KERNELS": "numpy"})
     memory = {"vertices": memory_case["vertices"], "frames": LONG_FRAMES, "processes": memory["processes"],
               "peak_mib": memory["peak_mib"], "seconds": memory["seconds"],
               "numpy_frames": NUMPY_MEMORY_FRAMES, "numpy_peak_mib": numpy_memory["peak_mib"]}
-    playback = [shape_key_playback.measure(frames, shape_key_playback.VERTICES) for frames in (250, LONG_FRAMES)]
+    playback = [shape_key_playback.measure(frames, shape_key_playback.VERTICES)
+                for frames in (250, LONG_FRAMES)]
     crowd_figures = crowd.measure(out / "crowd")
     preview = preview_latency.measure()
     fits = [row for garment in ("top", "skirt") for row in fit_drape.measure(garment)]
-    (out / "bench.json").write_text(json.dumps({"parallel_throughput": throughput, "rows": rows, "memory": memory,
-                                                "playback": playback, "crowd": crowd_figures, "preview": preview,
-                                                "fit_drape": fits, "kernels": compiling}, indent=2, default=str))
+    (out
+     / "bench.json").write_text(json.dumps({"parallel_throughput": throughput, "rows": rows, "memory": memory,
+                                                "playback": playback, "crowd": crowd_figures,
+                                                "preview": preview,
+                                                "fit_drape": fits, "kernels": compiling}, indent=2,
+                                               default=str))
     print_table(throughput, rows, memory, playback)
     kernel_bench.print_figures(compiling)
     crowd.print_figures(crowd_figures)
@@ -429,9 +440,10 @@ def print_table(throughput: float, rows: list[dict], memory: dict | None, playba
     print()
     print(f"Two processes side by side do {throughput:.2f}x the work of one on this machine (a busy loop, no "
           "memory traffic): what any speed-up from --jobs 2 or two Dask workers is bounded by.")
-    print("| garment | vertices | floor ms/frame | retarget ms/frame (goal <= 2.5x floor at the demo's size) | "
-          "compute us per vertex-frame (goal <= 5) | bind + setup s | cloth sim ms/frame | --jobs 2 ms/frame | sim / "
-          "--jobs 2 (goal >= 30 demo, 60 16x) | --jobs 2 speedup, 97 frames (goal >= 1.7) | same PC2 |")
+    print("| garment | vertices | floor ms/frame | retarget ms/frame (goal <= 2.5x floor at the demo's size) "
+          "| compute us per vertex-frame (goal <= 5) | bind + setup s | cloth sim ms/frame | --jobs 2 "
+          "ms/frame | sim / --jobs 2 (goal >= 30 demo, 60 16x) | --jobs 2 speedup, 97 frames (goal >= 1.7) | "
+          "same PC2 |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
     for row in rows:
         print(f"| {row['garment']} | {row['vertices']} | {row['floor_ms']:.1f} | {row['retarget_ms']:.1f} "
@@ -442,9 +454,11 @@ def print_table(throughput: float, rows: list[dict], memory: dict | None, playba
     print()
     demo = rows[0]
     if LONG_FRAMES in demo["jobs_2_speedup"]:
-        print(f"{LONG_FRAMES} frames of the demo garment: --jobs 2 is {demo['jobs_2_speedup'][LONG_FRAMES]:.2f}x "
-              f"as fast as --jobs 1 ({demo['commands'][f'jobs 1, {LONG_FRAMES} frames']['seconds']:.1f} s and "
-              f"{demo['commands'][f'jobs 2, {LONG_FRAMES} frames']['seconds']:.1f} s, Blender's start included)")
+        print(f"{LONG_FRAMES} frames of the demo garment: --jobs 2 is "
+              f"{demo['jobs_2_speedup'][LONG_FRAMES]:.2f}x as fast as --jobs 1 "
+              f"({demo['commands'][f'jobs 1, {LONG_FRAMES} frames']['seconds']:.1f} s and "
+              f"{demo['commands'][f'jobs 2, {LONG_FRAMES} frames']['seconds']:.1f} s, Blender's start "
+              "included)")
     print("Where a demo frame goes (ms, this process): " + ", ".join(
         f"{name} {ms:.2f}" for name, ms in sorted(demo["stages_ms"].items(), key=lambda kv: -kv[1])
         if name not in ("total", "setup", "finish")) + f"; nearest-point queries per vertex and frame "
@@ -455,11 +469,12 @@ def print_table(throughput: float, rows: list[dict], memory: dict | None, playba
         return
     print(f"{memory['frames']} frames of a {memory['vertices']}-vertex garment with --jobs 2 "
           f"({memory['processes']} processes): peak memory {memory['peak_mib']:.0f} MiB, all processes "
-          f"together (goal < 2048), {memory['seconds']:.0f} s; on the numpy path ({memory['numpy_frames']} frames) "
-          f"{memory['numpy_peak_mib']:.0f} MiB (goal: the kernels' no more)")
+          f"together (goal < 2048), {memory['seconds']:.0f} s; on the numpy path ({memory['numpy_frames']} "
+          f"frames) {memory['numpy_peak_mib']:.0f} MiB (goal: the kernels' no more)")
     for row in playback:
-        print(f"Shape-key cache of {row['frames']} frames ({row['vertices']} vertices): {row['shape_keys_ms']:.3f} "
-              f"ms/frame, a Mesh Cache of the same {row['mesh_cache_ms']:.3f} ({row['ratio']:.2f}x; goal <= 2x)")
+        print(f"Shape-key cache of {row['frames']} frames ({row['vertices']} vertices): "
+              f"{row['shape_keys_ms']:.3f} ms/frame, a Mesh Cache of the same {row['mesh_cache_ms']:.3f} "
+              f"({row['ratio']:.2f}x; goal <= 2x)")
 
 
 if __name__ == "__main__":

@@ -25,8 +25,8 @@ def crowd_scene(frames: int = 97):
     from demo.crowd import CROWD
     from demo.makehuman import default_cache_dir
 
-    blend, facts = cached_scene(default_cache_dir().parent, print, frames=frames, subdivisions=1, targets=CROWD,
-                                quality=10, garment="skirt", simulate_targets=False)
+    blend, facts = cached_scene(default_cache_dir().parent, print, frames=frames, subdivisions=1,
+                                targets=CROWD, quality=10, garment="skirt", simulate_targets=False)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     return blend, facts
 
@@ -60,7 +60,8 @@ class Cluster:
         while not scheduler_file.exists() and time.monotonic() < deadline:
             time.sleep(0.2)
         self.address = json.loads(scheduler_file.read_text())["address"]
-        self.processes += [subprocess.Popen([dask, "worker", self.address, "--nthreads", "1", "--no-dashboard",
+        self.processes += [subprocess.Popen([dask, "worker", self.address, "--nthreads", "1",
+                                             "--no-dashboard",
                                              "--local-directory", folder / f"w{workers}-{i}"],
                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                            for i in range(workers)]
@@ -82,7 +83,8 @@ def on_dask(blend: Path, facts: dict, names: tuple[str, ...], address: str, out:
     source = facts["characters"][facts["source"]]
     args = [sys.executable, "-m", "cloth_retarget", str(blend), "--source-body", source["body"],
             "--source-cloth", source["skirt"], "--frames", str(facts["frame_start"]), str(facts["frame_end"]),
-            "--rest-frame", str(facts["frame_start"]), "--output", str(out), "--report", str(out / "report.json"),
+            "--rest-frame", str(facts["frame_start"]), "--output", str(out), "--report",
+            str(out / "report.json"),
             "--dask", address]  # the default options, as the crowd in one process
     for name in names:
         info = facts["characters"][name]
@@ -124,10 +126,11 @@ def measure(out: Path) -> dict:
 def print_figures(figures: dict) -> None:
     alone = figures["alone_ms_per_frame"]
     print(f"A crowd of {figures['targets']} targets, {figures['frames']} frames: one target alone "
-          f"{alone:.1f} ms/frame; in the crowd {figures['crowd_ms_per_target_frame']:.1f} ms per target-frame "
-          f"({figures['crowd_ms_per_target_frame'] / alone:.2f}x); each target more "
-          f"{figures['extra_target_ms_per_frame']:.1f} ms/frame ({figures['extra_target_ms_per_frame'] / alone:.2f}x; "
-          f"goal <= 0.5, the default options). On Dask: one worker {figures['dask_seconds'][1]:.1f} s, two workers "
+          f"{alone:.1f} ms/frame; in the crowd {figures['crowd_ms_per_target_frame']:.1f} ms per "
+          f"target-frame ({figures['crowd_ms_per_target_frame'] / alone:.2f}x); each target more "
+          f"{figures['extra_target_ms_per_frame']:.1f} ms/frame "
+          f"({figures['extra_target_ms_per_frame'] / alone:.2f}x; goal <= 0.5, the default options). On "
+          f"Dask: one worker {figures['dask_seconds'][1]:.1f} s, two workers "
           f"{figures['dask_seconds'][2]:.1f} s ({figures['dask_speedup']:.2f}x; goal >= 1.6), "
           f"{'the same PC2 files' if figures['dask_same_pc2'] else 'DIFFERENT PC2 files'} as in one process")
 

@@ -45,8 +45,8 @@ def run(scene, names: dict[str, str], frames: tuple[int, int], rest: int, drape:
     from cloth_retarget.blender.stages import Task
     from cloth_retarget.core.options import ROLE_NAMES, RetargetOptions
 
-    job = single_job(scene, {role: bpy.data.objects[names[role]] for role in ROLE_NAMES}, frames, rest, str(output),
-                     replace(RetargetOptions(), drape=drape))
+    job = single_job(scene, {role: bpy.data.objects[names[role]] for role in ROLE_NAMES}, frames, rest,
+                     str(output), replace(RetargetOptions(), drape=drape))
     return job, Task(runs.retarget(job, rebind=True)).run()
 
 
@@ -71,7 +71,8 @@ def read_frames(job, resim: str, outputs: dict[str, Path]) -> dict[str, np.ndarr
             frames["source"].append(meshes.source_cloths[0])
             frames["resim"].append(MeshSample.read(inputs.evaluated(reference), meshes.depsgraph).world)
             for name, pc2 in samples.items():
-                frames[name].append(to_world(pc2[index].astype(np.float64), meshes.targets[0].cloth_matrices[0]))
+                frames[name].append(to_world(pc2[index].astype(np.float64),
+                                             meshes.targets[0].cloth_matrices[0]))
     return {"dressed": dressed, **{name: np.array(values) for name, values in frames.items()}}
 
 
@@ -128,7 +129,8 @@ def measure_scene(number: int, spec, progress) -> list[dict]:
         started = time.perf_counter()
         reports, job = {}, None
         for state in ("off", "on"):
-            job, reports[state] = run(scene, names, frames, rest, state == "on", folder / f"{label}-{state}.pc2")
+            job, reports[state] = run(scene, names, frames, rest, state == "on",
+                                      folder / f"{label}-{state}.pc2")
         read[label] = data = read_frames(job, names["resim"], {state: folder / f"{label}-{state}.pc2"
                                                                for state in reports})
         row = {"scene": number, "case": spec.name, "kind": spec.kind, "garment": label,
@@ -139,7 +141,8 @@ def measure_scene(number: int, spec, progress) -> list[dict]:
             distance = np.linalg.norm(data[state] - data["resim"], axis=2)
             offset = np.linalg.norm(data[state][rest - frames[0]] - data["dressed"], axis=1)
             row[state] = {"distance": float(distance.mean()), "rest_mean": float(offset.mean()),
-                          "rest_max": float(offset.max()), "stretch": quality["stretch"] / quality["source_stretch"],
+                          "rest_max": float(offset.max()),
+                          "stretch": quality["stretch"] / quality["source_stretch"],
                           "penetration": quality["penetration_rate"], "drape": report.rows[0].drape,
                           "seconds": report.seconds["total"]}
         row["change"] = row["on"]["distance"] / row["off"]["distance"] - 1.0
@@ -162,21 +165,23 @@ def _mm(value: float) -> str:
 
 def table(rows: list[dict]) -> str:
     """The drape's table, a row per garment, and its one-time cost."""
-    lines = ["| # | case | kind | garment, source -> target | drape off: dist to resim cm | drape on: dist to resim "
-             "cm | change % | rest-frame offset off / on: mean (max) mm | stretch off / on (x source) | "
-             "penetration off / on % | layers: source / resim / off / on % | drape s (source + target) |",
+    lines = ["| # | case | kind | garment, source -> target | drape off: dist to resim cm | drape on: dist "
+             "to resim cm | change % | rest-frame offset off / on: mean (max) mm | stretch off / on (x "
+             "source) | penetration off / on % | layers: source / resim / off / on % | drape s (source + "
+             "target) |",
              "| ---: | --- | --- | --- | ---: | ---: | ---: | --- | --- | --- | --- | ---: |"]
     for row in rows:
         off, on = row["off"], row["on"]
         layers = row.get("layers")
-        layer_text = " / ".join(f"{100 * layers[k]:.2f}" for k in ("source", "resim", "off", "on")) if layers else ""
+        layer_text = " / ".join(f"{100 * layers[k]:.2f}"
+                                for k in ("source", "resim", "off", "on")) if layers else ""
         drape = on["drape"]
         lines.append(
             f"| {row['scene']} | {row['case']} | {row['kind']} | {row['garment']} ({row['vertices']} v), "
-            f"{row['source']} -> {row['target']} | {100 * off['distance']:.3f} | {100 * on['distance']:.3f} | "
-            f"{100 * row['change']:+.1f} | {_mm(off['rest_mean'])} ({_mm(off['rest_max'])}) / "
-            f"{_mm(on['rest_mean'])} ({_mm(on['rest_max'])}) | {off['stretch']:.2f}x / {on['stretch']:.2f}x | "
-            f"{100 * off['penetration']:.3f} / {100 * on['penetration']:.3f} | {layer_text} | "
+            f"{row['source']} -> {row['target']} | {100 * off['distance']:.3f} | {100 * on['distance']:.3f} "
+            f"| {100 * row['change']:+.1f} | {_mm(off['rest_mean'])} ({_mm(off['rest_max'])}) / "
+            f"{_mm(on['rest_mean'])} ({_mm(on['rest_max'])}) | {off['stretch']:.2f}x / {on['stretch']:.2f}x "
+            f"| {100 * off['penetration']:.3f} / {100 * on['penetration']:.3f} | {layer_text} | "
             f"{drape.get('seconds', float('nan')):.1f} ({drape.get('source_seconds', float('nan')):.1f} + "
             f"{drape.get('target_seconds', float('nan')):.1f}) |")
     return "\n".join(lines)
@@ -198,19 +203,21 @@ def conclusions(rows: list[dict]) -> list[str]:
         if closer < len(mine):
             against.append(f"further from re-simulation on {len(mine) - closer} of {len(mine)}")
         if kind == "user-dressed" and rest_on > REST_GOAL:
-            against.append(f"the rest frame up to {_mm(rest_on)} mm (mean) from the cloth as dressed, over the "
-                           f"{_mm(REST_GOAL)} mm goal")
+            against.append(f"the rest frame up to {_mm(rest_on)} mm (mean) from the cloth as dressed, over "
+                           f"the {_mm(REST_GOAL)} mm goal")
         if any(layer["on"] > layer["off"] for layer in layers):
             against.append("more of the outer layer inside the inner")
         text = (f"{kind}: the drape is closer to re-simulation on {closer} of {len(mine)} garments (change "
-                f"{100 * min(changes):+.1f} to {100 * max(changes):+.1f} %, mean {100 * np.mean(changes):+.1f} %); "
-                f"the rest frame from the cloth as dressed: up to {_mm(rest_off)} mm mean without it, "
-                f"{_mm(rest_on)} mm with it")
+                f"{100 * min(changes):+.1f} to {100 * max(changes):+.1f} %, mean "
+                f"{100 * np.mean(changes):+.1f} %); the rest frame from the cloth as dressed: up to "
+                f"{_mm(rest_off)} mm mean without it, {_mm(rest_on)} mm with it")
         if layers:
             text += "; outer inside the inner " + ", ".join(
                 f"{100 * layer['on']:.2f} % with it against {100 * layer['off']:.2f} without "
-                f"(source {100 * layer['source']:.2f}, re-simulation {100 * layer['resim']:.2f})" for layer in layers)
-        lines.append(text + (" -> on by default" if not against else " -> off by default: " + "; ".join(against)))
+                f"(source {100 * layer['source']:.2f}, re-simulation {100 * layer['resim']:.2f})"
+                for layer in layers)
+        lines.append(text
+                     + (" -> on by default" if not against else " -> off by default: " + "; ".join(against)))
     return lines
 
 

@@ -37,8 +37,16 @@ from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.mesh import vertex_normals
 from demo import makehuman as mh
 from demo import skirt
-from demo.blender_objects import (add_cloth, add_collision, add_pin_group, add_skinning, bake, new_armature,
-                                  new_mesh, new_object)
+from demo.blender_objects import (
+    add_cloth,
+    add_collision,
+    add_pin_group,
+    add_skinning,
+    bake,
+    new_armature,
+    new_mesh,
+    new_object,
+)
 from demo.dance import animate, dance_keys
 from demo.fitting import BodyDistance, FittedGarment, fit_skirt, fit_top
 from demo.scene import CHARACTERS, FPS, GAP, CharacterSpec
@@ -50,7 +58,8 @@ from demo.top import top_topology
 #: cloth they dressed); "addon" Cloth Retarget's Fit Target Cloth.
 DRESSINGS = ("hand", "settled", "addon")
 #: Characters of these scenes beyond the demo's.
-EXTRA_CHARACTERS = {"Heavy Tall Woman": CharacterSpec(gender=0.2, age=0.5, muscle=0.5, weight=1.0, height=0.85)}
+EXTRA_CHARACTERS = {"Heavy Tall Woman": CharacterSpec(gender=0.2, age=0.5, muscle=0.5, weight=1.0,
+                                                      height=0.85)}
 #: The outer skirt of two layers: this far outside the inner (m), over this share of its rows.
 LAYER_GAP = 0.01
 LAYER_SHARE = 0.8
@@ -86,17 +95,18 @@ class DrapeScene:
 #: the man and the child, knee-length skirt and top fitted by Fit Target Cloth, rest frame 1).
 SCENES = (
     DrapeScene("first frame, hand-dressed skirt", "Teen", "Slim Man"),
-    DrapeScene("settled at 30, settled skirt", "Old Woman", "Strong Man", dressing="settled", frames=72, hold=30,
-               rest_frame=30, hem=0.4, flare=1.3),
+    DrapeScene("settled at 30, settled skirt", "Old Woman", "Strong Man", dressing="settled", frames=72,
+               hold=30, rest_frame=30, hem=0.4, flare=1.3),
     DrapeScene("hand-dressed, heavy tall body", "Petite Woman", "Heavy Tall Woman", hem=0.62, flare=1.5,
                tempo=1.5, target_y=0.8),
     DrapeScene("two layers, hand-dressed", "Tall Woman", "Heavy Woman", frames=48, flare=1.3, layers=True),
     DrapeScene("hand-dressed top", "Teen", "Strong Man", garment="top", frames=48, quality=6),
     DrapeScene("fitted skirt", "Heavy Woman", "Boy", dressing="addon"),
-    DrapeScene("fitted skirt, tall target", "Petite Woman", "Tall Woman", dressing="addon", hem=0.62, flare=1.2),
+    DrapeScene("fitted skirt, tall target", "Petite Woman", "Tall Woman", dressing="addon", hem=0.62,
+               flare=1.2),
     DrapeScene("fitted top", "Old Woman", "Slim Man", garment="top", dressing="addon", frames=48, quality=6),
-    DrapeScene("fitted at settled 30", "Heavy Woman", "Teen", dressing="addon", frames=72, hold=30, rest_frame=30,
-               hem=0.45),
+    DrapeScene("fitted at settled 30", "Heavy Woman", "Teen", dressing="addon", frames=72, hold=30,
+               rest_frame=30, hem=0.45),
     DrapeScene("two layers, fitted", "Petite Woman", "Strong Man", dressing="addon", frames=48, flare=1.3,
                layers=True),
 )
@@ -159,7 +169,8 @@ def outer_layer(inner: FittedGarment) -> FittedGarment:
     if np.mean(outward) <= 0:
         raise RuntimeError("the skirt's normals point inwards")
     weights = {bone: (idx[idx < count], w[idx < count]) for bone, (idx, w) in inner.weights.items()}
-    return FittedGarment(inner.vertices[:count] + LAYER_GAP * normals, skirt.grid_faces(keep, cols), (keep, cols),
+    return FittedGarment(inner.vertices[:count] + LAYER_GAP * normals, skirt.grid_faces(keep, cols),
+                         (keep, cols),
                          {bone: part for bone, part in weights.items() if len(part[0])}, inner.pin[:count],
                          inner.clearance[:count] + LAYER_GAP)
 
@@ -260,7 +271,8 @@ def build_scene(spec: DrapeScene, path: Path, progress=print) -> dict:
         for label, fitted in fits.items():
             cloth_name = f"{name} {label.capitalize()}"
             if fitted is None:  # Fit Target Cloth: the source's garment carried onto this body at rest
-                objects = {"source_body": bodies["source"], "source_cloth": source_cloths[label], "target_body": body}
+                objects = {"source_body": bodies["source"], "source_cloth": source_cloths[label],
+                           "target_body": body}
                 obj = Task(fit_target_cloth(scene, objects, spec.rest_frame, cloth_name, "pin")).run()[0]
             else:
                 obj = garment_object(cloth_name, fitted, coll, rig)
@@ -273,7 +285,8 @@ def build_scene(spec: DrapeScene, path: Path, progress=print) -> dict:
                 sim = simulated(obj, f"{cloth_name} (simulated)", coll, rig, weights, spec, collides)
                 if spec.dressing != "settled":  # from the dressed shape at the rest frame
                     sim.modifiers["Cloth"].point_cache.frame_start = spec.rest_frame
-                garments[label] = {"source_body": bodies["source"].name, "source_cloth": source_cloths[label].name,
+                garments[label] = {"source_body": bodies["source"].name,
+                                   "source_cloth": source_cloths[label].name,
                                    "target_body": body.name, "target_cloth": obj.name, "resim": sim.name}
             order.append((sim, [beneath for beneath, _ in order]))
         progress(f"{spec.name}: {name}, {c.height_m:.2f} m, {role}, {len(fits)} garment(s) of "

@@ -30,7 +30,8 @@ def open_demo(garment: str) -> dict:
     from demo.makehuman import default_cache_dir
 
     blend, facts = cached_scene(default_cache_dir().parent, print, frames=97, subdivisions=1,
-                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6, garment=garment)
+                                targets=("Man", "Child"), quality=10 if garment == "skirt" else 6,
+                                garment=garment)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     return facts
 
@@ -41,8 +42,8 @@ def fit_inputs(facts: dict, target: str) -> dict:
     import bpy
 
     source, info = facts["characters"][facts["source"]], facts["characters"][target]
-    return {"source_body": bpy.data.objects[source["body"]], "source_cloth": bpy.data.objects[source["skirt"]],
-            "target_body": bpy.data.objects[info["body"]]}
+    return {"source_body": bpy.data.objects[source["body"]],
+            "source_cloth": bpy.data.objects[source["skirt"]], "target_body": bpy.data.objects[info["body"]]}
 
 
 def measure(garment: str = "top") -> list[dict]:
@@ -81,8 +82,8 @@ def measure_target(garment: str, facts: dict, target: str, first: bool) -> dict:
     fitted, report = Task(fitting.fit_target_cloth(scene, objects, 1, f"{info['skirt']} (bench fit)",
                                                    "pin")).run()
     fit_seconds = time.perf_counter() - started
-    job = single_job(scene, {**objects, "target_cloth": fitted}, (1, 97), 1, str(REPO / "out" / "bench" / "unused.pc2"),
-                     replace(RetargetOptions(), drape=True))
+    job = single_job(scene, {**objects, "target_cloth": fitted}, (1, 97), 1,
+                     str(REPO / "out" / "bench" / "unused.pc2"), replace(RetargetOptions(), drape=True))
     with Inputs(job, writes_output=False) as inputs:
         draped = inputs.cells[0].drape
     bpy.data.objects.remove(fitted)
@@ -93,8 +94,8 @@ def measure_target(garment: str, facts: dict, target: str, first: bool) -> dict:
 
 def print_rows(rows: list[dict]) -> None:
     print()
-    print("| garment | target | vertices | fit s | target's drape s | fit + drape s (goal < 30 for the top) | "
-          "source's drape s (once) |")
+    print("| garment | target | vertices | fit s | target's drape s | fit + drape s (goal < 30 for the top) "
+          "| source's drape s (once) |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
     for row in rows:
         total = row["fit_s"] + row["drape_s"]

@@ -41,8 +41,8 @@ def measure() -> dict:
 
 def print_figures(figures: dict) -> None:
     print(f"Kernels: {figures['status']}; importing numba {figures['import_s']:.2f} s, compiling the "
-          f"{figures['kernels']} kernels {figures['first_compile_s']:.1f} s the first time (shown as progress), "
-          f"{figures['cached_s']:.2f} s from numba's cache")
+          f"{figures['kernels']} kernels {figures['first_compile_s']:.1f} s the first time (shown as "
+          f"progress), {figures['cached_s']:.2f} s from numba's cache")
 
 
 if __name__ == "__main__":

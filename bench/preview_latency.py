@@ -70,12 +70,14 @@ def measure() -> list[dict]:
     jumps = [int(frame) for frame in rng.permutation(np.arange(first, last + 1))[:40]]
     source = facts["characters"][facts["source"]]
     settings = scene.cloth_retarget
-    settings.source_body, settings.source_cloth = bpy.data.objects[source["body"]], bpy.data.objects[source["skirt"]]
+    settings.source_body, settings.source_cloth = (bpy.data.objects[source["body"]],
+                                                   bpy.data.objects[source["skirt"]])
     settings.frame_start, settings.frame_end, settings.rest_frame = first, last, first
     rows = []
     for name in TARGETS:
         target = facts["characters"][name]
-        settings.target_body, settings.target_cloth = bpy.data.objects[target["body"]], bpy.data.objects[target["skirt"]]
+        settings.target_body, settings.target_cloth = (bpy.data.objects[target["body"]],
+                                                       bpy.data.objects[target["skirt"]])
         scene.frame_set(first)
         blender, _ = frame_changes(in_order)
         scene.frame_set(first)
@@ -87,7 +89,8 @@ def measure() -> list[dict]:
         jumping, _ = frame_changes(jumps, shown)
         preview.stop()
         rows.append({"target": name, "vertices": len(shown.result.cloth), "setup_s": setup,
-                     "in_order_ms": float(np.median(ordered)), "in_order_p95_ms": float(np.percentile(ordered, 95)),
+                     "in_order_ms": float(np.median(ordered)),
+                     "in_order_p95_ms": float(np.percentile(ordered, 95)),
                      "scrubbing_ms": float(np.median(scrubbed)), "jumping_ms": float(np.median(jumping)),
                      "jumping_max_ms": float(jumping.max()), "load": os.getloadavg()[0],
                      "blender_ms": float(np.median(blender)), "handler_ms": float(np.median(handler))})
@@ -96,13 +99,13 @@ def measure() -> list[dict]:
 
 def print_figures(rows: list[dict]) -> None:
     for row in rows:
-        print(f"Live preview, the demo skirt ({row['vertices']} vertices) on the {row['target'].lower()}: a frame "
-              f"change shows the retargeted cloth in {row['in_order_ms']:.1f} ms playing (95th percentile "
-              f"{row['in_order_p95_ms']:.1f}), {row['scrubbing_ms']:.1f} ms scrubbing, {row['jumping_ms']:.1f} ms "
-              f"jumping anywhere (at most {row['jumping_max_ms']:.1f}); goal <= 50. Of it Blender's own frame "
-              f"change {row['blender_ms']:.1f} ms, the preview's handler {row['handler_ms']:.1f} ms; turning it on "
-              f"{row['setup_s']:.2f} s (medians; this machine's load average {row['load']:.1f} on "
-              f"{os.cpu_count()} cores)")
+        print(f"Live preview, the demo skirt ({row['vertices']} vertices) on the {row['target'].lower()}: a "
+              f"frame change shows the retargeted cloth in {row['in_order_ms']:.1f} ms playing (95th "
+              f"percentile {row['in_order_p95_ms']:.1f}), {row['scrubbing_ms']:.1f} ms scrubbing, "
+              f"{row['jumping_ms']:.1f} ms jumping anywhere (at most {row['jumping_max_ms']:.1f}); goal <= "
+              f"50. Of it Blender's own frame change {row['blender_ms']:.1f} ms, the preview's handler "
+              f"{row['handler_ms']:.1f} ms; turning it on {row['setup_s']:.2f} s (medians; this machine's "
+              f"load average {row['load']:.1f} on {os.cpu_count()} cores)")
 
 
 if __name__ == "__main__":

@@ -76,7 +76,8 @@ def scene_cache_key(builder: Path = SCENE_BUILDER, /, **parameters) -> str:
     solver's results differ)."""
     import bpy
 
-    digest = hashlib.sha256(json.dumps({**parameters, "blender": bpy.app.version_string}, sort_keys=True).encode())
+    digest = hashlib.sha256(json.dumps({**parameters, "blender": bpy.app.version_string},
+                                       sort_keys=True).encode())
     for path in scene_sources(builder):
         digest.update(path.relative_to(REPO).as_posix().encode())
         digest.update(path.read_bytes())
@@ -122,7 +123,8 @@ def main(argv: list[str]) -> int:
                              "cached) and compare the two in the report")
     parser.add_argument("--full", action="store_true",
                         help="everything: each garment alone with every method (--garments skirt top), the "
-                             "fitting comparison (--compare-fitting) and the crowd (--crowd 8) besides the outfit")
+                             "fitting comparison (--compare-fitting) and the crowd (--crowd 8) besides the "
+                             "outfit")
     parser.add_argument("--garments", nargs="+", choices=["skirt", "top"],
                         help="garments measured alone with every method (default: none; both with --full)")
     parser.add_argument("--no-outfit", dest="outfit", action="store_false", help="leave the outfit out")
@@ -163,7 +165,8 @@ def main(argv: list[str]) -> int:
         cloth_retarget.unregister()  # bpy 4.2 crashes at exit with the add-on still registered
     data = {"blender_version": bpy.app.version_string, "cloth_retarget": cloth_retarget.__version__,
             "scenes": scenes, "outfit": outfit, "garments": garments, "crowd": crowd,
-            "pictures": sorted(path.name for path in out.glob("*.png")), "seconds": time.perf_counter() - started}
+            "pictures": sorted(path.name for path in out.glob("*.png")),
+            "seconds": time.perf_counter() - started}
     (out / "report.json").write_text(json.dumps(data, indent=2, default=float))
     (out / "report.md").write_text(report.write_markdown(data))
     progress(f"demo: wrote {out} in {time.perf_counter() - started:.0f} s")
@@ -192,8 +195,10 @@ def run_outfit(out: Path, args: argparse.Namespace, progress) -> tuple[dict, dic
     hidden = {o.name for o in bpy.data.objects if o.get("cloth_retarget_role")}
     garments = ours | resim | set(characters[facts["source"]]["worn"].values())
     columns = {"retargeted (ours)": (ours, resim | hidden), "simulated on each body": (resim, ours | hidden)}
-    frames = args.preview_frames or [facts["frame_start"], *range(facts["frame_start"] + 32, facts["frame_end"] + 1, 32)]
-    tiles = {(frame, label): preview.render_frame(bpy.context.scene, frame, show, hide, tuple(args.tile), garments)
+    frames = args.preview_frames or [facts["frame_start"],
+                                     *range(facts["frame_start"] + 32, facts["frame_end"] + 1, 32)]
+    tiles = {(frame, label): preview.render_frame(bpy.context.scene, frame, show, hide, tuple(args.tile),
+                                                  garments)
              for frame in frames for label, (show, hide) in columns.items()}
     preview.contact_sheet(out / "preview_outfit.png", tiles, frames, list(columns),
                           f"The outfit: {facts['source']} (simulated, left) and its targets; "
@@ -255,7 +260,8 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
         names = {"source_body": source["body"], "source_cloth": source["skirt"],
                  "target_body": info["body"], "target_cloth": info["skirt"]}
         methods = evaluate.ablation_methods()
-        progress(f"demo: retargeting the {garment} from {facts['source']} to {target} ({len(methods)} methods)")
+        progress(f"demo: retargeting the {garment} from {facts['source']} to {target} ({len(methods)} "
+                 "methods)")
         result = evaluate.evaluate_target(
             scene, names, info["skirt_simulated"], frames, rest, methods,
             out / f"pc2{suffix}" / f"{target}.pc2",
@@ -313,7 +319,8 @@ def run_garment(garment: str, out: Path, args: argparse.Namespace, progress) -> 
         other = "hand" if args.fitting == "addon" else "addon"
         compared = compare_fitting(garment, out, parameters, other, progress)
         for target, data in results_by_target.items():
-            data["fitting"] = {args.fitting: {name: _summary(data["methods"][name]) for name in compared[target]},
+            data["fitting"] = {args.fitting: {name: _summary(data["methods"][name])
+                                              for name in compared[target]},
                                other: compared[target]}
     return results_by_target, scene_facts
 
@@ -339,7 +346,8 @@ def compare_fitting(garment: str, out: Path, parameters: dict, fitting: str, pro
     source = facts["characters"][facts["source"]]
     frames = (facts["frame_start"], facts["frame_end"])
     # our default and it with the drape switched, with the baselines the pass computes anyway
-    methods = [m for m in evaluate.ablation_methods() if m.kind in ("naive", "body_oriented", "drape", "product",
+    methods = [m for m in evaluate.ablation_methods()
+               if m.kind in ("naive", "body_oriented", "drape", "product",
                                                                     "resim")]
     compared_methods = [m for m in methods if m.kind in ("drape", "product")]
     compared = {}
@@ -347,9 +355,10 @@ def compare_fitting(garment: str, out: Path, parameters: dict, fitting: str, pro
         info = facts["characters"][target]
         names = {"source_body": source["body"], "source_cloth": source["skirt"],
                  "target_body": info["body"], "target_cloth": info["skirt"]}
-        progress(f"demo: the {garment} on {target}, {fitting} fitted: our default, and with the drape switched")
-        result = evaluate.evaluate_target(bpy.context.scene, names, info["skirt_simulated"], frames, frames[0],
-                                          methods, folder / f"{target}.pc2", None, progress,
+        progress(f"demo: the {garment} on {target}, {fitting} fitted: our default, and with the drape "
+                 "switched")
+        result = evaluate.evaluate_target(bpy.context.scene, names, info["skirt_simulated"], frames,
+                                          frames[0], methods, folder / f"{target}.pc2", None, progress,
                                           evaluate.REGIONS[garment])
         compared[target] = {m.name: _summary(asdict(result.methods[m.name])) for m in compared_methods}
     shutil.rmtree(folder)

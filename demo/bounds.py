@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 
 
-def transfer_bounds(body_oriented_target: np.ndarray, details: np.ndarray, resim: np.ndarray) -> dict[str, float]:
+def transfer_bounds(body_oriented_target: np.ndarray, details: np.ndarray,
+                    resim: np.ndarray) -> dict[str, float]:
     """Mean vertex distance to ``resim`` (F, N, 3) (scene units) of the transfer and of its bounds.
 
     ``body_oriented_target`` and ``details`` (F, N, 3) are our default's body-oriented target

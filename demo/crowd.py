@@ -27,15 +27,16 @@ def job_for(scene: bpy.types.Scene, facts: dict, names: tuple[str, ...], frames:
             folder: Path) -> Job:
     """The source's skirt on the characters ``names``: one job, a target each."""
     source, characters = facts["characters"][facts["source"]], facts["characters"]
-    targets = tuple(Target(bpy.data.objects[characters[name]["body"]], (bpy.data.objects[characters[name]["skirt"]],),
+    targets = tuple(Target(bpy.data.objects[characters[name]["body"]],
+                           (bpy.data.objects[characters[name]["skirt"]],),
                            (str(folder / f"{name}.pc2"),), RetargetOptions()) for name in names)
     return Job(scene=scene, source_body=bpy.data.objects[source["body"]],
                garments=(Garment(bpy.data.objects[source["skirt"]]),), targets=targets,
                frame_start=frames[0], frame_end=frames[1], rest_frame=frames[0], bind_options=BindOptions())
 
 
-def run_crowd(scene: bpy.types.Scene, facts: dict, out: Path, preview_frames: list[int], tile: tuple[int, int],
-              progress) -> dict:
+def run_crowd(scene: bpy.types.Scene, facts: dict, out: Path, preview_frames: list[int],
+              tile: tuple[int, int], progress) -> dict:
     """Retarget the skirt to the crowd, one target alone for the cost's comparison, and render the
     contact sheet; the facts for the report."""
     names = tuple(name for name in facts["targets"] if name in CROWD)
@@ -51,8 +52,8 @@ def run_crowd(scene: bpy.types.Scene, facts: dict, out: Path, preview_frames: li
     Task(runs.retarget(alone_job, rebind=True)).run()
     alone_seconds = time.perf_counter() - started
     count = frames[1] - frames[0] + 1
-    progress(f"demo: the crowd of {len(names)}: {1000 * crowd_seconds / count / len(names):.1f} ms per target-frame, "
-             f"one target alone {1000 * alone_seconds / count:.1f} ms per frame")
+    progress(f"demo: the crowd of {len(names)}: {1000 * crowd_seconds / count / len(names):.1f} ms per "
+             f"target-frame, one target alone {1000 * alone_seconds / count:.1f} ms per frame")
 
     characters = facts["characters"]
     garments = {characters[name]["skirt"] for name in (facts["source"], *names)}
@@ -70,5 +71,6 @@ def run_crowd(scene: bpy.types.Scene, facts: dict, out: Path, preview_frames: li
         "targets": {name: {"height_ratio": characters[name]["height"] / source_height, "quality": row.quality}
                     for name, row in zip(names, crowd.rows)},
         "frames": list(frames), "seconds": crowd_seconds, "alone_seconds": alone_seconds,
-        "target_frame_ms": 1000 * crowd_seconds / count / len(names), "alone_frame_ms": 1000 * alone_seconds / count,
+        "target_frame_ms": 1000 * crowd_seconds / count / len(names),
+        "alone_frame_ms": 1000 * alone_seconds / count,
     }

@@ -25,13 +25,12 @@ import numpy as np
 from cloth_retarget.blender import bindings, runs
 from cloth_retarget.blender.inputs import CellInputs, Inputs
 from cloth_retarget.blender.jobs import Job, single_job
-from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.mesh_io import MeshSample
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.mesh import to_world
 from cloth_retarget.core.options import DetailMode, RetargetOptions
 from cloth_retarget.core.pc2 import read_pc2
 from cloth_retarget.core.quality import QualityAccumulator, body_height, per_frame
-
 from demo.bounds import transfer_bounds
 
 PAPER = RetargetOptions(detail_mode=DetailMode.WORLD, scale_details=False, self_collision=True,
@@ -75,7 +74,8 @@ def chest(rest_cloth: np.ndarray, rest_body: np.ndarray) -> np.ndarray:
     height, ground = float(np.ptp(rest_body[:, 2])), float(rest_body[:, 2].min())
     centre = rest_body.mean(axis=0)
     up = (rest_cloth[:, 2] - ground) / height
-    return (up > 0.68) & (up < 0.80) & (rest_cloth[:, 1] < centre[1]) & (np.abs(rest_cloth[:, 0] - centre[0]) < 0.06 * height)
+    return (up > 0.68) & (up < 0.80) & (rest_cloth[:, 1]
+                                        < centre[1]) & (np.abs(rest_cloth[:, 0] - centre[0]) < 0.06 * height)
 
 
 #: The regions each garment's report measures the distance to re-simulation over, apart.
@@ -107,8 +107,8 @@ class TargetResult:
 
 def job_for(scene: bpy.types.Scene, names: dict[str, str], frames: tuple[int, int], rest: int,
             options: RetargetOptions, output: Path) -> Job:
-    return single_job(scene, {role: bpy.data.objects[name] for role, name in names.items()}, frames, rest, str(output),
-                      options)
+    return single_job(scene, {role: bpy.data.objects[name] for role, name in names.items()}, frames, rest,
+                      str(output), options)
 
 
 def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: str | None,
@@ -160,11 +160,14 @@ def measure(job: Job, methods: list[Method], product_output: Path, resim_name: s
     with Inputs(undraped, writes_output=False, extra=extra) as inputs:
         (cell,) = inputs.cells
         rest = {role: mesh.sample for role, mesh in cell.meshes.items()}
-        masks = {name: pick(rest["source_cloth"].world, rest["source_body"].world) for name, pick in regions.items()}
+        masks = {name: pick(rest["source_cloth"].world, rest["source_body"].world)
+                 for name, pick in regions.items()}
         (stored,) = Task(bindings.make_bindings(inputs)).run()  # undraped, whatever our default does
-        variants = {m.name: runs.make_retargeter(cell, stored, m.options) for m in methods if m.kind == "variant"}
+        variants = {m.name: runs.make_retargeter(cell, stored, m.options) for m in methods
+                    if m.kind == "variant"}
         base = runs.make_retargeter(cell, stored, PAPER)  # unsmoothed body-oriented cloth
-        ours = runs.make_retargeter(cell, stored, replace(DEFAULT, drape=False))  # its transfer, for the bounds
+        # its transfer, for the bounds
+        ours = runs.make_retargeter(cell, stored, replace(DEFAULT, drape=False))
         transfer: dict[str, list[np.ndarray]] = {"body_oriented_target": [], "details": [], "resim": []}
         measures = {m.name: _Measures(cell, masks) for m in methods
                     if m.kind not in ("drape", "resim") or (m.kind == "resim" and resim is not None)}
@@ -173,7 +176,8 @@ def measure(job: Job, methods: list[Method], product_output: Path, resim_name: s
         for index, frame in enumerate(job.frames):
             clock = time.perf_counter()
             meshes = inputs.read_frame(frame)
-            source_body, source_cloth, target_body = meshes.source_body, meshes.source_cloths[0], meshes.targets[0].body
+            source_body, source_cloth, target_body = (meshes.source_body, meshes.source_cloths[0],
+                                                      meshes.targets[0].body)
             surface = inputs.body_surface(meshes, 0)
             reference = (MeshSample.read(inputs.evaluated(resim), meshes.depsgraph).world
                          if resim is not None else None)
@@ -182,7 +186,8 @@ def measure(job: Job, methods: list[Method], product_output: Path, resim_name: s
             bo_source, bo_target = base.body_oriented(source_body, target_body.world)
             body_oriented_seconds = time.perf_counter() - clock
             clock = time.perf_counter()
-            clothes = {"naive displacement": rest["target_cloth"].world + source_cloth - rest["source_cloth"].world}
+            clothes = {"naive displacement": rest["target_cloth"].world + source_cloth
+                       - rest["source_cloth"].world}
             compute["naive displacement"] += time.perf_counter() - clock
             clothes["body-oriented only"] = bo_target
             compute["body-oriented only"] += body_oriented_seconds
@@ -218,7 +223,8 @@ class _Measures:
     def __init__(self, cell: CellInputs, masks: dict[str, np.ndarray]):
         rest = {role: mesh.sample for role, mesh in cell.meshes.items()}  # as read, not as draped
         self.accumulator = QualityAccumulator(
-            cell.meshes["source_cloth"].topology.edges, rest["target_cloth"].world, rest["source_cloth"].world,
+            cell.meshes["source_cloth"].topology.edges, rest["target_cloth"].world,
+            rest["source_cloth"].world,
             body_height(rest["target_body"].world), body_height(rest["source_body"].world))
         self.masks = masks
         self.distance = 0.0
@@ -248,7 +254,8 @@ class _Measures:
 
 def _measure_drape(job: Job, options: RetargetOptions, resim, masks: dict[str, np.ndarray]) -> tuple:
     """Our default with the drape the other way: its own rest shapes, binding and pass."""
-    with Inputs(job.with_options(options), writes_output=False, extra=[resim] if resim is not None else []) as inputs:
+    with Inputs(job.with_options(options), writes_output=False,
+                extra=[resim] if resim is not None else []) as inputs:
         (cell,) = inputs.cells
         retargeter = runs.make_retargeter(cell, Task(bindings.make_bindings(inputs)).run()[0], options)
         measures = _Measures(cell, masks)

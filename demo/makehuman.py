@@ -202,7 +202,8 @@ def _download_wheel(tmp: Path) -> Path:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(
-            f"'{' '.join(cmd)}' failed (exit {proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+            f"'{' '.join(cmd)}' failed (exit "
+            f"{proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
         )
     wheels = sorted(tmp.glob(f"anny-{ANNY_VERSION}-*.whl"))
     if not wheels:
@@ -358,7 +359,8 @@ def _load_base_mesh_cached(obj_path: str) -> BaseMesh:
     f = np.array(face_v, dtype=np.int64) - 1
     ft = np.array(face_t, dtype=np.int64) - 1
     gof = np.array(group_of_face, dtype=np.int64)
-    groups = {name: np.flatnonzero(gof == gi) for name, gi in group_names.items() if name and (gof == gi).any()}
+    groups = {name: np.flatnonzero(gof == gi) for name, gi in group_names.items() if name
+              and (gof == gi).any()}
     for a in (v, t, f, ft):
         a.setflags(write=False)
     return BaseMesh(vertices=v, faces=f, face_uvs=t[ft], groups=groups)
@@ -408,7 +410,8 @@ def load_rig(asset_dir: Path | None = None) -> dict:
 
 def load_skin_weights(asset_dir: Path | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """``weights.default.json`` as bone -> (base vertex ids (k,) int64, weights (k,) float64)."""
-    raw = _load_json_cached(str(_asset_dir(asset_dir) / "rigs" / "standard" / "weights.default.json"))["weights"]
+    raw = _load_json_cached(str(_asset_dir(asset_dir) / "rigs" / "standard"
+                                / "weights.default.json"))["weights"]
     out = {}
     for bone, pairs in raw.items():
         a = np.asarray(pairs, dtype=np.float64).reshape(-1, 2)
@@ -815,7 +818,8 @@ def build_character(
     """
     adir = _asset_dir(asset_dir)
     mesh = load_base_mesh(adir)
-    factors = macro_factors(gender, age, muscle, weight, height, proportions, race, scheme=scheme, asset_dir=adir)
+    factors = macro_factors(gender, age, muscle, weight, height, proportions, race, scheme=scheme,
+                            asset_dir=adir)
     tw = macro_target_weights(factors, adir, cutoff=0.01 if scheme == "mpfb" else 0.0)
     verts = apply_targets(mesh.vertices, tw, adir)
 
@@ -833,7 +837,8 @@ def build_character(
     index = {n: i for i, n in enumerate(order)}
     skel = Skeleton(
         names=order,
-        parents=np.array([index[rig[n]["parent"]] if rig[n].get("parent") else -1 for n in order], dtype=np.int64),
+        parents=np.array([index[rig[n]["parent"]] if rig[n].get("parent") else -1 for n in order],
+                         dtype=np.int64),
         heads=np.array([pos[n][0] for n in order], dtype=np.float64),
         tails=np.array([pos[n][1] for n in order], dtype=np.float64),
         rolls=np.array([float(rig[n].get("roll", 0.0)) for n in order], dtype=np.float64),

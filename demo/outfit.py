@@ -34,7 +34,8 @@ LAYERS = ("Skirt", "Top")
 INSIDE = 1e-3
 #: What each garment is measured with on its own: demo/evaluate.py's baselines (its pass computes
 #: them anyway), the paper's method, our default, the re-simulation.
-METHODS = [evaluate.Method("naive displacement", "naive"), evaluate.Method("body-oriented only", "body_oriented"),
+METHODS = [evaluate.Method("naive displacement", "naive"),
+           evaluate.Method("body-oriented only", "body_oriented"),
            evaluate.Method("paper", "variant", evaluate.PAPER), evaluate.Method("ours (default)", "product"),
            evaluate.Method("re-simulation", "resim")]
 
@@ -67,7 +68,8 @@ class Beneath:
     """The garment beneath (its triangles, rims and outward side) and, frame by frame, how far
     behind it each vertex of the garment over it is."""
 
-    def __init__(self, mesh: bpy.types.Mesh, rest: np.ndarray, body_rest: np.ndarray, body_triangles: np.ndarray):
+    def __init__(self, mesh: bpy.types.Mesh, rest: np.ndarray, body_rest: np.ndarray,
+                 body_triangles: np.ndarray):
         self.triangles = fan_triangles(mesh)
         rims = open_edges(mesh)
         # a triangle's edge i runs from its corner i to corner i + 1: is it a rim?
@@ -105,18 +107,21 @@ class Beneath:
         vertex_normals /= np.maximum(np.linalg.norm(vertex_normals, axis=1, keepdims=True), 1e-30)
         normal = self.outward * np.einsum("nc,nci->ni", barycentric(nearest, corners),
                                           vertex_normals[self.triangles[index]])
-        behind = -np.einsum("ni,ni->n", over - nearest, normal) / np.maximum(np.linalg.norm(normal, axis=1), 1e-30)
+        behind = -np.einsum("ni,ni->n", over - nearest,
+                            normal) / np.maximum(np.linalg.norm(normal, axis=1), 1e-30)
         beside = self._beside_rim(nearest, corners, self.rim[index], self.rim_corner[index])
         return np.where(beside, 0.0, np.maximum(behind, 0.0))
 
     @staticmethod
-    def _beside_rim(nearest: np.ndarray, corners: np.ndarray, rim: np.ndarray, rim_corner: np.ndarray) -> np.ndarray:
+    def _beside_rim(nearest: np.ndarray, corners: np.ndarray, rim: np.ndarray,
+                    rim_corner: np.ndarray) -> np.ndarray:
         """Whether each nearest point lies on a rim edge or rim corner of its triangle (within
         10 um: the tree works in single precision)."""
         on = (rim_corner & (np.linalg.norm(corners - nearest[:, None], axis=2) < 1e-5)).any(axis=1)
         for i in range(3):
             start, edge = corners[:, i], corners[:, (i + 1) % 3] - corners[:, i]
-            t = np.clip(np.einsum("ni,ni->n", nearest - start, edge) / np.einsum("ni,ni->n", edge, edge), 0, 1)
+            t = np.clip(np.einsum("ni,ni->n", nearest - start, edge) / np.einsum("ni,ni->n", edge, edge), 0,
+                        1)
             gap = np.linalg.norm(start + t[:, None] * edge - nearest, axis=1)
             on |= rim[:, i] & (gap < 1e-5)
         return on
@@ -164,10 +169,12 @@ def retarget_outfit(facts: dict, folder: Path) -> tuple[dict, float]:
     ``folder``, each left playing): the report's rows by (target, garment), and its seconds."""
     characters, source = facts["characters"], facts["characters"][facts["source"]]
     objects = bpy.data.objects
-    targets = tuple(Target(objects[characters[t]["body"]], tuple(objects[characters[t]["worn"][g]] for g in LAYERS),
+    targets = tuple(Target(objects[characters[t]["body"]],
+                           tuple(objects[characters[t]["worn"][g]] for g in LAYERS),
                            tuple(str(folder / f"{characters[t]['worn'][g]}.pc2") for g in LAYERS))
                     for t in facts["targets"])
-    job = Job(bpy.context.scene, objects[source["body"]], tuple(Garment(objects[source["worn"][g]]) for g in LAYERS),
+    job = Job(bpy.context.scene, objects[source["body"]],
+              tuple(Garment(objects[source["worn"][g]]) for g in LAYERS),
               targets, facts["frame_start"], facts["frame_end"], facts["frame_start"])
     report = Task(runs.retarget(job)).run()
     rows = {(facts["targets"][row.target], LAYERS[row.garment]): row for row in report.rows}
@@ -188,7 +195,8 @@ def run_outfit(scene_facts: dict, out: Path, progress) -> dict:
         for garment in LAYERS:
             names = {"source_body": source["body"], "source_cloth": source["worn"][garment],
                      "target_body": info["body"], "target_cloth": info["worn"][garment]}
-            progress(f"demo: the outfit's {garment.lower()} on {target}, on its own: the paper's method and ours")
+            progress(f"demo: the outfit's {garment.lower()} on {target}, on its own: the paper's method and "
+                     "ours")
             result = evaluate.evaluate_target(bpy.context.scene, names, info["worn_simulated"][garment],
                                               (frames.start, frames.stop - 1), frames.start, METHODS,
                                               alone_folder / f"{info['worn'][garment]}.pc2", None, progress)
@@ -234,10 +242,12 @@ def run_outfit(scene_facts: dict, out: Path, progress) -> dict:
             results[target]["garments"][garment]["outfit"] = {
                 "quality": row.quality,
                 "distance_to_resim": float(np.linalg.norm(outfit[garment] - resim[garment], axis=2).mean()),
-                "alone_distance_to_resim": float(np.linalg.norm(alone[garment] - resim[garment], axis=2).mean()),
+                "alone_distance_to_resim": float(np.linalg.norm(alone[garment]
+                                                                - resim[garment], axis=2).mean()),
                 "warnings": list(row.warnings)}
-        progress(f"demo: {target}: top inside the skirt {100 * results[target]['layers']['outfit']['rate']:.3f} % "
-                 f"in the outfit, {100 * results[target]['layers']['on their own']['rate']:.3f} % on their own, "
+        progress(f"demo: {target}: top inside the skirt "
+                 f"{100 * results[target]['layers']['outfit']['rate']:.3f} % in the outfit, "
+                 f"{100 * results[target]['layers']['on their own']['rate']:.3f} % on their own, "
                  f"{100 * results[target]['layers']['re-simulation']['rate']:.3f} % re-simulated")
     return {"targets": results, "frames": [frames.start, frames.stop - 1], "seconds": seconds,
             "height_ratios": {t: characters[t]["height"] / source["height"] for t in facts["targets"]}}

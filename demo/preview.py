@@ -12,7 +12,6 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-
 #: Workbench object colours (linear RGBA): garments stand out from the bodies, wrinkles shade.
 GARMENT_COLOR = (0.55, 0.12, 0.08, 1.0)
 BODY_COLOR = (0.62, 0.5, 0.42, 1.0)

@@ -32,11 +32,13 @@ def method_table(target: str, results: dict) -> list[str]:
         "| method | inside > 1 mm (% vertex-frames) | worst depth (mm) | detail ratio | stretch | "
         "stretch / source's | jitter / source's | jitter / re-sim's | distance to re-sim (cm) | "
         + "".join(f"over the {region} (cm) | " for region in regions) + "compute ms per frame |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | " + "---: | " * len(regions) + "---: |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | " + "---: | " * len(regions)
+        + "---: |",
     ]
     for name, result in results.items():
         quality = result["quality"]
-        region_cells = "".join(f"| {_number(100 * result.get('region_distances', {}).get(region, float('nan')))} "
+        distances = result.get("region_distances", {})
+        region_cells = "".join(f"| {_number(100 * distances.get(region, float('nan')))} "
                                for region in regions)
         lines.append(
             f"| {name} | {_number(100 * quality['penetration_rate'])} "
@@ -56,7 +58,8 @@ def goal_check(results: dict, height_ratio: float, default: str = "ours (default
     """Issue 4's goals for our default on one target, each with its number and a verdict."""
     ours, paper, resim = results[default]["quality"], results["paper"], results.get("re-simulation")
     rows = [
-        ("penetration <= 0.01 %", 100 * ours["penetration_rate"], ours["penetration_rate"] <= GOALS["penetration_rate"]),
+        ("penetration <= 0.01 %", 100 * ours["penetration_rate"],
+         ours["penetration_rate"] <= GOALS["penetration_rate"]),
         ("worst depth <= 2 mm", 1000 * ours["worst_depth"], ours["worst_depth"] <= GOALS["worst_depth"]),
         ("stretch <= 3x source's", ours["stretch"] / ours["source_stretch"],
          ours["stretch"] <= GOALS["stretch_ratio"] * ours["source_stretch"]),
@@ -116,7 +119,8 @@ def drape_check(garment: str, target: str, results: dict) -> list[str]:
                      f"{_number(100 * today[region])} -> {_number(100 * value)} cm, worse by at most 1 % "
                      "(fraction)", worse, worse <= DRAPE_WORSE))
     quality = draped["quality"]
-    rows.append(("penetration 0 with the drape", 100 * quality["penetration_rate"], quality["penetration_rate"] == 0))
+    rows.append(("penetration 0 with the drape", 100 * quality["penetration_rate"],
+                 quality["penetration_rate"] == 0))
     rows.append(("stretch <= 3x source's with the drape", quality["stretch"] / quality["source_stretch"],
                  quality["stretch"] <= GOALS["stretch_ratio"] * quality["source_stretch"]))
     return ["", f"The drape ({draped_name} against {plain_name}):"] + [
@@ -147,7 +151,8 @@ def fitting_lines(target: str, fitting: dict) -> list[str]:
                 goal = "met" if values[1] <= 1.05 * values[0] else "NOT met"
             elif alone and key == "penetration":
                 goal = "met" if values[1] == 0 else "NOT met"
-            rows.append(f"| {target} | {method} | {label} | {_number(values[0])} | {_number(values[1])} | {goal} |")
+            rows.append(f"| {target} | {method} | {label} | {_number(values[0])} | {_number(values[1])} | "
+                        f"{goal} |")
     return rows
 
 
@@ -157,7 +162,8 @@ def bounds_line(bounds: dict[str, float], paper_distance: float) -> list[str]:
         return []
 
     def cm_and_gain(key: str) -> str:
-        return f"{_number(100 * bounds[key])} cm ({_number(100 * (1 - bounds[key] / paper_distance), 2)}% closer than the paper)"
+        gain = _number(100 * (1 - bounds[key] / paper_distance), 2)
+        return f"{_number(100 * bounds[key])} cm ({gain}% closer than the paper)"
 
     return [f"- bounds, fitted to the re-simulation itself (no method can know them): our transfer before "
             f"collisions is {cm_and_gain('transferred')}; with the best per-vertex offset "
@@ -171,19 +177,20 @@ def crowd_table(crowd: dict | None) -> list[str]:
         return []
     lines = ["## The crowd", "",
              f"The skirt retargeted from the source to {len(crowd['targets'])} characters in one run, frames "
-             f"{crowd['frames'][0]}-{crowd['frames'][1]}: {_number(crowd['target_frame_ms'])} ms per target-frame, "
-             f"against {_number(crowd['alone_frame_ms'])} ms per frame for one of them alone "
-             f"({_number(crowd['target_frame_ms'] / crowd['alone_frame_ms'], 2)}x; each frame is evaluated once for "
-             "all, and the source's side is computed once for all targets without the drape; with it, each "
-             "target's). No target is simulated: stretch and jitter are against the source's.", "",
-             "| character | height / source's | inside > 1 mm (% vertex-frames) | worst depth (mm) | stretch / source's "
-             "| jitter / source's |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+             f"{crowd['frames'][0]}-{crowd['frames'][1]}: {_number(crowd['target_frame_ms'])} ms per "
+             f"target-frame, against {_number(crowd['alone_frame_ms'])} ms per frame for one of them alone "
+             f"({_number(crowd['target_frame_ms'] / crowd['alone_frame_ms'], 2)}x; each frame is evaluated "
+             "once for all, and the source's side is computed once for all targets without the drape; with "
+             "it, each target's). No target is simulated: stretch and jitter are against the source's.", "",
+             "| character | height / source's | inside > 1 mm (% vertex-frames) | worst depth (mm) | stretch "
+             "/ source's | jitter / source's |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
     for name, row in crowd["targets"].items():
         quality = row["quality"]
-        lines.append(f"| {name} | {_number(row['height_ratio'], 2)} | {_number(100 * quality['penetration_rate'])} "
-                     f"| {_number(1000 * quality['worst_depth'])} "
-                     f"| {_number(quality['stretch'] / max(quality['source_stretch'], 1e-12))} "
-                     f"| {_number(quality['jitter'] / max(quality['source_jitter'], 1e-12))} |")
+        lines.append(f"| {name} | {_number(row['height_ratio'], 2)} | "
+                     f"{_number(100 * quality['penetration_rate'])} | "
+                     f"{_number(1000 * quality['worst_depth'])} | "
+                     f"{_number(quality['stretch'] / max(quality['source_stretch'], 1e-12))} | "
+                     f"{_number(quality['jitter'] / max(quality['source_jitter'], 1e-12))} |")
     return lines + [""]
 
 
@@ -206,15 +213,17 @@ def write_markdown(report: dict) -> str:
     for garment, targets in report["garments"].items():
         scene = report["scenes"][garment]
         lines += [f"## The {garment}", "",
-                  f"{scene['garment_vertices']} vertices, {scene['source']} to {', '.join(scene['targets'])}, "
-                  f"frames {scene['frames'][0]}-{scene['frames'][1]} at 24 fps, rest frame {scene['rest_frame']}.",
+                  f"{scene['garment_vertices']} vertices, {scene['source']} to "
+                  f"{', '.join(scene['targets'])}, frames {scene['frames'][0]}-{scene['frames'][1]} at 24 "
+                  f"fps, rest frame {scene['rest_frame']}.",
                   ""]
-        fitting_rows = [row for target, data in targets.items() for row in fitting_lines(target, data.get("fitting"))]
+        fitting_rows = [row for target, data in targets.items()
+                        for row in fitting_lines(target, data.get("fitting"))]
         if fitting_rows:
-            lines += [f"Target garments: {scene.get('fitting', 'addon')} fitted. Our methods on the scenes whose "
-                      "targets' garments Cloth Retarget's Fit Target Cloth made and on those the demo fitted by "
-                      "hand (each against its own re-simulation; goal for the fit alone, without the drape: "
-                      "distance and stretch within 5 %, penetration 0):", "",
+            lines += [f"Target garments: {scene.get('fitting', 'addon')} fitted. Our methods on the scenes "
+                      "whose targets' garments Cloth Retarget's Fit Target Cloth made and on those the demo "
+                      "fitted by hand (each against its own re-simulation; goal for the fit alone, without "
+                      "the drape: distance and stretch within 5 %, penetration 0):", "",
                       "| target | method | measure | hand fitted | add-on fitted | goal |",
                       "| --- | --- | --- | ---: | ---: | --- |", *fitting_rows, ""]
         for target, data in targets.items():
@@ -224,13 +233,12 @@ def write_markdown(report: dict) -> str:
             lines += bounds_line(data.get("bounds", {}), data["methods"]["paper"]["distance_to_resim"]) + [""]
             timing = data["timing"]
             lines += [
-                f"Per frame: Blender's Surface Deform modifier {_number(1000 * timing['surface_deform'])} ms, "
-                f"our body-oriented step {_number(1000 * timing['body_oriented'])} ms "
-                f"(smoothing both body-oriented cloths, beyond the paper: "
-                f"{_number(1000 * timing.get('body_oriented_smoothing', 0.0))} ms); "
-                f"our default through the add-on, everything included, {_number(1000 * timing['retarget'])} ms "
-                f"(of which evaluating the scene and building the BVH tree about "
-                f"{_number(1000 * timing['evaluation'])} ms); "
+                f"Per frame: Blender's Surface Deform modifier {_number(1000 * timing['surface_deform'])} "
+                f"ms, our body-oriented step {_number(1000 * timing['body_oriented'])} ms (smoothing both "
+                "body-oriented cloths, beyond the paper: "
+                f"{_number(1000 * timing.get('body_oriented_smoothing', 0.0))} ms); our default through the "
+                f"add-on, everything included, {_number(1000 * timing['retarget'])} ms (of which evaluating "
+                f"the scene and building the BVH tree about {_number(1000 * timing['evaluation'])} ms); "
                 f"cloth re-simulation {_number(1000 * timing['resimulation'])} ms "
                 f"({_number(timing['resimulation'] / timing['retarget'])}x the retarget).",
                 "",
@@ -240,7 +248,8 @@ def write_markdown(report: dict) -> str:
     kinds = [kind for prefix, kind in (("preview", "contact sheets: `preview*.png`"),
                                        ("per_frame", "penetration and stretch per frame: `per_frame*.png`"))
              if any(name.startswith(prefix) for name in pictures)]
-    lines += ["Pictures: " + ", ".join(f"`{name}`" for name in pictures) + (f" ({'; '.join(kinds)})" if kinds else "")
+    lines += ["Pictures: " + ", ".join(f"`{name}`" for name in pictures)
+              + (f" ({'; '.join(kinds)})" if kinds else "")
               + ".", ""]
     return "\n".join(lines)
 
@@ -255,11 +264,12 @@ def outfit_tables(outfit: dict | None) -> list[str]:
         return []
     first, last = outfit["frames"]
     lines = ["## The outfit", "",
-             f"The top over the skirt, simulated together on the source (the skirt a collider of the top), frames "
-             f"{first}-{last}; each target's garments made by Fit Target Cloth, the outfit re-simulated on each "
-             f"target as the reference. The outfit is retargeted in one run of every target "
-             f"({_number(outfit['seconds'])} s); each garment on its own with the paper's method and ours.", "",
-             "| target, garment | method | inside the body > 1 mm (% vertex-frames) | stretch / source's "
+             "The top over the skirt, simulated together on the source (the skirt a collider of the top), "
+             f"frames {first}-{last}; each target's garments made by Fit Target Cloth, the outfit "
+             "re-simulated on each target as the reference. The outfit is retargeted in one run of every "
+             f"target ({_number(outfit['seconds'])} s); each garment on its own with the paper's method and "
+             "ours.",
+             "", "| target, garment | method | inside the body > 1 mm (% vertex-frames) | stretch / source's "
              "| jitter / re-sim's | distance to re-sim (cm) |", "| --- | --- | ---: | ---: | ---: | ---: |"]
     for target, data in outfit["targets"].items():
         for garment, measured in data["garments"].items():
@@ -269,16 +279,19 @@ def outfit_tables(outfit: dict | None) -> list[str]:
                                               "distance_to_resim": measured["outfit"]["distance_to_resim"]}))
             for name, result in rows:
                 quality = result["quality"]
-                lines.append(f"| {target}, {garment.lower()} | {name} | {_number(100 * quality['penetration_rate'])} "
-                             f"| {_number(quality['stretch'] / max(quality['source_stretch'], 1e-12))} "
-                             f"| {_number(quality['jitter'] / resim_jitter)} "
-                             f"| {_number(100 * result['distance_to_resim'])} |")
-    lines += ["", "The top more than 1 mm inside the skirt (% of vertex-frames, and the deepest in mm), measured "
+                lines.append(f"| {target}, {garment.lower()} | {name} | "
+                             f"{_number(100 * quality['penetration_rate'])} | "
+                             f"{_number(quality['stretch'] / max(quality['source_stretch'], 1e-12))} | "
+                             f"{_number(quality['jitter'] / resim_jitter)} | "
+                             f"{_number(100 * result['distance_to_resim'])} |")
+    lines += ["",
+              "The top more than 1 mm inside the skirt (% of vertex-frames, and the deepest in mm), measured "
               "on Blender's BVH tree of the skirt at each frame (beside its rim counts as outside):", "",
               "| target | source | re-simulation | retargeted on their own | the outfit |",
               "| --- | ---: | ---: | ---: | ---: |"]
     for target, data in outfit["targets"].items():
-        cells = [f"{_number(100 * data['layers'][key]['rate'])} ({_number(1000 * data['layers'][key]['worst_depth'])})"
+        cells = [f"{_number(100 * data['layers'][key]['rate'])} "
+                 f"({_number(1000 * data['layers'][key]['worst_depth'])})"
                  for key in ("source", "re-simulation", "on their own", "outfit")]
         lines.append(f"| {target} | " + " | ".join(cells) + " |")
     lines += ["", "Goals for the outfit:"]
@@ -294,11 +307,13 @@ def outfit_tables(outfit: dict | None) -> list[str]:
                  quality["penetration_rate"] == 0.0),
                 (f"{garment.lower()} distance to re-sim within 3 % of its own retarget's (cm)",
                  100 * ours["distance_to_resim"],
-                 ours["distance_to_resim"] <= (1 + OUTFIT_GOALS["distance_within"]) * own["distance_to_resim"]),
+                 ours["distance_to_resim"] <= (1 + OUTFIT_GOALS["distance_within"])
+                 * own["distance_to_resim"]),
                 (f"{garment.lower()} stretch <= 3x source's", quality["stretch"] / quality["source_stretch"],
                  quality["stretch"] <= GOALS["stretch_ratio"] * quality["source_stretch"]),
                 (f"{garment.lower()} jitter <= 1.2x re-sim's", quality["jitter"] / resim_jitter,
                  quality["jitter"] <= GOALS["jitter_vs_resim"] * resim_jitter),
             ]
-        lines += [f"- {target}, {label}: {_number(value)} ({'met' if ok else 'NOT met'})" for label, value, ok in checks]
+        lines += [f"- {target}, {label}: {_number(value)} ({'met' if ok else 'NOT met'})"
+                  for label, value, ok in checks]
     return lines + [""]

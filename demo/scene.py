@@ -35,8 +35,16 @@ from mathutils import Vector
 from cloth_retarget.blender.fitting import fit_target_cloth
 from cloth_retarget.blender.stages import Task
 from demo import makehuman as mh
-from demo.blender_objects import (add_cloth, add_collision, add_pin_group, add_skinning, bake, new_armature,
-                                  new_mesh, new_object)
+from demo.blender_objects import (
+    add_cloth,
+    add_collision,
+    add_pin_group,
+    add_skinning,
+    bake,
+    new_armature,
+    new_mesh,
+    new_object,
+)
 from demo.dance import animate, dance_keys
 from demo.fitting import BodyDistance, fit_skirt, fit_top
 from demo.skirt import skirt_topology
@@ -187,7 +195,8 @@ def build_demo_scene(
     if garment not in WORN:
         raise ValueError(f"unknown garment {garment!r}; one of {sorted(WORN)}")
     kinds = WORN[garment]
-    steps = dict(zip(kinds, quality if isinstance(quality, (tuple, list)) else [quality] * len(kinds), strict=True))
+    steps = dict(zip(kinds, quality if isinstance(quality, (tuple, list)) else [quality] * len(kinds),
+                     strict=True))
     t_start = time.perf_counter()
     stages: dict[str, float] = {}
     names = (SOURCE, *[t for t in targets if t != SOURCE])
@@ -211,13 +220,16 @@ def build_demo_scene(
     shift = (xs[names[0]] - half[names[0]] + xs[names[-1]] + half[names[-1]]) / 2
     xs = {n: v - shift for n, v in xs.items()}
     stages["characters (numpy)"] = time.perf_counter() - t0
-    made = [f"skirt of {shapes['skirt'].shape[0]} helper rings x {shapes['skirt'].shape[1]}"] if "skirt" in kinds else []
+    made = ([f"skirt of {shapes['skirt'].shape[0]} helper rings x {shapes['skirt'].shape[1]}"]
+            if "skirt" in kinds else [])
     made += [f"top of {len(shapes['top'].vertices)} tights helper vertices"] if "top" in kinds else []
-    progress(f"demo: {len(names)} MakeHuman characters, {' and '.join(made)} ({time.perf_counter() - t0:.1f} s)")
+    progress(f"demo: {len(names)} MakeHuman characters, {' and '.join(made)} ({time.perf_counter() - t0:.1f} "
+             "s)")
 
     infos: dict[str, CharacterInfo] = {}
     bodies: dict[str, bpy.types.Object] = {}
-    cloths: list[tuple[bpy.types.Object, str, str]] = []  # (cloth, its character, its garment) to bake, in order
+    # (cloth, its character, its garment) to bake, in order
+    cloths: list[tuple[bpy.types.Object, str, str]] = []
     garment_counts: dict[str, set[tuple[int, int]]] = {kind: set() for kind in kinds}
     source_garments: dict[str, bpy.types.Object] = {}
     keys = None
@@ -240,7 +252,8 @@ def build_demo_scene(
             to_local = rig.data.bones["root"].matrix_local.to_3x3().inverted()
         animate(rig, keys, c.height_m / src.height_m, to_local)
         worn, worn_simulated, clearances = {}, {}, []
-        body_distance = BodyDistance(c.body.vertices, c.body.faces) if n == SOURCE or fitting == "hand" else None
+        body_distance = BodyDistance(c.body.vertices,
+                                     c.body.faces) if n == SOURCE or fitting == "hand" else None
         for kind in kinds:
             name = f"{n} {GARMENTS[kind]}"
             if body_distance is not None:
@@ -308,8 +321,10 @@ def build_demo_scene(
     switchable += [m for o in bodies.values() for m in o.modifiers if m.type == "COLLISION"]
     for obj, owner, kind in cloths:
         beneath = [o for o, who, k in cloths if who == owner and kinds.index(k) < kinds.index(kind)
-                   and (o.name in infos[owner].worn_simulated.values()) == (obj.name in infos[owner].worn_simulated.values())]
-        on = {obj.modifiers["Cloth"], bodies[owner].modifiers["Collision"], *(o.modifiers["Collision"] for o in beneath)}
+                   and (o.name in infos[owner].worn_simulated.values())
+                   == (obj.name in infos[owner].worn_simulated.values())]
+        on = {obj.modifiers["Cloth"], bodies[owner].modifiers["Collision"],
+              *(o.modifiers["Collision"] for o in beneath)}
         for m in switchable:
             m.show_viewport = m.show_render = m in on
         t = bake(scene, obj)

@@ -86,7 +86,8 @@ def _rings_from(loop: np.ndarray, nbr: list[set[int]], n: int, count: int) -> li
     depth[loop] = 0
     rings = [np.asarray(loop)]
     for d in range(1, count + 1):
-        nxt = np.array(sorted({v for u in rings[-1].tolist() for v in nbr[u] if depth[v] < 0}), dtype=np.int64)
+        nxt = np.array(sorted({v for u in rings[-1].tolist() for v in nbr[u] if depth[v] < 0}),
+                       dtype=np.int64)
         depth[nxt] = d
         rings.append(nxt)
     return rings
@@ -123,7 +124,8 @@ def top_topology(
 
     # hem: horizontal edge loops through the front midline; the one whose mean height is nearest
     hem_z = hem * character.height_m
-    front = np.flatnonzero((np.abs(verts[:, 0]) < 0.025) & (verts[:, 1] < 0) & (np.abs(verts[:, 2] - hem_z) < 0.1))
+    front = np.flatnonzero((np.abs(verts[:, 0]) < 0.025) & (verts[:, 1] < 0)
+                           & (np.abs(verts[:, 2] - hem_z) < 0.1))
     candidates = []
     for a in front.tolist():
         b = max(nbr[a], key=lambda v: abs(verts[v, 0] - verts[a, 0]) - abs(verts[v, 2] - verts[a, 2]))

@@ -158,7 +158,8 @@ def build(simulated: bool = True, cache_dir: str | None = None, frames: tuple[in
 CROWD = (("Teen", 0.13, 1.3), ("Giant", 0.2, 1.9))
 
 
-def crowd(cache_dir: str, frames: tuple[int, int] = FRAMES) -> list[tuple[bpy.types.Object, bpy.types.Object]]:
+def crowd(cache_dir: str,
+          frames: tuple[int, int] = FRAMES) -> list[tuple[bpy.types.Object, bpy.types.Object]]:
     """The captured scene of :func:`build` with more targets (:data:`CROWD`) dancing alike:
     the (target body, target cloth) pairs, the child first."""
     objects = build(simulated=False, cache_dir=cache_dir, frames=frames)

@@ -19,8 +19,8 @@ def command(scene, *flags, cwd=REPO):
 
 
 def crowd_flags(pairs, out: Path, frames=LONG):
-    flags = ["--source-body", "Woman", "--source-cloth", "Skirt", "--frames", *frames, "--rest-frame", frames[0],
-             "--output", out, "--report", out / "report.json"]
+    flags = ["--source-body", "Woman", "--source-cloth", "Skirt", "--frames", *frames, "--rest-frame",
+             frames[0], "--output", out, "--report", out / "report.json"]
     for body, cloth in pairs:
         flags += ["--target-body", body, "--target-cloth", cloth]
     return flags

@@ -24,9 +24,10 @@ from types import SimpleNamespace
 import bpy
 import numpy as np
 
-from blender_scene import capsule, play_from_pc2, rig
 from cloth_retarget.cli import command as cli
 from cloth_retarget.core.pc2 import read_pc2
+
+from blender_scene import capsule, play_from_pc2, rig
 
 FRAMES = (1, 16)
 REST_FRAME = 1  # the rigs hold their rest pose at frames 1 and 2; the simulations start at 1

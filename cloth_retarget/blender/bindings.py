@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.binding import Binding, bind as bind_cloth, bind_like
+from ..core.binding import Binding, bind_like
+from ..core.binding import bind as bind_cloth
 from . import binding_store
 from .binding_store import StoredBinding
 from .errors import RetargetError
@@ -47,7 +48,8 @@ def make_bindings(inputs: Inputs) -> Steps[tuple[StoredBinding, ...]]:
                 shared[cell.cell.garment] = _bind(cell.source_shapes.bound, source_body, cell, "source", job)
             source, source_out = shared[cell.cell.garment]
         body_mesh, cloth = cell.meshes["target_body"], cell.target_shapes.bound
-        corresponding = np.array_equal(body_mesh.topology.triangles, cell.meshes["source_body"].topology.triangles)
+        corresponding = np.array_equal(body_mesh.topology.triangles,
+                                       cell.meshes["source_body"].topology.triangles)
         if corresponding:
             target = bind_like(source, cloth.world, body_mesh.sample.world, body_mesh.topology.triangles)
         else:
@@ -59,10 +61,12 @@ def make_bindings(inputs: Inputs) -> Steps[tuple[StoredBinding, ...]]:
             source=source, target=target, target_rest_distance=rest_distance, options=job.bind_options,
             corresponding_faces=corresponding,
             out_of_reach={"source": source_out,
-                          "target": int(np.count_nonzero(np.abs(rest_distance) > job.bind_options.max_distance))},
+                          "target": int(np.count_nonzero(np.abs(rest_distance)
+                                                         > job.bind_options.max_distance))},
             warnings=cell.warnings, draped=cell.draped,
         ))
-        yield Progress("bind", done, len(inputs.cells), "cloth", detail=job.objects(cell.cell)["target_cloth"].name)
+        yield Progress("bind", done, len(inputs.cells), "cloth",
+                       detail=job.objects(cell.cell)["target_cloth"].name)
     return tuple(bindings)
 
 
@@ -83,8 +87,8 @@ def bindings_for(inputs: Inputs, rebind: bool) -> Steps[tuple[tuple[StoredBindin
         return (yield from make_bindings(inputs)), one
     for role, mesh in cell.meshes.items():
         if len(mesh.sample.world) != stored.vertex_counts[role]:
-            raise RetargetError(f"{job.name(cell.cell, role)} has {len(mesh.sample.world)} vertices at the rest frame "
-                                f"but had {stored.vertex_counts[role]} when bound: bind again")
+            raise RetargetError(f"{job.name(cell.cell, role)} has {len(mesh.sample.world)} vertices at the "
+                                f"rest frame but had {stored.vertex_counts[role]} when bound: bind again")
     return (stored,), False
 
 

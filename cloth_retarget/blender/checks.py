@@ -46,23 +46,24 @@ def check_job(job: Job, writes_output: bool) -> None:
         raise RetargetError(f"frame range {job.frame_start}..{job.frame_end} is outside the scene's "
                             f"{scene.frame_start}..{scene.frame_end}")
     if not job.frame_start <= job.rest_frame <= job.frame_end:
-        raise RetargetError(f"rest frame {job.rest_frame} is outside the frame range {job.frame_start}..{job.frame_end}")
+        raise RetargetError(f"rest frame {job.rest_frame} is outside the frame range "
+                            f"{job.frame_start}..{job.frame_end}")
     for garment in job.garments:
         check_pin_group(garment.cloth, garment.pin_group, who("source_cloth", garment.cloth))
     writers: dict[str, bpy.types.Object] = {}  # by the file as a disk that ignores case names it
     for target in job.targets:
         if len(target.cloths) != len(job.garments) or len(target.outputs) != len(job.garments):
-            raise RetargetError(f"{who('target_body', target.body)} wears {len(target.cloths)} cloths, not one for "
-                                f"each of the {len(job.garments)} garments")
+            raise RetargetError(f"{who('target_body', target.body)} wears {len(target.cloths)} cloths, not "
+                                f"one for each of the {len(job.garments)} garments")
         for cloth, output in zip(target.cloths, target.outputs):
             if not writes_output:
                 continue
             check_writable(output, "output")
             file = os.path.abspath(output).casefold()
             if file in writers:
-                raise RetargetError(f"{who('target_cloth', writers[file])} and {who('target_cloth', cloth)} would "
-                                    f"write one file, '{output}' (names that differ only in case are one file on "
-                                    "macOS and Windows): rename one")
+                raise RetargetError(f"{who('target_cloth', writers[file])} and {who('target_cloth', cloth)} "
+                                    f"would write one file, '{output}' (names that differ only in case are "
+                                    "one file on macOS and Windows): rename one")
             writers[file] = cloth
 
 
@@ -75,14 +76,15 @@ def check_pin_group(cloth: bpy.types.Object, group_name: str, name: str) -> list
     cache = next((modifier for modifier in cloth.modifiers if modifier.type == "MESH_SEQUENCE_CACHE"), None)
     if cache is None:
         raise RetargetError(f"{name} has no vertex group '{group_name}'")
-    return [f"{name} has no vertex group '{group_name}': its modifier '{cache.name}' plays a cache, which keeps "
-            "no vertex groups, so none of its vertices is pinned"]
+    return [f"{name} has no vertex group '{group_name}': its modifier '{cache.name}' plays a cache, which "
+            "keeps no vertex groups, so none of its vertices is pinned"]
 
 
 def check_writable(path: str, what: str) -> None:
     """Raise unless a file can be created at ``path`` (without creating it)."""
     if not path or path.startswith("//"):
-        raise RetargetError(f"{what} path '{path}' is relative to an unsaved .blend: save it or give a full path")
+        raise RetargetError(f"{what} path '{path}' is relative to an unsaved .blend: save it or give a full "
+                            "path")
     folder = os.path.dirname(os.path.abspath(path))
     if os.path.isdir(path):
         raise RetargetError(f"{what} '{path}' is a folder, not a file")
@@ -92,13 +94,14 @@ def check_writable(path: str, what: str) -> None:
         raise RetargetError(f"{what} '{path}' is not writable")
 
 
-def group_weights(obj: bpy.types.Object, group_name: str, count: int, what: str = "vertex group") -> np.ndarray:
+def group_weights(obj: bpy.types.Object, group_name: str, count: int,
+                  what: str = "vertex group") -> np.ndarray:
     """The weights (N,) of ``obj``'s vertex group ``group_name`` (0 where a vertex is not in it),
     for its evaluated mesh of ``count`` vertices; :class:`RetargetError` when modifiers changed
     the vertices the group is on."""
     if len(obj.data.vertices) != count:
-        raise RetargetError(f"{what} '{group_name}' of '{obj.name}' is on its mesh before modifiers, which has "
-                            f"{len(obj.data.vertices)} vertices, not the {count} its modifiers make")
+        raise RetargetError(f"{what} '{group_name}' of '{obj.name}' is on its mesh before modifiers, which "
+                            f"has {len(obj.data.vertices)} vertices, not the {count} its modifiers make")
     return vertex_group_weights(obj, group_name)
 
 

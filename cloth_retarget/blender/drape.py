@@ -94,7 +94,8 @@ def cache_folder() -> Path | None:
     if override is not None:
         return Path(override) if override else None
     try:
-        return Path(bpy.utils.extension_path_user(".".join(__package__.split(".")[:3]), path="drape", create=True))
+        return Path(bpy.utils.extension_path_user(".".join(__package__.split(".")[:3]), path="drape",
+                                                  create=True))
     except (ValueError, RuntimeError, TypeError, AttributeError):  # not installed as an extension
         return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "cloth_retarget" / "drape"
 
@@ -194,9 +195,10 @@ def settle_cell(job: Job, cell: Cell, meshes: dict[str, RestMesh]) -> Steps[Sett
     held = pin_weights > 0.5 if pin_weights is not None else None  # what the solver held stays put
     if pin_weights is None or not np.any(pin_weights > 0):  # it would slide down its body: left as it is
         return Settled(None, None, {"skipped": "nothing pinned"}, (
-            f"not draped: nothing holds source cloth '{source_cloth.name}' on its body (no pin group on its cloth "
-            "modifier or in the settings)",))
-    facts = {"frames": settings.frames, "settings": "source cloth's" if settings.modifier is not None else "options",
+            f"not draped: nothing holds source cloth '{source_cloth.name}' on its body (no pin group on its "
+            "cloth modifier or in the settings)",))
+    facts = {"frames": settings.frames,
+             "settings": "source cloth's" if settings.modifier is not None else "options",
              "pin_group": group, "hanging": options.drape_hanging}
     objects = job.objects(cell)
     settled, bodies = {}, {}
@@ -208,8 +210,8 @@ def settle_cell(job: Job, cell: Cell, meshes: dict[str, RestMesh]) -> Steps[Sett
             natural = to_world(_mesh_positions(user_cloth.data), cloth.sample.matrix)
         clock = time.perf_counter()
         settled[side] = yield from settle(job.scene, cloth.sample.world, cloth.topology, body.sample.world,
-                                          body.topology, settings, pin_weights, collision_of(objects[f"{side}_body"]),
-                                          natural, user_cloth.name)
+                                          body.topology, settings, pin_weights,
+                                          collision_of(objects[f"{side}_body"]), natural, user_cloth.name)
         facts[f"{side}_seconds"] = time.perf_counter() - clock  # (none when remembered from before)
         bodies[side] = body_surface(body.topology, body.sample)
     fraction = drape_fractions(*(bodies[side].sample(settled[side])[2] for side in ("source", "target")),

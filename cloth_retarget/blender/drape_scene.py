@@ -70,14 +70,16 @@ def collision_of(body: bpy.types.Object) -> bpy.types.CollisionSettings | None:
 def settings_for(cloth: bpy.types.Object, options) -> DrapeSettings:
     """The drape's settings: ``cloth``'s cloth modifier's if it has one, else ``options``'
     (core.options.RetargetOptions' drape fields)."""
-    return DrapeSettings(options.drape_frames, options.drape_quality, options.drape_mass, options.drape_stiffness,
+    return DrapeSettings(options.drape_frames, options.drape_quality, options.drape_mass,
+                         options.drape_stiffness,
                          options.drape_bending, options.drape_distance, cloth_modifier(cloth))
 
 
 def copyable(settings: bpy.types.bpy_struct) -> list:
     """The settings' plain properties (numbers, flags, choices) that can be set."""
     return [p for p in settings.bl_rna.properties
-            if not p.is_readonly and p.type in {"BOOLEAN", "INT", "FLOAT", "ENUM"} and p.identifier != "rna_type"
+            if not p.is_readonly and p.type in {"BOOLEAN", "INT", "FLOAT", "ENUM"}
+            and p.identifier != "rna_type"
             and not getattr(p, "is_array", False)]
 
 
@@ -91,7 +93,8 @@ class DrapeScene(session.Participant):
 
     def __init__(self, scene: bpy.types.Scene, positions: np.ndarray, topology: Topology, body: np.ndarray,
                  body_topology: Topology, settings: DrapeSettings, pin_weights: np.ndarray | None = None,
-                 body_collision: bpy.types.CollisionSettings | None = None, natural: np.ndarray | None = None):
+                 body_collision: bpy.types.CollisionSettings | None = None,
+                 natural: np.ndarray | None = None):
         self.user_scene, self.settings = scene, settings
         self._cloth_shape = (positions, topology, pin_weights, natural)
         self._body_shape = (body, body_topology, body_collision)

@@ -63,8 +63,10 @@ def listed_cloths(scene: bpy.types.Scene) -> Listed:
     each More Targets entry's, of the source cloth and of each garment of the outfit."""
     settings = scene.cloth_retarget
     sources = [settings.source_cloth, *(garment.source_cloth for garment in settings.more_garments)]
-    entries = [(settings.target_body, [settings.target_cloth, *(g.target_cloth for g in settings.more_garments)])]
-    entries += [(entry.body, [entry.cloth, *(worn.cloth for worn in entry.outfit)]) for entry in settings.more_targets]
+    entries = [(settings.target_body,
+                [settings.target_cloth, *(g.target_cloth for g in settings.more_garments)])]
+    entries += [(entry.body, [entry.cloth, *(worn.cloth for worn in entry.outfit)])
+                for entry in settings.more_targets]
     return {(body, source): cloth for body, cloths in entries for source, cloth in zip(sources, cloths)
             if body is not None and source is not None and cloth is not None}
 
@@ -100,13 +102,15 @@ def plan(scene: bpy.types.Scene, garments: tuple[Garment, ...], resolution: Reso
         for garment in garments:
             cloth, how = listed.get((character.body, garment.cloth)), LISTED
             if cloth is None:
-                cloth, how = next(iter(fitted_cloths(scene, garment.cloth, character.body)), None), FITTED_BEFORE
+                cloth, how = next(iter(fitted_cloths(scene, garment.cloth, character.body)),
+                                  None), FITTED_BEFORE
             if cloth is not None:
                 worn.append(Worn(cloth.name, how, cloth))
                 continue
             name = fitting.default_name(garment.cloth, character.body)
             if name in bpy.data.objects:
-                skipped.append(Skipped(character.body.name, f"its fitted cloth would be '{name}', the name of "
+                skipped.append(Skipped(character.body.name,
+                                       f"its fitted cloth would be '{name}', the name of "
                                                             "another object: rename that object"))
                 break
             worn.append(Worn(name, FITTED))
@@ -141,7 +145,8 @@ def dress(job: Job, dressings: tuple[Dressing, ...], folder: str, options: Retar
                 if item.cloth is None:
                     objects = {"source_body": job.source_body, "source_cloth": garment.cloth,
                                "target_body": dressing.character.body}
-                    cloth, report = yield from fitting.fit_target_cloth(job.scene, objects, job.rest_frame, item.name,
+                    cloth, report = yield from fitting.fit_target_cloth(job.scene, objects,
+                                                                        job.rest_frame, item.name,
                                                                         garment.pin_group, job.bind_options)
                     made.append(cloth)
                     fits.append(report.as_dict())
@@ -155,7 +160,8 @@ def dress(job: Job, dressings: tuple[Dressing, ...], folder: str, options: Retar
     targets = []
     for dressing in dressed:
         cloths = tuple(worn.cloth for worn in dressing.worn)
-        targets.append(Target(dressing.character.body, cloths, tuple(crowd_output(folder, c) for c in cloths), options))
+        targets.append(Target(dressing.character.body, cloths, tuple(crowd_output(folder, c) for c in cloths),
+                              options))
     return replace(job, targets=job.targets + tuple(targets)), tuple(dressed), fits
 
 

@@ -18,4 +18,5 @@ def one_line(error: BaseException) -> str:
     if isinstance(error, RetargetError):
         return str(error)
     traceback.print_exception(type(error), error, error.__traceback__, file=sys.stderr)
-    return f"{type(error).__name__}: {error} (a fault of Cloth Retarget: its traceback is in the system console)"
+    return (f"{type(error).__name__}: {error} (a fault of Cloth Retarget: its traceback is in the system "
+            "console)")

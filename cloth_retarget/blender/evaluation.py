@@ -120,7 +120,8 @@ class Evaluation(session.Participant):
         scene = self._scene = bpy.data.scenes.new(SCENE_NAME)
         scene.frame_start, scene.frame_end = user.frame_start, user.frame_end
         scene.render.fps, scene.render.fps_base = user.render.fps, user.render.fps_base
-        scene.render.frame_map_old, scene.render.frame_map_new = user.render.frame_map_old, user.render.frame_map_new
+        scene.render.frame_map_old, scene.render.frame_map_new = (user.render.frame_map_old,
+                                                                  user.render.frame_map_new)
         for user in self._objects:
             obj = user
             if any(m.type in SIMULATION_ONLY for m in obj.modifiers) and not any(

@@ -48,7 +48,8 @@ FORMATS = {
     "alembic": Format(
         "Alembic", (".abc",), lambda: bpy.app.build_options.alembic,
         # flattened: each cloth at the top of the file, its world placement its own transform
-        {"selected": True, "flatten": True, "uvs": True, "normals": True, "face_sets": True, "export_hair": False,
+        {"selected": True, "flatten": True, "uvs": True, "normals": True, "face_sets": True,
+         "export_hair": False,
          "export_particles": False, "apply_subdiv": False, "evaluation_mode": "VIEWPORT",
          "init_scene_frame_range": False, "as_background_job": False, "visible_objects_only": False},
         frozenset({"visible_objects_only"}),
@@ -59,8 +60,9 @@ FORMATS = {
         # textures left where they are (nothing written beside the file but the file); where it
         # can (5.0, not 4.2), one Mesh prim named after the object, not an Xform of its name
         # holding a Mesh of its mesh's name (which Blender's importer names the object after)
-        {"selected_objects_only": True, "export_animation": True, "export_uvmaps": True, "rename_uvmaps": False,
-         "export_normals": True, "export_materials": True, "export_armatures": False, "export_shapekeys": False,
+        {"selected_objects_only": True, "export_animation": True, "export_uvmaps": True,
+         "rename_uvmaps": False, "export_normals": True, "export_materials": True, "export_armatures": False,
+         "export_shapekeys": False,
          "export_hair": False, "evaluation_mode": "VIEWPORT", "visible_objects_only": False,
          "export_textures": False, "export_textures_mode": "KEEP", "allow_unicode": False,
          "merge_parent_xform": True},
@@ -102,14 +104,16 @@ def check(job: Job) -> None:
             other = named.setdefault(exported_name(kind, cloth.name), cloth.name)
             if other != cloth.name:
                 raise RetargetError(f"target cloths '{other}' and '{cloth.name}' would both be "
-                                    f"'{exported_name(kind, cloth.name)}' in the {spec.label} file: rename one")
+                                    f"'{exported_name(kind, cloth.name)}' in the {spec.label} file: rename "
+                                    "one")
     if not job.exports.items():
         return
     with session.set_aside():  # as the exporters will see it (the preview hides the target cloth)
         hidden = [cloth for cloth in target_cloths(job) if not _selectable(cloth, layer)]
     if hidden:
-        raise RetargetError(f"{who('target_cloth', hidden[0])} cannot be selected in the view layer '{layer.name}' "
-                            "(hidden in the viewport, or unselectable): Blender's exporters write selected objects")
+        raise RetargetError(f"{who('target_cloth', hidden[0])} cannot be selected in the view layer "
+                            f"'{layer.name}' (hidden in the viewport, or unselectable): Blender's exporters "
+                            "write selected objects")
 
 
 def schedule(files: Outputs, job: Job) -> None:
@@ -131,7 +135,8 @@ def export_played(job: Job) -> None:
         try:
             _, start, _, samples = read_header(output)
         except (OSError, ValueError) as error:
-            raise RetargetError(f"{who('target_cloth', cloth)} plays '{output}', which cannot be read: {error}") \
+            raise RetargetError(f"{who('target_cloth', cloth)} plays '{output}', which cannot be read: "
+                                f"{error}") \
                 from None
         if (start, samples) != (job.frame_start, len(job.frames)):
             raise RetargetError(f"'{output}' holds frames {start:g}..{start + samples - 1:g}, not the frames "
@@ -149,7 +154,8 @@ def write(job: Job, kind: str, temporary: Path, destination: str) -> None:
     options = _arguments(kind, destination)
     if kind == "alembic":
         options.update(start=job.frame_start, end=job.frame_end)
-    with session.set_aside(), _only_selected(target_cloths(job), layer), _frame_range(scene, job, kind == "usd"):
+    with session.set_aside(), _only_selected(target_cloths(job),
+                                             layer), _frame_range(scene, job, kind == "usd"):
         try:
             with bpy.context.temp_override(scene=scene, view_layer=layer):
                 result = _exporter(kind)(filepath=str(temporary), **options)
@@ -171,8 +177,8 @@ def _arguments(kind: str, path: str) -> dict:
     known = set(_exporter(kind).get_rna_type().properties.keys())
     missing = sorted(set(spec.options) - spec.optional - known)
     if missing:
-        raise RetargetError(f"this Blender's {spec.label} exporter has no option '{missing[0]}': it cannot write "
-                            f"'{path}'")
+        raise RetargetError(f"this Blender's {spec.label} exporter has no option '{missing[0]}': it cannot "
+                            f"write '{path}'")
     return {name: value for name, value in spec.options.items() if name in known}
 
 
@@ -221,7 +227,8 @@ def _frame_range(scene: bpy.types.Scene, job: Job, needed: bool) -> Iterator[Non
         yield
         return
     before = scene.frame_start, scene.frame_end
-    scene.frame_start, scene.frame_end = job.frame_start, job.frame_end  # the end never clamped after the start
+    # the end never clamped after the start
+    scene.frame_start, scene.frame_end = job.frame_start, job.frame_end
     try:
         yield
     finally:

@@ -108,7 +108,8 @@ def check_name(name: str) -> None:
 
 
 def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object], rest_frame: int, name: str,
-                     pin_group: str = "", bind_options: BindOptions = BindOptions(), match_surfaces: bool = False
+                     pin_group: str = "", bind_options: BindOptions = BindOptions(),
+                     match_surfaces: bool = False
                      ) -> Steps[tuple[bpy.types.Object, FitReport]]:
     """Make (or remake) the fitted target cloth ``name`` from ``objects`` (by role: source body,
     source cloth, target body) at ``rest_frame``, as a stage (see the module's notes);
@@ -124,14 +125,19 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
     yield from compile_kernels()
     evaluation = Evaluation(scene, [objects[role] for role in FIT_ROLES], cloths=(source_cloth,))
     with evaluation, session.tracked(evaluation):
-        rest = yield from read_rest_meshes(evaluation, {role: (role, objects[role]) for role in FIT_ROLES}, rest_frame)
+        rest = yield from read_rest_meshes(evaluation, {role: (role, objects[role]) for role in FIT_ROLES},
+                                           rest_frame)
         source, target, cloth = rest["source_body"], rest["target_body"], rest["source_cloth"]
-        same_mesh = not match_surfaces and np.array_equal(source.topology.triangles, target.topology.triangles)
+        same_mesh = not match_surfaces and np.array_equal(source.topology.triangles,
+                                                          target.topology.triangles)
         bones = None if same_mesh else _bone_alignment(objects["source_body"], objects["target_body"],
                                                        evaluation.go(rest_frame), len(source.sample.world))
-        pinned = pinned_vertices(source_cloth, pin_group, len(cloth.sample.world))  # as the retarget takes them
-        progress = _Counted(name, _steps(same_mesh, bones, pinned, len(cloth.sample.world), len(source.sample.world)))
-        source_surface, target_surface = (body_surface(mesh.topology, mesh.sample) for mesh in (source, target))
+        # as the retarget takes them
+        pinned = pinned_vertices(source_cloth, pin_group, len(cloth.sample.world))
+        progress = _Counted(name, _steps(same_mesh, bones, pinned, len(cloth.sample.world),
+                                         len(source.sample.world)))
+        source_surface, target_surface = (body_surface(mesh.topology, mesh.sample)
+                                          for mesh in (source, target))
         yield progress.step("the bodies' surfaces")
         how, facts, image = "same mesh", {}, target.sample.world
         if not same_mesh:
@@ -151,7 +157,8 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
         local = to_local(result.cloth, target.sample.matrix)
         check_name(name)  # (the panel went on meanwhile: an object of the user's may have taken the name)
         depsgraph = evaluation.go(rest_frame)  # (evaluated anew if a save came in between)
-        obj = _make_object(scene, name, source_cloth, evaluation.object(source_cloth).evaluated_get(depsgraph),
+        obj = _make_object(scene, name, source_cloth,
+                           evaluation.object(source_cloth).evaluated_get(depsgraph),
                            depsgraph, objects["target_body"], local, cloth.topology, rest_frame)
     report = FitReport(obj.name, len(result.cloth), rest_frame, how, time.perf_counter() - started,
                        {**result.facts, **facts}, warnings)
@@ -178,7 +185,8 @@ def fit_from_scene(scene: bpy.types.Scene) -> Steps[tuple[bpy.types.Object, FitR
     check_objects((role, objects[role]) for role in FIT_ROLES)
     bind_options = options_from_scene(scene)[0]
     current = settings.target_cloth
-    name = current.name if is_fitted(current) else default_name(objects["source_cloth"], objects["target_body"])
+    name = current.name if is_fitted(current) else default_name(objects["source_cloth"],
+                                                                objects["target_body"])
     obj, report = yield from fit_target_cloth(scene, objects, settings.rest_frame, name, settings.pin_group,
                                               bind_options)
     settings.target_cloth = obj
@@ -207,12 +215,13 @@ def _match(bones: tuple[np.ndarray, np.ndarray, list[str]] | None, source: RestM
         aligned = correspondence.align_by_bones(source.sample.world, weights, transforms)
         unweighted = weights.sum(axis=1) <= 0
         if unweighted.any():  # vertices no shared bone moves: as the whole body registers
-            registered = yield from progress.each(correspondence.align_by_registration(source.sample.world,
-                                                                                      target_surface))
+            registered = yield from progress.each(
+                correspondence.align_by_registration(source.sample.world, target_surface))
             aligned[unweighted] = registered[unweighted]
         how, facts = "bones", {"bones": len(names)}
     else:
-        aligned = yield from progress.each(correspondence.align_by_registration(source.sample.world, target_surface))
+        aligned = yield from progress.each(
+            correspondence.align_by_registration(source.sample.world, target_surface))
         how, facts = "registration", {}
     image, trusted = yield from progress.each(correspondence.match_surface(
         aligned, source.topology.triangles, source.topology.edges, target_surface))
@@ -264,7 +273,8 @@ def _bone_frames(armature: bpy.types.Object, depsgraph: bpy.types.Depsgraph, nam
     return frames, lengths
 
 
-def _bone_alignment(source_body: bpy.types.Object, target_body: bpy.types.Object, depsgraph: bpy.types.Depsgraph,
+def _bone_alignment(source_body: bpy.types.Object, target_body: bpy.types.Object,
+                    depsgraph: bpy.types.Depsgraph,
                     count: int) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
     """Skin weights (M, B) of the source body and bone transforms (B, 4, 4) source -> target for
     the bones both armatures have and the source body is skinned to; None if there are none
@@ -285,10 +295,12 @@ def _bone_alignment(source_body: bpy.types.Object, target_body: bpy.types.Object
                 weights[vertex.index, column[element.group]] = element.weight
     source_frames, source_lengths = _bone_frames(source_rig, depsgraph, names)
     target_frames, target_lengths = _bone_frames(target_rig, depsgraph, names)
-    return weights, correspondence.bone_transforms(source_frames, target_frames, source_lengths, target_lengths), names
+    return weights, correspondence.bone_transforms(source_frames, target_frames, source_lengths,
+                                                   target_lengths), names
 
 
-def _make_object(scene: bpy.types.Scene, name: str, source_cloth: bpy.types.Object, evaluated: bpy.types.Object,
+def _make_object(scene: bpy.types.Scene, name: str, source_cloth: bpy.types.Object,
+                 evaluated: bpy.types.Object,
                  depsgraph: bpy.types.Depsgraph, target_body: bpy.types.Object, local: np.ndarray,
                  topology: Topology, rest_frame: int) -> bpy.types.Object:
     """The fitted object ``name``, placed as ``target_body`` is (same parent, same transform) in
@@ -315,10 +327,12 @@ def _make_object(scene: bpy.types.Scene, name: str, source_cloth: bpy.types.Obje
         obj.shape_key_clear()
     mesh.vertices.foreach_set("co", local.astype(np.float32).ravel())
     mesh.update()
-    obj.parent, obj.parent_type, obj.parent_bone = target_body.parent, target_body.parent_type, target_body.parent_bone
+    obj.parent, obj.parent_type, obj.parent_bone = (target_body.parent, target_body.parent_type,
+                                                    target_body.parent_bone)
     obj.matrix_parent_inverse = target_body.matrix_parent_inverse.copy()
     obj.matrix_basis = target_body.matrix_basis.copy()
     # as the body's now, not when the scene is next evaluated (a file saved first would keep identity)
     obj.matrix_world = target_body.matrix_world.copy()
-    obj[FITTED_KEY] = {"source_cloth": source_cloth.name, "target_body": target_body.name, "rest_frame": rest_frame}
+    obj[FITTED_KEY] = {"source_cloth": source_cloth.name, "target_body": target_body.name,
+                       "rest_frame": rest_frame}
     return obj

@@ -33,7 +33,8 @@ def cache_folder() -> str:
         # the extension's package is its first three components (bl_ext.REPOSITORY.cloth_retarget)
         return bpy.utils.extension_path_user(".".join(__package__.split(".")[:3]), path="numba", create=True)
     except (ValueError, RuntimeError, TypeError, AttributeError):  # not installed as an extension
-        return str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "cloth_retarget" / "numba")
+        return str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "cloth_retarget"
+                   / "numba")
 
 
 compiled.cache_folder = cache_folder

@@ -31,7 +31,8 @@ def cache_path_for_blend(filepath: str, blend_path: str) -> str:
 
 
 def apply_mesh_cache(obj: bpy.types.Object, filepath: str, start_frame: int,
-                     blend_path: str | None = None, scene: bpy.types.Scene | None = None) -> bpy.types.Modifier:
+                     blend_path: str | None = None,
+                     scene: bpy.types.Scene | None = None) -> bpy.types.Modifier:
     """Add, or update, the Mesh Cache modifier that plays ``filepath`` on ``obj``.
 
     It overwrites what the stack made of the cloth where the retarget read it (see

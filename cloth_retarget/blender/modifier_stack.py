@@ -68,7 +68,8 @@ def cache_place(obj: bpy.types.Object, cache: bpy.types.Modifier) -> int:
     others = [modifier for modifier in obj.modifiers if modifier != cache]
     first = first_left_out(obj, ignore=cache)
     place = len(others) if first is None else others.index(list(obj.modifiers)[first])
-    posing = [index for index, modifier in enumerate(others) if modifier.show_viewport and modifier.type in POSING]
+    posing = [index for index, modifier in enumerate(others) if modifier.show_viewport
+              and modifier.type in POSING]
     return max(place, posing[-1] + 1) if posing else place
 
 

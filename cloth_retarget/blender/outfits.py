@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.layers import LayerSurface, Layers, layer_clearance, layer_penetration
+from ..core.layers import Layers, LayerSurface, layer_clearance, layer_penetration
 from .inputs import CellInputs
 from .jobs import Job
 from .proximity import body_surface, nearest_query
@@ -63,7 +63,8 @@ def beneath(job: Job, cells: tuple[CellInputs, ...]) -> tuple[dict[int, Beneath]
         inside = layer_penetration(at_rest.sample(cell.target_shapes.bound.world)[2])
         if inside:
             names = ", ".join(f"'{job.objects(cells[i].cell)['target_cloth'].name}'" for i in inner)
-            warnings[index] = [f"{job.name(cell.cell, 'target_cloth')} starts inside {names} at the rest frame "
-                               f"({inside} of its vertices more than 1 mm): it is kept outside from the first frame on"]
+            warnings[index] = [f"{job.name(cell.cell, 'target_cloth')} starts inside {names} at the rest "
+                               f"frame ({inside} of its vertices more than 1 mm): it is kept outside from "
+                               "the first frame on"]
         found[index] = Beneath(tuple(inner), target, clearance)
     return found, warnings

@@ -82,7 +82,8 @@ class Preview(session.Participant):
             self.beneath, _ = outfits.beneath(self.job, self.cells)
         self.retargeters = self._retargeters(self.key.options)
         self._length_scales = [rest_length_scale(cell.source_shapes.read.world, cell.target_shapes.read.world,
-                                                 cell.meshes["target_cloth"].topology.edges) for cell in self.cells]
+                                                 cell.meshes["target_cloth"].topology.edges)
+                               for cell in self.cells]
         self.results: list[FrameResult | None] = [None] * len(self.cells)
         self.qualities: list[VertexQuality | None] = [None] * len(self.cells)
         self.frame: int | None = None
@@ -117,7 +118,8 @@ class Preview(session.Participant):
                 garment = self.job.garments[cell.cell.garment]
                 name = NAME if len(self.cells) == 1 else f"{NAME} ({target.cloths[cell.cell.garment].name})"
                 self._displays.append(Display(scene, name, target.cloths[cell.cell.garment],
-                                              cell.meshes["target_cloth"].topology, garment.cloth, shading=index == 0))
+                                              cell.meshes["target_cloth"].topology, garment.cloth,
+                                              shading=index == 0))
         except BaseException:
             self._remove()
             raise
@@ -137,8 +139,8 @@ class Preview(session.Participant):
         try:
             source_body = self._sample("source_body", job.source_body, first, depsgraph, frame)
             body = self._sample("target_body", job.targets[0].body, first, depsgraph, frame)
-            source_cloths = [self._sample("source_cloth", job.garments[cell.cell.garment].cloth, cell, depsgraph,
-                                          frame) for cell in self.cells]
+            source_cloths = [self._sample("source_cloth", job.garments[cell.cell.garment].cloth, cell,
+                                          depsgraph, frame) for cell in self.cells]
         except RetargetError as error:
             self.problem = str(error)
             return
@@ -154,7 +156,8 @@ class Preview(session.Participant):
             # The run's distances are exact only near the body (lower bounds further out, which is
             # all penetration needs): the colours need them all.
             distance = surface.sample(result.cloth, result.nearest_triangle)[2]
-            self.qualities[index] = VertexQuality.of(result.cloth, distance, result.transferred, source_cloth.world,
+            self.qualities[index] = VertexQuality.of(result.cloth, distance, result.transferred,
+                                                     source_cloth.world,
                                                      self.cells[index].meshes["target_cloth"].topology.edges,
                                                      self._length_scales[index])
         self.frame, self.problem = frame, ""
@@ -165,8 +168,8 @@ class Preview(session.Participant):
                 frame: int) -> MeshSample:
         if not evaluated_in(obj, depsgraph.view_layer):
             raise RetargetError(f"{who(role, obj)} is disabled in viewports, or not in view layer "
-                                f"'{depsgraph.view_layer.name}': the preview reads what the viewport evaluates "
-                                "(hidden with the eye is fine)")
+                                f"'{depsgraph.view_layer.name}': the preview reads what the viewport "
+                                "evaluates (hidden with the eye is fine)")
         return read_checked(obj, depsgraph, who(role, obj), frame, len(cell.meshes[role].sample.world))
 
     def _show(self) -> None:
@@ -214,7 +217,8 @@ class Preview(session.Participant):
         """Whether ``depsgraph``'s last update changed an input's shape or place."""
         job = self.job
         inputs = [job.source_body, job.targets[0].body, *(garment.cloth for garment in job.garments)]
-        return any(update.id.original in inputs and (update.is_updated_geometry or update.is_updated_transform)
+        return any(update.id.original in inputs
+                   and (update.is_updated_geometry or update.is_updated_transform)
                    for update in depsgraph.updates if isinstance(update.id, bpy.types.Object))
 
     def suspend(self) -> None:

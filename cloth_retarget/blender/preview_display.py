@@ -75,7 +75,8 @@ class Display:
     def write(self, positions: np.ndarray, quality: VertexQuality | None, name: str, scale: float) -> None:
         """World positions (N, 3), the measures and the colours of measure ``name`` at ``scale``."""
         mesh = self.mesh
-        mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(positions, np.float32).ravel())
+        mesh.attributes["position"].data.foreach_set("vector",
+                                                     np.ascontiguousarray(positions, np.float32).ravel())
         if quality is None:
             rgba = np.tile(np.array([*NEUTRAL, 1.0], np.float32), (len(positions), 1))
         else:
@@ -121,7 +122,8 @@ def evaluated_in(obj: bpy.types.Object, layer: bpy.types.ViewLayer) -> bool:
     def enabled(holder: bpy.types.LayerCollection) -> bool:
         if holder.exclude or holder.collection.hide_viewport:
             return False
-        return holder.collection.objects.get(obj.name) == obj or any(enabled(child) for child in holder.children)
+        return holder.collection.objects.get(obj.name) == obj or any(enabled(child)
+                                                                     for child in holder.children)
     return not obj.hide_viewport and enabled(layer.layer_collection)
 
 

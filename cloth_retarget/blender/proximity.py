@@ -69,7 +69,8 @@ class BVHNearestTriangles:
         from a few dozen BVH hits instead of every triangle within ``max_distance``.
         """
         edges = self._topology.edges
-        step = float(np.mean(np.linalg.norm(self._positions[edges[:, 1]] - self._positions[edges[:, 0]], axis=1)))
+        step = float(np.mean(np.linalg.norm(self._positions[edges[:, 1]] - self._positions[edges[:, 0]],
+                                            axis=1)))
         find, find_range = self._tree.find_nearest, self._tree.find_nearest_range
         listed = points.tolist()
         first = [find(point) for point in listed]  # one C call per point
@@ -99,7 +100,8 @@ class BVHNearestTriangles:
         sizes = np.fromiter(map(len, listed), np.int64, len(listed))
         faces = np.fromiter(itertools.chain.from_iterable(listed), np.int64, int(sizes.sum()))
         pair_rows = np.repeat(rows, sizes)
-        return pair_rows, faces, pair_distances(points, self._positions, self._topology.triangles, pair_rows, faces)
+        return pair_rows, faces, pair_distances(points, self._positions, self._topology.triangles, pair_rows,
+                                                faces)
 
 
 def nearest_query(topology: Topology, positions: np.ndarray) -> NearestTriangles:

@@ -156,7 +156,8 @@ def resolve(objects: Iterable[bpy.types.Object], scene: bpy.types.Scene, source:
         if len(candidates) == 1:
             bodies[candidates[0]] = Character(candidates[0], rig)
         elif candidates:
-            skipped.append(Skipped(rig.name, f"the armature deforms {len(candidates)} meshes ({_names(candidates)}): "
+            skipped.append(Skipped(rig.name,
+                                   f"the armature deforms {len(candidates)} meshes ({_names(candidates)}): "
                                              "select the body"))
         elif source.body in meshes:
             skipped.append(Skipped(rig.name, "the armature deforms the source body"))

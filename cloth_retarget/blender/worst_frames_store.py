@@ -26,7 +26,8 @@ def load(scene: bpy.types.Scene) -> dict[str, list[WorstFrame]]:
     """The stored worst frames by measure name (empty lists when none are stored)."""
     stored = json.loads(scene.get(KEY, "{}"))
     return {measure.name: [WorstFrame(int(frame), float(value), str(target))
-                           for frame, value, target in stored.get(measure.name, [])] for measure in WORST_MEASURES}
+                           for frame, value, target in stored.get(measure.name, [])]
+            for measure in WORST_MEASURES}
 
 
 def clear(scene: bpy.types.Scene) -> bool:

@@ -29,17 +29,16 @@ from typing import Callable
 
 import bpy
 
-from . import processes
 from ..blender import export, farm, worst_frames_store
 from ..blender.checks import check_writable
 from ..blender.errors import RetargetError
 from ..blender.reports import RunReport
 from ..blender.stages import Progress, Task
-from .job_file import PROG, JobSpec, TargetSpec, job_of, read_job_file
 from ..core.chunks import ChunkFolder
 from ..core.files import Outputs
 from ..core.options import ROLES, OptionSpec, option_specs
-
+from . import processes
+from .job_file import PROG, JobSpec, TargetSpec, job_of, read_job_file
 
 
 class Stopped(BaseException):
@@ -70,27 +69,31 @@ def _add_option(parser: argparse.ArgumentParser, spec: OptionSpec) -> None:
         parser.add_argument(spec.flag, dest=spec.name, action=argparse.BooleanOptionalAction, default=None,
                             help=_option_help(spec))
     elif isinstance(spec.kind, type) and issubclass(spec.kind, Enum):
-        parser.add_argument(spec.flag, dest=spec.name, choices=[value.lower() for value, _, _ in spec.choices],
-                            help=_option_help(spec))
+        parser.add_argument(spec.flag, dest=spec.name,
+                            choices=[value.lower() for value, _, _ in spec.choices], help=_option_help(spec))
     else:
-        parser.add_argument(spec.flag, dest=spec.name, type=spec.kind, metavar="N" if spec.kind is int else "D",
-                            help=_option_help(spec))
+        parser.add_argument(spec.flag, dest=spec.name, type=spec.kind,
+                            metavar="N" if spec.kind is int else "D", help=_option_help(spec))
 
 
 def build_parser() -> argparse.ArgumentParser:
     # allow_abbrev off: a flag is exactly one of these, never a prefix of one
-    parser = _OneLineParser(prog=PROG, description="Retarget a cloth animation to other bodies.", allow_abbrev=False)
+    parser = _OneLineParser(prog=PROG, description="Retarget a cloth animation to other bodies.",
+                            allow_abbrev=False)
     for role in ROLES:
         crowd = role.name.startswith("target")
         parser.add_argument(role.flag, action="append" if crowd else "store", metavar="OBJECT",
                             help=f"{role.description} (object name{'; repeat for a crowd' if crowd else ''})")
-    parser.add_argument("--job", metavar="JOB.toml", help="the job as a file: source, targets, frames, options")
-    parser.add_argument("--frames", nargs=2, type=int, metavar=("START", "END"), help="frame range, inclusive")
+    parser.add_argument("--job", metavar="JOB.toml",
+                        help="the job as a file: source, targets, frames, options")
+    parser.add_argument("--frames", nargs=2, type=int, metavar=("START", "END"),
+                        help="frame range, inclusive")
     parser.add_argument("--rest-frame", type=int, metavar="F",
                         help="frame where source and target cloth correspond (within the range)")
     parser.add_argument("--output", metavar="OUT.pc2",
                         help="PC2 file to write (a folder for a crowd: <target cloth name>.pc2 in it)")
-    parser.add_argument("--report", metavar="OUT.json", help="quality and timing report (a row per target cloth)")
+    parser.add_argument("--report", metavar="OUT.json",
+                        help="quality and timing report (a row per target cloth)")
     parser.add_argument("--save", metavar="OUT.blend", help="save the scene with the result here")
     parser.add_argument("--alembic", metavar="OUT.abc", help="also write every target cloth, as it plays the "
                         "result, over the frames to this Alembic file (one file for all)")
@@ -100,24 +103,24 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pin-group", metavar="GROUP",
                         help="vertex group of the source cloth kept where the binding puts it")
     parser.add_argument("--garment", nargs="+", action="append", metavar="CLOTH",
-                        help="an outfit on the target body: repeat, inner to outer, with SOURCE_CLOTH TARGET_CLOTH "
-                        "[PIN_GROUP] each (instead of --source-cloth and --target-cloth)")
+                        help="an outfit on the target body: repeat, inner to outer, with SOURCE_CLOTH "
+                        "TARGET_CLOTH [PIN_GROUP] each (instead of --source-cloth and --target-cloth)")
     parser.add_argument("--bake-body-oriented", action="store_true",
                         help="also bake the body-oriented shape-key caches (for --save)")
     parser.add_argument("--target-collection", metavar="COLLECTION",
-                        help="every character in this collection (and the ones in it) a target: each body, or "
-                        "the mesh its armature deforms; a target cloth fitted to each that has none")
+                        help="every character in this collection (and the ones in it) a target: each body, "
+                        "or the mesh its armature deforms; a target cloth fitted to each that has none")
     parser.add_argument("--fit", action="store_true",
-                        help="make each target cloth first: a new object named by --target-cloth, fitted from "
-                             "the source cloth and both bodies at the rest frame")
+                        help="make each target cloth first: a new object named by --target-cloth, fitted "
+                             "from the source cloth and both bodies at the rest frame")
     parser.add_argument("--plan", metavar="TASKS.json",
                         help="write the run as tasks for a farm (command lines, and the one joining them); "
                         "compute nothing")
     parser.add_argument("--dask", metavar="ADDRESS", help="run the tasks on the Dask scheduler at ADDRESS "
                         "(tcp://HOST:PORT; needs the dask and distributed packages), then join them")
     parser.add_argument("--progress", choices=("lines", "json"), default="lines",
-                        help="progress as a line per tenth of each stage (default: the kernels' compile, each "
-                        "fit, each drape, the frames), or as JSON lines")
+                        help="progress as a line per tenth of each stage (default: the kernels' compile, "
+                        "each fit, each drape, the frames), or as JSON lines")
     # the processes a shared run starts: the worker of --jobs, a farm's task and its join step
     parser.add_argument("--worker", metavar="FOLDER", help=argparse.SUPPRESS)
     parser.add_argument("--task", nargs=2, metavar=("FOLDER", "INDEX"), help=argparse.SUPPRESS)
@@ -158,8 +161,9 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
     collection = args.target_collection or given.get("target_collection", "")
     if args.garment:
         if args.source_cloth or args.target_cloth or len(args.target_body or []) != 1:
-            raise RetargetError("--garment dresses one --target-body, without --source-cloth and --target-cloth "
-                                "(an outfit on --target-collection: its garments in a --job file)")
+            raise RetargetError("--garment dresses one --target-body, without --source-cloth and "
+                                "--target-cloth (an outfit on --target-collection: its garments in a --job "
+                                "file)")
         if any(len(garment) not in (2, 3) for garment in args.garment):
             raise RetargetError("--garment takes SOURCE_CLOTH TARGET_CLOTH [PIN_GROUP]")
         garments = tuple((garment[0], garment[2] if len(garment) == 3 else "") for garment in args.garment)
@@ -175,7 +179,8 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
     if not args.garment and (args.source_cloth is not None or args.pin_group is not None):
         garments = ((args.source_cloth or garments[0][0], args.pin_group or garments[0][1]),)
     options = {**given["options"],
-               **{spec.name: getattr(args, spec.name) for spec in option_specs() if getattr(args, spec.name) is not None}}
+               **{spec.name: getattr(args, spec.name) for spec in option_specs()
+                  if getattr(args, spec.name) is not None}}
     return JobSpec(
         source_body=args.source_body or given.get("source_body"), garments=garments, targets=targets,
         frames=tuple(args.frames or given["frames"]),
@@ -229,7 +234,8 @@ def _stop_behind(error: BaseException) -> Stopped | None:
 
 def _say_stopped(stopped: Stopped, outputs: Outputs, say: _Say) -> int:
     name = signal.Signals(stopped.signum).name
-    written = f"after writing {', '.join(map(str, outputs.committed))}" if outputs.committed else "nothing was written"
+    written = (f"after writing {', '.join(map(str, outputs.committed))}" if outputs.committed
+               else "nothing was written")
     say.error(f"stopped by {name}: {written}", plain_prefix="")
     return 128 + stopped.signum
 
@@ -265,7 +271,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
             steps = farm.retarget_shared(job, processes.workers_for(job, spec), rebind=True,
                                          bake_caches=args.bake_body_oriented, outputs=outputs)
         report: RunReport = Task(steps).run(say.progress_printer())
-        report = replace(report, characters=list(built.characters), skipped=[skip.as_dict() for skip in built.skipped])
+        report = replace(report, characters=list(built.characters),
+                         skipped=[skip.as_dict() for skip in built.skipped])
         data = report.as_dict()
         data["blender_version"] = bpy.app.version_string
         data["scene"] = bpy.data.filepath
@@ -278,8 +285,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
         if spec.save:  # saved once the PC2 files are in place: the Mesh Cache modifiers read them
             outputs.at_commit(spec.save, lambda blend: bpy.ops.wm.save_as_mainfile(
                 filepath=str(blend), copy=True, relative_remap=True), suffix=".blend")
-    for warning in [*(skip.line for skip in built.skipped), *(w for fit in built.fits for w in fit["warnings"]),
-                    *report.warnings]:
+    for warning in [*(skip.line for skip in built.skipped),
+                    *(w for fit in built.fits for w in fit["warnings"]), *report.warnings]:
         say.warning(warning)
     for fit in built.fits:
         say.line(f"fitted '{fit['object']}' ({fit['vertices']} vertices, {fit['correspondence']}) "

@@ -100,7 +100,8 @@ def pair_distances(points: np.ndarray, positions: np.ndarray, triangles: np.ndar
         block = slice(start, start + size)
         corners = triangles.take(faces[block], axis=0)
         near = points.take(rows[block], axis=0)
-        closest, _ = closest_points_on_triangles(near, *(positions.take(corners[:, i], axis=0) for i in range(3)))
+        closest, _ = closest_points_on_triangles(near,
+                                                 *(positions.take(corners[:, i], axis=0) for i in range(3)))
         distance[block] = np.linalg.norm(closest - near, axis=1)
     return distance
 

@@ -12,7 +12,6 @@ from . import compiled
 from .binding import Binding
 from .mesh import triangle_frames
 
-
 #: Cloth vertices per block: a block's gathered triangle frames (about 0.6 MB) stay in the CPU
 #: cache; measured twice as fast as one pass at 30k vertices, and no slower at 2k.
 BLOCK_ROWS = 1024

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 #: A triangle whose area is below this fraction of its body's squared mean edge length has none.
 ZERO_AREA = 1e-12
 

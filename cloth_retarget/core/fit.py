@@ -21,10 +21,10 @@ With no target cloth given, the garment is carried from the source body onto the
    (the same body triangles, at the source's distance from them scaled as the map scales the
    cloth there), and stay there.
 5. **Out of the body, lengths kept**: vertices closer than the clearance (the source cloth's own
-   smallest distance to its body, scaled as the garment is, at least the cloth solver's
-   collision distance where the cloth has one, and :data:`MIN_CLEARANCE`) are pushed out, then edge-length passes restore the *graded* lengths (the source's rest
-   lengths as steps 3-4 change them), with pushes back onto the contact planes between them
-   and an exact push-out after each round.
+   smallest distance to its body, scaled as the garment is, at least the cloth solver's collision distance
+   where the cloth has one, and :data:`MIN_CLEARANCE`) are pushed out, then edge-length passes restore the
+   *graded* lengths (the source's rest lengths as steps 3-4 change them), with pushes back onto the contact
+   planes between them and an exact push-out after each round.
 
 All positions in world space, scene units. Nearest-point queries come from outside (Blender's
 BVH tree in the add-on, the exact brute force in tests) through :class:`~.collision.BodySurface`.
@@ -110,8 +110,8 @@ def nearest_vertices(points: np.ndarray, positions: np.ndarray, count: int
     for start in range(0, len(points), rows):
         block = points[start:start + rows]
         # |p - q|^2 from one matrix product: no (rows, M, 3) temporary
-        d2 = np.maximum(np.einsum("ij,ij->i", block, block)[:, None] + squared[None, :] - 2.0 * block @ positions.T,
-                        0.0)
+        d2 = np.maximum(np.einsum("ij,ij->i", block, block)[:, None] + squared[None, :] - 2.0 * block
+                        @ positions.T, 0.0)
         part = (np.argpartition(d2, count - 1, axis=1)[:, :count] if count < len(positions)
                 else np.broadcast_to(np.arange(len(positions)), d2.shape))
         near = np.take_along_axis(d2, part, axis=1)
@@ -231,7 +231,8 @@ def solve_positions(edges: np.ndarray, vectors: np.ndarray, anchored: np.ndarray
                                         for a in range(3)], axis=1)
 
     rhs = weight[:, None] * anchored + np.stack(
-        [np.bincount(j, vectors[:, a], count) - np.bincount(i, vectors[:, a], count) for a in range(3)], axis=1)
+        [np.bincount(j, vectors[:, a], count) - np.bincount(i, vectors[:, a], count) for a in range(3)],
+        axis=1)
     x = start.copy()
     residual = rhs - apply(x)
     preconditioned = residual / diagonal
@@ -262,7 +263,8 @@ def carry(source_cloth: np.ndarray, cloth_edges: np.ndarray, maps: np.ndarray, s
     i, j = cloth_edges[:, 0], cloth_edges[:, 1]
     mapped = apply_maps(maps, source_cloth)
     rests = (0.5 * (supported[i] + supported[j]))[:, None]
-    vectors = rests * (mapped[j] - mapped[i]) + (1.0 - rests) * (source_cloth[j] - source_cloth[i]) @ hanging.T
+    vectors = rests * (mapped[j] - mapped[i]) + (1.0 - rests) * (source_cloth[j]
+                                                                 - source_cloth[i]) @ hanging.T
     weight = ANCHOR_WEIGHT * supported + 1e-9  # a cloth resting nowhere is still placed
     target = mapped
     if anchored is not None:
@@ -282,7 +284,8 @@ def rest_clearance(source_signed_distance: np.ndarray, size_ratio: float = 1.0, 
     at least ``solver_distance`` (the distance a cloth solver keeps the cloth from the body:
     a fit closer than that would be pushed out in a re-simulation's first frame, and drift from
     the retarget from there on) and :data:`MIN_CLEARANCE`."""
-    return max(float(np.min(source_signed_distance, initial=np.inf)) * size_ratio, solver_distance, MIN_CLEARANCE)
+    return max(float(np.min(source_signed_distance, initial=np.inf)) * size_ratio, solver_distance,
+               MIN_CLEARANCE)
 
 
 def fit_steps(cloth_vertices: int, body_vertices: int) -> int:

@@ -55,8 +55,10 @@ class Layers:
             stacked.append((triangles if outward >= 0 else triangles[:, ::-1]) + offset)
             offset += len(positions)
         triangles = np.concatenate(stacked)
-        edges = np.sort(np.stack([triangles[:, [1, 2]], triangles[:, [2, 0]], triangles[:, [0, 1]]], axis=1), axis=2)
-        pairs, inverse, uses = np.unique(edges.reshape(-1, 2), axis=0, return_inverse=True, return_counts=True)
+        edges = np.sort(np.stack([triangles[:, [1, 2]], triangles[:, [2, 0]], triangles[:, [0, 1]]], axis=1),
+                        axis=2)
+        pairs, inverse, uses = np.unique(edges.reshape(-1, 2), axis=0, return_inverse=True,
+                                         return_counts=True)
         border_edges = (uses[inverse.ravel()] == 1).reshape(-1, 3)
         border_vertices = np.zeros(offset, dtype=bool)
         border_vertices[pairs[uses == 1].ravel()] = True
@@ -85,7 +87,8 @@ class LayerSurface(BodySurface):
         nearest, normal, signed, triangle, weights = self.locate(points, hint)
         layers = self._layers
         on_border_edge = ((weights <= ON_EDGE) & layers.border_edges[triangle]).any(axis=1)
-        at_border_vertex = ((weights >= 1.0 - ON_EDGE) & layers.border_vertices[self.triangles[triangle]]).any(axis=1)
+        at_border_vertex = ((weights >= 1.0 - ON_EDGE)
+                            & layers.border_vertices[self.triangles[triangle]]).any(axis=1)
         return nearest, normal, np.where(on_border_edge | at_border_vertex, np.inf, signed), triangle
 
 

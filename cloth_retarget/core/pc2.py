@@ -57,7 +57,8 @@ class PC2Writer:
                         HEADER.size + samples * self.num_points * 12)
             if signature != SIGNATURE or (points, start, sampling, count, size) != expected:
                 raise ValueError(f"{path} holds {count} samples of {points} points from frame {start:g} "
-                                 f"({size} bytes): expected {samples} of {self.num_points} from {start_frame}")
+                                 f"({size} bytes): expected {samples} of {self.num_points} "
+                                 f"from {start_frame}")
             while block := file.read(1 << 20):
                 self._file.write(block)
         self.samples += samples

@@ -100,12 +100,15 @@ class QualityAccumulator:
         measures["inside_before"].append(inside_before)
         measures["worst_depth"].append(depth)
         # the rest frame has no detail to keep
-        measures["detail_ratio"].append(float(target_detail / source_detail) if source_detail > 1e-9 else None)
+        measures["detail_ratio"].append(float(target_detail / source_detail) if source_detail > 1e-9
+                                        else None)
         measures["stretch"].append(float(strain(result, self._edges, self._target_rest_lengths).mean()))
-        measures["source_stretch"].append(float(strain(source_cloth, self._edges, self._source_rest_lengths).mean()))
+        measures["source_stretch"].append(float(strain(source_cloth, self._edges,
+                                                       self._source_rest_lengths).mean()))
         measures["jitter"].append(None)
         measures["source_jitter"].append(None)
-        layer_inside, layer_depth = penetration(layer_distance) if layer_distance is not None else (None, None)
+        layer_inside, layer_depth = (penetration(layer_distance) if layer_distance is not None
+                                     else (None, None))
         measures["layer_inside"].append(layer_inside)
         measures["layer_depth"].append(layer_depth)
         if len(self._last) == 2:  # the second difference of the frame before, now that this one is here

@@ -59,8 +59,8 @@ class EdgeLengths:
     def project_accelerated(self, points: np.ndarray, lengths: np.ndarray, passes: int) -> np.ndarray:
         """``passes`` Chebyshev-accelerated passes (see the module's notes) from ``points`` (N, 3)."""
         if self._kernels is not None:
-            return self._kernels.passes.project_accelerated(*self._compiled_arguments(points, lengths), passes,
-                                                            SPECTRAL_RADIUS)
+            return self._kernels.passes.project_accelerated(*self._compiled_arguments(points, lengths),
+                                                            passes, SPECTRAL_RADIUS)
         before, weight = points, 1.0
         for done in range(1, passes + 1):
             if done == 2:
@@ -91,12 +91,14 @@ class NeighborMean:
         if self._kernels is not None:  # each vertex's neighbours in a row, in the order bincount adds them
             order = np.argsort(self._scatter, kind="stable")
             offsets = np.concatenate([[0], np.cumsum(np.bincount(self._scatter, minlength=num_vertices))])
-            self._compiled = (offsets.astype(np.int64), np.ascontiguousarray(self._gather[order], dtype=np.int64),
+            self._compiled = (offsets.astype(np.int64),
+                              np.ascontiguousarray(self._gather[order], dtype=np.int64),
                               np.ascontiguousarray(self._inverse_degree[:, 0]))
 
     def __call__(self, values: np.ndarray) -> np.ndarray:
         if self._kernels is not None:
-            return self._kernels.passes.neighbor_mean(np.ascontiguousarray(values, dtype=np.float64), *self._compiled)
+            return self._kernels.passes.neighbor_mean(np.ascontiguousarray(values, dtype=np.float64),
+                                                      *self._compiled)
         columns = values.shape[1]
         slots = self._slots.get(columns)
         if slots is None:
@@ -108,9 +110,10 @@ class NeighborMean:
         """``passes`` means of ``values`` (N, C) in turn, the vertices ``kept`` (N,) bool put back
         to their ``values`` after each."""
         if self._kernels is not None:
-            kept = np.zeros(self._count, dtype=bool) if kept is None else np.ascontiguousarray(kept, dtype=bool)
-            return self._kernels.passes.smooth(np.ascontiguousarray(values, dtype=np.float64), passes, *self._compiled,
-                                               kept)
+            kept = np.zeros(self._count,
+                            dtype=bool) if kept is None else np.ascontiguousarray(kept, dtype=bool)
+            return self._kernels.passes.smooth(np.ascontiguousarray(values, dtype=np.float64), passes,
+                                               *self._compiled, kept)
         smoothed = values
         for _ in range(passes):
             smoothed = self(smoothed)

@@ -58,11 +58,14 @@ VIOLET, WHITE, ORANGE, MAGENTA = (0.5, 0.2, 0.95), (0.95, 0.95, 0.95), (1.0, 0.4
 
 MEASURES: tuple[Measure, ...] = (
     Measure("DISTANCE", "Distance", "Signed distance of each cloth vertex to the target body (red: inside)",
-            "m", 0.03, ((-1.0, DARK_RED), (-1e-9, RED), (0.0, YELLOW), (1 / 3, GREEN), (2 / 3, CYAN), (1.0, BLUE))),
-    Measure("STRETCH", "Stretch", "How much longer (orange) or shorter (violet) each vertex's edges are than the "
+            "m", 0.03,
+            ((-1.0, DARK_RED), (-1e-9, RED), (0.0, YELLOW), (1 / 3, GREEN), (2 / 3, CYAN), (1.0, BLUE))),
+    Measure("STRETCH", "Stretch",
+            "How much longer (orange) or shorter (violet) each vertex's edges are than the "
             "source cloth's at that frame, scaled to the target garment", "%", 5.0,
             ((-1.0, VIOLET), (0.0, WHITE), (1.0, ORANGE))),
-    Measure("PUSH", "Push", "How far collision handling (push-out, smoothing, edge lengths) moved each vertex",
+    Measure("PUSH", "Push",
+            "How far collision handling (push-out, smoothing, edge lengths) moved each vertex",
             "m", 0.01, ((0.0, WHITE), (1.0, MAGENTA))),
 )
 MEASURE_NAMES = tuple(measure.name for measure in MEASURES)

@@ -155,7 +155,8 @@ class CLOTHRETARGET_UL_targets(bpy.types.UIList):
         row.prop(item, "cloth", text="")
 
 
-def _list(layout: bpy.types.UILayout, name: str, settings, entries: str, active: str, operators: list[tuple[str, str]]
+def _list(layout: bpy.types.UILayout, name: str, settings, entries: str, active: str,
+          operators: list[tuple[str, str]]
           ) -> None:
     row = layout.row()
     row.template_list(name, "", settings, entries, settings, active, rows=3)
@@ -202,7 +203,8 @@ class CLOTHRETARGET_PT_targets(_Sidebar, bpy.types.Panel):
             column = layout.column(align=True)
             column.label(text="Its cloths of the outfit:")
             for garment, worn in zip(settings.more_garments, target.outfit):
-                column.prop(worn, "cloth", text=garment.source_cloth.name if garment.source_cloth else "Garment")
+                column.prop(worn, "cloth",
+                            text=garment.source_cloth.name if garment.source_cloth else "Garment")
         if len(settings.more_targets) or len(settings.more_garments):
             layout.label(text="Each target cloth's PC2: <its name>.pc2 beside the Output", icon="INFO")
 

@@ -177,9 +177,9 @@ class CLOTHRETARGET_OT_bind(_Stepped):
 
 
 class CLOTHRETARGET_OT_fit(_Stepped):
-    """Make the target cloth from the source cloth, the source body and the target body at the rest frame (a new object, or the fitted one remade)"""
-
     bl_idname = "cloth_retarget.fit"
+    bl_description = ("Make the target cloth from the source cloth, the source body and the target body at "
+                      "the rest frame (a new object, or the fitted one remade)")
     bl_label = "Fit Target Cloth"
 
     @classmethod
@@ -189,14 +189,15 @@ class CLOTHRETARGET_OT_fit(_Stepped):
     def make_task(self, context: bpy.types.Context) -> Task:
         return Task(fitting.fit_from_scene(context.scene))
 
-    def say_done(self, context: bpy.types.Context, fitted: tuple[bpy.types.Object, fitting.FitReport]) -> None:
+    def say_done(self, context: bpy.types.Context,
+                 fitted: tuple[bpy.types.Object, fitting.FitReport]) -> None:
         obj, report = fitted
         facts = report.facts
         for warning in report.warnings:
             self.report({"WARNING"}, warning)
         self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
-                              f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from the body, "
-                              f"stretch {100 * facts['stretch']:.2f} %")
+                              f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from "
+                              f"the body, stretch {100 * facts['stretch']:.2f} %")
 
 
 def _say_run_done(operator: bpy.types.Operator, report: RunReport, message: str) -> None:
@@ -246,10 +247,10 @@ def _retargeted(report: RunReport) -> str:
 
 
 class CLOTHRETARGET_OT_retarget_selected(_Stepped):
-    """Retarget the source cloth to every selected character (its body or armature) in one run, first fitting a target cloth to each that has none (Fit Target Cloth)"""
-
     bl_idname = "cloth_retarget.retarget_selected"
     bl_label = "Retarget to Selected"
+    bl_description = ("Retarget the source cloth to every selected character (its body or armature) in one "
+                      "run, first fitting a target cloth to each that has none (Fit Target Cloth)")
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
@@ -271,15 +272,16 @@ class CLOTHRETARGET_OT_retarget_selected(_Stepped):
         hows = [worn["how"] for character in report.characters for worn in character["cloths"]]
         fitted = hows.count(dressing.FITTED)
         skipped = f"; {len(report.skipped)} skipped (see the warnings)" if report.skipped else ""
-        _say_run_done(self, report, f"{_retargeted(report)}; {len(report.characters)} characters: {fitted} cloths "
+        _say_run_done(self, report,
+                      f"{_retargeted(report)}; {len(report.characters)} characters: {fitted} cloths "
                                     f"fitted, {len(hows) - fitted} reused{skipped}")
 
 
 class CLOTHRETARGET_OT_export(bpy.types.Operator):
-    """Write the Alembic and USD files of the result every target cloth plays now, without retargeting again"""
-
     bl_idname = "cloth_retarget.export"
     bl_label = "Export Alembic / USD"
+    bl_description = ("Write the Alembic and USD files of the result every target cloth plays now, without "
+                      "retargeting again")
     bl_options = {"REGISTER"}  # writes files only: the scene is as it was (nothing to undo)
 
     @classmethod

@@ -54,7 +54,8 @@ class CLOTHRETARGET_OT_jump_to_frame(bpy.types.Operator):
     bl_options = {"REGISTER"}
 
     frame: bpy.props.IntProperty(name="Frame")
-    target: bpy.props.StringProperty(name="Target Cloth", description="The target cloth worst there (a crowd's)")
+    target: bpy.props.StringProperty(name="Target Cloth",
+                                     description="The target cloth worst there (a crowd's)")
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:

@@ -7,13 +7,14 @@ import bpy
 import numpy as np
 import pytest
 
-import blender_scene
 from cloth_retarget.blender import binding_store, bindings, drape, drape_scene, runs, session
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.jobs import Target, job_from_scene
 from cloth_retarget.blender.mesh_io import read_topology
 from cloth_retarget.blender.stages import Progress, Task
 from cloth_retarget.core.options import RetargetOptions
+
+import blender_scene
 
 
 @pytest.fixture
@@ -130,7 +131,8 @@ def test_a_cloth_without_a_cloth_modifier_drapes_with_the_options(objects):
     options = replace(RetargetOptions(), drape_quality=3, drape_mass=0.5)
     assert drape.settings_for(objects["target_cloth"], options).modifier is None
     assert drape.settings_for(objects["target_cloth"], options).mass == 0.5
-    assert drape.settings_for(objects["source_cloth"], options).modifier == objects["source_cloth"].modifiers["Cloth"]
+    assert drape.settings_for(objects["source_cloth"],
+                              options).modifier == objects["source_cloth"].modifiers["Cloth"]
 
 
 def test_a_retarget_with_the_drape_binds_the_settled_shapes_and_reports_it(objects, tmp_path):
@@ -176,7 +178,8 @@ def test_a_run_shows_each_drape_and_stopped_in_one_leaves_nothing(objects, monke
     forget_drapes(monkeypatch, tmp_path)
     before, collision = everything(), objects["source_cloth"].modifiers["Cloth"].collision_settings
     task = Task(runs.retarget(job))
-    while not (task.progress is not None and task.progress.stage == "drape" and task.progress.subject == "Skirt.child"
+    while not (task.progress is not None and task.progress.stage == "drape"
+               and task.progress.subject == "Skirt.child"
                and task.progress.done == 3):
         assert task.step()
     task.cancel()
@@ -186,7 +189,8 @@ def test_a_run_shows_each_drape_and_stopped_in_one_leaves_nothing(objects, monke
     forget_drapes(monkeypatch, tmp_path / "again")
     seen = []
     Task(runs.retarget(job)).run(seen.append)
-    drapes = [(progress.subject, progress.done, progress.total) for progress in seen if progress.stage == "drape"]
+    drapes = [(progress.subject, progress.done, progress.total) for progress in seen
+              if progress.stage == "drape"]
     assert drapes == [(cloth, frame, 6) for cloth in ("Skirt", "Skirt.child") for frame in range(1, 7)]
     assert seen[-1] == Progress("retarget", 12, 12)
 
@@ -196,12 +200,14 @@ def test_a_cloth_that_nothing_holds_is_not_draped_and_that_is_said(objects, tmp_
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=3)
     with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
         (cell,) = inputs.cells
-        assert any(warning.startswith("not draped: nothing holds source cloth 'Skirt'") for warning in cell.warnings)
+        assert any(warning.startswith("not draped: nothing holds source cloth 'Skirt'")
+                   for warning in cell.warnings)
         assert cell.drape == {"skipped": "nothing pinned"} and not cell.draped
         assert np.abs(cell.target_shapes.bound.world - positions(objects["target_cloth"])).max() < 1e-6
 
 
-@pytest.mark.skipif(bpy.app.version < (4, 3), reason="Blender 4.2's cloth ignores the rest shape key the drape "
+@pytest.mark.skipif(bpy.app.version < (4, 3),
+                    reason="Blender 4.2's cloth ignores the rest shape key the drape "
                     "gives it its springs' lengths by: a settled cloth sags again (see drape.settle)")
 def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(objects, tmp_path):
     """The README's promise: retargeted with the drape, the rest frame reproduces the draped
@@ -211,7 +217,8 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
     settings = objects["source_cloth"].modifiers["Cloth"].settings  # soft enough to sag
     settings.tension_stiffness = settings.compression_stiffness = settings.shear_stiffness = 2.0
     settings.mass = 1.0
-    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=80, pin_group="pin",
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=80,
+                            pin_group="pin",
                             drape_stiffness=2.0, drape_mass=1.0)  # the same, once the modifier is gone
     with Inputs(job_from_scene(scene), writes_output=False) as inputs:
         source_settled = inputs.cells[0].source_shapes.bound.world
@@ -224,7 +231,8 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
     frames.append(frames[-1])
     frames = np.array(frames) - frames[0] + source_settled
     objects["source_cloth"].modifiers.remove(objects["source_cloth"].modifiers["Cloth"])
-    blender_scene.play_from_pc2(objects["source_cloth"], frames.astype(np.float32), str(tmp_path / "captured.pc2"))
+    blender_scene.play_from_pc2(objects["source_cloth"], frames.astype(np.float32),
+                                str(tmp_path / "captured.pc2"))
     scene.frame_set(1)
     job = job_from_scene(scene)
     with Inputs(job, writes_output=False) as inputs:
@@ -276,7 +284,8 @@ def test_a_crowd_with_the_drape_gives_each_target_what_it_gets_alone(objects, tm
     cloth[low, :2] *= 1.8
     copies["target_cloth"].data.vertices.foreach_set("co", cloth.ravel())
     both = replace(job, targets=(*job.targets, Target(copies["target_body"], (copies["target_cloth"],),
-                                                      (str(tmp_path / "other.pc2"),), job.targets[0].options)))
+                                                      (str(tmp_path / "other.pc2"),),
+                                                      job.targets[0].options)))
     crowd = Task(runs.retarget(both, rebind=True)).run()
     alone = [both.of_target(index) for index in range(2)]
     together = [read_pc2(run.output(run.cells[0]))[0] for run in alone]

@@ -22,12 +22,13 @@ import bpy
 import numpy as np
 import pytest
 
-import blender_scene
-import user_scenes
-from cloth_retarget.cli import job_file as cli_job
 from cloth_retarget.blender import export
 from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.cli import job_file as cli_job
 from cloth_retarget.core.pc2 import read_pc2
+
+import blender_scene
+import user_scenes
 from user_scenes import ADA, BO, REPO, Placement, character, run_here, run_process, transformed
 
 FRAMES = (1, 14)  #: of the scene's 1..16: the USD exporter is given the run's range for its time
@@ -172,7 +173,8 @@ def assert_round_trip(path: Path, wanted: dict[str, Expected], frames: tuple[int
         assert set(uvs) == set(want.uvs), f"{path.name}: '{name}' UV maps {sorted(uvs)}"
         for layer, values in want.uvs.items():
             assert uvs[layer].keys() == values.keys(), (name, layer)
-            assert max(abs(a - b) for key in values for a, b in zip(uvs[layer][key], values[key])) < 1e-6, layer
+            assert max(abs(a - b) for key in values
+                       for a, b in zip(uvs[layer][key], values[key])) < 1e-6, layer
         assert face_materials(obj.data) == want.materials, f"{path.name}: '{name}' materials"
         worst = max(worst, distance)
     print(f"\n{bpy.app.version_string}: {path.name} at most {worst:.3g} m from the PC2")
@@ -208,8 +210,8 @@ def test_each_file_gives_back_every_target_cloth_as_its_pc2_plays_placed_as_it_s
 
 def test_the_export_leaves_the_users_scene_as_it_was(exported):
     _, _, scene = exported
-    assert scene["after"] == scene["before"] == {"selected": ["Ada", "Cy rig"], "active": "Ada rig", "frame": 7,
-                                                 "range": (1, 16)}
+    assert scene["after"] == scene["before"] == {"selected": ["Ada", "Cy rig"], "active": "Ada rig",
+                                                 "frame": 7, "range": (1, 16)}
 
 
 def test_the_expectation_would_see_a_cloth_left_unplaced_or_unplayed(exported):
@@ -220,7 +222,8 @@ def test_the_expectation_would_see_a_cloth_left_unplaced_or_unplayed(exported):
     for name in TARGETS.values():
         samples, _, _ = read_pc2(out / f"{name}.pc2")
         world = got[imported_name(out / "crowd.abc", name)][1]
-        unplaced, rest = (np.linalg.norm(world - other, axis=2).max() for other in (samples, wanted[name].world[0]))
+        unplaced, rest = (np.linalg.norm(world - other, axis=2).max()
+                          for other in (samples, wanted[name].world[0]))
         assert unplaced > 1.0 and rest > 0.01, name
 
 
@@ -256,12 +259,14 @@ def refused(scene_file: Path, out: Path, *extra: str, **flags) -> str:
 
 
 def test_a_file_of_another_kind_or_that_cannot_be_written_is_refused(crowd, tmp_path):
-    assert "is not a USD file name (.usd, .usda, .usdc)" in refused(crowd, tmp_path, "--usd", str(tmp_path / "x.txt"))
+    assert "is not a USD file name (.usd, .usda, .usdc)" in refused(crowd, tmp_path,
+                                                                    "--usd", str(tmp_path / "x.txt"))
     assert "Alembic file folder" in refused(crowd, tmp_path, "--alembic", str(tmp_path / "no" / "x.abc"))
 
 
 def test_a_blender_without_an_exporter_is_refused(crowd, tmp_path, monkeypatch):
-    monkeypatch.setitem(export.FORMATS, "alembic", dataclasses.replace(export.FORMATS["alembic"], built=lambda: False))
+    monkeypatch.setitem(export.FORMATS, "alembic",
+                        dataclasses.replace(export.FORMATS["alembic"], built=lambda: False))
     assert "this Blender was built without Alembic" in refused(crowd, tmp_path)
 
 
@@ -306,7 +311,8 @@ def test_an_export_failing_at_the_end_puts_every_file_back_as_it_was(crowd, expo
     monkeypatch.setattr(export, "write", failing)
     run = run_here(crowd, run_flags(out, "--strain-passes", "3"))
     assert run.code == 2 and any("a test's failure" in line for line in run.lines), run.lines
-    assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"
+    assert {path.name: path.read_bytes()
+            for path in out.iterdir()} == before, "as they were, no temporary file"
 
 
 @pytest.fixture(scope="module")
@@ -321,14 +327,17 @@ def long_scene(addon, tmp_path_factory) -> Path:
 def test_a_stopped_run_leaves_the_earlier_exports_as_they_were(long_scene, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    args = [sys.executable, "-m", "cloth_retarget", str(long_scene), "--source-body", "Woman", "--source-cloth",
-            "Skirt", "--target-body", "Child", "--target-cloth", "Skirt.child", "--rest-frame", "1", "--output",
+    args = [sys.executable, "-m", "cloth_retarget", str(long_scene), "--source-body", "Woman",
+            "--source-cloth",
+            "Skirt", "--target-body", "Child", "--target-cloth", "Skirt.child", "--rest-frame", "1",
+            "--output",
             str(out / "skirt.pc2"), "--report", str(out / "report.json"), "--alembic", str(out / "skirt.abc"),
             "--usd", str(out / "skirt.usda"), "--frames", "1"]
     assert subprocess.run([*args, "12"], cwd=REPO, capture_output=True, timeout=300).returncode == 0
     before = {path.name: path.read_bytes() for path in out.iterdir()}
     assert set(before) == {"skirt.pc2", "report.json", "skirt.abc", "skirt.usda"}
-    process = subprocess.Popen([*args, "400"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen([*args, "400"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
     for line in process.stdout:
         done = re.search(r"retarget (\d+)/400", line)
         if done and 80 <= int(done.group(1)) < 300:
@@ -338,17 +347,20 @@ def test_a_stopped_run_leaves_the_earlier_exports_as_they_were(long_scene, tmp_p
         pytest.fail("the run ended before it could be stopped in the middle")
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 128 + signal.SIGTERM, stderr
-    assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"
+    assert {path.name: path.read_bytes()
+            for path in out.iterdir()} == before, "as they were, no temporary file"
 
 
 def test_a_job_file_keeps_the_exports(tmp_path):
-    spec = cli_job.JobSpec("Ada", (("Ada Skirt", ""),), (cli_job.TargetSpec("Bo", ("Bo Skirt",)),), (1, 16), 1,
+    spec = cli_job.JobSpec("Ada", (("Ada Skirt", ""),), (cli_job.TargetSpec("Bo", ("Bo Skirt",)),), (1, 16),
+                           1,
                            str(tmp_path / "a.pc2"), str(tmp_path / "a.json"), alembic=str(tmp_path / "a.abc"),
                            usd=str(tmp_path / "a.usd"))
     cli_job.write_job_file(spec, str(tmp_path / "job.toml"))
     read = cli_job.read_job_file(str(tmp_path / "job.toml"))
     assert (read["alembic"], read["usd"]) == (spec.alembic, spec.usd)
-    (tmp_path / "relative.toml").write_text('alembic = "out/x.abc"\nusd = "x.usda"\n[[target]]\nbody = "Bo"\n')
+    (tmp_path
+     / "relative.toml").write_text('alembic = "out/x.abc"\nusd = "x.usda"\n[[target]]\nbody = "Bo"\n')
     read = cli_job.read_job_file(str(tmp_path / "relative.toml"))
     assert (read["alembic"], read["usd"]) == (str(tmp_path / "out" / "x.abc"), str(tmp_path / "x.usda"))
 
@@ -358,12 +370,15 @@ def test_the_panels_retarget_and_export_write_the_files_with_the_preview_on(crow
 
     bpy.ops.wm.open_mainfile(filepath=str(crowd))
     settings = bpy.context.scene.cloth_retarget
-    blender_scene.configure({"source_body": bpy.data.objects["Ada"], "source_cloth": bpy.data.objects["Ada Skirt"],
-                             "target_body": bpy.data.objects["Bo"], "target_cloth": bpy.data.objects["Bo Skirt"]},
+    blender_scene.configure({"source_body": bpy.data.objects["Ada"],
+                             "source_cloth": bpy.data.objects["Ada Skirt"],
+                             "target_body": bpy.data.objects["Bo"],
+                             "target_cloth": bpy.data.objects["Bo Skirt"]},
                             str(tmp_path / "bo.pc2"), alembic_path=str(tmp_path / "bo.abc"))
     settings.frame_start, settings.frame_end = FRAMES
     background = cli_job.spec_of_job(job_from_scene(bpy.context.scene), str(tmp_path / "bo.json"))
-    assert (background.alembic, background.usd) == (str(tmp_path / "bo.abc"), ""), "Retarget in Background's job"
+    assert (background.alembic, background.usd) == (str(tmp_path / "bo.abc"),
+                                                    ""), "Retarget in Background's job"
     assert not bpy.ops.cloth_retarget.export.poll(), "nothing plays yet"
     assert bpy.ops.cloth_retarget.retarget() == {"FINISHED"}
     assert (tmp_path / "bo.abc").exists()

@@ -3,15 +3,16 @@ from the source cloth and both bodies at the rest frame."""
 
 import bpy
 import numpy as np
-from mathutils.bvhtree import BVHTree
 import pytest
+from mathutils.bvhtree import BVHTree
 
-import blender_scene
 from cloth_retarget.blender import fitting, session
 from cloth_retarget.blender.checks import group_weights
 from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.mesh import edge_lengths, unique_edges
+
+import blender_scene
 
 #: The test scene's target capsule: radius and height (blender_scene.build).
 CHILD_RADIUS, CHILD_HEIGHT = 0.11, 1.0
@@ -36,7 +37,8 @@ def fit_now(*args, **options):
 
 def user_data():
     """What the user's file holds: the names of its objects, meshes, collections and scenes."""
-    return {kind: sorted(getattr(bpy.data, kind).keys()) for kind in ("objects", "meshes", "collections", "scenes")}
+    return {kind: sorted(getattr(bpy.data, kind).keys())
+            for kind in ("objects", "meshes", "collections", "scenes")}
 
 
 def fit_until(objects, name, stage, done):
@@ -95,13 +97,16 @@ def test_a_fit_shows_what_it_reads_and_each_of_its_steps(objects):
     Task(fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")).run(seen.append)
     stages = [progress.stage for progress in seen]
     assert set(stages) <= {"compile", "read", "fit"} and stages[-1] == "fit"
-    reads = [(progress.done, progress.total, progress.detail) for progress in seen if progress.stage == "read"]
+    reads = [(progress.done, progress.total, progress.detail) for progress in seen
+             if progress.stage == "read"]
     assert reads == [(1, 3, "Woman"), (2, 3, "Skirt"), (3, 3, "Child")]
     fits = [progress for progress in seen if progress.stage == "fit"]
     assert {(progress.subject, progress.unit) for progress in fits} == {("Fitted Skirt", "step")}
-    assert fits[0].detail == "the bodies' surfaces" and fits[-1].detail == "push out of the body, edge lengths"
+    assert (fits[0].detail == "the bodies' surfaces"
+            and fits[-1].detail == "push out of the body, edge lengths")
     assert "match the surfaces" in {progress.detail for progress in fits}, "bodies of two meshes"
-    assert fits[-1].text() == f"fit 'Fitted Skirt' step {len(fits)}/{len(fits)}: push out of the body, edge lengths"
+    assert (fits[-1].text()
+            == f"fit 'Fitted Skirt' step {len(fits)}/{len(fits)}: push out of the body, edge lengths")
 
 
 @pytest.mark.parametrize("baked", [False, True], ids=["in the user's scene", "in a scene of its own"])
@@ -130,7 +135,8 @@ def test_a_save_in_the_middle_of_a_fit_writes_the_users_scene_and_changes_no_res
     saved = user_data()
     task = fit_until(objects, "Stepped", "fit", 3)
     assert user_data() != saved
-    assert not objects["source_cloth"].modifiers["Cloth"].collision_settings.use_collision, "switched off meanwhile"
+    collision = objects["source_cloth"].modifiers["Cloth"].collision_settings
+    assert not collision.use_collision, "switched off meanwhile"
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "mid-fit.blend"), copy=True)
     stepped, _ = task.run()  # the fit goes on after the save
     assert coordinates(stepped).tobytes() == coordinates(at_once).tobytes()
@@ -146,20 +152,23 @@ def test_the_fitted_cloth_is_outside_the_target_body_graded_as_the_body_is(objec
     fitted = world(obj)
     # the capsule is an ellipsoid (its equation; its facets lie within 1 % of it)
     half = CHILD_HEIGHT / 2
-    inside = (fitted[:, 0] / CHILD_RADIUS) ** 2 + (fitted[:, 1] / CHILD_RADIUS) ** 2 + ((fitted[:, 2] - half) / half) ** 2
+    inside = (fitted[:, 0] / CHILD_RADIUS) ** 2 + (fitted[:, 1]
+                                                   / CHILD_RADIUS) ** 2 + ((fitted[:, 2] - half) / half) ** 2
     assert inside.min() > 1.02
     # edge lengths: the source's as the capsules' proportions scale them, within twice the
     # source cloth's own mean strain over its simulation
     source = objects["source_cloth"]
     edges = unique_edges(np.array(polygons(source)))
-    graded = edge_lengths(world(source) * np.array([CHILD_RADIUS / 0.16, CHILD_RADIUS / 0.16, CHILD_HEIGHT / 1.6]), edges)
+    graded = edge_lengths(world(source)
+                          * np.array([CHILD_RADIUS / 0.16, CHILD_RADIUS / 0.16, CHILD_HEIGHT / 1.6]), edges)
     strain = np.mean(np.abs(edge_lengths(fitted, edges) / graded - 1))
     scene, rest = bpy.context.scene, edge_lengths(world(source), edges)
     own = []
     for frame in range(*blender_scene.FRAMES):
         scene.frame_set(frame)
         mesh = source.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
-        own.append(np.mean(np.abs(edge_lengths(np.array([v.co[:] for v in mesh.vertices]), edges) / rest - 1)))
+        own.append(np.mean(np.abs(edge_lengths(np.array([v.co[:] for v in mesh.vertices]), edges) / rest
+                                  - 1)))
     scene.frame_set(1)
     assert strain <= 2 * np.mean(own)
     # the pinned ring is on the body where the source's is: at the hips, the same share of the height up
@@ -177,7 +186,8 @@ def test_the_fit_keeps_the_source_cloth_solvers_collision_distance_from_the_targ
     assert report.facts["clearance"] == pytest.approx(0.03)
     body = objects["target_body"]
     mesh = body.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
-    tree = BVHTree.FromPolygons([body.matrix_world @ v.co for v in mesh.vertices], [p.vertices for p in mesh.polygons])
+    tree = BVHTree.FromPolygons([body.matrix_world @ v.co for v in mesh.vertices],
+                                [p.vertices for p in mesh.polygons])
     assert min(tree.find_nearest(point)[3] for point in world(obj)) > 0.03 - 1e-4
     assert any(m.type == "COLLISION" for m in body.modifiers), "the user's modifiers as they were"
 
@@ -246,7 +256,8 @@ def makehuman_scene():
         if name == "Woman":
             knee = float(np.mean([character.skeleton.head(f"lowerleg01.{s}")[2] for s in "LR"]))
             skirt = fit_skirt(character, skirt_topology(character.skirt, knee), 1)
-            cloth = new_object("Woman Skirt", new_mesh("Woman Skirt", skirt.vertices, skirt.faces), collection)
+            cloth = new_object("Woman Skirt", new_mesh("Woman Skirt", skirt.vertices, skirt.faces),
+                               collection)
             add_pin_group(cloth, skirt.pin)
             made["skirt"] = cloth
     return {"source_body": made["Woman"], "source_cloth": made["skirt"], "target_body": made["Man"]}

@@ -8,15 +8,16 @@ import bpy
 import numpy as np
 import pytest
 
-import blender_scene
-from blender_scene import FRAMES
-from cloth_retarget.cli import command as cli
 from cloth_retarget.blender import binding_store, mesh_cache, runs
 from cloth_retarget.blender.jobs import job_from_scene
-from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.shape_key_cache import cache_objects
+from cloth_retarget.blender.stages import Task
+from cloth_retarget.cli import command as cli
 from cloth_retarget.core.options import option_specs
 from cloth_retarget.core.pc2 import read_pc2, write_pc2
+
+import blender_scene
+from blender_scene import FRAMES
 
 
 @pytest.fixture
@@ -196,7 +197,8 @@ def test_every_option_has_one_range_for_the_panel_the_flags_and_the_checks(addon
         prop = settings_type.properties[spec.name]
         assert prop.name == spec.label and prop.description == spec.description
         if spec.minimum is not None:
-            assert prop.hard_min == pytest.approx(spec.minimum) and prop.hard_max == pytest.approx(spec.maximum)
+            assert prop.hard_min == pytest.approx(spec.minimum)
+            assert prop.hard_max == pytest.approx(spec.maximum)
             for outside in (spec.minimum - (1 if spec.kind is int else 1e-3), spec.maximum * 2 + 1):
                 with pytest.raises(ValueError, match=f"{spec.flag}: .* is outside"):
                     spec.check(outside, spec.flag)

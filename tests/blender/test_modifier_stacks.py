@@ -6,11 +6,12 @@ import bpy
 import numpy as np
 import pytest
 
-import blender_scene
 from cloth_retarget.blender import mesh_cache, runs
 from cloth_retarget.blender.jobs import job_from_scene
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.pc2 import read_pc2
+
+import blender_scene
 
 
 @pytest.fixture

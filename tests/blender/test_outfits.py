@@ -10,13 +10,14 @@ import bpy
 import numpy as np
 import pytest
 
-import blender_scene
-import user_scenes
-from brute_force import fan_triangles, inside_by_parity, inside_rate
 from cloth_retarget.blender import runs
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.jobs import job_from_scene
 from cloth_retarget.blender.stages import Task
+
+import blender_scene
+import user_scenes
+from brute_force import fan_triangles, inside_by_parity, inside_rate
 from user_scenes import ADA, BO, FRAMES, LAYER_GAP, REST_FRAME, character, played_world, run_here
 
 GARMENTS = {"Skirt": 0.0, "Overskirt": LAYER_GAP}
@@ -35,9 +36,10 @@ def outfit(addon, tmp_path_factory) -> Path:
 
 
 def outfit_flags(target: str, out: Path, *extra: str) -> list[str]:
-    return ["--source-body", "Ada", "--target-body", target, "--garment", "Ada Skirt", f"{target} Skirt", "pin",
-            "--garment", "Ada Overskirt", f"{target} Overskirt", "pin", "--frames", *map(str, FRAMES),
-            "--rest-frame", str(REST_FRAME), "--output", str(out), "--report", str(out / "report.json"), *extra]
+    return ["--source-body", "Ada", "--target-body", target, "--garment", "Ada Skirt", f"{target} Skirt",
+            "pin", "--garment", "Ada Overskirt", f"{target} Overskirt", "pin", "--frames", *map(str, FRAMES),
+            "--rest-frame", str(REST_FRAME), "--output", str(out), "--report", str(out / "report.json"),
+            *extra]
 
 
 def rate_inside(outer: np.ndarray, inner: np.ndarray) -> float:
@@ -46,23 +48,27 @@ def rate_inside(outer: np.ndarray, inner: np.ndarray) -> float:
     return inside_rate(outer, inner, fan_triangles(user_scenes.polygons(bpy.data.objects["Bo Skirt"])))
 
 
-def test_an_outfit_is_one_run_with_a_pc2_and_a_row_per_garment_the_outer_kept_outside_the_inner(outfit, tmp_path):
+def test_an_outfit_is_one_run_with_a_pc2_and_a_row_per_garment_the_outer_kept_outside_the_inner(outfit,
+                                                                                                tmp_path):
     run = run_here(outfit, outfit_flags("Bo", tmp_path))
     assert run.code == 0, run.lines
     rows = run.report["rows"]
     assert [(row["objects"]["source_cloth"], row["objects"]["target_cloth"]) for row in rows] == [
         ("Ada Skirt", "Bo Skirt"), ("Ada Overskirt", "Bo Overskirt")]
     assert [Path(row["output"]).name for row in rows] == ["Bo Skirt.pc2", "Bo Overskirt.pc2"]
-    played = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"]) for name in GARMENTS}
+    played = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"])
+              for name in GARMENTS}
     source = rate_inside(user_scenes.motion(bpy.data.objects["Ada Overskirt"]),
                          user_scenes.motion(bpy.data.objects["Ada Skirt"]))
     assert rate_inside(played["Overskirt"], played["Skirt"]) <= source
-    assert rows[1]["quality"]["layer_penetration_rate"] <= source and "layer_penetration_rate" not in rows[0]["quality"]
+    assert (rows[1]["quality"]["layer_penetration_rate"] <= source
+            and "layer_penetration_rate" not in rows[0]["quality"])
     body = bpy.data.objects["Bo"]
     triangles = fan_triangles(user_scenes.polygons(body))
     for index, frame in enumerate(range(FRAMES[0], FRAMES[1] + 1)):  # the body first: no garment inside it
         skin = user_scenes.world_positions(body, frame)
-        assert not any(inside_by_parity(played[name][index], skin, triangles).any() for name in GARMENTS), frame
+        assert not any(inside_by_parity(played[name][index], skin, triangles).any()
+                       for name in GARMENTS), frame
 
 
 def test_each_frame_is_evaluated_once_for_the_whole_outfit(outfit, tmp_path, monkeypatch):
@@ -71,13 +77,15 @@ def test_each_frame_is_evaluated_once_for_the_whole_outfit(outfit, tmp_path, mon
     frame_reader = Inputs.read_frame
     monkeypatch.setattr(Inputs, "read_frame", lambda inputs, frame, cloths=True: read.append(frame) or
                         frame_reader(inputs, frame, cloths))
-    objects = {"source_body": "Ada", "source_cloth": "Ada Skirt", "target_body": "Bo", "target_cloth": "Bo Skirt"}
-    blender_scene.configure({role: bpy.data.objects[name] for role, name in objects.items()}, str(tmp_path / "x.pc2"),
-                            pin_group="pin", frame_end=FRAMES[1])
+    objects = {"source_body": "Ada", "source_cloth": "Ada Skirt", "target_body": "Bo",
+               "target_cloth": "Bo Skirt"}
+    blender_scene.configure({role: bpy.data.objects[name] for role, name in objects.items()},
+                            str(tmp_path / "x.pc2"), pin_group="pin", frame_end=FRAMES[1])
     settings = bpy.context.scene.cloth_retarget
     assert bpy.ops.cloth_retarget.garment_add() == {"FINISHED"}
     garment = settings.more_garments[0]
-    garment.source_cloth, garment.target_cloth = bpy.data.objects["Ada Overskirt"], bpy.data.objects["Bo Overskirt"]
+    garment.source_cloth, garment.target_cloth = (bpy.data.objects["Ada Overskirt"],
+                                                  bpy.data.objects["Bo Overskirt"])
     garment.pin_group = "pin"
     report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert read == list(range(FRAMES[0], FRAMES[1] + 1)), "one read of each frame, for both garments"
@@ -110,10 +118,12 @@ def test_a_crowd_of_outfits_gives_each_target_what_it_gets_alone(outfit, tmp_pat
     assert [(row["target"], row["garment"]) for row in rows] == [(0, 0), (0, 1), (1, 0), (1, 1)]
     for target in ("Bo", "Cy"):
         for name in GARMENTS:
-            assert (tmp_path / "crowd" / f"{target} {name}.pc2").read_bytes() == alone[target][name], (target, name)
+            assert (tmp_path / "crowd"
+                    / f"{target} {name}.pc2").read_bytes() == alone[target][name], (target, name)
 
 
-def test_garments_that_start_inside_each_other_are_named_and_kept_in_order_from_the_first_frame(outfit, tmp_path):
+def test_garments_that_start_inside_each_other_are_named_and_kept_in_order_from_the_first_frame(outfit,
+                                                                                                tmp_path):
     """A hand-dressed target whose overskirt pokes through its skirt at rest."""
     scene = tmp_path / "poking.blend"
     bpy.ops.wm.open_mainfile(filepath=str(outfit))
@@ -129,7 +139,8 @@ def test_garments_that_start_inside_each_other_are_named_and_kept_in_order_from_
     (warning,) = [line for line in run.report["warnings"] if "starts inside" in line]
     inside = int(warning.split("(")[1].split(" ")[0])
     assert "'Bo Overskirt' starts inside 'Bo Skirt'" in warning and inside >= np.count_nonzero(low) // 2
-    played = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"]) for name in GARMENTS}
+    played = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"])
+              for name in GARMENTS}
     assert rate_inside(played["Overskirt"][:1], played["Skirt"][:1]) == 0.0, "outside from the first frame on"
 
 
@@ -179,14 +190,16 @@ def test_the_lists_buttons_are_greyed_out_saying_why_while_they_have_nothing_to_
 
 def configure_outfit(out: Path) -> None:
     """The outfit on Bo in the scene's settings: the skirt as the main garment, the overskirt over it."""
-    objects = {"source_body": "Ada", "source_cloth": "Ada Skirt", "target_body": "Bo", "target_cloth": "Bo Skirt"}
-    blender_scene.configure({role: bpy.data.objects[name] for role, name in objects.items()}, str(out / "x.pc2"),
-                            pin_group="pin", frame_end=FRAMES[1])
+    objects = {"source_body": "Ada", "source_cloth": "Ada Skirt", "target_body": "Bo",
+               "target_cloth": "Bo Skirt"}
+    blender_scene.configure({role: bpy.data.objects[name] for role, name in objects.items()},
+                            str(out / "x.pc2"), pin_group="pin", frame_end=FRAMES[1])
     settings = bpy.context.scene.cloth_retarget
     settings.frame_start, settings.rest_frame = FRAMES[0], REST_FRAME
     assert bpy.ops.cloth_retarget.garment_add() == {"FINISHED"}
     garment = settings.more_garments[0]
-    garment.source_cloth, garment.target_cloth = bpy.data.objects["Ada Overskirt"], bpy.data.objects["Bo Overskirt"]
+    garment.source_cloth, garment.target_cloth = (bpy.data.objects["Ada Overskirt"],
+                                                  bpy.data.objects["Bo Overskirt"])
     garment.pin_group = "pin"
 
 
@@ -196,9 +209,11 @@ def test_the_preview_of_an_outfit_shows_each_garment_as_the_run_writes_it(outfit
     bpy.ops.wm.open_mainfile(filepath=str(outfit))
     configure_outfit(tmp_path)
     Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
-    written = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"]) for name in GARMENTS}
+    written = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"])
+               for name in GARMENTS}
     for name in GARMENTS:  # the preview stands in for the target cloths, not for their PC2s
-        bpy.data.objects[f"Bo {name}"].modifiers.remove(bpy.data.objects[f"Bo {name}"].modifiers["Cloth Retarget"])
+        modifiers = bpy.data.objects[f"Bo {name}"].modifiers
+        modifiers.remove(modifiers["Cloth Retarget"])
     bpy.context.scene.frame_set(FRAMES[0])
     try:
         shown = preview.start(bpy.context.scene)
@@ -209,7 +224,8 @@ def test_the_preview_of_an_outfit_shows_each_garment_as_the_run_writes_it(outfit
                 mesh = display.object.data
                 positions = np.empty(3 * len(mesh.vertices), np.float32)
                 mesh.attributes["position"].data.foreach_get("vector", positions)
-                assert np.abs(positions.reshape(-1, 3) - written[name][frame - FRAMES[0]]).max() < 1e-4, (name, frame)
+                assert np.abs(positions.reshape(-1, 3)
+                              - written[name][frame - FRAMES[0]]).max() < 1e-4, (name, frame)
     finally:
         preview.stop()
 
@@ -237,7 +253,8 @@ def test_an_outfit_in_processes_and_as_a_farms_tasks_gives_what_one_process_give
     for task in random.Random(3).sample(plan["tasks"], len(plan["tasks"])):
         ran = subprocess.run(task["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
         assert ran.returncode == 0, ran.stderr
-    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
+    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True,
+                            timeout=600)
     assert joined.returncode == 0, joined.stderr
     for name in GARMENTS:
         assert (shared / f"Bo {name}.pc2").read_bytes() == expected[name], name

@@ -4,15 +4,16 @@ import bpy
 import numpy as np
 import pytest
 
-import blender_scene
-from blender_scene import FRAMES
 from cloth_retarget.blender import binding_store, bindings, mesh_cache, runs
 from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.blender.jobs import job_from_scene
-from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.mesh_io import MeshSample, local_positions
 from cloth_retarget.blender.shape_key_cache import cache_objects
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.pc2 import read_pc2
+
+import blender_scene
+from blender_scene import FRAMES
 
 
 @pytest.fixture(params=["simulated", "captured cloth", "all captured", "alembic cloth"])
@@ -203,7 +204,8 @@ def test_a_cloth_played_from_alembic_has_no_pin_group_and_the_run_says_so(addon,
     assert read_pc2(tmp_path / "skirt.pc2")[0].shape[0] == FRAMES[1] - FRAMES[0] + 1
     bpy.context.scene.cloth_retarget.drape = True  # nothing pinned: nothing to hold it on the body
     report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
-    assert report.rows[0].drape == {"skipped": "nothing pinned"} and any("not draped" in line for line in report.warnings)
+    assert report.rows[0].drape == {"skipped": "nothing pinned"} and any("not draped" in line
+                                                                         for line in report.warnings)
     objects["source_cloth"].modifiers.clear()  # a cloth that plays nothing: the name is a typo
     with pytest.raises(RetargetError, match=f"source cloth '{cloth.name}' has no vertex group 'pin'$"):
         Task(runs.retarget(job_from_scene(bpy.context.scene))).run()

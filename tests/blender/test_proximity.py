@@ -4,11 +4,12 @@ import bpy
 import numpy as np
 import pytest
 
-import blender_scene
 from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, read_topology
 from cloth_retarget.blender.proximity import BVHNearestTriangles
 from cloth_retarget.core.binding import nearest_triangles
 from cloth_retarget.core.mesh import closest_points_on_triangles
+
+import blender_scene
 
 
 @pytest.fixture
@@ -33,7 +34,8 @@ def test_binding_candidates_hold_the_k_nearest_triangles_of_an_exhaustive_search
         # the same triangles, but where two are equally near (around a shared vertex) either one, and
         # for a point out of reach, the nearest as Blender's tree finds it in single precision
         assert np.allclose(distances(points, sample, topology, searched),
-                           distances(points, sample, topology, exhaustive), rtol=0, atol=1e-6), (k, max_distance)
+                           distances(points, sample, topology, exhaustive), rtol=0,
+                           atol=1e-6), (k, max_distance)
         assert (searched >= 0).sum() == (exhaustive >= 0).sum()
         assert all(len(set(row[row >= 0])) == (row >= 0).sum() for row in searched), "no triangle twice"
         assert not in_reach.all() and in_reach.any()
@@ -45,7 +47,8 @@ def points_around(sample, count, seed, spread):
     rng = np.random.default_rng(seed)
     directions = rng.normal(size=(count, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    return sample.world.mean(axis=0) + directions * np.array([0.25, 0.25, 1.1]) * rng.uniform(*spread, size=(count, 1))
+    return sample.world.mean(axis=0) + directions * np.array([0.25, 0.25,
+                                                              1.1]) * rng.uniform(*spread, size=(count, 1))
 
 
 def distances(points, sample, topology, faces):
@@ -98,7 +101,8 @@ def test_nearest_points_are_exact_on_our_triangles_of_bent_quads(addon):
     found = np.einsum("nc,nci->ni", weights, sample.world[topology.triangles[triangle]])
     exact_triangle, exact_weights = BruteForceSurface(sample.world, topology.triangles)(points)
     exact = np.einsum("nc,nci->ni", exact_weights, sample.world[topology.triangles[exact_triangle]])
-    assert np.abs(np.linalg.norm(found - points, axis=1) - np.linalg.norm(exact - points, axis=1)).max() < 1e-6
+    assert np.abs(np.linalg.norm(found - points, axis=1)
+                  - np.linalg.norm(exact - points, axis=1)).max() < 1e-6
 
     blenders = BVHTree.FromObject(obj, depsgraph)  # its own split, in object space
     local = (points - sample.matrix[:3, 3]) @ np.linalg.inv(sample.matrix[:3, :3]).T

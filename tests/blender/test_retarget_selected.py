@@ -10,15 +10,26 @@ import bpy
 import numpy as np
 import pytest
 
-import user_scenes
 from cloth_retarget.blender import dressing, fitting, runs
 from cloth_retarget.blender.jobs import Target, job_from_scene, options_from_scene
 from cloth_retarget.blender.mesh_io import local_positions
 from cloth_retarget.blender.selection import Character, Skipped
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.pc2 import read_pc2
-from user_scenes import (ADA, BO, FRAMES, LAYER_GAP, REST_FRAME, Placement, character, panel_texts, run_here,
-                         run_process)
+
+import user_scenes
+from user_scenes import (
+    ADA,
+    BO,
+    FRAMES,
+    LAYER_GAP,
+    REST_FRAME,
+    Placement,
+    character,
+    panel_texts,
+    run_here,
+    run_process,
+)
 
 #: The undressed characters (placed in a row) and the one dressed in its own skirt.
 UNDRESSED, DRESSED = ("Bo", "Cy", "Ev"), "Di"
@@ -63,7 +74,8 @@ def open_and_configure(path: Path, folder: Path, garments: tuple[str, ...] = ("S
     Output in ``folder``, over all of :data:`FRAMES`."""
     bpy.ops.wm.open_mainfile(filepath=str(path))
     settings = bpy.context.scene.cloth_retarget
-    settings.source_body, settings.source_cloth = bpy.data.objects["Ada"], bpy.data.objects[f"Ada {garments[0]}"]
+    settings.source_body = bpy.data.objects["Ada"]
+    settings.source_cloth = bpy.data.objects[f"Ada {garments[0]}"]
     settings.pin_group = "pin"
     settings.frame_start, settings.frame_end = FRAMES
     settings.rest_frame = REST_FRAME
@@ -102,14 +114,16 @@ def test_a_selection_names_each_character_by_its_body_or_its_armature_and_skips_
     bpy.context.scene.collection.objects.link(marker)
     mesh("Gown", cloth=True)
     mesh("Dress", like=objects["Ada Skirt"])  # the source cloth's mesh: a garment, dressed on someone
-    fitted, _ = Task(fitting.fit_target_cloth(bpy.context.scene, {"source_body": objects["Ada"], "source_cloth": objects[
+    fitted, _ = Task(fitting.fit_target_cloth(bpy.context.scene,
+                                              {"source_body": objects["Ada"], "source_cloth": objects[
         "Ada Skirt"], "target_body": objects["Cy"]}, REST_FRAME, "Ada Skirt on Cy", "pin")).run()
     select("Ada", "Ada Skirt", "Ada rig", "Bo", "Bo rig", "Cy rig", "Di rig", "Di Skirt", "Ev rig", "Bones",
            "Lamp", "Marker", "Gown", "Dress", fitted.name)
 
     resolution = dressing.resolve_selected(bpy.context.scene, bpy.context.selected_objects)
 
-    assert resolution.characters == (Character(objects["Bo"], objects["Bo"]), Character(objects["Cy"], objects["Cy rig"]),
+    assert resolution.characters == (Character(objects["Bo"], objects["Bo"]),
+                                     Character(objects["Cy"], objects["Cy rig"]),
                                      Character(objects["Di"], objects["Di rig"]))
     select_the_body = ": select its body or armature"
     assert resolution.skipped == (
@@ -133,7 +147,8 @@ def test_the_button_is_greyed_out_with_the_reason_while_no_character_is_selected
     with pytest.raises(RuntimeError, match="no character in the selection: select their bodies or armatures"):
         bpy.ops.cloth_retarget.retarget_selected()
     select("Lamp", "Ada")
-    with pytest.raises(RuntimeError, match="skipped 'Ada': it is the source body; skipped 'Lamp': it is a light"):
+    with pytest.raises(RuntimeError,
+                       match="skipped 'Ada': it is the source body; skipped 'Lamp': it is a light"):
         bpy.ops.cloth_retarget.retarget_selected()
 
 
@@ -166,14 +181,17 @@ def dress_di_and_ev(folder: Path) -> tuple[bpy.types.Object, np.ndarray]:
     """Di listed under More Targets in her skirt; Ev fitted before: that cloth and its vertices."""
     settings = bpy.context.scene.cloth_retarget
     bpy.ops.cloth_retarget.target_add()
-    settings.more_targets[-1].body, settings.more_targets[-1].cloth = bpy.data.objects["Di"], bpy.data.objects["Di Skirt"]
+    settings.more_targets[-1].body, settings.more_targets[-1].cloth = (bpy.data.objects["Di"],
+                                                                       bpy.data.objects["Di Skirt"])
     objects = {"source_body": bpy.data.objects["Ada"], "source_cloth": bpy.data.objects["Ada Skirt"],
                "target_body": bpy.data.objects["Ev"]}
-    ev, _ = Task(fitting.fit_target_cloth(bpy.context.scene, objects, REST_FRAME, "Ada Skirt on Ev", "pin")).run()
+    ev, _ = Task(fitting.fit_target_cloth(bpy.context.scene, objects, REST_FRAME, "Ada Skirt on Ev",
+                                          "pin")).run()
     return ev, coordinates(ev)
 
 
-def test_one_click_fits_those_without_a_cloth_reuses_the_others_and_each_plays_its_pc2(dance, tmp_path, capfd):
+def test_one_click_fits_those_without_a_cloth_reuses_the_others_and_each_plays_its_pc2(dance, tmp_path,
+                                                                                       capfd):
     open_and_configure(dance, tmp_path)
     ev, ev_before = dress_di_and_ev(tmp_path)
     ev_mesh = ev.data.as_pointer()
@@ -187,10 +205,12 @@ def test_one_click_fits_those_without_a_cloth_reuses_the_others_and_each_plays_i
     cloths = {name: bpy.data.objects[f"Ada Skirt on {name}"] for name in ("Bo", "Cy", "Ev")}
     cloths["Di"] = bpy.data.objects["Di Skirt"]
     assert "Ada Skirt on Di" not in bpy.data.objects, "Di wears her own skirt"
-    assert ev.data.as_pointer() == ev_mesh and np.array_equal(coordinates(ev), ev_before), "Ev's fit is not remade"
+    assert ev.data.as_pointer() == ev_mesh and np.array_equal(coordinates(ev),
+                                                              ev_before), "Ev's fit is not remade"
     for name, cloth in cloths.items():
         if name in ("Bo", "Cy"):
-            assert fitting.is_fitted(cloth) and set(cloth.users_collection) == set(bpy.data.objects[name].users_collection)
+            assert fitting.is_fitted(cloth)
+            assert set(cloth.users_collection) == set(bpy.data.objects[name].users_collection)
         assert_plays(cloth, tmp_path / f"{cloth.name}.pc2")
     assert not (tmp_path / "skirt.pc2").exists(), "the Output's own file is the main target's"
 
@@ -207,7 +227,8 @@ def test_the_crowd_run_gives_each_target_bit_for_bit_what_it_gets_alone(dance, t
         {"body": "Cy", "picked": "Cy rig", "cloths": [{"cloth": "Ada Skirt on Cy", "how": "fitted"}]},
         {"body": "Di", "picked": "Di", "cloths": [{"cloth": "Di Skirt", "how": "listed"}]},
         {"body": "Ev", "picked": "Ev", "cloths": [{"cloth": "Ada Skirt on Ev", "how": "fitted before"}]}]
-    assert report.as_dict()["skipped"] == [{"object": "Lamp", "reason": "it is a light, not a body mesh or an armature"}]
+    assert report.as_dict()["skipped"] == [{"object": "Lamp",
+                                            "reason": "it is a light, not a body mesh or an armature"}]
     assert len(report.rows) == 4 and all(row.quality["penetration_rate"] == 0.0 for row in report.rows)
     scene, options = bpy.context.scene, options_from_scene(bpy.context.scene)[1]
     base = job_from_scene(scene)
@@ -226,12 +247,15 @@ def test_clicked_again_it_reuses_its_fits_and_skips_no_cloth_it_retargets(dance,
     select("Bo", "Cy rig", "Lamp")
     first = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
     written = [Path(row.output).read_bytes() for row in first.rows]
-    select("Bo", "Cy rig", "Lamp", "Ada Skirt on Bo", "Ada Skirt on Cy")  # a box around them takes their cloths
+    # a box around them takes their cloths
+    select("Bo", "Cy rig", "Lamp", "Ada Skirt on Bo", "Ada Skirt on Cy")
 
     again = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
 
-    assert [worn["how"] for character in again.characters for worn in character["cloths"]] == ["fitted before"] * 2
-    assert again.skipped == first.skipped == [{"object": "Lamp", "reason": "it is a light, not a body mesh or an armature"}]
+    assert [worn["how"] for character in again.characters
+            for worn in character["cloths"]] == ["fitted before"] * 2
+    assert again.skipped == first.skipped == [{"object": "Lamp",
+                                               "reason": "it is a light, not a body mesh or an armature"}]
     assert [Path(row.output).read_bytes() for row in again.rows] == written
 
 
@@ -248,8 +272,10 @@ def test_an_outfit_fits_each_garment_on_each_character(outfit, tmp_path):
             assert_plays(cloth, tmp_path / f"{cloth.name}.pc2")
     report = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
     assert [(row.objects["target_body"], row.objects["target_cloth"]) for row in report.rows] == [
-        ("Bo", "Ada Skirt on Bo"), ("Bo", "Ada Overskirt on Bo"), ("Cy", "Ada Skirt on Cy"), ("Cy", "Ada Overskirt on Cy")]
-    assert [worn["how"] for character in report.characters for worn in character["cloths"]] == ["fitted before"] * 4
+        ("Bo", "Ada Skirt on Bo"), ("Bo", "Ada Overskirt on Bo"), ("Cy", "Ada Skirt on Cy"),
+        ("Cy", "Ada Overskirt on Cy")]
+    assert [worn["how"] for character in report.characters
+            for worn in character["cloths"]] == ["fitted before"] * 4
     assert ["layer_penetration_rate" in row.quality for row in report.rows] == [False, True, False, True]
 
 
@@ -267,7 +293,8 @@ def test_esc_during_the_fits_or_the_run_leaves_nothing(dance, tmp_path):
         if stage == "fit":
             assert "Ada Skirt on Bo" in bpy.data.objects
         task.cancel()
-        assert ({obj.name for obj in bpy.data.objects}, {mesh.name for mesh in bpy.data.meshes}) == before, stage
+        assert ({obj.name for obj in bpy.data.objects},
+                {mesh.name for mesh in bpy.data.meshes}) == before, stage
         assert list(tmp_path.iterdir()) == [], stage
 
 
@@ -279,7 +306,8 @@ def test_a_character_whose_fit_would_take_another_objects_name_is_skipped_saying
     report = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
 
     assert [character["body"] for character in report.characters] == ["Bo"]
-    assert report.skipped == [{"object": "Cy", "reason": "its fitted cloth would be 'Ada Skirt on Cy', the name of "
+    assert report.skipped == [{"object": "Cy",
+                               "reason": "its fitted cloth would be 'Ada Skirt on Cy', the name of "
                                                          "another object: rename that object"}]
     assert not fitting.is_fitted(own) and len(own.data.vertices) == 3
 
@@ -297,11 +325,13 @@ def test_the_command_with_a_target_collection_gives_what_the_button_gives(dance,
                            str(REST_FRAME), "--output", str(typed), "--report", str(typed / "report.json")])
 
     assert run.code == 0, run.lines
-    assert run.lines == ["cloth_retarget: warning: skipped 'Lamp': it is a light, not a body mesh or an armature"]
+    assert run.lines == ["cloth_retarget: warning: skipped 'Lamp': it is a light, not a body mesh or an "
+                         "armature"]
     assert run.report["characters"] == [
         {"body": "Bo", "picked": "Bo", "cloths": [{"cloth": "Ada Skirt on Bo", "how": "fitted"}]},
         {"body": "Cy", "picked": "Cy", "cloths": [{"cloth": "Ada Skirt on Cy", "how": "fitted"}]}]
-    assert run.report["skipped"] == [{"object": "Lamp", "reason": "it is a light, not a body mesh or an armature"}]
+    assert run.report["skipped"] == [{"object": "Lamp",
+                                      "reason": "it is a light, not a body mesh or an armature"}]
     assert [fit["object"] for fit in run.report["fit"]] == ["Ada Skirt on Bo", "Ada Skirt on Cy"]
     for name in ("Ada Skirt on Bo", "Ada Skirt on Cy"):
         assert (typed / f"{name}.pc2").read_bytes() == (clicked / f"{name}.pc2").read_bytes(), name
@@ -309,13 +339,15 @@ def test_the_command_with_a_target_collection_gives_what_the_button_gives(dance,
 
 def test_a_job_file_may_name_a_target_collection_instead_of_targets(dance, tmp_path):
     job = tmp_path / "crowd.toml"
-    job.write_text('source_body = "Ada"\nsource_cloth = "Ada Skirt"\npin_group = "pin"\ntarget_collection = "Crowd"\n'
-                   f'frames = [{FRAMES[0]}, {FRAMES[1]}]\nrest_frame = {REST_FRAME}\noutput = "."\n'
-                   'report = "report.json"\n')
+    job.write_text('source_body = "Ada"\nsource_cloth = "Ada Skirt"\npin_group = "pin"\ntarget_collection = '
+                   f'"Crowd"\nframes = [{FRAMES[0]}, {FRAMES[1]}]\nrest_frame = {REST_FRAME}\noutput = '
+                   '"."\nreport = "report.json"\n')
     run = run_here(dance, ["--job", str(job), "--report", str(tmp_path / "report.json")])
     assert run.code == 0, run.lines
-    assert [row["objects"]["target_cloth"] for row in run.report["rows"]] == ["Ada Skirt on Bo", "Ada Skirt on Cy"]
-    assert [path.name for path in sorted(tmp_path.glob("*.pc2"))] == ["Ada Skirt on Bo.pc2", "Ada Skirt on Cy.pc2"]
+    assert ([row["objects"]["target_cloth"] for row in run.report["rows"]]
+            == ["Ada Skirt on Bo", "Ada Skirt on Cy"])
+    assert [path.name for path in sorted(tmp_path.glob("*.pc2"))] == ["Ada Skirt on Bo.pc2",
+                                                                      "Ada Skirt on Cy.pc2"]
 
 
 def test_a_target_collection_shared_among_processes_gives_the_bits_of_one(dance, tmp_path):
@@ -324,9 +356,9 @@ def test_a_target_collection_shared_among_processes_gives_the_bits_of_one(dance,
     for jobs, folder in folders.items():
         folder.mkdir()
         run = run_process(dance, ["--source-body", "Ada", "--source-cloth", "Ada Skirt", "--pin-group", "pin",
-                                  "--target-collection", "Crowd", "--frames", *map(str, FRAMES), "--rest-frame",
-                                  str(REST_FRAME), "--output", str(folder), "--report", str(folder / "report.json"),
-                                  "--jobs", str(jobs)])
+                                  "--target-collection", "Crowd", "--frames", *map(str, FRAMES),
+                                  "--rest-frame", str(REST_FRAME), "--output", str(folder), "--report",
+                                  str(folder / "report.json"), "--jobs", str(jobs)])
         assert run.code == 0, run.lines
         assert run.report["processes"] == jobs
     for name in ("Ada Skirt on Bo", "Ada Skirt on Cy"):
@@ -335,7 +367,8 @@ def test_a_target_collection_shared_among_processes_gives_the_bits_of_one(dance,
 
 @pytest.mark.parametrize("collection, line", [
     ("Nowhere", "--target-collection: no collection named 'Nowhere'"),
-    ("Lights", "--target-collection: no character in collection 'Lights'; skipped 'Lamp': it is a light, not a body "
+    ("Lights",
+     "--target-collection: no character in collection 'Lights'; skipped 'Lamp': it is a light, not a body "
                "mesh or an armature"),
 ])
 def test_a_target_collection_without_characters_is_refused_in_one_line(dance, tmp_path, collection, line):
@@ -347,8 +380,9 @@ def test_a_target_collection_without_characters_is_refused_in_one_line(dance, tm
     bpy.ops.wm.save_as_mainfile(filepath=str(scene))
     out = tmp_path / "out"
     out.mkdir()
-    run = run_here(scene, ["--source-body", "Ada", "--source-cloth", "Ada Skirt", "--target-collection", collection,
-                           "--frames", *map(str, FRAMES), "--rest-frame", str(REST_FRAME), "--output", str(out),
-                           "--report", str(out / "report.json")])
+    run = run_here(scene,
+                   ["--source-body", "Ada", "--source-cloth", "Ada Skirt", "--target-collection", collection,
+                           "--frames", *map(str, FRAMES), "--rest-frame", str(REST_FRAME), "--output",
+                           str(out), "--report", str(out / "report.json")])
     assert run.code == 2 and run.lines == [f"cloth_retarget: error: {line}"], run.lines
     assert list(out.iterdir()) == []

@@ -7,16 +7,17 @@ reading of itself.
 import os
 import tempfile
 
-import bpy
 import bmesh  # after bpy, which makes it importable
+import bpy
 import numpy as np
 import pytest
 
-import blender_scene
 from cloth_retarget.blender import bindings, runs
 from cloth_retarget.blender.jobs import job_from_scene
-from cloth_retarget.blender.stages import Task
 from cloth_retarget.blender.shape_key_cache import ShapeKeyCache, cache_objects
+from cloth_retarget.blender.stages import Task
+
+import blender_scene
 
 FIRST, LAST = 3, 14  # not starting at 1: an offset between scene frames and keys would show
 DATA = ("objects", "meshes", "shape_keys", "actions")

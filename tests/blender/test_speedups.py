@@ -6,14 +6,21 @@ import bpy
 import numpy as np
 import pytest
 
-import blender_scene
 from cloth_retarget.blender import bindings, evaluation, runs
 from cloth_retarget.blender.jobs import job_from_scene
-from cloth_retarget.blender.stages import Task
-from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, local_positions, read_topology, world_matrix
+from cloth_retarget.blender.mesh_io import (
+    MeshSample,
+    evaluated_mesh,
+    local_positions,
+    read_topology,
+    world_matrix,
+)
 from cloth_retarget.blender.proximity import BVHNearestTriangles
+from cloth_retarget.blender.stages import Task
 from cloth_retarget.core.mesh import to_world
 from cloth_retarget.core.pc2 import read_pc2
+
+import blender_scene
 
 
 @pytest.fixture
@@ -103,7 +110,8 @@ def test_the_compiled_kernels_give_the_mathutils_paths_cloth(scene_objects, tmp_
     numpy_kernels()
     slow_job = replace(job, targets=(replace(job.targets[0], outputs=(str(tmp_path / "mathutils.pc2"),)),))
     slow = Task(runs.retarget(slow_job, rebind=True)).run()
-    assert not [line for line in fast.warnings if line.startswith("Slower path")]  # (make test installs numba)
+    # (make test installs numba)
+    assert not [line for line in fast.warnings if line.startswith("Slower path")]
     assert f"Slower path (no compiled kernels): switched off by ${compiled.VARIABLE}" in slow.warnings
     fast_samples, slow_samples = (read_pc2(run.output(run.cells[0]))[0] for run in (job, slow_job))
     assert np.abs(fast_samples - slow_samples).max() < 1e-5

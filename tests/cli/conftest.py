@@ -39,5 +39,6 @@ def alone(crowd_file, tmp_path_factory):
                        "--target-cloth", cloth, "--frames", *LONG, "--rest-frame", LONG[0], "--output",
                        out / "cloth.pc2", "--report", out / "report.json", "--jobs", 1)
         assert done.returncode == 0, done.stderr
-        cloths[cloth] = ((out / "cloth.pc2").read_bytes(), json.loads((out / "report.json").read_text())["rows"][0])
+        cloths[cloth] = ((out / "cloth.pc2").read_bytes(),
+                         json.loads((out / "report.json").read_text())["rows"][0])
     return cloths

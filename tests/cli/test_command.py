@@ -129,7 +129,8 @@ def test_a_stopped_run_leaves_the_earlier_results_as_they_were(long_scene_file, 
     errors = [line for line in stderr.splitlines() if "cloth_retarget" in line]
     assert process.returncode == 128 + signum
     assert len(errors) == 1 and f"stopped by {signal.Signals(signum).name}" in errors[0], stderr
-    assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"
+    assert {path.name: path.read_bytes()
+            for path in out.iterdir()} == before, "as they were, no temporary file"
 
 
 def test_a_stop_wrapped_by_compiled_code_still_stops_the_run(scene_file, tmp_path, monkeypatch):
@@ -146,8 +147,8 @@ def test_a_stop_wrapped_by_compiled_code_still_stops_the_run(scene_file, tmp_pat
             try:
                 raise cli.Stopped(signal.SIGTERM)
             except cli.Stopped as stopped:
-                raise SystemError("CPUDispatcher(<function sample>) returned a result with an exception set") \
-                    from stopped
+                raise SystemError("CPUDispatcher(<function sample>) returned a result with an exception "
+                                  "set") from stopped
         frames_done.append(True)
         return real_frame_from(self, *args, **kwargs)
 
@@ -160,7 +161,8 @@ def test_a_stop_wrapped_by_compiled_code_still_stops_the_run(scene_file, tmp_pat
     lines = [line for line in errors.getvalue().splitlines() if "cloth_retarget" in line]
     assert code == 128 + signal.SIGTERM and len(frames_done) == 3
     assert lines == ["cloth_retarget: stopped by SIGTERM: nothing was written"], errors.getvalue()
-    assert {path.name: path.read_bytes() for path in out.iterdir()} == before, "as they were, no temporary file"
+    assert {path.name: path.read_bytes()
+            for path in out.iterdir()} == before, "as they were, no temporary file"
 
 
 def test_frames_shared_among_processes_give_the_same_result_bit_for_bit(long_scene_file, tmp_path):
@@ -177,7 +179,8 @@ def test_frames_shared_among_processes_give_the_same_result_bit_for_bit(long_sce
     (serial, serial_report), (shared, shared_report) = results[1], results[2]
     assert shared_report["processes"] == 2 and serial_report["processes"] == 1
     assert shared == serial
-    assert shared_report["rows"][0]["quality"] == serial_report["rows"][0]["quality"], "the very same measures"
+    assert (shared_report["rows"][0]["quality"]
+            == serial_report["rows"][0]["quality"]), "the very same measures"
     assert shared_report["rows"][0]["per_frame"] == serial_report["rows"][0]["per_frame"]
     caches = {}
     for jobs in (1, 2):  # and the same body-oriented shape-key caches
@@ -232,5 +235,6 @@ def test_a_bad_frame_in_a_workers_chunk_fails_the_run_with_its_line(addon, tmp_p
     done = skirt_command(tmp_path / "broken.blend", out, "--jobs", "2", frames=(1, 160))
     errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
     assert done.returncode == 2 and len(errors) == 1, done.stderr
-    assert "source cloth 'Skirt' has a coordinate that is not a finite number at frame 150 (vertex 7)" in errors[0]
+    assert ("source cloth 'Skirt' has a coordinate that is not a finite number at frame 150 (vertex 7)"
+            in errors[0])
     assert list(out.iterdir()) == []

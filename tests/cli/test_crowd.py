@@ -47,7 +47,8 @@ def test_a_crowd_in_processes_and_as_a_farms_tasks_gives_the_same(crowd_file, al
     for task in random.Random(5).sample(plan["tasks"], len(plan["tasks"])):  # in any order, as a farm would
         ran = subprocess.run(task["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
         assert ran.returncode == 0, ran.stderr
-    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
+    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True,
+                            timeout=600)
     assert joined.returncode == 0, joined.stderr
     for _, cloth in pairs:
         assert (shared / f"{cloth}.pc2").read_bytes() == alone[cloth][0], cloth
@@ -61,16 +62,19 @@ def test_the_join_refuses_a_missing_or_short_chunk(crowd_file, tmp_path):
     assert command(scene, *crowd_flags(pairs, out), "--plan", tmp_path / "tasks.json").returncode == 0
     plan = json.loads((tmp_path / "tasks.json").read_text())
     for task in plan["tasks"]:
-        assert subprocess.run(task["command"], cwd=plan["cwd"], capture_output=True, timeout=600).returncode == 0
+        assert subprocess.run(task["command"], cwd=plan["cwd"], capture_output=True,
+                              timeout=600).returncode == 0
     folder = Path(plan["folder"])
     pc2 = sorted(folder.glob("cell1.*.pc2"))[0]
     pc2.write_bytes(pc2.read_bytes()[:-12])  # one point short
-    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
+    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True,
+                            timeout=600)
     errors = [line for line in joined.stderr.splitlines() if "cloth_retarget" in line]
     assert joined.returncode == 2 and len(errors) == 1 and pc2.name in errors[0], joined.stderr
     assert list(out.iterdir()) == []
     pc2.unlink()
-    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=600)
+    joined = subprocess.run(plan["join"]["command"], cwd=plan["cwd"], capture_output=True, text=True,
+                            timeout=600)
     assert joined.returncode == 2 and "missing" in joined.stderr and pc2.stem.split(".")[1] in joined.stderr
 
 
@@ -86,7 +90,8 @@ def test_a_job_file_with_options_per_target(crowd_file, tmp_path):
     assert done.returncode == 0, done.stderr
     rows = json.loads((tmp_path / "crowd.json").read_text())["rows"]
     assert [row["options"]["strain_passes"] for row in rows] == [7] * len(pairs)
-    assert [round(row["options"]["collision_offset"], 6) for row in rows] == [0.004] * (len(pairs) - 1) + [0.006]
+    assert [round(row["options"]["collision_offset"],
+                  6) for row in rows] == [0.004] * (len(pairs) - 1) + [0.006]
     for _, cloth in pairs:
         assert read_pc2(tmp_path / "out" / f"{cloth}.pc2")[0].shape[0] == 12
 
@@ -122,8 +127,10 @@ def test_the_panels_more_targets_retarget_a_crowd_and_a_background_run_is_offere
         samples, start, _ = read_pc2(tmp_path / f"{cloth.name}.pc2")
         assert samples.shape[0] == FRAMES[1] - FRAMES[0] + 1
         assert cloth.modifiers["Cloth Retarget"].filepath.endswith(f"{cloth.name}.pc2")
-    assert not (tmp_path / "first.pc2").exists(), "with more targets, each target's PC2 is named after its cloth"
+    assert not (tmp_path
+                / "first.pc2").exists(), "with more targets, each target's PC2 is named after its cloth"
     settings.active_target = 0
-    assert bpy.ops.cloth_retarget.target_remove() == {"FINISHED"} and len(settings.more_targets) == len(pairs) - 2
+    assert (bpy.ops.cloth_retarget.target_remove() == {"FINISHED"}
+            and len(settings.more_targets) == len(pairs) - 2)
     # bpy as a module has no Blender binary to run in the background: the button says so
     assert not bpy.ops.cloth_retarget.retarget_background.poll()

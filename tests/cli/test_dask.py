@@ -74,7 +74,8 @@ def test_a_crowd_on_dask_survives_a_killed_worker(crowd_file, alone, cluster, tm
     for _, cloth in pairs:
         assert (out / f"{cloth}.pc2").read_bytes() == alone[cloth][0], cloth
     assert len(json.loads((out / "report.json").read_text())["rows"]) == len(pairs) >= 3
-    assert sorted(p.name for p in out.iterdir()) == sorted([f"{cloth}.pc2" for _, cloth in pairs] + ["report.json"])
+    assert sorted(p.name
+                  for p in out.iterdir()) == sorted([f"{cloth}.pc2" for _, cloth in pairs] + ["report.json"])
 
 
 def test_a_task_failing_on_bad_input_fails_the_run_in_one_line(addon, cluster, tmp_path):
@@ -99,5 +100,6 @@ def test_a_task_failing_on_bad_input_fails_the_run_in_one_line(addon, cluster, t
                    "--dask", cluster)
     errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
     assert done.returncode == 2 and len(errors) == 1, done.stderr
-    assert "source cloth 'Skirt' has a coordinate that is not a finite number at frame 40 (vertex 3)" in errors[0]
+    assert ("source cloth 'Skirt' has a coordinate that is not a finite number at frame 40 (vertex 3)"
+            in errors[0])
     assert list(out.iterdir()) == []

@@ -3,9 +3,16 @@
 import numpy as np
 import pytest
 
-from cloth_retarget.core.binding import Candidates, bind, bind_like, default_plane_distance_floor, nearest_triangles
+from cloth_retarget.core.binding import (
+    Candidates,
+    bind,
+    bind_like,
+    default_plane_distance_floor,
+    nearest_triangles,
+)
 from cloth_retarget.core.body_oriented import body_oriented_cloth
 from cloth_retarget.core.options import BindOptions
+
 from shapes import cylinder_sleeve, rotation, uv_sphere
 
 
@@ -105,7 +112,8 @@ def test_a_reshaped_body_binds_to_the_same_faces_and_reproduces_its_own_rest(bod
     assert np.array_equal(target.weights, source.weights)
     assert np.abs(body_oriented_cloth(target, wide, triangles) - wide_cloth).max() < 1e-12
     # bound on its own, the reshaped body picks other triangles for some vertices
-    assert not np.array_equal(bind(wide_cloth, wide, triangles, BindOptions(control_faces=6, max_distance=0.1)).faces, source.faces)
+    assert not np.array_equal(bind(wide_cloth, wide, triangles,
+                                   BindOptions(control_faces=6, max_distance=0.1)).faces, source.faces)
 
 
 def test_body_oriented_cloth_is_the_weighted_sum_of_its_faces_over_several_blocks():

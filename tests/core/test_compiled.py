@@ -14,17 +14,25 @@ import pytest
 from cloth_retarget.core import compiled
 from cloth_retarget.core.binding import bind
 from cloth_retarget.core.body_oriented import body_oriented_cloth
-from cloth_retarget.core.collision import BodySurface, BruteForceHits, BruteForceSurface, Proximity, push_onto_contact_planes
+from cloth_retarget.core.collision import (
+    BodySurface,
+    BruteForceHits,
+    BruteForceSurface,
+    Proximity,
+    push_onto_contact_planes,
+)
 from cloth_retarget.core.compiled.surface import SurfaceTree
 from cloth_retarget.core.mesh import unique_edges
 from cloth_retarget.core.options import BindOptions, RetargetOptions
 from cloth_retarget.core.retarget import RestState, Retargeter
 from cloth_retarget.core.strain import EdgeLengths, NeighborMean
+
 from shapes import cylinder_sleeve, uv_sphere
 
 REPO = Path(__file__).resolve().parents[2]
 KERNELS = compiled.load()
-needs_kernels = pytest.mark.skipif(KERNELS is None, reason=f"numba is not installed here: {compiled.reason()}")
+needs_kernels = pytest.mark.skipif(KERNELS is None,
+                                   reason=f"numba is not installed here: {compiled.reason()}")
 
 
 @contextmanager
@@ -85,7 +93,8 @@ def test_degenerate_triangles_give_finite_nearest_points_as_near_as_their_neighb
     nearest = nearest_points(positions, triangles, triangle, barycentric)
     expected = nearest_points(positions, proper, *BruteForceSurface(positions, proper)(points))
     assert np.isfinite(nearest).all() and (area == 0).sum() >= 2
-    assert np.abs(np.linalg.norm(nearest - points, axis=1) - np.linalg.norm(expected - points, axis=1)).max() < 1e-12
+    assert np.abs(np.linalg.norm(nearest - points, axis=1)
+                  - np.linalg.norm(expected - points, axis=1)).max() < 1e-12
 
 
 @needs_kernels
@@ -107,7 +116,8 @@ def test_a_compiled_proximity_update_queries_and_bounds_as_numpys():
     moved = points + rng.normal(scale=0.05, size=points.shape)
     threshold = rng.uniform(0.0, 0.3, len(points))
     numpy_side = Proximity(BodySurface(body, triangles, BruteForceSurface(body, triangles)), points)
-    compiled_side = Proximity(BodySurface(body, triangles, SurfaceTree(KERNELS, body, triangles).at(body)), points)
+    compiled_side = Proximity(BodySurface(body, triangles, SurfaceTree(KERNELS, body, triangles).at(body)),
+                              points)
     expected, got = numpy_side.update(moved, threshold), compiled_side.update(moved, threshold)
     assert np.abs(got - expected).max() < 1e-12
     assert compiled_side.queries == numpy_side.queries > len(points)
@@ -162,8 +172,8 @@ def test_a_frame_compiled_is_the_numpy_frame():
     cloth, cloth_triangles = uv_sphere(0.34, rings=10, segments=20)
     target_body, target_cloth = body * 0.8, cloth * 0.8
     options = BindOptions(control_faces=4, max_distance=0.1)
-    source_binding, target_binding = bind(cloth, body, body_triangles, options), bind(target_cloth, target_body,
-                                                                                   body_triangles, options)
+    source_binding = bind(cloth, body, body_triangles, options)
+    target_binding = bind(target_cloth, target_body, body_triangles, options)
     rest_distance = BodySurface(target_body, body_triangles, BruteForceSurface(target_body, body_triangles)
                                 ).sample(target_cloth)[2]
     rest = RestState(source_binding, target_binding, body_triangles, body_triangles, cloth_triangles,
@@ -173,11 +183,12 @@ def test_a_frame_compiled_is_the_numpy_frame():
     swinging = cloth + rng.normal(scale=0.02, size=cloth.shape)  # details that push into the body
     target = target_body + 0.008 * np.sin(5 * target_body)
     fast = Retargeter(rest, RetargetOptions(), BruteForceHits).frame(
-        moved_body, swinging, BodySurface(target, body_triangles, SurfaceTree(KERNELS, target_body,
-                                                                              body_triangles).at(target)))
+        moved_body, swinging,
+        BodySurface(target, body_triangles, SurfaceTree(KERNELS, target_body, body_triangles).at(target)))
     with numpy_path():
         slow = Retargeter(rest, RetargetOptions(), BruteForceHits).frame(
-            moved_body, swinging, BodySurface(target, body_triangles, BruteForceSurface(target, body_triangles)))
+            moved_body, swinging,
+            BodySurface(target, body_triangles, BruteForceSurface(target, body_triangles)))
     assert slow.inside_before > 0 and fast.inside_before == slow.inside_before
     assert np.abs(fast.cloth - slow.cloth).max() < 1e-9
     assert np.abs(fast.signed_distance - slow.signed_distance).max() < 1e-9
@@ -191,7 +202,8 @@ def test_switched_off_the_numpy_path_runs_and_says_why():
 
 def run_python(code: str, **environment: str) -> str:
     env = {**os.environ, **environment}
-    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, check=True)
+    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
+                          check=True)
     return done.stdout.strip()
 
 

@@ -6,6 +6,7 @@ import pytest
 from cloth_retarget.core import drape
 from cloth_retarget.core.collision import BodySurface, BruteForceSurface
 from cloth_retarget.core.mesh import edge_lengths, unique_edges
+
 from shapes import cylinder_sleeve, rotation, uv_sphere
 
 BODY, BODY_TRIANGLES = uv_sphere(1.0, rings=24, segments=48)
@@ -41,7 +42,8 @@ def test_a_blend_keeps_the_cloths_lengths_where_a_plain_one_would_shrink_them():
     assert np.mean(np.abs(edge_lengths(blended, edges) / wanted - 1)) < 2e-3
     # and nearer the settled shape where it takes all of the drape
     top = rest[:, 2] > -0.4
-    to_settled, to_rest = (np.linalg.norm(blended[top] - shape[top], axis=1).mean() for shape in (settled, rest))
+    to_settled, to_rest = (np.linalg.norm(blended[top] - shape[top], axis=1).mean()
+                           for shape in (settled, rest))
     assert to_settled < 0.5 * to_rest
 
 

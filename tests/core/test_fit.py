@@ -12,6 +12,7 @@ from cloth_retarget.core.collision import BodySurface, BruteForceSurface
 from cloth_retarget.core.mesh import edge_lengths, unique_edges
 from cloth_retarget.core.options import BindOptions
 from cloth_retarget.core.steps import finished
+
 from shapes import cylinder_sleeve, rotation, uv_sphere
 
 BODY, BODY_TRIANGLES = uv_sphere(1.0, rings=24, segments=48)
@@ -31,7 +32,8 @@ def garment():
     return cloth, unique_edges(triangles), pinned
 
 
-def fit_onto(image, cloth, edges, pinned=None, target_triangles=BODY_TRIANGLES, target=None, solver_distance=0.0):
+def fit_onto(image, cloth, edges, pinned=None, target_triangles=BODY_TRIANGLES, target=None,
+             solver_distance=0.0):
     pin_binding = bind(cloth[pinned], BODY, BODY_TRIANGLES, BindOptions()) if pinned is not None else None
     target = target if target is not None else surface(image)
     return finished(fit.fit_cloth(cloth, edges, BODY, image, BODY_TRIANGLES, surface(BODY), target, pinned,
@@ -55,7 +57,8 @@ def test_a_moved_turned_scaled_body_gets_the_moved_turned_scaled_cloth_pins_incl
 def test_a_smaller_body_keeps_at_least_the_cloth_solvers_distance_from_the_cloth():
     cloth, edges, pinned = garment()
     result = fit_onto(0.5 * BODY, cloth, edges, pinned, solver_distance=0.04)
-    assert result.clearance == pytest.approx(0.04), "the source's 5 cm halved is 2.5 cm: the solver's 4 cm instead"
+    assert (result.clearance
+            == pytest.approx(0.04)), "the source's 5 cm halved is 2.5 cm: the solver's 4 cm instead"
     # the distance to the half-size sphere from its equation, less the sag of its 48 x 24 facets
     # (0.5 (1 - cos^2(pi / 48)) = 2.1 mm): without the solver's distance it would be 2.5 cm
     assert (np.linalg.norm(result.cloth, axis=1) - 0.5).min() > 0.04 - 2.5e-3
@@ -118,7 +121,8 @@ def test_local_maps_reproduce_a_similarity_and_nearly_an_affine_map():
     points = rng.normal(size=(50, 3))
     turn = rotation([1.0, 2.0, 0.5], 1.1)
     maps = fit.local_maps(points, anchors, similarity(anchors, 1.7, turn, np.array([1.0, 0, 0])))
-    assert np.abs(fit.apply_maps(maps, points) - similarity(points, 1.7, turn, np.array([1.0, 0, 0]))).max() < 1e-9
+    assert np.abs(fit.apply_maps(maps, points)
+                  - similarity(points, 1.7, turn, np.array([1.0, 0, 0]))).max() < 1e-9
     affine = np.array([[1.2, 0.1, 0.0], [0.0, 0.8, 0.2], [0.1, 0.0, 1.0]])
     maps = fit.local_maps(points, anchors, anchors @ affine.T)
     assert np.abs(fit.apply_maps(maps, points) - points @ affine.T).max() < 0.05
@@ -145,7 +149,8 @@ def test_a_body_of_another_mesh_turned_scaled_and_moved_is_found_by_registering_
     def egg(rings, segments):
         positions, triangles = uv_sphere(1.0, rings=rings, segments=segments)
         positions = positions * [0.6, 0.4, 1.0]
-        positions[:, 0] += 0.3 * np.exp(-((positions[:, 2] - 0.4) ** 2 + positions[:, 1] ** 2) / 0.02)  # the nose
+        # the nose
+        positions[:, 0] += 0.3 * np.exp(-((positions[:, 2] - 0.4) ** 2 + positions[:, 1] ** 2) / 0.02)
         return positions, triangles
 
     source, _ = egg(16, 32)
@@ -168,8 +173,10 @@ def test_a_body_of_another_mesh_is_matched_by_its_surface():
     radial = images - np.array([0.3, 0.0, 0.0])
     used = np.unique(BODY_TRIANGLES)  # (shapes.uv_sphere leaves its last ring out of its triangles)
     assert trusted[used].all()
-    assert np.allclose(np.linalg.norm(radial[used], axis=1), 1.2, atol=0.02)  # on the surface, less the facets' sag
-    cosine = np.einsum("ij,ij->i", radial[used] / np.linalg.norm(radial[used], axis=1, keepdims=True), BODY[used])
+    # on the surface, less the facets' sag
+    assert np.allclose(np.linalg.norm(radial[used], axis=1), 1.2, atol=0.02)
+    cosine = np.einsum("ij,ij->i", radial[used] / np.linalg.norm(radial[used], axis=1, keepdims=True),
+                       BODY[used])
     assert cosine.min() > np.cos(np.radians(3))  # and where the source vertex points
 
 

@@ -4,6 +4,7 @@ import numpy as np
 
 from cloth_retarget.core.collision import BodySurface, BruteForceSurface
 from cloth_retarget.core.layers import Layers, layer_clearance, layer_penetration
+
 from shapes import uv_sphere
 
 
@@ -49,7 +50,8 @@ def test_two_garments_beneath_are_one_surface_with_each_side_its_own():
 
 
 def test_the_layer_clearance_is_the_sources_where_less_than_the_offset_and_never_negative():
-    assert np.allclose(layer_clearance(np.array([0.001, 0.02, -0.003, np.inf]), 0.004), [0.001, 0.004, 0.0, 0.004])
+    assert np.allclose(layer_clearance(np.array([0.001, 0.02, -0.003, np.inf]), 0.004),
+                       [0.001, 0.004, 0.0, 0.004])
 
 
 def shell_retargeter(shell, body, body_triangles, layer_clearance=None):
@@ -63,8 +65,8 @@ def shell_retargeter(shell, body, body_triangles, layer_clearance=None):
     positions, triangles = shell
     binding = bind(positions, body, body_triangles, BindOptions(control_faces=4, max_distance=0.2))
     rest_distance = surface(body, body_triangles).sample(positions)[2]
-    rest = RestState(binding, binding, body_triangles, body_triangles, triangles, unique_edges(triangles), positions,
-                     positions, rest_distance, layer_clearance=layer_clearance)
+    rest = RestState(binding, binding, body_triangles, body_triangles, triangles, unique_edges(triangles),
+                     positions, positions, rest_distance, layer_clearance=layer_clearance)
     return Retargeter(rest, RetargetOptions(body_oriented_smoothing=0))
 
 
@@ -83,16 +85,19 @@ def test_the_outer_of_two_shells_pushed_into_the_inner_comes_out_of_it_and_the_b
     # a frame where the outer shell's lower half sags 5 cm in: through the inner one, into the body
     sagging = outer[0].copy()
     low = sagging[:, 2] < -0.2
-    sagging[low] *= (np.linalg.norm(sagging[low], axis=1, keepdims=True) - 0.1) / np.linalg.norm(sagging[low], axis=1,
-                                                                                             keepdims=True)
+    radius = np.linalg.norm(sagging[low], axis=1, keepdims=True)
+    sagging[low] *= (radius - 0.1) / radius
     inner_result = inner_retargeter.frame(body, inner[0], body_surface).cloth
     frame_layers = layers.surface(inner_result, BruteForceSurface(inner_result, layers.triangles))
     plain = outer_retargeter.frame(body, sagging, body_surface)  # without the layer: out of the body only
-    result = outer_retargeter.frame_from(outer_retargeter.source.frame(body, sagging), body_surface, frame_layers)
-    beneath = signed_distances(result.cloth, inner_result, layers.triangles)  # the brute force's side: the normals
+    result = outer_retargeter.frame_from(outer_retargeter.source.frame(body, sagging), body_surface,
+                                         frame_layers)
+    # the brute force's side: the normals
+    beneath = signed_distances(result.cloth, inner_result, layers.triangles)
     over = np.abs(result.cloth[:, 2]) > 0.05  # (near the rim the nearest point is the inner's border)
     assert (beneath[over & low] > 0.004 - 5e-4).all(), beneath[over & low].min()
-    assert (signed_distances(plain.cloth, inner_result, layers.triangles)[over & low] < -0.01).any(), "it was inside"
+    assert (signed_distances(plain.cloth, inner_result, layers.triangles)[over & low] <
+            -0.01).any(), "it was inside"
     assert not inside_by_parity(result.cloth, body, body_triangles).any(), "the body first"
     assert layer_penetration(result.layer_distance) == 0
 
@@ -119,14 +124,16 @@ def test_the_frames_layer_distances_are_those_of_the_resolved_cloth():
     near = result.layer_distance < 0.004 - 1e-6  # where the frame's distances are exact (else lower bounds)
     assert near.any()
     np.testing.assert_allclose(result.layer_distance[near], exact[near], atol=1e-6)
-    assert (result.layer_distance <= exact + 1e-6)[np.isfinite(result.layer_distance)].all(), "lower bounds elsewhere"
+    assert (result.layer_distance <= exact
+            + 1e-6)[np.isfinite(result.layer_distance)].all(), "lower bounds elsewhere"
 
 
 def test_a_vertex_beside_the_garment_beneath_is_measured_again_wherever_it_moves():
     """Beside the rim there is no distance to bound a move by: a vertex 2 cm above the inner
     shell's rim moved 3 cm down, to 2 cm behind the shell, is found inside it."""
-    from brute_force import signed_distances
     from cloth_retarget.core.collision import Proximity
+
+    from brute_force import signed_distances
 
     body = surface(*uv_sphere(0.3, rings=16, segments=32))
     positions, triangles = lower_shell(0.35)

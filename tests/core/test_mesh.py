@@ -27,11 +27,13 @@ def test_edges_of_pentagons_follow_their_corners():
 
 def test_a_body_with_faces_wound_both_ways_is_warned_about_and_one_wound_inside_out_is_not():
     from cloth_retarget.core.checks import body_warnings, open_edges
+
     from shapes import uv_sphere
 
     positions, triangles = uv_sphere(1.0, rings=12, segments=24)
     assert body_warnings("body 'B'", positions, triangles) == []
-    assert body_warnings("body 'B'", positions, triangles[:, ::-1]) == [], "inside out, but one way throughout"
+    assert body_warnings("body 'B'", positions,
+                         triangles[:, ::-1]) == [], "inside out, but one way throughout"
     mixed = triangles.copy()
     mixed[:40] = mixed[:40, ::-1]
     (warning,) = body_warnings("body 'B'", positions, mixed)

@@ -98,7 +98,8 @@ def test_a_file_written_at_the_commit_finds_the_files_before_it_in_place(tmp_pat
     seen = []
     with Outputs() as outputs:
         outputs.write(tmp_path / "cloth.pc2", b"new cloth")
-        outputs.at_commit(tmp_path / "scene.blend", lambda path: (seen.append((tmp_path / "cloth.pc2").read_bytes()),
+        outputs.at_commit(tmp_path / "scene.blend",
+                          lambda path: (seen.append((tmp_path / "cloth.pc2").read_bytes()),
                                                                   path.write_bytes(b"new scene")))
         assert not (tmp_path / "cloth.pc2").exists() and not seen  # nothing is in place before the commit
     assert seen == [b"new cloth"] and (tmp_path / "scene.blend").read_bytes() == b"new scene"

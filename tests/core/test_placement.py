@@ -11,6 +11,7 @@ from cloth_retarget.core.collision import BodySurface, BruteForceSurface
 from cloth_retarget.core.mesh import unique_edges
 from cloth_retarget.core.options import BindOptions, RetargetOptions
 from cloth_retarget.core.retarget import RestState, Retargeter
+
 from shapes import rotation, uv_sphere
 
 BIND = BindOptions(control_faces=4, max_distance=0.1)

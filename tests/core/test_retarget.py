@@ -4,12 +4,19 @@ import numpy as np
 import pytest
 
 from cloth_retarget.core.binding import bind
-from cloth_retarget.core.collision import (BodySurface, BruteForceHits, BruteForceSurface,
-                                           Proximity, push_out_of_body, shorten_piercing_details)
+from cloth_retarget.core.collision import (
+    BodySurface,
+    BruteForceHits,
+    BruteForceSurface,
+    Proximity,
+    push_out_of_body,
+    shorten_piercing_details,
+)
 from cloth_retarget.core.detail import facing_turn, size_ratio, transfer_details
 from cloth_retarget.core.mesh import local_frames, tangent_neighbors, unique_edges, vertex_triangles
 from cloth_retarget.core.options import BindOptions, DetailMode, RetargetOptions
 from cloth_retarget.core.retarget import RestState, Retargeter
+
 from shapes import cylinder_sleeve, rotation, uv_sphere
 
 
@@ -82,7 +89,8 @@ def skirt_case(target_scale=1.0, offset=0.004):
     cloth, cloth_triangles = uv_sphere(0.34, rings=10, segments=20)
     target_body, target_cloth = body * target_scale, cloth * target_scale
     source_binding = bind(cloth, body, body_triangles, BindOptions(control_faces=4, max_distance=0.1))
-    target_binding = bind(target_cloth, target_body, body_triangles, BindOptions(control_faces=4, max_distance=0.1))
+    target_binding = bind(target_cloth, target_body, body_triangles,
+                          BindOptions(control_faces=4, max_distance=0.1))
     rest_distance = surface(target_body, body_triangles).sample(target_cloth)[2]
     rest = RestState(source_binding, target_binding, body_triangles, body_triangles,
                      cloth_triangles, unique_edges(cloth_triangles), cloth, target_cloth,
@@ -203,9 +211,11 @@ def test_accelerated_edge_passes_get_nearer_the_lengths_than_as_many_plain_ones(
     def error(points):
         return np.abs(np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1) / lengths - 1).mean()
 
-    plain, accelerated = projection.project(crumpled, lengths, 10), projection.project_accelerated(crumpled, lengths, 10)
+    plain, accelerated = projection.project(crumpled, lengths,
+                                            10), projection.project_accelerated(crumpled, lengths, 10)
     assert error(accelerated) < 0.5 * error(plain) < 0.5 * error(crumpled)
-    assert error(projection.project_accelerated(crumpled, lengths, 20)) < error(projection.project(crumpled, lengths, 50))
+    assert error(projection.project_accelerated(crumpled, lengths,
+                                                20)) < error(projection.project(crumpled, lengths, 50))
 
 
 def test_a_body_wound_inside_out_tells_inside_from_outside_as_the_right_one():

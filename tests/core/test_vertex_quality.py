@@ -3,8 +3,16 @@
 import numpy as np
 import pytest
 
-from cloth_retarget.core.vertex_quality import (MEASURES, VertexQuality, colours, measure, ramp, rest_length_scale,
-                                                srgb_to_linear, vertex_stretch)
+from cloth_retarget.core.vertex_quality import (
+    MEASURES,
+    VertexQuality,
+    colours,
+    measure,
+    ramp,
+    rest_length_scale,
+    srgb_to_linear,
+    vertex_stretch,
+)
 from cloth_retarget.core.worst_frames import worst_frames
 
 
@@ -35,7 +43,8 @@ def test_vertex_stretch_is_the_mean_strain_of_each_vertexs_edges_against_the_sca
 
     per_vertex: dict[int, list[float]] = {}
     for a, b in edges.tolist():
-        ratio = np.linalg.norm(target_rest[a] - target_rest[b]) / np.linalg.norm(source_rest[a] - source_rest[b])
+        ratio = np.linalg.norm(target_rest[a]
+                               - target_rest[b]) / np.linalg.norm(source_rest[a] - source_rest[b])
         strain = np.linalg.norm(target[a] - target[b]) / (ratio * np.linalg.norm(source[a] - source[b])) - 1
         per_vertex.setdefault(a, []).append(strain)
         per_vertex.setdefault(b, []).append(strain)
@@ -77,7 +86,8 @@ def test_ramps_at_their_stops_and_beyond():
 
 
 def test_colours_are_linear_rgba_for_a_float_colour_attribute():
-    assert np.allclose(srgb_to_linear(np.array([0.0, 0.04, 0.5, 1.0])), [0.0, 0.04 / 12.92, 0.21404, 1.0], atol=1e-5)
+    assert np.allclose(srgb_to_linear(np.array([0.0, 0.04, 0.5, 1.0])), [0.0, 0.04 / 12.92, 0.21404, 1.0],
+                       atol=1e-5)
     rgba = colours("DISTANCE", np.array([0.0, 0.03]), 0.03)
     assert rgba.dtype == np.float32 and rgba.shape == (2, 4) and np.all(rgba[:, 3] == 1.0)
     assert np.allclose(rgba[1, :3], [((0.1 + 0.055) / 1.055) ** 2.4,
@@ -97,7 +107,8 @@ def row(cloth: str, inside_before, stretch, jitter, vertices: int = 10) -> dict:
     """A report's row of one target cloth, with its per-frame measures."""
     frames = list(range(1, len(stretch) + 1))
     return {"objects": {"target_cloth": cloth}, "vertices": vertices,
-            "per_frame": {"frames": frames, "inside_before": inside_before, "stretch": stretch, "jitter": jitter}}
+            "per_frame": {"frames": frames, "inside_before": inside_before, "stretch": stretch,
+                          "jitter": jitter}}
 
 
 def test_worst_frames_are_the_largest_worst_first_ties_in_frame_order():
@@ -108,7 +119,8 @@ def test_worst_frames_are_the_largest_worst_first_ties_in_frame_order():
     assert [w.frame for w in found["jitter"]] == [4, 5, 2]
     assert {w.target for ws in found.values() for w in ws} == {"Skirt"}
     quiet = worst_frames({"rows": [row("Skirt", [0, 0], [0.0, 0.0], [None, None])]})
-    assert quiet == {"inside_before": [], "stretch": [], "jitter": []}, "a frame where nothing is wrong is not listed"
+    assert quiet == {"inside_before": [], "stretch": [],
+                     "jitter": []}, "a frame where nothing is wrong is not listed"
 
 
 def test_a_crowds_worst_frames_name_the_target_worst_there():

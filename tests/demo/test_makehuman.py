@@ -136,7 +136,8 @@ def test_default_human_reproduces_rig_default_positions(assets: Path) -> None:
 def test_target_weights(chars: dict[str, mh.Character]) -> None:
     w = chars["woman"].target_weights
     assert w["macrodetails/universal-female-young-averagemuscle-averageweight"] == pytest.approx(1.0)
-    assert sum(v for k, v in w.items() if k.endswith("-female-young") and "/" not in k[13:]) == pytest.approx(1.0)
+    assert sum(v for k, v in w.items() if k.endswith("-female-young")
+               and "/" not in k[13:]) == pytest.approx(1.0)
     assert not any("height/" in k or "proportions/" in k for k in w)  # 0.5 -> identity
     assert not any("male-" in k.replace("female-", "") for k in w)
     cw = chars["child"].target_weights
@@ -157,8 +158,10 @@ def test_heights_and_ground(chars: dict[str, mh.Character]) -> None:
         assert 0.7 < c.ground_offset < 0.9  # MakeHuman's origin sits near the crotch
     raw = mh.build_character(**WOMAN, feet_on_ground=False)
     woman = chars["woman"]
-    np.testing.assert_allclose(raw.body.vertices + [0, 0, woman.ground_offset], woman.body.vertices, atol=1e-12)
-    np.testing.assert_allclose(raw.skeleton.heads + [0, 0, woman.ground_offset], woman.skeleton.heads, atol=1e-12)
+    np.testing.assert_allclose(raw.body.vertices + [0, 0, woman.ground_offset], woman.body.vertices,
+                               atol=1e-12)
+    np.testing.assert_allclose(raw.skeleton.heads + [0, 0, woman.ground_offset], woman.skeleton.heads,
+                               atol=1e-12)
     assert 0.03 < _signed_volume(woman.body) < _signed_volume(chars["man"].body)
 
 

@@ -51,18 +51,22 @@ def test_the_scene_cache_key_hashes_every_module_the_scene_builder_imports(build
 def test_report_has_every_method_and_its_goals(demo_out: Path) -> None:
     report = json.loads((demo_out / "report.json").read_text())
     methods = report["garments"]["skirt"]["Child"]["methods"]
-    assert {"naive displacement", "body-oriented only", "paper", "ours (default)", "re-simulation"} <= set(methods)
+    assert {"naive displacement", "body-oriented only", "paper", "ours (default)",
+            "re-simulation"} <= set(methods)
     for name, result in methods.items():
         assert result["quality"]["frames"] == FRAMES, name
         assert np.isfinite(result["distance_to_resim"]), name
     assert methods["re-simulation"]["distance_to_resim"] == 0.0
     markdown = (demo_out / "report.md").read_text()
     assert "### Child" in markdown and "Goals for our default:" in markdown and "Surface Deform" in markdown
-    # the drape switched the other way (on: it is off by default), with its own pass, and both fittings compared
-    assert {"ours + drape", "ours (default)"} <= set(methods) and "The drape (ours + drape against" in markdown
+    # the drape switched the other way (on: it is off by default), with its own pass, and both fittings
+    # compared
+    assert {"ours + drape",
+            "ours (default)"} <= set(methods) and "The drape (ours + drape against" in markdown
     fitting = report["garments"]["skirt"]["Child"]["fitting"]
     assert set(fitting) == {"addon", "hand"} and set(fitting["hand"]) == {"ours (default)", "ours + drape"}
-    assert fitting["hand"]["ours (default)"]["distance_to_resim"] != fitting["addon"]["ours (default)"]["distance_to_resim"]
+    assert (fitting["hand"]["ours (default)"]["distance_to_resim"]
+            != fitting["addon"]["ours (default)"]["distance_to_resim"])
     assert "| Child | ours (default) | distance to re-sim (cm) |" in markdown
 
 
@@ -83,7 +87,8 @@ def test_the_outfit_is_measured_against_each_garment_alone_and_plays(demo_out: P
     assert set(child["layers"]) == {"source", "re-simulation", "on their own", "outfit"}
     for garment, measured in child["garments"].items():
         assert {"paper", "ours (default)", "re-simulation"} <= set(measured["methods"]), garment
-        assert measured["outfit"]["quality"]["frames"] == FRAMES and np.isfinite(measured["outfit"]["distance_to_resim"])
+        assert (measured["outfit"]["quality"]["frames"] == FRAMES
+                and np.isfinite(measured["outfit"]["distance_to_resim"]))
     assert "layer_penetration_rate" in child["garments"]["Top"]["outfit"]["quality"]
     markdown = (demo_out / "report.md").read_text()
     assert "## The outfit" in markdown and "Goals for the outfit:" in markdown

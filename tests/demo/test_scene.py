@@ -282,15 +282,18 @@ def test_top_report_and_names(top: dict) -> None:
     assert top["path"].is_file()
     for name in CHARACTER_NAMES:
         info = result.characters[name]
-        expected = {name, f"{name} Rig", f"{name} Top"} | ({f"{name} Top (simulated)"} if name != "Woman" else set())
+        expected = {name, f"{name} Rig",
+                    f"{name} Top"} | ({f"{name} Top (simulated)"} if name != "Woman" else set())
         assert {o.name for o in bpy.data.collections[name].objects} == expected
         assert info.skirt == info.garment == f"{name} Top"
-        assert info.skirt_simulated == info.garment_simulated == (None if name == "Woman" else f"{name} Top (simulated)")
+        assert info.skirt_simulated == info.garment_simulated == (None if name == "Woman"
+                                                                  else f"{name} Top (simulated)")
         assert 0.006 <= info.rest_clearance < 0.012, (name, info.rest_clearance)
     assert [m.type for m in bpy.data.objects["Woman Top"].modifiers] == ["ARMATURE", "CLOTH"]
     for name in TARGETS:
         assert len(bpy.data.objects[f"{name} Top"].modifiers) == 0
-        assert [m.type for m in bpy.data.objects[f"{name} Top (simulated)"].modifiers] == ["ARMATURE", "CLOTH"]
+        simulated = bpy.data.objects[f"{name} Top (simulated)"]
+        assert [m.type for m in simulated.modifiers] == ["ARMATURE", "CLOTH"]
     assert not any(name.endswith("Skirt") for name in bpy.data.objects.keys())
     with pytest.raises(ValueError):
         demo.build_demo_scene(garment="dress")
@@ -318,7 +321,8 @@ def test_top_loose_and_outside_at_rest_pinned_at_the_shoulders(top: dict) -> Non
         dist, _ = body_distance.signed_distance(rest)
         # loose: 1.5-3 cm on the source; a target's, fitted by the add-on, as much as its size
         # scales that (its height against the source's)
-        scale = 1.0 if name == "Woman" else top["result"].characters[name].height / top["result"].characters["Woman"].height
+        scale = (1.0 if name == "Woman"
+                 else top["result"].characters[name].height / top["result"].characters["Woman"].height)
         assert dist.min() > 0.005 * min(scale, 1.0), (name, dist.min())
         assert 0.015 * scale < np.median(dist) < 0.03 * scale, (name, np.median(dist))
         sim = bpy.data.objects.get(f"{name} Top (simulated)")

@@ -15,7 +15,8 @@ def section(title: str) -> str:
 
 
 def test_the_option_list_is_made_from_the_option_definitions():
-    listed = README.split("tests/docs/test_readme.py checks it -->\n", 1)[1].split("<!-- end of options -->", 1)[0]
+    listed = README.split("tests/docs/test_readme.py checks it -->\n",
+                          1)[1].split("<!-- end of options -->", 1)[0]
     assert listed.strip() == cli.option_list_markdown()
 
 

@@ -9,17 +9,18 @@ import pytest
 from mathutils import Matrix
 from mathutils.bvhtree import BVHTree
 
-import blender_scene
-from blender_scene import FRAMES
-from cloth_retarget.cli import command as cli
 from cloth_retarget.blender import bindings, preview, preview_display, runs, session, worst_frames_store
 from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.jobs import job_from_scene
 from cloth_retarget.blender.mesh_io import MeshSample, read_topology
 from cloth_retarget.blender.stages import Task
+from cloth_retarget.cli import command as cli
 from cloth_retarget.core.body_oriented import body_oriented_cloth
 from cloth_retarget.core.vertex_quality import colours
+
+import blender_scene
+from blender_scene import FRAMES
 
 
 @pytest.fixture(params=["captured cloth", "simulated"])
@@ -59,7 +60,8 @@ def snapshot() -> dict:
                              [m.name if m else None for m in mesh.materials])
     return {
         "objects": objects, "meshes": meshes,
-        "materials": sorted(m.name for m in bpy.data.materials), "scenes": sorted(s.name for s in bpy.data.scenes),
+        "materials": sorted(m.name for m in bpy.data.materials),
+        "scenes": sorted(s.name for s in bpy.data.scenes),
         "collections": sorted(c.name for c in bpy.data.collections),
         "shading": [space.shading.color_type for screen in bpy.data.screens for area in screen.areas
                     for space in area.spaces if space.type == "VIEW_3D"],
@@ -100,7 +102,8 @@ def expected_frames(frames, **options) -> dict[int, np.ndarray]:
 
 
 def play_to(frames) -> dict[int, np.ndarray]:
-    """Step the scene through ``FRAMES[0]..max(frames)`` as playback does; the preview at each of ``frames``."""
+    """Step the scene through ``FRAMES[0]..max(frames)`` as playback does; the preview at each of
+    ``frames``."""
     shown = {}
     for frame in range(FRAMES[0], max(frames) + 1):
         bpy.context.scene.frame_set(frame)
@@ -177,10 +180,12 @@ def test_changing_an_option_updates_the_preview_at_the_current_frame(captured):
     settings.preview_measure = "PUSH"
     assert first.result is result, "another measure is new colours of the same frame"
     push = shown_attribute(preview_display.ATTRIBUTES["PUSH"])
-    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4), colours("PUSH", push, 0.01), atol=1e-5)
+    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4), colours("PUSH", push, 0.01),
+                       atol=1e-5)
     assert not np.array_equal(distance_colours, shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4))
     settings.preview_push_scale = 0.002
-    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4), colours("PUSH", push, 0.002), atol=1e-5)
+    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4), colours("PUSH", push, 0.002),
+                       atol=1e-5)
 
     settings.rest_frame = 2  # frames 1 and 2 hold the rest pose: the same cloth, a new start
     assert preview.active() is not first and preview.active().job.rest_frame == 2
@@ -194,7 +199,8 @@ def test_turning_the_drape_on_starts_the_preview_anew_on_the_settled_shapes(addo
     first = preview.start(bpy.context.scene)
     assert not first.bindings[0].draped
     settings.drape = True
-    assert preview.active() is not first and preview.active().bindings[0].draped, "bound to the drape's shapes"
+    assert (preview.active() is not first
+            and preview.active().bindings[0].draped), "bound to the drape's shapes"
     preview.stop()
 
 
@@ -225,7 +231,8 @@ def test_the_measures_hold_the_right_values(captured):
     length = np.linalg.norm
     for a, b in (edge.vertices[:] for edge in preview.active().object.data.edges):
         goal = length(now["source_cloth"][a] - now["source_cloth"][b]) * length(
-            rest["target_cloth"][a] - rest["target_cloth"][b]) / length(rest["source_cloth"][a] - rest["source_cloth"][b])
+            rest["target_cloth"][a] - rest["target_cloth"][b]) / length(rest["source_cloth"][a]
+                                                                        - rest["source_cloth"][b])
         strain = length(cloth[a] - cloth[b]) / goal - 1
         for vertex in (a, b):
             sums[vertex] += strain
@@ -233,12 +240,14 @@ def test_the_measures_hold_the_right_values(captured):
     assert np.allclose(shown_attribute(preview_display.ATTRIBUTES["STRETCH"]), sums / counts, atol=1e-5)
 
     triangles = {side: topology[f"{side}_body"].triangles for side in ("source", "target")}
-    transferred = (body_oriented_cloth(binding.target, now["target_body"], triangles["target"]) + now["source_cloth"]
+    transferred = (body_oriented_cloth(binding.target, now["target_body"], triangles["target"])
+                   + now["source_cloth"]
                    - body_oriented_cloth(binding.source, now["source_body"], triangles["source"]))
     push = shown_attribute(preview_display.ATTRIBUTES["PUSH"])
     assert np.allclose(push, np.linalg.norm(cloth - transferred, axis=1), atol=2e-5)
     assert push.max() > 1e-3, "something was pushed"
-    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4), colours("DISTANCE", distance, 0.03), atol=1e-5)
+    assert np.allclose(shown_attribute(preview_display.COLOUR_ATTRIBUTE, 4),
+                       colours("DISTANCE", distance, 0.03), atol=1e-5)
 
 
 def test_a_save_while_it_is_on_writes_no_preview_data(captured, tmp_path):
@@ -248,7 +257,8 @@ def test_a_save_while_it_is_on_writes_no_preview_data(captured, tmp_path):
     path = str(tmp_path / "saved.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path)
     shown = preview.active()
-    assert shown.object is not None and captured["target_cloth"].hide_get(), "the preview goes on after the save"
+    assert (shown.object is not None
+            and captured["target_cloth"].hide_get()), "the preview goes on after the save"
     assert shown.frame == 6 and np.abs(shown_positions() - shown.result.cloth).max() < 1e-6
     preview.stop()
     bpy.ops.wm.open_mainfile(filepath=path)
@@ -311,11 +321,13 @@ def test_a_deleted_input_turns_it_off_cleanly(captured):
     bpy.data.objects.remove(captured["source_body"])
     bpy.context.scene.frame_set(4)
     assert preview.active() is None and "deleted" in preview.problem()
-    assert not [obj for obj in bpy.data.objects if preview_display.MARKER in obj] and not captured["target_cloth"].hide_get()
+    assert not [obj for obj in bpy.data.objects
+                if preview_display.MARKER in obj] and not captured["target_cloth"].hide_get()
 
 
 def test_a_bad_input_is_refused_and_leaves_nothing(captured):
-    bpy.context.scene.cloth_retarget.target_cloth = blender_scene.tube("Other", 0.135, 0.28, 0.5, segments=12, rings=4)
+    bpy.context.scene.cloth_retarget.target_cloth = blender_scene.tube("Other", 0.135, 0.28,
+                                                                       0.5, segments=12, rings=4)
     before = snapshot()
     with pytest.raises(RetargetError, match="vertices"):
         preview.start(bpy.context.scene)
@@ -338,15 +350,18 @@ def ranked(per_frame: dict, name: str, vertices: int = 1) -> list[tuple[int, flo
 def test_worst_frames_of_a_retarget_are_listed_and_jump_there(captured, tmp_path):
     report_path, saved = tmp_path / "report.json", tmp_path / "result.blend"
     code = cli.main(["--source-body", "Woman", "--source-cloth", "Skirt", "--target-body", "Child",
-                     "--target-cloth", "Skirt.child", "--frames", str(FRAMES[0]), str(FRAMES[1]), "--rest-frame", "1",
-                     "--offset", "0.02", "--output", str(tmp_path / "skirt.pc2"), "--report", str(report_path),
-                     "--save", str(saved), "--jobs", "1"])
+                     "--target-cloth", "Skirt.child", "--frames", str(FRAMES[0]), str(FRAMES[1]),
+                     "--rest-frame", "1",
+                     "--offset", "0.02", "--output", str(tmp_path / "skirt.pc2"), "--report",
+                     str(report_path), "--save", str(saved), "--jobs", "1"])
     assert code == 0
     report = json.loads(report_path.read_text())
     bpy.ops.wm.open_mainfile(filepath=str(saved))
     found = worst_frames_store.load(bpy.context.scene)
     for name, vertices in (("inside_before", report["rows"][0]["vertices"]), ("stretch", 1), ("jitter", 1)):
-        assert [(w.frame, pytest.approx(w.value)) for w in found[name]] == ranked(report["rows"][0]["per_frame"], name, vertices)
+        assert [(w.frame,
+                 pytest.approx(w.value)) for w in found[name]] == ranked(report["rows"][0]["per_frame"], name,
+                                                                         vertices)
     assert found["inside_before"] and found["stretch"] and found["jitter"]
     assert {w.target for ws in found.values() for w in ws} == {"Skirt.child"}
 

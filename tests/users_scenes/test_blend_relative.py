@@ -36,4 +36,5 @@ def test_blend_relative_output_and_report_are_next_to_the_blend(addon, tmp_path,
     written = shot.parent / "cache" / "skirt ü.pc2"
     assert written.read_bytes() == (tmp_path / "full.pc2").read_bytes()
     assert (shot.parent / "shot saved.blend").exists() and not os.listdir(elsewhere)
-    assert bpy.data.objects["Bo Skirt"].modifiers["Cloth Retarget"].filepath in (str(written), "//cache/skirt ü.pc2")
+    played = bpy.data.objects["Bo Skirt"].modifiers["Cloth Retarget"].filepath
+    assert played in (str(written), "//cache/skirt ü.pc2")

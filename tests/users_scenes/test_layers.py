@@ -16,9 +16,10 @@ import bpy
 import numpy as np
 import pytest
 
+from cloth_retarget.core.pc2 import read_pc2
+
 import user_scenes
 from brute_force import fan_triangles, inside_rate
-from cloth_retarget.core.pc2 import read_pc2
 from user_scenes import ADA, BO, FRAMES, LAYER_GAP, character, flags, played_world, run_here, run_process
 
 GARMENTS = {"Skirt": 0.0, "Overskirt": LAYER_GAP}

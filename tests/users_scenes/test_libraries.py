@@ -1,8 +1,8 @@
-"""Characters linked into a shot from their own .blend, as studios have them: a collection of the
-character file linked into the shot, with a library override of it or without one. Fit Target Cloth onto such a body makes the fitted cloth in the shot (a
-linked or overridden collection takes no new object): the same cloth as on the same character
-appended instead, in the scene, saved with the shot. A target cloth linked without an override
-is retargeted, with a warning that its Mesh Cache is not saved (Blender saves no change to it)."""
+"""Characters linked into a shot from their own .blend, as studios have them: a collection of the character
+file linked into the shot, with a library override of it or without one. Fit Target Cloth onto such a body
+makes the fitted cloth in the shot (a linked or overridden collection takes no new object): the same cloth as
+on the same character appended instead, in the scene, saved with the shot. A target cloth linked without an
+override is retargeted, with a warning that its Mesh Cache is not saved (Blender saves no change to it)."""
 
 from pathlib import Path
 
@@ -10,9 +10,10 @@ import bpy
 import numpy as np
 import pytest
 
+from cloth_retarget.core.pc2 import read_pc2
+
 import blender_scene
 import user_scenes
-from cloth_retarget.core.pc2 import read_pc2
 from user_scenes import ADA, BO, REST_FRAME, character, flags, run_here
 
 

@@ -11,8 +11,9 @@ import bpy
 import numpy as np
 import pytest
 
-import user_scenes
 from cloth_retarget.core.pc2 import read_pc2
+
+import user_scenes
 from user_scenes import ADA, BO, Placement, character, flags, run_here
 
 
@@ -42,7 +43,8 @@ def crowd(dance: Path, folder: Path, bo_skirt: str) -> Path:
 
 @pytest.mark.parametrize("name, file", [("Bo/Skirt", "Bo_Skirt.pc2"), ("../Skirt", ".._Skirt.pc2"),
                                         ("Bo\\Skirt", "Bo_Skirt.pc2")])
-def test_a_crowd_cloth_named_with_a_path_separator_gets_its_pc2_in_the_output_folder(dance, tmp_path, name, file):
+def test_a_crowd_cloth_named_with_a_path_separator_gets_its_pc2_in_the_output_folder(dance, tmp_path, name,
+                                                                                     file):
     plain = crowd(dance, tmp_path / "plain", "Bo Skirt")
     named = crowd(dance, tmp_path / "named", name)
     assert sorted(p.name for p in named.iterdir()) == sorted(["Cy Skirt.pc2", file, "report.json"])
@@ -51,14 +53,17 @@ def test_a_crowd_cloth_named_with_a_path_separator_gets_its_pc2_in_the_output_fo
     samples, start, _ = read_pc2(named / file)
     assert start == user_scenes.FRAMES[0] and np.array_equal(samples, expected)
     cloth = bpy.data.objects[name]  # the open scene is the named run's: its Mesh Cache plays the file
-    assert Path(bpy.path.abspath(cloth.modifiers["Cloth Retarget"].filepath)).resolve() == (named / file).resolve()
+    played = Path(bpy.path.abspath(cloth.modifiers["Cloth Retarget"].filepath))
+    assert played.resolve() == (named / file).resolve()
     frame = 9
     played = user_scenes.world_positions(cloth, frame)
-    assert np.abs(played - user_scenes.played_world(named / file, cloth)[frame - user_scenes.FRAMES[0]]).max() < 1e-5
+    assert np.abs(played
+                  - user_scenes.played_world(named / file, cloth)[frame - user_scenes.FRAMES[0]]).max() < 1e-5
 
 
 @pytest.mark.parametrize("bo_skirt, cy_skirt", [("Bo Skirt", "bo skirt"), ("Bo/Skirt", "Bo_Skirt")])
-def test_two_crowd_cloths_whose_files_would_be_one_are_refused_naming_both(dance, tmp_path, bo_skirt, cy_skirt):
+def test_two_crowd_cloths_whose_files_would_be_one_are_refused_naming_both(dance,
+                                                                           tmp_path, bo_skirt, cy_skirt):
     """"Skirt" and "skirt" are two files here but one on macOS and Windows, where the .blend and
     its farm may go; "Bo/Skirt" is written as "Bo_Skirt"."""
     bpy.ops.wm.open_mainfile(filepath=str(dance))
@@ -69,5 +74,6 @@ def test_two_crowd_cloths_whose_files_would_be_one_are_refused_naming_both(dance
     out.mkdir()
     run = run_here(renamed, flags("Ada Skirt", [("Bo", bo_skirt), ("Cy", cy_skirt)], out))
     assert run.code == 2 and len(run.lines) == 1, run.lines
-    assert f"target cloth '{bo_skirt}' and target cloth '{cy_skirt}' would write one file" in run.lines[0], run.lines
+    assert (f"target cloth '{bo_skirt}' and target cloth '{cy_skirt}' would write one file"
+            in run.lines[0]), run.lines
     assert list(out.iterdir()) == []

@@ -13,8 +13,18 @@ import numpy as np
 import pytest
 
 import user_scenes
-from user_scenes import (ADA, BO, FRAMES, HOME, Placement, character, flags, played_world, run_here,
-                         transformed)
+from user_scenes import (
+    ADA,
+    BO,
+    FRAMES,
+    HOME,
+    Placement,
+    character,
+    flags,
+    played_world,
+    run_here,
+    transformed,
+)
 
 #: The targets' placements, each a Bo of its own beside the one at home ("Bo").
 TARGETS = {

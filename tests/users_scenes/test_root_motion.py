@@ -60,7 +60,8 @@ def motion(addon, tmp_path_factory) -> np.ndarray:
     return user_scenes.motion(ada.cloth)
 
 
-def scene(folder: Path, motion: np.ndarray, source_walk: tuple[float, float] | None, how: str = "rig") -> Path:
+def scene(folder: Path, motion: np.ndarray, source_walk: tuple[float, float] | None,
+          how: str = "rig") -> Path:
     """Ada playing ``motion`` from a point cache (her rig keyed to ``source_walk``, if given), and
     the Bos of :data:`WALKS` side by side, each walking so (by its rig, or by a parent Empty)."""
     user_scenes.empty_scene()

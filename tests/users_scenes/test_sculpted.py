@@ -5,11 +5,12 @@ triangles (the triangles the method binds to and pushes out of), as a brute-forc
 import bpy
 import numpy as np
 
+from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, read_topology
+from cloth_retarget.blender.proximity import body_surface
+
 import blender_scene
 import user_scenes
 from brute_force import closest_on_triangles, fan_triangles
-from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, read_topology
-from cloth_retarget.blender.proximity import body_surface
 
 
 def sculpted_body() -> bpy.types.Object:

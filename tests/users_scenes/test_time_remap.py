@@ -12,9 +12,10 @@ import bpy
 import numpy as np
 import pytest
 
+from cloth_retarget.core.pc2 import read_pc2
+
 import user_scenes
 from user_scenes import ADA, BO, FRAMES, character, flags, run_here, transformed
-from cloth_retarget.core.pc2 import read_pc2
 
 
 @pytest.mark.parametrize("old, new", [(100, 50), (50, 100)])

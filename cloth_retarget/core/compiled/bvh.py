@@ -205,8 +205,8 @@ def nearest(points, hint, order, first, start, count, slot, low, high, corners):
     triangle = np.empty(n, dtype=np.int64)
     barycentric = np.empty((n, 3))
     for i in range(n):
-        t, v, w = nearest_one(points[i, 0], points[i, 1], points[i, 2], hint[i], slot, order, first, start, count,
-                              low, high, corners)
+        t, v, w = nearest_one(points[i, 0], points[i, 1], points[i, 2], hint[i], slot, order, first, start,
+                              count, low, high, corners)
         triangle[i] = t
         barycentric[i, 0], barycentric[i, 1], barycentric[i, 2] = 1.0 - v - w, v, w
     return triangle, barycentric
@@ -244,8 +244,8 @@ def sample(points, hint, positions, triangles, normals, order, first, start, cou
     nearest_out, normal_out = np.empty((n, 3)), np.empty((n, 3))
     signed_out, triangle_out = np.empty(n), np.empty(n, dtype=np.int64)
     for i in range(n):
-        sample_one(i, points, hint[i], positions, triangles, normals, order, first, start, count, slot, low, high,
-                   corners, nearest_out, normal_out, signed_out, triangle_out)
+        sample_one(i, points, hint[i], positions, triangles, normals, order, first, start, count, slot, low,
+                   high, corners, nearest_out, normal_out, signed_out, triangle_out)
     return nearest_out, normal_out, signed_out, triangle_out
 
 
@@ -264,8 +264,8 @@ def update(points, threshold, reference, exact_distance, nearest_points, normal,
         moved = np.sqrt(dx * dx + dy * dy + dz * dz)
         bound = exact_distance[i] - moved
         if bound < threshold[i] and moved > 0.0:
-            sample_one(i, points, triangle[i], positions, triangles, normals, order, first, start, count, slot,
-                       low, high, corners, nearest_points, normal, exact_distance, triangle)
+            sample_one(i, points, triangle[i], positions, triangles, normals, order, first, start, count,
+                       slot, low, high, corners, nearest_points, normal, exact_distance, triangle)
             reference[i, 0], reference[i, 1], reference[i, 2] = points[i, 0], points[i, 1], points[i, 2]
             bound = exact_distance[i]
             queries += 1

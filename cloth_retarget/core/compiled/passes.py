@@ -111,7 +111,8 @@ def push_onto_contact_planes(points, exact_distance, nearest, normal, clearance,
     out = points.copy()
     for v in range(len(points)):
         if exact_distance[v] < clearance[v] + margin:
-            height = ((points[v, 0] - nearest[v, 0]) * normal[v, 0] + (points[v, 1] - nearest[v, 1]) * normal[v, 1]
+            height = ((points[v, 0] - nearest[v, 0]) * normal[v, 0] + (points[v, 1] - nearest[v, 1])
+                      * normal[v, 1]
                       + (points[v, 2] - nearest[v, 2]) * normal[v, 2])
             lift = clearance[v] - height
             if lift > 0.0:
@@ -127,7 +128,8 @@ def body_oriented(positions, triangles, control_faces, slots, coefficients):
     (N, k, 4) (the factors of each control triangle's v0, e1, e2 and unit normal)."""
     frames = np.empty((len(control_faces), 4, 3))
     for u in range(len(control_faces)):
-        a, b, c = triangles[control_faces[u], 0], triangles[control_faces[u], 1], triangles[control_faces[u], 2]
+        a, b, c = (triangles[control_faces[u], 0], triangles[control_faces[u], 1],
+                   triangles[control_faces[u], 2])
         for axis in range(3):
             frames[u, 0, axis] = positions[a, axis]
             frames[u, 1, axis] = positions[b, axis] - positions[a, axis]

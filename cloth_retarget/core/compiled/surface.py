@@ -36,7 +36,8 @@ class CompiledNearest:
     and Proximity.update in one call each."""
 
     def __init__(self, tree: SurfaceTree, positions: np.ndarray, nodes: tuple):
-        self._bvh, self._triangles, self._positions, self._nodes = tree.kernels.bvh, tree.triangles, positions, nodes
+        self._bvh, self._triangles, self._positions, self._nodes = (tree.kernels.bvh,
+                                                                    tree.triangles, positions, nodes)
 
     def _hint(self, points: np.ndarray, hint: np.ndarray | None) -> np.ndarray:
         if hint is None:
