@@ -4,10 +4,12 @@ PYTHON ?= python3
 VENV := .venv
 BPY5 := $(VENV)/bpy-5.0.1
 BPY42 := $(VENV)/bpy-4.2
+CORE := $(VENV)/core
+LINT := $(VENV)/lint
 TRIMESH_WHEEL := wheels/trimesh-5.2.4-py3-none-any.whl
 TRIMESH_SHA256 := 7df0c41da5733bc55b701d2ad5a22f2100733c006d6a2a83177c39264d0d1b03
 
-.PHONY: test test-5 test-4.2 demo demo-full bench e2e extension wheels clean
+.PHONY: test test-5 test-4.2 test-core lint demo demo-full bench e2e extension wheels clean
 
 # The unmodified PyPI wheel the extension bundles, checked against its known hash.
 $(TRIMESH_WHEEL):
@@ -58,6 +60,24 @@ test-5: $(BPY5)/.installed
 test-4.2: $(BPY42)/.installed
 	$(BPY42)/bin/python -m pytest -q
 test: test-5 test-4.2
+
+# The quick loop: tests/core/, the tests that need no bpy (the core, its compiled kernels, the file
+# formats, the options), in a venv without bpy, which also shows that the core never imports it.
+$(CORE)/.installed: $(TRIMESH_WHEEL)
+	$(PYTHON) -m venv $(CORE)
+	$(CORE)/bin/pip install -q numpy==1.26.4 pytest $(NUMBA) $(TRIMESH_WHEEL)
+	touch $@
+test-core: $(CORE)/.installed
+	$(CORE)/bin/python -m pytest -q tests/core
+
+# ruff, pinned: its rules are pyproject.toml's [tool.ruff.lint] (E, F, W, I; 110 columns).
+RUFF := ruff==0.17.8
+$(LINT)/.installed:
+	$(PYTHON) -m venv $(LINT)
+	$(LINT)/bin/pip install -q $(RUFF)
+	touch $@
+lint: $(LINT)/.installed
+	$(LINT)/bin/ruff check .
 
 # Real Blender (5.2 LTS from Debian, provisioned and cached by tests/e2e/provision_blender.sh
 # unless $$BLENDER is set): validate, build, install, and drive the extension headless and in its GUI.

@@ -1,4 +1,5 @@
-"""The demo's lower bounds for any per-vertex rescaling of our transfer (demo/bounds.py)."""
+"""The demo's lower bounds for any per-vertex rescaling of our transfer (demo/bounds.py); here with
+the tests that need no bpy."""
 
 import numpy as np
 
