@@ -84,15 +84,17 @@ lint: $(LINT)/.installed
 e2e: $(TRIMESH_WHEEL) $(NUMBA_WHEELS) $(BPY5)/.installed
 	PYTHON=$(abspath $(BPY5))/bin/python tests/e2e/run.sh
 
-# The extension's zips for Install from Disk, one per platform (each with that platform's numba
-# wheels), built into dist/ by Blender's own `extension build --split-platforms` (with the Blender
-# make e2e provisions, or $$BLENDER); their sizes printed.
+# The extension's zips for Install from Disk, one per platform and Blender Python, each with that
+# platform's and Python's numba wheels (cloth_retarget-VERSION-linux_x64_py311.zip ...), built and
+# validated in $(DIST) by Blender's own `extension build` and `extension validate`
+# (tools/build_extension.py; with the Blender make e2e provisions, or $$BLENDER); their sizes printed.
+DIST ?= dist
+EXTENSION_SOURCE ?= $(CURDIR)
 extension: $(TRIMESH_WHEEL) $(NUMBA_WHEELS)
-	mkdir -p dist
+	mkdir -p $(DIST)
+	rm -f $(DIST)/cloth_retarget-*.zip
 	blender="$${BLENDER:-$$(tests/e2e/provision_blender.sh | tail -n1)}" && \
-	"$$blender" -b --factory-startup -c extension build --split-platforms --source-dir "$(CURDIR)" \
-		--output-dir "$(CURDIR)/dist"
-	for zip in dist/*.zip; do echo "$$zip: $$(( $$(stat -c %s "$$zip") / 1048576 )) MiB"; done
+	$(PYTHON) tools/build_extension.py "$$blender" $(DIST) "$(EXTENSION_SOURCE)"
 
 clean:
 	rm -rf $(VENV) wheels out dist

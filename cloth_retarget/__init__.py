@@ -3,7 +3,7 @@
 Importing this package does not import ``bpy``: the core (``cloth_retarget.core``) runs anywhere.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 
 def register() -> None:

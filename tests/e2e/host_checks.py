@@ -73,7 +73,7 @@ def check_zip(path: str) -> None:
         problems.append("missing: " + ", ".join(missing))
     if duplicates:
         problems.append("duplicated: " + ", ".join(duplicates))
-    problems += numba_wheel_problems(files)
+    problems += numba_wheel_problems(files, os.path.basename(path))
     if problems:
         fail(f"{os.path.basename(path)}: " + "; ".join(problems))
     readme = "with" if "README.md" in files else "without"
@@ -81,13 +81,16 @@ def check_zip(path: str) -> None:
           f"{sum(n.startswith('cloth_retarget/') for n in files)} under cloth_retarget/, {readme} README.md")
 
 
-def numba_wheel_problems(files: list[str]) -> list[str]:
-    """A zip of one platform (--split-platforms) holds numba and llvmlite for every Python the
-    manifest names, of that platform only."""
+def numba_wheel_problems(files: list[str], zip_name: str) -> list[str]:
+    """A zip of one platform and Blender Python (make extension: ``...-linux_x64_py314.zip``) holds
+    numba and llvmlite for that Python only, of one platform."""
     wheels = [re.match(r"wheels/(numba|llvmlite)-[^-]+-(cp3\d+)-cp3\d+-(.+)\.whl$", n) for n in files]
     found = {(m.group(1), m.group(2)) for m in wheels if m}
     platforms = {m.group(3) for m in wheels if m}
-    wanted = {(package, python) for package in ("numba", "llvmlite") for python in NUMBA_PYTHONS}
+    named = re.search(r"_py(3\d+)\.zip$", zip_name)
+    if named is None or f"cp{named.group(1)}" not in NUMBA_PYTHONS:
+        return [f"the zip's name says no Python of {NUMBA_PYTHONS}"]
+    wanted = {(package, f"cp{named.group(1)}") for package in ("numba", "llvmlite")}
     problems = []
     if found != wanted:
         problems.append(f"numba wheels for {sorted(found)}, not {sorted(wanted)}")

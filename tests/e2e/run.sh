@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # End-to-end test of the Cloth Retarget extension in a real Blender (5.2 LTS, see NOTES.md):
 #
-#   1. validate + build the extension; the zip holds exactly what users need
+#   1. validate + build the extension (make extension: a zip per platform and Blender Python); each
+#      zip holds exactly what users need; the one of this Blender's Python is installed
 #   2. install it in an isolated HOME; it is enabled and registered (prefs and --factory-startup --addons)
 #   3. headless: the `-c cloth_retarget` command on a generated scene (PC2, report, saved .blend),
 #      a bad input, and the saved .blend playing the PC2 through its Mesh Cache modifier; --alembic
@@ -201,16 +202,15 @@ EOF
         || { show_log validate-staged; die "even the staged manifest is refused"; }
     say "building from the staged copy $SOURCE instead (manifest strings cut to 64 characters)"
 fi
-run_logged build blender_home -b --factory-startup -c extension build --split-platforms --source-dir "$SOURCE" \
-    --output-dir "$OUT/build" || { show_log build; die "'extension build' failed (see above)"; }
+# make extension: a zip per platform and Blender Python, each built and validated by this Blender.
+run_logged build env BLENDER="$BLENDER" make -s -C "$REPO" extension DIST="$OUT/build" EXTENSION_SOURCE="$SOURCE" \
+    || { show_log build; die "'make extension' failed (see above)"; }
 assert_clean build
 shopt -s nullglob
 zips=("$OUT"/build/*.zip)
 shopt -u nullglob
-[[ ${#zips[@]} -eq 3 ]] || { show_log build; die "expected a zip per platform (3) in $OUT/build, found ${#zips[@]}"; }
+[[ ${#zips[@]} -eq 9 ]] || { show_log build; die "expected a zip per platform and Python (9) in $OUT/build, found ${#zips[@]}"; }
 for zip in "${zips[@]}"; do
-    run_logged validate-zip blender_home -b --factory-startup -c extension validate "$zip" \
-        || { show_log validate-zip; check_failed "$(basename "$zip") does not validate"; }
     if "$PYTHON" "$E2E/host_checks.py" zip "$zip" >"$LOGS/zip.log"; then
         say "$(cat "$LOGS/zip.log")"
     else
@@ -218,21 +218,12 @@ for zip in "${zips[@]}"; do
         check_failed "the zip's contents are wrong (allow-list in tests/e2e/host_checks.py): ${zip_problem#FAIL: }"
     fi
 done
-ZIP=$(ls "$OUT"/build/*-linux_x64.zip)
+# The zip of this Blender's Python (Debian's Blender 5.2 runs its system Python, 3.14).
+BLENDER_PY=$("$BLENDER" -b --factory-startup --python-expr \
+    'import sys; print("E2E-PYTHON py%d%d" % sys.version_info[:2])' 2>/dev/null | sed -n 's/^E2E-PYTHON //p')
+ZIP=$(ls "$OUT"/build/*-linux_x64_"$BLENDER_PY".zip 2>/dev/null) \
+    || die "no linux_x64 zip for this Blender's Python ($BLENDER_PY) in $OUT/build"
 ok "built $(for zip in "${zips[@]}"; do printf '%s (%s MiB) ' "$(basename "$zip")" $(( $(stat -c %s "$zip") / 1048576 )); done); installing $(basename "$ZIP")"
-
-rm -rf "$REPO/dist"
-run_logged make-extension env BLENDER="$BLENDER" make -s -C "$REPO" extension \
-    || { show_log make-extension; check_failed "'make extension' failed"; }
-dist_zip="$REPO/dist/$(basename "$ZIP")"
-if [[ -f "$dist_zip" ]] && "$PYTHON" -c 'import sys, zipfile
-names = [sorted(zipfile.ZipFile(path).namelist()) for path in sys.argv[1:]]
-sys.exit(names[0] != names[1])' "$dist_zip" "$ZIP"; then
-    ok "make extension built dist/$(basename "$ZIP") with the same files"
-else
-    show_log make-extension
-    check_failed "make extension did not build dist/$(basename "$ZIP") with the zip's files"
-fi
 
 # --------------------------------------------------------------------------------------------
 step "2. install in an isolated HOME; enabled and registered"
