@@ -1,6 +1,6 @@
 """The headless command, the same flags both ways:
 
-    blender -b SCENE.blend -c cloth_retarget --source-body B ... --output OUT.pc2 --report OUT.json
+    blender -b SCENE.blend -c cloth_retarget --source-body B ... --output OUT.pc2 [--report OUT.json]
     python -m cloth_retarget SCENE.blend --source-body B ...        (bpy from PyPI)
 
 ``--target-body`` and ``--target-cloth`` may repeat (paired in order): a crowd, one source worn by
@@ -8,6 +8,10 @@ many targets, whose ``--output`` is a folder receiving ``<target cloth name>.pc2
 give the whole job as a file, ``--job JOB.toml`` (job_file.py). The frames are shared among
 ``--jobs`` processes; ``--plan TASKS.json`` writes the run out as tasks any farm can run, ``--dask
 ADDRESS`` runs them on a Dask cluster (processes.py).
+
+``--help`` (``-h``) and ``--version`` print to stdout and exit 0, with or without a scene. The
+report (``--report``, a JSON file of the run's quality measures, options and timings) is written
+only where it is asked for; the panel's worst frames come from its own runs.
 
 Exit 0 on success. On bad input: exit 2 with one line naming the problem, and nothing written.
 Stopped by SIGINT or SIGTERM: exit 130 or 143 with one line, and the PC2 files, report and saved
@@ -29,6 +33,7 @@ from typing import Callable
 
 import bpy
 
+from .. import __version__
 from ..blender import export, farm, worst_frames_store
 from ..blender.checks import check_writable
 from ..blender.errors import RetargetError
@@ -50,9 +55,33 @@ class Stopped(BaseException):
         self.signum = signum
 
 
+class _Exit(Exception):
+    """--help or --version printed what was asked: the command ends with ``code``."""
+
+    def __init__(self, code: int):
+        super().__init__(code)
+        self.code = code
+
+
 class _OneLineParser(argparse.ArgumentParser):
     def error(self, message: str):  # argparse prints usage over several lines: we say one
         raise RetargetError(message)
+
+    def exit(self, status: int = 0, message: str | None = None):  # after --help or --version
+        if message:
+            print(message, file=sys.stderr, end="")
+        raise _Exit(status)
+
+
+#: How the command is run: Blender's registered command, or bpy from PyPI (``__main__.py``).
+BLENDER_PROG = PROG
+MODULE_PROG = f"python -m {PROG} SCENE.blend"
+USAGE = ("%(prog)s --source-body OBJECT --source-cloth OBJECT\n"
+         "       --target-body OBJECT --target-cloth OBJECT --frames START END --rest-frame F\n"
+         "       --output OUT.pc2 [--report OUT.json] [more flags, below; or --job JOB.toml]")
+EPILOG = (f"Run as 'blender -b SCENE.blend -c {PROG} FLAGS' or, with bpy from PyPI, "
+          f"'python -m {PROG} SCENE.blend FLAGS'. Exit status: 0 done, 2 bad input (one line naming it, "
+          "nothing written), 130 or 143 stopped by SIGINT or SIGTERM.")
 
 
 def _option_help(spec: OptionSpec) -> str:
@@ -76,10 +105,12 @@ def _add_option(parser: argparse.ArgumentParser, spec: OptionSpec) -> None:
                             metavar="N" if spec.kind is int else "D", help=_option_help(spec))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
+    """The command's flags; ``prog`` names the command in the usage line."""
     # allow_abbrev off: a flag is exactly one of these, never a prefix of one
-    parser = _OneLineParser(prog=PROG, description="Retarget a cloth animation to other bodies.",
-                            allow_abbrev=False)
+    parser = _OneLineParser(prog=prog, usage=USAGE, description="Retarget a cloth animation to other bodies.",
+                            epilog=EPILOG, allow_abbrev=False)
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     for role in ROLES:
         crowd = role.name.startswith("target")
         parser.add_argument(role.flag, action="append" if crowd else "store", metavar="OBJECT",
@@ -93,7 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--output", metavar="OUT.pc2",
                         help="PC2 file to write (a folder for a crowd: <target cloth name>.pc2 in it)")
     parser.add_argument("--report", metavar="OUT.json",
-                        help="quality and timing report (a row per target cloth)")
+                        help="also write the run's report: quality measures, options and timings, a row per "
+                        "target cloth (default: none)")
     parser.add_argument("--save", metavar="OUT.blend", help="save the scene with the result here")
     parser.add_argument("--alembic", metavar="OUT.abc", help="also write every target cloth, as it plays the "
                         "result, over the frames to this Alembic file (one file for all)")
@@ -153,8 +185,9 @@ def flag_path(path: str) -> str:
 def spec_from(args: argparse.Namespace) -> JobSpec:
     """The job the flags name, over what the job file (``--job``) gives: flags win."""
     given = read_job_file(args.job) if args.job else {"options": {}, "targets": ()}
-    for name, flag in (("frames", "--frames"), ("rest_frame", "--rest-frame"), ("output", "--output"),
-                       ("report", "--report")):
+    if args.job and given.get("report") == os.path.join(os.path.dirname(os.path.abspath(args.job)), ""):
+        del given["report"]  # the job file's report = "" (a shared run's, when no report was asked for)
+    for name, flag in (("frames", "--frames"), ("rest_frame", "--rest-frame"), ("output", "--output")):
         if getattr(args, name) is None and name not in given:
             raise RetargetError(f"{flag} is required (or in the --job file)")
     targets, garments = given["targets"], given.get("garments", ((None, ""),))
@@ -185,7 +218,8 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
         source_body=args.source_body or given.get("source_body"), garments=garments, targets=targets,
         frames=tuple(args.frames or given["frames"]),
         rest_frame=args.rest_frame if args.rest_frame is not None else given["rest_frame"],
-        output=flag_path(args.output or given["output"]), report=flag_path(args.report or given["report"]),
+        output=flag_path(args.output or given["output"]),
+        report=flag_path(args.report) if args.report else given.get("report", ""),
         options=options, save=flag_path(args.save) if args.save else given.get("save", ""),
         fit=args.fit or given.get("fit", False), target_collection=collection,
         alembic=flag_path(args.alembic) if args.alembic else given.get("alembic", ""),
@@ -193,8 +227,8 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
     )
 
 
-def main(argv: list[str]) -> int:
-    """Run the command; returns the exit code."""
+def main(argv: list[str], prog: str = BLENDER_PROG) -> int:
+    """Run the command; returns the exit code. ``prog``: how it was run, for the usage line."""
     def stop(signum: int, _frame) -> None:
         raise Stopped(signum)
 
@@ -202,7 +236,9 @@ def main(argv: list[str]) -> int:
     outputs = Outputs()  # PC2 files, report and .blend replace what was there together, or none
     say = _Say()
     try:
-        return _run(argv, outputs, say)
+        return _run(argv, outputs, say, prog)
+    except _Exit as done:
+        return done.code
     except RetargetError as error:
         say.error(str(error))
         return 2
@@ -240,8 +276,8 @@ def _say_stopped(stopped: Stopped, outputs: Outputs, say: _Say) -> int:
     return 128 + stopped.signum
 
 
-def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
-    args = build_parser().parse_args(argv)
+def _run(argv: list[str], outputs: Outputs, say: _Say, prog: str = BLENDER_PROG) -> int:
+    args = build_parser(prog).parse_args(argv)
     say.json_lines = args.progress == "json"
     spec = spec_from(args)
     built = Task(job_of(bpy.context.scene, spec)).run(say.progress_printer())
@@ -253,7 +289,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
         folder = ChunkFolder(args.task[0])
         Task(farm.work(job, folder, only=folder.plan.tasks[int(args.task[1])])).run()
         return 0
-    check_writable(spec.report, "report")
+    if spec.report:
+        check_writable(spec.report, "report")
     if spec.save:
         check_writable(spec.save, "save")
     if args.plan:
@@ -280,7 +317,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
             data["fit"] = list(built.fits)  #: one per target cloth fitted
         if job.exports.items():
             data["exports"] = dict(job.exports.items())
-        outputs.write(spec.report, json.dumps(data, indent=2).encode())
+        if spec.report:
+            outputs.write(spec.report, json.dumps(data, indent=2).encode())
         worst_frames_store.remember(job.scene, data)  # for the panel, in --save's file
         if spec.save:  # saved once the PC2 files are in place: the Mesh Cache modifiers read them
             outputs.at_commit(spec.save, lambda blend: bpy.ops.wm.save_as_mainfile(
