@@ -1,5 +1,5 @@
 """``python -m bench.drape_effect [SCENE ...]``: the drape's effect on scenes it was not chosen on
-(issue 23), and the default that follows from it, by kind of target cloth.
+(users' scenes, not the demo's), and the default that follows from it, by kind of target cloth.
 
 Each scene of bench/drape_scenes.py (built once and cached; SCENE: their numbers in the table,
 from 1) has each of its garments retargeted through the product's own path
@@ -8,7 +8,7 @@ from 1) has each of its garments retargeted through the product's own path
 reads the re-simulation and both PC2 files and measures the mean distance to the re-simulation
 over all vertex-frames, and how far each result's rest frame is from the target cloth as dressed
 (mean and max). Stretch (over the source cloth's) and penetration are the runs' own reports. For
-two layers, the outer's vertex-frames more than 1 mm inside the inner (METHOD.md's layer
+two layers, the outer's vertex-frames more than 1 mm inside the inner (docs/method.md's layer
 penetration) for the source, the re-simulations and both retargets, each garment retargeted on
 its own. Every drape is made anew (settled shapes kept in a folder of this run's), so the drape
 seconds printed are its one-time cost. The tables also go to out/bench/drape_effect.md and the
@@ -30,9 +30,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 OUT = REPO / "out" / "bench" / "drape_effect"
-#: METHOD.md: a vertex more than this inside the body (or the layer beneath) penetrates it (m).
+#: docs/method.md: a vertex more than this inside the body (or the layer beneath) penetrates it (m).
 INSIDE = 1e-3
-#: The issue's bar for the rest frame: the target cloth as given, within this (m).
+#: The rest frame's guarantee (docs/method.md): the target cloth as given, within this (m).
 REST_GOAL = 1e-3
 
 

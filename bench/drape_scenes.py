@@ -1,5 +1,5 @@
-"""Scenes the drape was not chosen on (issue 23): other characters, garment cuts, motions, rest
-frames and ways of dressing the target than the demo's.
+"""Scenes the drape was not chosen on (users' scenes, not the demo's): other characters, garment cuts,
+motions, rest frames and ways of dressing the target than the demo's.
 
 Each scene has a source character wearing a garment simulated with Blender's cloth solver and
 baked, and one target character wearing the same garment (the same mesh, vertex for vertex)

@@ -17,7 +17,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-#: Issue 14's bar: fit and drape of one target under this many seconds, for the 4k-vertex top.
+#: The bar for Fit Target Cloth and the drape: one target under this many seconds, for the 4k-vertex
+#: top.
 GOAL_SECONDS = 30.0
 
 

@@ -1,6 +1,6 @@
 """``python -m bench.self_collision_effect``: does our default of leaving out the paper's
 self-collision cut make any garment further from its re-simulation than with the cut, on top of
-every other default (issue 23: no default may make a measured case worse)?
+every other default (no default may make a measured case worse)?
 
 The demo's ablation adds each change to the paper's method alone; this measures the one default
 it found further there (on the child's garments) against our full default instead. It uses the

@@ -7,7 +7,7 @@ evaluated meshes and the same BVH tree, runs the core's retargeter with each var
 (the paper's method and each change on its own), computes the baselines (the naive displacement
 transfer, the paper's "obvious method", and the body-oriented cloth alone) and reads the garment
 simulated directly on the target (the reference); every method's cloth is measured the same way
-(METHOD.md's measures, plus the mean distance to the re-simulation, over the whole garment and
+(docs/method.md's measures, plus the mean distance to the re-simulation, over the whole garment and
 over named regions of it). The ablation's drape row (our default with the drape switched the
 other way) has rest shapes and a binding of its own: it is computed in a second pass. Stretch is
 measured against the cloths' own rest lengths throughout, drape or not.
@@ -217,7 +217,7 @@ def measure(job: Job, methods: list[Method], product_output: Path, resim_name: s
 
 
 class _Measures:
-    """One method's measures, frame by frame: METHOD.md's (against the cloths' own rest lengths),
+    """One method's measures, frame by frame: docs/method.md's (against the cloths' own rest lengths),
     the distance to the re-simulation, over the garment and each region."""
 
     def __init__(self, cell: CellInputs, masks: dict[str, np.ndarray]):

@@ -30,7 +30,7 @@ from demo import evaluate
 
 #: The outfit's garments, inner to outer, by the object name's word (demo/scene.py's GARMENTS).
 LAYERS = ("Skirt", "Top")
-#: Deeper than this behind the garment beneath counts as inside it (METHOD.md's 1 mm).
+#: Deeper than this behind the garment beneath counts as inside it (docs/method.md's 1 mm).
 INSIDE = 1e-3
 #: What each garment is measured with on its own: demo/evaluate.py's baselines (its pass computes
 #: them anyway), the paper's method, our default, the re-simulation.
@@ -93,7 +93,7 @@ class Beneath:
     def depth(self, over: np.ndarray, beneath: np.ndarray) -> np.ndarray:
         """How far (m, (N,), 0 where outside or beside the rim) each vertex of ``over`` (N, 3) is
         behind the garment beneath, at ``beneath`` (M, 3) at the same frame: along the outward
-        vertex normals interpolated at the nearest point (METHOD.md's side of a surface)."""
+        vertex normals interpolated at the nearest point (docs/method.md's side of a surface)."""
         tree = BVHTree.FromPolygons(beneath.tolist(), self.triangles.tolist())
         hits = [tree.find_nearest(Vector(p)) for p in over.tolist()]
         nearest = np.array([hit[0] for hit in hits])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-GOALS = {  # issue 4's bar for our default, checked and printed with the tables
+GOALS = {  # the bar our default is held to on the demo, checked and printed with the tables
     "penetration_rate": 0.0001,
     "worst_depth": 0.002,
     "stretch_ratio": 3.0,
@@ -12,7 +12,7 @@ GOALS = {  # issue 4's bar for our default, checked and printed with the tables
     "closer_than_paper": 0.0,  #: fraction nearer the re-simulation than the paper's method, ...
     "closer_than_paper_much_resized": 0.4,  #: ... and where the target is much smaller or larger
 }
-#: Target height over source height outside this range: "much smaller or larger" (issue 4).
+#: Target height over source height outside this range: "much smaller or larger" (the stricter goal).
 SIMILAR_SIZE = (0.8, 1.25)
 
 
@@ -55,7 +55,7 @@ def method_table(target: str, results: dict) -> list[str]:
 
 
 def goal_check(results: dict, height_ratio: float, default: str = "ours (default)") -> list[str]:
-    """Issue 4's goals for our default on one target, each with its number and a verdict."""
+    """The goals (GOALS) for our default on one target, each with its number and a verdict."""
     ours, paper, resim = results[default]["quality"], results["paper"], results.get("re-simulation")
     rows = [
         ("penetration <= 0.01 %", 100 * ours["penetration_rate"],
@@ -77,7 +77,7 @@ def goal_check(results: dict, height_ratio: float, default: str = "ours (default
     return [f"- {label}: {_number(value)} {'(met)' if met else '(NOT met)'}" for label, value, met in rows]
 
 
-#: Issue 14's goals for the drape, each case against our default without it ("today's").
+#: The goals the drape was added for, each case against our default without it ("today's").
 DRAPE_GOALS = {("top", "Child"): ("distance at most 0.565 cm", lambda d, today: d["all"] <= 0.00565),
                ("top", "Man"): ("over the chest at least 15 % closer than without it",
                                 lambda d, today: d["chest"] <= 0.85 * today["chest"]),
@@ -98,7 +98,7 @@ def drape_pair(names) -> tuple[str, str] | None:
 
 
 def drape_check(garment: str, target: str, results: dict) -> list[str]:
-    """Issue 14's goals for the drape on one case: the drape's row against the one without."""
+    """The drape's goals (DRAPE_GOALS) on one case: the drape's row against the one without."""
     pair = drape_pair(results)
     if pair is None:
         return []
@@ -129,7 +129,7 @@ def drape_check(garment: str, target: str, results: dict) -> list[str]:
 
 def fitting_lines(target: str, fitting: dict) -> list[str]:
     """Our methods on the scene fitted by the add-on against the one fitted by hand (each
-    measured against its own re-simulation). Issue 14's goal is for the fit alone (the method
+    measured against its own re-simulation). Fit Target Cloth's goal is for the fit alone (the method
     without the drape): within 5 % of the hand fitting, penetration 0."""
     if not fitting or "addon" not in fitting or "hand" not in fitting:
         return []
@@ -199,14 +199,14 @@ def write_markdown(report: dict) -> str:
     lines += [
         f"Blender {report['blender_version']}, Cloth Retarget {report['cloth_retarget']}. Each garment is "
         "simulated on the source (Blender's cloth solver), retargeted to every target, and simulated "
-        "directly on every target as the reference. Measures as defined in METHOD.md: distances in scene "
-        "units (m); stretch is the mean |len/len0 - 1| over edges and frames; jitter the mean second "
-        "difference over body height; distance to re-sim the mean vertex distance to the garment "
-        "simulated on that target. Compute ms per frame: each method's own steps on the evaluated "
-        "meshes (all methods share one evaluation of the scene per frame); re-simulation: Blender's "
-        "cloth solver on the target, its body's evaluation included. Our default, through the add-on "
-        "with everything included, is timed under each table. Our default: scaled details, smoothed "
-        "collision correction, strain passes, no self-collision cut (README, Quality).",
+        "directly on every target as the reference. Measures as defined in docs/method.md: distances in "
+        "scene units (m); stretch is the mean |len/len0 - 1| over edges and frames; jitter the mean second "
+        "difference over body height; distance to re-sim the mean vertex distance to the garment simulated "
+        "on that target. Compute ms per frame: each method's own steps on the evaluated meshes (all methods "
+        "share one evaluation of the scene per frame); re-simulation: Blender's cloth solver on the target, "
+        "its body's evaluation included. Our default, through the add-on with everything included, is timed "
+        "under each table. Our default: scaled details, smoothed collision correction, strain passes, no "
+        "self-collision cut (docs/measurements.md).",
         "",
     ]
     lines += outfit_tables(report.get("outfit"))
@@ -254,7 +254,7 @@ def write_markdown(report: dict) -> str:
     return "\n".join(lines)
 
 
-#: Issue 20's goals for the outfit, against each garment retargeted on its own.
+#: The outfit's goals, against each garment retargeted on its own.
 OUTFIT_GOALS = {"distance_within": 0.03}
 
 

@@ -69,7 +69,7 @@ def signed_distances(points: np.ndarray, vertices: np.ndarray, triangles: np.nda
 def inside_rate(points: np.ndarray, surfaces: np.ndarray, triangles: np.ndarray, tolerance: float = 1e-3
                 ) -> float:
     """The share of (vertex, frame) pairs of ``points`` (F, N, 3) more than ``tolerance`` behind
-    that frame's surface (``surfaces`` (F, V, 3) with ``triangles``): METHOD.md's penetration and
+    that frame's surface (``surfaces`` (F, V, 3) with ``triangles``): docs/method.md's penetration and
     layer penetration, measured by brute force."""
     inside = [np.count_nonzero(signed_distances(frame, surface, triangles) < -tolerance)
               for frame, surface in zip(points, surfaces)]

@@ -1,4 +1,4 @@
-"""Scenes shaped as users make them (issue 23), built here another way than the demo's and than
+"""Scenes shaped as users make them, built here another way than the demo's and than
 blender_scene's one layout: characters (a capsule body skinned to a two-bone rig, in a flared
 skirt skinned to the hips) turned about the vertical, moved, under a parent Empty, FBX-scaled or
 with their transforms applied; a baked simulation of one or two layers of skirts, an Alembic or

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 @dataclass
 class RowReport:
-    """What a run did for one garment on one target: METHOD.md's measures (retarget), the
+    """What a run did for one garment on one target: docs/method.md's measures (retarget), the
     binding's facts, the warnings, what the drape did, the work counted (nearest-point queries)."""
 
     target: int  #: the target's index in the job

@@ -161,7 +161,7 @@ def build_parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
 
 
 def option_list_markdown() -> str:
-    """The README's list of option flags, made from the option definitions."""
+    """The user's guide's list of option flags (docs/user-guide.md), made from the option definitions."""
     lines = []
     for spec in option_specs():
         if spec.kind is bool:

@@ -1,4 +1,4 @@
-"""The quality measures of METHOD.md, recorded frame by frame (frames arrive as streamed).
+"""The quality measures of docs/method.md, recorded frame by frame (frames arrive as streamed).
 
 All distances in scene units (metres).
 
@@ -65,7 +65,7 @@ class Records:
 
 
 class QualityAccumulator:
-    """Collects the METHOD.md measures for a retargeted cloth, one frame at a time.
+    """Collects the docs/method.md measures for a retargeted cloth, one frame at a time.
 
     ``edges`` (E, 2) of the cloth; ``target_rest``/``source_rest`` (N, 3) the cloths at the rest
     frame; the body heights (scene units) normalise jitter.
@@ -154,7 +154,7 @@ def join(parts: list[Records]) -> Records:
 
 
 def summary(records: Records, vertices: int, heights: tuple[float, float]) -> dict[str, float]:
-    """The METHOD.md measures over all frames of ``records`` (sums taken in frame order)."""
+    """The docs/method.md measures over all frames of ``records`` (sums taken in frame order)."""
     measures = records.measures
     frames = len(records.frames)
     inside = sum(measures["inside"])

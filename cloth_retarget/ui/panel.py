@@ -29,7 +29,7 @@ class CLOTHRETARGET_PT_main(_Sidebar, bpy.types.Panel):
         objects = layout.column(align=True)
         for name in ROLE_NAMES:
             objects.prop(settings, name)
-        objects.operator("cloth_retarget.fit", icon="MATCLOTH")  # makes the target cloth (issue 14)
+        objects.operator("cloth_retarget.fit", icon="MATCLOTH")  # makes the target cloth when there is none
 
         frames = layout.column(align=True)
         frames.prop(settings, "frame_start", text="Frames Start")

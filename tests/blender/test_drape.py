@@ -210,9 +210,9 @@ def test_a_cloth_that_nothing_holds_is_not_draped_and_that_is_said(objects, tmp_
                     reason="Blender 4.2's cloth ignores the rest shape key the drape "
                     "gives it its springs' lengths by: a settled cloth sags again (see drape.settle)")
 def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(objects, tmp_path):
-    """The README's promise: retargeted with the drape, the rest frame reproduces the draped
-    target where the source's rest frame was settled (here: all of it, a captured source cloth
-    that starts from its own drape)."""
+    """The user's guide's promise (docs/user-guide.md, the drape): retargeted with the drape, the rest frame
+    reproduces the draped target where the source's rest frame was settled (here: all of it, a captured source
+    cloth that starts from its own drape)."""
     scene = bpy.context.scene
     settings = objects["source_cloth"].modifiers["Cloth"].settings  # soft enough to sag
     settings.tension_stiffness = settings.compression_stiffness = settings.shear_stiffness = 2.0

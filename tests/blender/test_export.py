@@ -1,4 +1,4 @@
-"""Alembic and USD out (issue 22): a run also writes every target cloth of the job, as it plays
+"""Alembic and USD out: a run also writes every target cloth of the job, as it plays
 the run's PC2, into one Alembic and one USD file by Blender's own exporters; read back by
 Blender's own importers (a Mesh Sequence Cache plays each), they give the PC2's positions placed
 as the target cloth is, with its UV maps and materials.

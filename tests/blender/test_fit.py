@@ -275,7 +275,7 @@ def test_on_the_demos_bodies_a_remeshed_target_gives_the_same_cloth_within_3_mm(
     assert same_report.correspondence == "same mesh" and report.correspondence == "bones"
     assert np.linalg.norm(world(remeshed) - world(surfaces), axis=1).mean() < 0.003
     # the bodies' own correspondence (one mesh) places the skirt otherwise than matching their
-    # surfaces does: MakeHuman slides the man's skin along his hips (see the README)
+    # surfaces does: MakeHuman slides the man's skin along his hips (see docs/measurements.md)
     assert np.linalg.norm(world(remeshed) - world(same), axis=1).mean() < 0.04
 
 

@@ -1,4 +1,4 @@
-"""Outfits (issue 20): a skirt and an overskirt over it, simulated together on the source and
+"""Outfits: a skirt and an overskirt over it, simulated together on the source and
 retargeted in one run: one frame evaluation, a PC2 and a report row per garment, the overskirt
 kept outside the skirt (measured by brute force, tests/brute_force.py) and both outside the body.
 """

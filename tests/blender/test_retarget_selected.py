@@ -1,4 +1,4 @@
-"""Retarget to Selected (issue 22): the characters selected in the viewport (their bodies or
+"""Retarget to Selected: the characters selected in the viewport (their bodies or
 their armatures) each fitted a target cloth where they have none, and retargeted in one crowd
 run, each target cloth playing its PC2; headless, the same from a collection
 (``--target-collection``). Objects that name no character are named in the report, with why."""

@@ -1,4 +1,5 @@
-"""The fast paths give the same results as the plain ones (issue: speed)."""
+"""The fast paths give the same results as the plain ones (each speed-up is a
+rewrite of the same computation)."""
 
 from dataclasses import replace
 

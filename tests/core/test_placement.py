@@ -1,5 +1,5 @@
 """Where the target stands and which way it faces about the vertical change nothing but the
-placement of its cloth (issue 23, Invariance; METHOD.md's Placement): a rigid transform of the
+placement of its cloth (docs/method.md, Guarantees: placement): a rigid transform of the
 target's inputs (a turn about z and a move) gives the result moved alike, gravity's direction
 kept (a turned target swings as if the source were turned with it)."""
 

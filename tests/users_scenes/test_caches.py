@@ -2,8 +2,8 @@
 cloth retargeted before and now the source of the next run (which plays the default Output
 too). Writing it would change that input; the run is refused in one line naming the object and
 its modifier, and the file stays byte for byte. Retargeting again to the file the target cloth's
-own Cloth Retarget cache plays is what a second run does, and works (issue 23: nothing of the
-user's scene changed).
+own Cloth Retarget cache plays is what a second run does, and works (nothing of the user's scene
+changes but what the run is for).
 """
 
 from pathlib import Path

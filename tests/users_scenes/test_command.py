@@ -1,4 +1,4 @@
-"""The headless command as users type it (issue 23): --save written once the PC2 is in place,
+"""The headless command as users type it: --save written once the PC2 is in place,
 flags only in full."""
 
 from pathlib import Path

@@ -1,6 +1,6 @@
 """Fit Target Cloth on characters as users have them: the target body in the scene's master
-collection or a collection of its own, under an FBX-scaled, turned and moved Empty (issue 23:
-Nothing invisible). The fitted cloth is where the body is: in its collections, visible, with
+collection or a collection of its own, under an FBX-scaled, turned and moved Empty (nothing made
+where the user cannot see it). The fitted cloth is where the body is: in its collections, visible, with
 the body's world matrix, its vertices on the body's surface; in the scene and in a saved file."""
 
 from pathlib import Path

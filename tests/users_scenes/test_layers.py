@@ -1,6 +1,6 @@
 """Two layers of clothing, a skirt and an overskirt 1 cm outside it, simulated together (the
 skirt a collider: a Collision modifier after its Cloth) and baked; each retargeted on its own
-with the defaults (issue 23, Layers; The same inputs give the same bits).
+with the defaults; the same inputs give the same bits.
 
 Layer penetration is measured by brute force (tests/brute_force.py); the motion read is checked
 against the same bake without the Collision modifier; runs against each other byte for byte.

@@ -1,6 +1,6 @@
 """Where a character stands, which way it faces about the vertical and how it was put there
 (its rig's, a parent Empty's or FBX's transforms, or applied ones) change nothing but the
-placement: the result is the unplaced character's result placed alike (issue 23, Invariance).
+placement: the result is the unplaced character's result placed alike (docs/method.md, Guarantees: placement).
 
 The expectation is the home target's result moved by the known transform, for single targets
 and for every target of a crowd, within 1 mm mean and 5 mm max.

@@ -1,5 +1,5 @@
 """A sculpted body: quads bent out of their plane, some split by Blender along the other
-diagonal (issue 23). The nearest points found on it are the nearest on the body's own fan
+diagonal. The nearest points found on it are the nearest on the body's own fan
 triangles (the triangles the method binds to and pushes out of), as a brute-force search finds."""
 
 import bpy

@@ -1,5 +1,5 @@
-"""Modifier stacks as artists make them, on the cloths and the bodies (issue 23: Nothing
-invisible, nothing stopped; Cloths read as simulated): render smoothing after a simulation (read
+"""Modifier stacks as artists make them, on the cloths and the bodies (nothing hidden from the
+user, no run stopped by a stack, cloths read as simulated): render smoothing after a simulation (read
 as its cage) or before it (refused, naming the cloth); modifiers added to the retargeted cloth
 or dragged in its stack (acting on its result, or named in the panel); an Alembic cache of a
 simulation; a decimated body."""

@@ -1,7 +1,7 @@
 """A scene modelled in centimetres, as game pipelines set Blender up: everything 100 times larger
 in Blender units, the scene's Unit Scale 0.01. Cloth Retarget's lengths are Blender units, as
 Blender's own are: given 100 times larger they give the metre scene's cloth, 100 times larger;
-left at their defaults, a warning says what they mean there (issue 23, users' scenes).
+left at their defaults, a warning says what they mean there.
 
 The expectation is the metre scene's result scaled; both scenes' source skirts play the same
 baked motion from a point cache.
