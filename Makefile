@@ -9,7 +9,7 @@ LINT := $(VENV)/lint
 TRIMESH_WHEEL := wheels/trimesh-5.2.4-py3-none-any.whl
 TRIMESH_SHA256 := 7df0c41da5733bc55b701d2ad5a22f2100733c006d6a2a83177c39264d0d1b03
 
-.PHONY: test test-5 test-4.2 test-core lint demo demo-full bench e2e extension wheels clean
+.PHONY: test test-5 test-4.2 test-core lint docs-images demo demo-full bench e2e extension wheels clean
 
 # The unmodified PyPI wheel the extension bundles, checked against its known hash.
 $(TRIMESH_WHEEL):
@@ -95,6 +95,11 @@ extension: $(TRIMESH_WHEEL) $(NUMBA_WHEELS)
 	rm -f $(DIST)/cloth_retarget-*.zip
 	blender="$${BLENDER:-$$(tests/e2e/provision_blender.sh | tail -n1)}" && \
 	$(PYTHON) tools/build_extension.py "$$blender" $(DIST) "$(EXTENSION_SOURCE)"
+
+# The pictures of README.md and docs/, copied into docs/images/ from make demo's and make e2e's
+# output (tools/docs_images.py); a picture whose run is not there is kept as it is.
+docs-images:
+	$(PYTHON) tools/docs_images.py
 
 clean:
 	rm -rf $(VENV) wheels out dist
