@@ -33,7 +33,7 @@ def main() -> int:
             shutil.copyfile(source, images / name)
             print(f"docs_images: docs/images/{name} from {made}")
         else:
-            print(f"docs_images: {made} is not there (run its make target): docs/images/{name} kept")
+            print(f"docs_images: {made} is not there (run its make target): docs/images/{name} left as it is")
     return 0
 
 
