@@ -98,8 +98,8 @@ extension: $(TRIMESH_WHEEL) $(NUMBA_WHEELS)
 
 # The pictures of README.md and docs/, copied into docs/images/ from make demo's and make e2e's
 # output (tools/docs_images.py); a picture whose run is not there is kept as it is.
-docs-images:
-	$(PYTHON) tools/docs_images.py
+docs-images: $(BPY5)/.installed
+	$(BPY5)/bin/python tools/docs_images.py
 
 clean:
 	rm -rf $(VENV) wheels out dist
