@@ -4,12 +4,14 @@ PYTHON ?= python3
 VENV := .venv
 BPY5 := $(VENV)/bpy-5.0.1
 BPY42 := $(VENV)/bpy-4.2
+CORE := $(VENV)/core
+LINT := $(VENV)/lint
 TRIMESH_WHEEL := wheels/trimesh-5.2.4-py3-none-any.whl
 TRIMESH_SHA256 := 7df0c41da5733bc55b701d2ad5a22f2100733c006d6a2a83177c39264d0d1b03
 TOMLI_W_WHEEL := wheels/tomli_w-1.2.0-py3-none-any.whl
 TOMLI_W_SHA256 := 188306098d013b691fcadc011abd66727d3c414c571bb01b1a174ba8c983cf90
 
-.PHONY: test test-5 test-4.2 demo demo-full bench e2e extension wheels clean
+.PHONY: test test-5 test-4.2 test-core lint docs-images demo demo-full bench e2e extension wheels clean
 
 # The unmodified PyPI wheels the extension bundles for every platform, checked against their
 # known hashes: trimesh, and tomli-w (job files written as TOML; Python reads them itself).
@@ -66,20 +68,45 @@ test-4.2: $(BPY42)/.installed
 	$(BPY42)/bin/python -m pytest -q
 test: test-5 test-4.2
 
+# The quick loop: tests/core/, the tests that need no bpy (the core, its compiled kernels, the file
+# formats, the options), in a venv without bpy, which also shows that the core never imports it.
+$(CORE)/.installed: $(TRIMESH_WHEEL) $(TOMLI_W_WHEEL)
+	$(PYTHON) -m venv $(CORE)
+	$(CORE)/bin/pip install -q numpy==1.26.4 pytest $(NUMBA) $(TRIMESH_WHEEL) $(TOMLI_W_WHEEL)
+	touch $@
+test-core: $(CORE)/.installed
+	$(CORE)/bin/python -m pytest -q tests/core
+
+# ruff, pinned: its rules are pyproject.toml's [tool.ruff.lint] (E, F, W, I; 110 columns).
+RUFF := ruff==0.17.8
+$(LINT)/.installed:
+	$(PYTHON) -m venv $(LINT)
+	$(LINT)/bin/pip install -q $(RUFF)
+	touch $@
+lint: $(LINT)/.installed
+	$(LINT)/bin/ruff check .
+
 # Real Blender (5.2 LTS from Debian, provisioned and cached by tests/e2e/provision_blender.sh
 # unless $$BLENDER is set): validate, build, install, and drive the extension headless and in its GUI.
 e2e: $(TRIMESH_WHEEL) $(TOMLI_W_WHEEL) $(NUMBA_WHEELS) $(BPY5)/.installed
 	PYTHON=$(abspath $(BPY5))/bin/python tests/e2e/run.sh
 
-# The extension's zips for Install from Disk, one per platform (each with that platform's numba
-# wheels), built into dist/ by Blender's own `extension build --split-platforms` (with the Blender
-# make e2e provisions, or $$BLENDER); their sizes printed.
+# The extension's zips for Install from Disk, one per platform and Blender Python, each with that
+# platform's and Python's numba wheels (cloth_retarget-VERSION-linux_x64_py311.zip ...), built and
+# validated in $(DIST) by Blender's own `extension build` and `extension validate`
+# (tools/build_extension.py; with the Blender make e2e provisions, or $$BLENDER); their sizes printed.
+DIST ?= dist
+EXTENSION_SOURCE ?= $(CURDIR)
 extension: $(TRIMESH_WHEEL) $(TOMLI_W_WHEEL) $(NUMBA_WHEELS)
-	mkdir -p dist
+	mkdir -p $(DIST)
+	rm -f $(DIST)/cloth_retarget-*.zip
 	blender="$${BLENDER:-$$(tests/e2e/provision_blender.sh | tail -n1)}" && \
-	"$$blender" -b --factory-startup -c extension build --split-platforms --source-dir "$(CURDIR)" \
-		--output-dir "$(CURDIR)/dist"
-	for zip in dist/*.zip; do echo "$$zip: $$(( $$(stat -c %s "$$zip") / 1048576 )) MiB"; done
+	$(PYTHON) tools/build_extension.py "$$blender" $(DIST) "$(EXTENSION_SOURCE)"
+
+# The pictures of README.md and docs/, copied into docs/images/ from make demo's and make e2e's
+# output (tools/docs_images.py); a picture whose run is not there is kept as it is.
+docs-images: $(BPY5)/.installed
+	$(BPY5)/bin/python tools/docs_images.py
 
 clean:
 	rm -rf $(VENV) wheels out dist

@@ -67,8 +67,10 @@ def test_each_layer_imports_only_the_layers_beneath_it():
     for path in sources():
         module = module_name(path)
         for imported, _ in imports(path):
+            # the package itself (its __init__: the version, no bpy) is anyone's to read
             if (
                 imported.split(".")[0] == "cloth_retarget"
+                and imported != "cloth_retarget"
                 and layer(imported) not in MAY_IMPORT[layer(module)]
             ):
                 wrong.append(f"{module} imports {imported}")

@@ -1,4 +1,4 @@
-"""Scenes shaped as users make them (issue 23), built here another way than the demo's and than
+"""Scenes shaped as users make them, built here another way than the demo's and than
 blender_scene's one layout: characters (a capsule body skinned to a two-bone rig, in a flared
 skirt skinned to the hips) turned about the vertical, moved, under a parent Empty, FBX-scaled or
 with their transforms applied; a baked simulation of one or two layers of skirts, an Alembic or
@@ -24,9 +24,10 @@ from types import SimpleNamespace
 import bpy
 import numpy as np
 
-from blender_scene import capsule, play_from_pc2, rig
 from cloth_retarget.cli import command as cli
 from cloth_retarget.core.pc2 import read_pc2
+
+from blender_scene import capsule, play_from_pc2, rig
 
 FRAMES = (1, 16)
 REST_FRAME = 1  # the rigs hold their rest pose at frames 1 and 2; the simulations start at 1

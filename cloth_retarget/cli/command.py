@@ -1,6 +1,6 @@
 """The headless command, the same flags both ways:
 
-    blender -b SCENE.blend -c cloth_retarget --source-body B ... --output OUT.pc2 --report OUT.json
+    blender -b SCENE.blend -c cloth_retarget --source-body B ... --output OUT.pc2 [--report OUT.json]
     python -m cloth_retarget SCENE.blend --source-body B ...        (bpy from PyPI)
 
 ``--target-body`` and ``--target-cloth`` may repeat (paired in order): a crowd, one source worn by
@@ -8,6 +8,10 @@ many targets, whose ``--output`` is a folder receiving ``<target cloth name>.pc2
 give the whole job as a file, ``--job JOB.toml`` (job_file.py). The frames are shared among
 ``--jobs`` processes; ``--plan TASKS.json`` writes the run out as tasks any farm can run, ``--dask
 ADDRESS`` runs them on a Dask cluster (processes.py).
+
+``--help`` (``-h``) and ``--version`` print to stdout and exit 0, with or without a scene. The
+report (``--report``, a JSON file of the run's quality measures, options and timings) is written
+only where it is asked for; the panel's worst frames come from its own runs.
 
 Exit 0 on success. On bad input: exit 2 with one line naming the problem, and nothing written.
 Stopped by SIGINT or SIGTERM: exit 130 or 143 with one line, and the PC2 files, report and saved
@@ -29,19 +33,18 @@ from typing import Callable
 
 import bpy
 
-from . import processes
+from .. import __version__
 from ..blender import export, farm, worst_frames_store
 from ..blender.checks import check_writable
 from ..blender.errors import RetargetError
 from ..blender.reports import RunReport
 from ..blender.stages import Progress, Task
-from ..core.job_file import JobFileError, JobSpec, TargetSpec, read_job_file
-from . import PROG
-from .job_file import job_of
 from ..core.chunks import ChunkFolder
 from ..core.files import Outputs
+from ..core.job_file import JobFileError, JobSpec, TargetSpec, read_job_file
 from ..core.options import ROLES, OptionSpec, option_specs
-
+from . import PROG, processes
+from .job_file import job_of
 
 
 class Stopped(BaseException):
@@ -53,9 +56,33 @@ class Stopped(BaseException):
         self.signum = signum
 
 
+class _Exit(Exception):
+    """--help or --version printed what was asked: the command ends with ``code``."""
+
+    def __init__(self, code: int):
+        super().__init__(code)
+        self.code = code
+
+
 class _OneLineParser(argparse.ArgumentParser):
     def error(self, message: str):  # argparse prints usage over several lines: we say one
         raise RetargetError(message)
+
+    def exit(self, status: int = 0, message: str | None = None):  # after --help or --version
+        if message:
+            print(message, file=sys.stderr, end="")
+        raise _Exit(status)
+
+
+#: How the command is run: Blender's registered command, or bpy from PyPI (``__main__.py``).
+BLENDER_PROG = PROG
+MODULE_PROG = f"python -m {PROG} SCENE.blend"
+USAGE = ("%(prog)s --source-body OBJECT --source-cloth OBJECT\n"
+         "       --target-body OBJECT --target-cloth OBJECT --frames START END --rest-frame F\n"
+         "       --output OUT.pc2 [--report OUT.json] [more flags, below; or --job JOB.toml]")
+EPILOG = (f"Run as 'blender -b SCENE.blend -c {PROG} FLAGS' or, with bpy from PyPI, "
+          f"'python -m {PROG} SCENE.blend FLAGS'. Exit status: 0 done, 2 bad input (one line naming it, "
+          "nothing written), 130 or 143 stopped by SIGINT or SIGTERM.")
 
 
 def _option_help(spec: OptionSpec) -> str:
@@ -72,27 +99,34 @@ def _add_option(parser: argparse.ArgumentParser, spec: OptionSpec) -> None:
         parser.add_argument(spec.flag, dest=spec.name, action=argparse.BooleanOptionalAction, default=None,
                             help=_option_help(spec))
     elif isinstance(spec.kind, type) and issubclass(spec.kind, Enum):
-        parser.add_argument(spec.flag, dest=spec.name, choices=[value.lower() for value, _, _ in spec.choices],
-                            help=_option_help(spec))
+        parser.add_argument(spec.flag, dest=spec.name,
+                            choices=[value.lower() for value, _, _ in spec.choices], help=_option_help(spec))
     else:
-        parser.add_argument(spec.flag, dest=spec.name, type=spec.kind, metavar="N" if spec.kind is int else "D",
-                            help=_option_help(spec))
+        parser.add_argument(spec.flag, dest=spec.name, type=spec.kind,
+                            metavar="N" if spec.kind is int else "D", help=_option_help(spec))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
+    """The command's flags; ``prog`` names the command in the usage line."""
     # allow_abbrev off: a flag is exactly one of these, never a prefix of one
-    parser = _OneLineParser(prog=PROG, description="Retarget a cloth animation to other bodies.", allow_abbrev=False)
+    parser = _OneLineParser(prog=prog, usage=USAGE, description="Retarget a cloth animation to other bodies.",
+                            epilog=EPILOG, allow_abbrev=False)
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     for role in ROLES:
         crowd = role.name.startswith("target")
         parser.add_argument(role.flag, action="append" if crowd else "store", metavar="OBJECT",
                             help=f"{role.description} (object name{'; repeat for a crowd' if crowd else ''})")
-    parser.add_argument("--job", metavar="JOB.toml", help="the job as a file: source, targets, frames, options")
-    parser.add_argument("--frames", nargs=2, type=int, metavar=("START", "END"), help="frame range, inclusive")
+    parser.add_argument("--job", metavar="JOB.toml",
+                        help="the job as a file: source, targets, frames, options")
+    parser.add_argument("--frames", nargs=2, type=int, metavar=("START", "END"),
+                        help="frame range, inclusive")
     parser.add_argument("--rest-frame", type=int, metavar="F",
                         help="frame where source and target cloth correspond (within the range)")
     parser.add_argument("--output", metavar="OUT.pc2",
                         help="PC2 file to write (a folder for a crowd: <target cloth name>.pc2 in it)")
-    parser.add_argument("--report", metavar="OUT.json", help="quality and timing report (a row per target cloth)")
+    parser.add_argument("--report", metavar="OUT.json",
+                        help="also write the run's report: quality measures, options and timings, a row per "
+                        "target cloth (default: none)")
     parser.add_argument("--save", metavar="OUT.blend", help="save the scene with the result here")
     parser.add_argument("--alembic", metavar="OUT.abc", help="also write every target cloth, as it plays the "
                         "result, over the frames to this Alembic file (one file for all)")
@@ -102,24 +136,24 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pin-group", metavar="GROUP",
                         help="vertex group of the source cloth kept where the binding puts it")
     parser.add_argument("--garment", nargs="+", action="append", metavar="CLOTH",
-                        help="an outfit on the target body: repeat, inner to outer, with SOURCE_CLOTH TARGET_CLOTH "
-                        "[PIN_GROUP] each (instead of --source-cloth and --target-cloth)")
+                        help="an outfit on the target body: repeat, inner to outer, with SOURCE_CLOTH "
+                        "TARGET_CLOTH [PIN_GROUP] each (instead of --source-cloth and --target-cloth)")
     parser.add_argument("--bake-body-oriented", action="store_true",
                         help="also bake the body-oriented shape-key caches (for --save)")
     parser.add_argument("--target-collection", metavar="COLLECTION",
-                        help="every character in this collection (and the ones in it) a target: each body, or "
-                        "the mesh its armature deforms; a target cloth fitted to each that has none")
+                        help="every character in this collection (and the ones in it) a target: each body, "
+                        "or the mesh its armature deforms; a target cloth fitted to each that has none")
     parser.add_argument("--fit", action="store_true",
-                        help="make each target cloth first: a new object named by --target-cloth, fitted from "
-                             "the source cloth and both bodies at the rest frame")
+                        help="make each target cloth first: a new object named by --target-cloth, fitted "
+                             "from the source cloth and both bodies at the rest frame")
     parser.add_argument("--plan", metavar="TASKS.json",
                         help="write the run as tasks for a farm (command lines, and the one joining them); "
                         "compute nothing")
     parser.add_argument("--dask", metavar="ADDRESS", help="run the tasks on the Dask scheduler at ADDRESS "
                         "(tcp://HOST:PORT; needs the dask and distributed packages), then join them")
     parser.add_argument("--progress", choices=("lines", "json"), default="lines",
-                        help="progress as a line per tenth of each stage (default: the kernels' compile, each "
-                        "fit, each drape, the frames), or as JSON lines")
+                        help="progress as a line per tenth of each stage (default: the kernels' compile, "
+                        "each fit, each drape, the frames), or as JSON lines")
     # the processes a shared run starts: the worker of --jobs, a farm's task and its join step
     parser.add_argument("--worker", metavar="FOLDER", help=argparse.SUPPRESS)
     parser.add_argument("--task", nargs=2, metavar=("FOLDER", "INDEX"), help=argparse.SUPPRESS)
@@ -128,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def option_list_markdown() -> str:
-    """The README's list of option flags, made from the option definitions."""
+    """The user's guide's list of option flags (docs/user-guide.md), made from the option definitions."""
     lines = []
     for spec in option_specs():
         if spec.kind is bool:
@@ -155,16 +189,16 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
         given = read_job_file(args.job) if args.job else {"options": {}, "targets": ()}
     except JobFileError as error:
         raise RetargetError(str(error)) from None
-    for name, flag in (("frames", "--frames"), ("rest_frame", "--rest-frame"), ("output", "--output"),
-                       ("report", "--report")):
+    for name, flag in (("frames", "--frames"), ("rest_frame", "--rest-frame"), ("output", "--output")):
         if getattr(args, name) is None and name not in given:
             raise RetargetError(f"{flag} is required (or in the --job file)")
     targets, garments = given["targets"], given.get("garments", ((None, ""),))
     collection = args.target_collection or given.get("target_collection", "")
     if args.garment:
         if args.source_cloth or args.target_cloth or len(args.target_body or []) != 1:
-            raise RetargetError("--garment dresses one --target-body, without --source-cloth and --target-cloth "
-                                "(an outfit on --target-collection: its garments in a --job file)")
+            raise RetargetError("--garment dresses one --target-body, without --source-cloth and "
+                                "--target-cloth (an outfit on --target-collection: its garments in a --job "
+                                "file)")
         if any(len(garment) not in (2, 3) for garment in args.garment):
             raise RetargetError("--garment takes SOURCE_CLOTH TARGET_CLOTH [PIN_GROUP]")
         garments = tuple((garment[0], garment[2] if len(garment) == 3 else "") for garment in args.garment)
@@ -180,12 +214,14 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
     if not args.garment and (args.source_cloth is not None or args.pin_group is not None):
         garments = ((args.source_cloth or garments[0][0], args.pin_group or garments[0][1]),)
     options = {**given["options"],
-               **{spec.name: getattr(args, spec.name) for spec in option_specs() if getattr(args, spec.name) is not None}}
+               **{spec.name: getattr(args, spec.name) for spec in option_specs()
+                  if getattr(args, spec.name) is not None}}
     return JobSpec(
         source_body=args.source_body or given.get("source_body"), garments=garments, targets=targets,
         frames=tuple(args.frames or given["frames"]),
         rest_frame=args.rest_frame if args.rest_frame is not None else given["rest_frame"],
-        output=flag_path(args.output or given["output"]), report=flag_path(args.report or given["report"]),
+        output=flag_path(args.output or given["output"]),
+        report=flag_path(args.report) if args.report else given.get("report", ""),
         options=options, save=flag_path(args.save) if args.save else given.get("save", ""),
         fit=args.fit or given.get("fit", False), target_collection=collection,
         alembic=flag_path(args.alembic) if args.alembic else given.get("alembic", ""),
@@ -193,8 +229,8 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
     )
 
 
-def main(argv: list[str]) -> int:
-    """Run the command; returns the exit code."""
+def main(argv: list[str], prog: str = BLENDER_PROG) -> int:
+    """Run the command; returns the exit code. ``prog``: how it was run, for the usage line."""
     def stop(signum: int, _frame) -> None:
         raise Stopped(signum)
 
@@ -202,7 +238,9 @@ def main(argv: list[str]) -> int:
     outputs = Outputs()  # PC2 files, report and .blend replace what was there together, or none
     say = _Say()
     try:
-        return _run(argv, outputs, say)
+        return _run(argv, outputs, say, prog)
+    except _Exit as done:
+        return done.code
     except RetargetError as error:
         say.error(str(error))
         return 2
@@ -234,13 +272,14 @@ def _stop_behind(error: BaseException) -> Stopped | None:
 
 def _say_stopped(stopped: Stopped, outputs: Outputs, say: _Say) -> int:
     name = signal.Signals(stopped.signum).name
-    written = f"after writing {', '.join(map(str, outputs.committed))}" if outputs.committed else "nothing was written"
+    written = (f"after writing {', '.join(map(str, outputs.committed))}" if outputs.committed
+               else "nothing was written")
     say.error(f"stopped by {name}: {written}", plain_prefix="")
     return 128 + stopped.signum
 
 
-def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
-    args = build_parser().parse_args(argv)
+def _run(argv: list[str], outputs: Outputs, say: _Say, prog: str = BLENDER_PROG) -> int:
+    args = build_parser(prog).parse_args(argv)
     say.json_lines = args.progress == "json"
     spec = spec_from(args)
     built = Task(job_of(bpy.context.scene, spec)).run(say.progress_printer())
@@ -252,7 +291,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
         folder = ChunkFolder(args.task[0])
         Task(farm.work(job, folder, only=folder.plan.tasks[int(args.task[1])])).run()
         return 0
-    check_writable(spec.report, "report")
+    if spec.report:
+        check_writable(spec.report, "report")
     if spec.save:
         check_writable(spec.save, "save")
     if args.plan:
@@ -270,7 +310,8 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
             steps = farm.retarget_shared(job, processes.workers_for(job, spec), rebind=True,
                                          bake_caches=args.bake_body_oriented, outputs=outputs)
         report: RunReport = Task(steps).run(say.progress_printer())
-        report = replace(report, characters=list(built.characters), skipped=[skip.as_dict() for skip in built.skipped])
+        report = replace(report, characters=list(built.characters),
+                         skipped=[skip.as_dict() for skip in built.skipped])
         data = report.as_dict()
         data["blender_version"] = bpy.app.version_string
         data["scene"] = bpy.data.filepath
@@ -278,13 +319,14 @@ def _run(argv: list[str], outputs: Outputs, say: _Say) -> int:
             data["fit"] = list(built.fits)  #: one per target cloth fitted
         if job.exports.items():
             data["exports"] = dict(job.exports.items())
-        outputs.write(spec.report, json.dumps(data, indent=2).encode())
+        if spec.report:
+            outputs.write(spec.report, json.dumps(data, indent=2).encode())
         worst_frames_store.remember(job.scene, data)  # for the panel, in --save's file
         if spec.save:  # saved once the PC2 files are in place: the Mesh Cache modifiers read them
             outputs.at_commit(spec.save, lambda blend: bpy.ops.wm.save_as_mainfile(
                 filepath=str(blend), copy=True, relative_remap=True), suffix=".blend")
-    for warning in [*(skip.line for skip in built.skipped), *(w for fit in built.fits for w in fit["warnings"]),
-                    *report.warnings]:
+    for warning in [*(skip.line for skip in built.skipped),
+                    *(w for fit in built.fits for w in fit["warnings"]), *report.warnings]:
         say.warning(warning)
     for fit in built.fits:
         say.line(f"fitted '{fit['object']}' ({fit['vertices']} vertices, {fit['correspondence']}) "

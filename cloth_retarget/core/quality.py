@@ -1,4 +1,4 @@
-"""The quality measures of METHOD.md, recorded frame by frame (frames arrive as streamed).
+"""The quality measures of docs/method.md, recorded frame by frame (frames arrive as streamed).
 
 All distances in scene units (metres).
 
@@ -65,7 +65,7 @@ class Records:
 
 
 class QualityAccumulator:
-    """Collects the METHOD.md measures for a retargeted cloth, one frame at a time.
+    """Collects the docs/method.md measures for a retargeted cloth, one frame at a time.
 
     ``edges`` (E, 2) of the cloth; ``target_rest``/``source_rest`` (N, 3) the cloths at the rest
     frame; the body heights (scene units) normalise jitter.
@@ -100,12 +100,15 @@ class QualityAccumulator:
         measures["inside_before"].append(inside_before)
         measures["worst_depth"].append(depth)
         # the rest frame has no detail to keep
-        measures["detail_ratio"].append(float(target_detail / source_detail) if source_detail > 1e-9 else None)
+        measures["detail_ratio"].append(float(target_detail / source_detail) if source_detail > 1e-9
+                                        else None)
         measures["stretch"].append(float(strain(result, self._edges, self._target_rest_lengths).mean()))
-        measures["source_stretch"].append(float(strain(source_cloth, self._edges, self._source_rest_lengths).mean()))
+        measures["source_stretch"].append(float(strain(source_cloth, self._edges,
+                                                       self._source_rest_lengths).mean()))
         measures["jitter"].append(None)
         measures["source_jitter"].append(None)
-        layer_inside, layer_depth = penetration(layer_distance) if layer_distance is not None else (None, None)
+        layer_inside, layer_depth = (penetration(layer_distance) if layer_distance is not None
+                                     else (None, None))
         measures["layer_inside"].append(layer_inside)
         measures["layer_depth"].append(layer_depth)
         if len(self._last) == 2:  # the second difference of the frame before, now that this one is here
@@ -151,7 +154,7 @@ def join(parts: list[Records]) -> Records:
 
 
 def summary(records: Records, vertices: int, heights: tuple[float, float]) -> dict[str, float]:
-    """The METHOD.md measures over all frames of ``records`` (sums taken in frame order)."""
+    """The docs/method.md measures over all frames of ``records`` (sums taken in frame order)."""
     measures = records.measures
     frames = len(records.frames)
     inside = sum(measures["inside"])

@@ -1,15 +1,16 @@
 """A sculpted body: quads bent out of their plane, some split by Blender along the other
-diagonal (issue 23). The nearest points found on it are the nearest on the body's own fan
+diagonal. The nearest points found on it are the nearest on the body's own fan
 triangles (the triangles the method binds to and pushes out of), as a brute-force search finds."""
 
 import bpy
 import numpy as np
 
+from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, read_topology
+from cloth_retarget.blender.proximity import body_surface
+
 import blender_scene
 import user_scenes
 from brute_force import closest_on_triangles, fan_triangles
-from cloth_retarget.blender.mesh_io import MeshSample, evaluated_mesh, read_topology
-from cloth_retarget.blender.proximity import body_surface
 
 
 def sculpted_body() -> bpy.types.Object:

@@ -1,5 +1,5 @@
-"""Modifier stacks as artists make them, on the cloths and the bodies (issue 23: Nothing
-invisible, nothing stopped; Cloths read as simulated): render smoothing after a simulation (read
+"""Modifier stacks as artists make them, on the cloths and the bodies (nothing hidden from the
+user, no run stopped by a stack, cloths read as simulated): render smoothing after a simulation (read
 as its cage) or before it (refused, naming the cloth); modifiers added to the retargeted cloth
 or dragged in its stack (acting on its result, or named in the panel); an Alembic cache of a
 simulation; a decimated body."""
@@ -10,9 +10,10 @@ import bpy
 import numpy as np
 import pytest
 
+from cloth_retarget.core.pc2 import read_pc2
+
 import user_scenes
 from brute_force import fan_triangles, inside_rate
-from cloth_retarget.core.pc2 import read_pc2
 from user_scenes import ADA, BO, FRAMES, Placement, character, flags, panel_texts, played_world, run_here
 
 BO_SKIRT = [("Bo", "Bo Skirt")]
