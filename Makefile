@@ -7,7 +7,7 @@ BPY42 := $(VENV)/bpy-4.2
 TRIMESH_WHEEL := wheels/trimesh-5.2.4-py3-none-any.whl
 TRIMESH_SHA256 := 7df0c41da5733bc55b701d2ad5a22f2100733c006d6a2a83177c39264d0d1b03
 
-.PHONY: test test-5 test-4.2 demo demo-full bench e2e extension wheels clean
+.PHONY: test test-5 test-4.2 demo demo-full bench quality e2e extension wheels clean
 
 # The unmodified PyPI wheel the extension bundles, checked against its known hash.
 $(TRIMESH_WHEEL):
@@ -52,6 +52,12 @@ demo-full: $(BPY5)/.installed
 # Speed, side by side in one run (see bench/__main__.py); prints its table. Not part of CI.
 bench: $(BPY5)/.installed
 	$(BPY5)/bin/python -m bench
+
+# Does the retarget look simulated? Scenes of our own and the demo's outfit, each target against its
+# re-simulation and that re-simulation's spread (bench/looks_simulated); prints its table, writes
+# out/looks_simulated/. QUALITY_FLAGS picks rows and scenes: --rows geometric,dynamics --scenes NAME,...
+quality: $(BPY5)/.installed
+	$(BPY5)/bin/python -m bench.looks_simulated $(QUALITY_FLAGS)
 
 test-5: $(BPY5)/.installed
 	$(BPY5)/bin/python -m pytest -q
