@@ -13,6 +13,11 @@ import numpy as np
 from .blender_parts import edges, mesh_positions, triangles, world_positions
 
 
+def root_bone(rig: bpy.types.Object) -> bpy.types.PoseBone:
+    """The rig's root bone: the pelvis (``Hips`` on ours and the capture's, ``root`` on MakeHuman's)."""
+    return next(bone for bone in rig.pose.bones if bone.parent is None)
+
+
 def scene_objects(facts: dict) -> dict[str, list[str]]:
     """The objects of a case's facts by what is read of them: "moving" (bodies and simulated
     garments, per frame), "dressed" (target cloths: their rest shape and transform), "rigs"."""
@@ -26,8 +31,8 @@ def scene_objects(facts: dict) -> dict[str, list[str]]:
 
 def extract(facts: dict, path: Path) -> None:
     """Read the open scene over the case's frames into ``path`` (an .npz: "pos:<object>" (F, N,
-    3), "root:<rig>" (F, 4, 4), "rest:<cloth>" (N, 3), "matrix:<cloth>" (4, 4), "tris:<object>",
-    "edges:<object>"; float32 positions)."""
+    3), "root:<rig>" (F, 4, 4, its root bone), "rest:<cloth>" (N, 3), "matrix:<cloth>" (4, 4),
+    "tris:<object>", "edges:<object>"; float32 positions)."""
     names = scene_objects(facts)
     objects = bpy.data.objects
     scene = bpy.context.scene
@@ -41,7 +46,7 @@ def extract(facts: dict, path: Path) -> None:
             positions[name].append(world_positions(objects[name], depsgraph).astype(np.float32))
         for name in names["rigs"]:
             rig = objects[name]
-            roots[name].append(np.array(rig.matrix_world @ rig.pose.bones["Hips"].matrix))
+            roots[name].append(np.array(rig.matrix_world @ root_bone(rig).matrix))
     scene.frame_set(facts["rest_frame"])
     data = {f"pos:{name}": np.array(frames) for name, frames in positions.items()}
     data |= {f"root:{name}": np.array(frames) for name, frames in roots.items()}

@@ -101,8 +101,9 @@ def per_frame_plot(path: Path, facts: dict, target: dict, evaluated: dict) -> No
     garments = evaluated["garments"]
     figure, axes = plt.subplots(len(garments), 2, figsize=(11, 3.2 * len(garments)), squeeze=False)
     for k, garment in enumerate(garments):
-        for name, row in garment["rows"].items():
-            style = {"linestyle": "--" if name == SPREAD else "-", "linewidth": 2.0 if name == RESIM else 1.2}
+        for i, (name, row) in enumerate(garment["rows"].items()):  # a row's colour the same in both plots
+            style = {"linestyle": "--" if name == SPREAD else "-", "linewidth": 2.0 if name == RESIM else 1.2,
+                     "color": f"C{i}"}
             if row.get("distance_per_frame") is not None and name != RESIM:
                 axes[k, 0].plot(frames, 100 * row["distance_per_frame"], label=name, **style)
             axes[k, 1].plot(frames, 100 * row["stretch_per_frame"], label=name, **style)

@@ -77,9 +77,11 @@ INNER_SKIRT = Layer("Inner", "skirt", top=("Hips", 0.08), bottom=("LeftKnee", -0
 OVERSKIRT = Layer("Outer", "skirt", top=("Hips", 0.08), bottom=("LeftHip", -0.30), rows=18, columns=72,
                   flare=34.0, bone="Hips", clearance=0.027, gap=0.015)
 
-#: Fit Target Cloth dresses the targets but on the captured clip's child, where it squashes a skirt
-#: edge to 12 % of its length where the skirt's edges are at 58 % (another is stretched 2.3 times):
-#: she is dressed "own", which also gives the product a target cloth that it did not make.
+#: Fit Target Cloth dresses the targets but where it squashes an edge to under a quarter of the
+#: garment's scale (build.py refuses those): on the captured clip's child a skirt edge to 12 % of
+#: its length where the skirt's edges are at 58 % (another is stretched 2.3 times), on the wide
+#: man an inner skirt's edge to 24 % where its edges are at 129 %. Those two are dressed "own",
+#: which also gives the product target cloths that it did not make (and two layers kept apart).
 CASES = (
     Case("mocap_sit", "a captured clip (MocapBank): standing, then sitting down, in a wide skirt; woman to "
          "child",
@@ -91,5 +93,6 @@ CASES = (
     Case("skirt_child_kick", "a front kick and a side kick in a wide skirt; woman to a 0.58x child",
          "kicks", 84, WOMAN, (CHILD,), (WIDE_SKIRT,)),
     Case("layers_wide_man", "two layers (straight skirt under a flared overskirt), a walk with a half turn; "
-         "woman to wide-hipped man", "walk_half_turn", 96, WOMAN, (WIDE_MAN,), (INNER_SKIRT, OVERSKIRT)),
+         "woman to wide-hipped man", "walk_half_turn", 96, WOMAN, (WIDE_MAN,), (INNER_SKIRT, OVERSKIRT),
+         dressing="own"),
 )
