@@ -11,7 +11,7 @@ TRIMESH_SHA256 := 7df0c41da5733bc55b701d2ad5a22f2100733c006d6a2a83177c39264d0d1b
 TOMLI_W_WHEEL := wheels/tomli_w-1.2.0-py3-none-any.whl
 TOMLI_W_SHA256 := 188306098d013b691fcadc011abd66727d3c414c571bb01b1a174ba8c983cf90
 
-.PHONY: test test-5 test-4.2 test-core lint docs-images demo demo-full bench e2e extension wheels clean
+.PHONY: test test-5 test-4.2 test-core lint docs-images demo demo-full bench quality e2e extension wheels clean
 
 # The unmodified PyPI wheels the extension bundles for every platform, checked against their
 # known hashes: trimesh, and tomli-w (job files written as TOML; Python reads them itself).
@@ -61,6 +61,12 @@ demo-full: $(BPY5)/.installed
 # Speed, side by side in one run (see bench/__main__.py); prints its table. Not part of CI.
 bench: $(BPY5)/.installed
 	$(BPY5)/bin/python -m bench
+
+# Does the retarget look simulated? Scenes of our own and the demo's outfit, each target against its
+# re-simulation and that re-simulation's spread (bench/looks_simulated); prints its table, writes
+# out/looks_simulated/. QUALITY_FLAGS picks rows and scenes: --rows geometric,dynamics --scenes NAME,...
+quality: $(BPY5)/.installed
+	$(BPY5)/bin/python -m bench.looks_simulated $(QUALITY_FLAGS)
 
 test-5: $(BPY5)/.installed
 	$(BPY5)/bin/python -m pytest -q
