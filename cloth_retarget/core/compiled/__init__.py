@@ -23,6 +23,7 @@ VARIABLE = "CLOTH_RETARGET_KERNELS"
 @dataclass(frozen=True)
 class Kernels:
     bvh: ModuleType  #: nearest points on a refitted tree (bvh.py)
+    dynamics: ModuleType  #: a frame of the guided dynamics pass (dynamics.py)
     passes: ModuleType  #: the passes over the cloth (passes.py)
     version: str  #: numba's
 
@@ -54,8 +55,8 @@ def load() -> Kernels | None:
         try:
             import numba
 
-            from . import bvh, passes
-            kernels = Kernels(bvh, passes, numba.__version__)
+            from . import bvh, dynamics, passes
+            kernels = Kernels(bvh, dynamics, passes, numba.__version__)
         except Exception as error:  # noqa: BLE001 - any failure to load means: the fallback runs
             _reason.append(f"numba could not be imported ({type(error).__name__}: {error})".replace("\n", " "))
     _loaded["kernels"] = kernels
@@ -123,6 +124,7 @@ def _warm_ups(kernels: Kernels) -> list[Callable[[], object]]:
 
     return [
         trees,
+        lambda: _dynamics_frame(kernels.dynamics),
         lambda: bvh.nearest(points, hint, *tree),
         sampled,
         lambda: passes.project(points, edges_i, edges_j, lengths, gain, 1),
@@ -132,3 +134,15 @@ def _warm_ups(kernels: Kernels) -> list[Callable[[], object]]:
         lambda: passes.push_onto_contact_planes(points, column, positions, positions, column, 0.1),
         lambda: passes.body_oriented(positions, triangles, np.array([0, 1], dtype=np.int64), slots, coefficients),
     ]
+
+
+def _dynamics_frame(dynamics: ModuleType) -> None:
+    """The dynamics kernels (a frame, and the bending in it) on a square of two triangles."""
+    from .. import dynamics as guided
+    from ..dynamics_model import ClothModel
+    from ..topology import Topology
+
+    positions = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.1]])
+    topology = Topology.of_triangles(4, np.array([[0, 1, 2], [1, 3, 2]], dtype=np.int64))
+    model = ClothModel.build(positions, topology, pinned=np.array([True, False, False, False]))
+    guided._step(model, guided.start(model, positions), positions, (), 1.0 / 24.0, 0.5, 2, dynamics.frame)
