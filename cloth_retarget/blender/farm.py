@@ -30,8 +30,8 @@ from .checks import job_objects
 from .errors import RetargetError
 from .evaluation import unbaked_simulation_start
 from .jobs import Job
-from .reports import RunReport
 from .kernels import compile_kernels
+from .reports import RunReport
 from .runs import Run, opened, play_and_export, retarget, written
 from .stages import Progress, Steps
 
@@ -69,11 +69,12 @@ def compute_tasks(run: Run, folder: ChunkFolder, tasks: list[Task], bake_caches:
                 writers.update({(index, "bo_source"): writer(index, "bo_source") for index in indices
                                 if cells[index].cell.target == 0})
             qualities = run.qualities(indices)
-            for frame in chunk.frames:
-                meshes, results = run.compute(frame, qualities, indices)
+            for meshes, results in run.chunk(chunk.first, chunk.last, indices, qualities):
                 for index, result in zip(indices, results):
                     cell = cells[index].cell
-                    writers[(index, "")].write(to_local(result.cloth, meshes.targets[cell.target].cloth_matrices[cell.garment]))
+                    writers[(index, "")].write(
+                        to_local(result.cloth, meshes.targets[cell.target].cloth_matrices[cell.garment])
+                    )
                     if bake_caches:
                         writers[(index, "bo_target")].write(result.body_oriented_target)
                     if (index, "bo_source") in writers:
@@ -84,11 +85,20 @@ def compute_tasks(run: Run, folder: ChunkFolder, tasks: list[Task], bake_caches:
             run.collect()
             spent = {name: value - seconds.get(name, 0.0) for name, value in run.timings.items()}
             for position, (index, quality) in enumerate(zip(indices, qualities)):
-                folder.write(index, chunk, quality.finish(), {
-                    # the task's shared seconds go with its first cell, so that they add up once
-                    "seconds": spent if position == 0 else {},
-                    "counts": {name: value - counts[position].get(name, 0) for name, value in run.counts[index].items()},
-                }, outputs)
+                folder.write(
+                    index,
+                    chunk,
+                    quality.finish(),
+                    {
+                        # the task's shared seconds go with its first cell, so that they add up once
+                        "seconds": spent if position == 0 else {},
+                        "counts": {
+                            name: value - counts[position].get(name, 0)
+                            for name, value in run.counts[index].items()
+                        },
+                    },
+                    outputs,
+                )
             folder.mark_done(task, outputs)
 
 
@@ -103,8 +113,14 @@ def join_tasks(run: Run, folder: ChunkFolder, outputs: Outputs) -> list[Records]
     run's. A chunk missing or of the wrong size is refused by name."""
     plan, job, cells = folder.plan, run.inputs.job, run.inputs.cells
     indices = run.cell_indices()
-    writers = [PC2Writer(outputs.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
-                         job.frame_start) for cell in cells]
+    writers = [
+        PC2Writer(
+            outputs.open(job.output(cell.cell)),
+            cell.meshes["source_cloth"].topology.num_vertices,
+            job.frame_start,
+        )
+        for cell in cells
+    ]
     parts: list[list[Records]] = [[] for _ in cells]
     try:
         for chunk in plan.chunks:
@@ -118,13 +134,21 @@ def join_tasks(run: Run, folder: ChunkFolder, outputs: Outputs) -> list[Records]
                     run.counts[index][name] += count
             if plan.bake_caches and run.caches:
                 targets = [read_pc2(folder.pc2(index, chunk, "bo_target"))[0] for index in indices]
-                on_first = {cells[index].cell.garment: index for index in indices if cells[index].cell.target == 0}
-                garment_sources = {garment: read_pc2(folder.pc2(index, chunk, "bo_source"))[0]
-                                   for garment, index in on_first.items()}
+                on_first = {
+                    cells[index].cell.garment: index for index in indices if cells[index].cell.target == 0
+                }
+                garment_sources = {
+                    garment: read_pc2(folder.pc2(index, chunk, "bo_source"))[0]
+                    for garment, index in on_first.items()
+                }
                 sources = [garment_sources[cells[index].cell.garment] for index in indices]
                 for offset, frame in enumerate(chunk.frames):
-                    run.add_to_caches(frame, indices, [source[offset] for source in sources],
-                                      [target[offset] for target in targets])
+                    run.add_to_caches(
+                        frame,
+                        indices,
+                        [source[offset] for source in sources],
+                        [target[offset] for target in targets],
+                    )
         for writer in writers:
             writer.finish()
         return [join(cell_parts) for cell_parts in parts]
@@ -132,8 +156,13 @@ def join_tasks(run: Run, folder: ChunkFolder, outputs: Outputs) -> list[Records]
         raise RetargetError(str(error)) from None
 
 
-def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_caches: bool = False,
-                    outputs: Outputs | None = None) -> Steps[RunReport]:
+def retarget_shared(
+    job: Job,
+    workers: Workers,
+    rebind: bool = False,
+    bake_caches: bool = False,
+    outputs: Outputs | None = None,
+) -> Steps[RunReport]:
     """:func:`runs.retarget`, its frames shared with ``workers.processes - 1`` other processes
     when that is worth it (enough frames, every simulation baked); else in order here. Yields
     after each frame of this process, with the cell-frames done by all."""
@@ -151,8 +180,9 @@ def retarget_shared(job: Job, workers: Workers, rebind: bool = False, bake_cache
     return run.finish(records, processes, notes=notes)
 
 
-def _computed_apart(run: Run, plan: Plan, processes: int, workers: Workers, bake_caches: bool, files: Outputs
-                    ) -> Steps[list[Records]]:
+def _computed_apart(
+    run: Run, plan: Plan, processes: int, workers: Workers, bake_caches: bool, files: Outputs
+) -> Steps[list[Records]]:
     """``run``'s tasks computed by this process and ``processes - 1`` workers, in a chunk folder
     beside the output, then joined into ``files``; yields after each frame of this process, with
     the cell-frames done by all."""
@@ -173,7 +203,9 @@ def _computed_apart(run: Run, plan: Plan, processes: int, workers: Workers, bake
         for process in running:
             process.wait()
         for _ in compute_tasks(run, folder, folder.unfinished(plan.tasks), bake_caches, claim=False):
-            yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)  # a stopped worker's
+            yield Progress(
+                "retarget", _frames_done(folder, plan.tasks, garments), total
+            )  # a stopped worker's
         failure = folder.failure()
         if failure is not None:
             raise RetargetError(failure)
@@ -216,8 +248,10 @@ def join_run(job: Job, folder: ChunkFolder, outputs: Outputs) -> Steps[RunReport
         raise RetargetError(failure)
     missing = folder.unfinished(folder.plan.tasks)
     if missing:
-        raise RetargetError(f"task {missing[0].name} of {folder.path} is not done ({len(missing)} of "
-                            f"{len(folder.plan.tasks)} are not)")
+        raise RetargetError(
+            f"task {missing[0].name} of {folder.path} is not done ({len(missing)} of "
+            f"{len(folder.plan.tasks)} are not)"
+        )
     run = yield from opened(job, "retarget", rebind=True, writes_output=True)
     with run:
         if folder.plan.bake_caches:

@@ -6,7 +6,10 @@ outside the garments beneath it as a run keeps it, outfits.py), and releases
 the evaluation. From then on every frame change (scrubbing, playback, a jump) reads the source
 body, the source cloths and the target body from the user's own evaluated depsgraph (a frame
 handler may not change the user's frame) and retargets that frame onto the preview objects
-(preview_display.py): no bake, no file. Every garment the main target wears is shown.
+(preview_display.py): no bake, no file. Every garment the main target wears is shown. With the
+dynamics pass on, playing on from a frame steps each garment's simulation on from the last
+frame's; any other frame change (a scrub, a jump) shows the retargeted cloth at once and starts
+the simulation again from it, so that it settles as the frames play.
 
 It is a participant of the session (session.py): a setting changed reaches it through the
 properties' ``update`` callbacks (another option makes new Retargeters, another measure or
@@ -19,14 +22,18 @@ what an undo step or an autosave brought back of it.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import NamedTuple
 
 import bpy
+import numpy as np
 
+from ..core.collision import BodySurface
+from ..core.dynamics import DynamicsDiverged
 from ..core.options import RetargetOptions, option_specs
 from ..core.retarget import FrameResult, Retargeter
 from ..core.vertex_quality import VertexQuality, rest_length_scale
-from . import outfits, preview_display, session, settings
+from . import dynamics, outfits, preview_display, session, settings
 from .bindings import bindings_for
 from .errors import RetargetError
 from .inputs import CellInputs, Inputs, read_checked
@@ -80,6 +87,8 @@ class Preview(session.Participant):
             self.cells: tuple[CellInputs, ...] = inputs.cells
             self.beneath, _ = outfits.beneath(self.job, self.cells)
         self.retargeters = self._retargeters(self.key.options)
+        self.solvers = self._solvers(self.key.options)
+        self._simulated: tuple[int, list] | None = None  # the last frame the pass showed, its states
         self._length_scales = [rest_length_scale(cell.source_shapes.read.world, cell.target_shapes.read.world,
                                                  cell.meshes["target_cloth"].topology.edges)
                                for cell in self.cells]
@@ -110,15 +119,63 @@ class Preview(session.Participant):
                                 if index in self.beneath else None)
                 for index, (cell, binding) in enumerate(zip(self.cells, self.bindings))]
 
+    def _solvers(self, options: RetargetOptions) -> list[dynamics.CellSolver] | None:
+        """Each garment's solver where the options ask for the dynamics pass (None: geometric)."""
+        if not options.dynamics:
+            return None
+        return [dynamics.cell_solver(self.job, cell, retargeter)
+                for cell, retargeter in zip(self.cells, self.retargeters)]
+
+    def _carried(self, frame: int, surface: BodySurface) -> None:
+        """The results of ``frame`` carried on by the dynamics pass: stepped on from the last
+        frame's simulation when ``frame`` follows it (playing on), else started again from the
+        retargeted cloth (a jump, a scrub): it then settles as the frames play."""
+        last = self._simulated[1] if self._simulated is not None and self._simulated[0] == frame - 1 else None
+        states: list = []
+        written: dict[int, np.ndarray] = {}
+        for index, (cell_solver, result, retargeter) in enumerate(
+            zip(self.solvers, self.results, self.retargeters)
+        ):
+            beneath = self.beneath.get(index)
+            if last is None:
+                states.append(cell_solver.start(result.cloth, np.zeros_like(result.cloth)))
+            else:
+                inner = (
+                    {}
+                    if beneath is None
+                    else {i: self.solvers[i].positions(states[i]) for i in beneath.cells}
+                )
+                states.append(
+                    cell_solver.step(
+                        last[index], result.cloth, dynamics.obstacles(retargeter, surface, beneath, inner)
+                    )
+                )
+            layers = beneath.surface(written) if beneath is not None else None
+            cloth, signed, layer_distance = retargeter.settle(
+                cell_solver.positions(states[-1]), surface, layers
+            )
+            written[index] = cloth
+            self.results[index] = replace(
+                result, cloth=cloth, signed_distance=signed, layer_distance=layer_distance
+            )
+        self._simulated = (frame, states)
+
     def _show_on(self, scene: bpy.types.Scene) -> None:
         target = self.job.targets[0]
         try:
             for index, cell in enumerate(self.cells):
                 garment = self.job.garments[cell.cell.garment]
                 name = NAME if len(self.cells) == 1 else f"{NAME} ({target.cloths[cell.cell.garment].name})"
-                self._displays.append(Display(scene, name, target.cloths[cell.cell.garment],
-                                              cell.meshes["target_cloth"].topology, garment.cloth,
-                                              shading=index == 0))
+                self._displays.append(
+                    Display(
+                        scene,
+                        name,
+                        target.cloths[cell.cell.garment],
+                        cell.meshes["target_cloth"].topology,
+                        garment.cloth,
+                        shading=index == 0,
+                    )
+                )
         except BaseException:
             self._remove()
             raise
@@ -138,13 +195,18 @@ class Preview(session.Participant):
         try:
             source_body = self._sample("source_body", job.source_body, first, depsgraph, frame)
             body = self._sample("target_body", job.targets[0].body, first, depsgraph, frame)
-            source_cloths = [self._sample("source_cloth", job.garments[cell.cell.garment].cloth, cell,
-                                          depsgraph, frame) for cell in self.cells]
+            source_cloths = [
+                self._sample("source_cloth", job.garments[cell.cell.garment].cloth, cell, depsgraph, frame)
+                for cell in self.cells
+            ]
         except RetargetError as error:
             self.problem = str(error)
             return
-        surface = body_surface(first.meshes["target_body"].topology, body,
-                               world_normals(evaluated_mesh(job.targets[0].body, depsgraph), body.matrix))
+        surface = body_surface(
+            first.meshes["target_body"].topology,
+            body,
+            world_normals(evaluated_mesh(job.targets[0].body, depsgraph), body.matrix),
+        )
         turn = first.turn_at(source_body.matrix, body.matrix)  # one target: every garment's
         clothes = {}  # by cell index, inner garments first: what the garments beneath are this frame
         for index, (retargeter, source_cloth) in enumerate(zip(self.retargeters, source_cloths)):
@@ -152,23 +214,40 @@ class Preview(session.Participant):
             source = retargeter.source.frame(source_body.world, source_cloth.world)
             result = self.results[index] = retargeter.frame_from(source, surface, layers, turn)
             clothes[index] = result.cloth
+        if self.solvers is not None:
+            try:
+                self._carried(frame, surface)
+            except DynamicsDiverged as error:
+                self._simulated = None
+                self.problem = (
+                    f"{self.job.name(self.cells[0].cell, 'target_cloth')}: {error} at frame {frame}"
+                )
+                return
+        for index, (result, source_cloth) in enumerate(zip(self.results, source_cloths)):
             # The run's distances are exact only near the body (lower bounds further out, which is
             # all penetration needs): the colours need them all.
             distance = surface.sample(result.cloth, result.nearest_triangle)[2]
-            self.qualities[index] = VertexQuality.of(result.cloth, distance, result.transferred,
-                                                     source_cloth.world,
-                                                     self.cells[index].meshes["target_cloth"].topology.edges,
-                                                     self._length_scales[index])
+            self.qualities[index] = VertexQuality.of(
+                result.cloth,
+                distance,
+                result.transferred,
+                source_cloth.world,
+                self.cells[index].meshes["target_cloth"].topology.edges,
+                self._length_scales[index],
+            )
         self.frame, self.problem = frame, ""
         self._show()
         self.seconds = time.perf_counter() - started
 
-    def _sample(self, role: str, obj: bpy.types.Object, cell: CellInputs, depsgraph: bpy.types.Depsgraph,
-                frame: int) -> MeshSample:
+    def _sample(
+        self, role: str, obj: bpy.types.Object, cell: CellInputs, depsgraph: bpy.types.Depsgraph, frame: int
+    ) -> MeshSample:
         if not evaluated_in(obj, depsgraph.view_layer):
-            raise RetargetError(f"{who(role, obj)} is disabled in viewports, or not in view layer "
-                                f"'{depsgraph.view_layer.name}': the preview reads what the viewport "
-                                "evaluates (hidden with the eye is fine)")
+            raise RetargetError(
+                f"{who(role, obj)} is disabled in viewports, or not in view layer "
+                f"'{depsgraph.view_layer.name}': the preview reads what the viewport "
+                "evaluates (hidden with the eye is fine)"
+            )
         return read_checked(obj, depsgraph, who(role, obj), frame, len(cell.meshes[role].sample.world))
 
     def _show(self) -> None:
@@ -196,6 +275,7 @@ class Preview(session.Participant):
         elif key.options != self.key.options:
             self.key = key
             self.retargeters = self._retargeters(key.options)
+            self.solvers, self._simulated = self._solvers(key.options), None
             if bpy.context.scene == scene:
                 self.update(bpy.context.evaluated_depsgraph_get())
         elif key.display != self.key.display:
@@ -216,9 +296,11 @@ class Preview(session.Participant):
         """Whether ``depsgraph``'s last update changed an input's shape or place."""
         job = self.job
         inputs = [job.source_body, job.targets[0].body, *(garment.cloth for garment in job.garments)]
-        return any(update.id.original in inputs
-                   and (update.is_updated_geometry or update.is_updated_transform)
-                   for update in depsgraph.updates if isinstance(update.id, bpy.types.Object))
+        return any(
+            update.id.original in inputs and (update.is_updated_geometry or update.is_updated_transform)
+            for update in depsgraph.updates
+            if isinstance(update.id, bpy.types.Object)
+        )
 
     def suspend(self) -> None:
         """Put the user's data back as the user had it (before a save)."""

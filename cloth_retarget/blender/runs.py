@@ -19,6 +19,8 @@ from typing import Iterator
 
 import numpy as np
 
+from ..core.checks import first_non_finite
+from ..core.collision import BodySurface
 from ..core.files import Outputs
 from ..core.mesh import to_local
 from ..core.options import RetargetOptions, as_plain
@@ -26,9 +28,20 @@ from ..core.pc2 import PC2Writer
 from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
 from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
-from . import binding_store, export, kernels, mesh_cache, modifier_stack, outfits, worst_frames_store
+from ..core.segments import Segments
+from . import (
+    binding_store,
+    dynamics,
+    export,
+    kernels,
+    mesh_cache,
+    modifier_stack,
+    outfits,
+    worst_frames_store,
+)
 from .binding_store import StoredBinding
 from .bindings import bindings_for
+from .errors import RetargetError
 from .inputs import CellInputs, FrameMeshes, Inputs
 from .jobs import Job, who
 from .kernels import compile_kernels
@@ -48,8 +61,13 @@ def facing_degrees(turn: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(turn[1, 0], turn[0, 0])))
 
 
-def make_retargeter(cell: CellInputs, binding: StoredBinding, options: RetargetOptions,
-                    source: SourceMotion | None = None, layer_clearance: np.ndarray | None = None) -> Retargeter:
+def make_retargeter(
+    cell: CellInputs,
+    binding: StoredBinding,
+    options: RetargetOptions,
+    source: SourceMotion | None = None,
+    layer_clearance: np.ndarray | None = None,
+) -> Retargeter:
     """The core's retargeter for ``cell`` with ``options``, from its rest shapes as bound;
     ``source`` a source side shared with other cells of its garment; ``layer_clearance`` (N,)
     what it keeps from the garments beneath it (outfits.py)."""
@@ -58,19 +76,24 @@ def make_retargeter(cell: CellInputs, binding: StoredBinding, options: RetargetO
     own_triangles: dict[int, set[int]] = {}  # filled as rays need them, for all frames
     return Retargeter(
         RestState(
-            source_binding=binding.source, target_binding=binding.target,
+            source_binding=binding.source,
+            target_binding=binding.target,
             source_body_triangles=meshes["source_body"].topology.triangles,
             target_body_triangles=meshes["target_body"].topology.triangles,
-            cloth_triangles=cloth_topology.triangles, cloth_edges=cloth_topology.edges,
-            source_cloth_rest=cell.source_shapes.bound.world, target_cloth_rest=cell.target_shapes.bound.world,
-            target_rest_distance=binding.target_rest_distance, pinned=cell.pinned,
-            body_height_ratio=body_height(meshes["target_body"].sample.world) / body_height(
-                meshes["source_body"].sample.world),
+            cloth_triangles=cloth_topology.triangles,
+            cloth_edges=cloth_topology.edges,
+            source_cloth_rest=cell.source_shapes.bound.world,
+            target_cloth_rest=cell.target_shapes.bound.world,
+            target_rest_distance=binding.target_rest_distance,
+            pinned=cell.pinned,
+            body_height_ratio=body_height(meshes["target_body"].sample.world)
+            / body_height(meshes["source_body"].sample.world),
             layer_clearance=layer_clearance,
         ),
         options,
-        make_hits=lambda positions, _: BVHFirstHits(positions, cloth_topology.triangle_list, SELF_COLLISION_MIN_DETAIL,
-                                                    own_triangles),
+        make_hits=lambda positions, _: BVHFirstHits(
+            positions, cloth_topology.triangle_list, SELF_COLLISION_MIN_DETAIL, own_triangles
+        ),
         source=source,
     )
 
@@ -80,8 +103,14 @@ class Run:
     ``with``: what it made is discarded on leaving with an error or stopped (its shape-key
     caches), and the inputs are closed."""
 
-    def __init__(self, mode: str, inputs: Inputs, bindings: tuple[StoredBinding, ...], started: float,
-                 new_binding: bool = False):
+    def __init__(
+        self,
+        mode: str,
+        inputs: Inputs,
+        bindings: tuple[StoredBinding, ...],
+        started: float,
+        new_binding: bool = False,
+    ):
         self.mode, self.inputs, self.bindings, self.started = mode, inputs, bindings, started
         self.new_binding = new_binding  #: a one-cell job's binding, to store once the run is complete
         job = inputs.job
@@ -93,22 +122,38 @@ class Run:
             options = job.options(cell.cell)
             key = (cell.cell.garment, SourceMotion.key(options), cell.cell.target if cell.draped else None)
             clearance = self.beneath[index].clearance if index in self.beneath else None
-            retargeter = make_retargeter(cell, binding, options, source=sources.get(key), layer_clearance=clearance)
+            retargeter = make_retargeter(
+                cell, binding, options, source=sources.get(key), layer_clearance=clearance
+            )
             sources.setdefault(key, retargeter.source)
             self.retargeters.append(retargeter)
         self.sources = list(sources.values())
-        self.rows = [RowReport(
-            target=cell.cell.target, garment=cell.cell.garment,
-            output=job.output(cell.cell) if mode == "retarget" else "",
-            objects={role: obj.name for role, obj in job.objects(cell.cell).items()},
-            frames=[job.frame_start, job.frame_end], rest_frame=binding.rest_frame,
-            vertices=binding.source.num_vertices,
-            options={**as_plain(binding.options), **as_plain(job.options(cell.cell)), **as_plain(job.run_options)},
-            bind={"corresponding_faces": binding.corresponding_faces, "out_of_reach": binding.out_of_reach,
-                  "facing_degrees": facing_degrees(retargeter.facing)},
-            warnings=[*cell.warnings, *layered.get(index, []), *kernels.warnings()], drape=dict(cell.drape),
-        ) for index, (cell, binding, retargeter) in enumerate(zip(inputs.cells, bindings, self.retargeters))]
+        self.rows = [
+            RowReport(
+                target=cell.cell.target,
+                garment=cell.cell.garment,
+                output=job.output(cell.cell) if mode == "retarget" else "",
+                objects={role: obj.name for role, obj in job.objects(cell.cell).items()},
+                frames=[job.frame_start, job.frame_end],
+                rest_frame=binding.rest_frame,
+                vertices=binding.source.num_vertices,
+                options={
+                    **as_plain(binding.options),
+                    **as_plain(job.options(cell.cell)),
+                    **as_plain(job.run_options),
+                },
+                bind={
+                    "corresponding_faces": binding.corresponding_faces,
+                    "out_of_reach": binding.out_of_reach,
+                    "facing_degrees": facing_degrees(retargeter.facing),
+                },
+                warnings=[*cell.warnings, *layered.get(index, []), *kernels.warnings()],
+                drape=dict(cell.drape),
+            )
+            for index, (cell, binding, retargeter) in enumerate(zip(inputs.cells, bindings, self.retargeters))
+        ]
         self.counts = [defaultdict(int) for _ in inputs.cells]
+        self.segments = Segments(job.frame_start, job.frame_end)
         self.caches: dict[tuple[str, int], ShapeKeyCache] = {}  #: by side and garment or cell index
 
     def __enter__(self) -> Run:
@@ -123,7 +168,11 @@ class Run:
 
     def cell_indices(self, targets: tuple[int, ...] | None = None) -> list[int]:
         """The indices of the cells of ``targets`` (all when None), in the job's order."""
-        return [index for index, cell in enumerate(self.inputs.cells) if targets is None or cell.cell.target in targets]
+        return [
+            index
+            for index, cell in enumerate(self.inputs.cells)
+            if targets is None or cell.cell.target in targets
+        ]
 
     def lap(self, name: str, since: float) -> float:
         now = time.perf_counter()
@@ -134,43 +183,89 @@ class Run:
         """A fresh accumulator of the quality measures for each of the cells ``indices``: stretch
         against the cloths' own lengths, as read (not as draped)."""
         cells = [self.inputs.cells[index] for index in indices]
-        return [QualityAccumulator(
-            cell.meshes["source_cloth"].topology.edges, cell.target_shapes.read.world, cell.source_shapes.read.world,
-            body_height(cell.meshes["target_body"].sample.world), body_height(cell.meshes["source_body"].sample.world),
-        ) for cell in cells]
+        return [
+            QualityAccumulator(
+                cell.meshes["source_cloth"].topology.edges,
+                cell.target_shapes.read.world,
+                cell.source_shapes.read.world,
+                body_height(cell.meshes["target_body"].sample.world),
+                body_height(cell.meshes["source_body"].sample.world),
+            )
+            for cell in cells
+        ]
 
-    def compute(self, frame: int, qualities: list[QualityAccumulator], indices: list[int]
-                ) -> tuple[FrameMeshes, list[FrameResult]]:
-        """Retarget ``frame`` for the cells ``indices`` (every garment of their targets) and
-        account it in ``qualities``: the frame evaluated once, each source side once, each target
-        body's surface once, a target's garments inner to outer, each kept outside those beneath."""
+    def compute(
+        self, frame: int, indices: list[int]
+    ) -> tuple[FrameMeshes, dict[int, BodySurface], list[FrameResult]]:
+        """Retarget ``frame`` for the cells ``indices`` (every garment of their targets): the
+        frame evaluated once, each source side once, each target body's surface once (by target),
+        a target's garments inner to outer, each kept outside those beneath."""
         clock = time.perf_counter()
         meshes = self.inputs.read_frame(frame)
         self.lap("evaluate", clock)
         shared: dict[int, SourceFrame] = {}
-        surfaces = {}
+        surfaces: dict[int, BodySurface] = {}
         clothes: dict[int, np.ndarray] = {}  # by cell index: what the garments beneath are this frame
         results = []
-        for quality, index in zip(qualities, indices):
+        for index in indices:
             cell, retargeter = self.inputs.cells[index].cell, self.retargeters[index]
-            source_cloth = meshes.source_cloths[cell.garment]
             source = shared.get(id(retargeter.source))
             if source is None:
-                source = shared[id(retargeter.source)] = retargeter.source.frame(meshes.source_body, source_cloth)
+                source_cloth = meshes.source_cloths[cell.garment]
+                source = shared[id(retargeter.source)] = retargeter.source.frame(
+                    meshes.source_body, source_cloth
+                )
             if cell.target not in surfaces:
                 clock = time.perf_counter()
                 surfaces[cell.target] = self.inputs.body_surface(meshes, cell.target)
                 self.lap("evaluate", clock)
             layers = self.beneath[index].surface(clothes) if index in self.beneath else None
-            turn = self.inputs.cells[index].turn_at(meshes.source_body_matrix, meshes.targets[cell.target].body.matrix)
+            turn = self.inputs.cells[index].turn_at(
+                meshes.source_body_matrix, meshes.targets[cell.target].body.matrix
+            )
             result = retargeter.frame_from(source, surfaces[cell.target], layers, turn)
             clothes[index] = result.cloth
-            clock = time.perf_counter()
-            quality.add_frame(frame, result.cloth, result.signed_distance, result.body_oriented_target,
-                              source_cloth, result.body_oriented_source, result.inside_before, result.layer_distance)
-            self.lap("quality", clock)
             results.append(result)
-        return meshes, results
+        return meshes, surfaces, results
+
+    def chunk(
+        self, first: int, last: int, indices: list[int], qualities: list[QualityAccumulator]
+    ) -> Iterator[tuple[FrameMeshes, list[FrameResult]]]:
+        """The frames ``first..last`` of the cells ``indices``, in order, each accounted in
+        ``qualities`` (one per cell): retargeted, then, for targets whose options ask for it,
+        carried on by the dynamics pass (dynamics.py), which starts from the frames its
+        segments need before ``first`` (segments.py): any chunk of the range gives the same."""
+        passes = dynamics.passes(self, indices)
+        for frame in range(self.segments.first_needed(first) if passes else first, last + 1):
+            meshes, surfaces, results = self.compute(frame, indices)
+            if passes:
+                clock = time.perf_counter()
+                results = dynamics.carry_on(self, frame, indices, passes, surfaces, results)
+                self.lap("dynamics", clock)
+            if frame < first:
+                continue  # read for the pass only: the chunk before writes it
+            clock = time.perf_counter()
+            for quality, index, result in zip(qualities, indices, results):
+                bad = first_non_finite(result.cloth)
+                if bad is not None:  # never written: a cache that plays NaN breaks every tool reading it
+                    raise RetargetError(
+                        f"{self.inputs.job.name(self.inputs.cells[index].cell, 'target_cloth')} "
+                        f"has a coordinate that is not a finite number at frame {frame} "
+                        f"(vertex {bad})"
+                    )
+                source_cloth = meshes.source_cloths[self.inputs.cells[index].cell.garment]
+                quality.add_frame(
+                    frame,
+                    result.cloth,
+                    result.signed_distance,
+                    result.body_oriented_target,
+                    source_cloth,
+                    result.body_oriented_source,
+                    result.inside_before,
+                    result.layer_distance,
+                )
+            self.lap("quality", clock)
+            yield meshes, results
 
     def collect(self) -> None:
         """Move the retargeters' own seconds and counts so far into the run's."""
@@ -193,14 +288,22 @@ class Run:
         for index, cell in enumerate(inputs.cells):
             sides = [("target", index, job.objects(cell.cell)["target_cloth"], cell.target_shapes)]
             if ("source", cell.cell.garment) not in self.caches:
-                sides.append(("source", cell.cell.garment, job.objects(cell.cell)["source_cloth"], cell.source_shapes))
+                sides.append(
+                    ("source", cell.cell.garment, job.objects(cell.cell)["source_cloth"], cell.source_shapes)
+                )
             for side, key, cloth, shapes in sides:
                 self.caches[(side, key)] = ShapeKeyCache(
-                    job.scene, f"{cloth.name} body-oriented", f"body_oriented_{side}", cloth,
-                    evaluated_mesh(inputs.evaluated(cloth), depsgraph), shapes.bound.world)
+                    job.scene,
+                    f"{cloth.name} body-oriented",
+                    f"body_oriented_{side}",
+                    cloth,
+                    evaluated_mesh(inputs.evaluated(cloth), depsgraph),
+                    shapes.bound.world,
+                )
 
-    def add_to_caches(self, frame: int, indices: list[int], sources: list[np.ndarray],
-                      targets: list[np.ndarray]) -> None:
+    def add_to_caches(
+        self, frame: int, indices: list[int], sources: list[np.ndarray], targets: list[np.ndarray]
+    ) -> None:
         """The body-oriented cloths of ``frame`` of the cells ``indices``: source (N, 3) and
         target (N, 3) of each."""
         clock = time.perf_counter()
@@ -217,8 +320,9 @@ class Run:
         for cache in self.caches.values():
             cache.discard_unless_finished()
 
-    def finish(self, records: list[Records] | None, processes: int = 1, notes: list[list[str]] | None = None
-               ) -> RunReport:
+    def finish(
+        self, records: list[Records] | None, processes: int = 1, notes: list[list[str]] | None = None
+    ) -> RunReport:
         """The report, with each cell's quality (``records``), the seconds and further warnings
         (``notes``, per cell); the caches linked and a one-cell job's new binding stored."""
         clock = time.perf_counter()
@@ -231,8 +335,10 @@ class Run:
         for index, (row, cell) in enumerate(zip(self.rows, self.inputs.cells)):
             row.warnings += notes[index] if notes is not None else []
             if records is not None:
-                heights = (body_height(cell.meshes["target_body"].sample.world),
-                           body_height(cell.meshes["source_body"].sample.world))
+                heights = (
+                    body_height(cell.meshes["target_body"].sample.world),
+                    body_height(cell.meshes["source_body"].sample.world),
+                )
                 row.quality = quality_summary(records[index], row.vertices, heights)
                 row.per_frame = per_frame(records[index], row.vertices)
             row.counts = dict(self.counts[index])
@@ -276,16 +382,21 @@ def bake(job: Job, rebind: bool = False) -> Steps[RunReport]:
             clock = time.perf_counter()
             meshes = run.inputs.read_frame(frame, cloths=False)
             clock = run.lap("evaluate", clock)
-            pairs = [run.retargeters[index].body_oriented(meshes.source_body, meshes.targets[cells[index].cell.target].body.world)
-                     for index in indices]
+            pairs = [
+                run.retargeters[index].body_oriented(
+                    meshes.source_body, meshes.targets[cells[index].cell.target].body.world
+                )
+                for index in indices
+            ]
             run.lap("body_oriented", clock)
             run.add_to_caches(frame, indices, [pair[0] for pair in pairs], [pair[1] for pair in pairs])
             yield Progress("bake", done, len(job.frames))
     return run.finish(None)
 
 
-def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None
-             ) -> Steps[RunReport]:
+def retarget(
+    job: Job, rebind: bool = False, bake_caches: bool = False, outputs: Outputs | None = None
+) -> Steps[RunReport]:
     """Retarget frame by frame into the PC2 of each cell, played on its target cloth by its Mesh
     Cache modifier; with ``bake_caches`` also the body-oriented shape-key caches.
 
@@ -301,20 +412,31 @@ def retarget(job: Job, rebind: bool = False, bake_caches: bool = False, outputs:
             if bake_caches:
                 run.start_caches()
             indices = run.cell_indices()
-            writers = [PC2Writer(files.open(job.output(cell.cell)), cell.meshes["source_cloth"].topology.num_vertices,
-                                 job.frame_start) for cell in cells]
+            writers = [
+                PC2Writer(
+                    files.open(job.output(cell.cell)),
+                    cell.meshes["source_cloth"].topology.num_vertices,
+                    job.frame_start,
+                )
+                for cell in cells
+            ]
             qualities = run.qualities(indices)
             run.timings["setup"] = time.perf_counter() - run.started
-            for done, frame in enumerate(job.frames, start=1):
-                meshes, results = run.compute(frame, qualities, indices)
+            for done, (meshes, results) in enumerate(
+                run.chunk(job.frame_start, job.frame_end, indices, qualities), start=1
+            ):
                 clock = time.perf_counter()
                 for writer, result, cell in zip(writers, results, cells):
                     matrix = meshes.targets[cell.cell.target].cloth_matrices[cell.cell.garment]
                     writer.write(to_local(result.cloth, matrix))
                 run.lap("write", clock)
                 if bake_caches:
-                    run.add_to_caches(frame, indices, [result.body_oriented_source for result in results],
-                                      [result.body_oriented_target for result in results])
+                    run.add_to_caches(
+                        meshes.frame,
+                        indices,
+                        [result.body_oriented_source for result in results],
+                        [result.body_oriented_target for result in results],
+                    )
                 yield Progress("retarget", done, len(job.frames))
             for writer in writers:
                 writer.finish()
@@ -338,12 +460,18 @@ def play_results(job: Job) -> list[list[str]]:
     for cell in job.cells:
         cloth = job.objects(cell)["target_cloth"]
         cache = mesh_cache.apply_mesh_cache(cloth, job.output(cell), job.frame_start, scene=job.scene)
-        notes.append([blocking_note(who("target_cloth", cloth), modifier)
-                      for modifier in modifier_stack.blocking(cloth, cache)[:1]])
+        notes.append(
+            [
+                blocking_note(who("target_cloth", cloth), modifier)
+                for modifier in modifier_stack.blocking(cloth, cache)[:1]
+            ]
+        )
         if cloth.library is not None:  # linked, not overridden: Blender saves none of its changes
-            notes[-1].append(f"{who('target_cloth', cloth)} is linked from '{cloth.library.filepath}' without a "
-                             "library override: its Cloth Retarget Mesh Cache plays the PC2 in this session only "
-                             "and is not saved with the .blend (make a library override of it)")
+            notes[-1].append(
+                f"{who('target_cloth', cloth)} is linked from '{cloth.library.filepath}' without a "
+                "library override: its Cloth Retarget Mesh Cache plays the PC2 in this session only "
+                "and is not saved with the .blend (make a library override of it)"
+            )
     return notes
 
 
@@ -351,7 +479,9 @@ def clear(job: Job) -> list[str]:
     """Remove what Cloth Retarget added to the scene: modifiers, caches, binding, worst frames.
     Files stay."""
     removed = []
-    cloths = [garment.cloth for garment in job.garments] + [cloth for target in job.targets for cloth in target.cloths]
+    cloths = [garment.cloth for garment in job.garments] + [
+        cloth for target in job.targets for cloth in target.cloths
+    ]
     for cloth in dict.fromkeys(cloth for cloth in cloths if cloth is not None):
         if mesh_cache.remove_mesh_cache(cloth):
             removed.append(f"Mesh Cache modifier on '{cloth.name}'")

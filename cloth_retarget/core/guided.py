@@ -6,7 +6,9 @@ simulation state (at most two run at a frame: a segment's own, and the next one'
 cloth written at a frame is its segment's simulation, faded into the next segment's over the
 fade. Around the rest frame the written cloth fades back to the geometric result, which is the
 target cloth as dressed there. The simulation itself is the solver's (dynamics.py), behind the
-small protocol below, and so are the obstacles it keeps out of (the body, the garments beneath).
+small protocol below, and so are the obstacles it keeps out of (the body, the garments beneath);
+the caller pushes the written cloth out of them (a fade between two simulations outside a curved
+surface can dip into it: retarget.Retargeter.settle).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from .collision import BodySurface, Proximity, push_out_of_body
+from .collision import BodySurface
 from .segments import FADE_FRAMES, Segments, smoothstep
 
 #: An obstacle of one frame: a surface and the clearance (N,) kept from it.
@@ -50,7 +52,8 @@ class GuidedPass:
 
     def advance(self, frame: int, guide: np.ndarray, obstacles: Callable[[int], Sequence[Obstacle]]
                 ) -> np.ndarray | None:
-        """The cloth (N, 3) written at ``frame`` (None at a frame only read for what follows),
+        """The cloth (N, 3) written at ``frame``, before its push out of the obstacles (None at a
+        frame only read for what follows),
         from the guide (N, 3) of the frame; ``obstacles(segment)`` are what a running segment's
         simulation keeps out of (the garments beneath as that segment's simulation has them, and
         the body), asked only for the simulations stepped."""
@@ -73,7 +76,7 @@ class GuidedPass:
         back = self.rest_fade(frame)
         if back < 1.0:
             cloth = guide + back * (cloth - guide)
-        return push_out(cloth, obstacles(own))
+        return cloth
 
     def has(self, segment: int) -> bool:
         """Whether ``segment``'s simulation runs in this process at the last frame."""
@@ -96,11 +99,3 @@ class GuidedPass:
             raise ValueError(f"the pass starts a simulation at frame {frame} without the frame before "
                              "(start from Segments.first_needed)")
         return (guide - self._last[1]) / self._frame_seconds
-
-
-def push_out(cloth: np.ndarray, obstacles: Sequence[Obstacle]) -> np.ndarray:
-    """``cloth`` (N, 3) pushed out of each obstacle in turn, the last (the body) winning: a fade
-    between two simulations outside a curved surface can dip into it."""
-    for surface, clearance in obstacles:
-        cloth = push_out_of_body(cloth, Proximity(surface, cloth), clearance)
-    return cloth

@@ -37,7 +37,7 @@ class OptionSpec:
     description: str
     default: Any
     kind: type
-    step: str  #: "bind", "transfer", "collision" or "drape": where it acts (groups the panel)
+    step: str  #: "bind", "transfer", "collision", "dynamics" or "drape": where it acts (groups the panel)
     minimum: float | None = None
     maximum: float | None = None
     unit: str = ""
@@ -133,7 +133,11 @@ class RetargetOptions:
         20, "Strain Passes", "Accelerated passes moving edge lengths towards the source's at that "
         "frame, scaled to the target garment (no rubber stretch), with pushes onto the contact "
         "planes between them; 0 is the paper's method", step="collision", minimum=0, maximum=200)
-    # The drape (issue 14): the rest shapes the binding and the steps above start from. Off by
+    dynamics: bool = option(
+        False, "Dynamics", "After the steps above, give each target cloth its own inertia, stretch and "
+        "swing: a simulation with the source cloth's material, guided by the retargeted cloth",
+        step="dynamics")
+    # The drape: the rest shapes the binding and the steps above start from. Off by
     # default: on scenes it was not chosen on it moved the user's own cloth at rest by millimetres
     # to centimetres, put an outer layer inside an inner one and was further from re-simulation on
     # some (bench/drape_effect.py; README, The drape).

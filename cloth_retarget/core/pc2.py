@@ -15,6 +15,7 @@ from typing import BinaryIO
 
 import numpy as np
 
+from .checks import first_non_finite
 from .files import Outputs
 
 HEADER = struct.Struct("<12siiffi")
@@ -38,6 +39,11 @@ class PC2Writer:
         positions = np.ascontiguousarray(positions, dtype="<f4")
         if positions.shape != (self.num_points, 3):
             raise ValueError(f"expected ({self.num_points}, 3) positions, got {positions.shape}")
+        bad = first_non_finite(positions)
+        if bad is not None:  # a cache that plays NaN or inf breaks every tool that reads it: never written
+            raise ValueError(
+                f"sample {self.samples} has a coordinate that is not a finite number (vertex {bad})"
+            )
         self._file.write(positions.tobytes())
         self.samples += 1
 
@@ -50,15 +56,23 @@ class PC2Writer:
             raise ValueError(f"{path} is missing ({error.strerror})") from None
         with file:
             header = file.read(HEADER.size)
-            signature, _version, points, start, sampling, count = HEADER.unpack(header) \
-                if len(header) == HEADER.size else (b"", 0, 0, 0.0, 0.0, 0)
+            signature, _version, points, start, sampling, count = (
+                HEADER.unpack(header) if len(header) == HEADER.size else (b"", 0, 0, 0.0, 0.0, 0)
+            )
             size = os.fstat(file.fileno()).st_size
-            expected = (self.num_points, float(start_frame), self._sampling, samples,
-                        HEADER.size + samples * self.num_points * 12)
+            expected = (
+                self.num_points,
+                float(start_frame),
+                self._sampling,
+                samples,
+                HEADER.size + samples * self.num_points * 12,
+            )
             if signature != SIGNATURE or (points, start, sampling, count, size) != expected:
-                raise ValueError(f"{path} holds {count} samples of {points} points from frame {start:g} "
-                                 f"({size} bytes): expected {samples} of {self.num_points} "
-                                 f"from {start_frame}")
+                raise ValueError(
+                    f"{path} holds {count} samples of {points} points from frame {start:g} "
+                    f"({size} bytes): expected {samples} of {self.num_points} "
+                    f"from {start_frame}"
+                )
             while block := file.read(1 << 20):
                 self._file.write(block)
         self.samples += samples
@@ -71,8 +85,9 @@ class PC2Writer:
         self._file.seek(end)
 
 
-def write_pc2(path: str | os.PathLike, samples: np.ndarray, start_frame: float,
-              sampling: float = 1.0) -> Path:
+def write_pc2(
+    path: str | os.PathLike, samples: np.ndarray, start_frame: float, sampling: float = 1.0
+) -> Path:
     """Write all ``samples`` (F, N, 3) at once, whole or not at all."""
     with Outputs() as outputs:
         writer = PC2Writer(outputs.open(path), samples.shape[1], start_frame, sampling)

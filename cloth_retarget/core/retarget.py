@@ -15,14 +15,19 @@ import numpy as np
 
 from .binding import Binding
 from .body_oriented import body_oriented_cloth
-from .collision import (BodySurface, FirstHits, Proximity, push_onto_contact_planes, push_out_of_body,
-                        shorten_piercing_details)
+from .collision import (
+    BodySurface,
+    FirstHits,
+    Proximity,
+    push_onto_contact_planes,
+    push_out_of_body,
+    shorten_piercing_details,
+)
 from .detail import detail_vectors, facing_turn, size_ratio, transfer_details
 from .mesh import edge_lengths, local_frames, ring_triangles, tangent_neighbors
 from .options import DetailMode, RetargetOptions
 from .quality import penetration
 from .strain import EdgeLengths, NeighborMean
-
 
 #: A detail vector's hits on the cloth this many edge rings around its vertex are its own surface
 #: (a ray from a curved sheet grazes its neighbours), not a piercing of another part.
@@ -119,7 +124,8 @@ class SourceMotion:
         self.rest, self.options = rest, options
         self._neighbors = neighbors
         pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
-        self._smoothing = MotionSmoothing(rest.source_cloth_rest, neighbor_mean, pinned, options.body_oriented_smoothing)
+        self._smoothing = MotionSmoothing(rest.source_cloth_rest, neighbor_mean, pinned,
+                                          options.body_oriented_smoothing)
         self.timings: defaultdict[str, float] = defaultdict(float)
 
     @staticmethod
@@ -138,10 +144,18 @@ class SourceMotion:
         clock.lap("body_oriented")
         body_oriented = self._smoothing(raw)
         clock.lap("body_oriented_smoothing")
-        frames = (local_frames(body_oriented, self.rest.cloth_triangles, self._neighbors)
-                  if self.options.detail_mode is DetailMode.LOCAL else None)
-        source = SourceFrame(source_cloth, body_oriented, detail_vectors(source_cloth, body_oriented),
-                             edge_lengths(source_cloth, self.rest.cloth_edges), frames)
+        frames = (
+            local_frames(body_oriented, self.rest.cloth_triangles, self._neighbors)
+            if self.options.detail_mode is DetailMode.LOCAL
+            else None
+        )
+        source = SourceFrame(
+            source_cloth,
+            body_oriented,
+            detail_vectors(source_cloth, body_oriented),
+            edge_lengths(source_cloth, self.rest.cloth_edges),
+            frames,
+        )
         clock.lap("detail")
         return source
 
@@ -154,9 +168,13 @@ class Retargeter:
     other targets of a job (made here when not given). ``timings`` adds up seconds per step.
     """
 
-    def __init__(self, rest: RestState, options: RetargetOptions,
-                 make_hits: Callable[[np.ndarray, np.ndarray], FirstHits] | None = None,
-                 source: SourceMotion | None = None):
+    def __init__(
+        self,
+        rest: RestState,
+        options: RetargetOptions,
+        make_hits: Callable[[np.ndarray, np.ndarray], FirstHits] | None = None,
+        source: SourceMotion | None = None,
+    ):
         if options.self_collision and make_hits is None:
             raise ValueError("self-collision needs a segment query (make_hits)")
         self.rest = rest
@@ -169,27 +187,35 @@ class Retargeter:
             raise ValueError("a shared source side needs the same smoothing and detail mode")
         self.source = source or SourceMotion(rest, options, self._neighbors, self._neighbor_mean)
         # Only the self-collision step needs these, and they cost (188 ms at 1,944 vertices).
-        self._own_triangles = ring_triangles(rest.cloth_triangles, rest.cloth_edges, num_vertices,
-                                             SELF_COLLISION_RINGS) if options.self_collision else None
+        self._own_triangles = (
+            ring_triangles(rest.cloth_triangles, rest.cloth_edges, num_vertices, SELF_COLLISION_RINGS)
+            if options.self_collision
+            else None
+        )
         # Details shrink with the garment around each vertex, but a wider (heavier) body does not
         # swing its clothes wider than its size does: the local ratio is capped by the bodies'
         # height ratio (measured on the demo: closer to re-simulation on every target).
         self._scale = (
-            np.minimum(size_ratio(rest.source_cloth_rest, rest.target_cloth_rest, rest.cloth_edges),
-                       rest.body_height_ratio)
-            if options.scale_details else None
+            np.minimum(
+                size_ratio(rest.source_cloth_rest, rest.target_cloth_rest, rest.cloth_edges),
+                rest.body_height_ratio,
+            )
+            if options.scale_details
+            else None
         )
         # world details turn with the target's facing (a character turned about the vertical
         # swings as the source turned with it would); local ones turn with the cloth itself
         self.facing = facing_turn(rest.source_cloth_rest, rest.target_cloth_rest)  #: (3, 3)
         self.clearance = np.minimum(options.collision_offset, rest.target_rest_distance)
         self._pinned = rest.pinned if rest.pinned is not None and rest.pinned.any() else None
-        self._smoothing = MotionSmoothing(rest.target_cloth_rest, self._neighbor_mean, self._pinned,
-                                          options.body_oriented_smoothing)
+        self._smoothing = MotionSmoothing(
+            rest.target_cloth_rest, self._neighbor_mean, self._pinned, options.body_oriented_smoothing
+        )
         self._edges = EdgeLengths(rest.cloth_edges, num_vertices, self._pinned)
         # target rest length per source rest length, edge by edge
         self._length_scale = edge_lengths(rest.target_cloth_rest, rest.cloth_edges) / np.maximum(
-            edge_lengths(rest.source_cloth_rest, rest.cloth_edges), 1e-12)
+            edge_lengths(rest.source_cloth_rest, rest.cloth_edges), 1e-12
+        )
         self.timings: defaultdict[str, float] = defaultdict(float)
         self.nearest_queries = 0  #: nearest-point queries made, all frames
         self._hint: np.ndarray | None = None  # last frame's nearest triangles: speed only
@@ -200,22 +226,32 @@ class Retargeter:
         rest = self.rest
         return body_oriented_cloth(rest.target_binding, target_body, rest.target_body_triangles)
 
-    def body_oriented(self, source_body: np.ndarray, target_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def body_oriented(
+        self, source_body: np.ndarray, target_body: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Steps 2-3: the body-oriented source and target cloth (N, 3) on bodies (M_s, 3), (M_t, 3),
         smoothed as the options say (:meth:`smooth_body_oriented`)."""
-        return self.smooth_body_oriented(self.source.body_oriented(source_body), self.body_oriented_target(target_body))
+        return self.smooth_body_oriented(
+            self.source.body_oriented(source_body), self.body_oriented_target(target_body)
+        )
 
     def smooth_body_oriented(self, source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Both body-oriented cloths (N, 3) smoothed as the options say (:class:`MotionSmoothing`)."""
         return self.source._smoothing(source), self._smoothing(target)
 
-    def frame(self, source_body: np.ndarray, source_cloth: np.ndarray,
-              target_body: BodySurface) -> FrameResult:
+    def frame(
+        self, source_body: np.ndarray, source_cloth: np.ndarray, target_body: BodySurface
+    ) -> FrameResult:
         """Source body (M_s, 3), source cloth (N, 3) and the target body of one frame."""
         return self.frame_from(self.source.frame(source_body, source_cloth), target_body)
 
-    def frame_from(self, source: SourceFrame, target_body: BodySurface, layers: BodySurface | None = None,
-                   turn: np.ndarray | None = None) -> FrameResult:
+    def frame_from(
+        self,
+        source: SourceFrame,
+        target_body: BodySurface,
+        layers: BodySurface | None = None,
+        turn: np.ndarray | None = None,
+    ) -> FrameResult:
         """The target's side of one frame, from the source's side (:meth:`SourceMotion.frame`);
         in an outfit, ``layers`` are the garments beneath, retargeted at this frame
         (:class:`~.layers.LayerSurface`). ``turn`` (3, 3), how far the target character turned
@@ -241,29 +277,55 @@ class Retargeter:
         transferred = bo_target + details
         cloth, signed, inside_before, layer_distance = self.resolve(transferred, target_body, lengths, layers)
         clock.lap("body_collision")
-        return FrameResult(cloth, signed, inside_before, source.body_oriented, bo_target, transferred, self._hint,
-                           layer_distance)
+        return FrameResult(
+            cloth,
+            signed,
+            inside_before,
+            source.body_oriented,
+            bo_target,
+            transferred,
+            self._hint,
+            layer_distance,
+        )
 
     def details(self, source_cloth: np.ndarray, bo_source: np.ndarray, bo_target: np.ndarray) -> np.ndarray:
         """Steps 4-5: the source's detail vectors (N, 3) as the target gets them, before any
         collision handling (``bo_target + details`` is the transferred cloth)."""
-        frames = (local_frames(bo_source, self.rest.cloth_triangles, self._neighbors)
-                  if self.options.detail_mode is DetailMode.LOCAL else None)
-        source = SourceFrame(source_cloth, bo_source, detail_vectors(source_cloth, bo_source),
-                             edge_lengths(source_cloth, self.rest.cloth_edges), frames)
+        frames = (
+            local_frames(bo_source, self.rest.cloth_triangles, self._neighbors)
+            if self.options.detail_mode is DetailMode.LOCAL
+            else None
+        )
+        source = SourceFrame(
+            source_cloth,
+            bo_source,
+            detail_vectors(source_cloth, bo_source),
+            edge_lengths(source_cloth, self.rest.cloth_edges),
+            frames,
+        )
         return self._transfer(source, bo_target)
 
-    def _transfer(self, source: SourceFrame, bo_target: np.ndarray, turn: np.ndarray | None = None) -> np.ndarray:
+    def _transfer(
+        self, source: SourceFrame, bo_target: np.ndarray, turn: np.ndarray | None = None
+    ) -> np.ndarray:
         frames = {}
         if self.options.detail_mode is DetailMode.LOCAL:
-            frames = {"source_frames": source.local_frames,
-                      "target_frames": local_frames(bo_target, self.rest.cloth_triangles, self._neighbors)}
+            frames = {
+                "source_frames": source.local_frames,
+                "target_frames": local_frames(bo_target, self.rest.cloth_triangles, self._neighbors),
+            }
         facing = self.facing if turn is None else turn @ self.facing
-        return transfer_details(source.details, self.options.detail_mode, scale=self._scale, turn=facing,
-                                **frames)
+        return transfer_details(
+            source.details, self.options.detail_mode, scale=self._scale, turn=facing, **frames
+        )
 
-    def resolve(self, transferred: np.ndarray, body: BodySurface, lengths: np.ndarray,
-                layers: BodySurface | None = None) -> tuple[np.ndarray, np.ndarray, int, np.ndarray | None]:
+    def resolve(
+        self,
+        transferred: np.ndarray,
+        body: BodySurface,
+        lengths: np.ndarray,
+        layers: BodySurface | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray | None]:
         """Step 6 for the transferred cloth (N, 3): the cloth, its signed distances (N,), how many
         vertices were inside (by more than the penetration tolerance) before, and its signed
         distances to the ``layers`` (the garments beneath, in an outfit; None without).
@@ -284,8 +346,11 @@ class Retargeter:
 
         def push(cloth: np.ndarray, exactly: bool) -> np.ndarray:
             for proximity, clearance in obstacles:
-                cloth = (push_out_of_body(cloth, proximity, clearance) if exactly
-                         else push_onto_contact_planes(cloth, proximity, clearance, margin))
+                cloth = (
+                    push_out_of_body(cloth, proximity, clearance)
+                    if exactly
+                    else push_onto_contact_planes(cloth, proximity, clearance, margin)
+                )
             return cloth
 
         cloth = push(transferred, exactly=True)
@@ -296,19 +361,44 @@ class Retargeter:
                 correction[fixed] = 0.0
             cloth = push(transferred + correction, exactly=False)
         for done in range(0, options.strain_passes, STRAIN_PASSES_PER_CONTACT):
-            cloth = push(self._edges.project_accelerated(
-                cloth, lengths, min(STRAIN_PASSES_PER_CONTACT, options.strain_passes - done)), exactly=False)
+            cloth = push(
+                self._edges.project_accelerated(
+                    cloth, lengths, min(STRAIN_PASSES_PER_CONTACT, options.strain_passes - done)
+                ),
+                exactly=False,
+            )
         if options.smoothing_passes or options.strain_passes:
             cloth = push(cloth, exactly=True)
         self.nearest_queries += sum(proximity.queries for proximity, _ in obstacles)
         self._hint = on_body.triangle
+        return cloth, on_body.signed, inside_before, self._layer_distance(cloth, obstacles, layers)
+
+    def settle(
+        self, cloth: np.ndarray, body: BodySurface, layers: BodySurface | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``cloth`` (N, 3) pushed out of the garments beneath (``layers``, in an outfit) and then
+        the body, as step 6 ends: the cloth, its signed distances (N,) to the body and to the
+        ``layers`` (None without). What the dynamics pass writes goes through it."""
+        obstacles = [(Proximity(body, cloth, self._hint), self.clearance)]
+        if layers is not None:
+            obstacles.insert(0, (Proximity(layers, cloth, self._layer_hint), self.rest.layer_clearance))
+        for proximity, clearance in obstacles:
+            cloth = push_out_of_body(cloth, proximity, clearance)
+        self.nearest_queries += sum(proximity.queries for proximity, _ in obstacles)
+        self._hint = obstacles[-1][0].triangle
+        return cloth, obstacles[-1][0].signed, self._layer_distance(cloth, obstacles, layers)
+
+    def _layer_distance(
+        self, cloth: np.ndarray, obstacles: list, layers: BodySurface | None
+    ) -> np.ndarray | None:
+        """The signed distances (N,) of ``cloth`` to the ``layers`` (the first of ``obstacles``;
+        None without) once the body's push, the last, is done: again where it moved a vertex."""
         if layers is None:
-            return cloth, on_body.signed, inside_before, None
-        # the body's push came after the layers' own: their distances again, where it moved a vertex
+            return None
         on_layers = obstacles[0][0]
         on_layers.update(cloth, self.rest.layer_clearance)
         self._layer_hint = on_layers.triangle
-        return cloth, on_body.signed, inside_before, on_layers.signed
+        return on_layers.signed
 
 
 def rigid_fit(rest: np.ndarray, moved: np.ndarray) -> np.ndarray:

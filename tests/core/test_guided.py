@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from cloth_retarget.core.collision import BodySurface, BruteForceSurface
 from cloth_retarget.core.guided import GuidedPass
 from cloth_retarget.core.segments import FADE_FRAMES, SEGMENT_FRAMES, WARM_UP_FRAMES, Segments, segment_bounds
 
@@ -40,14 +39,6 @@ class SpringSolver:
         return state.positions
 
 
-def floor() -> BodySurface:
-    """A large square at z = -1: the body kept out of."""
-    positions = np.array([[-9.0, -9.0, -1.0], [9.0, -9.0, -1.0], [9.0, 9.0, -1.0], [-9.0, 9.0, -1.0]])
-    triangles = np.array([[0, 1, 2], [0, 2, 3]])
-    return BodySurface(positions, triangles, BruteForceSurface(positions, triangles),
-                       np.tile([0.0, 0.0, 1.0], (4, 1)), orient=False)
-
-
 def guide(frame: int) -> np.ndarray:
     """Three vertices swinging sideways, faster and faster: a guide whose motion never repeats."""
     phase = 0.002 * frame * frame
@@ -65,12 +56,12 @@ class Unfaded(Segments):
 def written(first: int, last: int, chunks: list[tuple[int, int]], rest: int, segments: Segments | None = None
             ) -> dict[int, np.ndarray]:
     """Every frame's cloth when each chunk is computed by a process of its own."""
-    segments, body = segments or Segments(first, last), floor()
+    segments = segments or Segments(first, last)
     cloths = {}
     for chunk_first, chunk_last in chunks:
         cell = GuidedPass(SpringSolver(), segments, rest, 1.0 / FPS)
         for frame in range(segments.first_needed(chunk_first), chunk_last + 1):
-            cloth = cell.advance(frame, guide(frame), lambda _: [(body, np.full(3, 0.01))])
+            cloth = cell.advance(frame, guide(frame), lambda _: [])
             if frame >= chunk_first:
                 cloths[frame] = cloth
     return cloths
@@ -113,12 +104,11 @@ def test_the_seams_between_segments_move_no_more_than_an_ordinary_frame():
     assert all(np.array_equal(restarted[f], cloths[f]) for f in cloths), "the same bits every time"
 
 
-def test_the_rest_frame_is_the_guide_and_the_cloth_stays_out_of_the_body():
+def test_the_rest_frame_is_the_guide():
     first, last, rest = 1, 3 * SEGMENT_FRAMES, 40
     cloths = written(first, last, [(first, last)], rest=rest)
     assert np.array_equal(cloths[rest], guide(rest))
     assert abs(cloths[rest + 2] - guide(rest + 2)).max() > 0, "the simulation shows away from the rest frame"
-    assert min(cloth[:, 2].min() for cloth in cloths.values()) >= -1.0 + 0.01 - 1e-12
 
 
 def test_a_process_must_start_from_the_frame_before_a_simulation_starts():

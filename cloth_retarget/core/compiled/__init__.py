@@ -58,7 +58,9 @@ def load() -> Kernels | None:
             from . import bvh, dynamics, passes
             kernels = Kernels(bvh, dynamics, passes, numba.__version__)
         except Exception as error:  # noqa: BLE001 - any failure to load means: the fallback runs
-            _reason.append(f"numba could not be imported ({type(error).__name__}: {error})".replace("\n", " "))
+            _reason.append(
+                f"numba could not be imported ({type(error).__name__}: {error})".replace("\n", " ")
+            )
     _loaded["kernels"] = kernels
     return kernels
 
@@ -119,8 +121,20 @@ def _warm_ups(kernels: Kernels) -> list[Callable[[], object]]:
 
     def sampled() -> None:
         nearest, normal, signed, triangle = bvh.sample(points, hint, positions, triangles, positions, *tree)
-        bvh.update(points + 0.1, column, points.copy(), signed, nearest, normal, triangle, np.empty(4),
-                   positions, triangles, positions, *tree)
+        bvh.update(
+            points + 0.1,
+            column,
+            points.copy(),
+            signed,
+            nearest,
+            normal,
+            triangle,
+            np.empty(4),
+            positions,
+            triangles,
+            positions,
+            *tree,
+        )
 
     return [
         trees,
@@ -132,7 +146,9 @@ def _warm_ups(kernels: Kernels) -> list[Callable[[], object]]:
         lambda: passes.neighbor_mean(points, offsets, edges_j, gain),
         lambda: passes.smooth(points, 2, offsets, edges_j, gain, kept),
         lambda: passes.push_onto_contact_planes(points, column, positions, positions, column, 0.1),
-        lambda: passes.body_oriented(positions, triangles, np.array([0, 1], dtype=np.int64), slots, coefficients),
+        lambda: passes.body_oriented(
+            positions, triangles, np.array([0, 1], dtype=np.int64), slots, coefficients
+        ),
     ]
 
 
