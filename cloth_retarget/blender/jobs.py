@@ -124,8 +124,8 @@ class Job:
 
 
 def single_job(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object], frames: tuple[int, int],
-               rest_frame: int, output: str, options: RetargetOptions = RetargetOptions(), pin_group: str = "",
-               bind_options: BindOptions = BindOptions()) -> Job:
+               rest_frame: int, output: str, options: RetargetOptions = RetargetOptions(),
+               pin_group: str = "", bind_options: BindOptions = BindOptions()) -> Job:
     """The job of one cell: the method's four ``objects`` (by role name), the PC2 at ``output``."""
     target = Target(objects["target_body"], (objects["target_cloth"],), (output,), options)
     return Job(scene, objects["source_body"], (Garment(objects["source_cloth"], pin_group),), (target,),

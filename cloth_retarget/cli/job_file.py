@@ -98,13 +98,15 @@ def job_of(scene: bpy.types.Scene, spec: JobSpec) -> Steps[BuiltJob]:
     fits = yield from _fit_cloths(scene, spec, source_body, garments, bind_options)
     several = len(spec.targets) * len(spec.garments) > 1 or bool(spec.target_collection)
     if several and not os.path.isdir(spec.output):
-        raise RetargetError(f"--output: a crowd's output is a folder (an outfit's too), and '{spec.output}' is none")
+        raise RetargetError(f"--output: a crowd's output is a folder (an outfit's too), "
+                            f"and '{spec.output}' is none")
     targets = []
     for target, target_options in zip(spec.targets, per_target):
         cloths = tuple(_object("--target-cloth", cloth, "target_cloth") for cloth in target.cloths)
         outputs = target.outputs or tuple(crowd_output(spec.output, cloth) if several else spec.output
                                           for cloth in cloths)
-        targets.append(Target(_object("--target-body", target.body, "target_body"), cloths, outputs, target_options))
+        targets.append(Target(_object("--target-body", target.body, "target_body"), cloths, outputs,
+                              target_options))
     job = Job(scene, source_body, garments, tuple(targets), spec.frames[0], spec.frames[1], spec.rest_frame,
               bind_options, run_options, Exports(spec.alembic, spec.usd))
     built = BuiltJob(job, tuple(fits))
@@ -128,9 +130,11 @@ def _with_collection(built: BuiltJob, name: str, folder: str, options: RetargetO
                    for garment, cloth in zip(job.garments, target.cloths)})
     resolution = selection.resolve(objects, job.scene, dressing.source_of(job, listed))
     bodies = {target.body for target in job.targets}
-    resolution = replace(resolution, characters=tuple(c for c in resolution.characters if c.body not in bodies))
+    resolution = replace(resolution, characters=tuple(c for c in resolution.characters
+                                                      if c.body not in bodies))
     dressings, skipped = dressing.plan(job.scene, job.garments, resolution, listed)
     if not dressings and not job.targets:
-        raise RetargetError(f"--target-collection: {dressing.nothing_to_retarget(skipped, f'in collection {name!r}')}")
+        nothing = dressing.nothing_to_retarget(skipped, f"in collection {name!r}")
+        raise RetargetError(f"--target-collection: {nothing}")
     job, dressed, fits = yield from dressing.dress(job, dressings, folder, options)
     return BuiltJob(job, built.fits + tuple(fits), tuple(d.as_dict() for d in dressed), skipped)

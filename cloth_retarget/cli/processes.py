@@ -21,10 +21,10 @@ from ..blender.errors import RetargetError
 from ..blender.jobs import Job
 from ..blender.reports import RunReport
 from ..blender.stages import Steps
-from ..core.job_file import JobSpec, write_job_file
-from . import PROG
 from ..core.chunks import ChunkFolder, Plan
 from ..core.files import Outputs
+from ..core.job_file import JobSpec, write_job_file
+from . import PROG
 
 #: The job file every process of a shared run reads, in its chunk folder.
 JOB_FILE = "job.toml"
@@ -54,8 +54,8 @@ def workers_for(job: Job, spec: JobSpec) -> farm.Workers:
             write_job_file(spec, str(folder / JOB_FILE))
         log = open(folder / f"worker-{os.getpid()}-{time.monotonic_ns()}.log", "wb")
         with log:
-            return subprocess.Popen(command(folder, ["--worker", str(folder)]), stdout=log, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL)
+            return subprocess.Popen(command(folder, ["--worker", str(folder)]), stdout=log,
+                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     return farm.Workers(processes_of(job), start)
 
 
@@ -92,7 +92,8 @@ def on_dask(job: Job, spec: JobSpec, address: str, bake_caches: bool, outputs: O
     try:
         from distributed import Client, as_completed
     except ImportError:
-        raise RetargetError("--dask needs the dask and distributed packages (pip install dask distributed)") from None
+        raise RetargetError("--dask needs the dask and distributed packages "
+                            "(pip install dask distributed)") from None
     output = Path(job.output(job.cells[0]))
     folder = _new_folder(job, spec, bake_caches, 4,
                          Path(tempfile.mkdtemp(prefix=f".{output.name}.", dir=output.parent)) / "chunks")

@@ -156,13 +156,15 @@ class ChunkFolder:
         try:
             data = json.loads(self.records(cell, chunk).read_text())
             with np.load(self.ends(cell, chunk)) as ends:
-                cloths = {int(frame): (ends[f"result_{frame}"], ends[f"source_{frame}"]) for frame in ends["frames"]}
+                cloths = {int(frame): (ends[f"result_{frame}"], ends[f"source_{frame}"])
+                          for frame in ends["frames"]}
         except (OSError, ValueError, KeyError) as error:
             raise ValueError(f"chunk {chunk.name} of cell {cell} in {self.path} is missing or damaged: "
                              f"{error}") from None
         if data["frames"] != list(chunk.frames) or set(data["measures"]) != set(MEASURES):
             raise ValueError(f"chunk {chunk.name} of cell {cell} in {self.path} holds frames "
-                             f"{data['frames'][:1]}.. of {len(data['frames'])}, not {chunk.first}..{chunk.last}")
+                             f"{data['frames'][:1]}.. of {len(data['frames'])}, "
+                             f"not {chunk.first}..{chunk.last}")
         info = {key: value for key, value in data.items() if key not in ("frames", "measures")}
         return Records(data["frames"], data["measures"], cloths), info
 
