@@ -19,7 +19,7 @@ import numpy as np
 
 from ..core.checks import body_warnings, first_non_finite
 from ..core.collision import BodySurface
-from ..core.detail import character_turn
+from ..core.detail import BodyFacing, character_turn
 from ..core.options import RetargetOptions
 from . import drape, export, session
 from .checks import check_job, check_pin_group, pinned_vertices
@@ -49,7 +49,8 @@ class RestShapes:
 @dataclass(frozen=True)
 class CellInputs:
     """One garment on one target at the rest frame: the four meshes as read, the cloths' rest
-    shapes, the source's pinned vertices (N,) bool, the warnings and what the drape did."""
+    shapes, the source's pinned vertices (N,) bool, the warnings, what the drape did and both
+    bodies at rest, to tell how far each turned at a frame (shared by the cells of a body)."""
 
     cell: Cell
     meshes: dict[str, RestMesh]  #: by role name
@@ -57,24 +58,27 @@ class CellInputs:
     target_shapes: RestShapes
     pinned: np.ndarray | None
     warnings: tuple[str, ...]
+    source_facing: BodyFacing
+    target_facing: BodyFacing
     drape: dict = field(default_factory=dict)
 
     @property
     def draped(self) -> bool:
         return self.target_shapes.draped is not None
 
-    def turn_at(self, source_body: np.ndarray, target_body: np.ndarray) -> np.ndarray | None:
-        """The turn (3, 3) world details take at a frame whose source and target bodies' world
-        matrices (4, 4) these are: how far the target character turned at object level since the
-        rest frame, less the source (:func:`~..core.detail.character_turn`); None where neither moved."""
-        return character_turn(self.meshes["source_body"].sample.matrix, source_body,
-                              self.meshes["target_body"].sample.matrix, target_body)
+    def turn_at(self, source_turned: float, target_turned: float) -> np.ndarray:
+        """The turn (3, 3) world details take at a frame where the source and target bodies turned
+        so far (radians, :meth:`~..core.detail.BodyFacing.turned` of :attr:`source_facing` and
+        :attr:`target_facing`) since the rest frame: the target's turn less the source's
+        (:func:`~..core.detail.character_turn`), whatever carries it: the object, a parent, a bone."""
+        return character_turn(source_turned, target_turned)
 
 
 @dataclass(frozen=True)
 class TargetFrame:
     body: MeshSample  #: the target body of the frame
     cloth_matrices: tuple[np.ndarray, ...]  #: (4, 4) each of its cloths' world matrix
+    turned: float  #: how far (radians) the body turned about the vertical since the rest frame
 
 
 @dataclass(frozen=True)
@@ -86,7 +90,7 @@ class FrameMeshes:
     source_body: np.ndarray  #: (M_s, 3)
     source_cloths: tuple[np.ndarray, ...]  #: (N_g, 3) per garment (none when not read)
     targets: tuple[TargetFrame, ...]
-    source_body_matrix: np.ndarray  #: (4, 4) the source body's world matrix
+    source_turned: float  #: how far (radians) the source body turned about the vertical since rest
 
 
 def read_checked(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, name: str, frame: int,
@@ -95,11 +99,12 @@ def read_checked(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, name: st
     coordinates are finite and (``count``) it has the vertices it had at rest."""
     sample = MeshSample.read(obj, depsgraph)
     if count is not None and len(sample.world) != count:
-        raise RetargetError(f"{name} has {len(sample.world)} vertices at frame {frame} but had {count} at the rest "
-                            "frame: it must keep its vertices over the range")
+        raise RetargetError(f"{name} has {len(sample.world)} vertices at frame {frame} but had {count} at "
+                            "the rest frame: it must keep its vertices over the range")
     bad = first_non_finite(sample.world)
     if bad is not None:
-        raise RetargetError(f"{name} has a coordinate that is not a finite number at frame {frame} (vertex {bad})")
+        raise RetargetError(f"{name} has a coordinate that is not a finite number at frame {frame} "
+                            f"(vertex {bad})")
     return sample
 
 
@@ -174,11 +179,15 @@ class Inputs:
 
     def _read_rest(self) -> Steps[tuple[CellInputs, ...]]:
         job = self.job
-        roles = {job.source_body.name: ("source_body", job.source_body)}  # each object once, by its first role
+        # each object once, by its first role
+        roles = {job.source_body.name: ("source_body", job.source_body)}
         for cell in job.cells:
             for role, obj in job.objects(cell).items():
                 roles.setdefault(obj.name, (role, obj))
         read = yield from read_rest_meshes(self.evaluation, roles, job.rest_frame)
+        # each body's rest for its turns, once, shared by its cells
+        facings = {name: BodyFacing.of(read[name].sample.world, read[name].topology.triangles)
+                   for name in {job.source_body.name, *(target.body.name for target in job.targets)}}
         source_body = read[job.source_body.name]
         warnings = body_warnings(who("source_body", job.source_body), source_body.sample.world,
                                  source_body.topology.triangles)
@@ -189,16 +198,17 @@ class Inputs:
             source, target = meshes["source_cloth"].topology, meshes["target_cloth"].topology
             if source.num_vertices != target.num_vertices:
                 raise RetargetError(f"{job.name(cell, 'source_cloth')} has {source.num_vertices} vertices, "
-                                    f"{job.name(cell, 'target_cloth')} has {target.num_vertices}: they must be the "
-                                    "same mesh")
+                                    f"{job.name(cell, 'target_cloth')} has {target.num_vertices}: they must "
+                                    "be the same mesh")
             if not source.same_connectivity(target):
-                raise RetargetError(f"{job.name(cell, 'source_cloth')} and {job.name(cell, 'target_cloth')} have the "
-                                    "same vertex count but different connectivity")
+                raise RetargetError(f"{job.name(cell, 'source_cloth')} and {job.name(cell, 'target_cloth')} "
+                                    "have the same vertex count but different connectivity")
             garment = job.garments[cell.garment]
             body = meshes["target_body"]
             notes = [*warnings, *unit_scale_note(job, cell), *self._left_out(cell, "source_cloth"),
                      *check_pin_group(garment.cloth, garment.pin_group, job.name(cell, "source_cloth")),
-                     *body_warnings(job.name(cell, "target_body"), body.sample.world, body.topology.triangles),
+                     *body_warnings(job.name(cell, "target_body"), body.sample.world,
+                                    body.topology.triangles),
                      *self._left_out(cell, "target_cloth")]
             pinned = pinned_vertices(garment.cloth, garment.pin_group, source.num_vertices)
             settled = drape.NOT_DRAPED
@@ -207,7 +217,8 @@ class Inputs:
             cells.append(CellInputs(
                 cell, meshes, RestShapes(meshes["source_cloth"].sample, settled.source),
                 RestShapes(meshes["target_cloth"].sample, settled.target), pinned,
-                tuple(dict.fromkeys([*notes, *settled.warnings])), settled.facts))
+                tuple(dict.fromkeys([*notes, *settled.warnings])), facings[job.source_body.name],
+                facings[objects["target_body"].name], settled.facts))
         return tuple(cells)
 
     def _left_out(self, cell: Cell, role: str) -> list[str]:
@@ -218,10 +229,11 @@ class Inputs:
 
     def read_frame(self, frame: int, cloths: bool = True) -> FrameMeshes:
         """Evaluate ``frame`` and read the bodies, the target cloths' matrices and (``cloths``)
-        the source cloths, each checked: the vertices it had at rest, finite coordinates."""
+        the source cloths, each checked: the vertices it had at rest, finite coordinates; and how
+        far each body turned since the rest frame, once for all its cells."""
         job = self.job
         depsgraph = self.evaluation.go(frame)
-        first = self.cells[0].meshes
+        first = self.cells[0]
 
         def sample(role: str, obj: bpy.types.Object, rest: RestMesh) -> MeshSample:
             return read_checked(self.evaluated(obj), depsgraph, who(role, obj), frame, len(rest.sample.world))
@@ -233,16 +245,19 @@ class Inputs:
             for cloth in target.cloths:
                 matrix = world_matrix(self.evaluated(cloth), depsgraph)
                 if not np.isfinite(matrix).all():
-                    raise RetargetError(f"{who('target_cloth', cloth)} has a transform that is not finite at frame {frame}")
+                    raise RetargetError(f"{who('target_cloth', cloth)} has a transform that is not finite at "
+                                        f"frame {frame}")
                 matrices.append(matrix)
-            targets.append(TargetFrame(sample("target_body", target.body, cell.meshes["target_body"]), tuple(matrices)))
+            body = sample("target_body", target.body, cell.meshes["target_body"])
+            targets.append(TargetFrame(body, tuple(matrices), cell.target_facing.turned(body.world)))
         garments = []
         if cloths:
             for index, garment in enumerate(job.garments):
                 rest = next(cell for cell in self.cells if cell.cell.garment == index).meshes["source_cloth"]
                 garments.append(sample("source_cloth", garment.cloth, rest).world)
-        source_body = sample("source_body", job.source_body, first["source_body"])
-        return FrameMeshes(frame, depsgraph, source_body.world, tuple(garments), tuple(targets), source_body.matrix)
+        source_body = sample("source_body", job.source_body, first.meshes["source_body"]).world
+        return FrameMeshes(frame, depsgraph, source_body, tuple(garments), tuple(targets),
+                           first.source_facing.turned(source_body))
 
     def body_surface(self, meshes: FrameMeshes, target: int) -> BodySurface:
         """A target body of this frame with its nearest-point query, and Blender's vertex normals
@@ -250,7 +265,8 @@ class Inputs:
         body = self.job.targets[target].body
         sample = meshes.targets[target].body
         normals = world_normals(evaluated_mesh(self.evaluated(body), meshes.depsgraph), sample.matrix)
-        topology = next(cell for cell in self.cells if cell.cell.target == target).meshes["target_body"].topology
+        cell = next(cell for cell in self.cells if cell.cell.target == target)
+        topology = cell.meshes["target_body"].topology
         return body_surface(topology, sample, normals)
 
 
@@ -266,7 +282,8 @@ def unit_scale_note(job: Job, cell: Cell) -> list[str]:
     def metric(length: float) -> str:
         return f"{1000 * length * scale:.3g} mm"
 
-    return [f"scene '{job.scene.name}' has a Unit Scale of {scale:g}: Cloth Retarget's lengths are Blender units, "
-            f"as Blender's own are, so the offset {offset:g} keeps {metric(offset)} from the body and the max "
-            f"distance {reach:g} reaches {metric(reach)}; the panel's Options show them in the scene's units, and "
-            f"on the command line --offset {default / scale:g} keeps {metric(default / scale)}"]
+    return [f"scene '{job.scene.name}' has a Unit Scale of {scale:g}: Cloth Retarget's lengths are Blender "
+            f"units, as Blender's own are, so the offset {offset:g} keeps {metric(offset)} from the body and "
+            f"the max distance {reach:g} reaches {metric(reach)}; the panel's Options show them in the "
+            f"scene's units, and on the command line --offset {default / scale:g} keeps "
+            f"{metric(default / scale)}"]

@@ -145,7 +145,8 @@ class Preview(session.Participant):
             return
         surface = body_surface(first.meshes["target_body"].topology, body,
                                world_normals(evaluated_mesh(job.targets[0].body, depsgraph), body.matrix))
-        turn = first.turn_at(source_body.matrix, body.matrix)  # one target: every garment's
+        turn = first.turn_at(first.source_facing.turned(source_body.world),  # one target: every garment's
+                             first.target_facing.turned(body.world))
         clothes = {}  # by cell index, inner garments first: what the garments beneath are this frame
         for index, (retargeter, source_cloth) in enumerate(zip(self.retargeters, source_cloths)):
             layers = self.beneath[index].surface(clothes) if index in self.beneath else None

@@ -162,7 +162,7 @@ class Run:
                 surfaces[cell.target] = self.inputs.body_surface(meshes, cell.target)
                 self.lap("evaluate", clock)
             layers = self.beneath[index].surface(clothes) if index in self.beneath else None
-            turn = self.inputs.cells[index].turn_at(meshes.source_body_matrix, meshes.targets[cell.target].body.matrix)
+            turn = self.inputs.cells[index].turn_at(meshes.source_turned, meshes.targets[cell.target].turned)
             result = retargeter.frame_from(source, surfaces[cell.target], layers, turn)
             clothes[index] = result.cloth
             clock = time.perf_counter()

@@ -11,6 +11,8 @@ may be scaled by how much smaller or larger the target garment is around the ver
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .mesh import axis_turn, edge_lengths
@@ -65,29 +67,79 @@ def size_ratio(source_rest: np.ndarray, target_rest: np.ndarray, edges: np.ndarr
     return np.where(degree > 0, total / np.maximum(degree, 1), 1.0)
 
 
-def turned_since(rest_matrix: np.ndarray, matrix: np.ndarray, up: np.ndarray = UP) -> float:
-    """The angle (radians) an object turned about ``up`` (3,) from its world matrix at rest
-    (4, 4) to ``matrix`` (4, 4): the 2D Procrustes angle of the relative linear part across
-    ``up`` (a scale or a lean leaves it alone)."""
-    up = up / np.linalg.norm(up)
-    relative = matrix[:3, :3] @ np.linalg.inv(rest_matrix[:3, :3])
+#: Refits of a body's turn (:class:`BodyFacing`), each weighing its vertices down by how far they
+#: strayed from the last fit: limbs that swing without turning the body then count for little.
+TURN_REFITS = 2
+
+
+def across(up: np.ndarray) -> np.ndarray:
+    """Two unit directions (2, 3) across the unit ``up`` (3,), counter-clockwise seen from above."""
     first = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
     first /= np.linalg.norm(first)
-    second = np.cross(up, first)
-    cos = first @ relative @ first + second @ relative @ second
-    sin = second @ relative @ first - first @ relative @ second
-    return float(np.arctan2(sin, cos))
+    return np.array([first, np.cross(up, first)])
 
 
-def character_turn(source_rest: np.ndarray, source: np.ndarray, target_rest: np.ndarray, target: np.ndarray,
-                   up: np.ndarray = UP) -> np.ndarray | None:
+@dataclass(frozen=True)
+class BodyFacing:
+    """A body at rest, to tell from its vertices alone how far it turned about ``up`` at a frame:
+    a turn keyed on its armature object, on a parent or on a bone (root motion) is all one to it.
+
+    The turn is the 2D Procrustes angle across ``up`` of the body's vertices at the frame against
+    their rest positions, each set about its weighted centre, each vertex weighing its share of
+    the body's surface (not as densely as the body is modelled: a finely modelled face or hand
+    would outweigh the hips); refitted :data:`TURN_REFITS` times, each vertex weighed down by how
+    far it strays from the fitted turn (Cauchy's weights). A rigid turn gives its angle exactly,
+    wherever the body stands; arms and legs swinging without a turn count for little.
+    """
+
+    areas: np.ndarray  #: (M,) each vertex's share of the body's surface at rest
+    directions: np.ndarray  #: (2, 3) across up (:func:`across`)
+    rest: np.ndarray  #: (2, M) the vertices at rest along each of them
+
+    @classmethod
+    def of(cls, rest: np.ndarray, triangles: np.ndarray, up: np.ndarray = UP) -> BodyFacing:
+        """The body (M, 3) at rest, with its ``triangles`` (T, 3)."""
+        a, b, c = (rest[triangles[:, i]] for i in range(3))
+        area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        areas = np.bincount(triangles.ravel(), np.repeat(area / 3.0, 3), len(rest))
+        directions = across(up / np.linalg.norm(up))
+        return cls(areas, directions, directions @ rest.T)
+
+    def turned(self, world: np.ndarray) -> float:
+        """The angle (radians, counter-clockwise seen from above) the body (M, 3) at a frame turned
+        about up since rest."""
+        (x, y), (rest_x, rest_y) = self.directions @ world.T, self.rest  # rows: contiguous, fast
+        weights = self.areas
+        for refit in range(TURN_REFITS + 1):
+            total = weights.sum()
+            weighed_x, weighed_y = weights * x, weights * y
+            centre_x, centre_y = weighed_x.sum() / total, weighed_y.sum() / total
+            rest_centre_x, rest_centre_y = weights @ rest_x / total, weights @ rest_y / total
+            # the weighted sums of dot and cross products about the centres, without making them
+            dot = (weighed_x @ rest_x + weighed_y @ rest_y
+                   - total * (centre_x * rest_centre_x + centre_y * rest_centre_y))
+            cross = (weighed_y @ rest_x - weighed_x @ rest_y
+                     - total * (centre_y * rest_centre_x - centre_x * rest_centre_y))
+            angle = float(np.arctan2(cross, dot))
+            if refit == TURN_REFITS:
+                break
+            cos, sin = np.cos(angle), np.sin(angle)
+            # how far each vertex is from its rest position turned by the angle, about the centres
+            off_x = x - cos * rest_x + sin * rest_y - (centre_x - cos * rest_centre_x + sin * rest_centre_y)
+            off_y = y - sin * rest_x - cos * rest_y - (centre_y - sin * rest_centre_x - cos * rest_centre_y)
+            strayed = off_x * off_x + off_y * off_y
+            spread = self.areas @ strayed / self.areas.sum()
+            if spread <= 0.0:  # a rigid turn: exact already
+                break
+            weights = self.areas / (1.0 + strayed / spread)
+        return angle
+
+
+def character_turn(source_turned: float, target_turned: float, up: np.ndarray = UP) -> np.ndarray:
     """The turn (3, 3) about ``up`` that world details take at a frame where the source and the
-    target characters' objects (their bodies' world matrices (4, 4) at rest and at the frame)
-    turned at object level since the rest frame (root motion keyed on the armature object or a
-    parent): the target's turn less the source's. None where neither object moved."""
-    if np.array_equal(source_rest, source) and np.array_equal(target_rest, target):
-        return None
-    return axis_turn(up, turned_since(target_rest, target, up) - turned_since(source_rest, source, up))
+    target bodies turned ``source_turned`` and ``target_turned`` radians since the rest frame
+    (:meth:`BodyFacing.turned`): the target's turn less the source's."""
+    return axis_turn(up / np.linalg.norm(up), target_turned - source_turned)
 
 
 def facing_turn(source_rest: np.ndarray, target_rest: np.ndarray, up: np.ndarray = UP) -> np.ndarray:
