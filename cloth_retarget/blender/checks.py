@@ -36,9 +36,33 @@ def job_objects(job: Job) -> list[tuple[str, bpy.types.Object | None]]:
     return named
 
 
+def check_skinning(role: str, body: bpy.types.Object) -> None:
+    """Raise where an Armature modifier of ``body`` (shown in the viewport) cannot move it: its
+    armature has no deforming bones, or (deforming by vertex groups alone) none of them is named
+    as a vertex group of the body (a rig of other bone names, a BVH file's joints): the body
+    would stand still while its rig moves, and the cloth with it."""
+    for modifier in body.modifiers:
+        rig = modifier.object if modifier.type == "ARMATURE" and modifier.show_viewport else None
+        if rig is None or rig.type != "ARMATURE":
+            continue
+        deforming = {bone.name for bone in rig.data.bones if bone.use_deform}
+        where = f"{who(role, body)} is skinned by armature '{rig.name}' (modifier '{modifier.name}')"
+        if not deforming:
+            raise RetargetError(f"{where}, which has no deforming bones: it would not move the body (tick "
+                                "Deform on the bones that should)")
+        by_groups_alone = modifier.use_vertex_groups and not modifier.use_bone_envelopes
+        if by_groups_alone and not deforming & set(body.vertex_groups.keys()):
+            raise RetargetError(f"{where}, none of whose deforming bones names a vertex group of the body: "
+                                "it would not move the body (name the groups as the bones, or the bones as "
+                                "the groups)")
+
+
 def check_job(job: Job, writes_output: bool) -> None:
     """Raise naming the first problem of ``job`` that can be seen without evaluating the scene."""
     check_objects(job_objects(job))
+    for role, obj in job_objects(job):
+        if role.endswith("body"):
+            check_skinning(role, obj)
     scene = job.scene
     if job.frame_end < job.frame_start:
         raise RetargetError(f"frame range {job.frame_start}..{job.frame_end} is empty")

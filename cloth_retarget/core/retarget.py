@@ -218,9 +218,9 @@ class Retargeter:
                    turn: np.ndarray | None = None) -> FrameResult:
         """The target's side of one frame, from the source's side (:meth:`SourceMotion.frame`);
         in an outfit, ``layers`` are the garments beneath, retargeted at this frame
-        (:class:`~.layers.LayerSurface`). ``turn`` (3, 3), how far the target character turned
-        at object level since the rest frame relative to the source
-        (:func:`~.detail.character_turn`), turns world details further than the rest's facing."""
+        (:class:`~.layers.LayerSurface`). ``turn`` (3, 3), how far the target body turned since
+        the rest frame relative to the source body (:func:`~.detail.character_turn`), turns world
+        details further than the rest's facing."""
         options = self.options
         clock = _Clock(self.timings)
         bo_target = self.body_oriented_target(target_body.positions)

@@ -86,6 +86,18 @@ def _shrinking(obj):
     return obj
 
 
+def _not_deforming(rig):
+    """``rig`` with Deform unticked on every bone."""
+    for bone in rig.data.bones:
+        bone.use_deform = False
+
+
+def _renamed_groups(body):
+    """``body``'s vertex groups named as another rig's bones (Mixamo's), not as its own rig's."""
+    for group in body.vertex_groups:
+        group.name = f"mixamorig:{group.name}"
+
+
 BAD_INPUTS = {
     "missing object": (lambda o, c: setattr(c, "target_body", None), "Pick the target body first"),
     "same object twice": (lambda o, c: setattr(c, "target_body", o["source_body"]),
@@ -120,6 +132,13 @@ BAD_INPUTS = {
                                "target body 'Child' has a coordinate that is not a finite number at frame 1"),
     "body losing vertices in the range": (lambda o, c: _shrinking(o["target_body"]),
                                           "it must keep its vertices over the range"),
+    "rig with no deforming bones": (lambda o, c: _not_deforming(bpy.data.objects["Child rig"]),
+                                    "target body 'Child' is skinned by armature 'Child rig' (modifier "
+                                    "'Armature'), which has no deforming bones"),
+    "rig whose bones the body has no groups of": (
+        lambda o, c: _renamed_groups(o["target_body"]),
+        "target body 'Child' is skinned by armature 'Child rig' (modifier 'Armature'), none of whose "
+        "deforming bones names a vertex group of the body"),
 }
 #: Bind reads the rest frame only; Bind and Bake write no PC2.
 REST_FRAME_ONLY = {"body losing vertices in the range"}
