@@ -14,7 +14,7 @@ import bmesh
 import bpy
 import numpy as np
 
-from cloth_retarget.core.pc2 import write_pc2
+from cloth_retarget.core.pc2 import HEADER, SIGNATURE, write_pc2
 
 FRAMES = (1, 12)
 
@@ -116,6 +116,14 @@ def simulate_cloth(cloth: bpy.types.Object, body: bpy.types.Object) -> None:
     modifier.point_cache.frame_start, modifier.point_cache.frame_end = FRAMES
     if not any(m.type == "COLLISION" for m in body.modifiers):
         body.modifiers.new("Collision", "COLLISION")
+
+
+def write_foreign_pc2(path, samples: np.ndarray, start: float) -> None:
+    """``samples`` (F, N, 3) as a PC2 at ``path`` as another tool may write one, whatever the values
+    (the add-on's own writer refuses a coordinate that is not a number)."""
+    with open(path, "wb") as file:
+        file.write(HEADER.pack(SIGNATURE, 1, samples.shape[1], start, 1.0, len(samples)))
+        file.write(np.ascontiguousarray(samples, dtype="<f4").tobytes())
 
 
 def play_from_pc2(obj: bpy.types.Object, samples: np.ndarray, path: str, start: int = FRAMES[0]) -> None:

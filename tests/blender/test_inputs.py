@@ -14,7 +14,7 @@ from cloth_retarget.blender.shape_key_cache import cache_objects
 from cloth_retarget.blender.stages import Task
 from cloth_retarget.cli import command as cli
 from cloth_retarget.core.options import option_specs
-from cloth_retarget.core.pc2 import read_pc2, write_pc2
+from cloth_retarget.core.pc2 import read_pc2
 
 import blender_scene
 from blender_scene import FRAMES
@@ -86,6 +86,18 @@ def _shrinking(obj):
     return obj
 
 
+def _not_deforming(rig):
+    """``rig`` with Deform unticked on every bone."""
+    for bone in rig.data.bones:
+        bone.use_deform = False
+
+
+def _renamed_groups(body):
+    """``body``'s vertex groups named as another rig's bones (Mixamo's), not as its own rig's."""
+    for group in body.vertex_groups:
+        group.name = f"mixamorig:{group.name}"
+
+
 BAD_INPUTS = {
     "missing object": (lambda o, c: setattr(c, "target_body", None), "Pick the target body first"),
     "same object twice": (lambda o, c: setattr(c, "target_body", o["source_body"]),
@@ -120,6 +132,13 @@ BAD_INPUTS = {
                                "target body 'Child' has a coordinate that is not a finite number at frame 1"),
     "body losing vertices in the range": (lambda o, c: _shrinking(o["target_body"]),
                                           "it must keep its vertices over the range"),
+    "rig with no deforming bones": (lambda o, c: _not_deforming(bpy.data.objects["Child rig"]),
+                                    "target body 'Child' is skinned by armature 'Child rig' (modifier "
+                                    "'Armature'), which has no deforming bones"),
+    "rig whose bones the body has no groups of": (
+        lambda o, c: _renamed_groups(o["target_body"]),
+        "target body 'Child' is skinned by armature 'Child rig' (modifier 'Armature'), none of whose "
+        "deforming bones names a vertex group of the body"),
 }
 #: Bind reads the rest frame only; Bind and Bake write no PC2.
 REST_FRAME_ONLY = {"body losing vertices in the range"}
@@ -147,7 +166,7 @@ def test_a_nan_at_a_later_frame_stops_the_run_and_keeps_the_earlier_result(addon
     samples, start, _ = read_pc2(bpy.path.abspath(cloth.modifiers["Captured"].filepath))
     broken = samples.copy()
     broken[7 - int(start), 5, 2] = np.nan
-    write_pc2(tmp_path / "broken.pc2", broken, start)
+    blender_scene.write_foreign_pc2(tmp_path / "broken.pc2", broken, start)
     cloth.modifiers["Captured"].filepath = str(tmp_path / "broken.pc2")
     result, error = run_operator("retarget")
     assert result == {"CANCELLED"}

@@ -226,9 +226,7 @@ def test_a_bad_frame_in_a_workers_chunk_fails_the_run_with_its_line(addon, tmp_p
     samples, start, _ = read_pc2(path)
     broken = samples.copy()
     broken[150 - int(start), 7, 0] = np.nan  # in the last chunk: the worker's, or this process's
-    from cloth_retarget.core.pc2 import write_pc2
-
-    write_pc2(path, broken, start)
+    blender_scene.write_foreign_pc2(path, broken, start)
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "broken.blend"))
     out = tmp_path / "out"
     out.mkdir()

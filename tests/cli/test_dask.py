@@ -82,7 +82,7 @@ def test_a_task_failing_on_bad_input_fails_the_run_in_one_line(addon, cluster, t
     import bpy
     import numpy as np
 
-    from cloth_retarget.core.pc2 import read_pc2, write_pc2
+    from cloth_retarget.core.pc2 import read_pc2
 
     import blender_scene
 
@@ -92,7 +92,7 @@ def test_a_task_failing_on_bad_input_fails_the_run_in_one_line(addon, cluster, t
     samples, start, _ = read_pc2(path)
     samples = samples.copy()
     samples[40 - int(start), 3, 1] = np.inf
-    write_pc2(path, samples, start)
+    blender_scene.write_foreign_pc2(path, samples, start)
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "broken.blend"))
     out = tmp_path / "out"
     out.mkdir()
