@@ -8,7 +8,8 @@ simulation"): :data:`STEPS_PER_QUALITY` times Blender's quality steps a frame (2
 5), each: gravity, air and bending as forces (bending as Blender's, without a Jacobian); one
 Gauss-Seidel pass over Blender's springs as compliant distance constraints (compliance 1 /
 stiffness, damped as XPBD's eq. 26 with the springs' damping), colour by colour; the guide as a
-compliant zero-length constraint; the contact planes.
+compliant zero-length constraint; the contact planes. Pinned cloth is also tethered to its pins
+(dynamics_model.py): a few passes per step would not hold a long garment's weight.
 
 XPBD won against Vertex Block Descent (Chen et al. 2024, bench/dynamics_vbd.py), both measured
 against Blender's own bake of a skirt pinned to a swaying, turning body, free (no guide but
@@ -124,14 +125,20 @@ def step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequence
     frame, any with BodySurface's queries, and each vertex's clearance (N,) to it), each vertex's
     ``guide_time`` (:func:`guide_strength`), ``substeps`` XPBD steps (by default
     :data:`STEPS_PER_QUALITY` times the material's quality, or the updates its bending needs to
-    stay stable where more: ClothModel's ``rate_updates``). A new state; raises
+    stay stable where more: ClothModel's ``bend_updates``). A new state; raises
     :class:`DynamicsDiverged`."""
     if substeps is None:
-        substeps = max(STEPS_PER_QUALITY * int(model.material.quality), model.rate_updates)
+        substeps = steps_per_frame(model)
     kernels = compiled.load()
     if kernels is not None:
         return _step(model, state, guide, obstacles, dt, guide_time, int(substeps), kernels.dynamics.frame)
     return _step(model, state, guide, obstacles, dt, guide_time, int(substeps), dynamics_solver.frame)
+
+
+def steps_per_frame(model: ClothModel) -> int:
+    """The XPBD steps :func:`step` takes per frame by default: :data:`STEPS_PER_QUALITY` times the
+    material's quality, or as many as its bending needs to stay stable where more."""
+    return max(STEPS_PER_QUALITY * int(model.material.quality), model.bend_updates)
 
 
 def _step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequence[Obstacle], dt: float,
@@ -155,10 +162,10 @@ def _step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequenc
     gravity = 0.001 * np.asarray(material.gravity, dtype=float)  # Blender's: m/frame2
     positions, velocities = solve(
         x, v, before, guide, held, pull, model.masses, gravity, 0.01 * material.air_damping, substeps,
-        min(model.bend_updates, substeps), min(model.rate_updates, substeps), model.springs,
+        min(model.bend_updates, substeps), model.springs,
         model.rest_lengths, *model.flexibility, model.stretch_damping, model.compress_damping,
-        model.spring_color_offsets, model.hinges, *model.rest_turns, model.bend_stiffness, model.bend_damping,
-        *contacts)
+        model.spring_color_offsets, model.tether_anchors, model.tether_lengths, model.hinges,
+        *model.rest_turns, model.bend_stiffness, model.bend_damping, *contacts)
     positions, velocities = _push_out(positions, velocities, proximities, obstacles, held, guide)
     velocities = velocities / dt
     _check_diverged(positions, velocities)

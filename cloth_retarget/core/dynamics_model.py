@@ -31,7 +31,12 @@ forces in those units, so that a material means here what it means there:
   are forces, as Blender's angular springs are (no Jacobian), recomputed often enough to stay
   stable (``bend_updates``).
 
-Pinned vertices follow their guide, as Blender's pinned vertices follow the mesh.
+Pinned vertices follow their guide, as Blender's pinned vertices follow the mesh. Each other
+vertex a path of springs joins to a pinned one is tethered to its nearest (Kim et al. 2012, "Long
+range attachments"): it never gets further from it than the path's rest length, plus
+:data:`TETHER_SLACK`. Blender's solver converges each step far enough that its pinned cloth
+hardly stretches; a few XPBD passes per step would not hold a long pinned garment's weight (a
+skirt of 128 rings fell through its springs and diverged).
 """
 
 from __future__ import annotations
@@ -46,6 +51,8 @@ from .topology import Topology
 
 #: Blender's quality (steps per frame) is 1 to 80.
 MAX_QUALITY = 80
+#: How much further than its rest path a vertex may get from the pinned vertex it is tethered to.
+TETHER_SLACK = 0.01
 #: Explicit bending is recomputed often enough that no vertex turns more than this (radians of
 #: its bending oscillation) between updates: a quarter of explicit Euler's limit of 2.
 BEND_TURN = 0.5
@@ -108,10 +115,13 @@ class ClothModel:
     - the Gauss-Seidel colouring of the springs: they are kept colour by colour, colour c being
       springs ``spring_color_offsets[c]`` to ``spring_color_offsets[c + 1]`` (no two springs of
       a colour share a vertex, so a colour is projected at once);
-    - how often per frame the bending forces must be recomputed to stay stable (explicit, as
-      Blender's angular springs are): ``bend_updates`` for the hinges' shapes (the fastest
-      bending mode's frequency in radians per frame over :data:`BEND_TURN`), ``rate_updates``
-      for their rates of turning (the most damped mode's damping rate per frame), at least 1.
+    - ``tether_anchors`` (N,), the pinned vertex each vertex is tethered to (-1: none), and
+      ``tether_lengths`` (N,) m, the most it may get from it (module's notes);
+    - ``bend_updates``: how often per frame the bending forces must be recomputed to stay stable
+      (explicit, as Blender's angular springs are): the fastest bending mode's frequency in
+      radians per frame over :data:`BEND_TURN`, or the most damped mode's damping rate per
+      frame, at least 1 (the hinges' shapes and their rates of turning both: the rates' damping
+      along gradients held from an earlier shape made a fine skirt diverge).
     """
 
     rest: np.ndarray
@@ -130,8 +140,9 @@ class ClothModel:
     bend_stiffness: np.ndarray
     bend_damping: np.ndarray
     spring_color_offsets: np.ndarray
+    tether_anchors: np.ndarray
+    tether_lengths: np.ndarray
     bend_updates: int
-    rate_updates: int
 
     @property
     def num_vertices(self) -> int:
@@ -194,10 +205,48 @@ class ClothModel:
         masses = np.full(n, float(m.mass))
         # explicit bending (as Blender's) stays stable if, between two updates, its fastest mode turns
         # less than BEND_TURN radians and its most damped mode loses less than all its speed
-        shapes = max(1, int(np.ceil(np.sqrt(fastest_mode(hinges, gradients, bend, masses)) / BEND_TURN)))
-        rates = max(shapes, int(np.ceil(fastest_mode(hinges, gradients, damping, masses))))
+        turning = np.sqrt(fastest_mode(hinges, gradients, bend, masses)) / BEND_TURN
+        updates = max(1, int(np.ceil(max(turning, fastest_mode(hinges, gradients, damping, masses)))))
+        anchors, paths = tethers(n, springs, lengths, pinned)
         return cls(rest, triangles, masses, pinned, material, springs, lengths, stretch, compress,
-                   stretch_damping, compress_damping, hinges, angles, bend, damping, offsets, shapes, rates)
+                   stretch_damping, compress_damping, hinges, angles, bend, damping, offsets, anchors,
+                   (1.0 + TETHER_SLACK) * paths, updates)
+
+
+def tethers(n: int, springs: np.ndarray, lengths: np.ndarray, pinned: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Each vertex's nearest pinned vertex (N,) along paths of springs (S, 2) of rest ``lengths``
+    (S,), and the path's length (N,) m; -1 and inf where none joins it, and for the pinned ones.
+    Bellman-Ford's rounds, vectorised: every spring offers each end the other's path plus its own
+    length, each vertex keeps the shortest offered (the first of equals)."""
+    distance = np.where(pinned, 0.0, np.inf)
+    anchor = np.where(pinned, np.arange(n), -1)
+    source = np.concatenate([springs[:, 0], springs[:, 1]])
+    target = np.concatenate([springs[:, 1], springs[:, 0]])
+    step = np.concatenate([lengths, lengths])
+    order = np.argsort(target, kind="stable")
+    source, target, step = source[order], target[order], step[order]
+    starts = np.flatnonzero(np.concatenate([[True], target[1:] != target[:-1]])) if len(target) else target
+    while len(target):
+        offered = distance[source] + step
+        best = np.minimum.reduceat(offered, starts)
+        vertex = target[starts]
+        better = best < distance[vertex]
+        if not better.any():
+            break
+        winner = _first_minimum(offered, starts, best)
+        distance[vertex[better]] = best[better]
+        anchor[vertex[better]] = anchor[source[winner[better]]]
+    distance[pinned] = np.inf
+    anchor[pinned] = -1
+    return anchor.astype(np.int64), distance
+
+
+def _first_minimum(values: np.ndarray, starts: np.ndarray, minima: np.ndarray) -> np.ndarray:
+    """The index of each segment's first value equal to its minimum (segments begin at ``starts``)."""
+    segment = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(values))))
+    hits = np.flatnonzero(values == minima[segment])
+    return hits[np.searchsorted(segment[hits], np.arange(len(starts)))]
 
 
 def shear_pairs(topology: Topology) -> np.ndarray:

@@ -57,9 +57,10 @@ def bend_forces(v: np.ndarray, hinges: np.ndarray, damping: np.ndarray, grads: n
 
 
 def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air, substeps, bend_updates,
-          rate_updates, springs, rest_lengths, stretch_flex, compress_flex, stretch_c, compress_c,
-          spring_color_offsets, hinges, rest_sin, rest_cos, bend_k, bend_c, contact_offsets, contact_points,
-          contact_normals, contact_floor, contact_start) -> tuple[np.ndarray, np.ndarray]:
+          springs, rest_lengths, stretch_flex, compress_flex, stretch_c, compress_c,
+          spring_color_offsets, tether_anchors, tether_lengths, hinges, rest_sin, rest_cos, bend_k, bend_c,
+          contact_offsets, contact_points, contact_normals, contact_floor, contact_start
+          ) -> tuple[np.ndarray, np.ndarray]:
     """One frame of ``substeps`` XPBD steps (the kernel's ``frame``)."""
     h = 1.0 / substeps
     per_step = 1.0 / (h * h)
@@ -72,14 +73,13 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
     colors = [_Color(np.arange(lo, hi), springs, inverse_mass, rest_lengths, stretch_flex, compress_flex,
                      stretch_c, compress_c) for lo, hi in itertools.pairwise(spring_color_offsets)]
     ranks = _contact_ranks(contact_offsets, ~held)
+    tethered = np.flatnonzero(~held & (tether_anchors >= 0))
+    anchors, reach = tether_anchors[tethered], tether_lengths[tethered]
     force = np.zeros_like(position)
-    grads, turning = np.zeros((len(hinges), 4, 3)), np.zeros(len(hinges))
     for step in range(1, substeps + 1):
         share = step / substeps
-        shaped = _due(step, bend_updates, substeps)
-        if shaped:
+        if _due(step, bend_updates, substeps):
             grads, turning = bend_shape(position, hinges, rest_sin, rest_cos, bend_k)
-        if shaped or _due(step, rate_updates, substeps):
             force = bend_forces(velocity, hinges, bend_c, grads, turning)
         start = position
         goal = guide_before + share * (guide - guide_before)
@@ -87,6 +87,12 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
         position = np.where(held[:, None], goal, position + h * speed)
         for color in colors:
             color.project(position, start, h, per_step)
+        if len(tethered):  # anchors are pinned, so held: each tether moves its own vertex only
+            d = position[tethered] - position[anchors]
+            length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+            far = length > reach
+            shrink = reach[far] / length[far]
+            position[tethered[far]] = position[anchors[far]] + d[far] * shrink[:, None]
         if len(pulled):
             position[pulled] = position[pulled] + pull * (goal[pulled] - position[pulled])
         for vertex, plane in ranks:

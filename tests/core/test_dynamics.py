@@ -96,6 +96,23 @@ def test_a_pinned_sheet_settles_hanging_below_its_pins_stretched_little():
     assert 0.0 < strain.mean() < 0.006 and strain.max() < 0.03
 
 
+def test_a_long_pinned_strip_is_tethered_to_its_pins():
+    """Each vertex of a strip hanging from its top row is tethered to the pin above it, at its
+    column's rest length (the shortest path of springs), and the strip stays within its tethers."""
+    rows, cols, spacing = 40, 4, 0.02
+    positions, topology = sheet(rows, cols, spacing, origin=(0.0, 0.0, 1.0), vertical=True)
+    pinned = np.zeros(len(positions), dtype=bool)
+    pinned[:cols] = True
+    model = ClothModel.build(positions, topology, Material(), pinned)
+    row, column = np.divmod(np.arange(len(positions)), cols)
+    assert np.array_equal(model.tether_anchors, np.where(pinned, -1, column))
+    assert np.allclose(model.tether_lengths[~pinned], 1.01 * spacing * row[~pinned])
+    final = run(model, 24)[-1]
+    reach = np.linalg.norm(final.positions - positions[column], axis=1)
+    assert np.all(reach[~pinned] <= model.tether_lengths[~pinned] + 1e-12)
+    assert reach[-1] > spacing * (rows - 1)  # it does stretch, as far as its tether
+
+
 def test_a_guide_time_of_zero_holds_the_cloth_on_its_guide_and_a_tiny_one_nearly():
     positions, topology = sheet(6, 6, 0.04, origin=(0.0, 0.0, 1.0))
     model = ClothModel.build(positions, topology, Material())

@@ -88,17 +88,17 @@ def keep_above(i, position, left, contact_offsets, contact_points, contact_norma
 
 @njit(cache=True, error_model="numpy")
 def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air, substeps, bend_updates,
-          rate_updates, springs, rest_lengths, stretch_flex, compress_flex, stretch_c, compress_c,
-          spring_color_offsets, hinges, rest_sin, rest_cos, bend_k, bend_c, contact_offsets, contact_points,
-          contact_normals, contact_floor, contact_start):
+          springs, rest_lengths, stretch_flex, compress_flex, stretch_c, compress_c,
+          spring_color_offsets, tether_anchors, tether_lengths, hinges, rest_sin, rest_cos, bend_k, bend_c,
+          contact_offsets, contact_points, contact_normals, contact_floor, contact_start):
     """One frame of ``substeps`` XPBD steps from positions ``x`` (N, 3) m and velocities ``v``
     (N, 3) m/frame: the new positions and velocities (new arrays). See core/dynamics.py.
 
     The guide goes from ``guide_before`` to ``guide`` (N, 3) over the frame; ``held`` (N,)
     vertices are on it, the others pulled to it by ``guide_stiffness`` (N,) kg/frame2. The
     springs, colour by colour, give way by ``stretch_flex`` and ``compress_flex`` (S,) (1 / their
-    stiffness; inf: no spring that way). The hinges' shapes are measured ``bend_updates`` times
-    per frame, their rates of turning (their damping) ``rate_updates`` times.
+    stiffness; inf: no spring that way). A vertex with a ``tether_anchors`` (N,) (-1: none) is kept
+    within ``tether_lengths`` (N,) of it. Bending is recomputed ``bend_updates`` times per frame.
     Contact planes, vertex i's ``contact_offsets[i]:contact_offsets[i + 1]``: the vertex keeps
     above the plane through ``contact_points`` (P, 3) of normal ``contact_normals`` (P, 3) by
     ``contact_floor`` (P,), less ``contact_start`` (P,) (<= 0: how deep it began the frame) in a
@@ -121,10 +121,8 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
             pull[i] = inverse_mass[i] / (inverse_mass[i] + 1.0 / (guide_stiffness[i] * h * h))
     for step in range(1, substeps + 1):
         share = step / substeps
-        shaped = _due(step, bend_updates, substeps)
-        if shaped:
+        if _due(step, bend_updates, substeps):
             bend_shape(position, hinges, rest_sin, rest_cos, bend_k, grads, turning)
-        if shaped or _due(step, rate_updates, substeps):
             bend_forces(velocity, hinges, bend_c, grads, turning, force)
         for i in range(n):
             for axis in range(3):
@@ -140,6 +138,17 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
         for i in range(n):
             if held[i]:
                 continue
+            anchor = tether_anchors[i]
+            if anchor >= 0:
+                d0 = position[i, 0] - position[anchor, 0]
+                d1 = position[i, 1] - position[anchor, 1]
+                d2 = position[i, 2] - position[anchor, 2]
+                reach = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                if reach > tether_lengths[i]:
+                    shrink = tether_lengths[i] / reach
+                    position[i, 0] = position[anchor, 0] + d0 * shrink
+                    position[i, 1] = position[anchor, 1] + d1 * shrink
+                    position[i, 2] = position[anchor, 2] + d2 * shrink
             if pull[i] > 0.0:
                 for axis in range(3):
                     before = guide_before[i, axis]
