@@ -1,7 +1,13 @@
 """Retarget in Background: the command (cli/command.py) run on the saved .blend in a headless Blender of
 its own, the frames shared among the Jobs setting's processes, while the artist goes on working.
 Its progress, warnings and error arrive as JSON lines (``--progress json``); when it is done, the
-result plays here. Esc stops it (the command stops cleanly on SIGTERM: nothing written)."""
+result plays here. Esc stops it (the command stops cleanly on SIGTERM: nothing written).
+
+The headless Blender is a :class:`HeadlessRun`, a participant of the session (blender/session.py)
+while it runs: an undo, a redo, loading another file or the add-on going off stop it as Esc does
+and take its timer and status text away at once (the operator's modal may never be called again:
+a load or the add-on going off drops its handler), so that it neither writes files for a scene
+that is gone nor plays its result into one."""
 
 from __future__ import annotations
 
@@ -21,18 +27,79 @@ from ..blender.jobs import job_from_scene, spec_of_job
 from ..blender.stages import Progress
 from ..cli import PROG
 from ..core.job_file import write_job_file
-from .operators import inputs_missing, report_failure
+from .operators import inputs_missing, report_failure, status_text_set
+
+#: Seconds between two looks at the headless run's messages.
+TICK_SECONDS = 0.25
 
 
-class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operator):
+class HeadlessRun(session.Participant):
+    """The headless Blender running ``command``, its job in ``folder`` (removed at the end), its
+    progress shown in ``window``'s status bar, the run's JSON lines in :attr:`messages`."""
+
+    def __init__(self, command: list[str], folder: str, window: bpy.types.Window):
+        self.folder, self.window = folder, window
+        self.messages: list[dict] = []  # the run's JSON lines: progress, warnings, its error
+        self.stopped_by = ""  #: why it was stopped before its end ("" while it runs, or ran to its end)
+        self.process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                        stdin=subprocess.DEVNULL)
+        threading.Thread(target=self._read_messages, daemon=True).start()
+        self.timer: bpy.types.Timer | None = bpy.context.window_manager.event_timer_add(TICK_SECONDS,
+                                                                                        window=window)
+        session.track(self)
+
+    def _read_messages(self) -> None:
+        with self.process.stdout:
+            for line in iter(self.process.stdout.readline, ""):
+                if line.startswith("{"):  # Blender's own lines are not JSON
+                    try:
+                        self.messages.append(json.loads(line))
+                    except json.JSONDecodeError:
+                        pass
+
+    def last(self, kind: str) -> dict | str | None:
+        return next((message[kind] for message in reversed(self.messages) if kind in message), None)
+
+    def show_progress(self) -> None:
+        progress = self.last("progress")
+        if progress is not None:
+            status_text_set(self.window, f"Cloth Retarget in background: {Progress(**progress).text()} "
+                                         "(Esc to stop)")
+
+    def finished(self) -> bool:
+        return self.process.poll() is not None
+
+    def stop(self, why: str) -> None:
+        """Stop the headless Blender (the command stops cleanly on SIGTERM: nothing written, the
+        earlier files as they were) and end the run; its result, if it had just ended, is not played."""
+        if not self.stopped_by:
+            self.stopped_by = why
+            if self.process.poll() is None:
+                self.process.terminate()
+                self.process.wait()
+        self.end()
+
+    def end(self) -> None:
+        """Nothing of the run left: untracked, its job's folder, timer and status text gone."""
+        session.untrack(self)
+        shutil.rmtree(self.folder, ignore_errors=True)
+        if self.timer is not None:
+            bpy.context.window_manager.event_timer_remove(self.timer)
+            self.timer = None
+            status_text_set(self.window, None)
+
+    def cancel(self, why: str) -> None:
+        self.stop(why)
+
+
+class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
     """Retarget in a headless Blender of its own, the frames shared among the Jobs setting's
     processes, while you go on working; the result plays here when it is done"""
 
     bl_idname = "cloth_retarget.retarget_background"
     bl_label = "Retarget in Background"
     bl_options = {"REGISTER"}
-    _process: subprocess.Popen | None = None
-    _timer = None
+    _run: HeadlessRun | None = None
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
@@ -53,51 +120,34 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
         except RetargetError as error:
             return report_failure(self, error)
         self._report_path = os.path.splitext(self._job.output(self._job.cells[0]))[0] + ".json"
-        self._folder = tempfile.mkdtemp(prefix="cloth_retarget_job_")  # the job as a file, for the run
-        job_file = os.path.join(self._folder, "job.toml")
+        folder = tempfile.mkdtemp(prefix="cloth_retarget_job_")  # the job as a file, for the run
+        job_file = os.path.join(folder, "job.toml")
         write_job_file(spec_of_job(self._job, self._report_path), job_file)
         command = [bpy.app.binary_path, "-b", bpy.data.filepath, "-c", PROG, "--job", job_file,
                    "--progress", "json"]
-        self._messages: list[dict] = []  # the run's JSON lines: progress, warnings, its error
-        self._process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                         stdin=subprocess.DEVNULL)
-        threading.Thread(target=self._read_messages, daemon=True).start()
-        manager = context.window_manager
-        self._timer = manager.event_timer_add(0.25, window=context.window)
-        manager.modal_handler_add(self)
-        session.track(self)
+        self._run = HeadlessRun(command, folder, context.window)
+        context.window_manager.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
-    def _read_messages(self) -> None:
-        for line in iter(self._process.stdout.readline, ""):
-            if line.startswith("{"):  # Blender's own lines are not JSON
-                try:
-                    self._messages.append(json.loads(line))
-                except json.JSONDecodeError:
-                    pass
-
-    def _last(self, kind: str) -> dict | str | None:
-        return next((message[kind] for message in reversed(self._messages) if kind in message), None)
-
     def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
+        run = self._run
+        if run.stopped_by:  # by the session (an undo, a redo): it is over already
+            written = "nothing was written" if run.process.returncode else "its files are written, not played"
+            self.report({"WARNING"}, f"Cancelled by {run.stopped_by}: {written}")
+            return {"CANCELLED"}
         if event.type == "ESC":
-            self._process.terminate()  # the command stops cleanly on SIGTERM: nothing written
-            self._process.wait()
-            self._stop(context)
+            run.stop("Esc")
             self.report({"WARNING"}, "Cancelled: nothing was written")
             return {"CANCELLED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        progress = self._last("progress")
-        if progress is not None:
-            context.workspace.status_text_set(f"Cloth Retarget in background: {Progress(**progress).text()} "
-                                              "(Esc to stop)")
-        if self._process.poll() is None:
+        run.show_progress()
+        if not run.finished():
             return {"RUNNING_MODAL"}
-        self._stop(context)
-        if self._process.returncode != 0:
-            error = self._last("error")
-            self.report({"ERROR"}, error or f"the headless run failed (exit {self._process.returncode})")
+        run.end()
+        if run.process.returncode != 0:
+            error = run.last("error")
+            self.report({"ERROR"}, error or f"the headless run failed (exit {run.process.returncode})")
             return {"CANCELLED"}
         for notes in runs.play_results(self._job):
             for note in notes:
@@ -108,12 +158,11 @@ class CLOTHRETARGET_OT_retarget_background(session.Participant, bpy.types.Operat
         self.report({"INFO"}, f"Retargeted in the background in {seconds:.1f} s; the result plays")
         return {"FINISHED"}
 
-    def _stop(self, context: bpy.types.Context) -> None:
-        session.untrack(self)
-        shutil.rmtree(self._folder, ignore_errors=True)
-        context.window_manager.event_timer_remove(self._timer)
-        if context.workspace is not None:
-            context.workspace.status_text_set(None)
+    def cancel(self, context: bpy.types.Context) -> None:
+        """Blender's own call when it drops the modal handler: its window closed, Blender quitting, a
+        file loaded (the session stopped the run already then)."""
+        if self._run is not None:
+            self._run.stop("its window closing")
 
 
 CLASSES = (CLOTHRETARGET_OT_retarget_background,)

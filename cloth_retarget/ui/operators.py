@@ -35,6 +35,16 @@ def report_failure(operator: bpy.types.Operator, error: Exception) -> set[str]:
     return {"CANCELLED"}
 
 
+def status_text_set(window: bpy.types.Window | None, text: str | None) -> None:
+    """The status bar's text in ``window`` (None: Blender's own again), from wherever it is called:
+    a handler's context may have no window (a file opened by a script) or another one (the add-on
+    disabled in the Preferences' window)."""
+    if window is None or window not in bpy.context.window_manager.windows[:]:
+        return
+    with bpy.context.temp_override(window=window):
+        bpy.context.workspace.status_text_set(text)
+
+
 def run_going_on(cls) -> bool:
     """True (and the reason shown on the greyed-out button) while a run goes on."""
     if session.run_going_on():
