@@ -71,6 +71,7 @@ class _Stepped(session.Participant, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
     _task: Task | None = None
     _timer = None
+    _window: bpy.types.Window | None = None  #: whose status bar shows the progress
     _interrupted: str = ""
     _total: int = 0  #: what the progress bar counts to now
 
@@ -105,26 +106,30 @@ class _Stepped(session.Participant, bpy.types.Operator):
         manager = context.window_manager
         manager.progress_begin(0, self._task.progress.total)
         self._total = self._task.progress.total
+        self._window = context.window
         self._timer = manager.event_timer_add(0.01, window=context.window)
         manager.modal_handler_add(self)
         session.track(self)
         return {"RUNNING_MODAL"}
 
-    def cancel(self, why: str) -> None:
-        """Cancel the run now, cleanly (before an undo or a file load changes the data under it)."""
+    def cancel(self, why: str | bpy.types.Context) -> None:
+        """Cancel the run now, cleanly: the session's call (``why``) before an undo, a redo or a file
+        load changes the data under it, or the add-on goes off; Blender's own (with the context)
+        when it drops the modal handler (its window closed, Blender quitting). Its timer, progress
+        and status text go at once: the modal may not be called again (a load, or the add-on going
+        off, drops its handler)."""
         if self._task is not None and not self._interrupted:
             self._task.cancel()
-            self._interrupted = why
-        session.untrack(self)  # at once: after the undo, what its step holds of a drape is swept
+            self._interrupted = why if isinstance(why, str) else "its window closing"
+        self._stop()  # untracked at once: after the undo, what its step holds of a drape is swept
 
     def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
-        if self._interrupted:
-            self._stop(context)
+        if self._interrupted:  # by the session, which ended it already
             self.report({"WARNING"}, f"Cancelled by {self._interrupted}: nothing was written")
             return {"CANCELLED"}
         if event.type == "ESC":
             self._task.cancel()
-            self._stop(context)
+            self._stop()
             self.report({"WARNING"}, "Cancelled: nothing was written")
             return {"CANCELLED"}
         if event.type != "TIMER":
@@ -133,10 +138,10 @@ class _Stepped(session.Participant, bpy.types.Operator):
         try:
             while time.perf_counter() < deadline:
                 if not self._task.step():
-                    self._stop(context)
+                    self._stop()
                     return self._finish(context)
         except Exception as error:  # noqa: BLE001
-            self._stop(context)
+            self._stop()
             return report_failure(self, error)
         progress = self._task.progress
         if progress.total != self._total:  # the kernels' compile first, then the frames
@@ -144,18 +149,18 @@ class _Stepped(session.Participant, bpy.types.Operator):
             context.window_manager.progress_begin(0, progress.total)
             self._total = progress.total
         context.window_manager.progress_update(progress.done)
-        context.workspace.status_text_set(f"Cloth Retarget: {progress.text()} (Esc to stop)")
+        status_text_set(self._window, f"Cloth Retarget: {progress.text()} (Esc to stop)")
         return {"RUNNING_MODAL"}
 
-    def _stop(self, context: bpy.types.Context) -> None:
+    def _stop(self) -> None:
+        """Untracked, its timer, progress and status text gone (once: it may be called again)."""
         session.untrack(self)
-        manager = context.window_manager
         if self._timer is not None:
+            manager = bpy.context.window_manager
             manager.event_timer_remove(self._timer)
             self._timer = None
-        manager.progress_end()
-        if context.workspace is not None:
-            context.workspace.status_text_set(None)
+            manager.progress_end()
+            status_text_set(self._window, None)
 
     def _finish(self, context: bpy.types.Context) -> set[str]:
         self.say_done(context, self._task.result)

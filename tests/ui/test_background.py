@@ -1,10 +1,11 @@
-"""What goes on when the user's file changes under it: Retarget in Background's headless run,
-stopped by an undo, a redo, loading a file and the add-on going off, leaving nothing running,
-tracked or shown, and every button usable.
+"""What goes on when the user's file changes under it: Retarget in Background's headless run and
+the operators' modal runs, each stopped by an undo, a redo, loading a file and the add-on going
+off, leaving nothing running, tracked or shown, and every button usable.
 
-bpy as a module runs no other Blender (the button refuses): the headless run is made with a
-stand-in child process; each event is what Blender calls then (the session's handlers, a real
-file load, the add-on's unregister)."""
+bpy as a module runs no other Blender (the button refuses) and has no event loop (Blender makes
+no modal operator here): the headless run is made with a stand-in child process, a modal run is
+the operator's state as its invoke leaves it; each event is what Blender calls then (the session's
+handlers, a real file load, the add-on's unregister)."""
 
 import signal
 import sys
@@ -12,7 +13,10 @@ import sys
 import bpy
 import pytest
 
-from cloth_retarget.blender import session
+from cloth_retarget.blender import evaluation, runs, session
+from cloth_retarget.blender.jobs import job_from_scene
+from cloth_retarget.blender.stages import Task
+from cloth_retarget.ui import operators
 from cloth_retarget.ui.background import HeadlessRun
 
 import blender_scene
@@ -91,3 +95,38 @@ def test_a_headless_run_that_ended_itself_and_then_is_cancelled_plays_nothing(sc
     assert run.stopped_by == "undo", "the modal would play it into the undone scene"
     assert run.process.returncode == 0
     assert not session.participants() and run.timer is None
+
+
+class SteppedRun(session.Participant):
+    """A modal run of the operators' (Bind, Bake, Retarget, Fit, Retarget to Selected) as
+    ``_Stepped.invoke`` leaves it: its task stepped, its timer, progress and status text."""
+
+    cancel = operators._Stepped.cancel
+    _stop = operators._Stepped._stop
+    _interrupted = ""
+
+    def __init__(self, task: Task):
+        manager = bpy.context.window_manager
+        self._task, self._window = task, bpy.context.window
+        manager.progress_begin(0, 12)
+        self._timer = manager.event_timer_add(0.01, window=self._window)
+        operators.status_text_set(self._window, "Cloth Retarget: retarget frame 3/12 (Esc to stop)")
+        session.track(self)
+
+
+@pytest.mark.parametrize("event", EVENTS)
+def test_each_event_cancels_a_modal_run_and_takes_its_timer_and_status_text(scene, status, addon, tmp_path,
+                                                                              event):
+    scenes = sorted(s.name for s in bpy.data.scenes)
+    task = Task(runs.retarget(job_from_scene(bpy.context.scene)))
+    while not session.participants():  # until the run's evaluation goes on
+        assert task.step()
+    assert evaluation.SCENE_NAME in bpy.data.scenes
+    stepped = SteppedRun(task)
+
+    happen(event, addon, tmp_path)
+    assert stepped._interrupted == event and not session.participants()
+    assert stepped._timer is None and status[-1] is None, f"{event}: its timer or status text left"
+    assert sorted(s.name for s in bpy.data.scenes) == scenes, f"{event}: the evaluation's scene left"
+    assert not (tmp_path / "skirt.pc2").exists()
+    assert bpy.ops.cloth_retarget.retarget.poll()
