@@ -69,7 +69,7 @@ test: test-5 test-4.2
 # Real Blender (5.2 LTS from Debian, provisioned and cached by tests/e2e/provision_blender.sh
 # unless $$BLENDER is set): validate, build, install, and drive the extension headless and in its GUI.
 e2e: $(TRIMESH_WHEEL) $(TOMLI_W_WHEEL) $(NUMBA_WHEELS) $(BPY5)/.installed
-	PYTHON=$(abspath $(BPY5))/bin/python tests/e2e/run.sh
+	PYTHON=$(abspath $(BPY5))/bin/python $(abspath $(BPY5))/bin/python tests/e2e/run.py
 
 # The extension's zips for Install from Disk, one per platform (each with that platform's numba
 # wheels), built into dist/ by Blender's own `extension build --split-platforms` (with the Blender

@@ -18,7 +18,8 @@ import bpy
 import numpy as np
 
 args = sys.argv[sys.argv.index("--") + 1:]
-blend, target_name, pc2_path, files = args[0], args[1], os.path.abspath(args[2]), [os.path.abspath(f) for f in args[3:]]
+blend, target_name, pc2_path = args[0], args[1], os.path.abspath(args[2])
+files = [os.path.abspath(f) for f in args[3:]]
 TOLERANCE = 1e-5
 
 
@@ -33,7 +34,9 @@ def read_pc2(path: str) -> tuple[np.ndarray, int]:
     signature, _version, points, start, _sampling, count = header.unpack_from(data)
     if signature != b"POINTCACHE2\0":
         fail(f"{path} is not a PC2 file")
-    return np.frombuffer(data, "<f4", offset=header.size, count=count * points * 3).reshape(count, points, 3), int(start)
+    samples = np.frombuffer(data, "<f4", offset=header.size, count=count * points * 3)
+    samples = samples.reshape(count, points, 3)
+    return samples, int(start)
 
 
 def world(points: np.ndarray, matrix) -> np.ndarray:

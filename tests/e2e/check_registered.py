@@ -18,6 +18,7 @@ import time
 
 import addon_utils
 import bpy
+import numpy
 
 args = sys.argv[sys.argv.index("--") + 1:]
 module = args[0]
@@ -47,7 +48,8 @@ def check_registered(problems: list[str]) -> None:
 
 check_registered(problems)
 if "--in-prefs" in args and module not in bpy.context.preferences.addons:
-    problems.append(f"{module} is not enabled in the preferences: {sorted(bpy.context.preferences.addons.keys())}")
+    enabled = sorted(bpy.context.preferences.addons.keys())
+    problems.append(f"{module} is not enabled in the preferences: {enabled}")
 try:
     import trimesh  # the bundled wheel, installed into the extensions' site-packages on enable
 
@@ -74,10 +76,10 @@ def check_kernels(problems: list[str]) -> str:
     steps = list(compiled.compile_all())
     seconds = time.perf_counter() - started
     import numba
-    import numpy
 
     cache = os.environ.get("NUMBA_CACHE_DIR", "")
-    if "extensions" not in cache or not any(name.endswith(".nbi") for _, _, names in os.walk(cache) for name in names):
+    indexed = any(name.endswith(".nbi") for _, _, names in os.walk(cache) for name in names)
+    if "extensions" not in cache or not indexed:
         problems.append(f"numba's cache is not in the extension's user folder: {cache!r}")
     points = numpy.array([[0.0, 0.0, 1.0]])
     mean = kernels.passes.neighbor_mean(points, numpy.array([0, 1], dtype=numpy.int64),
@@ -92,7 +94,8 @@ kernels_line = check_kernels(problems)
 toggled = ""
 if "--toggle" in args and not problems:
     addon_utils.disable(module, default_set=False)
-    left = [name for name in ("CLOTHRETARGET_PT_main", "CLOTHRETARGET_PT_options") if hasattr(bpy.types, name)]
+    left = [name for name in ("CLOTHRETARGET_PT_main", "CLOTHRETARGET_PT_options")
+            if hasattr(bpy.types, name)]
     if hasattr(bpy.types.Scene, "cloth_retarget"):
         left.append("Scene.cloth_retarget")
     if addon_utils.check(module)[1] or left:
@@ -102,8 +105,6 @@ if "--toggle" in args and not problems:
     toggled = ", disabled (all unregistered) and enabled again"
 if problems:
     raise SystemExit("E2E-REGISTERED: FAIL: " + "; ".join(problems))
-import numpy
-
 package = sys.modules[module]
 print(f"E2E-REGISTERED: ok {module} loaded from {package.__file__}, operators + panels + "
       f"Scene.cloth_retarget registered, trimesh {trimesh_version}, numpy {numpy.__version__}, "

@@ -1,4 +1,4 @@
-"""Checks a .blend saved by Ctrl+S while a retarget ran in the GUI (gui_driver.py):
+"""Checks a .blend saved by Ctrl+S while a retarget ran in the GUI (gui_long_runs.py):
 ``blender -b mid_run.blend --python check_saved.py``. It must be the scene as the user had it:
 no evaluation scene, the cloth's collision on, our Mesh Cache modifier shown, no cache objects.
 Prints one line ``E2E-SAVED ...``; exits 1 on a problem (with --python-exit-code 1)."""

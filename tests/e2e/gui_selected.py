@@ -1,20 +1,20 @@
-"""Retarget to Selected in the real Blender GUI (run.sh's step 4b), with gui_driver.py's tools.
-Runs INSIDE the Blender chroot, under xvfb-run:
+"""Retarget to Selected in the real Blender GUI (run.py's scenario "GUI retarget to selected"),
+inside the Blender chroot under xvfb-run:
 
-    gui_selected.py SELECTED.blend OUT_DIR
+    gui_selected.py gui_selected SELECTED.blend OUT_DIR
 
 1. starts Blender on SELECTED.blend (make_scenes.py: Ada the source, picked in the settings; Bo
    and Cy undressed, Di in her own skirt, listed under More Targets) with the agent in
-   OUT_DIR/gui_selected, and opens the Cloth Retarget tab (gui_driver.open_tab);
+   OUT_DIR/gui_selected, and opens the Cloth Retarget tab (gui_session.open_tab);
 2. a front view of the three; a click on Bo's body, shift+clicks on Cy's armature (drawn in front
    of its body) and on Di's body, each handled by Blender before the next, until the agent sees
    exactly those three selected; screenshot
    OUT_DIR/selected_panel.png (the panel names the characters);
-3. a click on Retarget to Selected, found as gui_driver finds every button; waits for the modal
+3. a click on Retarget to Selected, found as every button is (gui_widgets); waits for the modal
    run to finish (OUT_DIR/selected_progress.png while it runs, best effort);
 4. the agent checks every cloth that plays our Mesh Cache: Bo's and Cy's fitted, Di's own skirt,
    each playing its PC2 in OUT_DIR/selected/: its vertices the PC2's at frames 1, 8 and 16, and
-   moving; it saves a copy as OUT_DIR/selected_result.blend (run.sh plays each headless with
+   moving; it saves a copy as OUT_DIR/selected_result.blend (run.py plays each headless with
    check_playback.py); screenshot OUT_DIR/selected_after.png;
 5. ctrl+z: the fitted cloths and the Mesh Caches are gone (the run is one undo step).
 Writes OUT_DIR/gui_selected_result.json; exit 0 only if all passed.
@@ -25,9 +25,9 @@ from __future__ import annotations
 import os
 import time
 
-import numpy as np
-
-import gui_driver as gd
+import gui_session as gs
+from gui_screen import Failure, centre, save_png, wait_stable, xdo
+from gui_widgets import button, click_run, locate
 
 #: What is clicked to select the characters: Bo's body, Cy's armature, Di's body.
 CLICKED = ("Bo", "Cy rig", "Di")
@@ -42,8 +42,8 @@ def settled() -> dict:
     """The agent's state once Blender has had 1.5 s of its own time after now: every click sent
     so far is handled (a click sent while Blender still handles the one before it may lose its
     shift)."""
-    since = gd.state().get("t", 0.0)
-    return gd.wait_for("Blender to handle the click", lambda s: s.get("t", 0.0) > since + 1.5, 60)
+    since = gs.state().get("t", 0.0)
+    return gs.wait_for("Blender to handle the click", lambda s: s.get("t", 0.0) > since + 1.5, 60)
 
 
 def select_by_clicks(points: dict[str, list[int]], park: tuple[int, int]) -> int:
@@ -53,46 +53,22 @@ def select_by_clicks(points: dict[str, list[int]], park: tuple[int, int]) -> int
     for attempt in (1, 2, 3):
         for index, name in enumerate(CLICKED):
             x, y = points[name]
-            gd.xdo("mousemove", str(x), str(y))
+            xdo("mousemove", str(x), str(y))
             time.sleep(0.4)
             if index == 0:
-                gd.xdo("click", "1")
+                xdo("click", "1")
             else:  # shift held well before and after the click
-                gd.xdo("keydown", "shift", "sleep", "0.8", "mousedown", "1", "sleep", "0.2", "mouseup", "1",
+                xdo("keydown", "shift", "sleep", "0.8", "mousedown", "1", "sleep", "0.2", "mouseup", "1",
                        "sleep", "0.8", "keyup", "shift")
             selected = settled().get("selected")
-            gd.log(f"clicked {name} at {x},{y}{' with shift' if index else ''} (try {attempt}): selected {selected}")
+            gs.log(f"clicked {name} at {x},{y}{' with shift' if index else ''} (try {attempt}): "
+                   f"selected {selected}")
             if selected != sorted(CLICKED[:index + 1]):
                 break
         else:
-            gd.xdo("mousemove", str(park[0]), str(park[1]))
+            xdo("mousemove", str(park[0]), str(park[1]))
             return attempt
-    raise gd.Failure(f"three tries of clicks on {CLICKED} did not select exactly them: {selected}")
-
-
-def wait_for_the_run(clicked: float) -> dict:
-    """Until the modal run has finished: whether it was seen running, and a screenshot of its
-    progress in the status bar if one was caught."""
-    seen_running = progress_shot = False
-    status_bar = gd.grab()[-24:].copy()
-    while True:
-        gd.check_alive()
-        current = gd.state()
-        running = OPERATOR in current.get("modal", [])
-        seen_running |= running
-        if running and not progress_shot:
-            image = gd.grab()
-            if OPERATOR in gd.state().get("modal", []) and not np.array_equal(image[-24:], status_bar):
-                gd.save_png(image, os.path.join(gd.OUT, "selected_progress.png"))
-                progress_shot = True
-        if not running and current.get("last_operator") == OPERATOR:
-            return {"seen_running": seen_running, "progress_shot": progress_shot,
-                    "seconds": round(time.monotonic() - clicked, 2)}
-        if time.monotonic() > clicked + 180:
-            raise gd.Failure(f"Retarget to Selected did not finish within 180 s of the click; last state {current}")
-        if not seen_running and time.monotonic() > clicked + 20:
-            raise gd.Failure(f"the click started no Retarget to Selected within 20 s; last state {current}")
-        time.sleep(0.05)
+    raise Failure(f"three tries of clicks on {CLICKED} did not select exactly them: {selected}")
 
 
 def check_playing(verify: dict) -> list[str]:
@@ -105,7 +81,7 @@ def check_playing(verify: dict) -> list[str]:
         cloth = cloths.get(name)
         if cloth is None:
             continue
-        expected = os.path.join(gd.OUT, "selected", f"{name}.pc2")
+        expected = os.path.join(gs.OUT, "selected", f"{name}.pc2")
         errors = cloth.get("playback_error", {})
         if cloth["pc2"] != expected or not cloth["exists"]:
             problems.append(f"'{name}' plays {cloth['pc2']} (exists: {cloth['exists']}), not {expected}")
@@ -119,54 +95,49 @@ def check_playing(verify: dict) -> list[str]:
 
 
 def drive() -> None:
-    setup, ui, park = gd.open_tab()
+    setup, ui, park = gs.open_tab()
     t = time.monotonic()
-    framed = gd.ask("frame_characters", names=list(CLICKED))
-    gd.wait_stable("the characters framed")
-    points = gd.ask("character_points", names=list(CLICKED))["points"]
+    framed = gs.ask("frame_characters", names=list(CLICKED))
+    wait_stable("the characters framed")
+    points = gs.ask("character_points", names=list(CLICKED))["points"]
     region = framed["region"]
     for name, point in points.items():
         if point is None or not (region["left"] < point[0] < ui["left"] and
                                  region["top"] < point[1] < region["top"] + region["height"]):
-            raise gd.Failure(f"'{name}' is not in the viewport left of the sidebar: {point}, {region}, {ui}")
-    gd.result["points"] = points
-    gd.result["selection_tries"] = select_by_clicks(points, park)
-    t = gd.mark("select_by_clicks", t)
+            raise Failure(f"'{name}' is not in the viewport left of the sidebar: {point}, {region}, {ui}")
+    gs.result["points"] = points
+    gs.result["selection_tries"] = select_by_clicks(points, park)
+    t = gs.mark("select_by_clicks", t)
 
-    located, panel = gd.locate(ui, setup, gd.ask("widgets")["widgets"], "the panel with the characters selected")
-    gd.save_png(panel, os.path.join(gd.OUT, "selected_panel.png"))
-    button = next((box for widget, box in located if widget.get("name") == BUTTON), None)
-    if button is None:
-        raise gd.Failure(f"no enabled Retarget to Selected button among {[widget for widget, _ in located]}")
-    x, y = gd.centre(button)
-    gd.result["click"] = [x, y]
-    gd.xdo("mousemove", str(x), str(y))
-    time.sleep(0.4)
-    gd.xdo("click", "1")
-    gd.result["run"] = run = wait_for_the_run(time.monotonic())
-    gd.log(f"Retarget to Selected clicked at {x},{y}: done in {run['seconds']} s (seen running: "
+    located, panel = locate(ui, setup, gs.ask("widgets")["widgets"], "the panel with the characters selected")
+    save_png(panel, os.path.join(gs.OUT, "selected_panel.png"))
+    x, y = centre(button(located, BUTTON))
+    gs.result["click"] = [x, y]
+    gs.result["run"] = run = click_run(x, y, OPERATOR, "selected_progress.png")
+    gs.log(f"Retarget to Selected clicked at {x},{y}: done in {run['seconds']} s (seen running: "
            f"{run['seen_running']}, progress shot: {run['progress_shot']})")
-    t = gd.mark("click_and_retarget_selected", t)
+    t = gs.mark("click_and_retarget_selected", t)
 
-    verify = gd.ask("verify_selected", timeout=60, save_as=os.path.join(gd.OUT, "selected_result.blend"))
-    gd.result["verify"] = verify
+    verify = gs.ask("verify_selected", timeout=60, save_as=os.path.join(gs.OUT, "selected_result.blend"))
+    gs.result["verify"] = verify
     problems = check_playing(verify)
     if problems:
-        raise gd.Failure("; ".join(problems))
-    gd.xdo("mousemove", str(park[0]), str(park[1]))
-    gd.save_png(gd.wait_stable("the characters at frame 8"), os.path.join(gd.OUT, "selected_after.png"))
-    t = gd.mark("verify", t)
+        raise Failure("; ".join(problems))
+    xdo("mousemove", str(park[0]), str(park[1]))
+    save_png(wait_stable("the characters at frame 8"), os.path.join(gs.OUT, "selected_after.png"))
+    t = gs.mark("verify", t)
 
-    gd.xdo("key", "ctrl+z")
+    xdo("key", "ctrl+z")
     deadline = time.monotonic() + 20
-    while (left := {key: gd.ask("leftovers")[key] for key in ("fitted", "playing")}) != {"fitted": [], "playing": []}:
+    nothing = {"fitted": [], "playing": []}
+    while (left := {key: gs.ask("leftovers")[key] for key in ("fitted", "playing")}) != nothing:
         if time.monotonic() > deadline:
-            raise gd.Failure(f"ctrl+z after Retarget to Selected left {left}")
+            raise Failure(f"ctrl+z after Retarget to Selected left {left}")
         time.sleep(0.5)
-    gd.result["undone"] = left
-    gd.log("ctrl+z took the fitted cloths and the Mesh Caches away")
-    gd.mark("undo", t)
+    gs.result["undone"] = left
+    gs.log("ctrl+z took the fitted cloths and the Mesh Caches away")
+    gs.mark("undo", t)
 
 
 if __name__ == "__main__":
-    gd.main(drive, "gui_selected")
+    gs.main({"gui_selected": drive})

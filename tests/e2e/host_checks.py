@@ -1,12 +1,12 @@
-"""Host-side checks for tests/e2e/run.sh (any Python 3.9+ with numpy; run.sh uses $PYTHON).
+"""Checks of what the e2e run wrote, made on the host with numpy (tests/e2e/run.py's scenarios):
 
-    host_checks.py zip ZIP                       the built extension holds exactly what users need
-    host_checks.py report REPORT.json SCENE PC2  the CLI's report names the scene it ran on, has quality
-    host_checks.py pc2 PC2 POINTS SAMPLES START  a PC2 file's header and size
-    host_checks.py kernels BLENDER NUMPY PYPI PYPI_NUMPY  the compiled kernels' PC2 files are the
-                                                 numpy path's, in real Blender and with bpy from PyPI
+- check_zip: the built extension holds exactly what users need;
+- check_report: the command's report names the scene it ran on, and has its quality;
+- check_pc2: a PC2 file's header and size;
+- check_kernels: the compiled kernels' PC2 files are the numpy path's, in real Blender and with
+  bpy from PyPI.
 
-Each prints one "ok: ..." line, or one "FAIL: ..." line and exits 1.
+Each returns its line (what it found), or raises a Failure saying what is wrong.
 """
 
 from __future__ import annotations
@@ -15,8 +15,10 @@ import json
 import os
 import re
 import struct
-import sys
 import zipfile
+
+import numpy as np
+from harness import Failure
 
 # What users need, nothing else. README.md is optional (allowed, not required).
 ALLOWED = [
@@ -50,17 +52,12 @@ QUALITY_KEYS = ["penetration_rate", "worst_depth", "detail_ratio", "stretch", "s
 HEADER = struct.Struct("<12siiffi")
 
 
-def fail(message: str) -> None:
-    print(f"FAIL: {message}")
-    sys.exit(1)
-
-
-def check_zip(path: str) -> None:
+def check_zip(path: str) -> str:
     with zipfile.ZipFile(path) as archive:
         names = [info.filename for info in archive.infolist()]
         bad_crc = archive.testzip()
     if bad_crc is not None:
-        fail(f"{path}: corrupt member {bad_crc}")
+        raise Failure(f"{path}: corrupt member {bad_crc}")
     allowed = re.compile("|".join(f"(?:{p})" for p in ALLOWED))
     files = [n for n in names if not n.endswith("/")]
     unexpected = [n for n in files if not allowed.fullmatch(n)]
@@ -77,10 +74,12 @@ def check_zip(path: str) -> None:
         problems.append("duplicated: " + ", ".join(duplicates))
     problems += numba_wheel_problems(files)
     if problems:
-        fail(f"{os.path.basename(path)}: " + "; ".join(problems))
+        raise Failure(f"the zip's contents are wrong (allow-list in tests/e2e/host_checks.py): "
+                      f"{os.path.basename(path)}: " + "; ".join(problems))
     readme = "with" if "README.md" in files else "without"
-    print(f"ok: {os.path.basename(path)} holds exactly the allow-list: {len(files)} files, "
-          f"{sum(n.startswith('cloth_retarget/') for n in files)} under cloth_retarget/, {readme} README.md")
+    return (f"{os.path.basename(path)} holds exactly the allow-list: {len(files)} files, "
+            f"{sum(n.startswith('cloth_retarget/') for n in files)} under cloth_retarget/, {readme} "
+            "README.md")
 
 
 def numba_wheel_problems(files: list[str]) -> list[str]:
@@ -98,124 +97,75 @@ def numba_wheel_problems(files: list[str]) -> list[str]:
     return problems
 
 
-def check_report(path: str, scene: str, pc2: str) -> None:
+def check_report(path: str, scene: str, pc2: str) -> str:
     with open(path) as file:
         whole = json.load(file)
     report = {**whole, **whole["rows"][0]}  # the one row of a one-cloth run, beside the run's own facts
     quality = report.get("quality") or {}
     missing = [k for k in QUALITY_KEYS if not isinstance(quality.get(k), (int, float))]
     if missing:
-        fail(f"{path}: quality lacks numbers for {missing} (has {sorted(quality)})")
+        raise Failure(f"{path}: quality lacks numbers for {missing} (has {sorted(quality)})")
     if quality["penetration_rate"] > 0.01:
-        fail(f"{path}: penetration_rate {quality['penetration_rate']} > 1 %")
+        raise Failure(f"{path}: penetration_rate {quality['penetration_rate']} > 1 %")
     if os.path.abspath(report.get("scene", "")) != os.path.abspath(scene):
-        fail(f"{path}: the command ran on scene {report.get('scene')!r}, not {scene!r}: "
-             "Blender did not load the .blend before running -c")
+        raise Failure(f"{path}: the command ran on scene {report.get('scene')!r}, not {scene!r}: "
+                      "Blender did not load the .blend before running -c")
     if os.path.abspath(report.get("output", "")) != os.path.abspath(pc2):
-        fail(f"{path}: output {report.get('output')!r}, expected {pc2!r}")
+        raise Failure(f"{path}: output {report.get('output')!r}, expected {pc2!r}")
     for key in ("frames", "seconds", "bind", "blender_version", "objects"):
         if key not in report:
-            fail(f"{path}: no '{key}'")
+            raise Failure(f"{path}: no '{key}'")
     if report["frames"] != [1, 12]:
-        fail(f"{path}: frames {report['frames']}, expected [1, 12]")
-    print(f"ok: report ran on {report['scene']} with {report['blender_version']}, "
-          f"{report['vertices']} vertices, penetration_rate {quality['penetration_rate']}, "
-          f"stretch {quality['stretch']:.4f}, total {report['seconds']['total']:.2f} s")
+        raise Failure(f"{path}: frames {report['frames']}, expected [1, 12]")
+    return (f"report ran on {report['scene']} with {report['blender_version']}, "
+            f"{report['vertices']} vertices, penetration_rate {quality['penetration_rate']}, "
+            f"stretch {quality['stretch']:.4f}, total {report['seconds']['total']:.2f} s")
 
 
-def check_pc2(path: str, points: int, samples: int, start: float) -> None:
+def check_pc2(path: str, points: int, samples: int, start: float) -> str:
     with open(path, "rb") as file:
         data = file.read()
     if len(data) < HEADER.size:
-        fail(f"{path}: {len(data)} bytes, shorter than a PC2 header")
+        raise Failure(f"{path}: {len(data)} bytes, shorter than a PC2 header")
     signature, version, n_points, start_frame, sampling, n_samples = HEADER.unpack_from(data)
     if signature != b"POINTCACHE2\0" or version != 1:
-        fail(f"{path}: not a PC2 file (signature {signature!r}, version {version})")
+        raise Failure(f"{path}: not a PC2 file (signature {signature!r}, version {version})")
     expected = HEADER.size + n_points * n_samples * 12
     if len(data) != expected:
-        fail(f"{path}: {len(data)} bytes, the header promises {expected}")
+        raise Failure(f"{path}: {len(data)} bytes, the header promises {expected}")
     if (n_points, n_samples, start_frame, sampling) != (points, samples, start, 1.0):
-        fail(f"{path}: {n_points} points x {n_samples} samples from frame {start_frame} "
-             f"every {sampling}, expected {points} x {samples} from {start} every 1.0")
-    try:
-        import numpy as np
-        values = np.frombuffer(data, "<f4", offset=HEADER.size)
-        if not np.isfinite(values).all():
-            fail(f"{path}: non-finite coordinates")
-    except ImportError:
-        pass
-    print(f"ok: {os.path.basename(path)}: {n_points} points x {n_samples} samples from frame {start_frame:g}")
+        raise Failure(f"{path}: {n_points} points x {n_samples} samples from frame {start_frame} "
+                      f"every {sampling}, expected {points} x {samples} from {start} every 1.0")
+    if not np.isfinite(np.frombuffer(data, "<f4", offset=HEADER.size)).all():
+        raise Failure(f"{path}: non-finite coordinates")
+    return f"{os.path.basename(path)}: {n_points} points x {n_samples} samples from frame {start_frame:g}"
 
 
-def pc2_samples(path: str):
-    import numpy as np
-
+def pc2_samples(path: str) -> np.ndarray:
     with open(path, "rb") as file:
         data = file.read()
     _, _, points, _, _, count = HEADER.unpack_from(data)
     return np.frombuffer(data, "<f4", count=count * points * 3, offset=HEADER.size).reshape(count, points, 3)
 
 
-def check_kernels(blender: str, numpy_path: str, pypi: str, pypi_numpy: str) -> None:
+def check_kernels(blender: str, numpy_path: str, pypi: str, pypi_numpy: str) -> str:
     """Within 1e-5 m of the numpy path in each Blender; and Blender 5.2 against bpy from PyPI no
     further apart with the kernels than on the numpy path (plus 1e-6 m)."""
-    import numpy as np
-
     samples = {path: pc2_samples(path).astype(np.float64) for path in (blender, numpy_path, pypi, pypi_numpy)}
     if len({array.shape for array in samples.values()}) != 1:
-        fail(f"the PC2 files hold different shapes: {[array.shape for array in samples.values()]}")
+        raise Failure(f"the PC2 files hold different shapes: {[array.shape for array in samples.values()]}")
     apart = {pair: float(np.abs(samples[pair[0]] - samples[pair[1]]).max())
-             for pair in ((blender, numpy_path), (pypi, pypi_numpy), (blender, pypi), (numpy_path, pypi_numpy))}
+             for pair in ((blender, numpy_path), (pypi, pypi_numpy), (blender, pypi),
+                          (numpy_path, pypi_numpy))}
     names = {path: os.path.basename(path) for path in samples}
-    problems = [f"{names[a]} and {names[b]} differ by {d:.2e} (> 1e-5)" for (a, b), d in list(apart.items())[:2] if d > 1e-5]
+    problems = [f"{names[a]} and {names[b]} differ by {d:.2e} (> 1e-5)"
+                for (a, b), d in list(apart.items())[:2] if d > 1e-5]
     if apart[(blender, pypi)] > apart[(numpy_path, pypi_numpy)] + 1e-6:
         problems.append(f"Blender and bpy from PyPI are {apart[(blender, pypi)]:.2e} apart with the kernels, "
                         f"{apart[(numpy_path, pypi_numpy)]:.2e} on the numpy path")
     if problems:
-        fail("; ".join(problems))
-    print(f"ok: the kernels' PC2 is the numpy path's within {apart[(blender, numpy_path)]:.1e} in Blender and "
-          f"{apart[(pypi, pypi_numpy)]:.1e} with bpy from PyPI; Blender and bpy from PyPI are "
-          f"{apart[(blender, pypi)]:.1e} apart with the kernels, {apart[(numpy_path, pypi_numpy)]:.1e} on the numpy path")
-
-
-def check_foreign(report_path: str, pc2: str, blend: str, target_cloth: str) -> None:
-    """The paper's own quality on a scene made elsewhere: at most 0.05 % of vertex-frames more
-    than 1 mm inside the target body, and at the rest frame the target cloth as it was dressed."""
-    import bpy
-    import numpy as np
-
-    with open(report_path) as file:
-        quality = json.load(file)["rows"][0]["quality"]
-    if quality["penetration_rate"] > 0.0005:
-        fail(f"{report_path}: penetration_rate {quality['penetration_rate']:.6f} > 0.05 %")
-    bpy.ops.wm.open_mainfile(filepath=blend)
-    dressed = np.array([v.co[:] for v in bpy.data.objects[target_cloth].data.vertices])
-    with open(pc2, "rb") as file:
-        data = file.read()
-    _, _, points, _, _, _ = HEADER.unpack_from(data)
-    rest = np.frombuffer(data, "<f4", count=points * 3, offset=HEADER.size).reshape(points, 3)
-    error = float(np.abs(rest - dressed).max())
-    if error > 1e-5:
-        fail(f"{pc2}: the rest frame differs from '{target_cloth}' by {error:.2e}")
-    print(f"ok: scene made elsewhere: penetration_rate {quality['penetration_rate']:.6f} (<= 0.0005), "
-          f"worst depth {1000 * quality['worst_depth']:.2f} mm, stretch {quality['stretch']:.4f} "
-          f"(source {quality['source_stretch']:.4f}); rest frame = '{target_cloth}' within {error:.1e}")
-
-
-def main(argv: list[str]) -> None:
-    if argv[:1] == ["zip"] and len(argv) == 2:
-        check_zip(argv[1])
-    elif argv[:1] == ["report"] and len(argv) == 4:
-        check_report(*argv[1:])
-    elif argv[:1] == ["foreign"] and len(argv) == 5:
-        check_foreign(*argv[1:])
-    elif argv[:1] == ["kernels"] and len(argv) == 5:
-        check_kernels(*argv[1:])
-    elif argv[:1] == ["pc2"] and len(argv) == 5:
-        check_pc2(argv[1], int(argv[2]), int(argv[3]), float(argv[4]))
-    else:
-        fail(f"usage: {__doc__}")
-
-
-if __name__ == "__main__":
-    main(sys.argv[1:])
+        raise Failure("the compiled kernels: " + "; ".join(problems))
+    return (f"the kernels' PC2 is the numpy path's within {apart[(blender, numpy_path)]:.1e} in Blender and "
+            f"{apart[(pypi, pypi_numpy)]:.1e} with bpy from PyPI; Blender and bpy from PyPI are "
+            f"{apart[(blender, pypi)]:.1e} apart with the kernels, {apart[(numpy_path, pypi_numpy)]:.1e} on "
+            "the numpy path")

@@ -23,8 +23,9 @@ sys.path[:0] = [os.path.join(REPO, "tests"), REPO]
 
 import bpy  # noqa: E402
 
-import blender_scene  # noqa: E402
 import cloth_retarget  # noqa: E402
+
+import blender_scene  # noqa: E402
 import user_scenes  # noqa: E402
 from user_scenes import ADA, BO, Placement, character  # noqa: E402
 
@@ -39,7 +40,8 @@ def selected_scene(out: str) -> None:
     ada = character("Ada", ADA)
     user_scenes.simulate(ada)
     for index, name in enumerate(SELECTED):
-        character(name, BO, Placement(20 * index, (1.2 * (index + 1), 0.0)), garments=None if name == "Di" else {})
+        character(name, BO, Placement(20 * index, (1.2 * (index + 1), 0.0)),
+                  garments=None if name == "Di" else {})
     bpy.data.objects["Cy rig"].show_in_front = True
     settings = bpy.context.scene.cloth_retarget
     settings.source_body, settings.source_cloth, settings.pin_group = ada.body, ada.cloth, "pin"
@@ -97,8 +99,8 @@ def main(out: str) -> None:
         selected_scene(out)
     finally:
         cloth_retarget.unregister()
-    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend, outfit.blend and selected.blend with bpy "
-          f"{bpy.app.version_string}")
+    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend, outfit.blend and selected.blend "
+          f"with bpy {bpy.app.version_string}")
 
 
 if __name__ == "__main__":
