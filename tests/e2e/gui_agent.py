@@ -18,6 +18,7 @@ import bpy
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+import agent_background  # noqa: E402
 import agent_panel  # noqa: E402
 import agent_preview  # noqa: E402
 import agent_runs  # noqa: E402
@@ -25,7 +26,7 @@ import agent_selected  # noqa: E402
 from agent_scene import last_operator, selected, target_modifier, view3d  # noqa: E402
 
 DIR = sys.argv[sys.argv.index("--") + 1]
-OPS = {**agent_panel.OPS, **agent_runs.OPS, **agent_preview.OPS, **agent_selected.OPS}
+OPS = {**agent_panel.OPS, **agent_runs.OPS, **agent_preview.OPS, **agent_selected.OPS, **agent_background.OPS}
 _last_seq = None
 _started = time.time()
 

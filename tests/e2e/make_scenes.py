@@ -12,6 +12,9 @@
   picked in the settings, output OUT_DIR/selected/) and three characters in a row beside her for
   Retarget to Selected: Bo and Cy undressed (Cy's armature drawn in front, to be clicked), Di in
   her own skirt, listed under More Targets.
+- OUT_DIR/background.blend: the captured skirt scene configured for a long Retarget in Background
+  (2000 frames, slow strain passes, two processes; output OUT_DIR/background/out/, empty), and
+  OUT_DIR/other.blend, the same scene: the file opened while that run goes on.
 """
 
 import os
@@ -56,6 +59,19 @@ def selected_scene(out: str) -> None:
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "selected.blend"))
 
 
+def background_scene(out: str) -> None:
+    """OUT_DIR/background.blend and other.blend (see the module's notes); the add-on is registered."""
+    folder = os.path.join(out, "background")
+    os.makedirs(os.path.join(folder, "out"), exist_ok=True)
+    objects = blender_scene.build(simulated=False, cache_dir=folder)  # the motion holds after frame 12
+    blender_scene.configure(objects, os.path.join(folder, "out", "skirt.pc2"))
+    bpy.context.scene.frame_end = 2000  # long enough never to end before the file goes
+    settings = bpy.context.scene.cloth_retarget
+    settings.frame_end, settings.strain_passes, settings.jobs = 2000, 200, 2
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "other.blend"), copy=True)
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "background.blend"))
+
+
 def main(out: str) -> None:
     out = os.path.abspath(out)
     objects = blender_scene.build(simulated=True)
@@ -97,10 +113,11 @@ def main(out: str) -> None:
         assert bpy.context.scene == main
         bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "gui.blend"))
         selected_scene(out)
+        background_scene(out)
     finally:
         cloth_retarget.unregister()
-    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend, outfit.blend and selected.blend "
-          f"with bpy {bpy.app.version_string}")
+    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend, outfit.blend, selected.blend, "
+          f"background.blend and other.blend with bpy {bpy.app.version_string}")
 
 
 if __name__ == "__main__":

@@ -10,13 +10,14 @@ order (harness.py runs them; each stops at its first failed check):
   playing the PC2; Alembic and USD read back (or refused in one line); a scene made elsewhere;
 - GUI under Xvfb, real clicks and keys: the sidebar tab and a click on Retarget (and in the Outfit
   scene); the live preview; ctrl+s and ctrl+z during a long run; Retarget to Selected on three
-  characters selected by clicks.
+  characters selected by clicks; Retarget in Background while its file is replaced (File > Open)
+  and Blender quits.
 
 Outputs in out/e2e/ (cleaned first): logs/, build/*.zip, home/ (the isolated HOME), the scenes,
 their results (skirt.pc2, report.json, result.blend, gui.pc2, ...), the screenshots (panel.png,
 panel_click.png, after.png, outfit.png, progress.png (best effort), preview_frame{3,7,11}.png,
 preview_{scale,stretch,push,worst_frame}.png, preview_readme.png (the README's picture),
-selected_{panel,after,progress}.png) and each GUI scenario's
+selected_{panel,after,progress}.png, background_{running,opened}.png) and each GUI scenario's
 NAME_result.json. Exit 0 only if every check passed; otherwise "e2e: FAIL: ..." and exit 1.
 
 Environment:
@@ -76,6 +77,7 @@ def scenarios(e2e: E2E) -> list[Scenario]:
         of("GUI save during run", gui.save_during_run, "scenes"),
         of("GUI undo during run", gui.undo_during_run, "scenes"),
         of("GUI retarget to selected", gui.retarget_to_selected, "scenes"),
+        of("GUI background run lifecycle", gui.background_lifecycle, "scenes"),
     ]
 
 

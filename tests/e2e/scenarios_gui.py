@@ -1,14 +1,18 @@
 """The e2e's GUI scenarios: each a Blender of its own under Xvfb in the chroot, driven by real clicks
 and keys (gui_*.py), then what it left checked here: its screenshots, PC2 files and saved .blend
-files."""
+files, and the machine's processes."""
 
 from __future__ import annotations
 
 import json
+import sys
 
 import host_checks
-from context import E2E
+from context import E2E, REPO
 from harness import Failure
+
+sys.path.insert(0, str(REPO / "tests"))
+import processes  # noqa: E402  (tests/processes.py)
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -109,3 +113,28 @@ def retarget_to_selected(e2e: E2E) -> None:
            f"Selected clicked at {r['click']}, done in {run['seconds']} s (seen running: "
            f"{run['seen_running']}); {playing}; ctrl+z left {r['undone']}")
     e2e.ok(f"screenshots: {shots}{best_effort(e2e, 'selected_progress.png', 'status bar while running')}")
+
+
+def background_lifecycle(e2e: E2E) -> None:
+    """Retarget in Background clicked, then File > Open (Load UI off, then on) and File > Quit while
+    it runs: nothing of the run left (gui_background.py), here too once that Blender is gone."""
+    blend = str(e2e.out / "background.blend")
+    e2e.gui("gui_background.py", "gui_background", "background.blend")
+    left = [pid for pid in processes.running() if blend in processes.arguments(pid)]
+    written = sorted(path.name for path in (e2e.out / "background" / "out").iterdir())
+    if left or written:
+        raise Failure(f"after the background runs: processes on {blend} {left}, written {written}")
+    r = result(e2e, "gui_background")
+    for key, how in (("load_ui_off", "File > Open with Load UI off"), ("load_ui_on", "File > Open")):
+        run, after = r[key]["run"], r[key]["after"]
+        progress = run["progress"]
+        e2e.ok(f"Retarget in Background clicked at {run['click']}, {progress['done']}/{progress['total']} "
+               f"frames in {run['seconds_to_frames']} s ({len(run['processes'])} processes); {how} in "
+               f"{r[key]['opened']['seconds']} s: no process of it left, its job folder gone, nothing "
+               f"written, nothing tracked, status text cleared, {after['timer_events']} TIMER events of a "
+               f"timer left (the probe saw {r['control_timer_events']} of one in 1.5 s), {after['file']} "
+               "clean with no Mesh Cache, Retarget and Retarget in Background usable")
+    quit_run = r["quit"]["run"]
+    e2e.ok(f"File > Quit during a background run ({len(quit_run['processes'])} processes): Blender quit "
+           f"(exit {r['quit']['exit']}), no process of it left, nothing written")
+    e2e.ok(f"screenshots: {pngs(e2e, 'background_running.png', 'background_opened.png')}")
