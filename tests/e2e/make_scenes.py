@@ -12,6 +12,9 @@
   picked in the settings, output OUT_DIR/selected/) and three characters in a row beside her for
   Retarget to Selected: Bo and Cy undressed (Cy's armature drawn in front, to be clicked), Di in
   her own skirt, listed under More Targets.
+- OUT_DIR/background.blend: the captured skirt scene configured for a long Retarget in Background
+  (2000 frames, slow strain passes, two processes; output OUT_DIR/background/out/, empty), and
+  OUT_DIR/other.blend, the same scene: the file opened while that run goes on.
 """
 
 import os
@@ -23,8 +26,9 @@ sys.path[:0] = [os.path.join(REPO, "tests"), REPO]
 
 import bpy  # noqa: E402
 
-import blender_scene  # noqa: E402
 import cloth_retarget  # noqa: E402
+
+import blender_scene  # noqa: E402
 import user_scenes  # noqa: E402
 from user_scenes import ADA, BO, Placement, character  # noqa: E402
 
@@ -39,7 +43,8 @@ def selected_scene(out: str) -> None:
     ada = character("Ada", ADA)
     user_scenes.simulate(ada)
     for index, name in enumerate(SELECTED):
-        character(name, BO, Placement(20 * index, (1.2 * (index + 1), 0.0)), garments=None if name == "Di" else {})
+        character(name, BO, Placement(20 * index, (1.2 * (index + 1), 0.0)),
+                  garments=None if name == "Di" else {})
     bpy.data.objects["Cy rig"].show_in_front = True
     settings = bpy.context.scene.cloth_retarget
     settings.source_body, settings.source_cloth, settings.pin_group = ada.body, ada.cloth, "pin"
@@ -52,6 +57,19 @@ def selected_scene(out: str) -> None:
     for obj in bpy.context.scene.objects:
         obj.select_set(False)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "selected.blend"))
+
+
+def background_scene(out: str) -> None:
+    """OUT_DIR/background.blend and other.blend (see the module's notes); the add-on is registered."""
+    folder = os.path.join(out, "background")
+    os.makedirs(os.path.join(folder, "out"), exist_ok=True)
+    objects = blender_scene.build(simulated=False, cache_dir=folder)  # the motion holds after frame 12
+    blender_scene.configure(objects, os.path.join(folder, "out", "skirt.pc2"))
+    bpy.context.scene.frame_end = 2000  # long enough never to end before the file goes
+    settings = bpy.context.scene.cloth_retarget
+    settings.frame_end, settings.strain_passes, settings.jobs = 2000, 200, 2
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "other.blend"), copy=True)
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "background.blend"))
 
 
 def main(out: str) -> None:
@@ -95,10 +113,11 @@ def main(out: str) -> None:
         assert bpy.context.scene == main
         bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "gui.blend"))
         selected_scene(out)
+        background_scene(out)
     finally:
         cloth_retarget.unregister()
-    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend, outfit.blend and selected.blend with bpy "
-          f"{bpy.app.version_string}")
+    print(f"make_scenes: wrote {out}/scene.blend, long.blend, gui.blend, outfit.blend, selected.blend, "
+          f"background.blend and other.blend with bpy {bpy.app.version_string}")
 
 
 if __name__ == "__main__":
