@@ -16,11 +16,11 @@ against Blender's own bake of a skirt pinned to a swaying, turning body, free (n
 the pins; docs/measurements-dynamics.md): Blender's springs are so stiff and so damped (a
 frame's steps move the whole skirt with its pins) that VBD's few Gauss-Seidel sweeps per
 implicit step leave each step far from its solution, and the skirt trails and swings far too
-much (117 mm mean from Blender's at Blender's 5 steps x 4 sweeps, 44 mm at 20 x 1), where XPBD's
-small steps carry the pins' motion through the cloth every step (26 mm at 20 steps, 22 mm at
-40), at about the same cost; XPBD stretches more (1.5 % at 20 steps, 0.6 % at 40; Blender 0.2 %),
-and swings more than Blender, whose one linearised implicit step per step stiffens and damps
-the swing.
+much (117 mm mean from Blender's at Blender's 5 steps x 4 sweeps, 45 mm at 20 x 1), where XPBD's
+small steps carry the pins' motion through the cloth every step (24 mm at 20 steps, 21 mm at
+40) for less; it stretches more (1.0 % at 20 steps, 0.5 % at 40; Blender 0.2 %) and swings
+1.6-1.8x as far as Blender, whose implicit steps damp the swing with the springs' damping over
+the whole skirt at once, where XPBD applies it spring by spring (bench/blender_step.py).
 
 Obstacles are queried twice per frame: once at the frame's predicted positions, giving each
 vertex near one a contact plane (the obstacle linearised) for the frame's steps, and after them,
@@ -44,8 +44,8 @@ from .collision import BodySurface, Proximity, push_out_of_body
 from .dynamics_model import ClothModel
 
 #: XPBD steps per frame per step of Blender's quality: 20 at its default 5, where the benches'
-#: skirt stretches 1.5 % (Blender 0.2 %), 0.6 % at 40 steps for 1.3-1.7x the cost
-#: (docs/measurements-dynamics.md).
+#: skirt stretches 1.0 % (Blender 0.2 %), 0.5 % at 40 steps for 1.25x the cost, 1.9 % at 10 for
+#: 0.7x (docs/measurements-dynamics.md).
 STEPS_PER_QUALITY = 4
 #: A vertex gets a contact plane for the frame if the obstacle is within its clearance, plus
 #: this (m), plus how far it is expected to move in the frame.
