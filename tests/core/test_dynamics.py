@@ -125,6 +125,8 @@ def test_a_guide_time_of_zero_holds_the_cloth_on_its_guide_and_a_tiny_one_nearly
         assert np.abs(state_pulled.positions - guide).max() < 1e-4
     free = dynamics.step(model, dynamics.start(model, positions), positions, (), DT)
     assert free.positions[:, 2].max() < 1.0  # no guide: it falls
+    moving = dynamics.start(model, positions, positions - np.array([0.01, 0.0, 0.0]), DT)
+    assert np.allclose(moving.velocities, [0.24, 0.0, 0.0]) and np.array_equal(moving.positions, positions)
 
 
 @needs_kernels
@@ -185,6 +187,11 @@ def test_the_same_inputs_give_the_same_bits():
     first, second = run(model, 10, obstacles=obstacles), run(model, 10, obstacles=obstacles)
     assert all(np.array_equal(a.positions, b.positions) and np.array_equal(a.velocities, b.velocities)
                for a, b in zip(first, second))
+    before = first[3]
+    kept = before.positions.copy(), before.velocities.copy(), before.guide.copy()
+    dynamics.step(model, before, positions + 0.01, obstacles, DT)  # a new state, the old one untouched
+    after = before.positions, before.velocities, before.guide
+    assert all(np.array_equal(a, b) for a, b in zip(kept, after))
 
 
 @pytest.mark.parametrize("setting, value", [
