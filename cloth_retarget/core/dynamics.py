@@ -157,7 +157,7 @@ def _step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequenc
     v = _finite("cloth velocity", state.velocities, n) * dt  # m/frame
     before = _finite("previous guide position", state.guide, n)
     predicted = np.where(held[:, None], guide, x + v)
-    proximities, contacts = _contacts(x, predicted, obstacles, n)
+    proximities, contacts = _contacts(x, predicted, before, guide, obstacles, n)
     material = model.material
     gravity = 0.001 * np.asarray(material.gravity, dtype=float)  # Blender's: m/frame2
     positions, velocities = solve(
@@ -172,17 +172,28 @@ def _step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequenc
     return State(positions, velocities, guide)
 
 
-def _contacts(x: np.ndarray, predicted: np.ndarray, obstacles: Sequence[Obstacle], n: int
-              ) -> tuple[list[Proximity], tuple[np.ndarray, ...]]:
+def _contacts(x: np.ndarray, predicted: np.ndarray, guide_before: np.ndarray, guide: np.ndarray,
+              obstacles: Sequence[Obstacle], n: int) -> tuple[list[Proximity], tuple[np.ndarray, ...]]:
     """Each obstacle's proximity at the ``predicted`` positions (N, 3), and the contact planes of
-    the vertices near it (the kernels' contact arguments, vertex by vertex, obstacle by obstacle)."""
+    the vertices near it (the kernels' contact arguments, vertex by vertex, obstacle by obstacle).
+
+    Near is within the clearance and a margin, plus how far the vertex is expected to move and how
+    far its guide moved in the frame (a limb swinging into the cloth moves the guide with it). A
+    vertex predicted inside an obstacle takes the plane of the obstacle's point nearest to its
+    ``guide`` (N, 3), which is outside it: from inside a limb that has moved into the cloth, the
+    nearest point can lie on the limb's far side, and its plane would lift the vertex through."""
     proximities, rows = [], []
-    moving = np.linalg.norm(predicted - x, axis=1)
+    moving = np.linalg.norm(predicted - x, axis=1) + np.linalg.norm(guide - guide_before, axis=1)
     for surface, clearance in obstacles:
         clearance = np.ascontiguousarray(np.broadcast_to(clearance, (n,)), dtype=np.float64)
         proximity = Proximity(surface, predicted)
         near = np.flatnonzero(proximity.exact_distance < clearance + CONTACT_MARGIN + moving)
         point, normal = proximity.nearest[near], proximity.normal[near]
+        inside = np.flatnonzero(proximity.exact_distance[near] < 0.0)
+        if len(inside):
+            guide_point, guide_normal, guide_signed, _ = surface.sample(guide[near[inside]])
+            outside = guide_signed > 0.0
+            point[inside[outside]], normal[inside[outside]] = guide_point[outside], guide_normal[outside]
         depth = np.einsum("ij,ij->i", x[near] - point, normal) - clearance[near]
         rows.append((near, point, normal, clearance[near], np.minimum(depth, 0.0)))
         proximities.append(proximity)
@@ -204,8 +215,9 @@ def _push_out(positions: np.ndarray, velocities: np.ndarray, proximities: list[P
               ) -> tuple[np.ndarray, np.ndarray]:
     """The exact push-out of each obstacle in turn (held vertices stay on their guide); a pushed
     vertex keeps no speed into the obstacle."""
-    for proximity, (_, clearance) in zip(proximities, obstacles):
+    for proximity, (surface, clearance) in zip(proximities, obstacles):
         clearance = np.broadcast_to(clearance, (len(positions),)).astype(np.float64)
+        positions = _onto_guide_side(positions, proximity, surface, clearance, guide)
         pushed = push_out_of_body(positions, proximity, clearance)
         pushed = np.where(held[:, None], guide, pushed)
         moved = np.flatnonzero(np.any(pushed != positions, axis=1))
@@ -216,6 +228,23 @@ def _push_out(positions: np.ndarray, velocities: np.ndarray, proximities: list[P
             velocities[moved] -= into[:, None] * normal
         positions = pushed
     return positions, velocities
+
+
+def _onto_guide_side(positions: np.ndarray, proximity: Proximity, surface: BodySurface, clearance: np.ndarray,
+                     guide: np.ndarray) -> np.ndarray:
+    """``positions`` (N, 3) with each vertex still inside the obstacle lifted onto the plane of the
+    obstacle's point nearest to its guide (N, 3), where the guide is outside: the exact push-out
+    after it then finds the near side, not a limb's far side."""
+    inside = np.flatnonzero(proximity.update(positions, clearance) < 0.0)
+    if not len(inside):
+        return positions
+    point, normal, signed, _ = surface.sample(guide[inside])
+    outside = signed > 0.0
+    inside, point, normal = inside[outside], point[outside], normal[outside]
+    height = np.einsum("ij,ij->i", positions[inside] - point, normal)
+    lifted = positions.copy()
+    lifted[inside] += (clearance[inside] - height)[:, None] * normal
+    return lifted
 
 
 def _finite(label: str, values: np.ndarray, n: int) -> np.ndarray:

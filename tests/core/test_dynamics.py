@@ -167,6 +167,22 @@ def test_no_vertex_is_left_inside_a_sphere_or_a_box_moving_into_the_cloth():
     assert state.positions[:, 2].max() > 0.22 + 0.03  # lifted by the box
 
 
+def test_a_thin_limb_moving_into_the_cloth_pushes_it_to_the_guides_side_not_through():
+    """A slab 2 cm thick rises 1.5 cm into a sheet lying 2 mm over it: the sheet's vertices land
+    nearer the slab's far face than its near one. The guide, above the slab, says which side is out."""
+    positions, topology = sheet(6, 6, 0.02, origin=(-0.05, -0.05, 0.012))
+    model = ClothModel.build(positions, topology, Material())
+    slab, triangles = cube(0.1)
+    slab = slab * np.array([1.0, 1.0, 0.1])  # 20 x 20 x 2 cm, its top at z = 0.01
+    clearance = np.full(len(positions), 0.004)
+    state = dynamics.start(model, positions)
+    risen = slab + np.array([0.0, 0.0, 0.015])
+    guide = positions + np.array([0.0, 0.0, 0.015 + 0.004])  # over the risen slab: outside it
+    surface = BodySurface(risen, triangles, BruteForceSurface(risen, triangles))
+    state = dynamics.step(model, state, guide, [(surface, clearance)], DT, guide_time=np.inf)
+    assert state.positions[:, 2].min() > risen[:, 2].max(), "every vertex over the slab, none under it"
+
+
 def cube(half: float) -> tuple[np.ndarray, np.ndarray]:
     """A closed cube of side 2 ``half`` about the origin, each face split in 8: positions,
     outward triangles."""
