@@ -42,6 +42,7 @@ import numpy as np
 from . import compiled, dynamics_solver
 from .collision import BodySurface, Proximity, push_out_of_body
 from .dynamics_model import ClothModel
+from .mesh import closest_points_on_triangles
 
 #: XPBD steps per frame per step of Blender's quality: 20 at its default 5, where the benches'
 #: skirt stretches 1.0 % (Blender 0.2 %), 0.5 % at 40 steps for 1.25x the cost, 1.9 % at 10 for
@@ -50,6 +51,12 @@ STEPS_PER_QUALITY = 4
 #: A vertex gets a contact plane for the frame if the obstacle is within its clearance, plus
 #: this (m), plus how far it is expected to move in the frame.
 CONTACT_MARGIN = 0.01
+#: How far (m) a vertex predicted behind its guide's contact plane may be from the guide's point
+#: for that plane to be the body's surface it belongs on: about a limb's thickness.
+LIMB = 0.15
+#: A vertex that ends a frame this near an obstacle (m) keeps its contact plane on it, moved with
+#: it, through the next frame.
+RIDING = 0.05
 #: A vertex faster than this (m/s) means the step diverged (cloth never moves so fast).
 MAX_SPEED = 100.0
 #: Default guide time constants (s), see :func:`guide_times`.
@@ -65,14 +72,56 @@ class DynamicsDiverged(RuntimeError):
 
 
 @dataclass(frozen=True)
+class Contact:
+    """Where the vertices ``vertices`` (K,) near an obstacle were on it at the end of a frame: the
+    obstacle's triangles (K,) and the barycentric weights (K, 3) of their nearest points there."""
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    barycentric: np.ndarray
+
+    def planes(self, surface: BodySurface) -> tuple[np.ndarray, np.ndarray]:
+        """The same points of the obstacle at this frame (K, 3) and its normals there (K, 3): the
+        contact planes moved with the obstacle's surface."""
+        corners = surface.triangles[self.triangles]
+        point = np.einsum("kc,kci->ki", self.barycentric, surface.positions[corners])
+        normal = np.einsum("kc,kci->ki", self.barycentric, surface.vertex_normals[corners])
+        return point, normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+
+
+@dataclass(frozen=True)
+class Side:
+    """The side of an obstacle each cloth vertex belongs on at a frame: a point (N, 3) of it and
+    its normal there (N, 3), where ``known`` (N,): where the vertex touched it last frame, moved
+    with it, else the point nearest to its guide where that is near (the retarget keeps the
+    guide outside)."""
+
+    point: np.ndarray
+    normal: np.ndarray
+    known: np.ndarray
+
+    def overrules(self, points: np.ndarray, proximity: Proximity) -> np.ndarray:
+        """Which of ``points`` (N, 3) the obstacle's query (``proximity``, at them) has on the far
+        side of a thin part of it (N,) bool: its nearest point faces away from the side's, within
+        :data:`LIMB` of the side's point (a limb moved into the cloth, or through it, by more than
+        half its thickness in a frame)."""
+        offset = points - self.point
+        close = np.einsum("ij,ij->i", offset, offset) < LIMB * LIMB
+        facing_away = np.einsum("ij,ij->i", proximity.normal, self.normal) < 0.0
+        return self.known & close & facing_away
+
+
+@dataclass(frozen=True)
 class State:
-    """A cloth at the end of a frame: ``positions`` (N, 3) m, ``velocities`` (N, 3) m/s, and the
+    """A cloth at the end of a frame: ``positions`` (N, 3) m, ``velocities`` (N, 3) m/s, the
     ``guide`` (N, 3) m it was stepped to (the next step moves the guide on from there over its
-    steps, as Blender moves pinned vertices)."""
+    steps, as Blender moves pinned vertices), and where it touched each obstacle (``contacts``,
+    in the obstacles' order; none at a start)."""
 
     positions: np.ndarray
     velocities: np.ndarray
     guide: np.ndarray
+    contacts: tuple[Contact, ...] = ()
 
 
 Obstacle = tuple[BodySurface, np.ndarray]  #: a surface at this frame and each vertex's clearance (N,) m
@@ -157,7 +206,7 @@ def _step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequenc
     v = _finite("cloth velocity", state.velocities, n) * dt  # m/frame
     before = _finite("previous guide position", state.guide, n)
     predicted = np.where(held[:, None], guide, x + v)
-    proximities, contacts = _contacts(x, predicted, before, guide, obstacles, n)
+    proximities, sides, contacts = _contacts(x, predicted, before, guide, obstacles, state.contacts, n)
     material = model.material
     gravity = 0.001 * np.asarray(material.gravity, dtype=float)  # Blender's: m/frame2
     positions, velocities = solve(
@@ -166,37 +215,65 @@ def _step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequenc
         model.rest_lengths, *model.flexibility, model.stretch_damping, model.compress_damping,
         model.spring_color_offsets, model.tether_anchors, model.tether_lengths, model.hinges,
         *model.rest_turns, model.bend_stiffness, model.bend_damping, *contacts)
-    positions, velocities = _push_out(positions, velocities, proximities, obstacles, held, guide)
+    positions, velocities = _push_out(positions, velocities, proximities, sides, obstacles, held, guide)
     velocities = velocities / dt
     _check_diverged(positions, velocities)
-    return State(positions, velocities, guide)
+    return State(positions, velocities, guide, tuple(
+        _touching(proximity, surface) for proximity, (surface, _) in zip(proximities, obstacles)))
+
+
+def _touching(proximity: Proximity, surface: BodySurface) -> Contact:
+    """The vertices within :data:`RIDING` of an obstacle at the end of a frame, and where on it."""
+    vertices = np.flatnonzero(proximity.signed < RIDING)
+    triangles = proximity.triangle[vertices]
+    corners = surface.positions[surface.triangles[triangles]]
+    _, barycentric = closest_points_on_triangles(proximity.nearest[vertices], corners[:, 0], corners[:, 1],
+                                                 corners[:, 2])
+    return Contact(vertices, triangles, barycentric)
 
 
 def _contacts(x: np.ndarray, predicted: np.ndarray, guide_before: np.ndarray, guide: np.ndarray,
-              obstacles: Sequence[Obstacle], n: int) -> tuple[list[Proximity], tuple[np.ndarray, ...]]:
-    """Each obstacle's proximity at the ``predicted`` positions (N, 3), and the contact planes of
-    the vertices near it (the kernels' contact arguments, vertex by vertex, obstacle by obstacle).
+              obstacles: Sequence[Obstacle], last: tuple[Contact, ...], n: int
+              ) -> tuple[list[Proximity], list[Side], tuple[np.ndarray, ...]]:
+    """Each obstacle's proximity at the ``predicted`` positions (N, 3), the side of it each vertex
+    belongs on (:class:`Side`), and the contact planes of the vertices near it (the kernels'
+    contact arguments, vertex by vertex, obstacle by obstacle).
+
+    A vertex that ended the last frame near an obstacle (``last``) keeps its contact there, moved
+    with the obstacle (the same point of the same triangle now, which a limb carries along however
+    fast it moves), where the obstacle's query has it inside or far behind that plane: a leg
+    kicking through a hem moves further in a frame than it is thick.
 
     Near is within the clearance and a margin, plus how far the vertex is expected to move and how
-    far its guide moved in the frame (a limb swinging into the cloth moves the guide with it). A
-    vertex predicted inside an obstacle takes the plane of the obstacle's point nearest to its
-    ``guide`` (N, 3), which is outside it: from inside a limb that has moved into the cloth, the
-    nearest point can lie on the limb's far side, and its plane would lift the vertex through."""
-    proximities, rows = [], []
+    far its guide moved in the frame (a limb swinging into the cloth moves the guide with it), at
+    the predicted position or at the ``guide`` (N, 3). A vertex whose guide is near, or which is
+    predicted inside, takes the plane of the obstacle's point nearest to its guide, which is
+    outside: a limb that moved into the cloth (or through it, in a kick) by more than half its
+    thickness in a frame leaves the predicted position nearer its far side, whose plane would lift
+    the vertex through; the guide, kept outside by the retarget, knows the near side."""
+    proximities, sides, rows = [], [], []
     moving = np.linalg.norm(predicted - x, axis=1) + np.linalg.norm(guide - guide_before, axis=1)
-    for surface, clearance in obstacles:
+    for index, (surface, clearance) in enumerate(obstacles):
         clearance = np.ascontiguousarray(np.broadcast_to(clearance, (n,)), dtype=np.float64)
         proximity = Proximity(surface, predicted)
-        near = np.flatnonzero(proximity.exact_distance < clearance + CONTACT_MARGIN + moving)
-        point, normal = proximity.nearest[near], proximity.normal[near]
-        inside = np.flatnonzero(proximity.exact_distance[near] < 0.0)
-        if len(inside):
-            guide_point, guide_normal, guide_signed, _ = surface.sample(guide[near[inside]])
-            outside = guide_signed > 0.0
-            point[inside[outside]], normal[inside[outside]] = guide_point[outside], guide_normal[outside]
+        # the side the vertex belongs on: where it touched the obstacle last frame, moved with it,
+        # else the obstacle's point nearest to its guide, which the retarget keeps outside
+        at_guide = Proximity(surface, guide, proximity.triangle)
+        side_point, side_normal = at_guide.nearest.copy(), at_guide.normal.copy()
+        reach = clearance + CONTACT_MARGIN + moving
+        known = (at_guide.exact_distance > 0.0) & (at_guide.exact_distance < reach)
+        if index < len(last):
+            side_point[last[index].vertices], side_normal[last[index].vertices] = last[index].planes(surface)
+            known[last[index].vertices] = True
+        side = Side(side_point, side_normal, known)
+        flipped = side.overrules(predicted, proximity)
+        near = np.flatnonzero(flipped | (proximity.exact_distance < reach))
+        point = np.where(flipped[near, None], side_point[near], proximity.nearest[near])
+        normal = np.where(flipped[near, None], side_normal[near], proximity.normal[near])
         depth = np.einsum("ij,ij->i", x[near] - point, normal) - clearance[near]
         rows.append((near, point, normal, clearance[near], np.minimum(depth, 0.0)))
         proximities.append(proximity)
+        sides.append(side)
     vertex = np.concatenate([r[0] for r in rows]) if rows else np.zeros(0, dtype=np.int64)
     order = np.argsort(vertex, kind="stable")
     offsets = np.concatenate([[0], np.cumsum(np.bincount(vertex, minlength=n))]).astype(np.int64)
@@ -207,17 +284,23 @@ def _contacts(x: np.ndarray, predicted: np.ndarray, guide_before: np.ndarray, gu
         return np.ascontiguousarray(np.concatenate([r[part] for r in rows])[order], dtype=np.float64)
 
     planes = (gathered(1, (0, 3)), gathered(2, (0, 3)), gathered(3, (0,)), gathered(4, (0,)))
-    return proximities, (offsets, *planes)
+    return proximities, sides, (offsets, *planes)
 
 
-def _push_out(positions: np.ndarray, velocities: np.ndarray, proximities: list[Proximity],
+def _push_out(positions: np.ndarray, velocities: np.ndarray, proximities: list[Proximity], sides: list[Side],
               obstacles: Sequence[Obstacle], held: np.ndarray, guide: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
-    """The exact push-out of each obstacle in turn (held vertices stay on their guide); a pushed
-    vertex keeps no speed into the obstacle."""
-    for proximity, (surface, clearance) in zip(proximities, obstacles):
+    """The exact push-out of each obstacle in turn (held vertices stay on their guide), each
+    vertex the query finds on the wrong side of a thin part lifted onto its side's plane first; a
+    pushed vertex keeps no speed into the obstacle."""
+    for proximity, side, (_, clearance) in zip(proximities, sides, obstacles):
         clearance = np.broadcast_to(clearance, (len(positions),)).astype(np.float64)
-        positions = _onto_guide_side(positions, proximity, surface, clearance, guide)
+        proximity.update(positions, clearance)
+        flipped = np.flatnonzero(side.overrules(positions, proximity))
+        if len(flipped):
+            height = np.einsum("ij,ij->i", positions[flipped] - side.point[flipped], side.normal[flipped])
+            positions = positions.copy()
+            positions[flipped] += np.maximum(clearance[flipped] - height, 0.0)[:, None] * side.normal[flipped]
         pushed = push_out_of_body(positions, proximity, clearance)
         pushed = np.where(held[:, None], guide, pushed)
         moved = np.flatnonzero(np.any(pushed != positions, axis=1))
@@ -228,23 +311,6 @@ def _push_out(positions: np.ndarray, velocities: np.ndarray, proximities: list[P
             velocities[moved] -= into[:, None] * normal
         positions = pushed
     return positions, velocities
-
-
-def _onto_guide_side(positions: np.ndarray, proximity: Proximity, surface: BodySurface, clearance: np.ndarray,
-                     guide: np.ndarray) -> np.ndarray:
-    """``positions`` (N, 3) with each vertex still inside the obstacle lifted onto the plane of the
-    obstacle's point nearest to its guide (N, 3), where the guide is outside: the exact push-out
-    after it then finds the near side, not a limb's far side."""
-    inside = np.flatnonzero(proximity.update(positions, clearance) < 0.0)
-    if not len(inside):
-        return positions
-    point, normal, signed, _ = surface.sample(guide[inside])
-    outside = signed > 0.0
-    inside, point, normal = inside[outside], point[outside], normal[outside]
-    height = np.einsum("ij,ij->i", positions[inside] - point, normal)
-    lifted = positions.copy()
-    lifted[inside] += (clearance[inside] - height)[:, None] * normal
-    return lifted
 
 
 def _finite(label: str, values: np.ndarray, n: int) -> np.ndarray:
