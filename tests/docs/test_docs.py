@@ -53,12 +53,18 @@ def test_the_option_list_is_made_from_the_option_definitions():
     assert listed.strip() == cli.option_list_markdown()
 
 
-def test_the_architecture_page_names_every_module():
-    architecture = (REPO / "docs" / "architecture.md").read_text()
-    for path in sorted((REPO / "cloth_retarget").rglob("*.py")):
-        if path.name == "__init__.py" and path.parent.name != "compiled":
-            continue
-        assert f"`{path.name}`" in architecture or f"/{path.name}`" in architecture, path.relative_to(REPO)
+def test_the_architecture_page_lists_every_module_and_only_those():
+    """The tree of docs/architecture.md, a module a line, is the package's tree."""
+    page = (REPO / "docs" / "architecture.md").read_text()
+    block = page.split("<!-- modules: checked by tests/docs/test_docs.py -->\n```\n", 1)[1].split("```", 1)[0]
+    listed, folders = [], []
+    for line in block.splitlines():
+        indent, name = (len(line) - len(line.lstrip())) // 2, line.split()[0]
+        folders[indent:] = [name.rstrip("/")] if name.endswith("/") else []
+        if name.endswith(".py"):
+            listed.append("/".join(folders[:indent] + [name]))
+    modules = sorted(str(path.relative_to(REPO)) for path in (REPO / "cloth_retarget").rglob("*.py"))
+    assert sorted(listed) == modules
 
 
 def test_the_readme_commands_are_make_targets():
