@@ -57,6 +57,9 @@ LIMB = 0.15
 #: A vertex that ends a frame this near an obstacle (m) keeps its contact plane on it, moved with
 #: it, through the next frame.
 RIDING = 0.05
+#: A vertex faster than CALM_FACTOR times its guide's speed plus CALM_SPEED (m/s) is put back on
+#: its guide (core/dynamics.py _calmed): cloth swings faster than the body, not this much faster.
+CALM_FACTOR, CALM_SPEED = 3.0, 3.0
 #: A vertex faster than this (m/s) means the step diverged (cloth never moves so fast).
 MAX_SPEED = 100.0
 #: Default guide time constants (s), see :func:`guide_times`.
@@ -218,8 +221,22 @@ def _step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequenc
     positions, velocities = _push_out(positions, velocities, proximities, sides, obstacles, held, guide)
     velocities = velocities / dt
     _check_diverged(positions, velocities)
+    positions, velocities = _calmed(positions, velocities, guide, (guide - before) / dt)
     return State(positions, velocities, guide, tuple(
         _touching(proximity, surface) for proximity, (surface, _) in zip(proximities, obstacles)))
+
+
+def _calmed(positions: np.ndarray, velocities: np.ndarray, guide: np.ndarray, guide_velocities: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The cloth with each vertex that moves far faster than its guide (m/s) put back on the guide,
+    moving as it does: where a body's skin folds through itself (a sitting pose's hips) its
+    nearest points can throw a vertex from one fold to the other, and the springs then fling it;
+    a vertex is never faster than :data:`CALM_FACTOR` times its guide plus :data:`CALM_SPEED`."""
+    limit = CALM_FACTOR * np.linalg.norm(guide_velocities, axis=1) + CALM_SPEED
+    wild = np.einsum("ij,ij->i", velocities, velocities) > limit * limit
+    if not wild.any():
+        return positions, velocities
+    return (np.where(wild[:, None], guide, positions), np.where(wild[:, None], guide_velocities, velocities))
 
 
 def _touching(proximity: Proximity, surface: BodySurface) -> Contact:

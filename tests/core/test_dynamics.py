@@ -183,6 +183,18 @@ def test_a_thin_limb_moving_into_the_cloth_pushes_it_to_the_guides_side_not_thro
     assert state.positions[:, 2].min() > risen[:, 2].max(), "every vertex over the slab, none under it"
 
 
+def test_a_cloth_thrown_far_faster_than_its_guide_is_put_back_on_it():
+    """A sheet flung at 30 m/s (as a body's folded skin can throw vertices) beside a still guide
+    is on its guide the next frame, still as the guide is; one flung at 2 m/s moves on by itself."""
+    positions, topology = sheet(6, 6, 0.03)
+    model = ClothModel.build(positions, topology, Material())
+    for speed, calmed in ((30.0, True), (2.0, False)):
+        velocities = np.tile([0.0, 0.0, speed], (len(positions), 1))
+        state = dynamics.step(model, dynamics.State(positions, velocities, positions), positions, (), DT)
+        assert np.array_equal(state.positions, positions) == calmed
+        assert (not state.velocities.any()) == calmed
+
+
 def cube(half: float) -> tuple[np.ndarray, np.ndarray]:
     """A closed cube of side 2 ``half`` about the origin, each face split in 8: positions,
     outward triangles."""
