@@ -57,9 +57,14 @@ LIMB = 0.15
 #: A vertex that ends a frame this near an obstacle (m) keeps its contact plane on it, moved with
 #: it, through the next frame.
 RIDING = 0.05
+#: A vertex within its clearance and TOUCHING (m) of an obstacle at the end of a frame touches it,
+#: and its speed relative to its guide loses CONTACT_DAMPING of itself (core/dynamics.py _rubbed).
+TOUCHING, CONTACT_DAMPING = 0.002, 0.5
 #: A vertex faster than CALM_FACTOR times its guide's speed plus CALM_SPEED (m/s) is put back on
 #: its guide (core/dynamics.py _calmed): cloth swings faster than the body, not this much faster.
 CALM_FACTOR, CALM_SPEED = 3.0, 3.0
+#: More than this share of a cloth's vertices that fast in one frame is a divergence, not a throw.
+CALM_SHARE = 0.1
 #: A vertex faster than this (m/s) means the step diverged (cloth never moves so fast).
 MAX_SPEED = 100.0
 #: Default guide time constants (s), see :func:`guide_times`.
@@ -220,8 +225,10 @@ def _step(model: ClothModel, state: State, guide: np.ndarray, obstacles: Sequenc
         *model.rest_turns, model.bend_stiffness, model.bend_damping, *contacts)
     positions, velocities = _push_out(positions, velocities, proximities, sides, obstacles, held, guide)
     velocities = velocities / dt
+    guide_velocities = (guide - before) / dt
+    positions, velocities = _calmed(positions, velocities, guide, guide_velocities)
     _check_diverged(positions, velocities)
-    positions, velocities = _calmed(positions, velocities, guide, (guide - before) / dt)
+    velocities = _rubbed(velocities, guide_velocities, proximities, obstacles)
     return State(positions, velocities, guide, tuple(
         _touching(proximity, surface) for proximity, (surface, _) in zip(proximities, obstacles)))
 
@@ -233,10 +240,30 @@ def _calmed(positions: np.ndarray, velocities: np.ndarray, guide: np.ndarray, gu
     nearest points can throw a vertex from one fold to the other, and the springs then fling it;
     a vertex is never faster than :data:`CALM_FACTOR` times its guide plus :data:`CALM_SPEED`."""
     limit = CALM_FACTOR * np.linalg.norm(guide_velocities, axis=1) + CALM_SPEED
-    wild = np.einsum("ij,ij->i", velocities, velocities) > limit * limit
+    speed = np.einsum("ij,ij->i", velocities, velocities)
+    wild = speed > limit * limit
     if not wild.any():
         return positions, velocities
+    if np.count_nonzero(wild) > CALM_SHARE * len(wild):  # not a fold's throw: the cloth blew up
+        fastest = int(np.argmax(np.where(wild, speed, -1.0)))
+        raise DynamicsDiverged(fastest, f"{np.count_nonzero(wild)} of {len(wild)} vertices far faster than "
+                                        "their guide")
     return (np.where(wild[:, None], guide, positions), np.where(wild[:, None], guide_velocities, velocities))
+
+
+def _rubbed(velocities: np.ndarray, guide_velocities: np.ndarray, proximities: list[Proximity],
+            obstacles: Sequence[Obstacle]) -> np.ndarray:
+    """The velocities (N, 3) m/s of the vertices touching an obstacle at the end of the frame
+    (within their clearance and :data:`TOUCHING` of it) brought :data:`CONTACT_DAMPING` of the
+    way to their guide's, which moves with the obstacle's surface there: cloth rubs on a body (the
+    friction of Blender's body collisions) rather than bouncing off it from frame to frame."""
+    touching = np.zeros(len(velocities), dtype=bool)
+    for proximity, (_, clearance) in zip(proximities, obstacles):
+        touching |= proximity.signed < np.broadcast_to(clearance, (len(velocities),)) + TOUCHING
+    if not touching.any():
+        return velocities
+    rubbed = velocities + CONTACT_DAMPING * (guide_velocities - velocities)
+    return np.where(touching[:, None], rubbed, velocities)
 
 
 def _touching(proximity: Proximity, surface: BodySurface) -> Contact:

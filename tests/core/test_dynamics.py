@@ -183,16 +183,27 @@ def test_a_thin_limb_moving_into_the_cloth_pushes_it_to_the_guides_side_not_thro
     assert state.positions[:, 2].min() > risen[:, 2].max(), "every vertex over the slab, none under it"
 
 
-def test_a_cloth_thrown_far_faster_than_its_guide_is_put_back_on_it():
-    """A sheet flung at 30 m/s (as a body's folded skin can throw vertices) beside a still guide
-    is on its guide the next frame, still as the guide is; one flung at 2 m/s moves on by itself."""
-    positions, topology = sheet(6, 6, 0.03)
-    model = ClothModel.build(positions, topology, Material())
-    for speed, calmed in ((30.0, True), (2.0, False)):
-        velocities = np.tile([0.0, 0.0, speed], (len(positions), 1))
-        state = dynamics.step(model, dynamics.State(positions, velocities, positions), positions, (), DT)
-        assert np.array_equal(state.positions, positions) == calmed
-        assert (not state.velocities.any()) == calmed
+def test_vertices_thrown_far_faster_than_their_guide_are_put_back_on_it():
+    """After a frame, a few vertices moving at 60 m/s (as a body's folded skin can throw them)
+    beside a guide moving at 1 m/s are put back on their guide, moving as it does; the others
+    keep their own motion; a cloth that fast all over has diverged, naming its fastest vertex."""
+    positions, _ = sheet(12, 12, 0.03)
+    guide_velocities = np.tile([1.0, 0.0, 0.0], (len(positions), 1))
+    velocities = guide_velocities + [0.0, 0.0, 2.0]  # within three times the guide's speed plus 3 m/s
+    velocities[[0, 1, 12]] = [0.0, 0.0, 60.0]
+    velocities[1, 2] = 61.0
+    moved = positions + 0.01
+    calmed, calmed_velocities = dynamics._calmed(moved, velocities, positions, guide_velocities)
+    thrown = np.zeros(len(positions), dtype=bool)
+    thrown[[0, 1, 12]] = True
+    assert np.array_equal(calmed[thrown], positions[thrown])
+    assert np.array_equal(calmed_velocities[thrown], guide_velocities[thrown])
+    assert np.array_equal(calmed[~thrown], moved[~thrown])
+    assert np.array_equal(calmed_velocities[~thrown], velocities[~thrown])
+    velocities[:, 2] = 60.0
+    velocities[1, 2] = 61.0
+    with pytest.raises(dynamics.DynamicsDiverged, match="diverged at vertex 1 "):
+        dynamics._calmed(moved, velocities, positions, guide_velocities)
 
 
 def cube(half: float) -> tuple[np.ndarray, np.ndarray]:
@@ -254,8 +265,8 @@ def test_a_step_that_diverges_says_at_which_vertex():
                                       topology.corner_vertices, topology.edges)
     model = ClothModel.build(positions, topology)
     state = dynamics.start(model, positions)
-    velocities = state.velocities.copy()
-    velocities[16] = (0.0, 0.0, 5000.0)  # m/s: no cloth moves so fast
+    velocities = np.tile([0.0, 0.0, 50.0], (17, 1))
+    velocities[16] = (0.0, 0.0, 5000.0)  # m/s: the whole cloth far faster than its still guide
     with pytest.raises(dynamics.DynamicsDiverged, match="diverged at vertex 16") as raised:
         dynamics.step(model, dynamics.State(state.positions, velocities, state.guide), positions, (), DT)
     assert raised.value.vertex == 16
