@@ -196,3 +196,26 @@ def test_the_nearest_vertices_are_found_in_order():
     brute = np.linalg.norm(points[:, None] - positions[None], axis=2)
     assert np.array_equal(index, np.argsort(brute, axis=1)[:, :5])
     assert np.allclose(distance, np.sort(brute, axis=1)[:, :5])
+
+
+def garment_length(positions, source):
+    """How far the hem hangs below the top: the mean heights of the source's highest and lowest
+    tenth of vertices (the top ring and the hem), in ``positions``."""
+    order = np.argsort(source[:, 2])
+    top, hem = order[-len(order) // 10:], order[:len(order) // 10]
+    return positions[top, 2].mean() - positions[hem, 2].mean()
+
+
+@pytest.mark.parametrize("pinned", [True, False], ids=["pinned", "pinned nowhere"])
+def test_a_garment_keeps_its_length_relative_to_the_bodys_height_wherever_the_skin_slides(pinned):
+    """The target 1.2 times as tall, its skin slid along its height: squeezed to 0.62 at the
+    equator where the cloth rests, stretched to 1.38 at the poles (heights from the vertices, the
+    length from the fitted cloth)."""
+    cloth, edges, pins = garment()
+    z = BODY[:, 2]
+    image = np.column_stack([BODY[:, :2], 1.2 * (z - 0.12 * np.sin(np.pi * z))])
+    result = fit_onto(image, cloth, edges, pins if pinned else None)
+    heights = np.ptp(image[:, 2]) / np.ptp(BODY[:, 2])
+    kept = garment_length(result.cloth, cloth) / heights / garment_length(cloth, cloth)
+    assert kept == pytest.approx(1.0, abs=0.05)
+    assert result.facts["height_ratio"] == pytest.approx(1.2)
