@@ -91,10 +91,24 @@ def check_job(job: Job, writes_output: bool) -> None:
             writers[file] = cloth
 
 
+def pin_group_of(cloth: bpy.types.Object, group_name: str) -> str:
+    """The pin group of ``cloth``: ``group_name`` where one is named (the settings', a flag's, a
+    job file's), else the group its Cloth modifier pins (Shape > Pin Group, where the cloth has
+    that vertex group); "" for none. The one place that default is resolved: the fit and the
+    retarget both take their pins from here (:func:`check_pin_group`, :func:`pinned_vertices`)."""
+    if group_name:
+        return group_name
+    modifier = next((modifier for modifier in cloth.modifiers if modifier.type == "CLOTH"), None)
+    group = modifier.settings.vertex_group_mass if modifier is not None else ""
+    return group if group in cloth.vertex_groups else ""
+
+
 def check_pin_group(cloth: bpy.types.Object, group_name: str, name: str) -> list[str]:
-    """Raise unless ``cloth`` (``name`` in messages) has the vertex group ``group_name`` ("": no
-    pins); where it plays a cache that keeps no vertex groups (Alembic, USD: a Mesh Sequence
-    Cache), the warning that nothing is pinned instead."""
+    """Raise unless ``cloth`` (``name`` in messages) has the vertex group ``group_name`` ("": its
+    cloth modifier's, if any, see :func:`pin_group_of`); where it plays a cache that keeps no
+    vertex groups (Alembic, USD: a Mesh Sequence Cache), the warning that nothing is pinned
+    instead."""
+    group_name = pin_group_of(cloth, group_name)
     if not group_name or group_name in cloth.vertex_groups:
         return []
     cache = next((modifier for modifier in cloth.modifiers if modifier.type == "MESH_SEQUENCE_CACHE"), None)
@@ -130,8 +144,9 @@ def group_weights(obj: bpy.types.Object, group_name: str, count: int,
 
 
 def pinned_vertices(cloth: bpy.types.Object, group_name: str, count: int) -> np.ndarray | None:
-    """Vertices (N,) bool with more than half weight in ``cloth``'s pin group, if it has it ("": none;
-    see :func:`check_pin_group`)."""
+    """Vertices (N,) bool with more than half weight in ``cloth``'s pin group (``group_name``, or
+    its cloth modifier's: :func:`pin_group_of`), if it has it (see :func:`check_pin_group`)."""
+    group_name = pin_group_of(cloth, group_name)
     if not group_name or group_name not in cloth.vertex_groups:
         return None
     return group_weights(cloth, group_name, count, "pin group") > 0.5

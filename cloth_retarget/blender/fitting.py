@@ -32,13 +32,13 @@ from ..core.options import BindOptions
 from ..core.steps import Stepwise
 from ..core.topology import Topology
 from . import session, settings
-from .checks import check_objects, check_pin_group, pinned_vertices
+from .checks import check_objects, check_pin_group, pin_group_of, pinned_vertices
 from .drape_scene import cloth_modifier, collision_of
 from .errors import RetargetError
 from .evaluation import Evaluation
 from .inputs import read_rest_meshes
 from .kernels import compile_kernels
-from .mesh_io import RestMesh
+from .mesh_io import RestMesh, vertex_group_weights
 from .proximity import BVHNearestTriangles, body_surface
 from .stages import Progress, Steps
 
@@ -48,6 +48,10 @@ Result = TypeVar("Result")
 FITTED_KEY = "cloth_retarget_fitted"
 #: The roles a fit reads.
 FIT_ROLES = ("source_body", "source_cloth", "target_body")
+#: A fitted edge shorter than this share of its source length times the garment's scale is
+#: warned of: a re-simulation from nearly coincident vertices blows up (bench/looks_simulated
+#: saw it at 0.12-0.24; the fit leaves 0.35 or more on the demo's and the bench's garments).
+SQUASHED = 0.25
 
 
 @dataclass
@@ -59,13 +63,15 @@ class FitReport:
     rest_frame: int
     correspondence: str  #: "same mesh", "bones" or "registration" (see core/fit.py)
     seconds: float
-    facts: dict = field(default_factory=dict)  #: core.fit.FitResult.facts, and matched bones
+    #: core.fit.FitResult.facts (``pinned``: the pinned vertices carried), and matched bones
+    facts: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    pin_group: str = ""  #: the source cloth's group they were carried from ("": none)
 
     def as_dict(self) -> dict:
         return {"object": self.name, "vertices": self.vertices, "rest_frame": self.rest_frame,
                 "correspondence": self.correspondence, "seconds": self.seconds, "warnings": self.warnings,
-                **self.facts}
+                "pin_group": self.pin_group, **self.facts}
 
 
 class _Counted:
@@ -112,13 +118,17 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
                      ) -> Steps[tuple[bpy.types.Object, FitReport]]:
     """Make (or remake) the fitted target cloth ``name`` from ``objects`` (by role: source body,
     source cloth, target body) at ``rest_frame``, as a stage (see the module's notes);
-    :class:`RetargetError` names a bad input. ``match_surfaces``: match the bodies by their
-    surfaces even when they share their mesh (to see what a body of another mesh would get)."""
+    :class:`RetargetError` names a bad input. ``pin_group``: "" for the source cloth's cloth
+    modifier's (:func:`~.checks.pin_group_of`); a pin group that would pin nothing is refused.
+    ``match_surfaces``: match the bodies by their surfaces even when they share their mesh (to
+    see what a body of another mesh would get)."""
     started = time.perf_counter()
     check_objects((role, objects[role]) for role in FIT_ROLES)
     check_name(name)
     source_cloth = objects["source_cloth"]
     warnings = check_pin_group(source_cloth, pin_group, f"source cloth '{source_cloth.name}'")
+    group = pin_group_of(source_cloth, pin_group)
+    check_pins_something(source_cloth, group)
     # read before the evaluation, which switches the collisions off while it runs
     distance = solver_distance(source_cloth, objects["target_body"], objects["source_body"])
     yield from compile_kernels()
@@ -159,9 +169,24 @@ def fit_target_cloth(scene: bpy.types.Scene, objects: dict[str, bpy.types.Object
         obj = _make_object(scene, name, source_cloth,
                            evaluation.object(source_cloth).evaluated_get(depsgraph),
                            depsgraph, objects["target_body"], local, cloth.topology, rest_frame)
+    if result.facts["shortest_edge"] < SQUASHED:
+        warnings.append(f"'{obj.name}' has an edge at {result.facts['shortest_edge']:.2f} of its source "
+                        "length times the garment's scale: a re-simulation from it may blow up")
     report = FitReport(obj.name, len(result.cloth), rest_frame, how, time.perf_counter() - started,
-                       {**result.facts, **facts}, warnings)
+                       {**result.facts, **facts}, warnings, group if pinned is not None else "")
     return obj, report
+
+
+def check_pins_something(source_cloth: bpy.types.Object, group: str) -> None:
+    """Raise where ``source_cloth`` has the pin group ``group`` but no vertex weighs over half in
+    it (what the retarget and the fit pin): the fitted cloth would hang from nothing the source
+    holds. Read from its mesh, before anything is evaluated."""
+    if not group or group not in source_cloth.vertex_groups:
+        return
+    if not (vertex_group_weights(source_cloth, group) > 0.5).any():
+        raise RetargetError(f"source cloth '{source_cloth.name}' has pin group '{group}', but no vertex "
+                            "weighs over 0.5 in it: the fit would carry no pinned vertex (weight the pinned "
+                            "ones, or name another group)")
 
 
 def _steps(same_mesh: bool, bones: tuple | None, pinned: np.ndarray | None, cloth_vertices: int,

@@ -195,9 +195,11 @@ class CLOTHRETARGET_OT_fit(_Stepped):
         facts = report.facts
         for warning in report.warnings:
             self.report({"WARNING"}, warning)
-        self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {report.correspondence}) in "
-                              f"{report.seconds:.1f} s: at least {1000 * facts['min_distance']:.1f} mm from "
-                              f"the body, stretch {100 * facts['stretch']:.2f} %")
+        pins = f"{facts['pinned']} pinned by '{report.pin_group}'" if report.pin_group else "none pinned"
+        self.report({"INFO"}, f"Fitted '{obj.name}' ({report.vertices} vertices, {pins}, "
+                              f"{report.correspondence}) in {report.seconds:.1f} s: at least "
+                              f"{1000 * facts['min_distance']:.1f} mm from the body, stretch "
+                              f"{100 * facts['stretch']:.2f} %")
 
 
 def _say_run_done(operator: bpy.types.Operator, report: RunReport, message: str) -> None:

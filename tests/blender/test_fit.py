@@ -299,3 +299,36 @@ def test_a_body_of_another_mesh_without_bones_turned_gets_the_fit_turned(addon):
         fitted[turn] = world(obj)
     quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     assert np.linalg.norm(fitted[90] - fitted[0] @ quarter.T, axis=1).mean() < 0.003
+
+
+def pin_weights(cloth, group="pin"):
+    """The weights of ``cloth``'s vertex group, read vertex by vertex (not by the add-on)."""
+    index = cloth.vertex_groups[group].index
+    return np.array([next((e.weight for e in v.groups if e.group == index), 0.0)
+                     for v in cloth.data.vertices])
+
+
+def test_with_no_pin_group_named_the_fit_carries_the_cloth_modifiers(objects):
+    source = objects["source_cloth"]
+    assert source.modifiers["Cloth"].settings.vertex_group_mass == "pin"
+    obj, report = fit_now(bpy.context.scene, objects, 1, "Fitted Skirt", "")
+    assert report.pin_group == "pin" and report.as_dict()["pin_group"] == "pin"
+    assert report.facts["pinned"] == np.count_nonzero(pin_weights(source) > 0.5) == 24
+    # the pinned ring on the body where the source's is, as when the group is named
+    named, _ = fit_now(bpy.context.scene, objects, 1, "Named", "pin")
+    assert np.abs(world(obj) - world(named)).max() < 1e-6
+    source.modifiers["Cloth"].settings.vertex_group_mass = ""
+    _, report = fit_now(bpy.context.scene, objects, 1, "Fitted Skirt", "")
+    assert report.pin_group == "" and report.facts["pinned"] == 0, "no group anywhere: nothing pinned"
+
+
+def test_a_fit_that_would_carry_no_pinned_vertex_is_refused_and_makes_nothing(objects):
+    source = objects["source_cloth"]
+    source.vertex_groups["pin"].add(list(range(len(source.data.vertices))), 0.4, "REPLACE")
+    before = user_data()
+    for named in ("", "pin"):
+        with pytest.raises(RetargetError) as refused:
+            fit_now(bpy.context.scene, objects, 1, "Fitted Skirt", named)
+        message = str(refused.value)
+        assert "\n" not in message and "source cloth 'Skirt' has pin group 'pin'" in message, message
+        assert user_data() == before and not session.participants()

@@ -300,3 +300,22 @@ def test_cache_objects_do_not_touch_the_users_meshes(scene_objects):
         assert obj.data == meshes[role] and obj.data.shape_keys is None
         assert np.array_equal(np.array([v.co for v in obj.data.vertices]), positions[role])
     assert len(cache_objects()) == 2
+
+
+def test_with_no_pin_group_named_the_retarget_pins_the_cloth_modifiers(addon, tmp_path):
+    from cloth_retarget.blender.inputs import Inputs
+
+    objects = blender_scene.build(simulated=True)
+    blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), pin_group="")
+    cloth = objects["source_cloth"]
+    index = cloth.vertex_groups["pin"].index
+    expected = np.array([any(e.group == index and e.weight > 0.5 for e in v.groups)
+                         for v in cloth.data.vertices])
+    job = job_from_scene(bpy.context.scene)
+    assert job.garments[0].pin_group == "", "the job holds what the settings say"
+    with Inputs(job, writes_output=False) as inputs:
+        pinned = inputs.cells[0].pinned
+    assert pinned is not None and np.array_equal(pinned, expected) and expected.sum() == 24
+    cloth.modifiers["Cloth"].settings.vertex_group_mass = ""
+    with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
+        assert inputs.cells[0].pinned is None, "no pin group anywhere: nothing pinned"
