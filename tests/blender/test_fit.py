@@ -332,3 +332,15 @@ def test_a_fit_that_would_carry_no_pinned_vertex_is_refused_and_makes_nothing(ob
         message = str(refused.value)
         assert "\n" not in message and "source cloth 'Skirt' has pin group 'pin'" in message, message
         assert user_data() == before and not session.participants()
+
+
+def test_the_demos_skirt_on_its_man_keeps_its_length_relative_to_his_height(addon):
+    """(0.88 of it before the fit graded garments by the bodies' heights; heights from the bodies'
+    vertices, the length and edges from the meshes: bench/fit_proportions.py)."""
+    from bench.fit_proportions import KEPT_WITHIN, SHORTEST, fit_and_measure
+
+    objects = makehuman_scene()
+    measures, _, report = fit_and_measure(objects["source_body"], objects["source_cloth"],
+                                          objects["target_body"])
+    assert measures["kept"] == pytest.approx(1.0, abs=KEPT_WITHIN)
+    assert measures["shortest"] > SHORTEST and report.facts["pinned"] > 0
