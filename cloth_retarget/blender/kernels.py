@@ -37,13 +37,17 @@ def cache_folder() -> str:
                    / "numba")
 
 
-compiled.cache_folder = cache_folder
+def load() -> compiled.Kernels | None:
+    """The compiled kernels (core/compiled's load), numba's cache in :func:`cache_folder` unless
+    ``$NUMBA_CACHE_DIR`` names another: set before numba is first imported."""
+    os.environ.setdefault("NUMBA_CACHE_DIR", cache_folder())
+    return compiled.load()
 
 
 def compiled_query(topology: Topology, positions: np.ndarray) -> NearestTriangles | None:
     """The compiled nearest-triangle query on a mesh of ``topology`` at this frame's ``positions``
     (M, 3), on its tree built once and refitted; None where numba does not load."""
-    kernels = compiled.load()
+    kernels = load()
     if kernels is None:
         return None
     key = id(topology.triangles)
@@ -60,6 +64,7 @@ def compile_kernels() -> Steps[None]:
     numba's cache; nothing to do where numba is missing or in a process that did it already):
     the first stage of every run and fit."""
     if not _compiled:
+        load()
         for done, total in compiled.compile_all():
             yield Progress("compile", done, total, "kernel")
         _compiled.append(True)
@@ -67,7 +72,7 @@ def compile_kernels() -> Steps[None]:
 
 def warnings() -> list[str]:
     """The line a run's report gives when the slower path runs (none with the kernels)."""
-    return [] if compiled.load() is not None else [f"Slower path (no compiled kernels): {compiled.reason()}"]
+    return [] if load() is not None else [f"Slower path (no compiled kernels): {compiled.reason()}"]
 
 
 def panel_line() -> str | None:

@@ -67,9 +67,9 @@ def check_kernels(problems: list[str]) -> str:
         problems.append("registering imported numba (it must wait for a run)")
         return ""
     compiled = importlib.import_module(f"{module}.cloth_retarget.core.compiled")
-    importlib.import_module(f"{module}.cloth_retarget.blender.kernels")  # numba's cache folder
+    in_blender = importlib.import_module(f"{module}.cloth_retarget.blender.kernels")
     started = time.perf_counter()
-    kernels = compiled.load()
+    kernels = in_blender.load()  # as a run loads them: numba's cache in the extension's user folder
     if kernels is None:
         problems.append(f"the compiled kernels do not load: {compiled.reason()}")
         return ""

@@ -28,11 +28,8 @@ class Kernels:
     version: str  #: numba's
 
 
-_loaded: dict[str, Kernels | None] = {}
+_loaded: dict[str, Kernels | None] = {}  # numba's import, once per process as Python's own imports
 _reason: list[str] = []
-#: Where numba keeps the compiled kernels, asked once before numba is imported (the add-on's user
-#: folder: see blender/kernels.py); None leaves numba's default (beside the sources).
-cache_folder: Callable[[], str | None] = lambda: None
 
 
 def switched_off() -> bool:
@@ -42,16 +39,14 @@ def switched_off() -> bool:
 
 def load() -> Kernels | None:
     """The compiled kernels, or None where they are switched off or numba cannot be imported
-    (then :func:`reason` says why). Imports numba on the first call only."""
+    (then :func:`reason` says why). Imports numba on the first call only, keeping its compiled
+    kernels where ``$NUMBA_CACHE_DIR`` says (the add-on sets its user folder: blender/kernels.py)."""
     if "kernels" in _loaded:
         return _loaded["kernels"]
     kernels = None
     if switched_off():
         _reason.append(f"switched off by ${VARIABLE}")
     else:
-        folder = cache_folder()
-        if folder and "NUMBA_CACHE_DIR" not in os.environ:
-            os.environ["NUMBA_CACHE_DIR"] = str(folder)
         try:
             import numba
 
