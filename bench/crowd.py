@@ -37,13 +37,13 @@ def in_process(facts: dict, names: tuple[str, ...], out: Path) -> float:
     import bpy
 
     from cloth_retarget.blender import runs
-    from cloth_retarget.blender.stages import Task
+    from cloth_retarget.blender.stages import Driver
     from demo.crowd import job_for
 
     out.mkdir(parents=True, exist_ok=True)
     job = job_for(bpy.context.scene, facts, names, (facts["frame_start"], facts["frame_end"]), out)
     started = time.perf_counter()
-    Task(runs.retarget(job, rebind=True)).run()
+    Driver(runs.retarget(job, rebind=True)).run()
     return time.perf_counter() - started
 
 

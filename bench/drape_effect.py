@@ -42,12 +42,12 @@ def run(scene, names: dict[str, str], frames: tuple[int, int], rest: int, drape:
 
     from cloth_retarget.blender import runs
     from cloth_retarget.blender.jobs import single_job
-    from cloth_retarget.blender.stages import Task
+    from cloth_retarget.blender.stages import Driver
     from cloth_retarget.core.options import ROLE_NAMES, RetargetOptions
 
     job = single_job(scene, {role: bpy.data.objects[names[role]] for role in ROLE_NAMES}, frames, rest,
                      str(output), replace(RetargetOptions(), drape=drape))
-    return job, Task(runs.retarget(job, rebind=True)).run()
+    return job, Driver(runs.retarget(job, rebind=True)).run()
 
 
 def read_frames(job, resim: str, outputs: dict[str, Path]) -> dict[str, np.ndarray]:

@@ -33,7 +33,7 @@ import bpy
 import numpy as np
 
 from cloth_retarget.blender.fitting import fit_target_cloth
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.mesh import vertex_normals
 from demo import makehuman as mh
 from demo import skirt
@@ -273,7 +273,7 @@ def build_scene(spec: DrapeScene, path: Path, progress=print) -> dict:
             if fitted is None:  # Fit Target Cloth: the source's garment carried onto this body at rest
                 objects = {"source_body": bodies["source"], "source_cloth": source_cloths[label],
                            "target_body": body}
-                obj = Task(fit_target_cloth(scene, objects, spec.rest_frame, cloth_name, "pin")).run()[0]
+                obj = Driver(fit_target_cloth(scene, objects, spec.rest_frame, cloth_name, "pin")).run()[0]
             else:
                 obj = garment_object(cloth_name, fitted, coll, rig)
             weights = fitted.weights if fitted is not None else {}

@@ -73,14 +73,14 @@ def measure_target(garment: str, facts: dict, target: str, first: bool) -> dict:
     from cloth_retarget.blender import fitting
     from cloth_retarget.blender.inputs import Inputs
     from cloth_retarget.blender.jobs import single_job
-    from cloth_retarget.blender.stages import Task
+    from cloth_retarget.blender.stages import Driver
     from cloth_retarget.core.options import RetargetOptions
 
     scene = bpy.context.scene
     info = facts["characters"][target]
     objects = fit_inputs(facts, target)
     started = time.perf_counter()
-    fitted, report = Task(fitting.fit_target_cloth(scene, objects, 1, f"{info['skirt']} (bench fit)",
+    fitted, report = Driver(fitting.fit_target_cloth(scene, objects, 1, f"{info['skirt']} (bench fit)",
                                                    "pin")).run()
     fit_seconds = time.perf_counter() - started
     job = single_job(scene, {**objects, "target_cloth": fitted}, (1, 97), 1,

@@ -114,7 +114,7 @@ def fit_and_measure(source_body, source_cloth, target_body, rest_frame: int = 1,
     import bpy
 
     from cloth_retarget.blender.fitting import fit_target_cloth
-    from cloth_retarget.blender.stages import Task
+    from cloth_retarget.blender.stages import Driver
 
     scene = bpy.context.scene
     scene.frame_set(rest_frame)
@@ -123,7 +123,7 @@ def fit_and_measure(source_body, source_cloth, target_body, rest_frame: int = 1,
                                         for body in (source_body, target_body))
     source = world_positions(source_cloth, depsgraph)
     objects = {"source_body": source_body, "source_cloth": source_cloth, "target_body": target_body}
-    obj, report = Task(fit_target_cloth(scene, objects, rest_frame, name, pin_group)).run()
+    obj, report = Driver(fit_target_cloth(scene, objects, rest_frame, name, pin_group)).run()
     fitted = world_positions(obj, bpy.context.evaluated_depsgraph_get())
     measures = {"kept": kept_proportion(fitted, source, body_positions, source_positions),
                 "extent": extent_proportion(fitted, source, body_positions, source_positions),

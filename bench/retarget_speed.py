@@ -39,11 +39,11 @@ def retarget_seconds(scene, names: dict, frames: int, out: Path) -> tuple[float,
     """Wall seconds of one retarget of frames 1..``frames`` in this process (binding included),
     and its report."""
     from cloth_retarget.blender import runs
-    from cloth_retarget.blender.stages import Task
+    from cloth_retarget.blender.stages import Driver
 
     job = job_for(scene, names, frames, out)
     started = time.perf_counter()
-    report = Task(runs.retarget(job, rebind=True)).run()
+    report = Driver(runs.retarget(job, rebind=True)).run()
     return time.perf_counter() - started, report
 
 

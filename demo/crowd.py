@@ -16,7 +16,7 @@ import bpy
 
 from cloth_retarget.blender import runs
 from cloth_retarget.blender.jobs import Garment, Job, Target
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.options import BindOptions, RetargetOptions
 from demo import preview
 
@@ -44,12 +44,12 @@ def run_crowd(scene: bpy.types.Scene, facts: dict, out: Path, preview_frames: li
     folder = out / "pc2_crowd"
     folder.mkdir()
     started = time.perf_counter()
-    crowd = Task(runs.retarget(job_for(scene, facts, names, frames, folder), rebind=True)).run()
+    crowd = Driver(runs.retarget(job_for(scene, facts, names, frames, folder), rebind=True)).run()
     crowd_seconds = time.perf_counter() - started
     alone_job = job_for(scene, facts, names[:1], frames, out / "alone")
     (out / "alone").mkdir()
     started = time.perf_counter()
-    Task(runs.retarget(alone_job, rebind=True)).run()
+    Driver(runs.retarget(alone_job, rebind=True)).run()
     alone_seconds = time.perf_counter() - started
     count = frames[1] - frames[0] + 1
     progress(f"demo: the crowd of {len(names)}: {1000 * crowd_seconds / count / len(names):.1f} ms per "

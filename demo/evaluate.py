@@ -26,7 +26,7 @@ from cloth_retarget.blender import bindings, runs
 from cloth_retarget.blender.inputs import CellInputs, Inputs
 from cloth_retarget.blender.jobs import Job, single_job
 from cloth_retarget.blender.mesh_io import MeshSample
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.mesh import to_world
 from cloth_retarget.core.options import DetailMode, RetargetOptions
 from cloth_retarget.core.pc2 import read_pc2
@@ -117,10 +117,10 @@ def evaluate_target(scene: bpy.types.Scene, names: dict[str, str], resim_name: s
                     ) -> TargetResult:
     """Run and measure ``methods`` for one target; our default's PC2 is left playing."""
     job = job_for(scene, names, frames, rest, DEFAULT, output)
-    stored = Task(bindings.bind(job)).run()
+    stored = Driver(bindings.bind(job)).run()
     bind = {"corresponding_faces": stored.corresponding_faces, "out_of_reach": stored.out_of_reach,
             "warnings": list(stored.warnings)}
-    report = Task(runs.retarget(job, bake_caches=True)).run()
+    report = Driver(runs.retarget(job, bake_caches=True)).run()
     count = len(job.frames)
     product = (report.seconds["total"] - report.seconds.get("setup", 0.0)
                - report.seconds.get("shape_keys", 0.0) - report.seconds.get("finish", 0.0)) / count
@@ -162,7 +162,7 @@ def measure(job: Job, methods: list[Method], product_output: Path, resim_name: s
         rest = {role: mesh.sample for role, mesh in cell.meshes.items()}
         masks = {name: pick(rest["source_cloth"].world, rest["source_body"].world)
                  for name, pick in regions.items()}
-        (stored,) = Task(bindings.make_bindings(inputs)).run()  # undraped, whatever our default does
+        (stored,) = Driver(bindings.make_bindings(inputs)).run()  # undraped, whatever our default does
         variants = {m.name: runs.make_retargeter(cell, stored, m.options) for m in methods
                     if m.kind == "variant"}
         base = runs.make_retargeter(cell, stored, PAPER)  # unsmoothed body-oriented cloth
@@ -257,7 +257,7 @@ def _measure_drape(job: Job, options: RetargetOptions, resim, masks: dict[str, n
     with Inputs(job.with_options(options), writes_output=False,
                 extra=[resim] if resim is not None else []) as inputs:
         (cell,) = inputs.cells
-        retargeter = runs.make_retargeter(cell, Task(bindings.make_bindings(inputs)).run()[0], options)
+        retargeter = runs.make_retargeter(cell, Driver(bindings.make_bindings(inputs)).run()[0], options)
         measures = _Measures(cell, masks)
         seconds = 0.0
         for frame in job.frames:

@@ -24,7 +24,7 @@ from mathutils.bvhtree import BVHTree
 
 from cloth_retarget.blender import runs
 from cloth_retarget.blender.jobs import Garment, Job, Target
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.pc2 import read_pc2
 from demo import evaluate
 
@@ -176,7 +176,7 @@ def retarget_outfit(facts: dict, folder: Path) -> tuple[dict, float]:
     job = Job(bpy.context.scene, objects[source["body"]],
               tuple(Garment(objects[source["worn"][g]]) for g in LAYERS),
               targets, facts["frame_start"], facts["frame_end"], facts["frame_start"])
-    report = Task(runs.retarget(job)).run()
+    report = Driver(runs.retarget(job)).run()
     rows = {(facts["targets"][row.target], LAYERS[row.garment]): row for row in report.rows}
     return rows, report.seconds["total"]
 

@@ -33,7 +33,7 @@ import numpy as np
 from mathutils import Vector
 
 from cloth_retarget.blender.fitting import fit_target_cloth
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from demo import makehuman as mh
 from demo.blender_objects import (
     add_cloth,
@@ -144,7 +144,7 @@ def fit_with_addon(scene: bpy.types.Scene, source_body: bpy.types.Object, source
     """The target's garment made by Cloth Retarget's Fit Target Cloth from the source's at the
     rest frame (1), pinned where the source's is: the object and its clearance from the body."""
     objects = {"source_body": source_body, "source_cloth": source_garment, "target_body": target_body}
-    obj, report = Task(fit_target_cloth(scene, objects, 1, name, "pin")).run()
+    obj, report = Driver(fit_target_cloth(scene, objects, 1, name, "pin")).run()
     return obj, report.facts["min_distance"]
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from mathutils import Matrix
 
 from cloth_retarget.blender.fitting import fit_target_cloth
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 
 from . import mocap
 from .blender_parts import (
@@ -231,7 +231,7 @@ def build_case(case: Case, clip, progress) -> dict:
     for index, target in enumerate(case.targets):
         target_rig, target_body = made[target.name]
         if case.dressing == "fit":
-            fitted = [Task(fit_target_cloth(scene, {"source_body": body, "source_cloth": source,
+            fitted = [Driver(fit_target_cloth(scene, {"source_body": body, "source_cloth": source,
                                                     "target_body": target_body},
                                             REST_FRAME, f"{target.name} {layer.name}", "pin")).run()[0]
                       for layer, source in zip(case.layers, sources)]

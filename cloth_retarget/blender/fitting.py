@@ -29,7 +29,7 @@ from ..core.binding import bind
 from ..core.collision import BodySurface
 from ..core.mesh import to_local
 from ..core.options import BindOptions
-from ..core.steps import Stepwise
+from ..core.steps import NamedSteps
 from ..core.topology import Topology
 from . import session, settings
 from .checks import check_objects, check_pin_group, pin_group_of, pinned_vertices
@@ -84,7 +84,7 @@ class _Counted:
         self.done += 1
         return Progress("fit", self.done, self.total, "step", self.name, detail)
 
-    def each(self, steps: Stepwise[Result]) -> Steps[Result]:
+    def each(self, steps: NamedSteps[Result]) -> Steps[Result]:
         """A progress for each step of the core's ``steps``; their result."""
         while True:
             try:

@@ -30,7 +30,7 @@ from .mesh_cache import check_inputs_keep_their_files
 from .mesh_io import MeshSample, RestMesh, evaluated_mesh, read_topology, world_matrix, world_normals
 from .modifier_stack import left_out_note
 from .proximity import body_surface
-from .stages import Progress, Steps, Task
+from .stages import Driver, Progress, Steps
 
 
 @dataclass(frozen=True)
@@ -148,7 +148,7 @@ class Inputs:
 
     def __enter__(self) -> Inputs:
         """Open the inputs all at once, unless :meth:`opening` did."""
-        return self if self.evaluation is not None else Task(self.opening()).run()
+        return self if self.evaluation is not None else Driver(self.opening()).run()
 
     def opening(self) -> Steps[Inputs]:
         """Open the inputs as a stage: yields after each frame of each drape; left open on

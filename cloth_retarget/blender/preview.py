@@ -42,7 +42,7 @@ from .mesh_io import MeshSample, evaluated_mesh, world_normals
 from .preview_display import NAME, Display, evaluated_in
 from .proximity import body_surface
 from .runs import make_retargeter
-from .stages import Task
+from .stages import Driver
 
 
 class SettingsKey(NamedTuple):
@@ -83,7 +83,7 @@ class Preview(session.Participant):
         self.key = settings_key(scene)
         self.job = main_target_job(scene)
         with Inputs(self.job, writes_output=False) as inputs:
-            self.bindings, _ = Task(bindings_for(inputs, rebind=False)).run()  # new ones are not stored
+            self.bindings, _ = Driver(bindings_for(inputs, rebind=False)).run()  # new ones are not stored
             self.cells: tuple[CellInputs, ...] = inputs.cells
             self.beneath, _ = outfits.beneath(self.job, self.cells)
         self.retargeters = self._retargeters(self.key.options)

@@ -1,5 +1,5 @@
 """A long step as a generator that yields its progress: the modal UI runs it one step per timer
-tick (with Esc between steps), the command and the tests all at once, both through :class:`Task`."""
+tick (with Esc between steps), the command and the tests all at once, both through :class:`Driver`."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ class Progress:
 Steps = Generator[Progress, None, Result]
 
 
-class Task(Generic[Result]):
+class Driver(Generic[Result]):
     """Drives a stage generator: one step per :meth:`step`, or all of it with :meth:`run`."""
 
     def __init__(self, steps: Steps):

@@ -38,7 +38,7 @@ from ..blender import export, farm, worst_frames_store
 from ..blender.checks import check_writable
 from ..blender.errors import RetargetError
 from ..blender.reports import RunReport
-from ..blender.stages import Progress, Task
+from ..blender.stages import Driver, Progress
 from ..core.chunks import ChunkFolder
 from ..core.files import Outputs
 from ..core.job_file import JobFileError, JobSpec, TargetSpec, read_job_file
@@ -282,14 +282,14 @@ def _run(argv: list[str], outputs: Outputs, say: _Say, prog: str = BLENDER_PROG)
     args = build_parser(prog).parse_args(argv)
     say.json_lines = args.progress == "json"
     spec = spec_from(args)
-    built = Task(job_of(bpy.context.scene, spec)).run(say.progress_printer())
+    built = Driver(job_of(bpy.context.scene, spec)).run(say.progress_printer())
     job = built.job
     if args.worker:  # one of the processes of a --jobs run: its share of the tasks
-        Task(farm.work(job, ChunkFolder(args.worker))).run()
+        Driver(farm.work(job, ChunkFolder(args.worker))).run()
         return 0
     if args.task:  # one task of a farm's run
         folder = ChunkFolder(args.task[0])
-        Task(farm.work(job, folder, only=folder.plan.tasks[int(args.task[1])])).run()
+        Driver(farm.work(job, folder, only=folder.plan.tasks[int(args.task[1])])).run()
         return 0
     if spec.report:
         check_writable(spec.report, "report")
@@ -309,7 +309,7 @@ def _run(argv: list[str], outputs: Outputs, say: _Say, prog: str = BLENDER_PROG)
         else:
             steps = farm.retarget_shared(job, processes.workers_for(job, spec), rebind=True,
                                          bake_caches=args.bake_body_oriented, outputs=outputs)
-        report: RunReport = Task(steps).run(say.progress_printer())
+        report: RunReport = Driver(steps).run(say.progress_printer())
         report = replace(report, characters=list(built.characters),
                          skipped=[skip.as_dict() for skip in built.skipped])
         data = report.as_dict()

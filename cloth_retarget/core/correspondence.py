@@ -15,7 +15,7 @@ import numpy as np
 
 from .collision import BodySurface
 from .mesh import axis_turn, vertex_normals
-from .steps import Stepwise
+from .steps import NamedSteps
 from .strain import NeighborMean
 
 #: Turns about the up direction the registration starts from (bodies standing alike, facing any way).
@@ -40,7 +40,7 @@ def registration_steps(starts: int = REGISTRATION_STARTS, steps: int = REGISTRAT
 
 def align_by_registration(source: np.ndarray, target: BodySurface, up: np.ndarray = np.array([0.0, 0.0, 1.0]),
                           starts: int = REGISTRATION_STARTS, steps: int = REGISTRATION_STEPS
-                          ) -> Stepwise[np.ndarray]:
+                          ) -> NamedSteps[np.ndarray]:
     """The source body's vertices (M, 3) moved, turned and scaled as a whole onto the ``target``
     body: iterative closest points, each step the similarity (no mirror) that best takes the
     points to their nearest points on the target (trimesh's Procrustes analysis), from
@@ -99,7 +99,7 @@ def match_steps(smoothing: tuple[int, ...] = MATCH_SMOOTHING) -> int:
 
 
 def match_surface(aligned: np.ndarray, triangles: np.ndarray, edges: np.ndarray, target: BodySurface,
-                  smoothing: tuple[int, ...] = MATCH_SMOOTHING) -> Stepwise[tuple[np.ndarray, np.ndarray]]:
+                  smoothing: tuple[int, ...] = MATCH_SMOOTHING) -> NamedSteps[tuple[np.ndarray, np.ndarray]]:
     """The image on the ``target`` surface of each vertex of a mesh (``triangles`` (T, 3),
     ``edges`` (E, 2)) already ``aligned`` (M, 3) with it.
 

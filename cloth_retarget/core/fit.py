@@ -51,7 +51,7 @@ from .binding import Binding
 from .body_oriented import body_oriented_cloth
 from .collision import BodySurface, Proximity, push_onto_contact_planes, push_out_of_body
 from .mesh import edge_lengths
-from .steps import Stepwise, finished
+from .steps import NamedSteps, finished
 from .strain import EdgeLengths
 
 #: The fitted cloth keeps at least this distance from the target body (scene units), whatever
@@ -117,7 +117,7 @@ def neighbour_steps(points: int, positions: int) -> int:
 
 
 def nearest_vertices(points: np.ndarray, positions: np.ndarray, count: int
-                     ) -> Stepwise[tuple[np.ndarray, np.ndarray]]:
+                     ) -> NamedSteps[tuple[np.ndarray, np.ndarray]]:
     """The ``count`` vertices of ``positions`` (M, 3) nearest to each point (N, 3), nearest first:
     indices (N, count) and distances (N, count); yields after each block of points."""
     count = min(count, len(positions))
@@ -141,7 +141,7 @@ def nearest_vertices(points: np.ndarray, positions: np.ndarray, count: int
 
 
 def map_neighbours(points: np.ndarray, anchors: np.ndarray, neighbours: int = MAP_NEIGHBOURS
-                   ) -> Stepwise[tuple[np.ndarray, np.ndarray]]:
+                   ) -> NamedSteps[tuple[np.ndarray, np.ndarray]]:
     """The anchors (N, K) that define the map at each point, and their weights (N, K) (see
     :func:`local_maps`); yields as :func:`nearest_vertices` does."""
     index, distance = yield from nearest_vertices(points, anchors, neighbours + 1)
@@ -369,7 +369,7 @@ def fit_cloth(source_cloth: np.ndarray, cloth_edges: np.ndarray, source_body: np
               body_image: np.ndarray, body_triangles: np.ndarray, source_surface: BodySurface,
               target: BodySurface, pinned: np.ndarray | None = None, pin_binding: Binding | None = None,
               clearance: float | None = None, solver_distance: float = 0.0,
-              up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> Stepwise[FitResult]:
+              up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> NamedSteps[FitResult]:
     """The target cloth for ``source_cloth`` (N, 3) with ``cloth_edges`` (E, 2).
 
     ``source_body`` (M, 3) and ``body_image`` (M, 3): the source body's vertices and where they

@@ -9,10 +9,10 @@ from typing import Generator, TypeVar
 
 Result = TypeVar("Result")
 
-Stepwise = Generator[str, None, Result]
+NamedSteps = Generator[str, None, Result]
 
 
-def finished(steps: Stepwise[Result]) -> Result:
+def finished(steps: NamedSteps[Result]) -> Result:
     """The result of ``steps``, all of them run."""
     while True:
         try:

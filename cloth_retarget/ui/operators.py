@@ -23,7 +23,7 @@ from ..blender.binding_store import StoredBinding
 from ..blender.errors import one_line
 from ..blender.reports import RunReport
 from ..blender.settings import job_from_scene
-from ..blender.stages import Task
+from ..blender.stages import Driver
 from ..core.options import ROLE_NAMES
 
 #: Seconds of work per timer tick: keeps the UI responsive during a long bake.
@@ -69,7 +69,7 @@ class _Stepped(session.Participant, bpy.types.Operator):
     """Shared modal driver of a stage: subclasses say which stage to run and what to say after."""
 
     bl_options = {"REGISTER", "UNDO"}
-    _task: Task | None = None
+    _driver: Driver | None = None
     _timer = None
     _window: bpy.types.Window | None = None  #: whose status bar shows the progress
     _interrupted: str = ""
@@ -79,7 +79,7 @@ class _Stepped(session.Participant, bpy.types.Operator):
     def poll(cls, context: bpy.types.Context) -> bool:
         return not inputs_missing(cls, context)
 
-    def make_task(self, context: bpy.types.Context) -> Task:
+    def make_driver(self, context: bpy.types.Context) -> Driver:
         raise NotImplementedError
 
     def say_done(self, context: bpy.types.Context, result: object) -> None:
@@ -88,7 +88,7 @@ class _Stepped(session.Participant, bpy.types.Operator):
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         try:
-            result = self.make_task(context).run()
+            result = self.make_driver(context).run()
         except Exception as error:  # noqa: BLE001
             return report_failure(self, error)
         self.say_done(context, result)
@@ -98,14 +98,14 @@ class _Stepped(session.Participant, bpy.types.Operator):
         if context.window is None:  # background: no event loop to be modal in
             return self.execute(context)
         try:
-            self._task = self.make_task(context)
-            if not self._task.step():
+            self._driver = self.make_driver(context)
+            if not self._driver.step():
                 return self._finish(context)
         except Exception as error:  # noqa: BLE001
             return report_failure(self, error)
         manager = context.window_manager
-        manager.progress_begin(0, self._task.progress.total)
-        self._total = self._task.progress.total
+        manager.progress_begin(0, self._driver.progress.total)
+        self._total = self._driver.progress.total
         self._window = context.window
         self._timer = manager.event_timer_add(0.01, window=context.window)
         manager.modal_handler_add(self)
@@ -118,8 +118,8 @@ class _Stepped(session.Participant, bpy.types.Operator):
         when it drops the modal handler (its window closed, Blender quitting). Its timer, progress
         and status text go at once: the modal may not be called again (a load, or the add-on going
         off, drops its handler)."""
-        if self._task is not None and not self._interrupted:
-            self._task.cancel()
+        if self._driver is not None and not self._interrupted:
+            self._driver.cancel()
             self._interrupted = why if isinstance(why, str) else "its window closing"
         self._stop()  # untracked at once: after the undo, what its step holds of a drape is swept
 
@@ -128,7 +128,7 @@ class _Stepped(session.Participant, bpy.types.Operator):
             self.report({"WARNING"}, f"Cancelled by {self._interrupted}: nothing was written")
             return {"CANCELLED"}
         if event.type == "ESC":
-            self._task.cancel()
+            self._driver.cancel()
             self._stop()
             self.report({"WARNING"}, "Cancelled: nothing was written")
             return {"CANCELLED"}
@@ -137,13 +137,13 @@ class _Stepped(session.Participant, bpy.types.Operator):
         deadline = time.perf_counter() + TICK_SECONDS
         try:
             while time.perf_counter() < deadline:
-                if not self._task.step():
+                if not self._driver.step():
                     self._stop()
                     return self._finish(context)
         except Exception as error:  # noqa: BLE001
             self._stop()
             return report_failure(self, error)
-        progress = self._task.progress
+        progress = self._driver.progress
         if progress.total != self._total:  # the kernels' compile first, then the frames
             context.window_manager.progress_end()
             context.window_manager.progress_begin(0, progress.total)
@@ -163,7 +163,7 @@ class _Stepped(session.Participant, bpy.types.Operator):
             status_text_set(self._window, None)
 
     def _finish(self, context: bpy.types.Context) -> set[str]:
-        self.say_done(context, self._task.result)
+        self.say_done(context, self._driver.result)
         for area in context.screen.areas if context.screen else ():
             area.tag_redraw()
         return {"FINISHED"}
@@ -176,9 +176,9 @@ class CLOTHRETARGET_OT_bind(_Stepped):
     bl_label = "Bind"
     _started: float = 0.0  #: when the bind started (the report says how long it took)
 
-    def make_task(self, context: bpy.types.Context) -> Task:
+    def make_driver(self, context: bpy.types.Context) -> Driver:
         self._started = time.perf_counter()
-        return Task(bindings.bind(job_from_scene(context.scene)))
+        return Driver(bindings.bind(job_from_scene(context.scene)))
 
     def say_done(self, context: bpy.types.Context, stored: StoredBinding) -> None:
         far = sum(stored.out_of_reach.values())
@@ -201,8 +201,8 @@ class CLOTHRETARGET_OT_fit(_Stepped):
     def poll(cls, context: bpy.types.Context) -> bool:
         return not inputs_missing(cls, context, fitting.FIT_ROLES)
 
-    def make_task(self, context: bpy.types.Context) -> Task:
-        return Task(fitting.fit_from_scene(context.scene))
+    def make_driver(self, context: bpy.types.Context) -> Driver:
+        return Driver(fitting.fit_from_scene(context.scene))
 
     def say_done(self, context: bpy.types.Context,
                  fitted: tuple[bpy.types.Object, fitting.FitReport]) -> None:
@@ -229,8 +229,8 @@ class CLOTHRETARGET_OT_bake(_Stepped):
     bl_idname = "cloth_retarget.bake"
     bl_label = "Bake Body-Oriented Cloth"
 
-    def make_task(self, context: bpy.types.Context) -> Task:
-        return Task(runs.bake(job_from_scene(context.scene)))
+    def make_driver(self, context: bpy.types.Context) -> Driver:
+        return Driver(runs.bake(job_from_scene(context.scene)))
 
     def say_done(self, context: bpy.types.Context, report: RunReport) -> None:
         first, last = report.frames
@@ -244,10 +244,10 @@ class CLOTHRETARGET_OT_retarget(_Stepped):
     bl_idname = "cloth_retarget.retarget"
     bl_label = "Retarget"
 
-    def make_task(self, context: bpy.types.Context) -> Task:
+    def make_driver(self, context: bpy.types.Context) -> Driver:
         job = job_from_scene(context.scene)
         self._exported = [path for _, path in job.exports.items()]
-        return Task(runs.retarget(job))
+        return Driver(runs.retarget(job))
 
     def say_done(self, context: bpy.types.Context, report: RunReport) -> None:
         worst_frames_store.remember(context.scene, report.as_dict())  # for the Worst Frames panel
@@ -279,8 +279,8 @@ class CLOTHRETARGET_OT_retarget_selected(_Stepped):
             return False
         return True
 
-    def make_task(self, context: bpy.types.Context) -> Task:
-        return Task(dressing.retarget_selected(context.scene, context.selected_objects))
+    def make_driver(self, context: bpy.types.Context) -> Driver:
+        return Driver(dressing.retarget_selected(context.scene, context.selected_objects))
 
     def say_done(self, context: bpy.types.Context, report: RunReport) -> None:
         worst_frames_store.remember(context.scene, report.as_dict())

@@ -12,7 +12,7 @@ from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.jobs import Target
 from cloth_retarget.blender.mesh_io import read_topology
 from cloth_retarget.blender.settings import job_from_scene
-from cloth_retarget.blender.stages import Progress, Task
+from cloth_retarget.blender.stages import Driver, Progress
 from cloth_retarget.core.options import RetargetOptions
 
 import blender_scene
@@ -50,7 +50,7 @@ def target_drape(objects, frames=20, **changes):
 def settle_target(objects, frames=20, **changes):
     """:func:`target_drape` run to the end: the settled cloth and the pinned weights."""
     steps, pin = target_drape(objects, frames, **changes)
-    return Task(steps).run(), pin
+    return Driver(steps).run(), pin
 
 
 def test_a_settled_cloth_fell_where_free_kept_its_pins_and_left_the_scene_as_it_was(objects):
@@ -75,7 +75,7 @@ def forget_drapes(monkeypatch, tmp_path):
 def test_a_drape_steps_frame_by_frame_and_stopped_leaves_nothing(objects, monkeypatch, tmp_path):
     forget_drapes(monkeypatch, tmp_path)
     before = everything()
-    task = Task(target_drape(objects, frames=10)[0])
+    task = Driver(target_drape(objects, frames=10)[0])
     for frame in range(1, 5):
         assert task.step()
         assert task.progress == Progress("drape", frame, 10, "frame", "Skirt.child")
@@ -91,7 +91,7 @@ def test_a_save_in_the_middle_of_a_drape_writes_the_users_scene_and_changes_no_r
     at_once, _ = settle_target(objects, frames=10)
     forget_drapes(monkeypatch, tmp_path / "again")
     before = everything()
-    task = Task(target_drape(objects, frames=10)[0])
+    task = Driver(target_drape(objects, frames=10)[0])
     for _ in range(6):
         assert task.step()
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "mid-drape.blend"), copy=True)
@@ -148,7 +148,7 @@ def test_a_retarget_with_the_drape_binds_the_settled_shapes_and_reports_it(objec
     assert everything() == before
     assert np.abs(undraped["target_cloth"] - positions(objects["target_cloth"])).max() < 1e-6
     assert np.abs(settled["source_cloth"] - undraped["source_cloth"]).max() > 1e-4, "the source settled"
-    report = Task(runs.retarget(job)).run()
+    report = Driver(runs.retarget(job)).run()
     assert report.rows[0].drape["frames"] == 15 and report.rows[0].drape["settings"] == "source cloth's"
     assert report.rows[0].drape["pin_group"] == "pin"
     assert report.rows[0].quality["penetration_rate"] == 0.0
@@ -158,7 +158,7 @@ def test_a_retarget_with_the_drape_binds_the_settled_shapes_and_reports_it(objec
 def test_what_an_undo_step_or_an_autosave_holds_of_a_drape_is_swept(objects, monkeypatch, tmp_path):
     forget_drapes(monkeypatch, tmp_path)
     before = everything()
-    task = Task(target_drape(objects, frames=10)[0])
+    task = Driver(target_drape(objects, frames=10)[0])
     for _ in range(3):
         assert task.step()
     (solver,) = session.participants()
@@ -178,7 +178,7 @@ def test_a_run_shows_each_drape_and_stopped_in_one_leaves_nothing(objects, monke
     job = job_from_scene(bpy.context.scene)
     forget_drapes(monkeypatch, tmp_path)
     before, collision = everything(), objects["source_cloth"].modifiers["Cloth"].collision_settings
-    task = Task(runs.retarget(job))
+    task = Driver(runs.retarget(job))
     while not (task.progress is not None and task.progress.stage == "drape"
                and task.progress.subject == "Skirt.child"
                and task.progress.done == 3):
@@ -189,7 +189,7 @@ def test_a_run_shows_each_drape_and_stopped_in_one_leaves_nothing(objects, monke
 
     forget_drapes(monkeypatch, tmp_path / "again")
     seen = []
-    Task(runs.retarget(job)).run(seen.append)
+    Driver(runs.retarget(job)).run(seen.append)
     drapes = [(progress.subject, progress.done, progress.total) for progress in seen
               if progress.stage == "drape"]
     assert drapes == [(cloth, frame, 6) for cloth in ("Skirt", "Skirt.child") for frame in range(1, 7)]
@@ -240,7 +240,7 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
         (cell,) = inputs.cells
         draped_target = cell.target_shapes.bound.world
         assert cell.drape["pin_group"] == "pin" and not cell.warnings
-    Task(runs.retarget(job)).run()
+    Driver(runs.retarget(job)).run()
     from cloth_retarget.core.pc2 import read_pc2
 
     first = read_pc2(job.output(job.cells[0]))[0][0].astype(np.float64)
@@ -252,17 +252,17 @@ def test_where_the_source_rested_settled_the_rest_frame_gives_the_draped_target(
 
 def test_a_binding_of_draped_shapes_is_never_taken_for_one_of_the_cloths_own(objects, tmp_path):
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False)
-    own = Task(bindings.bind(job_from_scene(bpy.context.scene))).run()
+    own = Driver(bindings.bind(job_from_scene(bpy.context.scene))).run()
     assert not own.draped
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=True, drape_frames=5)
     with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
-        (draped,), is_new = Task(bindings.bindings_for(inputs, rebind=False)).run()
+        (draped,), is_new = Driver(bindings.bindings_for(inputs, rebind=False)).run()
     assert is_new and draped.draped  # bound anew, to the settled shapes
     assert not np.array_equal(draped.target_rest_distance, own.target_rest_distance)
     binding_store.save(bpy.context.scene, draped)
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), drape=False)
     with Inputs(job_from_scene(bpy.context.scene), writes_output=False) as inputs:
-        (again,), is_new = Task(bindings.bindings_for(inputs, rebind=False)).run()
+        (again,), is_new = Driver(bindings.bindings_for(inputs, rebind=False)).run()
     assert is_new and not again.draped
     assert np.array_equal(again.target_rest_distance, own.target_rest_distance)
 
@@ -287,12 +287,12 @@ def test_a_crowd_with_the_drape_gives_each_target_what_it_gets_alone(objects, tm
     both = replace(job, targets=(*job.targets, Target(copies["target_body"], (copies["target_cloth"],),
                                                       (str(tmp_path / "other.pc2"),),
                                                       job.targets[0].options)))
-    crowd = Task(runs.retarget(both, rebind=True)).run()
+    crowd = Driver(runs.retarget(both, rebind=True)).run()
     alone = [both.of_target(index) for index in range(2)]
     together = [read_pc2(run.output(run.cells[0]))[0] for run in alone]
     assert all(row.drape["source_moved_max"] > 0 for row in crowd.rows)
     for run, crowded in zip(alone, together):
-        Task(runs.retarget(run, rebind=True)).run()
+        Driver(runs.retarget(run, rebind=True)).run()
         assert np.array_equal(read_pc2(run.output(run.cells[0]))[0], crowded), run.output(run.cells[0])
     fractions = [row.drape["fraction_mean"] for row in crowd.rows]
     assert fractions[1] < fractions[0] - 0.05, fractions

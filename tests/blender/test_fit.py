@@ -9,7 +9,7 @@ from mathutils.bvhtree import BVHTree
 from cloth_retarget.blender import fitting, session
 from cloth_retarget.blender.checks import group_weights
 from cloth_retarget.blender.errors import RetargetError
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.mesh import edge_lengths, unique_edges
 
 import blender_scene
@@ -28,7 +28,7 @@ def fit_now(*args, **options):
     """A fit run to the end (the stage all at once, as a command does), its progress checked on
     the way: the fit's steps counted one by one up to the total it announced."""
     seen = []
-    result = Task(fitting.fit_target_cloth(*args, **options)).run(seen.append)
+    result = Driver(fitting.fit_target_cloth(*args, **options)).run(seen.append)
     fits = [progress for progress in seen if progress.stage == "fit"]
     assert [progress.done for progress in fits] == list(range(1, len(fits) + 1))
     assert {progress.total for progress in fits} == {len(fits)}, "the total is right from the first step"
@@ -43,7 +43,7 @@ def user_data():
 
 def fit_until(objects, name, stage, done):
     """A fit of ``name`` stepped until its progress is ``done`` steps of ``stage``."""
-    task = Task(fitting.fit_target_cloth(bpy.context.scene, objects, 1, name, "pin"))
+    task = Driver(fitting.fit_target_cloth(bpy.context.scene, objects, 1, name, "pin"))
     while not (task.progress is not None and task.progress.stage == stage and task.progress.done == done):
         assert task.step(), f"the fit ended before {done} steps of {stage}"
     return task
@@ -94,7 +94,7 @@ def test_a_fit_makes_a_new_object_of_the_source_cloths_mesh_and_changes_nothing_
 
 def test_a_fit_shows_what_it_reads_and_each_of_its_steps(objects):
     seen = []
-    Task(fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")).run(seen.append)
+    Driver(fitting.fit_target_cloth(bpy.context.scene, objects, 1, "Fitted Skirt", "pin")).run(seen.append)
     stages = [progress.stage for progress in seen]
     assert set(stages) <= {"compile", "read", "fit"} and stages[-1] == "fit"
     reads = [(progress.done, progress.total, progress.detail) for progress in seen

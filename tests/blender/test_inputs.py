@@ -11,7 +11,7 @@ import pytest
 from cloth_retarget.blender import binding_store, mesh_cache, runs
 from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.shape_key_cache import cache_objects
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.cli import command as cli
 from cloth_retarget.core.options import option_specs
 from cloth_retarget.core.pc2 import read_pc2
@@ -199,7 +199,7 @@ def degenerate_and_open(body):
 def test_degenerate_and_open_bodies_are_warned_about_and_results_stay_finite(scene_objects, tmp_path):
     degenerate_and_open(scene_objects["target_body"])
     assert run_operator("retarget")[0] == {"FINISHED"}
-    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    report = Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert any("target body 'Child' has" in w and "triangles of zero area" in w for w in report.warnings)
     assert any("target body 'Child' is not closed (4 open edges)" in w for w in report.warnings)
     assert not any("source body" in w for w in report.warnings)
@@ -285,7 +285,7 @@ def test_save_and_reload_keep_binding_and_settings(scene_objects, tmp_path):
     assert reloaded.options == stored.options and reloaded.warnings == stored.warnings
     # retargets without binding again: the stored binding is used as it is
     job = job_from_scene(bpy.context.scene)
-    report = Task(runs.retarget(job)).run()
+    report = Driver(runs.retarget(job)).run()
     assert report.rows[0].quality["frames"] == FRAMES[1] - FRAMES[0] + 1
     modifier = mesh_cache.find_modifier(bpy.data.objects["Skirt.child"])
     assert modifier.filepath == "//skirt.pc2", "relative to the saved .blend"

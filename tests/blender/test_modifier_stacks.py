@@ -8,7 +8,7 @@ import pytest
 
 from cloth_retarget.blender import mesh_cache, runs
 from cloth_retarget.blender.settings import job_from_scene
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.pc2 import read_pc2
 
 import blender_scene
@@ -46,7 +46,7 @@ def cage_positions(obj, frame):
 
 
 def test_a_cloth_smoothed_after_its_simulation_is_retargeted_as_its_cage(smoothed, tmp_path):
-    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    report = Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     source, target = smoothed["source_cloth"], smoothed["target_cloth"]
     samples = read_pc2(tmp_path / "skirt.pc2")[0]
     assert samples.shape[1] == len(source.data.vertices) == len(target.data.vertices)

@@ -13,7 +13,7 @@ import pytest
 from cloth_retarget.blender import runs
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.settings import job_from_scene
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 
 import blender_scene
 import user_scenes
@@ -87,7 +87,7 @@ def test_each_frame_is_evaluated_once_for_the_whole_outfit(outfit, tmp_path, mon
     garment.source_cloth, garment.target_cloth = (bpy.data.objects["Ada Overskirt"],
                                                   bpy.data.objects["Bo Overskirt"])
     garment.pin_group = "pin"
-    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    report = Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert read == list(range(FRAMES[0], FRAMES[1] + 1)), "one read of each frame, for both garments"
     assert len(report.rows) == 2
     for name in ("Bo Skirt", "Bo Overskirt"):  # each target cloth plays its own PC2
@@ -208,7 +208,7 @@ def test_the_preview_of_an_outfit_shows_each_garment_as_the_run_writes_it(outfit
 
     bpy.ops.wm.open_mainfile(filepath=str(outfit))
     configure_outfit(tmp_path)
-    Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     written = {name: played_world(tmp_path / f"Bo {name}.pc2", bpy.data.objects[f"Bo {name}"])
                for name in GARMENTS}
     for name in GARMENTS:  # the preview stands in for the target cloths, not for their PC2s

@@ -9,7 +9,7 @@ from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.blender.mesh_io import MeshSample, local_positions
 from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.shape_key_cache import cache_objects
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.pc2 import read_pc2
 
 import blender_scene
@@ -92,7 +92,7 @@ def test_shape_key_caches_play_the_body_oriented_cloth(scene_objects, tmp_path):
 
 def test_retargeted_cloth_stays_out_of_the_target_body(scene_objects, tmp_path):
     bpy.ops.cloth_retarget.retarget()
-    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    report = Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert report.rows[0].quality["penetration_rate"] == 0.0
     assert report.rows[0].quality["frames"] == FRAMES[1] - FRAMES[0] + 1
 
@@ -121,16 +121,16 @@ def test_a_moved_and_scaled_target_still_lines_up(scene_objects, tmp_path):
     bpy.ops.cloth_retarget.retarget()
     samples, _, _ = read_pc2(tmp_path / "skirt.pc2")
     assert np.abs(samples[0] - rest).max() < 1e-5, "object-local coordinates of the target cloth"
-    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    report = Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert report.rows[0].quality["penetration_rate"] == 0.0
 
 
 def test_cancelling_leaves_nothing_behind(scene_objects, tmp_path):
     job = job_from_scene(bpy.context.scene)
-    Task(bindings.bind(job)).run()
+    Driver(bindings.bind(job)).run()
     objects_before = {obj.name for obj in bpy.data.objects}
     meshes_before = {mesh.name for mesh in bpy.data.meshes}
-    task = Task(runs.retarget(job, bake_caches=True))
+    task = Driver(runs.retarget(job, bake_caches=True))
     for _ in range(3):
         assert task.step()
     task.cancel()
@@ -152,10 +152,10 @@ def test_a_target_body_with_the_source_mesh_is_bound_to_the_same_triangles(addon
     objects["target_body"] = twin
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
     job = job_from_scene(bpy.context.scene)
-    assert Task(bindings.bind(job)).run().corresponding_faces
+    assert Driver(bindings.bind(job)).run().corresponding_faces
     stored = binding_store.load(bpy.context.scene)
     assert np.array_equal(stored.target.faces, stored.source.faces)
-    report = Task(runs.retarget(job)).run()
+    report = Driver(runs.retarget(job)).run()
     played, _, _ = read_pc2(tmp_path / "skirt.pc2")
     rest = local_positions(objects["target_cloth"].data)
     assert np.abs(played[0] - rest).max() < 1e-5, "the rest frame is still the target cloth"
@@ -163,7 +163,7 @@ def test_a_target_body_with_the_source_mesh_is_bound_to_the_same_triangles(addon
 
 
 def test_bodies_with_different_meshes_are_bound_each_to_its_nearest(scene_objects):
-    assert not Task(bindings.bind(job_from_scene(bpy.context.scene))).run().corresponding_faces
+    assert not Driver(bindings.bind(job_from_scene(bpy.context.scene))).run().corresponding_faces
 
 
 def test_saving_in_the_middle_of_a_run_saves_the_scene_as_the_user_had_it(addon, tmp_path):
@@ -174,7 +174,7 @@ def test_saving_in_the_middle_of_a_run_saves_the_scene_as_the_user_had_it(addon,
     settings = bpy.context.scene.cloth_retarget
     settings.output_path = str(tmp_path / "skirt.pc2")
     scenes = {scene.name for scene in bpy.data.scenes}
-    task = Task(runs.retarget(job_from_scene(bpy.context.scene)))
+    task = Driver(runs.retarget(job_from_scene(bpy.context.scene)))
     for _ in range(4):
         assert task.step()
     assert {scene.name for scene in bpy.data.scenes} != scenes, "the run evaluates in its own scene"
@@ -183,7 +183,7 @@ def test_saving_in_the_middle_of_a_run_saves_the_scene_as_the_user_had_it(addon,
     report = task.run()  # the run goes on after the save
     assert report.rows[0].quality["frames"] == FRAMES[1] - FRAMES[0] + 1
     unsaved = read_pc2(tmp_path / "skirt.pc2")[0]
-    Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert np.array_equal(read_pc2(tmp_path / "skirt.pc2")[0], unsaved), "the save changed no result"
 
     bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "mid-run.blend"))
@@ -199,16 +199,16 @@ def test_a_cloth_played_from_alembic_has_no_pin_group_and_the_run_says_so(addon,
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"), pin_group="pin", drape=False)
     cloth = objects["source_cloth"]
     assert not cloth.vertex_groups and [m.type for m in cloth.modifiers] == ["MESH_SEQUENCE_CACHE"]
-    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    report = Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert f"source cloth '{cloth.name}' has no vertex group 'pin': its modifier" in " ".join(report.warnings)
     assert read_pc2(tmp_path / "skirt.pc2")[0].shape[0] == FRAMES[1] - FRAMES[0] + 1
     bpy.context.scene.cloth_retarget.drape = True  # nothing pinned: nothing to hold it on the body
-    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    report = Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert report.rows[0].drape == {"skipped": "nothing pinned"} and any("not draped" in line
                                                                          for line in report.warnings)
     objects["source_cloth"].modifiers.clear()  # a cloth that plays nothing: the name is a typo
     with pytest.raises(RetargetError, match=f"source cloth '{cloth.name}' has no vertex group 'pin'$"):
-        Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+        Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
 
 
 @pytest.mark.parametrize("made", ["inside out", "mirrored"])
@@ -230,7 +230,7 @@ def test_a_body_made_inside_out_or_mirrored_keeps_the_cloth_outside_it(addon, tm
     else:
         body.scale.x = -1.0
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
-    report = Task(runs.retarget(job_from_scene(bpy.context.scene))).run()
+    report = Driver(runs.retarget(job_from_scene(bpy.context.scene))).run()
     assert report.rows[0].quality["penetration_rate"] == 0.0
     triangles = fan_triangles([tuple(p.vertices) for p in body.data.polygons])
     for frame in (3, 8, 12):

@@ -15,7 +15,7 @@ from cloth_retarget.blender.jobs import Target
 from cloth_retarget.blender.mesh_io import local_positions
 from cloth_retarget.blender.selection import Character, Skipped
 from cloth_retarget.blender.settings import job_from_scene
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.pc2 import read_pc2
 
 import user_scenes
@@ -115,7 +115,7 @@ def test_a_selection_names_each_character_by_its_body_or_its_armature_and_skips_
     bpy.context.scene.collection.objects.link(marker)
     mesh("Gown", cloth=True)
     mesh("Dress", like=objects["Ada Skirt"])  # the source cloth's mesh: a garment, dressed on someone
-    fitted, _ = Task(fitting.fit_target_cloth(bpy.context.scene,
+    fitted, _ = Driver(fitting.fit_target_cloth(bpy.context.scene,
                                               {"source_body": objects["Ada"], "source_cloth": objects[
         "Ada Skirt"], "target_body": objects["Cy"]}, REST_FRAME, "Ada Skirt on Cy", "pin")).run()
     select("Ada", "Ada Skirt", "Ada rig", "Bo", "Bo rig", "Cy rig", "Di rig", "Di Skirt", "Ev rig", "Bones",
@@ -186,7 +186,7 @@ def dress_di_and_ev(folder: Path) -> tuple[bpy.types.Object, np.ndarray]:
                                                                        bpy.data.objects["Di Skirt"])
     objects = {"source_body": bpy.data.objects["Ada"], "source_cloth": bpy.data.objects["Ada Skirt"],
                "target_body": bpy.data.objects["Ev"]}
-    ev, _ = Task(fitting.fit_target_cloth(bpy.context.scene, objects, REST_FRAME, "Ada Skirt on Ev",
+    ev, _ = Driver(fitting.fit_target_cloth(bpy.context.scene, objects, REST_FRAME, "Ada Skirt on Ev",
                                           "pin")).run()
     return ev, coordinates(ev)
 
@@ -221,7 +221,7 @@ def test_the_crowd_run_gives_each_target_bit_for_bit_what_it_gets_alone(dance, t
     dress_di_and_ev(tmp_path)
     select("Bo", "Cy rig", "Di", "Ev", "Lamp")
 
-    report = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
+    report = Driver(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
 
     assert report.characters == [
         {"body": "Bo", "picked": "Bo", "cloths": [{"cloth": "Ada Skirt on Bo", "how": "fitted"}]},
@@ -239,19 +239,19 @@ def test_the_crowd_run_gives_each_target_bit_for_bit_what_it_gets_alone(dance, t
         cloth = row.objects["target_cloth"]
         target = Target(bpy.data.objects[row.objects["target_body"]], (bpy.data.objects[cloth],),
                         (str(alone / f"{cloth}.pc2"),), options)
-        Task(runs.retarget(replace(base, targets=(target,)))).run()
+        Driver(runs.retarget(replace(base, targets=(target,)))).run()
         assert (alone / f"{cloth}.pc2").read_bytes() == Path(row.output).read_bytes(), cloth
 
 
 def test_clicked_again_it_reuses_its_fits_and_skips_no_cloth_it_retargets(dance, tmp_path):
     open_and_configure(dance, tmp_path)
     select("Bo", "Cy rig", "Lamp")
-    first = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
+    first = Driver(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
     written = [Path(row.output).read_bytes() for row in first.rows]
     # a box around them takes their cloths
     select("Bo", "Cy rig", "Lamp", "Ada Skirt on Bo", "Ada Skirt on Cy")
 
-    again = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
+    again = Driver(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
 
     assert [worn["how"] for character in again.characters
             for worn in character["cloths"]] == ["fitted before"] * 2
@@ -271,7 +271,7 @@ def test_an_outfit_fits_each_garment_on_each_character(outfit, tmp_path):
             cloth = bpy.data.objects[f"Ada {garment} on {name}"]
             assert fitting.is_fitted(cloth)
             assert_plays(cloth, tmp_path / f"{cloth.name}.pc2")
-    report = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
+    report = Driver(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
     assert [(row.objects["target_body"], row.objects["target_cloth"]) for row in report.rows] == [
         ("Bo", "Ada Skirt on Bo"), ("Bo", "Ada Overskirt on Bo"), ("Cy", "Ada Skirt on Cy"),
         ("Cy", "Ada Overskirt on Cy")]
@@ -287,7 +287,7 @@ def test_esc_during_the_fits_or_the_run_leaves_nothing(dance, tmp_path):
     stops = {"fit": lambda progress: progress.subject == "Ada Skirt on Cy",  # Bo's cloth is fitted by then
              "retarget": lambda progress: progress.done == 1}
     for stage, stop in stops.items():
-        task = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects))
+        task = Driver(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects))
         while task.step() and not (task.progress.stage == stage and stop(task.progress)):
             pass
         assert task.progress.stage == stage
@@ -304,7 +304,7 @@ def test_a_character_whose_fit_would_take_another_objects_name_is_skipped_saying
     own = mesh("Ada Skirt on Cy")
     select("Bo", "Cy")
 
-    report = Task(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
+    report = Driver(dressing.retarget_selected(bpy.context.scene, bpy.context.selected_objects)).run()
 
     assert [character["body"] for character in report.characters] == ["Bo"]
     assert report.skipped == [{"object": "Cy",

@@ -15,7 +15,7 @@ import pytest
 from cloth_retarget.blender import bindings, runs
 from cloth_retarget.blender.settings import job_from_scene
 from cloth_retarget.blender.shape_key_cache import ShapeKeyCache, cache_objects
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 
 import blender_scene
 
@@ -196,9 +196,9 @@ def test_a_bake_in_progress_has_nothing_in_blender_data(addon, tmp_path):
     objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path))
     blender_scene.configure(objects, str(tmp_path / "skirt.pc2"))
     job = job_from_scene(bpy.context.scene)
-    Task(bindings.bind(job)).run()
+    Driver(bindings.bind(job)).run()
     data = {name: set(getattr(bpy.data, name).keys()) for name in ("meshes", "shape_keys", "actions")}
-    task = Task(runs.bake(job))
+    task = Driver(runs.bake(job))
     for _ in range(3):
         assert task.step()
         assert {name: set(getattr(bpy.data, name).keys()) for name in data} == data

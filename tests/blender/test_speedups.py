@@ -17,7 +17,7 @@ from cloth_retarget.blender.mesh_io import (
 )
 from cloth_retarget.blender.proximity import BVHNearestTriangles
 from cloth_retarget.blender.settings import job_from_scene
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.core.mesh import to_world
 from cloth_retarget.core.pc2 import read_pc2
 
@@ -34,10 +34,10 @@ def scene_objects(addon, tmp_path):
 
 def test_lean_evaluation_matches_the_users_scene(scene_objects, tmp_path, monkeypatch):
     job = job_from_scene(bpy.context.scene)
-    Task(bindings.bind(job)).run()
+    Driver(bindings.bind(job)).run()
     with evaluation.Evaluation(job.scene, job.objects(job.cells[0]).values()) as lean:
         assert lean.lean
-    Task(runs.retarget(job)).run()
+    Driver(runs.retarget(job)).run()
     scenes_after = {scene.name for scene in bpy.data.scenes}
     assert scenes_after == {bpy.context.scene.name}, "the evaluation scene is gone"
     cloth_modifier = scene_objects["source_cloth"].modifiers["Cloth"]
@@ -46,7 +46,7 @@ def test_lean_evaluation_matches_the_users_scene(scene_objects, tmp_path, monkey
 
     monkeypatch.setattr(evaluation, "unbaked_simulation_start", lambda objects: 1)  # as if unbaked
     plain_job = replace(job, targets=(replace(job.targets[0], outputs=(str(tmp_path / "plain.pc2"),)),))
-    Task(runs.retarget(plain_job)).run()
+    Driver(runs.retarget(plain_job)).run()
     lean_samples, plain_samples = read_pc2(tmp_path / "lean.pc2")[0], read_pc2(tmp_path / "plain.pc2")[0]
     assert np.abs(lean_samples - plain_samples).max() < 1e-6
 
@@ -107,10 +107,10 @@ def test_the_compiled_kernels_give_the_mathutils_paths_cloth(scene_objects, tmp_
     from cloth_retarget.core import compiled
 
     job = job_from_scene(bpy.context.scene)
-    fast = Task(runs.retarget(job, rebind=True)).run()
+    fast = Driver(runs.retarget(job, rebind=True)).run()
     numpy_kernels()
     slow_job = replace(job, targets=(replace(job.targets[0], outputs=(str(tmp_path / "mathutils.pc2"),)),))
-    slow = Task(runs.retarget(slow_job, rebind=True)).run()
+    slow = Driver(runs.retarget(slow_job, rebind=True)).run()
     # (make test installs numba)
     assert not [line for line in fast.warnings if line.startswith("Slower path")]
     assert f"Slower path (no compiled kernels): switched off by ${compiled.VARIABLE}" in slow.warnings

@@ -14,8 +14,8 @@ import bpy
 import pytest
 
 from cloth_retarget.blender import evaluation, runs, session
-from cloth_retarget.blender.jobs import job_from_scene
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.settings import job_from_scene
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.ui import operators
 from cloth_retarget.ui.background import HeadlessRun
 
@@ -99,15 +99,15 @@ def test_a_headless_run_that_ended_itself_and_then_is_cancelled_plays_nothing(sc
 
 class SteppedRun(session.Participant):
     """A modal run of the operators' (Bind, Bake, Retarget, Fit, Retarget to Selected) as
-    ``_Stepped.invoke`` leaves it: its task stepped, its timer, progress and status text."""
+    ``_Stepped.invoke`` leaves it: its driver stepped, its timer, progress and status text."""
 
     cancel = operators._Stepped.cancel
     _stop = operators._Stepped._stop
     _interrupted = ""
 
-    def __init__(self, task: Task):
+    def __init__(self, driver: Driver):
         manager = bpy.context.window_manager
-        self._task, self._window = task, bpy.context.window
+        self._driver, self._window = driver, bpy.context.window
         manager.progress_begin(0, 12)
         self._timer = manager.event_timer_add(0.01, window=self._window)
         operators.status_text_set(self._window, "Cloth Retarget: retarget frame 3/12 (Esc to stop)")
@@ -118,11 +118,11 @@ class SteppedRun(session.Participant):
 def test_each_event_cancels_a_modal_run_and_takes_its_timer_and_status_text(scene, status, addon, tmp_path,
                                                                               event):
     scenes = sorted(s.name for s in bpy.data.scenes)
-    task = Task(runs.retarget(job_from_scene(bpy.context.scene)))
+    driver = Driver(runs.retarget(job_from_scene(bpy.context.scene)))
     while not session.participants():  # until the run's evaluation goes on
-        assert task.step()
+        assert driver.step()
     assert evaluation.SCENE_NAME in bpy.data.scenes
-    stepped = SteppedRun(task)
+    stepped = SteppedRun(driver)
 
     happen(event, addon, tmp_path)
     assert stepped._interrupted == event and not session.participants()

@@ -14,7 +14,7 @@ from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.mesh_io import MeshSample, read_topology
 from cloth_retarget.blender.settings import job_from_scene
-from cloth_retarget.blender.stages import Task
+from cloth_retarget.blender.stages import Driver
 from cloth_retarget.cli import command as cli
 from cloth_retarget.core.body_oriented import body_oriented_cloth
 from cloth_retarget.core.vertex_quality import colours
@@ -90,7 +90,7 @@ def expected_frames(frames, **options) -> dict[int, np.ndarray]:
         setattr(bpy.context.scene.cloth_retarget, name, value)
     job = job_from_scene(bpy.context.scene)
     with Inputs(job, writes_output=False) as inputs:
-        (binding,), _ = Task(bindings.bindings_for(inputs, rebind=False)).run()
+        (binding,), _ = Driver(bindings.bindings_for(inputs, rebind=False)).run()
         retargeter = runs.make_retargeter(inputs.cells[0], binding, job.targets[0].options)
         expected = {}
         for frame in range(FRAMES[0], max(frames) + 1):  # in order: the simulated skirt needs it
