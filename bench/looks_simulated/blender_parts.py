@@ -26,6 +26,8 @@ class ClothSettings:
     air_damping: float = 1.0
     distance: float = 0.004  #: the cloth's collision distance (m)
     body_thickness: float = 0.002  #: a collider's outer thickness (m)
+    self_collision: bool = False  #: for garments whose parts meet (sleeves and torso, two legs)
+    self_distance: float = 0.004  #: the distance self-collision keeps (m)
 
 
 def new_object(name: str, data: bpy.types.ID | None, collection: bpy.types.Collection) -> bpy.types.Object:
@@ -66,7 +68,8 @@ def add_cloth(obj: bpy.types.Object, colliders: bpy.types.Collection, frames: tu
     c = cloth.collision_settings
     c.use_collision = True
     c.distance_min = settings.distance
-    c.use_self_collision = False
+    c.use_self_collision = settings.self_collision
+    c.self_distance_min = settings.self_distance
     c.collection = colliders
     cloth.point_cache.frame_start, cloth.point_cache.frame_end = frames
 

@@ -1,5 +1,6 @@
-"""Procedural motions of our own (a walk with a half turn, a run with a turn, two kicks), and
-keying any motion onto a rig.
+"""Procedural motions of our own (a walk with a half turn, a run with a turn, two kicks, a walk
+then a kick, the arms raised above the head then crossed in front), and keying any motion onto a
+rig.
 
 A motion is made as rotations about axes of the armature's rest space (X the character's
 left, -Y its front, Z up), composed per bone as a forward-kinematic chain does; keying turns
@@ -21,6 +22,8 @@ from mathutils import Quaternion, Vector
 FPS = 24
 #: Frames over which a motion grows from the rest pose.
 EASE_IN = 12
+#: Seconds over which a gait that stops slows to a standstill.
+STOP_TIME = 0.45
 LEFT, FRONT, UP = np.array((1.0, 0.0, 0.0)), np.array((0.0, -1.0, 0.0)), np.array((0.0, 0.0, 1.0))
 
 Turn = tuple[np.ndarray, np.ndarray]  #: an axis (3,) and the angle (F,) about it per frame, radians
@@ -57,10 +60,14 @@ def _travel(speed: np.ndarray, heading: np.ndarray) -> np.ndarray:
 
 
 def _gait(frames: int, period: float, speed: float, hip: float, knee: float, arm: float, elbow: float,
-          bounce: float, lean: float, turn: float, turn_start: float, turn_time: float) -> Motion:
+          bounce: float, lean: float, turn: float, turn_start: float, turn_time: float,
+          stop: float | None = None) -> Motion:
     """A walking or running gait (angles in degrees) that turns by ``turn`` degrees to the left
-    from ``turn_start`` (s) over ``turn_time``, leaning ``lean`` forward and into the turn."""
+    from ``turn_start`` (s) over ``turn_time``, leaning ``lean`` forward and into the turn; if
+    ``stop`` (s) is given, it comes to a standstill over :data:`STOP_TIME` from then."""
     t, grown = _ease(frames)
+    if stop is not None:
+        grown = grown * (1 - smoothstep((t - stop) / STOP_TIME))
     phase = 2 * np.pi * np.cumsum(grown) / FPS / period
     heading = np.radians(turn) * smoothstep((t - turn_start) / turn_time)
     offset = _travel(speed * grown, heading)
@@ -126,8 +133,61 @@ def kicks(frames: int = 84) -> Motion:
     return Motion(frames, offset, root, bones)
 
 
+def _front_kick(t: np.ndarray, start: float, length: float) -> dict[str, list[Turn]]:
+    """A front kick with the right leg (chambered, extended, back) from ``start`` (s), the
+    support knee bending, the arms out for balance and the chest leaning back."""
+    rad = np.radians
+    u, kick = _bump(t, start, length)
+    extend = 1 - 0.85 * np.exp(-((u - 0.5) / 0.13) ** 2)  # the knee straightens at the kick's height
+    return {"RightHip": [(-LEFT, rad(85) * kick)], "RightKnee": [(LEFT, rad(85) * kick * extend)],
+            "LeftKnee": [(LEFT, rad(14) * kick)],
+            "LeftShoulder": [(FRONT, rad(30) * kick), (-LEFT, rad(15) * kick)],
+            "RightShoulder": [(FRONT, -rad(30) * kick), (-LEFT, -rad(15) * kick)],
+            "Chest": [(LEFT, -rad(10) * kick)]}
+
+
+def walk_kick(frames: int = 96) -> Motion:
+    """A walk at 1.1 m/s straight ahead, coming to a stop at 1.9 s, then a front kick with the
+    right leg at 2.5 s."""
+    t, _ = _ease(frames)
+    walk = _gait(frames, period=1.05, speed=1.1, hip=26, knee=45, arm=18, elbow=15, bounce=0.012, lean=2,
+                 turn=0, turn_start=0.0, turn_time=1.0, stop=1.9)
+    bones = dict(walk.bone_turns)
+    for name, turns in _front_kick(t, 2.5, 0.9).items():
+        bones[name] = bones.get(name, []) + turns
+    offset = walk.root_offset.copy()
+    offset[:, 2] -= 0.03 * _bump(t, 2.5, 0.9)[1]  # the support leg bends
+    return Motion(frames, offset, walk.root_turns, bones)
+
+
+#: When the arms of :func:`arms_raise_cross` start going up, and start coming down to cross (s),
+#: and how long each takes.
+RAISE, CROSS, SWING = 0.35, 1.9, 0.9
+
+
+def arms_raise_cross(frames: int = 96) -> Motion:
+    """From an A-pose, the arms raised sideways above the head (110 degrees more: 155 degrees
+    from hanging down, 150 against the torso's side), held there, then brought down in front
+    and crossed over the chest, the left forearm over the right; the chest turns a little."""
+    t, grown = _ease(frames)
+    rad = np.radians
+    down = smoothstep((t - CROSS) / SWING)
+    up = smoothstep((t - RAISE) / SWING) * (1 - down)
+    bones: dict[str, list[Turn]] = {}
+    for side, prefix, lift in ((1.0, "Left", 90.0), (-1.0, "Right", 70.0)):
+        # composed last to first: raised sideways, swung forward (the left 20 degrees higher), in
+        # towards the middle; the forearms fold across, 14 cm apart where they cross
+        bones[f"{prefix}Shoulder"] = [(UP, -side * rad(30) * down), (-LEFT, rad(lift) * down),
+                                      (FRONT, side * rad(110) * up)]
+        bones[f"{prefix}Elbow"] = [(FRONT, -side * rad(80) * down)]
+    bones["Chest"] = [(UP, rad(8) * np.sin(2 * np.pi * t / 4.0) * grown), (LEFT, -rad(6) * up)]
+    root = [(UP, rad(5) * np.sin(2 * np.pi * t / 3.0) * grown)]
+    return Motion(frames, np.zeros((frames, 3)), root, bones)
+
+
 MOTIONS: dict[str, Callable[[int], Motion]] = {"walk_half_turn": walk_half_turn, "run_turn": run_turn,
-                                               "kicks": kicks}
+                                               "kicks": kicks, "walk_kick": walk_kick,
+                                               "arms_raise_cross": arms_raise_cross}
 
 
 def _composed(turns: list[Turn], frame: int) -> Quaternion:

@@ -96,10 +96,24 @@ def _bones(joints: dict[str, tuple[str | None, tuple[float, float, float]]],
     return Skeleton(names, parents, heads, tails)
 
 
-def procedural_skeleton() -> Skeleton:
-    """The source woman of the procedural rigs (1.66 m): MocapBank's joints, the arms 22 degrees
-    out from the body so that a skirt's flare clears the hands at rest."""
-    down = np.array((np.sin(np.radians(22.0)), 0.0, -np.cos(np.radians(22.0))))
+def _out(vector: tuple[float, float, float], degrees: float) -> tuple[float, float, float]:
+    """A left limb's offset turned ``degrees`` out from the body (about the front-to-back axis)."""
+    angle = np.radians(degrees)
+    x, y, z = vector
+    return (x * np.cos(angle) - z * np.sin(angle), y, x * np.sin(angle) + z * np.cos(angle))
+
+
+def procedural_skeleton(arms: float = 22.0, legs: float = 0.0) -> Skeleton:
+    """The source woman of the procedural rigs (1.66 m): MocapBank's joints, the arms ``arms``
+    degrees out from the body (22: a skirt's flare clears the hands at rest; 45, an A-pose,
+    leaves room for sleeves under the arms) and each leg ``legs`` degrees out (room for a
+    trouser leg's inside)."""
+    down = np.array((np.sin(np.radians(arms)), 0.0, -np.cos(np.radians(arms))))
+
+    def leg(vector: tuple[float, float, float], side: float) -> tuple[float, float, float]:
+        x, y, z = _out(vector, legs)
+        return (side * x, y, z)
+
     joints = {
         "Hips": (None, (0.0, 0.0, 0.94)),
         "Chest": ("Hips", (0.0, 0.0, 0.11)), "Chest2": ("Chest", (0.0, 0.0, 0.16)),
@@ -109,14 +123,14 @@ def procedural_skeleton() -> Skeleton:
         "RightElbow": ("RightShoulder", tuple(0.28 * down * (-1, 1, 1))),
         "RightWrist": ("RightElbow", tuple(0.24 * down * (-1, 1, 1))),
         "Neck": ("Chest2", (0.0, 0.0, 0.17)), "Head": ("Neck", (0.0, -0.01, 0.10)),
-        "LeftHip": ("Hips", (0.088, 0.0, -0.02)), "LeftKnee": ("LeftHip", (0.0, 0.0, -0.44)),
-        "LeftAnkle": ("LeftKnee", (0.0, 0.01, -0.40)),
-        "RightHip": ("Hips", (-0.088, 0.0, -0.02)), "RightKnee": ("RightHip", (0.0, 0.0, -0.44)),
-        "RightAnkle": ("RightKnee", (0.0, 0.01, -0.40)),
+        "LeftHip": ("Hips", (0.088, 0.0, -0.02)), "LeftKnee": ("LeftHip", leg((0.0, 0.0, -0.44), 1)),
+        "LeftAnkle": ("LeftKnee", leg((0.0, 0.01, -0.40), 1)),
+        "RightHip": ("Hips", (-0.088, 0.0, -0.02)), "RightKnee": ("RightHip", leg((0.0, 0.0, -0.44), -1)),
+        "RightAnkle": ("RightKnee", leg((0.0, 0.01, -0.40), -1)),
     }
     ends = {"Head": (0.0, -0.01, 0.17), "LeftWrist": tuple(0.15 * down),
-            "RightWrist": tuple(0.15 * down * (-1, 1, 1)), "LeftAnkle": (0.0, -0.15, -0.06),
-            "RightAnkle": (0.0, -0.15, -0.06)}
+            "RightWrist": tuple(0.15 * down * (-1, 1, 1)), "LeftAnkle": leg((0.0, -0.15, -0.06), 1),
+            "RightAnkle": leg((0.0, -0.15, -0.06), -1)}
     return _bones(joints, ends)
 
 
