@@ -8,7 +8,8 @@ The modules, each one job:
 - skeletons.py: joints, proportions and skin radii (numpy); bodies.py: Skin-modifier bodies
   skinned to their armatures; motions.py: procedural motions and keying; mocap.py: the
   motion-capture clip (a PyPI package's test file, pinned) on rigs of any proportions;
-- garments.py: skirts, capes and layers as grids clear of the body (numpy);
+- garments.py: skirts, capes and layers as grids clear of the body (numpy); tubes.py: a
+  long-sleeved top and trousers, tubes sewn together, each vertex labelled with its part;
 - blender_parts.py: meshes, cloth and collision modifiers, bakes; build.py: one case's scene
   (source simulated, targets fitted, re-simulated and re-simulated from 1 mm of noise);
   demo_outfit.py: the demo's outfit with its spread added; extract.py: what a scene plays, kept

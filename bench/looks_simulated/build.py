@@ -17,7 +17,8 @@ from dataclasses import asdict
 
 import bpy
 import numpy as np
-from mathutils import Matrix
+from mathutils import Matrix, Vector
+from mathutils.bvhtree import BVHTree
 
 from cloth_retarget.blender.fitting import fit_target_cloth
 from cloth_retarget.blender.stages import Task
@@ -41,11 +42,15 @@ from .garments import Cut, Garment, grid_garment, least_distance, surface_sample
 from .motions import FPS, MOTIONS, key_tracks, local_tracks
 from .scenes import Case, Character, Layer
 from .skeletons import leg_factor, procedural_skeleton, radii, scaled
+from .tubes import Limb, sleeved_top, trousers
 
 REST_FRAME = 1
 #: Characters stand this far apart along X (they never meet: each collides with its own).
 SPACING = 2.0
 ARM_BONES = ("Shoulder", "Elbow", "Wrist")
+LEG_BONES = ("Hip", "Knee", "Ankle")
+#: A sleeve ends this far (m) short of the wrist.
+CUFF = 0.02
 #: The bodies' voxel size (m) for the source's proportions (scaled with each character's).
 VOXEL = 0.015
 
@@ -61,7 +66,7 @@ def _character(case: Case, character: Character, x: float, clip, progress
                                                                       character.proportions, case.frames)
         rig.location = (x, 0.0, height)  # the capture's root is at the hips; its path starts at 0
     else:
-        base = procedural_skeleton()
+        base = procedural_skeleton(case.arms, case.legs)
         skeleton = scaled(base, character.proportions)
         rig = new_armature(rig_name, skeleton, collection)
         motion = MOTIONS[case.motion](case.frames)
@@ -81,10 +86,51 @@ def _character(case: Case, character: Character, x: float, clip, progress
     return rig, body
 
 
-def _arm_weights(body: bpy.types.Object) -> np.ndarray:
-    """Each body vertex's weight (N,) on the arm bones."""
-    arm_groups = {g.index for g in body.vertex_groups if any(g.name.endswith(b) for b in ARM_BONES)}
-    return np.array([sum(e.weight for e in v.groups if e.group in arm_groups) for v in body.data.vertices])
+def _arm_weights(body: bpy.types.Object, bones: tuple[str, ...] = ARM_BONES, prefix: str = "") -> np.ndarray:
+    """Each body vertex's weight (N,) on the arm bones (or ``bones``), of one side if ``prefix``."""
+    groups = {g.index for g in body.vertex_groups
+              if g.name.startswith(prefix) and any(g.name.endswith(b) for b in bones)}
+    return np.array([sum(e.weight for e in v.groups if e.group in groups) for v in body.data.vertices])
+
+
+def _limbs(rig: bpy.types.Object, body: bpy.types.Object, vertices: np.ndarray, faces: np.ndarray,
+           bones: tuple[str, ...]) -> tuple[Limb, Limb]:
+    """The left and right limb of ``bones`` (shoulder to wrist, or hip to ankle) at the current
+    frame, straight from its first joint to its last, with its skin's samples; a sleeve's
+    length ends :data:`CUFF` short of the wrist."""
+    limbs = []
+    for side in ("Left", "Right"):
+        root = np.array(rig.matrix_world @ rig.pose.bones[side + bones[0]].head)
+        end = np.array(rig.matrix_world @ rig.pose.bones[side + bones[-1]].head)
+        on_limb = (_arm_weights(body, bones, side) > 0.5)[faces].all(axis=1)
+        length = float(np.linalg.norm(end - root))
+        samples = surface_samples(vertices, faces[on_limb])
+        limbs.append(Limb(root, (end - root) / length, length - CUFF, samples))
+    return limbs[0], limbs[1]
+
+
+def _distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Each point's distance (P,) to the surface of ``vertices`` (V, 3) and triangles ``faces``."""
+    tree = BVHTree.FromPolygons(vertices.tolist(), faces.tolist())
+    return np.array([tree.find_nearest(Vector(p))[3] for p in points.tolist()])
+
+
+def _tubes(layer: Layer, rig: bpy.types.Object, body: bpy.types.Object, vertices: np.ndarray,
+           faces: np.ndarray, not_arms: np.ndarray) -> tuple[Garment, np.ndarray]:
+    """A top (torso and sleeves) or trousers (pelvis and legs) on ``body`` at the current frame,
+    and each vertex's part (tubes.py); ``not_arms`` the samples of the body but its arms."""
+    top, bottom = (float(_landmark(rig, joint)[2] + offset) for joint, offset in (layer.top, layer.bottom))
+    if layer.kind == "top":
+        # pinned round the neckline only: the row below it lies on the shoulders, which the arms move
+        cut = Cut(top, bottom, layer.rows, layer.columns, layer.flare, layer.clearance, pinned_rows=1)
+        arms = _limbs(rig, body, vertices, faces, ARM_BONES)
+        return sleeved_top(cut, _landmark(rig, "Chest2")[:2], not_arms, arms, layer.limb_rows)
+    axis = _landmark(rig, "Hips")[:2]
+    middle = not_arms[np.abs(not_arms[:, 0] - axis[0]) < 0.01]  # the body's crotch: its lowest point there
+    crotch = float(middle[middle[:, 2] < _landmark(rig, "Hips")[2], 2].min()) - layer.clearance - 0.01
+    cut = Cut(top, crotch, layer.rows, layer.columns, 0.0, layer.clearance)
+    legs = _limbs(rig, body, vertices, faces, LEG_BONES)
+    return trousers(cut, axis, not_arms, legs, layer.limb_rows, bottom, layer.flare)
 
 
 def _landmark(rig: bpy.types.Object, joint: str) -> np.ndarray:
@@ -99,9 +145,11 @@ def _deform(rig: bpy.types.Object, bone: str) -> Matrix:
     return rig.matrix_world @ pose.matrix @ pose.bone.matrix_local.inverted()
 
 
-def _garments(case: Case, rig: bpy.types.Object, body: bpy.types.Object) -> list[Garment]:
+def _garments(case: Case, rig: bpy.types.Object, body: bpy.types.Object
+              ) -> tuple[list[Garment], list[np.ndarray | None]]:
     """The source's garments at the rest frame, inner to outer, each clear of the body (its arms
-    too for a cape, which spans them) and of the layer beneath."""
+    too for a cape, which spans them) and of the layer beneath; and each one's vertex parts (a
+    top's and trousers', else None)."""
     bpy.context.scene.frame_set(REST_FRAME)
     vertices = world_positions(body, bpy.context.evaluated_depsgraph_get())
     faces = triangles(body.data)
@@ -109,7 +157,17 @@ def _garments(case: Case, rig: bpy.types.Object, body: bpy.types.Object) -> list
     points, arm_points = surface_samples(vertices, faces), surface_samples(vertices, faces[on_arm])
     torso_points = surface_samples(vertices, faces[~on_arm])
     made: list[Garment] = []
+    parts: list[np.ndarray | None] = []
     for layer in case.layers:
+        if layer.kind in ("top", "trousers"):  # made round the limbs: clear of the whole body
+            garment, labels = _tubes(layer, rig, body, vertices, faces, torso_points)
+            clear = float(np.min(_distances(garment.vertices, vertices, faces)))
+            if clear < 0.005:
+                raise RuntimeError(f"{case.name}: the {layer.name} starts {1000 * clear:.1f} mm from the "
+                                   "body")
+            made.append(garment)
+            parts.append(labels)
+            continue
         axis_joint = "Chest2" if layer.kind == "cape" else "Hips"
         cut = Cut(top=float(_landmark(rig, layer.top[0])[2] + layer.top[1]),
                   bottom=float(_landmark(rig, layer.bottom[0])[2] + layer.bottom[1]), rows=layer.rows,
@@ -122,7 +180,8 @@ def _garments(case: Case, rig: bpy.types.Object, body: bpy.types.Object) -> list
         if clear < 0.005:
             raise RuntimeError(f"{case.name}: the {layer.name} starts {1000 * clear:.1f} mm from the arms")
         made.append(garment)
-    return made
+        parts.append(None)
+    return made, parts
 
 
 def _garment_object(name: str, garment: Garment, layer: Layer, rig: bpy.types.Object,
@@ -209,7 +268,7 @@ def build_case(case: Case, clip, progress) -> dict:
     characters = (case.source, *case.targets)
     made = {c.name: _character(case, c, i * SPACING, clip, progress) for i, c in enumerate(characters)}
     rig, body = made[case.source.name]
-    garments = _garments(case, rig, body)
+    garments, parts = _garments(case, rig, body)
     frames = (1, case.frames)
     sources, order, colliders = [], [], _colliders(f"{case.source.name} colliders", body)
     for layer, garment in zip(case.layers, garments):
@@ -225,6 +284,7 @@ def build_case(case: Case, clip, progress) -> dict:
              "source": {"name": case.source.name, "body": body.name, "rig": rig.name,
                         "garments": [o.name for o in sources]},
              "layers": [layer.name for layer in case.layers], "hems": [g.hem.tolist() for g in garments],
+             "parts": [None if p is None else p.tolist() for p in parts],
              "vertices": {layer.name: len(g.vertices) for layer, g in zip(case.layers, garments)},
              "body_vertices": {c.name: len(made[c.name][1].data.vertices) for c in characters}, "targets": []}
     stage = time.perf_counter()
@@ -238,7 +298,7 @@ def build_case(case: Case, clip, progress) -> dict:
         else:  # the same cuts made round the target's own body
             fitted = [_garment_object(f"{target.name} {layer.name}", garment, layer, target_rig,
                                       target_body.users_collection[0], skinned=False)
-                      for layer, garment in zip(case.layers, _garments(case, target_rig, target_body))]
+                      for layer, garment in zip(case.layers, _garments(case, target_rig, target_body)[0])]
         for source, dressed in zip(sources, fitted):
             _check_dressing(source, dressed)
         scene.frame_set(REST_FRAME)  # where the simulations' meshes are taken back to rest from

@@ -22,10 +22,12 @@ class Character:
 
 @dataclass(frozen=True)
 class Layer:
-    """One garment: its kind ("skirt" or "cape"), its top and bottom as (joint, offset m)
-    landmarks of the source's rest skeleton (a Left/Right joint: both sides' mean), its
-    grid, flare (degrees), clearance (m) and span (degrees about the back); the bone it is
-    pinned to; ``gap`` kept from the layer beneath (the previous one), if any."""
+    """One garment: its kind ("skirt", "cape", "top": long-sleeved, or "trousers"), its top and
+    bottom as (joint, offset m) landmarks of the source's rest skeleton (a Left/Right joint: both
+    sides' mean), its grid (a top's torso; the trousers' pelvis, waist to crotch, and ``bottom``
+    their hem), flare (degrees; the trousers' legs'), clearance (m) and span (degrees about the
+    back); the bone it is pinned to; ``gap`` kept from the layer beneath (the previous one), if
+    any; ``limb_rows`` the rings of each sleeve or trouser leg."""
 
     name: str
     kind: str
@@ -38,6 +40,7 @@ class Layer:
     clearance: float = 0.012
     span: float = 360.0
     gap: float = 0.0
+    limb_rows: int = 0
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,9 @@ class Case:
     rigs imported from it) over ``frames`` frames, the source and its targets, the garments
     inner to outer, their cloth settings, how the targets are dressed ("fit": the product's Fit
     Target Cloth; "own": the same cuts made round each target's body), and the spread's noise
-    (m) and seed."""
+    (m) and seed. ``arms`` and ``legs``: the procedural rigs' rest pose, each limb that many
+    degrees out from the body. ``phases``: (name, first, last frame) spans of the motion that
+    the regions' table gives distances over."""
 
     name: str
     description: str
@@ -59,6 +64,9 @@ class Case:
     dressing: str = "fit"
     noise: float = 0.001
     seed: int = 1
+    arms: float = 22.0
+    legs: float = 0.0
+    phases: tuple[tuple[str, int, int], ...] = ()
 
 
 WOMAN = Character("Woman", Proportions())
@@ -74,6 +82,14 @@ CAPE = Layer("Cape", "cape", top=("LeftCollar", 0.01), bottom=("LeftKnee", -0.12
              flare=7.0, bone="Chest2", clearance=0.015, span=150.0)
 INNER_SKIRT = Layer("Inner", "skirt", top=("Hips", 0.08), bottom=("LeftKnee", -0.02), rows=26, columns=64,
                     flare=6.0, bone="Hips", clearance=0.012)
+#: A loose long-sleeved top from the base of the neck to the hips, pinned round the neckline; and
+#: wide trousers (pinned at the waist) whose legs flare 6 degrees, down to 3 cm above the ankles.
+TOP = Layer("Top", "top", top=("LeftCollar", 0.05), bottom=("Hips", -0.03), rows=24, columns=48, flare=4.0,
+            bone="Chest2", limb_rows=22)
+TROUSERS = Layer("Trousers", "trousers", top=("Hips", 0.08), bottom=("LeftAnkle", 0.03), rows=9, columns=48,
+                 flare=6.0, bone="Hips", limb_rows=28)
+#: Tops and trousers have parts that meet: each simulation keeps them apart (self-collision).
+SELF_COLLIDING = ClothSettings(self_collision=True)
 OVERSKIRT = Layer("Outer", "skirt", top=("Hips", 0.08), bottom=("LeftHip", -0.30), rows=18, columns=72,
                   flare=34.0, bone="Hips", clearance=0.027, gap=0.015)
 
@@ -95,4 +111,14 @@ CASES = (
     Case("layers_wide_man", "two layers (straight skirt under a flared overskirt), a walk with a half turn; "
          "woman to wide-hipped man", "walk_half_turn", 96, WOMAN, (WIDE_MAN,), (INNER_SKIRT, OVERSKIRT),
          dressing="own"),
+    Case("top_arms_cross", "a long-sleeved top, the arms raised above the head, then crossed in front; "
+         "woman (A-pose at rest) to a 1.3x taller, wider woman and to the wide man", "arms_raise_cross", 96,
+         WOMAN, (TALL, WIDE_MAN), (TOP,), cloth=SELF_COLLIDING, arms=45.0,
+         phases=(("overhead", 31, 46), ("crossed", 68, 96))),
+    Case("trousers_walk_kick", "wide trousers, a walk, a stop and a front kick; woman (legs 8 degrees apart "
+         "at rest) to the wide man and to the child", "walk_kick", 96, WOMAN, (WIDE_MAN, CHILD), (TROUSERS,),
+         cloth=SELF_COLLIDING, legs=8.0, phases=(("walk", 13, 46), ("kick", 61, 82))),
+    Case("cape_run_turn", "a run with a 90-degree turn in a cape pinned at the shoulders; woman to the wide "
+         "man and to the child", "run_turn", 84, WOMAN, (WIDE_MAN, CHILD), (CAPE,),
+         phases=(("run", 13, 34), ("turn", 35, 56))),
 )
