@@ -107,6 +107,9 @@ def main(argv: list[str]) -> int:
     (out / "results.json").write_text(json.dumps(table.plain(data), indent=1))
     (out / "report.md").write_text(table.report(data))
     print(text)
+    regions = table.regions_markdown(results)
+    if regions:
+        print("\n" + regions)
     print(f"\nmachine: {machine}; {data['seconds']:.0f} s in all; written to {out}")
     for stage, seconds in stages.items():
         print(f"  {stage}: {seconds:.1f} s")

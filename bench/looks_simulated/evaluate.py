@@ -10,6 +10,7 @@ import numpy as np
 
 from . import measures
 from .product import played
+from .regions import region_labels, region_rows
 from .surfaces import Surface, inside, outward_sign
 
 SOURCE, RESIM, SPREAD = "source", "re-simulation", "spread"
@@ -32,6 +33,27 @@ def hem_of(motion, facts: dict, cloth: str, k: int) -> np.ndarray:
     if facts.get("hems"):
         return np.array(facts["hems"][k])
     return measures.lowest_loop(motion[f"tris:{cloth}"], motion[f"rest:{cloth}"])
+
+
+def _self_and_regions(motion, facts: dict, target: dict, k: int, rows: dict[str, np.ndarray],
+                      parts: np.ndarray, results: dict) -> dict:
+    """A garment of parts (a top, trousers): each row's vertex-frames inside another part of it
+    (into ``results``), and its regions' distances (regions.py)."""
+    cloth = target["garments"][k]["cloth"]
+    triangles, rest = motion[f"tris:{cloth}"], motion[f"rest:{cloth}"]
+    body = motion[f"pos:{target['body']}"][facts["rest_frame"] - facts["frames"][0]].astype(np.float64)
+    # the dressed cloth's triangles wind out of the body, as the source's were made (tubes.py)
+    outward = outward_sign(rest, triangles, body, motion[f"tris:{target['body']}"])
+    depths = {name: measures.self_penetration(p, triangles, parts, outward) for name, p in rows.items()}
+    for name, depth in depths.items():
+        results[name]["self"] = {"rate": float(np.mean(depth > measures.PART_INSIDE)),
+                                 "worst": float(depth.max())}
+    kind = facts["case"]["layers"][k]["kind"]
+    labels, names = region_labels(kind, parts, rest)
+    phases = [tuple(phase) for phase in facts["case"].get("phases", ())]
+    product = {name: p for name, p in rows.items() if name not in (SOURCE, RESIM)}
+    return {"names": names, "rows": region_rows(product, rows[RESIM], rows[SPREAD], labels, names, phases,
+                                                 facts["frames"][0], depths)}
 
 
 def evaluate_target(motion, facts: dict, target: dict, product_rows: dict[str, Path]) -> dict:
@@ -69,7 +91,11 @@ def evaluate_target(motion, facts: dict, target: dict, product_rows: dict[str, P
         penetration |= inside(source_surface, {SOURCE: (rows[SOURCE], source_body)})
         for name, value in penetration.items():
             results[name]["inside"] = value
-        garments.append({"layer": layer, "cloth": cloth, "vertices": reference.shape[1], "rows": results})
+        garment = {"layer": layer, "cloth": cloth, "vertices": reference.shape[1], "rows": results}
+        parts = (facts.get("parts") or [None] * len(facts["layers"]))[k]
+        if parts is not None:
+            garment["regions"] = _self_and_regions(motion, facts, target, k, rows, np.array(parts), results)
+        garments.append(garment)
     for k in range(1, len(garments)):  # each layer against the one beneath, in the same row
         beneath = motion[f"tris:{target['garments'][k - 1]['cloth']}"]
         body_triangles = motion[f"tris:{target['body']}"]
