@@ -1,9 +1,10 @@
 """Step 1 near an armpit: a sleeve's vertices bound to the arm only, a top's torso vertices to the
 torso only, on a body of two capsules (torso and arm) whose triangles are labelled by construction.
 
-Where the arm hangs close to the torso a sleeve vertex between them is nearer to some torso
-triangles than to the arm's sixth nearest: bound to both, the sleeve would be dragged by the
-torso when the arm is raised (150 degrees away from it), and the torso cloth by the arm."""
+Where the arm hangs close to the torso, a sleeve vertex between them can be nearer to some torso
+triangles than to its arm's sixth nearest (the arm's triangles a few centimetres across, as on a
+low-poly character): bound to both, the sleeve is dragged by the torso when the arm is raised
+150 degrees away from it. Every vertex of these sleeves is nearer its arm than the torso."""
 
 import numpy as np
 import pytest
@@ -70,13 +71,14 @@ def tube(start: np.ndarray, axis: np.ndarray, lengths: np.ndarray, radius: float
     return (start + lengths[:, None, None] * axis + radius * ring[None]).reshape(-1, 3)
 
 
-def body_with_arm(degrees: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The torso and the left arm as one body: positions, triangles and whether each triangle is
-    the arm's."""
+def body_with_arm(degrees: float, rings: int = 28, segments: int = 24
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The torso and the left arm (its capsule of ``rings`` by ``segments``) as one body:
+    positions, triangles and whether each triangle is the arm's."""
     bottom, top, radius = TORSO
     torso, torso_triangles = capsule(bottom, top, radius)
     arm, arm_triangles = capsule(SHOULDER, SHOULDER + ARM_LENGTH * arm_direction(degrees), ARM_RADIUS,
-                                 rings=28, segments=24)
+                                 rings=rings, segments=segments)
     positions = np.vstack([torso, arm])
     triangles = np.vstack([torso_triangles, arm_triangles + len(torso)])
     on_arm = np.arange(len(triangles)) >= len(torso_triangles)
@@ -92,20 +94,36 @@ def sleeve_and_torso_cloth(degrees: float) -> tuple[np.ndarray, np.ndarray]:
     return sleeve, torso
 
 
-#: The arm hanging by the side (2 cm from the torso under the armpit, 4 cm at the wrist), in an
-#: A-pose, and raised above the head.
-POSES = {"lowered": 3.0, "A-pose": 45.0, "raised": 150.0}
-#: Today's binding takes the k nearest triangles whatever they belong to: with the arm lowered,
-#: 9 of the sleeve's 528 vertices get a torso triangle and 7 of the torso cloth's 576 an arm one.
-ACROSS = pytest.mark.xfail(strict=True,
-                           reason="binds 9 sleeve vertices to the torso, 7 torso ones to the arm")
+#: The arm hanging by the side (its sleeve 1.5 cm from the torso under the armpit), in an A-pose,
+#: and raised above the head.
+POSES = {"lowered": 8.0, "A-pose": 45.0, "raised": 150.0}
+#: The arm's capsule: rings along it by segments round it (triangles 1.2 and 2.4 cm across).
+ARMS = {"fine": (28, 24), "coarse": (14, 12)}
 
 
-@pytest.mark.parametrize("degrees", [pytest.param(d, id=name, marks=[ACROSS] if name == "lowered" else [])
-                                     for name, d in POSES.items()])
-def test_a_sleeve_is_bound_to_the_arm_and_the_torso_cloth_to_the_torso(degrees):
-    positions, triangles, on_arm = body_with_arm(degrees)
+def nearer_the_arm(sleeve: np.ndarray, degrees: float) -> np.ndarray:
+    """Whether each sleeve vertex is nearer the arm's surface than the torso's (the cylinders')."""
+    axis = arm_direction(degrees)
+    offset = sleeve - SHOULDER
+    along = offset @ axis
+    to_arm = np.linalg.norm(offset - along[:, None] * axis, axis=1) - ARM_RADIUS
+    return to_arm < np.linalg.norm(sleeve[:, :2], axis=1) - TORSO[2]
+
+
+#: Today's binding takes the k nearest triangles whatever they belong to: on the coarse arm
+#: lowered, 5 of the sleeve's 528 vertices get a torso triangle.
+ACROSS = pytest.mark.xfail(strict=True, reason="binds 5 sleeve vertices to the torso")
+
+
+@pytest.mark.parametrize("arm", ARMS)
+@pytest.mark.parametrize("pose", POSES)
+def test_a_sleeve_is_bound_to_the_arm_and_the_torso_cloth_to_the_torso(pose, arm, request):
+    if (pose, arm) == ("lowered", "coarse"):
+        request.applymarker(ACROSS)
+    degrees = POSES[pose]
+    positions, triangles, on_arm = body_with_arm(degrees, *ARMS[arm])
     sleeve, torso = sleeve_and_torso_cloth(degrees)
+    assert nearer_the_arm(sleeve, degrees).all()
     options = BindOptions()  # the product's defaults: 6 control faces within 0.1 m
     across = {}
     for part, cloth, wrong in (("sleeve", sleeve, ~on_arm), ("torso", torso, on_arm)):
