@@ -3,6 +3,12 @@
 For a cloth vertex ``p`` and a control triangle ``v0 v1 v2`` with unit normal ``n`` the local
 coordinates ``(a, b, h)`` satisfy ``p = v0 + a (v1 - v0) + b (v2 - v0) + h n`` exactly, and the
 triangle's weight is inversely proportional to ``|h|``, the distance from ``p`` to its plane.
+
+Beyond the paper, a vertex's control triangles are the nearest of the body region of its nearest
+triangle: those reached from it through triangles sharing a corner, each no farther from the vertex
+than the one reached (a triangle's distance through the region is the farthest on the best such
+path). A sleeve's vertex between a lowered arm and the torso is then bound to the arm alone: the
+torso's triangles across the gap are reached only round the armpit, through farther ones.
 """
 
 from __future__ import annotations
@@ -67,27 +73,106 @@ def nearest_triangles(
     max_distance: float,
     candidates: Candidates | None = None,
 ) -> np.ndarray:
-    """The ``k`` triangles nearest to each point within ``max_distance``, nearest first (equally
-    near ones by index).
+    """The ``k`` triangles nearest to each point within ``max_distance`` through the body region of
+    its nearest triangle (:func:`region_distances`; across a gap between two body parts the other
+    part is not in reach), nearest first (equally near ones by index).
 
     points (N, 3); positions (M, 3) and triangles (T, 3) the body. ``candidates`` restricts the
-    search (a BVH query gives them); without it every triangle is tried. Returns (N, k) triangle
-    indices, -1 where fewer than ``k`` are in reach; a point with none in reach keeps its single
-    nearest triangle, so every vertex is bound.
+    search (a BVH query gives them; the region is then searched among them); without it every
+    triangle is tried. Returns (N, k) triangle indices, -1 where fewer than ``k`` are in reach; a
+    point with none in reach keeps its single nearest triangle, so every vertex is bound.
     """
     if candidates is None:
-        return _nearest_triangles_exhaustive(points, positions, triangles, k, max_distance)
-    rows, faces = candidates.rows, candidates.faces
-    distance = pair_distances(points, positions, triangles, rows, faces)
-    order = np.lexsort((faces, distance, rows))  # by point, then distance, then index
-    rows, faces, distance = rows[order], faces[order], distance[order]
+        rows, faces, distance = _pairs_in_reach(points, positions, triangles, max_distance)
+    else:
+        rows, faces = candidates.rows, candidates.faces
+        distance = pair_distances(points, positions, triangles, rows, faces)
+    through = region_distances(rows, faces, distance, corner_neighbours(triangles))
+    order = np.lexsort((faces, distance, through, rows))  # by point, then through its region, then index
+    rows, faces, through = rows[order], faces[order], through[order]
     rank = np.arange(len(rows)) - np.searchsorted(rows, rows)  # place among its point's pairs
-    keep = rank < k
+    keep = (rank < k) & np.isfinite(through)
     picked = np.full((len(points), k), -1, dtype=np.int64)
     picked_distance = np.full((len(points), k), np.inf)
     picked[rows[keep], rank[keep]] = faces[keep]
-    picked_distance[rows[keep], rank[keep]] = distance[keep]
+    picked_distance[rows[keep], rank[keep]] = through[keep]
     return _in_reach(picked, picked_distance, max_distance)
+
+
+def corner_neighbours(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The triangles sharing a corner with each triangle (itself among them), as CSR arrays:
+    triangle ``t``'s are ``neighbours[starts[t]:starts[t + 1]]``. Returns (starts, neighbours)."""
+    count = len(triangles)
+    owner = np.repeat(np.arange(count), 3)
+    by_vertex = np.argsort(triangles.ravel(), kind="stable")
+    vertex_of = triangles.ravel()[by_vertex]
+    first = np.searchsorted(vertex_of, np.arange(triangles.max() + 2 if count else 1))
+    # each (triangle, corner) pair: the triangles round that corner
+    corner = triangles.ravel()
+    sizes = first[corner + 1] - first[corner]
+    at = np.repeat(first[corner], sizes) + np.arange(sizes.sum()) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    pairs = np.unique(np.stack([np.repeat(owner, sizes), owner[by_vertex][at]], axis=1), axis=0)
+    starts = np.searchsorted(pairs[:, 0], np.arange(count + 1))
+    return starts, pairs[:, 1]
+
+
+def region_distances(rows: np.ndarray, faces: np.ndarray, distance: np.ndarray,
+                     neighbours: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Each pair's distance (M,) through the body region of its point's nearest triangle: the least,
+    over paths from that triangle through the point's other pairs' triangles, each sharing a corner
+    with the next (``neighbours``: :func:`corner_neighbours`), of the farthest triangle on the path
+    (inf where none reaches it). Point ``rows`` (M,), triangle ``faces`` (M,), their ``distance``."""
+    if not len(rows):
+        return np.empty(0)
+    count = len(neighbours[0]) - 1
+    key = rows.astype(np.int64) * count + faces
+    order = np.argsort(key)
+    sorted_key = key[order]
+    starts, around = neighbours
+    sizes = starts[faces + 1] - starts[faces]
+    source = np.repeat(np.arange(len(rows)), sizes)
+    offsets = np.arange(sizes.sum()) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    wanted = rows[source].astype(np.int64) * count + around[np.repeat(starts[faces], sizes) + offsets]
+    at = np.minimum(np.searchsorted(sorted_key, wanted), len(key) - 1)
+    linked = sorted_key[at] == wanted
+    source, target = source[linked], order[at[linked]]  # (source, target): both pairs of one point
+    by_source = np.argsort(source, kind="stable")
+    source, target = source[by_source], target[by_source]
+    heads = np.flatnonzero(np.r_[True, source[1:] != source[:-1]]) if len(source) else np.empty(0, int)
+    nearest = np.lexsort((faces, distance, rows))
+    is_first = np.r_[True, rows[nearest][1:] != rows[nearest][:-1]]
+    through = np.full(len(rows), np.inf)
+    through[nearest[is_first]] = distance[nearest[is_first]]
+    while len(source):  # relax until no pair is reached more cheaply (a path grows a step a pass)
+        reached = np.minimum.reduceat(through[target], heads) if len(heads) else np.empty(0)
+        better = np.maximum(distance[source[heads]], reached)
+        improved = better < through[source[heads]]
+        if not improved.any():
+            break
+        through[source[heads][improved]] = better[improved]
+    return through
+
+
+def _pairs_in_reach(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray, max_distance: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (point, triangle) pair within ``max_distance``, and each point's nearest triangle
+    where none is: rows, faces and distances, by trying every triangle."""
+    a, b, c = (positions[triangles[:, i]] for i in range(3))
+    chunk = max(1, _CHUNK_BYTES // (max(len(triangles), 1) * 8 * 3 * 8))
+    rows, faces, distances = [], [], []
+    for start in range(0, len(points), chunk):
+        block = points[start : start + chunk, None, :]
+        closest, _ = closest_points_on_triangles(block, a, b, c)
+        distance = np.linalg.norm(closest - block, axis=2)
+        near = distance <= max_distance
+        near[np.arange(len(distance)), distance.argmin(axis=1)] = True  # the nearest, in reach or not
+        row, face = np.nonzero(near)
+        rows.append(row + start)
+        faces.append(face)
+        distances.append(distance[row, face])
+    if not rows:
+        return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0)
+    return np.concatenate(rows), np.concatenate(faces), np.concatenate(distances)
 
 
 def pair_distances(points: np.ndarray, positions: np.ndarray, triangles: np.ndarray, rows: np.ndarray,
@@ -104,32 +189,6 @@ def pair_distances(points: np.ndarray, positions: np.ndarray, triangles: np.ndar
                                                  *(positions.take(corners[:, i], axis=0) for i in range(3)))
         distance[block] = np.linalg.norm(closest - near, axis=1)
     return distance
-
-
-def _nearest_triangles_exhaustive(
-    points: np.ndarray, positions: np.ndarray, triangles: np.ndarray, k: int, max_distance: float
-) -> np.ndarray:
-    a, b, c = (positions[triangles[:, i]] for i in range(3))
-    chunk = max(1, _CHUNK_BYTES // (len(triangles) * 8 * 3 * 8))
-    result = []
-    all_faces = np.arange(len(triangles))
-    for start in range(0, len(points), chunk):
-        block = points[start : start + chunk, None, :]
-        closest, _ = closest_points_on_triangles(block, a, b, c)
-        distance = np.linalg.norm(closest - block, axis=2)
-        result.append(_pick_nearest(np.broadcast_to(all_faces, distance.shape), distance, k, max_distance))
-    return np.concatenate(result) if result else np.empty((0, k), dtype=np.int64)
-
-
-def _pick_nearest(faces: np.ndarray, distance: np.ndarray, k: int, max_distance: float) -> np.ndarray:
-    k_avail = min(k, distance.shape[1])
-    order = np.argsort(distance, axis=1, kind="stable")[:, :k_avail]
-    picked = np.take_along_axis(faces, order, axis=1)
-    picked_distance = np.take_along_axis(distance, order, axis=1)
-    if k_avail < k:
-        picked = np.pad(picked, ((0, 0), (0, k - k_avail)), constant_values=-1)
-        picked_distance = np.pad(picked_distance, ((0, 0), (0, k - k_avail)), constant_values=np.inf)
-    return _in_reach(picked, picked_distance, max_distance)
 
 
 def _in_reach(picked: np.ndarray, distance: np.ndarray, max_distance: float) -> np.ndarray:

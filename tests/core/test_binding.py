@@ -131,3 +131,40 @@ def test_body_oriented_cloth_is_the_weighted_sum_of_its_faces_over_several_block
     per_face = (v0 + a * e1 + b * e2 + h * normal).reshape(*binding.faces.shape, 3)
     expected = np.einsum("nk,nki->ni", binding.weights, per_face)
     assert np.abs(body_oriented_cloth(binding, moved, triangles) - expected).max() < 1e-12
+
+
+def test_a_triangles_distance_through_the_region_is_the_farthest_on_the_best_path():
+    from cloth_retarget.core.binding import corner_neighbours, region_distances
+
+    # a strip of four triangles, each sharing a corner with the next, and one apart
+    triangles = np.array([[0, 1, 2], [1, 2, 3], [2, 3, 4], [3, 4, 5], [10, 11, 12]])
+    starts, around = corner_neighbours(triangles)
+    assert set(around[starts[0]:starts[1]]) == {0, 1, 2} and set(around[starts[4]:starts[5]]) == {4}
+    rows, faces = np.zeros(5, dtype=np.int64), np.arange(5)
+    distance = np.array([0.1, 0.3, 0.2, 0.15, 0.12])
+    through = region_distances(rows, faces, distance, (starts, around))
+    # from the nearest (0): 1 reached at its own 0.3; 2 directly from 0 (a shared corner) at 0.2;
+    # 3 through 2 at 0.2; the one apart never
+    assert through.tolist() == [0.1, 0.3, 0.2, 0.2, np.inf]
+
+
+def test_control_faces_stay_on_the_side_of_a_gap_their_nearest_is_on():
+    # two sheets of 4 cm triangles, 3 cm apart; a point 1 cm over the lower one: its 6 nearest
+    # triangles take 2 of the upper sheet's, its region none
+    n, step = 6, 0.04
+    x, y = (a.ravel() for a in np.meshgrid(np.arange(n) * step, np.arange(n) * step, indexing="ij"))
+    lower = np.stack([x, y, np.zeros_like(x)], axis=1)
+    i, j = (a.ravel() for a in np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij"))
+    a = i * n + j
+    sheet = np.vstack([np.stack([a, a + n, a + n + 1], axis=1), np.stack([a, a + n + 1, a + 1], axis=1)])
+    body = np.vstack([lower, lower + np.array([0.0, 0.0, 0.03])])
+    triangles = np.vstack([sheet, sheet + len(lower)])
+    point = np.array([[0.105, 0.095, 0.01]])
+    from cloth_retarget.core.mesh import closest_points_on_triangles
+
+    corners = [body[triangles[:, c]] for c in range(3)]
+    nearest = closest_points_on_triangles(point[:, None], *corners)[0]
+    distance = np.linalg.norm(nearest - point[:, None], axis=2)
+    assert (np.argsort(distance[0])[:6] >= len(sheet)).sum() == 2, "the plain 6 nearest cross the gap"
+    faces = nearest_triangles(point, body, triangles, k=6, max_distance=0.1)
+    assert (faces >= 0).all() and (faces < len(sheet)).all()

@@ -110,16 +110,11 @@ def nearer_the_arm(sleeve: np.ndarray, degrees: float) -> np.ndarray:
     return to_arm < np.linalg.norm(sleeve[:, :2], axis=1) - TORSO[2]
 
 
-#: Today's binding takes the k nearest triangles whatever they belong to: on the coarse arm
-#: lowered, 5 of the sleeve's 528 vertices get a torso triangle.
-ACROSS = pytest.mark.xfail(strict=True, reason="binds 5 sleeve vertices to the torso")
-
-
 @pytest.mark.parametrize("arm", ARMS)
 @pytest.mark.parametrize("pose", POSES)
-def test_a_sleeve_is_bound_to_the_arm_and_the_torso_cloth_to_the_torso(pose, arm, request):
-    if (pose, arm) == ("lowered", "coarse"):
-        request.applymarker(ACROSS)
+def test_a_sleeve_is_bound_to_the_arm_and_the_torso_cloth_to_the_torso(pose, arm):
+    # taking the k nearest triangles whatever they belong to, the coarse arm lowered gave 5 of the
+    # sleeve's 528 vertices a torso triangle
     degrees = POSES[pose]
     positions, triangles, on_arm = body_with_arm(degrees, *ARMS[arm])
     sleeve, torso = sleeve_and_torso_cloth(degrees)
