@@ -28,6 +28,7 @@ class ClothSettings:
     body_thickness: float = 0.002  #: a collider's outer thickness (m)
     self_collision: bool = False  #: for garments whose parts meet (sleeves and torso, two legs)
     self_distance: float = 0.004  #: the distance self-collision keeps (m)
+    collision_quality: int = 2  #: collision passes per step (more keep a fast limb from passing through)
 
 
 def new_object(name: str, data: bpy.types.ID | None, collection: bpy.types.Collection) -> bpy.types.Object:
@@ -68,6 +69,7 @@ def add_cloth(obj: bpy.types.Object, colliders: bpy.types.Collection, frames: tu
     c = cloth.collision_settings
     c.use_collision = True
     c.distance_min = settings.distance
+    c.collision_quality = settings.collision_quality
     c.use_self_collision = settings.self_collision
     c.self_distance_min = settings.self_distance
     c.collection = colliders

@@ -160,9 +160,10 @@ def walk_kick(frames: int = 96) -> Motion:
     return Motion(frames, offset, walk.root_turns, bones)
 
 
-#: When the arms of :func:`arms_raise_cross` start going up, and start coming down to cross (s),
-#: and how long each takes.
-RAISE, CROSS, SWING = 0.35, 1.9, 0.9
+#: When the arms of :func:`arms_raise_cross` start going up and how long they take (slow enough
+#: for Blender's cloth to keep the sleeves on the arms), when they start coming down to cross and
+#: how long that takes (s).
+RAISE, RAISE_TIME, CROSS, CROSS_TIME = 0.35, 1.3, 2.1, 0.9
 
 
 def arms_raise_cross(frames: int = 96) -> Motion:
@@ -171,8 +172,8 @@ def arms_raise_cross(frames: int = 96) -> Motion:
     and crossed over the chest, the left forearm over the right; the chest turns a little."""
     t, grown = _ease(frames)
     rad = np.radians
-    down = smoothstep((t - CROSS) / SWING)
-    up = smoothstep((t - RAISE) / SWING) * (1 - down)
+    down = smoothstep((t - CROSS) / CROSS_TIME)
+    up = smoothstep((t - RAISE) / RAISE_TIME) * (1 - down)
     bones: dict[str, list[Turn]] = {}
     for side, prefix, lift in ((1.0, "Left", 90.0), (-1.0, "Right", 70.0)):
         # composed last to first: raised sideways, swung forward (the left 20 degrees higher), in

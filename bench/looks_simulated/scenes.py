@@ -88,8 +88,9 @@ TOP = Layer("Top", "top", top=("LeftCollar", 0.05), bottom=("Hips", -0.03), rows
             bone="Chest2", limb_rows=22)
 TROUSERS = Layer("Trousers", "trousers", top=("Hips", 0.08), bottom=("LeftAnkle", 0.03), rows=9, columns=48,
                  flare=6.0, bone="Hips", limb_rows=28)
-#: Tops and trousers have parts that meet: each simulation keeps them apart (self-collision).
-SELF_COLLIDING = ClothSettings(self_collision=True)
+#: Tops and trousers have parts that meet: each simulation keeps them apart (self-collision), and
+#: its limbs move fast through narrow tubes (more collision passes).
+SELF_COLLIDING = ClothSettings(self_collision=True, collision_quality=4)
 OVERSKIRT = Layer("Outer", "skirt", top=("Hips", 0.08), bottom=("LeftHip", -0.30), rows=18, columns=72,
                   flare=34.0, bone="Hips", clearance=0.027, gap=0.015)
 
@@ -114,7 +115,7 @@ CASES = (
     Case("top_arms_cross", "a long-sleeved top, the arms raised above the head, then crossed in front; "
          "woman (A-pose at rest) to a 1.3x taller, wider woman and to the wide man", "arms_raise_cross", 96,
          WOMAN, (TALL, WIDE_MAN), (TOP,), cloth=SELF_COLLIDING, arms=45.0,
-         phases=(("overhead", 31, 46), ("crossed", 68, 96))),
+         phases=(("overhead", 41, 51), ("crossed", 73, 96))),
     Case("trousers_walk_kick", "wide trousers, a walk, a stop and a front kick; woman (legs 8 degrees apart "
          "at rest) to the wide man and to the child", "walk_kick", 96, WOMAN, (WIDE_MAN, CHILD), (TROUSERS,),
          cloth=SELF_COLLIDING, legs=8.0, phases=(("walk", 13, 46), ("kick", 61, 82))),
