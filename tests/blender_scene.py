@@ -62,15 +62,7 @@ def rig(body: bpy.types.Object, height: float, turn: float = 0.6, frames: tuple[
     chest.head, chest.tail = (0, 0, height / 2), (0, 0, height)
     chest.parent = hips
     bpy.ops.object.mode_set(mode="OBJECT")
-    z = np.array([v.co.z for v in body.data.vertices])
-    upper = np.clip((z - 0.4 * height) / (0.2 * height), 0.0, 1.0)
-    for name, weights in (("hips", 1.0 - upper), ("chest", upper)):
-        group = body.vertex_groups.new(name=name)
-        for index, weight in enumerate(weights):
-            if weight > 0:
-                group.add([index], float(weight), "REPLACE")
-    modifier = body.modifiers.new("Armature", "ARMATURE")
-    modifier.object = rig_object
+    skin_by_height(body, rig_object, height)
     for frame in range(frames[0], frames[1] + 1):
         phase = max(0.0, (frame - frames[0] - 1) / (frames[1] - frames[0] - 1))
         # bone-local axes: y runs along the bone (a twist), x and z bend it
@@ -82,6 +74,20 @@ def rig(body: bpy.types.Object, height: float, turn: float = 0.6, frames: tuple[
             pose_bone.rotation_euler = rotation
             pose_bone.keyframe_insert("rotation_euler", frame=frame)
     return rig_object
+
+
+def skin_by_height(obj: bpy.types.Object, rig_object: bpy.types.Object, height: float) -> None:
+    """Skin ``obj`` to :func:`rig`'s two bones as the body is: the hips below 0.4 of ``height``,
+    the chest above 0.6, blended between (an Armature modifier and vertex groups "hips", "chest")."""
+    z = np.array([v.co.z for v in obj.data.vertices])
+    upper = np.clip((z - 0.4 * height) / (0.2 * height), 0.0, 1.0)
+    for name, weights in (("hips", 1.0 - upper), ("chest", upper)):
+        group = obj.vertex_groups.new(name=name)
+        for index, weight in enumerate(weights):
+            if weight > 0:
+                group.add([index], float(weight), "REPLACE")
+    modifier = obj.modifiers.new("Armature", "ARMATURE")
+    modifier.object = rig_object
 
 
 def tube(name: str, radius: float, z_low: float, z_high: float, segments: int, rings: int
