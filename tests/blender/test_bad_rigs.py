@@ -154,6 +154,23 @@ def test_a_motion_animating_a_bone_the_target_lacks_leaves_that_part_to_the_rig(
     assert_follows_the_child(samples, skinned_scene)
 
 
+def test_body_vertices_weighted_only_to_a_bone_the_rig_lacks_stand_still_and_are_not_refused(
+        skinned_scene, tmp_path):
+    """The child's upper body skinned to "spine", a bone her rig has not (the hips still name
+    one): Blender leaves those vertices where they are while the hips move the rest; the run goes
+    on (only a body none of whose groups a deforming bone names is refused)."""
+    body = skinned_scene["target_body"]
+    body.vertex_groups["chest"].name = "spine"
+    hips = body.vertex_groups["hips"].index
+    unweighted = [vertex.index for vertex in body.data.vertices
+                  if not any(group.group == hips and group.weight > 0 for group in vertex.groups)]
+    rest, bent = world_at(body, FRAMES[0]), world_at(body, FRAMES[1])
+    assert unweighted and np.array_equal(rest[unweighted], bent[unweighted]), "they stand still"
+    assert np.abs(bent - rest).max() > 0.05, "the hips move the rest"
+    samples, _ = retarget(skinned_scene, str(tmp_path / "skirt.pc2"))
+    assert np.isfinite(samples).all() and len(samples) == FRAMES[1] - FRAMES[0] + 1
+
+
 # -- a target under a non-uniform scale or a shear ----------------------------------------------
 
 def affine_copy_of_the_source(objects: dict[str, bpy.types.Object], carrier: str
@@ -313,7 +330,16 @@ def test_a_garment_of_loose_parts_or_non_manifold_follows_the_body(addon, tmp_pa
     assert_follows_the_child(samples, objects)
 
 
-def test_an_empty_garment_is_refused_in_one_line_and_nothing_is_written(skinned_scene, tmp_path, capsys):
+@pytest.mark.parametrize("made, message", [("no vertices", "source cloth 'Skirt' has no vertices at the rest "
+                                                             "frame 1"),
+                                           ("vertices but no faces", "source cloth 'Skirt' has no faces at "
+                                                                     "the rest frame 1")])
+def test_an_empty_garment_is_refused_in_one_line_and_nothing_is_written(skinned_scene, tmp_path, capsys,
+                                                                       made, message):
     for role in ("source_cloth", "target_cloth"):
-        skinned_scene[role].data = bpy.data.meshes.new("Nothing")
-    assert "source cloth 'Skirt' has no vertices at the rest frame 1" in command_refuses(tmp_path, capsys)
+        cloth = skinned_scene[role]
+        mesh = bpy.data.meshes.new(f"{cloth.name} {made}")
+        if made == "vertices but no faces":
+            mesh.from_pydata([vertex.co[:] for vertex in cloth.data.vertices], [], [])
+        cloth.data = mesh
+    assert message in command_refuses(tmp_path, capsys)
