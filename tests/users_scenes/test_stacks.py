@@ -181,6 +181,10 @@ def from_alembic(dance, tmp_path_factory) -> Path:
     bpy.ops.wm.open_mainfile(filepath=str(dance))
     imported = user_scenes.to_alembic(bpy.data.objects["Ada Skirt"], folder / "skirt.abc")
     assert imported.name == "Ada_Skirt" and not imported.vertex_groups
+    # the cache keeps no vertex groups, so nothing of it is pinned: nor of the bake it is compared
+    # with, whose Cloth modifier's pin group would be the retarget's by default (its bake is kept)
+    baked = bpy.data.objects["Ada Skirt"]
+    baked.vertex_groups.remove(baked.vertex_groups["pin"])
     path = folder / "alembic.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     return path
