@@ -95,11 +95,25 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
             position[tethered[far]] = position[anchors[far]] + d[far] * shrink[:, None]
         if len(pulled):
             position[pulled] = position[pulled] + pull * (goal[pulled] - position[pulled])
+        free = position.copy()
         for vertex, plane in ranks:
             _keep_above(position, vertex, plane, 1.0 - share, contact_points, contact_normals, contact_floor,
                         contact_start)
-        velocity = (position - start) / h
+        velocity = _contact_velocity(position, free, start, h)
     return position, velocity
+
+
+def _contact_velocity(position: np.ndarray, free: np.ndarray, start: np.ndarray, h: float) -> np.ndarray:
+    """The kernel's ``_contact_velocity`` of every vertex: (N, 3) m/frame."""
+    velocity = (free - start) / h
+    lift = position - free
+    size = np.sqrt(lift[:, 0] * lift[:, 0] + lift[:, 1] * lift[:, 1] + lift[:, 2] * lift[:, 2])
+    lifted = np.flatnonzero(size > 0.0)
+    normal = lift[lifted] / size[lifted, None]
+    v = velocity[lifted]
+    into = v[:, 0] * normal[:, 0] + v[:, 1] * normal[:, 1] + v[:, 2] * normal[:, 2]
+    velocity[lifted] = v - np.minimum(into, 0.0)[:, None] * normal
+    return velocity
 
 
 def _due(step: int, updates: int, substeps: int) -> bool:

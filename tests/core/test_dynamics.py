@@ -183,6 +183,31 @@ def test_a_thin_limb_moving_into_the_cloth_pushes_it_to_the_guides_side_not_thro
     assert state.positions[:, 2].min() > risen[:, 2].max(), "every vertex over the slab, none under it"
 
 
+@pytest.mark.parametrize("twin", [False, True], ids=["kernels", "numpy twin"])
+def test_cloth_squeezed_between_two_obstacles_is_not_flung_by_their_lifts(twin):
+    """A sheet between two slabs 6 mm apart (an arm pressed on the torso), each wanting it 4 mm
+    clear of it, so it can keep clear of neither: the contacts lift it back and forth every step.
+    A lift is no speed: over a second the sheet stays still (under 5 cm/s; it starts at rest, its
+    guide still) and between the slabs."""
+    if not twin and KERNELS is None:
+        pytest.skip("numba is not available here")
+    positions, topology = sheet(6, 6, 0.02, origin=(-0.05, -0.05, 0.0))
+    model = ClothModel.build(positions, topology, Material())
+    slab, triangles = cube(0.1)
+    slab = slab * np.array([1.0, 1.0, 0.1])  # 20 x 20 x 2 cm
+    below, above = slab - [0.0, 0.0, 0.013], slab + [0.0, 0.0, 0.013]  # faces at z = -3 and +3 mm
+    clearance = np.full(len(positions), 0.004)
+    obstacles = [(BodySurface(box, triangles, BruteForceSurface(box, triangles)), clearance)
+                 for box in (below, above)]
+    solve = dynamics_solver.frame if twin else KERNELS.dynamics.frame
+    states = run(model, 24, obstacles=obstacles, solve=solve, guide_time=dynamics.RESTING_TIME,
+                 substeps=dynamics.steps_per_frame(model))
+    fastest = max(np.linalg.norm(state.velocities, axis=1).max() for state in states)
+    assert fastest < 0.05, fastest
+    heights = np.concatenate([state.positions[:, 2] for state in states])
+    assert -0.003 < heights.min() and heights.max() < 0.003
+
+
 def test_vertices_thrown_far_faster_than_their_guide_are_put_back_on_it():
     """After a frame, a few vertices moving at 60 m/s (as a body's folded skin can throw them)
     beside a guide moving at 1 m/s are put back on their guide, moving as it does; the others

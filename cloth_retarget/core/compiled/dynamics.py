@@ -108,6 +108,7 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
     position = x.copy()
     velocity = v.copy()
     start = np.empty_like(position)
+    free = np.empty_like(position)  # where each vertex is before its contacts lift it
     force = np.zeros((n, 3))
     grads = np.zeros((len(hinges), 4, 3))
     turning = np.zeros(len(hinges))
@@ -137,6 +138,8 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
                          stretch_c, compress_c)
         for i in range(n):
             if held[i]:
+                for axis in range(3):
+                    free[i, axis] = position[i, axis]
                 continue
             anchor = tether_anchors[i]
             if anchor >= 0:
@@ -154,12 +157,32 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
                     before = guide_before[i, axis]
                     goal = before + share * (guide[i, axis] - before)
                     position[i, axis] = position[i, axis] + pull[i] * (goal - position[i, axis])
+            for axis in range(3):
+                free[i, axis] = position[i, axis]
             keep_above(i, position, 1.0 - share, contact_offsets, contact_points, contact_normals,
                        contact_floor, contact_start)
         for i in range(n):
-            for axis in range(3):
-                velocity[i, axis] = (position[i, axis] - start[i, axis]) / h
+            _contact_velocity(i, position, free, start, h, velocity)
     return position, velocity
+
+
+@njit(cache=True, error_model="numpy")
+def _contact_velocity(i, position, free, start, h, velocity):
+    """Vertex ``i``'s velocity after a step (in place): where it got to before its contacts lifted
+    it, less what of that goes on into them. A contact's lift is no speed: a vertex squeezed between
+    two planes it cannot keep above both (cloth between an arm and the torso) would otherwise be
+    flung from one to the other at its lift over a step's time."""
+    l0, l1, l2 = position[i, 0] - free[i, 0], position[i, 1] - free[i, 1], position[i, 2] - free[i, 2]
+    for axis in range(3):
+        velocity[i, axis] = (free[i, axis] - start[i, axis]) / h
+    lift = np.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+    if lift > 0.0:
+        n0, n1, n2 = l0 / lift, l1 / lift, l2 / lift
+        into = velocity[i, 0] * n0 + velocity[i, 1] * n1 + velocity[i, 2] * n2
+        if into < 0.0:
+            velocity[i, 0] -= into * n0
+            velocity[i, 1] -= into * n1
+            velocity[i, 2] -= into * n2
 
 
 @njit(cache=True, error_model="numpy")
