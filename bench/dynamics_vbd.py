@@ -28,6 +28,7 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
     h = 1.0 / substeps
     position = x.copy()
     velocity = v.copy()
+    inverse_mass = np.where(held, 0.0, 1.0 / masses)
     start = np.empty_like(position)
     target = np.empty_like(position)
     goal = np.empty_like(position)
@@ -38,7 +39,8 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
         share = step / substeps
         if _due(step, bend_updates, substeps):
             bend_shape(position, hinges, rest_sin, rest_cos, bend_k, grads, turning)
-            bend_forces(velocity, hinges, bend_c, grads, turning, force)
+            bend_forces(velocity, hinges, bend_c, bend_k, inverse_mass, 1.0 / bend_updates, grads, turning,
+                        force)
         for i in range(n):
             for axis in range(3):
                 start[i, axis] = position[i, axis]

@@ -10,6 +10,7 @@ import itertools
 import numpy as np
 
 TINY = 1e-12  # as core.mesh.TINY
+BEND_LOAD = 2.0  # as the kernels' (compiled/dynamics.py)
 
 
 def bend_shape(x: np.ndarray, hinges: np.ndarray, rest_sin: np.ndarray, rest_cos: np.ndarray,
@@ -43,14 +44,21 @@ def bend_shape(x: np.ndarray, hinges: np.ndarray, rest_sin: np.ndarray, rest_cos
     return grads, turning
 
 
-def bend_forces(v: np.ndarray, hinges: np.ndarray, damping: np.ndarray, grads: np.ndarray,
-                turning: np.ndarray) -> np.ndarray:
-    """Each vertex's bending force (N, 3) (the kernel's ``bend_forces``)."""
+def bend_forces(v: np.ndarray, hinges: np.ndarray, damping: np.ndarray, stiffness: np.ndarray,
+                inverse_mass: np.ndarray, interval: float, grads: np.ndarray, turning: np.ndarray
+                ) -> np.ndarray:
+    """Each vertex's bending force (N, 3) (the kernel's ``bend_forces``, BEND_LOAD its limit)."""
     rate = np.zeros(len(hinges))
+    spread = np.zeros(len(hinges))
     for r in range(4):  # the kernel's order: corner by corner, x + y + z
         g, corner = grads[:, r], v[hinges[:, r]]
         rate = rate + (g[:, 0] * corner[:, 0] + g[:, 1] * corner[:, 1] + g[:, 2] * corner[:, 2])
+        size = g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2]
+        spread = spread + size * inverse_mass[hinges[:, r]]
     scale = turning - damping * rate
+    load = (damping * interval + stiffness * interval * interval) * spread
+    over = load > BEND_LOAD
+    scale = np.where(over, scale * (BEND_LOAD / np.where(over, load, 1.0)), scale)
     terms = (scale[:, None, None] * grads).reshape(-1, 3)  # hinge by hinge, as the kernel adds them
     owner = hinges.ravel()
     return np.stack([np.bincount(owner, terms[:, axis], len(v)) for axis in range(3)], axis=1)
@@ -80,7 +88,8 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
         share = step / substeps
         if _due(step, bend_updates, substeps):
             grads, turning = bend_shape(position, hinges, rest_sin, rest_cos, bend_k)
-            force = bend_forces(velocity, hinges, bend_c, grads, turning)
+            force = bend_forces(velocity, hinges, bend_c, bend_k, inverse_mass, 1.0 / bend_updates, grads,
+                                turning)
         start = position
         goal = guide_before + share * (guide - guide_before)
         speed = (velocity + h * (gravity + force * inverse_mass[:, None])) * keep

@@ -208,6 +208,33 @@ def test_cloth_squeezed_between_two_obstacles_is_not_flung_by_their_lifts(twin):
     assert -0.003 < heights.min() and heights.max() < 0.003
 
 
+@pytest.mark.parametrize("height", [0.01, 1e-3, 1e-5])
+def test_bending_damping_never_turns_a_squashed_hinge_back_faster_than_it_turned(height):
+    """Two triangles on an edge 2 cm long, one squashed to ``height`` (as a fold squeezed flat): an
+    angle's gradient grows as 1 / height, and explicit damping along it would overshoot, turning
+    the hinge back faster than it turned (and faster again at the next update: a blow-up). Over
+    the interval its force acts, the hinge's rate of turning that the force leaves (computed here
+    from the forces, the corners' masses and their gradients) is never larger than it was."""
+    x = np.array([[0.0, 0.0, 0.0], [0.02, 0.0, 0.0], [0.01, height, 0.0], [0.01, -0.01, 0.004]])
+    hinges = np.array([[0, 1, 2, 3]])
+    masses = np.full(4, 0.3 / 25)
+    inverse_mass = 1.0 / masses
+    v = np.zeros((4, 3))
+    v[2] = [0.0, 0.0, 0.01]  # the squashed triangle's apex moving: the hinge turns
+    stiffness, damping, interval = np.zeros(1), np.array([5e-4]), 1.0 / 4
+    grads, turning = dynamics_solver.bend_shape(x, hinges, np.zeros(1), np.ones(1), stiffness)
+    rate = np.einsum("ri,ri->", grads[0], v)
+    arguments = (v, hinges, damping, stiffness, inverse_mass, interval)
+    forces = [dynamics_solver.bend_forces(*arguments, grads, turning)]
+    if KERNELS is not None:
+        force = np.zeros((4, 3))
+        KERNELS.dynamics.bend_forces(*arguments, grads.copy(), turning.copy(), force)
+        forces.append(force)
+    for force in forces:
+        left = rate + interval * np.einsum("ri,ri->", grads[0], force * inverse_mass[:, None])
+        assert abs(left) <= abs(rate) * (1 + 1e-9), (rate, left)
+
+
 def test_vertices_thrown_far_faster_than_their_guide_are_put_back_on_it():
     """After a frame, a few vertices moving at 60 m/s (as a body's folded skin can throw them)
     beside a guide moving at 1 m/s are put back on their guide, moving as it does; the others

@@ -49,19 +49,32 @@ def bend_shape(x, hinges, rest_sin, rest_cos, stiffness, grads, turning):
         grads[h, 3, 0], grads[h, 3, 1], grads[h, 3, 2] = gbx, gby, gbz
 
 
+#: The most a hinge's bending may turn it over an update, relative to explicit Euler's limit of 2
+#: (of its damping's ``c S dt`` plus its stiffness's ``K S dt^2``, S its corners' sum of
+#: ``|g|^2 / m``): above it, as where a fold squashes a triangle flat and its gradient grows
+#: without bound, the hinge's force is scaled down to it.
+BEND_LOAD = 2.0
+
+
 @njit(cache=True, error_model="numpy")
-def bend_forces(v, hinges, damping, grads, turning, force):
+def bend_forces(v, hinges, damping, stiffness, inverse_mass, interval, grads, turning, force):
     """Each vertex's bending force (N, 3) kg m/frame2 into ``force``: each hinge's ``turning``
     (H,) less its damping times its rate of turning at the velocities ``v`` (N, 3), along its
-    ``grads`` (H, 4, 3), added hinge by hinge (dynamics_solver.bend_forces)."""
+    ``grads`` (H, 4, 3), added hinge by hinge (dynamics_solver.bend_forces); no hinge's more than
+    :data:`BEND_LOAD` allows over the ``interval`` (frames) it acts for."""
     force[:] = 0.0
     for h in range(len(hinges)):
         rate = 0.0
+        spread = 0.0
         for r in range(4):
             corner = hinges[h, r]
             g = grads[h, r]
             rate += g[0] * v[corner, 0] + g[1] * v[corner, 1] + g[2] * v[corner, 2]
+            spread += (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * inverse_mass[corner]
         scale = turning[h] - damping[h] * rate
+        load = (damping[h] * interval + stiffness[h] * interval * interval) * spread
+        if load > BEND_LOAD:
+            scale *= BEND_LOAD / load
         for r in range(4):
             corner = hinges[h, r]
             force[corner, 0] += scale * grads[h, r, 0]
@@ -124,7 +137,8 @@ def frame(x, v, guide_before, guide, held, guide_stiffness, masses, gravity, air
         share = step / substeps
         if _due(step, bend_updates, substeps):
             bend_shape(position, hinges, rest_sin, rest_cos, bend_k, grads, turning)
-            bend_forces(velocity, hinges, bend_c, grads, turning, force)
+            bend_forces(velocity, hinges, bend_c, bend_k, inverse_mass, 1.0 / bend_updates, grads, turning,
+                        force)
         for i in range(n):
             for axis in range(3):
                 start[i, axis] = position[i, axis]
