@@ -96,23 +96,6 @@ def passes(run, indices: list[int]) -> dict[int, GuidedPass]:
             for index in indices if job.options(run.inputs.cells[index].cell).dynamics}
 
 
-#: The run's count of a frame at which a simulation of the pass started again from the retarget:
-#: this and the frame.
-RESTARTED = "dynamics_restarted_at_"
-
-
-def restart_warnings(counts: dict[str, int], cloth: str) -> list[str]:
-    """The warning of a cell whose pass started again at some frames (``counts``, the run's, are
-    left without them), naming its target ``cloth``."""
-    frames = sorted(int(name[len(RESTARTED):]) for name in counts if name.startswith(RESTARTED))
-    for frame in frames:
-        del counts[f"{RESTARTED}{frame}"]
-    if not frames:
-        return []
-    return [f"{cloth}: the dynamics pass diverged and started again from the retarget at frame"
-            f"{'s' if len(frames) > 1 else ''} {', '.join(map(str, frames))} (a jump there)"]
-
-
 def obstacles(retargeter: Retargeter, body: BodySurface, beneath: Beneath | None,
               inner: dict[int, np.ndarray]) -> list[Obstacle]:
     """What a garment's simulation keeps out of: the garments beneath (``inner``: their cloths
@@ -127,6 +110,7 @@ def carry_on(run, frame: int, indices: list[int], passes: dict[int, GuidedPass],
     """The cells' results of ``frame`` (their geometric ones) carried on by their passes (a cell
     without one keeps its own): the cloth each writes, pushed out of what is beneath it as
     written, with its distances; None at a frame only read for what follows."""
+    job = run.inputs.job
     written: dict[int, np.ndarray] = {}
     carried: list[FrameResult | None] = []
     for index, result in zip(indices, results):
@@ -141,9 +125,11 @@ def carry_on(run, frame: int, indices: list[int], passes: dict[int, GuidedPass],
             inner = {} if beneath is None else {i: passes[i].positions(segment) for i in beneath.cells}
             return obstacles(retargeter, body, beneath, inner)
 
-        cloth = passes[index].advance(frame, result.cloth, simulated)
-        for restarted, _, _ in passes[index].take_restarts():
-            run.counts[index][f"{RESTARTED}{restarted}"] = 1  # a frame once, however many processes saw it
+        try:
+            cloth = passes[index].advance(frame, result.cloth, simulated)
+        except solver.DynamicsDiverged as error:
+            raise RetargetError(f"{job.name(run.inputs.cells[index].cell, 'target_cloth')}: {error} at frame "
+                                f"{frame}") from None
         if cloth is None or (beneath is not None and any(i not in written for i in beneath.cells)):
             carried.append(None)
             continue

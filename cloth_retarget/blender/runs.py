@@ -339,9 +339,7 @@ class Run:
                 )
                 row.quality = quality_summary(records[index], row.vertices, heights)
                 row.per_frame = per_frame(records[index], row.vertices)
-            counts = dict(self.counts[index])
-            row.warnings += dynamics.restart_warnings(counts, self.inputs.job.name(cell.cell, "target_cloth"))
-            row.counts = counts
+            row.counts = dict(self.counts[index])
         return RunReport(self.mode, self.rows, dict(self.timings), processes)
 
 

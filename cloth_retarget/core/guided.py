@@ -18,7 +18,6 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 
 from .collision import BodySurface
-from .dynamics import DynamicsDiverged
 from .segments import FADE_FRAMES, Segments, smoothstep
 
 #: An obstacle of one frame: a surface and the clearance (N,) kept from it.
@@ -32,8 +31,7 @@ class Solver(Protocol):
         """A state at ``positions`` (N, 3) moving at ``velocities`` (N, 3) (m/s)."""
 
     def step(self, state: object, guide: np.ndarray, obstacles: Sequence[Obstacle]) -> object:
-        """The state one frame later, guided by ``guide`` (N, 3), kept out of ``obstacles``; raises
-        :class:`DynamicsDiverged` where the simulation blew up."""
+        """The state one frame later, guided by ``guide`` (N, 3), kept out of ``obstacles``."""
 
     def positions(self, state: object) -> np.ndarray:
         """The cloth (N, 3) of ``state``."""
@@ -51,8 +49,6 @@ class GuidedPass:
         self._frame_seconds = frame_seconds
         self._states: dict[int, object] = {}  # by segment index: the simulations running
         self._last: tuple[int, np.ndarray] | None = None  # the last frame's guide: a start's velocity
-        #: (frame, segment index, what diverged) of each simulation started again from its guide
-        self.restarts: list[tuple[int, int, DynamicsDiverged]] = []
 
     def advance(self, frame: int, guide: np.ndarray, obstacles: Callable[[int], Sequence[Obstacle]]
                 ) -> np.ndarray | None:
@@ -65,12 +61,8 @@ class GuidedPass:
             if segment.start == frame:
                 self._states[segment.index] = self.solver.start(guide, self._start_velocity(frame, guide))
             elif segment.index in self._states:
-                try:
-                    self._states[segment.index] = self.solver.step(self._states[segment.index], guide,
-                                                                   obstacles(segment.index))
-                except DynamicsDiverged as diverged:  # a jump back onto the guide, not a failed run
-                    self.restarts.append((frame, segment.index, diverged))
-                    self._states[segment.index] = self.solver.start(guide, self._guide_velocity(frame, guide))
+                self._states[segment.index] = self.solver.step(self._states[segment.index], guide,
+                                                               obstacles(segment.index))
         own = self.segments.of(frame).index
         for index in [index for index in self._states if index < own]:
             del self._states[index]  # that segment's frames are written
@@ -85,11 +77,6 @@ class GuidedPass:
         if back < 1.0:
             cloth = guide + back * (cloth - guide)
         return cloth
-
-    def take_restarts(self) -> list[tuple[int, int, DynamicsDiverged]]:
-        """The restarts (:attr:`restarts`) since the last call, taken out."""
-        taken, self.restarts = self.restarts, []
-        return taken
 
     def has(self, segment: int) -> bool:
         """Whether ``segment``'s simulation runs in this process at the last frame."""
@@ -108,9 +95,6 @@ class GuidedPass:
         """A simulation starts moving as the guide does; at the range's first frame, at rest."""
         if frame == self.segments.first:
             return np.zeros_like(guide)
-        return self._guide_velocity(frame, guide)
-
-    def _guide_velocity(self, frame: int, guide: np.ndarray) -> np.ndarray:
         if self._last is None or self._last[0] != frame - 1:
             raise ValueError(f"the pass starts a simulation at frame {frame} without the frame before "
                              "(start from Segments.first_needed)")

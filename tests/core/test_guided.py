@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from cloth_retarget.core.dynamics import DynamicsDiverged
 from cloth_retarget.core.guided import GuidedPass
 from cloth_retarget.core.segments import FADE_FRAMES, SEGMENT_FRAMES, WARM_UP_FRAMES, Segments, segment_bounds
 
@@ -54,25 +53,13 @@ class Unfaded(Segments):
         return 0.0
 
 
-class BlowingUp(SpringSolver):
-    """The spring, except that a step whose guide is that of ``frame`` diverges."""
-
-    def __init__(self, frame: int):
-        self.frame = frame
-
-    def step(self, state, guide_now, obstacles):
-        if np.array_equal(guide_now, guide(self.frame)):
-            raise DynamicsDiverged(2, "not finite")
-        return super().step(state, guide_now, obstacles)
-
-
-def written(first: int, last: int, chunks: list[tuple[int, int]], rest: int, segments: Segments | None = None,
-            solver=SpringSolver) -> dict[int, np.ndarray]:
+def written(first: int, last: int, chunks: list[tuple[int, int]], rest: int, segments: Segments | None = None
+            ) -> dict[int, np.ndarray]:
     """Every frame's cloth when each chunk is computed by a process of its own."""
     segments = segments or Segments(first, last)
     cloths = {}
     for chunk_first, chunk_last in chunks:
-        cell = GuidedPass(solver(), segments, rest, 1.0 / FPS)
+        cell = GuidedPass(SpringSolver(), segments, rest, 1.0 / FPS)
         for frame in range(segments.first_needed(chunk_first), chunk_last + 1):
             cloth = cell.advance(frame, guide(frame), lambda _: [])
             if frame >= chunk_first:
@@ -130,21 +117,3 @@ def test_a_process_must_start_from_the_frame_before_a_simulation_starts():
     start = segments.all[1].start
     with pytest.raises(ValueError, match=f"at frame {start} without the frame before"):
         cell.advance(start, guide(start), lambda _: [])
-
-
-def test_a_simulation_that_diverges_starts_again_on_its_guide_and_the_pass_goes_on():
-    first, last = 1, 4 * SEGMENT_FRAMES
-    blows = first + SEGMENT_FRAMES + SEGMENT_FRAMES // 2  # in the second segment, far from its fades
-    calm = written(first, last, [(first, last)], rest=first)
-    cloths = written(first, last, [(first, last)], rest=first, solver=lambda: BlowingUp(blows))
-    assert np.array_equal(cloths[blows], guide(blows)), "on the guide where it diverged"
-    assert all(np.array_equal(cloths[f], calm[f]) for f in range(first, blows)), "nothing changed before"
-    assert not np.array_equal(cloths[blows + 1], guide(blows + 1)), "then simulated again"
-    assert np.abs(cloths[blows + 1] - calm[blows + 1]).max() < np.abs(guide(blows) - calm[blows]).max()
-    shared = written(first, last, segment_bounds(first, last, 3), rest=first, solver=lambda: BlowingUp(blows))
-    assert all(np.array_equal(shared[f], cloths[f]) for f in cloths), "whichever process computes it"
-    cell = GuidedPass(BlowingUp(blows), Segments(first, last), first, 1.0 / FPS)
-    for frame in range(first, blows + 1):
-        cell.advance(frame, guide(frame), lambda _: [])
-    (frame, segment, diverged), = cell.take_restarts()
-    assert (frame, segment, diverged.vertex) == (blows, 1, 2) and cell.take_restarts() == []
