@@ -1,7 +1,7 @@
 """The per-figure measurements of ``make bench`` (bench/__main__.py) on a dense garment of
 bench/dense_garments.py: a retarget in this process (Blender's floor, the marginal cost per frame,
-the binding and setting up), the command in processes of its own (``--jobs 1`` and ``--jobs 2``,
-the PC2 files compared, the peak memory of all its processes), and the body-oriented step
+the binding and setting up), the command in processes of its own (``--jobs 1``, ``--jobs 2`` and the
+default, the PC2 files compared, the peak memory of all its processes), and the body-oriented step
 against Blender's Surface Deform.
 """
 
@@ -135,18 +135,22 @@ def body_oriented_and_surface_deform(scene, names: dict, frames: int) -> tuple[f
 def garment_row(scene, saved: Path, case: dict, out: Path) -> dict:
     """The table's row of one garment (a case of bench/dense_garments.py): this process's
     retarget and Blender's floor, the body-oriented step against Surface Deform, and the command
-    on ``saved`` with ``--jobs 1`` and ``--jobs 2`` (their PC2 files compared)."""
+    on ``saved`` with ``--jobs 1``, ``--jobs 2`` and the default processes (``--jobs 0``) over 97
+    frames and the longest run (their PC2 files compared)."""
     names, level = case["names"], case["level"]
     floor = floor_seconds_per_frame(scene, names, 97)
     short, _ = retarget_seconds(scene, names, 25, out / f"short_L{level}.pc2")
     long, report = retarget_seconds(scene, names, 97, out / f"long_L{level}.pc2")
     marginal = (long - short) / (97 - 25)
     ours, surface_deform = body_oriented_and_surface_deform(scene, names, 25)
+    lengths = (25, 97, LONG_FRAMES) if level == 0 else (25, 97)
+    longest = max(lengths)
+    # jobs 0: the default, as many processes as the job's size pays for (cli/processes.py)
+    pairs = dict.fromkeys([*((jobs, frames) for jobs in (1, 2) for frames in lengths), (0, 97), (0, longest)])
     runs = {(jobs, frames): command(saved, names, frames, jobs, out / f"jobs{jobs}_{frames}_L{level}.pc2")
-            for jobs in (1, 2) for frames in ((25, 97, LONG_FRAMES) if level == 0 else (25, 97))}
-    longest = max(frames for _, frames in runs)
-    same = all(runs[(1, frames)]["pc2"].read_bytes() == runs[(2, frames)]["pc2"].read_bytes()
-               for frames in {frames for _, frames in runs})
+            for jobs, frames in pairs}
+    same = all(runs[(1, frames)]["pc2"].read_bytes() == runs[(jobs, frames)]["pc2"].read_bytes()
+               for jobs, frames in runs if jobs != 1)
     two = runs[(2, longest)]
     two_marginal = (two["seconds"] - runs[(2, 25)]["seconds"]) / (longest - 25)
     return {"garment": ["demo", "4x", "16x"][level] if level < 3 else f"{4 ** level}x",
@@ -162,6 +166,9 @@ def garment_row(scene, saved: Path, case: dict, out: Path) -> dict:
                          for (jobs, frames), run in runs.items()},
             "jobs_2_speedup": {frames: runs[(1, frames)]["seconds"] / runs[(2, frames)]["seconds"]
                                for _, frames in runs if _ == 2},
+            "default_vs_one": {frames: {"ratio": runs[(0, frames)]["seconds"] / runs[(1, frames)]["seconds"],
+                                        "processes": runs[(0, frames)]["processes"]}
+                               for jobs, frames in runs if jobs == 0},
             "jobs_2_marginal_ms": 1000 * two_marginal, "same_pc2": same}
 
 

@@ -29,6 +29,11 @@ def print_table(throughput: float, rows: list[dict], memory: dict | None, playba
               f"({demo['commands'][f'jobs 1, {LONG_FRAMES} frames']['seconds']:.1f} s and "
               f"{demo['commands'][f'jobs 2, {LONG_FRAMES} frames']['seconds']:.1f} s, Blender's start "
               "included)")
+    print("Default processes vs one process (--jobs 0 / --jobs 1 wall seconds, Blender's start included; "
+          "goal <= 1, never slower): " + "; ".join(
+              f"{row['garment']} {frames} frames {figure['ratio']:.2f} ({figure['processes']} "
+              f"process{'es' if figure['processes'] > 1 else ''})"
+              for row in rows for frames, figure in sorted(row["default_vs_one"].items())))
     print("Where a demo frame goes (ms, this process): " + ", ".join(
         f"{name} {ms:.2f}" for name, ms in sorted(demo["stages_ms"].items(), key=lambda kv: -kv[1])
         if name not in ("total", "setup", "finish")) + f"; nearest-point queries per vertex and frame "

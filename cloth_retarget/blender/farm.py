@@ -17,9 +17,10 @@ import shutil
 import subprocess
 import tempfile
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 from ..core.chunks import ChunkFolder, Plan, Task
 from ..core.files import Outputs
@@ -156,6 +157,13 @@ def join_tasks(run: Run, folder: ChunkFolder, outputs: Outputs) -> list[Records]
         raise RetargetError(str(error)) from None
 
 
+def plan_for(job: Job, processes: int, bake_caches: bool = False) -> Plan:
+    """The tasks of ``job`` shared among ``processes`` (chunks.Plan.make), cut at the dynamics
+    pass's segments where a target has the pass."""
+    return Plan.make(job.frame_start, job.frame_end, len(job.targets), processes, bake_caches,
+                     dynamics=any(target.options.dynamics for target in job.targets))
+
+
 def retarget_shared(
     job: Job,
     workers: Workers,
@@ -164,58 +172,77 @@ def retarget_shared(
     outputs: Outputs | None = None,
 ) -> Steps[RunReport]:
     """:func:`runs.retarget`, its frames shared with ``workers.processes - 1`` other processes
-    when that is worth it (enough frames, every simulation baked); else in order here. Yields
-    after each frame of this process, with the cell-frames done by all."""
+    when that is worth it (enough frames, every simulation baked); else in order here. The
+    workers start first, so that their start goes on while this process reads its inputs and
+    binds. Yields after each frame of this process, with the cell-frames done by all."""
     yield from compile_kernels()  # before the other processes start: they load what this compiled
-    plan = Plan.make(job.frame_start, job.frame_end, len(job.targets), workers.processes, bake_caches)
+    plan = plan_for(job, workers.processes, bake_caches)
     processes = min(workers.processes, len(plan.tasks))
     objects = [obj for _, obj in job_objects(job)]
     if processes < 2 or unbaked_simulation_start(objects) is not None:  # an unbaked one: in order, here
         return (yield from retarget(job, rebind, bake_caches, outputs))
-    with written(outputs) as files:
+    with written(outputs) as files, _chunk_folder(job, plan) as folder, \
+            _started(workers, folder, processes - 1) as running:
         run = yield from opened(job, "retarget", rebind, writes_output=True)
         with run:
-            records = yield from _computed_apart(run, plan, processes, workers, bake_caches, files)
+            records = yield from _computed_apart(run, folder, running, bake_caches, files)
         notes = play_and_export(job, files)
     return run.finish(records, processes, notes=notes)
 
 
-def _computed_apart(
-    run: Run, plan: Plan, processes: int, workers: Workers, bake_caches: bool, files: Outputs
-) -> Steps[list[Records]]:
-    """``run``'s tasks computed by this process and ``processes - 1`` workers, in a chunk folder
-    beside the output, then joined into ``files``; yields after each frame of this process, with
-    the cell-frames done by all."""
-    job = run.inputs.job
+@contextmanager
+def _chunk_folder(job: Job, plan: Plan) -> Iterator[ChunkFolder]:
+    """A chunk folder with ``plan`` beside the job's first output, removed on leaving."""
     output = Path(job.output(job.cells[0]))
     folder = ChunkFolder(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".chunks", dir=output.parent))
+    try:
+        folder.write_plan(plan)
+        yield folder
+    finally:
+        shutil.rmtree(folder.path, ignore_errors=True)
+
+
+@contextmanager
+def _started(workers: Workers, folder: ChunkFolder, count: int) -> Iterator[list[subprocess.Popen]]:
+    """``count`` workers started on ``folder``; on leaving, those still running are stopped."""
     running: list[subprocess.Popen] = []
     try:
-        if bake_caches:
-            run.start_caches()
-        folder.write_plan(plan)
-        run.timings["setup"] = time.perf_counter() - run.started
-        running = [workers.start(folder.path) for _ in range(processes - 1)]
-        garments = len(job.garments)
-        total = sum(len(task.chunk.frames) * len(task.targets) * garments for task in plan.tasks)
-        for _ in compute_tasks(run, folder, plan.tasks, bake_caches):
-            yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)
-        for process in running:
-            process.wait()
-        for _ in compute_tasks(run, folder, folder.unfinished(plan.tasks), bake_caches, claim=False):
-            yield Progress(
-                "retarget", _frames_done(folder, plan.tasks, garments), total
-            )  # a stopped worker's
-        failure = folder.failure()
-        if failure is not None:
-            raise RetargetError(failure)
-        return join_tasks(run, folder, files)
+        running += [workers.start(folder.path) for _ in range(count)]
+        yield running
     finally:
         for process in running:
             if process.poll() is None:
                 process.terminate()
                 process.wait()
-        shutil.rmtree(folder.path, ignore_errors=True)
+
+
+def _computed_apart(
+    run: Run, folder: ChunkFolder, running: list[subprocess.Popen], bake_caches: bool, files: Outputs
+) -> Steps[list[Records]]:
+    """``run``'s tasks computed by this process and the ``running`` workers in ``folder``, then
+    joined into ``files``; yields after each frame of this process, with the cell-frames done by
+    all. Once this process finds no task left to claim, it waits for the tasks the workers have
+    claimed, not for a worker still starting (it is stopped: there is nothing left for it)."""
+    job, plan = run.inputs.job, folder.plan
+    if bake_caches:
+        run.start_caches()
+    run.timings["setup"] = time.perf_counter() - run.started
+    garments = len(job.garments)
+    total = sum(len(task.chunk.frames) * len(task.targets) * garments for task in plan.tasks)
+    for _ in compute_tasks(run, folder, plan.tasks, bake_caches):
+        yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)
+    done = _frames_done(folder, plan.tasks, garments)
+    while folder.unfinished(plan.tasks) and any(process.poll() is None for process in running):
+        time.sleep(0.05)
+        if _frames_done(folder, plan.tasks, garments) != done:
+            done = _frames_done(folder, plan.tasks, garments)
+            yield Progress("retarget", done, total)
+    for _ in compute_tasks(run, folder, folder.unfinished(plan.tasks), bake_caches, claim=False):
+        yield Progress("retarget", _frames_done(folder, plan.tasks, garments), total)  # a stopped worker's
+    failure = folder.failure()
+    if failure is not None:
+        raise RetargetError(failure)
+    return join_tasks(run, folder, files)
 
 
 def work(job: Job, folder: ChunkFolder, only: Task | None = None) -> Steps[int]:

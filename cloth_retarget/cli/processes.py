@@ -12,6 +12,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import bpy
@@ -24,6 +25,7 @@ from ..blender.stages import Steps
 from ..core.chunks import ChunkFolder, Plan
 from ..core.files import Outputs
 from ..core.job_file import JobSpec, write_job_file
+from ..core.segments import Segments
 from . import PROG
 
 #: The job file every process of a shared run reads, in its chunk folder.
@@ -41,9 +43,115 @@ def command(folder: Path, extra: list[str]) -> list[str]:
     return [sys.executable, "-m", PROG, bpy.data.filepath, *flags]
 
 
+#: What a process costs before its first frame and what a frame costs, in seconds as ``make
+#: bench`` measured them on the project's machine (docs/measurements.md, Speed): only their
+#: ratios choose the processes, and a faster or slower machine changes both alike.
+#: Blender's start, the scene's load, the kernels' load and the inputs read:
+START_SECONDS = 2.5
+#: The binding, per cloth vertex of each cell (each process binds anew):
+BIND_SECONDS_PER_VERTEX = 40e-6
+#: A frame's evaluation and the body's surface, per vertex of the source body and of each target
+#: body:
+FRAME_SECONDS_PER_BODY_VERTEX = 0.4e-6
+#: The retarget of a frame, per cloth vertex of each cell; the dynamics pass's on top:
+FRAME_SECONDS_PER_VERTEX = 3.5e-6
+PASS_SECONDS_PER_VERTEX = 8e-6
+#: A process more pays when each process's share of the frames is at least this many of its starts:
+#: starting one takes what the machine had to give from the others for that long, and a second core
+#: busy with other work gives nothing back.
+STARTS_PER_SHARE = 2.0
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # not on macOS and Windows
+        return os.cpu_count() or 1
+
+
+def load() -> float:
+    """The processes running or waiting to run, averaged over the last minute (0 where the system
+    does not say)."""
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):  # not on Windows
+        return 0.0
+
+
+def idle_cores() -> int:
+    """The cores of :func:`cores` that other work leaves free: less one for each whole process of
+    the :func:`load`, at least one. A core that another run keeps busy gives a process more
+    nothing but its start to pay for (on a 2-core machine with other runs on both, two processes
+    took 1.2 times as long as one over 1000 frames)."""
+    return max(1, cores() - int(load()))
+
+
+@dataclass(frozen=True)
+class JobSize:
+    """What a run's cost is estimated from: its frames, the vertices of the source body and of
+    each target's body, and each cell's target and cloth vertices, with whether its target has
+    the dynamics pass."""
+
+    frame_start: int
+    frame_end: int
+    source_body: int
+    target_bodies: tuple[int, ...]
+    cells: tuple[tuple[int, int, bool], ...]  #: (target, cloth vertices, the pass on)
+
+    @classmethod
+    def of(cls, job: Job) -> JobSize:
+        def vertices(obj: bpy.types.Object) -> int:
+            return len(getattr(obj.data, "vertices", ()))
+
+        cells = tuple((cell.target, vertices(job.objects(cell)["target_cloth"]), job.options(cell).dynamics)
+                      for cell in job.cells)
+        return cls(job.frame_start, job.frame_end, vertices(job.source_body),
+                   tuple(vertices(target.body) for target in job.targets), cells)
+
+    @property
+    def dynamics(self) -> bool:
+        return any(on for _, _, on in self.cells)
+
+    def start_seconds(self) -> float:
+        """A process's estimated start, up to its first frame."""
+        return START_SECONDS + BIND_SECONDS_PER_VERTEX * sum(cloth for _, cloth, _ in self.cells)
+
+    def frame_seconds(self) -> float:
+        """A frame's estimated cost, every cell's."""
+        seconds = FRAME_SECONDS_PER_BODY_VERTEX * (self.source_body + sum(self.target_bodies))
+        for _, cloth, on in self.cells:
+            seconds += cloth * (FRAME_SECONDS_PER_VERTEX + (PASS_SECONDS_PER_VERTEX if on else 0.0))
+        return seconds
+
+    def work_seconds(self, plan: Plan) -> float:
+        """The frames' estimated cost in all, computed as ``plan`` cuts them: with the pass, each
+        chunk from the warm-up of its first segment on (core/segments.py), as the chunk before
+        computes those frames too."""
+        segments = Segments(self.frame_start, self.frame_end)
+        frames = sum(chunk.last + 1 - (segments.first_needed(chunk.first) if self.dynamics else chunk.first)
+                     for chunk in plan.chunks)
+        return frames * self.frame_seconds()
+
+
+def worthwhile_processes(size: JobSize, most: int) -> int:
+    """The most processes, up to ``most``, of which each one's share of the frames (as their plan
+    cuts them: chunks.Plan.make) costs at least ``STARTS_PER_SHARE`` of its starts; 1 for a job too
+    small to pay for a second."""
+    start = size.start_seconds()
+    for processes in range(most, 1, -1):
+        plan = Plan.make(size.frame_start, size.frame_end, len(size.target_bodies), processes,
+                         dynamics=size.dynamics)
+        shared = min(processes, len(plan.tasks))
+        if shared == processes and size.work_seconds(plan) / processes >= STARTS_PER_SHARE * start:
+            return processes
+    return 1
+
+
 def processes_of(job: Job) -> int:
-    """The processes a run's frames are shared among: its ``jobs`` option, 0 for each core."""
-    return job.run_options.jobs or os.cpu_count() or 1
+    """The processes a run's frames are shared among: its ``jobs`` option; 0 for as many as pay
+    for their start (:func:`worthwhile_processes`), at most one per idle core."""
+    return job.run_options.jobs or worthwhile_processes(JobSize.of(job), idle_cores())
 
 
 def workers_for(job: Job, spec: JobSpec) -> farm.Workers:
@@ -64,7 +172,7 @@ def _new_folder(job: Job, spec: JobSpec, bake_caches: bool, processes: int, path
         raise RetargetError(f"chunk folder '{path}' is there already: remove it, or plan elsewhere")
     path.mkdir()
     folder = ChunkFolder(path)
-    folder.write_plan(Plan.make(job.frame_start, job.frame_end, len(job.targets), processes, bake_caches))
+    folder.write_plan(farm.plan_for(job, processes, bake_caches))
     write_job_file(spec, str(path / JOB_FILE))
     return folder
 
@@ -73,7 +181,9 @@ def write_plan(job: Job, spec: JobSpec, path: str, bake_caches: bool) -> int:
     """The run as tasks: a chunk folder beside ``path`` with the plan and the job, and ``path``
     listing each task's command line and the join's (which writes the outputs, report and
     --save); the number of tasks."""
-    folder = _new_folder(job, spec, bake_caches, processes_of(job), Path(path).with_suffix(".chunks"))
+    # a farm's tasks are cut for its ``jobs`` option's processes, or one per core here
+    folder = _new_folder(job, spec, bake_caches, job.run_options.jobs or cores(),
+                         Path(path).with_suffix(".chunks"))
     tasks = [{"name": task.name, "frames": [task.chunk.first, task.chunk.last], "targets": list(task.targets),
               "command": command(folder.path, ["--task", str(folder.path), str(index)])}
              for index, task in enumerate(folder.plan.tasks)]

@@ -24,11 +24,15 @@ import numpy as np
 
 from .files import Outputs
 from .quality import MEASURES, Records
+from .segments import segment_bounds
 
 #: A chunk holds at least this many frames: fewer and a process's start costs more than it saves.
 MIN_CHUNK_FRAMES = 8
 #: Chunks per process: enough that processes finishing early take over others' work.
 CHUNKS_PER_PROCESS = 4
+#: Chunks per process of a run with the dynamics pass, each a run of whole segments: a chunk
+#: computes the warm-up of its first segment (segments.py) that the chunk before computes too.
+SEGMENT_CHUNKS_PER_PROCESS = 2
 #: Targets per task at most: a task shares the source's side of each frame among its targets.
 TARGETS_PER_TASK = 8
 
@@ -75,10 +79,20 @@ class Plan:
     bake_caches: bool = False
 
     @classmethod
-    def make(cls, first: int, last: int, targets: int, processes: int, bake_caches: bool = False) -> Plan:
+    def make(cls, first: int, last: int, targets: int, processes: int, bake_caches: bool = False,
+             dynamics: bool = False) -> Plan:
+        """The tasks of frames ``first..last`` and ``targets`` targets shared among ``processes``:
+        chunks of near-equal length (:func:`plan_chunks`), or, with the dynamics pass
+        (``dynamics``), runs of whole segments (segments.segment_bounds), so that no chunk starts
+        inside a segment and computes it from its warm-up on (segments.first_needed)."""
         groups = tuple(tuple(range(start, min(start + TARGETS_PER_TASK, targets)))
                        for start in range(0, targets, TARGETS_PER_TASK))
-        return cls(tuple(plan_chunks(first, last, processes)), groups, bake_caches)
+        if dynamics:
+            chunks = [Chunk(start, end)
+                      for start, end in segment_bounds(first, last, SEGMENT_CHUNKS_PER_PROCESS * processes)]
+        else:
+            chunks = plan_chunks(first, last, processes)
+        return cls(tuple(chunks), groups, bake_caches)
 
     @property
     def tasks(self) -> list[Task]:

@@ -174,8 +174,10 @@ class RunOptions:
     """How a headless run uses the machine."""
 
     jobs: int = option(
-        0, "Jobs", "Processes the frames are shared among, this one included (0: one per core of this "
-        "machine); frames of an unbaked simulation are computed in one process, in order",
+        0, "Jobs", "Processes the frames are shared among, this one included (0: as many as pay for "
+        "their start, from the job's frames, cells and vertices and the dynamics pass, at most one per "
+        "core that other work leaves idle: one for a short job); frames of an unbaked simulation are "
+        "computed in one process, in order",
         step="run", minimum=0, maximum=256)
 
 
