@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 NUMPY_MEMORY_FRAMES = 250
 
 
-def job_for(scene, names: dict, frames: int, out: Path):
+def job_for(scene, names: dict, frames: int, out: Path, dynamics: bool = False):
     import bpy
 
     from cloth_retarget.blender.jobs import single_job
@@ -32,16 +32,17 @@ def job_for(scene, names: dict, frames: int, out: Path):
 
     # the per-frame work without the drape: its one-time cost per target is timed apart (fit_drape.py)
     return single_job(scene, {role: bpy.data.objects[name] for role, name in names.items()}, (1, frames), 1,
-                      str(out), dataclasses.replace(RetargetOptions(), drape=False))
+                      str(out), dataclasses.replace(RetargetOptions(), drape=False, dynamics=dynamics))
 
 
-def retarget_seconds(scene, names: dict, frames: int, out: Path) -> tuple[float, dict]:
+def retarget_seconds(scene, names: dict, frames: int, out: Path, dynamics: bool = False
+                     ) -> tuple[float, dict]:
     """Wall seconds of one retarget of frames 1..``frames`` in this process (binding included),
-    and its report."""
+    with the dynamics pass or without, and its report."""
     from cloth_retarget.blender import runs
     from cloth_retarget.blender.stages import Driver
 
-    job = job_for(scene, names, frames, out)
+    job = job_for(scene, names, frames, out, dynamics)
     started = time.perf_counter()
     report = Driver(runs.retarget(job, rebind=True)).run()
     return time.perf_counter() - started, report
@@ -142,6 +143,10 @@ def garment_row(scene, saved: Path, case: dict, out: Path) -> dict:
     short, _ = retarget_seconds(scene, names, 25, out / f"short_L{level}.pc2")
     long, report = retarget_seconds(scene, names, 97, out / f"long_L{level}.pc2")
     marginal = (long - short) / (97 - 25)
+    # with the pass: its segments' warm-ups make the frames of a short run cost more than a long one's
+    short_pass, _ = retarget_seconds(scene, names, 25, out / f"short_pass_L{level}.pc2", dynamics=True)
+    long_pass, _ = retarget_seconds(scene, names, 97, out / f"long_pass_L{level}.pc2", dynamics=True)
+    marginal_pass = (long_pass - short_pass) / (97 - 25)
     ours, surface_deform = body_oriented_and_surface_deform(scene, names, 25)
     lengths = (25, 97, LONG_FRAMES) if level == 0 else (25, 97)
     longest = max(lengths)
@@ -156,6 +161,7 @@ def garment_row(scene, saved: Path, case: dict, out: Path) -> dict:
     return {"garment": ["demo", "4x", "16x"][level] if level < 3 else f"{4 ** level}x",
             "vertices": case["vertices"], "simulation_ms": 1000 * case["simulation_seconds_per_frame"],
             "floor_ms": 1000 * floor, "retarget_ms": 1000 * marginal,
+            "with_pass_ms": 1000 * marginal_pass,
             "compute_us_per_vertex_frame": 1e6 * (marginal - floor) / case["vertices"],
             "setup_s": report.seconds["setup"], "body_oriented_ms": 1000 * ours,
             "surface_deform_ms": 1000 * surface_deform,

@@ -34,6 +34,11 @@ def print_table(throughput: float, rows: list[dict], memory: dict | None, playba
               f"{row['garment']} {frames} frames {figure['ratio']:.2f} ({figure['processes']} "
               f"process{'es' if figure['processes'] > 1 else ''})"
               for row in rows for frames, figure in sorted(row["default_vs_one"].items())))
+    print("The dynamics pass, off and on (this process, ms per frame; cloth sim / with the pass, goal >= 25 "
+          "at the demo's size and 50 at 16x with --jobs 2): " + "; ".join(
+              f"{row['garment']} {row['retarget_ms']:.1f} and {row['with_pass_ms']:.1f} "
+              f"({row['with_pass_ms'] / row['retarget_ms']:.1f}x; sim / with the pass "
+              f"{row['simulation_ms'] / row['with_pass_ms']:.1f})" for row in rows))
     print("Where a demo frame goes (ms, this process): " + ", ".join(
         f"{name} {ms:.2f}" for name, ms in sorted(demo["stages_ms"].items(), key=lambda kv: -kv[1])
         if name not in ("total", "setup", "finish")) + f"; nearest-point queries per vertex and frame "
