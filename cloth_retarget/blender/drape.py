@@ -5,7 +5,7 @@ rest frame, its pinned vertices held) for some frames on a still copy of its bod
 scene of its own (drape_scene.py), yielding after each frame, and returns where the cloth came to
 rest. A settled shape is kept, by everything it was made from (Blender's version included), in
 memory and on disk (:func:`cache_folder`): a later run, session or process of the machine reads
-it instead of simulating again (each of ``--jobs``, a farm's tasks), and gets the same shape bit
+it instead of simulating again (each of ``--processes``, a farm's tasks), and gets the same shape bit
 for bit. Stopped in the middle, it leaves nothing: no scene, object or mesh of its own, no file.
 
 :func:`settle_cell` is the step of reading a run's inputs (inputs.py): both cloths of a cell
@@ -87,7 +87,7 @@ def _simulate(scene: bpy.types.Scene, positions: np.ndarray, topology: Topology,
 
 
 def cache_folder() -> Path | None:
-    """Where settled shapes are kept between sessions and processes (each of ``--jobs``, a
+    """Where settled shapes are kept between sessions and processes (each of ``--processes``, a
     farm's tasks): ``$CLOTH_RETARGET_DRAPE_CACHE`` if set (empty: nowhere), else the
     extension's user folder, else ``~/.cache/cloth_retarget/drape`` (run from a checkout)."""
     override = os.environ.get(CACHE_VARIABLE)

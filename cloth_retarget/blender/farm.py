@@ -1,6 +1,6 @@
 """Frames shared among processes: a run cut into tasks (core/chunks.py), computed apart, joined.
 
-- ``--jobs N`` on one machine (:func:`retarget_shared`): this process and N - 1 worker processes
+- ``--processes N`` on one machine (:func:`retarget_shared`): this process and N - 1 worker processes
   of the same kind claim the tasks from a chunk folder beside the output; what a worker that
   stopped left, this process computes; then it joins.
 - A farm (:func:`work` on one task, :func:`join_run`): each task is a plain command line (``--task``), the

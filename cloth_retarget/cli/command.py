@@ -6,7 +6,7 @@
 ``--target-body`` and ``--target-cloth`` may repeat (paired in order): a crowd, one source worn by
 many targets, whose ``--output`` is a folder receiving ``<target cloth name>.pc2`` for each; or
 give the whole job as a file, ``--job JOB.toml`` (job_file.py). The frames are shared among
-``--jobs`` processes; ``--plan TASKS.json`` writes the run out as tasks any farm can run, ``--dask
+``--processes``; ``--plan TASKS.json`` writes the run out as tasks any farm can run, ``--dask
 ADDRESS`` runs them on a Dask cluster (processes.py).
 
 ``--help`` (``-h``) and ``--version`` print to stdout and exit 0, with or without a scene. The
@@ -42,7 +42,7 @@ from ..blender.stages import Driver, Progress
 from ..core.chunks import ChunkFolder
 from ..core.files import Outputs
 from ..core.job_file import JobFileError, JobSpec, TargetSpec, read_job_file
-from ..core.options import ROLES, OptionSpec, option_specs
+from ..core.options import ROLES, OptionError, OptionSpec, option_specs, under_current_names
 from . import PROG, processes
 from .job_file import job_of
 
@@ -94,16 +94,25 @@ def _option_help(spec: OptionSpec) -> str:
 
 
 def _add_option(parser: argparse.ArgumentParser, spec: OptionSpec) -> None:
-    """One option's flag; ``None`` when not given (the option's default then)."""
+    """One option's flag and its old ones, still accepted but not in the help; ``None`` when not
+    given (the option's default then). An old flag keeps its old name as ``dest``, so that it and
+    the new one both given are refused (:func:`spec_from`)."""
+    _add_flag(parser, spec, spec.flag, spec.name, _option_help(spec))
+    for flag, name in zip(spec.old_flags, spec.old_names):
+        _add_flag(parser, spec, flag, name, argparse.SUPPRESS)
+
+
+def _add_flag(parser: argparse.ArgumentParser, spec: OptionSpec, flag: str, dest: str,
+              help_text: str) -> None:
     if spec.kind is bool:
-        parser.add_argument(spec.flag, dest=spec.name, action=argparse.BooleanOptionalAction, default=None,
-                            help=_option_help(spec))
+        parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction, default=None,
+                            help=help_text)
     elif isinstance(spec.kind, type) and issubclass(spec.kind, Enum):
-        parser.add_argument(spec.flag, dest=spec.name,
-                            choices=[value.lower() for value, _, _ in spec.choices], help=_option_help(spec))
+        parser.add_argument(flag, dest=dest, choices=[value.lower() for value, _, _ in spec.choices],
+                            help=help_text)
     else:
-        parser.add_argument(spec.flag, dest=spec.name, type=spec.kind,
-                            metavar="N" if spec.kind is int else "D", help=_option_help(spec))
+        parser.add_argument(flag, dest=dest, type=spec.kind, metavar="N" if spec.kind is int else "D",
+                            help=help_text)
 
 
 def build_parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
@@ -154,7 +163,7 @@ def build_parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     parser.add_argument("--progress", choices=("lines", "json"), default="lines",
                         help="progress as a line per tenth of each stage (default: the kernels' compile, "
                         "each fit, each drape, the frames), or as JSON lines")
-    # the processes a shared run starts: the worker of --jobs, a farm's task and its join step
+    # the processes a shared run starts: the worker of --processes, a farm's task and its join step
     parser.add_argument("--worker", metavar="FOLDER", help=argparse.SUPPRESS)
     parser.add_argument("--task", nargs=2, metavar=("FOLDER", "INDEX"), help=argparse.SUPPRESS)
     parser.add_argument("--join", metavar="FOLDER", help=argparse.SUPPRESS)
@@ -213,9 +222,13 @@ def spec_from(args: argparse.Namespace) -> JobSpec:
         raise RetargetError("--target-body and --target-cloth go in pairs: 0 bodies, 0 cloths")
     if not args.garment and (args.source_cloth is not None or args.pin_group is not None):
         garments = ((args.source_cloth or garments[0][0], args.pin_group or garments[0][1]),)
-    options = {**given["options"],
-               **{spec.name: getattr(args, spec.name) for spec in option_specs()
-                  if getattr(args, spec.name) is not None}}
+    flags = {name: flag for spec in option_specs()
+             for name, flag in ((spec.name, spec.flag), *zip(spec.old_names, spec.old_flags))}
+    try:  # an option's old flag is its flag; both given are refused
+        options = {**given["options"], **under_current_names(
+            {name: getattr(args, name) for name in flags if getattr(args, name) is not None}, flags)}
+    except OptionError as error:
+        raise RetargetError(str(error)) from None
     return JobSpec(
         source_body=args.source_body or given.get("source_body"), garments=garments, targets=targets,
         frames=tuple(args.frames or given["frames"]),
@@ -284,7 +297,7 @@ def _run(argv: list[str], outputs: Outputs, say: _Say, prog: str = BLENDER_PROG)
     spec = spec_from(args)
     built = Driver(job_of(bpy.context.scene, spec)).run(say.progress_printer())
     job = built.job
-    if args.worker:  # one of the processes of a --jobs run: its share of the tasks
+    if args.worker:  # one of the processes of a --processes run: its share of the tasks
         Driver(farm.work(job, ChunkFolder(args.worker))).run()
         return 0
     if args.task:  # one task of a farm's run

@@ -1,4 +1,4 @@
-"""The command's other processes: the workers of ``--jobs``, a farm's tasks (``--plan``) and the
+"""The command's other processes: the workers of ``--processes``, a farm's tasks (``--plan``) and the
 Dask cluster's (``--dask``). Each is this command again, on the same scene file, reading the run's
 job from a job file written into its chunk folder (job_file.py): every process reads the same job
 the same way, whatever flags the first was given."""
@@ -149,13 +149,13 @@ def worthwhile_processes(size: JobSize, most: int) -> int:
 
 
 def processes_of(job: Job) -> int:
-    """The processes a run's frames are shared among: its ``jobs`` option; 0 for as many as pay
+    """The processes a run's frames are shared among: its ``processes`` option; 0 for as many as pay
     for their start (:func:`worthwhile_processes`), at most one per idle core."""
-    return job.run_options.jobs or worthwhile_processes(JobSize.of(job), idle_cores())
+    return job.run_options.processes or worthwhile_processes(JobSize.of(job), idle_cores())
 
 
 def workers_for(job: Job, spec: JobSpec) -> farm.Workers:
-    """The worker processes of a ``--jobs`` run: each writes its log into the chunk folder (the
+    """The worker processes of a ``--processes`` run: each writes its log into the chunk folder (the
     one line of a failure reaches the user through this process: farm.work)."""
     def start(folder: Path) -> subprocess.Popen:
         if not (folder / JOB_FILE).exists():
@@ -181,8 +181,8 @@ def write_plan(job: Job, spec: JobSpec, path: str, bake_caches: bool) -> int:
     """The run as tasks: a chunk folder beside ``path`` with the plan and the job, and ``path``
     listing each task's command line and the join's (which writes the outputs, report and
     --save); the number of tasks."""
-    # a farm's tasks are cut for its ``jobs`` option's processes, or one per core here
-    folder = _new_folder(job, spec, bake_caches, job.run_options.jobs or cores(),
+    # a farm's tasks are cut for its ``processes`` option, or one per core here
+    folder = _new_folder(job, spec, bake_caches, job.run_options.processes or cores(),
                          Path(path).with_suffix(".chunks"))
     tasks = [{"name": task.name, "frames": [task.chunk.first, task.chunk.last], "targets": list(task.targets),
               "command": command(folder.path, ["--task", str(folder.path), str(index)])}

@@ -37,6 +37,8 @@ from typing import Any
 
 import tomli_w
 
+from .options import OptionError, under_current_names
+
 #: The keys a job file may have, at the top and in a [[target]] or a [[garment]].
 TOP_KEYS = {
     "source_body",
@@ -133,7 +135,7 @@ def read_job_file(path: str) -> dict[str, Any]:
         )
     elif "source_cloth" in data:
         values["garments"] = ((data["source_cloth"], data.get("pin_group", "")),)
-    values["options"] = data.get("options", {})
+    values["options"] = _options(path, data.get("options", {}), "[options]")
     values["targets"] = tuple(
         TargetSpec(
             target.get("body"),
@@ -142,11 +144,20 @@ def read_job_file(path: str) -> dict[str, Any]:
                 os.path.join(folder, out)
                 for out in target.get("outputs", [target["output"]] if "output" in target else [])
             ),
-            target.get("options", {}),
+            _options(path, target.get("options", {}), f"[[target]] {number}'s options"),
         )
-        for target in targets
+        for number, target in enumerate(targets, 1)
     )
     return values
+
+
+def _options(path: str, table: dict[str, Any], where: str) -> dict[str, Any]:
+    """An options table under the options' names: an old name (a file written before the option
+    was renamed) read as the new one, both refused."""
+    try:
+        return under_current_names(table)
+    except OptionError as error:
+        raise JobFileError(f"--job: '{path}' {where}: {error}") from None
 
 
 def job_file_text(spec: JobSpec) -> str:

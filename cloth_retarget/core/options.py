@@ -43,6 +43,12 @@ class OptionSpec:
     unit: str = ""
     flag: str = ""  #: the command-line flag
     choices: tuple[tuple[str, str, str], ...] = ()  #: enum (value, label, description)
+    #: names it had before, still read (job files, saved .blend files) and taken as flags
+    old_names: tuple[str, ...] = ()
+
+    @property
+    def old_flags(self) -> tuple[str, ...]:
+        return tuple(_flag_of(name) for name in self.old_names)
 
     def check(self, value: Any, who: str | None = None) -> Any:
         """``value`` as this option's kind, or :class:`OptionError` naming ``who`` (the flag,
@@ -77,12 +83,17 @@ def _plain(number: float | None) -> str:
     return "" if number is None else f"{number:g}"
 
 
+def _flag_of(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
 def option(default: Any, label: str, description: str, *, step: str, minimum: float | None = None,
            maximum: float | None = None, unit: str = "", flag: str = "",
-           choices: tuple[tuple[str, str, str], ...] = ()) -> Any:
-    """A dataclass field that carries its :class:`OptionSpec` (completed by :func:`option_specs`)."""
+           choices: tuple[tuple[str, str, str], ...] = (), old_names: tuple[str, ...] = ()) -> Any:
+    """A dataclass field that carries its :class:`OptionSpec` (completed by :func:`option_specs`).
+    ``old_names``: what the option was called before, still accepted for it."""
     spec = {"label": label, "description": description, "step": step, "minimum": minimum,
-            "maximum": maximum, "unit": unit, "flag": flag, "choices": choices}
+            "maximum": maximum, "unit": unit, "flag": flag, "choices": choices, "old_names": old_names}
     return dataclasses.field(default=default, metadata={"option": spec})
 
 
@@ -173,12 +184,12 @@ class RetargetOptions:
 class RunOptions:
     """How a headless run uses the machine."""
 
-    jobs: int = option(
-        0, "Jobs", "Processes the frames are shared among, this one included (0: as many as pay for "
+    processes: int = option(
+        0, "Processes", "Processes the frames are shared among, this one included (0: as many as pay for "
         "their start, from the job's frames, cells and vertices and the dynamics pass, at most one per "
         "core that other work leaves idle: one for a short job); frames of an unbaked simulation are "
         "computed in one process, in order",
-        step="run", minimum=0, maximum=256)
+        step="run", minimum=0, maximum=256, old_names=("jobs",))
 
 
 @dataclass(frozen=True)
@@ -189,7 +200,7 @@ class Role:
 
     @property
     def flag(self) -> str:
-        return "--" + self.name.replace("_", "-")
+        return _flag_of(self.name)
 
 
 #: The method's four input meshes, in METHOD.md's order.
@@ -213,7 +224,7 @@ def option_specs() -> tuple[OptionSpec, ...]:
     for owner in OPTION_SETS:
         for field in dataclasses.fields(owner):
             spec = dict(field.metadata["option"])
-            spec["flag"] = spec["flag"] or "--" + field.name.replace("_", "-")
+            spec["flag"] = spec["flag"] or _flag_of(field.name)
             specs.append(OptionSpec(name=field.name, default=field.default, kind=type(field.default), **spec))
     return tuple(specs)
 
@@ -223,12 +234,31 @@ def options_from(values: Mapping[str, Any], who: Mapping[str, str] | None = None
     """The option sets from ``values`` (option name -> value; missing ones keep their default),
     each checked against its range: :class:`OptionError` names the first bad one by ``who[name]``
     (a flag, say) or its label."""
+    values = under_current_names(values, who)
     checked: dict[str, Any] = {}
     for spec in option_specs():
         if spec.name in values:
             checked[spec.name] = spec.check(values[spec.name], (who or {}).get(spec.name))
     return tuple(owner(**{field.name: checked[field.name] for field in dataclasses.fields(owner)
                           if field.name in checked}) for owner in OPTION_SETS)
+
+
+def under_current_names(values: Mapping[str, Any], who: Mapping[str, str] | None = None
+                        ) -> dict[str, Any]:
+    """``values`` (option name -> value) with each option's old name (:attr:`OptionSpec.old_names`)
+    replaced by its name, other keys as they are; :class:`OptionError` when one option is given
+    under two names, naming both by ``who[name]`` (a flag, say) or the name itself."""
+    renamed = dict(values)
+    for spec in option_specs():
+        given = [name for name in (spec.name, *spec.old_names) if name in values]
+        if len(given) > 1:
+            named = [(who or {}).get(name, name) for name in given]
+            old = ", ".join(shown for name, shown in zip(given, named) if name != spec.name)
+            raise OptionError(f"{' and '.join(named)}: one option ({spec.label}) given twice, {old} "
+                              f"its old name; give only {(who or {}).get(spec.name, spec.name)}")
+        if given and given[0] != spec.name:
+            renamed[spec.name] = renamed.pop(given[0])
+    return renamed
 
 
 def as_plain(options: BindOptions | RetargetOptions | RunOptions) -> dict[str, Any]:

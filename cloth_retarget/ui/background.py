@@ -1,5 +1,5 @@
 """Retarget in Background: the command (cli/command.py) run on the saved .blend in a headless Blender of
-its own, the frames shared among the Jobs setting's processes, while the artist goes on working.
+its own, the frames shared among the Processes setting's processes, while the artist goes on working.
 Its progress, warnings and error arrive as JSON lines (``--progress json``); when it is done, the
 result plays here. Esc stops it (the command stops cleanly on SIGTERM: nothing written).
 
@@ -94,7 +94,7 @@ class HeadlessRun(session.Participant):
 
 
 class CLOTHRETARGET_OT_retarget_background(bpy.types.Operator):
-    """Retarget in a headless Blender of its own, the frames shared among the Jobs setting's
+    """Retarget in a headless Blender of its own, the frames shared among the Processes setting's
     processes, while you go on working; the result plays here when it is done"""
 
     bl_idname = "cloth_retarget.retarget_background"

@@ -11,6 +11,7 @@ import pytest
 
 import cloth_retarget
 from cloth_retarget.cli import command as cli
+from cloth_retarget.core.options import options_from
 
 import blender_scene
 from commands import REPO, skirt_command
@@ -100,3 +101,32 @@ def test_a_farms_plan_without_report_joins_without_one(scene_file, tmp_path):
         ran = subprocess.run(task["command"], cwd=plan["cwd"], capture_output=True, text=True, timeout=300)
         assert ran.returncode == 0, ran.stderr
     assert sorted(path.name for path in out.iterdir()) == ["skirt.pc2"]
+
+
+RUN = ["--source-body", "Woman", "--source-cloth", "Skirt", "--target-body", "Child", "--target-cloth",
+       "Skirt.child", "--frames", "1", "12", "--rest-frame", "1"]
+
+
+def processes_given(flags: list[str]) -> int:
+    """The processes option the flags (and the job file they name) give the run."""
+    spec = cli.spec_from(cli.build_parser().parse_args(flags))
+    return options_from(spec.options)[2].processes
+
+
+def test_the_old_jobs_flag_and_job_file_key_give_the_same_processes(tmp_path):
+    run = [*RUN, "--output", str(tmp_path / "out.pc2")]
+    assert processes_given([*run, "--jobs", "3"]) == processes_given([*run, "--processes", "3"]) == 3
+    (tmp_path / "job.toml").write_text('[options]\njobs = 2\n[[target]]\nbody = "Child"\n'
+                                       'cloth = "Skirt.child"\n')
+    job = [*run[:4], *run[8:], "--job", str(tmp_path / "job.toml")]  # the target from the file
+    assert processes_given(job) == 2
+    assert processes_given([*job, "--processes", "4"]) == processes_given([*job, "--jobs", "4"]) == 4, \
+        "a flag, old or new, wins over the file"
+
+
+def test_processes_and_jobs_both_given_are_refused_in_one_line(scene_file, tmp_path):
+    done = module(scene_file, *RUN, "--output", tmp_path / "out.pc2", "--processes", "2", "--jobs", "3")
+    errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
+    assert done.returncode == 2 and len(errors) == 1, done.stderr
+    assert "--processes and --jobs: " in errors[0] and "give only --processes" in errors[0]
+    assert list(tmp_path.iterdir()) == [], "nothing written"

@@ -1,4 +1,4 @@
-"""How many processes a run's frames are shared among by default (``--jobs 0``): as many as pay
+"""How many processes a run's frames are shared among by default (``--processes 0``): as many as pay
 for their start, from the job's size (its frames, cells and vertices, and the dynamics pass's
 warm-ups), at most one per core that other work leaves idle. The choice, not its speed (make
 bench measures that)."""
@@ -58,7 +58,7 @@ def test_the_warm_ups_of_the_pass_count_against_its_processes():
     assert size(1000).work_seconds(two) == pytest.approx(1000 * size(1000).frame_seconds())
 
 
-def test_the_jobs_option_is_the_processes_and_0_is_the_estimate(addon, tmp_path, monkeypatch):
+def test_the_processes_option_is_the_processes_and_0_is_the_estimate(addon, tmp_path, monkeypatch):
     objects = blender_scene.build(simulated=False, cache_dir=str(tmp_path), frames=(1, 400))
     job = single_job(bpy.context.scene, objects, (1, 400), 1, str(tmp_path / "skirt.pc2"))
     vertices = {role: len(obj.data.vertices) for role, obj in objects.items()}
@@ -66,7 +66,7 @@ def test_the_jobs_option_is_the_processes_and_0_is_the_estimate(addon, tmp_path,
                                       ((0, vertices["target_cloth"], False),))
     monkeypatch.setattr(processes, "cores", lambda: 16)
     monkeypatch.setattr(processes, "load", lambda: 0.0)
-    assert processes.processes_of(replace(job, run_options=RunOptions(jobs=3))) == 3
+    assert processes.processes_of(replace(job, run_options=RunOptions(processes=3))) == 3
     assert processes.processes_of(job) == 1, "a few hundred frames of a small skirt: one process"
     assert JobSize.of(job.with_options(replace(RetargetOptions(), dynamics=True))).dynamics
     endless = replace(job, frame_end=200_000)

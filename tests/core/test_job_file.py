@@ -80,3 +80,23 @@ def test_a_bad_job_file_is_refused_naming_it(tmp_path, text, says):
         and "bad.toml" in str(refused.value)
         and says in str(refused.value)
     )
+
+
+def test_a_job_file_written_before_processes_was_renamed_reads_jobs_as_processes(tmp_path):
+    (tmp_path / "old.toml").write_text(
+        '[options]\njobs = 2\n[[target]]\nbody = "Bo"\n[target.options]\njobs = 3\n'
+    )
+    read = read_job_file(str(tmp_path / "old.toml"))
+    assert read["options"] == {"processes": 2} and read["targets"][0].options == {"processes": 3}
+
+
+@pytest.mark.parametrize(
+    "table, where", [("options", "[options]"), ("target.options", "[[target]] 1's options")]
+)
+def test_processes_and_jobs_in_one_job_file_table_are_refused_naming_both(tmp_path, table, where):
+    (tmp_path / "both.toml").write_text(f'[[target]]\nbody = "Bo"\n[{table}]\nprocesses = 2\njobs = 3\n')
+    with pytest.raises(JobFileError) as refused:
+        read_job_file(str(tmp_path / "both.toml"))
+    message = str(refused.value)
+    assert "\n" not in message and message.startswith("--job: ") and "both.toml" in message
+    assert f"{where}: processes and jobs: " in message
