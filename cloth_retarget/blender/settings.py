@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Any
 
 import bpy
 
@@ -18,6 +19,7 @@ from ..core.options import (
     ROLE_NAMES,
     BindOptions,
     OptionError,
+    OptionSpec,
     RetargetOptions,
     RunOptions,
     as_plain,
@@ -79,7 +81,7 @@ def read(scene: bpy.types.Scene) -> SceneSettings:
     out of its range)."""
     settings = scene.cloth_retarget
     try:
-        bind_options, options, run_options = options_from({spec.name: getattr(settings, spec.name)
+        bind_options, options, run_options = options_from({spec.name: _stored(settings, spec)
                                                            for spec in option_specs()})
     except OptionError as error:
         raise RetargetError(str(error)) from None
@@ -96,6 +98,19 @@ def read(scene: bpy.types.Scene) -> SceneSettings:
         usd=bpy.path.abspath(settings.usd_path) if settings.usd_path else "",
         bind_options=bind_options, options=options, run_options=run_options, preview_measure=shown.name,
         preview_scale=shown.scale_in_values(getattr(settings, shown.setting)))
+
+
+def _stored(settings: bpy.types.PropertyGroup, spec: OptionSpec) -> Any:
+    """The option's value in the settings; in a .blend saved before the option was renamed, where
+    the new one was never set, the value kept under its old name (an enum's as its index)."""
+    if settings.get(spec.name) is None:
+        for old_name in spec.old_names:
+            value = settings.get(old_name)
+            if value is not None:
+                if spec.choices and value in range(len(spec.choices)):
+                    return spec.choices[value][0]
+                return value
+    return getattr(settings, spec.name)
 
 
 def job_of(scene: bpy.types.Scene, settings: SceneSettings) -> Job:
