@@ -8,13 +8,13 @@ For the demo skirt and a 4x and 16x denser one, on the child target:
   ``runs.retarget``: every step, collision and quality passes included; Blender's start and
   the file load excluded), from two runs of different lengths; our compute is that less the
   floor, per vertex and frame; the binding and setting up, in seconds;
-- the command (``python -m cloth_retarget``) with ``--jobs 1``, ``--jobs 2`` and the default
-  processes (``--jobs 0``) on the same saved scene: wall seconds, their ratios, the PC2 files
+- the command (``python -m cloth_retarget``) with ``--processes 1``, ``--processes 2`` and the default
+  processes (``--processes 0``) on the same saved scene: wall seconds, their ratios, the PC2 files
   compared byte for byte, and the marginal cost per frame with two processes against Blender's
   cloth solver simulating the same garment on the target (the demo's settings);
 - the body-oriented deformation (step 2) against Blender's Surface Deform modifier;
 - the peak memory, all processes together, of 1000 frames of a 40k-vertex garment with
-  ``--jobs 2``;
+  ``--processes 2``;
 - the body-oriented shape-key cache of 250 and 1000 frames played against a Mesh Cache of the
   same frames (bench/shape_key_playback.py);
 - a crowd of targets in one run and on a Dask cluster (bench/crowd.py);

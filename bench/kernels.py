@@ -1,6 +1,6 @@
 """``python -m bench.kernels``: the compiled kernels' one-time costs, each in a fresh process:
 importing numba, compiling every kernel the first time (an empty cache), and loading them from
-numba's cache (every later process: each of ``--jobs``, a farm's task, a new session)."""
+numba's cache (every later process: each of ``--processes``, a farm's task, a new session)."""
 
 from __future__ import annotations
 

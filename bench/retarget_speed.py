@@ -1,8 +1,8 @@
 """The per-figure measurements of ``make bench`` (bench/__main__.py) on a dense garment of
 bench/dense_garments.py: a retarget in this process (Blender's floor, the marginal cost per frame,
-the binding and setting up), the command in processes of its own (``--jobs 1``, ``--jobs 2`` and the
-default, the PC2 files compared, the peak memory of all its processes), and the body-oriented step
-against Blender's Surface Deform.
+the binding and setting up), the command in processes of its own (``--processes 1``,
+``--processes 2`` and the default, the PC2 files compared, the peak memory of all its processes),
+and the body-oriented step against Blender's Surface Deform.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def floor_seconds_per_frame(scene, names: dict, frames: int) -> float:
         return (time.perf_counter() - started) / frames
 
 
-def command(blend: Path, names: dict, frames: int, jobs: int, out: Path, memory: bool = False,
+def command(blend: Path, names: dict, frames: int, count: int, out: Path, memory: bool = False,
             environment: dict | None = None) -> dict:
     """The headless command on ``blend`` in processes of its own (``environment`` added to
     theirs): wall seconds, and with ``memory`` the peak resident memory of all its processes
@@ -70,7 +70,7 @@ def command(blend: Path, names: dict, frames: int, jobs: int, out: Path, memory:
     for role, name in names.items():
         args += [f"--{role.replace('_', '-')}", name]
     args += ["--frames", "1", str(frames), "--rest-frame", "1", "--output", str(out),
-             "--report", str(out.with_suffix(".json")), "--jobs", str(jobs), "--no-drape"]
+             "--report", str(out.with_suffix(".json")), "--processes", str(count), "--no-drape"]
     started = time.perf_counter()
     process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                env={**os.environ, **(environment or {})})
@@ -136,8 +136,8 @@ def body_oriented_and_surface_deform(scene, names: dict, frames: int) -> tuple[f
 def garment_row(scene, saved: Path, case: dict, out: Path) -> dict:
     """The table's row of one garment (a case of bench/dense_garments.py): this process's
     retarget and Blender's floor, the body-oriented step against Surface Deform, and the command
-    on ``saved`` with ``--jobs 1``, ``--jobs 2`` and the default processes (``--jobs 0``) over 97
-    frames and the longest run (their PC2 files compared)."""
+    on ``saved`` with ``--processes 1``, ``--processes 2`` and the default processes
+    (``--processes 0``) over 97 frames and the longest run (their PC2 files compared)."""
     names, level = case["names"], case["level"]
     floor = floor_seconds_per_frame(scene, names, 97)
     short, _ = retarget_seconds(scene, names, 25, out / f"short_L{level}.pc2")
@@ -150,12 +150,14 @@ def garment_row(scene, saved: Path, case: dict, out: Path) -> dict:
     ours, surface_deform = body_oriented_and_surface_deform(scene, names, 25)
     lengths = (25, 97, LONG_FRAMES) if level == 0 else (25, 97)
     longest = max(lengths)
-    # jobs 0: the default, as many processes as the job's size pays for (cli/processes.py)
-    pairs = dict.fromkeys([*((jobs, frames) for jobs in (1, 2) for frames in lengths), (0, 97), (0, longest)])
-    runs = {(jobs, frames): command(saved, names, frames, jobs, out / f"jobs{jobs}_{frames}_L{level}.pc2")
-            for jobs, frames in pairs}
-    same = all(runs[(1, frames)]["pc2"].read_bytes() == runs[(jobs, frames)]["pc2"].read_bytes()
-               for jobs, frames in runs if jobs != 1)
+    # --processes 0: the default, as many processes as the job's size pays for (cli/processes.py)
+    pairs = dict.fromkeys([*((count, frames) for count in (1, 2) for frames in lengths), (0, 97),
+                           (0, longest)])
+    runs = {(count, frames): command(saved, names, frames, count,
+                                     out / f"processes{count}_{frames}_L{level}.pc2")
+            for count, frames in pairs}
+    same = all(runs[(1, frames)]["pc2"].read_bytes() == runs[(count, frames)]["pc2"].read_bytes()
+               for count, frames in runs if count != 1)
     two = runs[(2, longest)]
     two_marginal = (two["seconds"] - runs[(2, 25)]["seconds"]) / (longest - 25)
     return {"garment": ["demo", "4x", "16x"][level] if level < 3 else f"{4 ** level}x",
@@ -167,19 +169,19 @@ def garment_row(scene, saved: Path, case: dict, out: Path) -> dict:
             "surface_deform_ms": 1000 * surface_deform,
             "stages_ms": {k: 1000 * v / 97 for k, v in report.seconds.items()},
             "queries_per_vertex_frame": report.rows[0].counts["nearest_queries"] / 97 / case["vertices"],
-            "commands": {f"jobs {jobs}, {frames} frames": {"seconds": run["seconds"],
+            "commands": {f"processes {count}, {frames} frames": {"seconds": run["seconds"],
                                                            "processes": run["processes"]}
-                         for (jobs, frames), run in runs.items()},
-            "jobs_2_speedup": {frames: runs[(1, frames)]["seconds"] / runs[(2, frames)]["seconds"]
+                         for (count, frames), run in runs.items()},
+            "processes_2_speedup": {frames: runs[(1, frames)]["seconds"] / runs[(2, frames)]["seconds"]
                                for _, frames in runs if _ == 2},
             "default_vs_one": {frames: {"ratio": runs[(0, frames)]["seconds"] / runs[(1, frames)]["seconds"],
                                         "processes": runs[(0, frames)]["processes"]}
-                               for jobs, frames in runs if jobs == 0},
-            "jobs_2_marginal_ms": 1000 * two_marginal, "same_pc2": same}
+                               for count, frames in runs if count == 0},
+            "processes_2_marginal_ms": 1000 * two_marginal, "same_pc2": same}
 
 
 def memory_figures(saved: Path, bodies: dict, memory_case: dict, out: Path) -> dict:
-    """The peak memory, all processes together, of the command with ``--jobs 2`` on the memory
+    """The peak memory, all processes together, of the command with ``--processes 2`` on the memory
     figure's garment: ``LONG_FRAMES`` frames on the compiled kernels, ``NUMPY_MEMORY_FRAMES`` on
     the numpy path."""
     names = {**bodies, "source_cloth": memory_case["source_cloth"],

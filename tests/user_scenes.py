@@ -266,11 +266,11 @@ def flags(source_cloth: str, pairs: list[tuple[str, str]], output: Path, *extra:
 
 def run_here(scene_file: Path, args: list[str]) -> Run:
     """The command in this process on ``scene_file`` (opened first), its frames in this process
-    alone (``--jobs 1``: no second process to start)."""
+    alone (``--processes 1``: no second process to start)."""
     bpy.ops.wm.open_mainfile(filepath=str(scene_file))
     errors = io.StringIO()
     with contextlib.redirect_stderr(errors):
-        code = cli.main([*args, "--jobs", "1"])
+        code = cli.main([*args, "--processes", "1"])
     return Run(code, errors.getvalue().splitlines(), _report(args))
 
 

@@ -231,7 +231,7 @@ def test_frames_shared_among_processes_and_a_farms_join_export_alike(crowd, tmp_
     frames = (1, 16)  # two chunks of frames: a run of two processes
     shared = tmp_path / "shared"
     shared.mkdir()
-    run = run_process(crowd, run_flags(shared, "--jobs", "2", frames=frames))
+    run = run_process(crowd, run_flags(shared, "--processes", "2", frames=frames))
     assert run.code == 0, run.lines
     assert run.report["processes"] == 2
     farmed = tmp_path / "farmed"

@@ -113,7 +113,7 @@ def test_a_crowd_of_outfits_gives_each_target_what_it_gets_alone(outfit, tmp_pat
     bpy.ops.wm.open_mainfile(filepath=str(outfit))
     from cloth_retarget.cli import command as cli
 
-    assert cli.main(["--job", str(job), "--jobs", "1"]) == 0
+    assert cli.main(["--job", str(job), "--processes", "1"]) == 0
     rows = json.loads((tmp_path / "crowd.json").read_text())["rows"]
     assert [(row["target"], row["garment"]) for row in rows] == [(0, 0), (0, 1), (1, 0), (1, 1)]
     for target in ("Bo", "Cy"):
@@ -242,7 +242,7 @@ def test_an_outfit_in_processes_and_as_a_farms_tasks_gives_what_one_process_give
     expected = {name: (one / f"Bo {name}.pc2").read_bytes() for name in GARMENTS}
     shared = tmp_path / "shared"
     shared.mkdir()
-    run = run_process(outfit, [*outfit_flags("Bo", shared), "--jobs", "2"])
+    run = run_process(outfit, [*outfit_flags("Bo", shared), "--processes", "2"])
     assert run.code == 0, run.lines[-5:]
     assert run.report["processes"] == 2 and len(run.report["rows"]) == 2
     farmed = tmp_path / "farmed"

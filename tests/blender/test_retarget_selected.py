@@ -352,16 +352,16 @@ def test_a_job_file_may_name_a_target_collection_instead_of_targets(dance, tmp_p
 
 
 def test_a_target_collection_shared_among_processes_gives_the_bits_of_one(dance, tmp_path):
-    """Each process of a --jobs run reads the collection from the job file and dresses alike."""
-    folders = {jobs: tmp_path / f"jobs{jobs}" for jobs in (1, 2)}
-    for jobs, folder in folders.items():
+    """Each process of a --processes run reads the collection from the job file and dresses alike."""
+    folders = {count: tmp_path / f"processes{count}" for count in (1, 2)}
+    for count, folder in folders.items():
         folder.mkdir()
         run = run_process(dance, ["--source-body", "Ada", "--source-cloth", "Ada Skirt", "--pin-group", "pin",
                                   "--target-collection", "Crowd", "--frames", *map(str, FRAMES),
                                   "--rest-frame", str(REST_FRAME), "--output", str(folder), "--report",
-                                  str(folder / "report.json"), "--jobs", str(jobs)])
+                                  str(folder / "report.json"), "--processes", str(count)])
         assert run.code == 0, run.lines
-        assert run.report["processes"] == jobs
+        assert run.report["processes"] == count
     for name in ("Ada Skirt on Bo", "Ada Skirt on Cy"):
         assert (folders[2] / f"{name}.pc2").read_bytes() == (folders[1] / f"{name}.pc2").read_bytes(), name
 

@@ -37,7 +37,7 @@ def alone(crowd_file, tmp_path_factory):
         out = tmp_path_factory.mktemp("alone")
         done = command(scene, "--source-body", "Woman", "--source-cloth", "Skirt", "--target-body", body,
                        "--target-cloth", cloth, "--frames", *LONG, "--rest-frame", LONG[0], "--output",
-                       out / "cloth.pc2", "--report", out / "report.json", "--jobs", 1)
+                       out / "cloth.pc2", "--report", out / "report.json", "--processes", 1)
         assert done.returncode == 0, done.stderr
         cloths[cloth] = ((out / "cloth.pc2").read_bytes(),
                          json.loads((out / "report.json").read_text())["rows"][0])

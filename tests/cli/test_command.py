@@ -157,7 +157,7 @@ def test_a_stop_wrapped_by_compiled_code_still_stops_the_run(scene_file, tmp_pat
     bpy.ops.wm.open_mainfile(filepath=str(scene_file))
     errors = io.StringIO()
     with contextlib.redirect_stderr(errors):
-        code = cli.main(skirt_command(scene_file, out, "--jobs", "1", frames=(1, 12), dry=True)[4:])
+        code = cli.main(skirt_command(scene_file, out, "--processes", "1", frames=(1, 12), dry=True)[4:])
     lines = [line for line in errors.getvalue().splitlines() if "cloth_retarget" in line]
     assert code == 128 + signal.SIGTERM and len(frames_done) == 3
     assert lines == ["cloth_retarget: stopped by SIGTERM: nothing was written"], errors.getvalue()
@@ -167,15 +167,15 @@ def test_a_stop_wrapped_by_compiled_code_still_stops_the_run(scene_file, tmp_pat
 
 def test_frames_shared_among_processes_give_the_same_result_bit_for_bit(long_scene_file, tmp_path):
     results = {}
-    for jobs in (1, 2):
-        out = tmp_path / f"jobs{jobs}"
+    for count in (1, 2):
+        out = tmp_path / f"processes{count}"
         out.mkdir()
-        done = skirt_command(long_scene_file, out, "--jobs", str(jobs), "--bake-body-oriented", "--save",
-                       str(out / "result.blend"), frames=(1, 120))
+        done = skirt_command(long_scene_file, out, "--processes", str(count), "--bake-body-oriented",
+                             "--save", str(out / "result.blend"), frames=(1, 120))
         assert done.returncode == 0, done.stderr
         assert sorted(p.name for p in out.iterdir()) == ["report.json", "result.blend", "skirt.pc2"], \
             "the chunks are gone"
-        results[jobs] = ((out / "skirt.pc2").read_bytes(), json.loads((out / "report.json").read_text()))
+        results[count] = ((out / "skirt.pc2").read_bytes(), json.loads((out / "report.json").read_text()))
     (serial, serial_report), (shared, shared_report) = results[1], results[2]
     assert shared_report["processes"] == 2 and serial_report["processes"] == 1
     assert shared == serial
@@ -183,20 +183,21 @@ def test_frames_shared_among_processes_give_the_same_result_bit_for_bit(long_sce
             == serial_report["rows"][0]["quality"]), "the very same measures"
     assert shared_report["rows"][0]["per_frame"] == serial_report["rows"][0]["per_frame"]
     caches = {}
-    for jobs in (1, 2):  # and the same body-oriented shape-key caches
-        bpy.ops.wm.open_mainfile(filepath=str(tmp_path / f"jobs{jobs}" / "result.blend"))
+    for count in (1, 2):  # and the same body-oriented shape-key caches
+        bpy.ops.wm.open_mainfile(filepath=str(tmp_path / f"processes{count}" / "result.blend"))
         cache = next(o for o in bpy.data.objects if o.get("cloth_retarget_role") == "body_oriented_target")
-        caches[jobs] = np.array([[v.co[:] for v in block.data] for block in cache.data.shape_keys.key_blocks])
+        blocks = cache.data.shape_keys.key_blocks
+        caches[count] = np.array([[v.co[:] for v in block.data] for block in blocks])
     assert np.array_equal(caches[1], caches[2]) and len(caches[1]) == 121
 
 
 def test_a_worker_killed_in_the_middle_leaves_its_chunks_to_the_others(long_scene_file, tmp_path):
     serial = tmp_path / "serial"
     serial.mkdir()
-    assert skirt_command(long_scene_file, serial, "--jobs", "1", frames=(1, 200)).returncode == 0
+    assert skirt_command(long_scene_file, serial, "--processes", "1", frames=(1, 200)).returncode == 0
     out = tmp_path / "shared"
     out.mkdir()
-    args = skirt_command(long_scene_file, out, "--jobs", "2", frames=(1, 200), dry=True)
+    args = skirt_command(long_scene_file, out, "--processes", "2", frames=(1, 200), dry=True)
     process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     killed = None
     for line in process.stdout:
@@ -230,7 +231,7 @@ def test_a_bad_frame_in_a_workers_chunk_fails_the_run_with_its_line(addon, tmp_p
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "broken.blend"))
     out = tmp_path / "out"
     out.mkdir()
-    done = skirt_command(tmp_path / "broken.blend", out, "--jobs", "2", frames=(1, 160))
+    done = skirt_command(tmp_path / "broken.blend", out, "--processes", "2", frames=(1, 160))
     errors = [line for line in done.stderr.splitlines() if "cloth_retarget" in line]
     assert done.returncode == 2 and len(errors) == 1, done.stderr
     assert ("source cloth 'Skirt' has a coordinate that is not a finite number at frame 150 (vertex 7)"

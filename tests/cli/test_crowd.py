@@ -19,7 +19,7 @@ from commands import command, crowd_flags
 
 def test_a_crowd_gives_each_target_what_it_would_get_alone(crowd_file, alone, tmp_path):
     scene, pairs = crowd_file
-    done = command(scene, *crowd_flags(pairs, tmp_path), "--jobs", 1)
+    done = command(scene, *crowd_flags(pairs, tmp_path), "--processes", 1)
     assert done.returncode == 0, done.stderr
     report = json.loads((tmp_path / "report.json").read_text())
     assert [row["objects"]["target_cloth"] for row in report["rows"]] == [cloth for _, cloth in pairs]
@@ -35,7 +35,7 @@ def test_a_crowd_in_processes_and_as_a_farms_tasks_gives_the_same(crowd_file, al
     scene, pairs = crowd_file
     shared = tmp_path / "shared"
     shared.mkdir()
-    done = command(scene, *crowd_flags(pairs, shared), "--jobs", 2)
+    done = command(scene, *crowd_flags(pairs, shared), "--processes", 2)
     assert done.returncode == 0, done.stderr
     assert json.loads((shared / "report.json").read_text())["processes"] == 2
     farmed = tmp_path / "farmed"

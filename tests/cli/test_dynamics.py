@@ -28,12 +28,12 @@ def flags(out, *extra, frames=FRAMES):
 
 def test_any_sharing_of_the_frames_gives_the_same_bytes(long_scene_file, tmp_path):
     written = {}
-    for jobs in (1, 2, 3):
-        out = tmp_path / f"jobs{jobs}"
+    for count in (1, 2, 3):
+        out = tmp_path / f"processes{count}"
         out.mkdir()
-        done = command(long_scene_file, *flags(out, "--jobs", jobs))
+        done = command(long_scene_file, *flags(out, "--processes", count))
         assert done.returncode == 0, done.stderr
-        written[jobs] = (out / "skirt.pc2").read_bytes()
+        written[count] = (out / "skirt.pc2").read_bytes()
     farmed = tmp_path / "farm"
     farmed.mkdir()
     done = command(long_scene_file, *flags(farmed, "--plan", farmed / "tasks.json"))

@@ -91,13 +91,13 @@ def test_the_progress_as_json_lines_names_what_each_step_works_on(scene_file, tm
 
 def test_fit_and_drape_in_several_processes_give_the_same_result_bit_for_bit(long_scene_file, tmp_path):
     results = {}
-    for jobs in (1, 2):
-        out = tmp_path / f"jobs{jobs}"
+    for count in (1, 2):
+        out = tmp_path / f"processes{count}"
         out.mkdir()
-        done = skirt_command(long_scene_file, out, "--fit", "--drape", "--drape-frames", "5", "--jobs",
-                             str(jobs),
+        done = skirt_command(long_scene_file, out, "--fit", "--drape", "--drape-frames", "5", "--processes",
+                             str(count),
                        frames=(1, 120), **{"target-cloth": "Fitted Skirt"})
         assert done.returncode == 0, done.stderr
-        results[jobs] = ((out / "skirt.pc2").read_bytes(), json.loads((out / "report.json").read_text()))
+        results[count] = ((out / "skirt.pc2").read_bytes(), json.loads((out / "report.json").read_text()))
     assert results[2][1]["processes"] == 2
     assert results[1][0] == results[2][0], "every worker fits and drapes alike"

@@ -67,7 +67,7 @@ def background_scene(out: str) -> None:
     blender_scene.configure(objects, os.path.join(folder, "out", "skirt.pc2"))
     bpy.context.scene.frame_end = 2000  # long enough never to end before the file goes
     settings = bpy.context.scene.cloth_retarget
-    settings.frame_end, settings.strain_passes, settings.jobs = 2000, 200, 2
+    settings.frame_end, settings.strain_passes, settings.processes = 2000, 200, 2
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "other.blend"), copy=True)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "background.blend"))
 

@@ -6,7 +6,7 @@ order (harness.py runs them; each stops at its first failed check):
   users need; ``make extension`` builds the same), installed in an isolated HOME, enabled and
   registered (prefs and --factory-startup --addons);
 - headless: the ``-c cloth_retarget`` command on generated scenes (PC2, report, saved .blend; the
-  kernels), a bad input, a stop by SIGTERM, --jobs 2, --fit --drape, an outfit; the saved .blend
+  kernels), a bad input, a stop by SIGTERM, --processes 2, --fit --drape, an outfit; the saved .blend
   playing the PC2; Alembic and USD read back (or refused in one line); a scene made elsewhere;
 - GUI under Xvfb, real clicks and keys: the sidebar tab and a click on Retarget (and in the Outfit
   scene); the live preview; ctrl+s and ctrl+z during a long run; Retarget to Selected on three
@@ -66,7 +66,7 @@ def scenarios(e2e: E2E) -> list[Scenario]:
         of("headless command", command.headless_command, "scenes"),
         of("bad input", command.bad_input, "scenes"),
         of("stopped by SIGTERM", command.stopped_by_sigterm, "scenes"),
-        of("--jobs 2", command.shared_among_jobs, "scenes"),
+        of("--processes 2", command.shared_among_processes, "scenes"),
         of("--fit --drape", command.fit_drape, "scenes"),
         of("outfit", command.outfit, "scenes"),
         of("playback of the saved .blend", results.playback, "headless command"),

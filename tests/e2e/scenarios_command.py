@@ -1,7 +1,7 @@
 """The e2e's headless scenarios of the ``-c cloth_retarget`` command in the Blender under test, on
 the scenes make_scenes.py writes with bpy from PyPI: a run (its PC2, report and saved .blend; the
 bundled numba's kernels against the numpy path and bpy from PyPI), a bad input, a stop by
-SIGTERM, ``--jobs 2``, ``--fit --drape`` and an outfit."""
+SIGTERM, ``--processes 2``, ``--fit --drape`` and an outfit."""
 
 from __future__ import annotations
 
@@ -140,23 +140,24 @@ def stopped_by_sigterm(e2e: E2E) -> None:
            "unchanged, no temporary file")
 
 
-def shared_among_jobs(e2e: E2E) -> None:
-    """Two Blender processes share the frames (--jobs 2): the same PC2, byte for byte, as one."""
+def shared_among_processes(e2e: E2E) -> None:
+    """Two Blender processes share the frames (--processes 2): the same PC2, byte for byte, as one."""
     shared = e2e.out / "shared"
     shared.mkdir()
-    for jobs in (1, 2):
-        e2e.must(e2e.command(f"cli-jobs{jobs}", e2e.out / "long.blend", *SKIRT, "--target-cloth",
+    for count in (1, 2):
+        e2e.must(e2e.command(f"cli-processes{count}", e2e.out / "long.blend", *SKIRT, "--target-cloth",
                              "Skirt.child", "--frames", "1", "120",
-                             *files(shared, f"jobs{jobs}.pc2", f"jobs{jobs}.json"), "--jobs", jobs),
-                 f"--jobs {jobs} failed")
-        e2e.assert_clean(f"cli-jobs{jobs}")
-    if (shared / "jobs1.pc2").read_bytes() != (shared / "jobs2.pc2").read_bytes():
-        raise Failure("--jobs 2 wrote another PC2 than --jobs 1")
-    processes = json.loads((shared / "jobs2.json").read_text())["processes"]
+                             *files(shared, f"processes{count}.pc2", f"processes{count}.json"),
+                             "--processes", count),
+                 f"--processes {count} failed")
+        e2e.assert_clean(f"cli-processes{count}")
+    if (shared / "processes1.pc2").read_bytes() != (shared / "processes2.pc2").read_bytes():
+        raise Failure("--processes 2 wrote another PC2 than --processes 1")
+    processes = json.loads((shared / "processes2.json").read_text())["processes"]
     if processes != 2:
-        raise Failure(f"--jobs 2 ran in {processes} processes")
-    e2e.ok(f"--jobs 2 in real Blender: 2 processes, the same PC2 as --jobs 1, byte for byte "
-           f"({(shared / 'jobs2.pc2').stat().st_size} bytes)")
+        raise Failure(f"--processes 2 ran in {processes} processes")
+    e2e.ok(f"--processes 2 in real Blender: 2 processes, the same PC2 as --processes 1, byte for byte "
+           f"({(shared / 'processes2.pc2').stat().st_size} bytes)")
 
 
 def fit_drape(e2e: E2E) -> None:

@@ -353,7 +353,7 @@ def test_worst_frames_of_a_retarget_are_listed_and_jump_there(captured, tmp_path
                      "--target-cloth", "Skirt.child", "--frames", str(FRAMES[0]), str(FRAMES[1]),
                      "--rest-frame", "1",
                      "--offset", "0.02", "--output", str(tmp_path / "skirt.pc2"), "--report",
-                     str(report_path), "--save", str(saved), "--jobs", "1"])
+                     str(report_path), "--save", str(saved), "--processes", "1"])
     assert code == 0
     report = json.loads(report_path.read_text())
     bpy.ops.wm.open_mainfile(filepath=str(saved))

@@ -67,7 +67,8 @@ def empty_drape_cache(folder: Path) -> dict[str, str]:
 def serial(layers, tmp_path_factory) -> Path:
     """The skirt's PC2 from one process (and an empty drape cache)."""
     folder = tmp_path_factory.mktemp("serial")
-    run = run_process(layers, skirt_flags(folder / "skirt.pc2", "--jobs", "1"), empty_drape_cache(folder))
+    run = run_process(layers, skirt_flags(folder / "skirt.pc2", "--processes", "1"),
+                      empty_drape_cache(folder))
     assert run.code == 0, run.lines
     return folder / "skirt.pc2"
 
@@ -83,14 +84,14 @@ def assert_same_bits(pc2: Path, expected: Path, what: str) -> None:
 
 def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_process(layers, serial,
                                                                                    tmp_path):
-    shared = run_process(layers, skirt_flags(tmp_path / "shared.pc2", "--jobs", "2"),
+    shared = run_process(layers, skirt_flags(tmp_path / "shared.pc2", "--processes", "2"),
                          empty_drape_cache(tmp_path))
     assert shared.code == 0, shared.lines
-    assert_same_bits(tmp_path / "shared.pc2", serial, "--jobs 2")
+    assert_same_bits(tmp_path / "shared.pc2", serial, "--processes 2")
     # (over these few frames the second process may find no chunk left) a farm's tasks: each
     # chunk of frames computed by a process of its own, from its first frame
     env = empty_drape_cache(tmp_path)
-    planned = run_process(layers, skirt_flags(tmp_path / "farmed.pc2", "--jobs", "2", "--plan",
+    planned = run_process(layers, skirt_flags(tmp_path / "farmed.pc2", "--processes", "2", "--plan",
                                               str(tmp_path / "tasks.json")), env)
     assert planned.code == 0, planned.lines
     plan = json.loads((tmp_path / "tasks.json").read_text())
@@ -105,7 +106,7 @@ def test_frames_shared_among_processes_or_a_farms_tasks_give_the_bits_of_one_pro
 def test_with_the_drape_runs_again_with_its_cache_full_or_empty_give_the_same_bits(layers, tmp_path):
     first = empty_drape_cache(tmp_path)
     for name, env in (("first", first), ("full", first), ("empty", empty_drape_cache(tmp_path))):
-        run = run_process(layers, skirt_flags(tmp_path / f"{name}.pc2", "--jobs", "1", "--drape"), env)
+        run = run_process(layers, skirt_flags(tmp_path / f"{name}.pc2", "--processes", "1", "--drape"), env)
         assert run.code == 0, run.lines
         assert_same_bits(tmp_path / f"{name}.pc2", tmp_path / "first.pc2", f"the drape cache {name}")
 
@@ -118,7 +119,7 @@ def test_the_skirts_motion_is_read_from_its_bake_whatever_collides_with_it(layer
     assert np.array_equal(user_scenes.motion(cloth), baked), "... and its bake is as it was"
     without = tmp_path / "without_collision.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(without))
-    run = run_process(without, skirt_flags(tmp_path / "skirt.pc2", "--jobs", "1"),
+    run = run_process(without, skirt_flags(tmp_path / "skirt.pc2", "--processes", "1"),
                       empty_drape_cache(tmp_path))
     assert run.code == 0, run.lines
     assert_same_bits(tmp_path / "skirt.pc2", serial, "without the Collision modifier")
