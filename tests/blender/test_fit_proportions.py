@@ -26,7 +26,7 @@ def wide_man(addon):
             for index, character in enumerate((case.source, *case.targets))}
     rig, body = made[case.source.name]
     layer = case.layers[0]
-    garment = build._garments(case, rig, body)[0]
+    garment = build._garments(case, rig, body)[0][0]  # (garments, their parts): the inner skirt
     cloth = build._garment_object(f"Woman {layer.name}", garment, layer, rig, body.users_collection[0])
     return body, cloth, made[case.targets[0].name][1]
 
