@@ -16,7 +16,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from bench.looks_simulated import cache, pictures, product, table
+from bench.looks_simulated import cache, goals, pictures, product, table
 from bench.looks_simulated.evaluate import evaluate_target
 from bench.looks_simulated.scenes import CASES
 
@@ -105,7 +105,7 @@ def main(argv: list[str]) -> int:
             "machine": machine, "stages": stages, "seconds": time.perf_counter() - started, "cases": results,
             "failures": failures}
     (out / "results.json").write_text(json.dumps(table.plain(data), indent=1))
-    (out / "report.md").write_text(table.report(data))
+    (out / "report.md").write_text(table.report(data, goals.markdown(data["cases"])))
     print(text)
     regions = table.regions_markdown(results)
     if regions:

@@ -12,8 +12,7 @@ from . import measures
 from .product import played
 from .regions import region_labels, region_rows
 from .surfaces import Surface, inside, outward_sign
-
-SOURCE, RESIM, SPREAD = "source", "re-simulation", "spread"
+from .table import RESIM, SOURCE, SPREAD
 
 
 def garment_rows(motion, facts: dict, target: dict, k: int, product_rows: dict[str, Path]

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+#: The rows beside the product's: the source cloth, the re-simulation and its spread.
+SOURCE, RESIM, SPREAD = "source", "re-simulation", "spread"
+
 COLUMNS = ("case", "target", "garment", "row", "dist cm", "/spread", "stretch %", "/resim", "p99 %", "/resim",
            "hem lag", "hem amp", "inside %", "worst mm", "rest mm", "layer %", "self %", "self mm",
            "jitter /resim")
@@ -115,9 +118,9 @@ def plain(value):
     return value
 
 
-def report(data: dict) -> str:
-    """The whole run as markdown: the command, the machine, the scenes, the table, its legend and
-    the seconds of each stage."""
+def report(data: dict, goals: str = "") -> str:
+    """The whole run as markdown: the command, the machine, the scenes, the table, its legend, the
+    ``goals`` table (goals.py) and the seconds of each stage."""
     machine = data["machine"]
     command = " ".join(data["command"])
     loads = f"{machine['load_at_start']} at the start, {machine['load_at_end']} at the end"
@@ -137,6 +140,7 @@ def report(data: dict) -> str:
     failed += [f"- {case['name']}, {key}: {run['failed']}" for case in data["cases"]
                for key, run in case["runs"].items() if "failed" in run]
     out += ["", markdown(data["cases"]), "", LEGEND, ""]
+    out += ["Against the goals (goals.py; ✗: not met):", "", goals, ""] if goals else []
     regions = regions_markdown(data["cases"])
     out += ["Where on the garment, and when:", "", regions, "", REGION_LEGEND, ""] if regions else []
     out += ["Scenes and rows that failed (left out of the table):", "", *failed, ""] if failed else []

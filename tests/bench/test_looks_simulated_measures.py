@@ -187,3 +187,27 @@ def test_a_point_outside_a_box_with_a_face_turned_inwards_is_not_inside():
     cube = surfaces.Surface(triangles, open_surface=False)
     depth, = cube.depths(box, [np.array([[0.5, 0.5, 1.3], [0.5, 0.5, 0.8]])])
     assert depth == pytest.approx([0.0, 0.2], abs=1e-6)  # whatever the lid's normals say
+
+
+def test_the_goals_table_marks_each_goal_a_row_misses():
+    from bench.looks_simulated import goals
+
+    def row(**values):
+        base = {"over_spread": 1.1, "stretch_ratio": 1.1, "p99_ratio": 1.5,
+                "hem": {"lag": 1, "amplitude": 0.8}, "inside": {"rate": 0.0}, "jitter_ratio": 1.05}
+        return {**base, **values}
+
+    rows = {"source": row(), "re-simulation": row(inside={"rate": 0.001}), "spread": row(),
+            "good": row(inside={"rate": 0.001}),
+            "bad": row(over_spread=1.3, stretch_ratio=1.3, p99_ratio=2.1, hem={"lag": -2, "amplitude": 1.3},
+                       inside={"rate": 0.002}, jitter_ratio=1.2)}
+    garments = [{"layer": "Skirt", "rows": rows}]
+    results = [{"name": "case", "targets": [{"target": "Man", "garments": garments}]}]
+    checked = dict((tuple(key), goals) for key, goals in goals.checked(results))
+    assert set(checked) == {("case", "Man", "Skirt", "good"), ("case", "Man", "Skirt", "bad")}
+    assert all(met for _, met in checked[("case", "Man", "Skirt", "good")])
+    assert not any(met for _, met in checked[("case", "Man", "Skirt", "bad")][:6])
+    assert checked[("case", "Man", "Skirt", "bad")][6][1], "no layer beneath: nothing to miss"
+    assert not checked[("case", "Man", "Skirt", "bad")][7][1]
+    text = goals.markdown(results)
+    assert "| case | Man | Skirt | bad | 1.30 ✗ |" in text and text.rstrip().endswith("1/8 |")
