@@ -176,7 +176,7 @@ def triangle_parts(triangles: np.ndarray, parts: np.ndarray) -> np.ndarray:
     return parts[triangles].max(axis=1)
 
 
-def garment_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals (V, 3) of the triangles' winding."""
     corners = vertices[triangles]
     faces = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
@@ -245,7 +245,7 @@ def part_depths(vertices: np.ndarray, triangles: np.ndarray, parts: np.ndarray, 
     vertices behind the torso's surface, the torso's behind a sleeve's, one leg's behind the other
     leg's or the pelvis'. ``outward``: +1 where the triangles wind with their normals out of the
     garment (away from the body), -1 where against."""
-    normals = outward * garment_normals(vertices, triangles)
+    normals = outward * vertex_normals(vertices, triangles)
     owner = triangle_parts(triangles, parts)
     depth = np.zeros(len(vertices))
     for part in np.unique(parts):

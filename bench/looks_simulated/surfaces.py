@@ -12,6 +12,8 @@ import numpy as np
 from mathutils import Vector
 from mathutils.bvhtree import BVHTree
 
+from .measures import vertex_normals
+
 #: Deeper than this counts as inside (METHOD.md's 1 mm).
 INSIDE = 1e-3
 #: A nearest point this close to a rim edge is beside the rim (the tree works in single precision).
@@ -23,16 +25,6 @@ RAYS = [Vector(d).normalized() for d in ((0.3106, 0.5715, 0.7596), (-0.6421, 0.2
                                          (0.5237, -0.8116, 0.2589))]
 #: No point of a body is deeper inside it than this (m): further from its surface is outside.
 THICKEST = 0.25
-
-
-def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals (V, 3) of the triangles' winding."""
-    corners = vertices[triangles]
-    faces = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    normals = np.zeros_like(vertices)
-    for i in range(3):
-        np.add.at(normals, triangles[:, i], faces)
-    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-30)
 
 
 def barycentric(points: np.ndarray, corners: np.ndarray) -> np.ndarray:

@@ -74,14 +74,14 @@ def open_box(n: int = 4) -> tuple[np.ndarray, np.ndarray]:
 def test_the_depth_behind_an_open_box(point, depth):
     vertices, triangles = open_box()
     scale = 0.3  # a box of 30 cm: no garment part is deeper than measures.PART_REACH
-    normals = measures.garment_normals(vertices, triangles)
+    normals = measures.vertex_normals(vertices, triangles)
     found = measures.depths_behind(scale * np.array([point]), scale * vertices, triangles, normals)
     assert found[0] == pytest.approx(scale * depth, abs=1e-9)
 
 
 def test_deeper_than_any_garment_part_is_outside():
     vertices, triangles = open_box()
-    normals = measures.garment_normals(vertices, triangles)
+    normals = measures.vertex_normals(vertices, triangles)
     assert measures.depths_behind(np.array([[0.5, 0.5, 0.3]]), vertices, triangles, normals)[0] == 0.0
 
 
@@ -264,7 +264,7 @@ def test_the_depths_agree_with_the_bvh_measure_of_a_garment_beneath():
     vertices = 0.3 * vertices
     rng = np.random.default_rng(5)
     points = rng.uniform(-0.05, 0.35, size=(300, 3))
-    ours = measures.depths_behind(points, vertices, triangles, measures.garment_normals(vertices, triangles))
+    ours = measures.depths_behind(points, vertices, triangles, measures.vertex_normals(vertices, triangles))
     theirs = surfaces.Surface(triangles, open_surface=True).depths(vertices, [points])[0]
     assert ours == pytest.approx(theirs, abs=1e-5)
     assert (ours > 0).sum() > 50
