@@ -22,7 +22,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from cloth_retarget.blender import bindings, runs
+from cloth_retarget.blender import bindings, run, runs
 from cloth_retarget.blender.inputs import CellInputs, Inputs
 from cloth_retarget.blender.jobs import Job, single_job
 from cloth_retarget.blender.mesh_io import MeshSample
@@ -163,11 +163,11 @@ def measure(job: Job, methods: list[Method], product_output: Path, resim_name: s
         masks = {name: pick(rest["source_cloth"].world, rest["source_body"].world)
                  for name, pick in regions.items()}
         (stored,) = Driver(bindings.make_bindings(inputs)).run()  # undraped, whatever our default does
-        variants = {m.name: runs.make_retargeter(cell, stored, m.options) for m in methods
+        variants = {m.name: run.make_retargeter(cell, stored, m.options) for m in methods
                     if m.kind == "variant"}
-        base = runs.make_retargeter(cell, stored, PAPER)  # unsmoothed body-oriented cloth
+        base = run.make_retargeter(cell, stored, PAPER)  # unsmoothed body-oriented cloth
         # its transfer, for the bounds
-        ours = runs.make_retargeter(cell, stored, replace(DEFAULT, drape=False))
+        ours = run.make_retargeter(cell, stored, replace(DEFAULT, drape=False))
         transfer: dict[str, list[np.ndarray]] = {"body_oriented_target": [], "details": [], "resim": []}
         measures = {m.name: _Measures(cell, masks) for m in methods
                     if m.kind not in ("drape", "resim") or (m.kind == "resim" and resim is not None)}
@@ -257,7 +257,7 @@ def _measure_drape(job: Job, options: RetargetOptions, resim, masks: dict[str, n
     with Inputs(job.with_options(options), writes_output=False,
                 extra=[resim] if resim is not None else []) as inputs:
         (cell,) = inputs.cells
-        retargeter = runs.make_retargeter(cell, Driver(bindings.make_bindings(inputs)).run()[0], options)
+        retargeter = run.make_retargeter(cell, Driver(bindings.make_bindings(inputs)).run()[0], options)
         measures = _Measures(cell, masks)
         seconds = 0.0
         for frame in job.frames:

@@ -33,7 +33,8 @@ from .evaluation import unbaked_simulation_start
 from .jobs import Job
 from .kernels import compile_kernels
 from .reports import RunReport
-from .runs import Run, opened, play_and_export, retarget, written
+from .run import Run, opened, written
+from .runs import play_and_export, retarget
 from .stages import Progress, Steps
 
 

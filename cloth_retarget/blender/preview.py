@@ -41,7 +41,7 @@ from .jobs import Job, who
 from .mesh_io import MeshSample, evaluated_mesh, world_normals
 from .preview_display import NAME, Display, evaluated_in
 from .proximity import body_surface
-from .runs import make_retargeter
+from .run import make_retargeter
 from .stages import Driver
 
 

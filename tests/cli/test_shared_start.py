@@ -8,7 +8,7 @@ import time
 
 import bpy
 
-from cloth_retarget.blender import farm, runs
+from cloth_retarget.blender import farm, run, runs
 from cloth_retarget.blender.jobs import single_job
 from cloth_retarget.blender.stages import Driver
 
@@ -31,7 +31,7 @@ def test_a_worker_still_starting_when_all_is_done_is_stopped(addon, tmp_path, mo
 
     def opened(*args, **kwargs):
         events.append("inputs opened")
-        return (yield from runs.opened(*args, **kwargs))
+        return (yield from run.opened(*args, **kwargs))
 
     monkeypatch.setattr(farm, "opened", opened)
     shared = single_job(bpy.context.scene, objects, FRAMES, 1, str(tmp_path / "shared.pc2"))

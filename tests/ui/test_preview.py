@@ -9,7 +9,7 @@ import pytest
 from mathutils import Matrix
 from mathutils.bvhtree import BVHTree
 
-from cloth_retarget.blender import bindings, preview, preview_display, runs, session, worst_frames_store
+from cloth_retarget.blender import bindings, preview, preview_display, run, session, worst_frames_store
 from cloth_retarget.blender.errors import RetargetError
 from cloth_retarget.blender.inputs import Inputs
 from cloth_retarget.blender.mesh_io import MeshSample, read_topology
@@ -91,7 +91,7 @@ def expected_frames(frames, **options) -> dict[int, np.ndarray]:
     job = job_from_scene(bpy.context.scene)
     with Inputs(job, writes_output=False) as inputs:
         (binding,), _ = Driver(bindings.bindings_for(inputs, rebind=False)).run()
-        retargeter = runs.make_retargeter(inputs.cells[0], binding, job.targets[0].options)
+        retargeter = run.make_retargeter(inputs.cells[0], binding, job.targets[0].options)
         expected = {}
         for frame in range(FRAMES[0], max(frames) + 1):  # in order: the simulated skirt needs it
             meshes = inputs.read_frame(frame)
