@@ -13,7 +13,6 @@ import math
 import bpy
 import numpy as np
 import pytest
-from bpy_extras.anim_utils import action_ensure_channelbag_for_slot
 from mathutils import Vector
 
 from cloth_retarget.blender import binding_store, runs
@@ -132,12 +131,22 @@ def animate_a_bone_the_rig_lacks(rig: bpy.types.Object) -> None:
     a motion imported for another skeleton has."""
     animation = rig.animation_data
     animation.action = animation.action.copy()
-    channels = action_ensure_channelbag_for_slot(animation.action, animation.action_slot)
+    curves = action_curves(animation)
     for axis in range(3):
-        curve = channels.fcurves.new('pose.bones["tail"].rotation_euler', index=axis)
+        curve = curves.new('pose.bones["tail"].rotation_euler', index=axis)
         curve.keyframe_points.insert(FRAMES[0], 0.0)
         curve.keyframe_points.insert(FRAMES[1], 1.2)
-    assert "tail" not in rig.pose.bones and len(channels.fcurves) == 3 + 3 * len(rig.pose.bones)
+    assert "tail" not in rig.pose.bones and len(curves) == 3 + 3 * len(rig.pose.bones)
+
+
+def action_curves(animation: bpy.types.AnimData) -> bpy.types.bpy_prop_collection:
+    """The F-curves of ``animation``'s action: its slot's channel bag from Blender 4.4 on (slotted
+    actions; 5.0 has no other way), the action's own before."""
+    if bpy.app.version >= (4, 4, 0):
+        from bpy_extras.anim_utils import action_ensure_channelbag_for_slot
+
+        return action_ensure_channelbag_for_slot(animation.action, animation.action_slot).fcurves
+    return animation.action.fcurves
 
 
 def test_a_motion_animating_a_bone_the_target_lacks_leaves_that_part_to_the_rig(skinned_scene, tmp_path):
