@@ -6,7 +6,7 @@ affine map applied to the source cloth, inside-outside of an ellipsoid from its 
 import numpy as np
 import pytest
 
-from cloth_retarget.core import correspondence, fit
+from cloth_retarget.core import correspondence, fit, local_maps
 from cloth_retarget.core.binding import bind
 from cloth_retarget.core.collision import BodySurface, BruteForceSurface
 from cloth_retarget.core.mesh import edge_lengths, unique_edges
@@ -120,12 +120,12 @@ def test_local_maps_reproduce_a_similarity_and_nearly_an_affine_map():
     anchors = rng.normal(size=(400, 3))
     points = rng.normal(size=(50, 3))
     turn = rotation([1.0, 2.0, 0.5], 1.1)
-    maps = fit.local_maps(points, anchors, similarity(anchors, 1.7, turn, np.array([1.0, 0, 0])))
-    assert np.abs(fit.apply_maps(maps, points)
+    maps = local_maps.local_maps(points, anchors, similarity(anchors, 1.7, turn, np.array([1.0, 0, 0])))
+    assert np.abs(local_maps.apply_maps(maps, points)
                   - similarity(points, 1.7, turn, np.array([1.0, 0, 0]))).max() < 1e-9
     affine = np.array([[1.2, 0.1, 0.0], [0.0, 0.8, 0.2], [0.1, 0.0, 1.0]])
-    maps = fit.local_maps(points, anchors, anchors @ affine.T)
-    assert np.abs(fit.apply_maps(maps, points) - points @ affine.T).max() < 0.05
+    maps = local_maps.local_maps(points, anchors, anchors @ affine.T)
+    assert np.abs(local_maps.apply_maps(maps, points) - points @ affine.T).max() < 0.05
 
 
 def test_bones_move_the_vertices_skinned_to_them():
@@ -192,7 +192,7 @@ def test_positions_are_solved_from_edge_vectors_and_anchors():
 def test_the_nearest_vertices_are_found_in_order():
     rng = np.random.default_rng(2)
     positions, points = rng.normal(size=(300, 3)), rng.normal(size=(40, 3))
-    index, distance = finished(fit.nearest_vertices(points, positions, 5))
+    index, distance = finished(local_maps.nearest_vertices(points, positions, 5))
     brute = np.linalg.norm(points[:, None] - positions[None], axis=2)
     assert np.array_equal(index, np.argsort(brute, axis=1)[:, :5])
     assert np.allclose(distance, np.sort(brute, axis=1)[:, :5])
