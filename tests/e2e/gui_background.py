@@ -3,7 +3,7 @@ lifecycle"), inside the Blender chroot under xvfb-run:
 
     gui_background.py gui_background BACKGROUND.blend OUT_DIR
 
-BACKGROUND.blend (make_scenes.py) holds a long run (2000 frames, slow strain passes, two processes)
+BACKGROUND.blend (make_scenes.py) holds a long run (20000 frames, slow strain passes, two processes)
 writing into OUT_DIR/background/out/, and OTHER.blend (OUT_DIR/other.blend) the same scene under
 another name. First the probe's control: a timer nothing owns is seen (agent_background.py).
 Then three times, Retarget in Background clicked in the Cloth Retarget tab and, once its
@@ -39,7 +39,7 @@ import processes  # noqa: E402  (tests/processes.py)
 
 BUTTON = "cloth_retarget.retarget_background"
 OPERATOR = "CLOTH_RETARGET_OT_retarget_background"
-#: Frames the headless run has retargeted before its file goes (of 2000).
+#: Frames the headless run has retargeted before its file goes (of 20000).
 FRAMES_FIRST = 5
 
 

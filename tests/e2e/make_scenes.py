@@ -13,7 +13,7 @@
   Retarget to Selected: Bo and Cy undressed (Cy's armature drawn in front, to be clicked), Di in
   her own skirt, listed under More Targets.
 - OUT_DIR/background.blend: the captured skirt scene configured for a long Retarget in Background
-  (2000 frames, slow strain passes, two processes; output OUT_DIR/background/out/, empty), and
+  (20000 frames, slow strain passes, two processes; output OUT_DIR/background/out/, empty), and
   OUT_DIR/other.blend, the same scene: the file opened while that run goes on.
 """
 
@@ -65,9 +65,9 @@ def background_scene(out: str) -> None:
     os.makedirs(os.path.join(folder, "out"), exist_ok=True)
     objects = blender_scene.build(simulated=False, cache_dir=folder)  # the motion holds after frame 12
     blender_scene.configure(objects, os.path.join(folder, "out", "skirt.pc2"))
-    bpy.context.scene.frame_end = 2000  # long enough never to end before the file goes
+    bpy.context.scene.frame_end = 20000  # never ends before the file goes, on an idle machine too
     settings = bpy.context.scene.cloth_retarget
-    settings.frame_end, settings.strain_passes, settings.processes = 2000, 200, 2
+    settings.frame_end, settings.strain_passes, settings.processes = 20000, 200, 2
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "other.blend"), copy=True)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "background.blend"))
 
