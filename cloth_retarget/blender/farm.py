@@ -113,16 +113,9 @@ def join_tasks(run: Run, folder: ChunkFolder, outputs: Outputs) -> list[Records]
     """The tasks' cloths as one PC2 per cell (into ``outputs``), their body-oriented cloths into
     the run's caches, their records joined per cell, their seconds and counts added to the
     run's. A chunk missing or of the wrong size is refused by name."""
-    plan, job, cells = folder.plan, run.inputs.job, run.inputs.cells
+    plan, cells = folder.plan, run.inputs.cells
     indices = run.cell_indices()
-    writers = [
-        PC2Writer(
-            outputs.open(job.output(cell.cell)),
-            cell.meshes["source_cloth"].topology.num_vertices,
-            job.frame_start,
-        )
-        for cell in cells
-    ]
+    writers = run.pc2_writers(outputs)
     parts: list[list[Records]] = [[] for _ in cells]
     try:
         for chunk in plan.chunks:

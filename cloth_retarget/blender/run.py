@@ -19,6 +19,7 @@ from ..core.checks import first_non_finite
 from ..core.collision import BodySurface
 from ..core.files import Outputs
 from ..core.options import RetargetOptions, as_plain
+from ..core.pc2 import PC2Writer
 from ..core.quality import QualityAccumulator, Records, body_height, per_frame
 from ..core.quality import summary as quality_summary
 from ..core.retarget import FrameResult, RestState, Retargeter, SourceFrame, SourceMotion
@@ -153,6 +154,13 @@ class Run:
                 self.discard()
         finally:
             self.inputs.__exit__(exc_type, *exc_info)
+
+    def pc2_writers(self, outputs: Outputs) -> list[PC2Writer]:
+        """A writer of each cell's PC2 at its output, from the job's first frame, in ``outputs``."""
+        job = self.inputs.job
+        return [PC2Writer(outputs.open(job.output(cell.cell)),
+                          cell.meshes["source_cloth"].topology.num_vertices, job.frame_start)
+                for cell in self.inputs.cells]
 
     def cell_indices(self, targets: tuple[int, ...] | None = None) -> list[int]:
         """The indices of the cells of ``targets`` (all when None), in the job's order."""

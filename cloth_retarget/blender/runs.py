@@ -11,7 +11,6 @@ import time
 
 from ..core.files import Outputs
 from ..core.mesh import to_local
-from ..core.pc2 import PC2Writer
 from . import (
     binding_store,
     export,
@@ -70,14 +69,7 @@ def retarget(
             if bake_caches:
                 run.start_caches()
             indices = run.cell_indices()
-            writers = [
-                PC2Writer(
-                    files.open(job.output(cell.cell)),
-                    cell.meshes["source_cloth"].topology.num_vertices,
-                    job.frame_start,
-                )
-                for cell in cells
-            ]
+            writers = run.pc2_writers(files)
             qualities = run.qualities(indices)
             run.timings["setup"] = time.perf_counter() - run.started
             for done, (meshes, results) in enumerate(
