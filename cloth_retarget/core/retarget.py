@@ -144,20 +144,25 @@ class SourceMotion:
         clock.lap("body_oriented")
         body_oriented = self._smoothing(raw)
         clock.lap("body_oriented_smoothing")
+        source = self.of(source_cloth, body_oriented)
+        clock.lap("detail")
+        return source
+
+    def of(self, source_cloth: np.ndarray, body_oriented: np.ndarray) -> SourceFrame:
+        """The frame of a source cloth (N, 3) and its body-oriented cloth (N, 3): step 4's detail
+        vectors, its edge lengths and, for local details, its frames."""
         frames = (
             local_frames(body_oriented, self.rest.cloth_triangles, self._neighbors)
             if self.options.detail_mode is DetailMode.LOCAL
             else None
         )
-        source = SourceFrame(
+        return SourceFrame(
             source_cloth,
             body_oriented,
             detail_vectors(source_cloth, body_oriented),
             edge_lengths(source_cloth, self.rest.cloth_edges),
             frames,
         )
-        clock.lap("detail")
-        return source
 
 
 class Retargeter:
@@ -291,19 +296,7 @@ class Retargeter:
     def details(self, source_cloth: np.ndarray, bo_source: np.ndarray, bo_target: np.ndarray) -> np.ndarray:
         """Steps 4-5: the source's detail vectors (N, 3) as the target gets them, before any
         collision handling (``bo_target + details`` is the transferred cloth)."""
-        frames = (
-            local_frames(bo_source, self.rest.cloth_triangles, self._neighbors)
-            if self.options.detail_mode is DetailMode.LOCAL
-            else None
-        )
-        source = SourceFrame(
-            source_cloth,
-            bo_source,
-            detail_vectors(source_cloth, bo_source),
-            edge_lengths(source_cloth, self.rest.cloth_edges),
-            frames,
-        )
-        return self._transfer(source, bo_target)
+        return self._transfer(self.source.of(source_cloth, bo_source), bo_target)
 
     def _transfer(
         self, source: SourceFrame, bo_target: np.ndarray, turn: np.ndarray | None = None
